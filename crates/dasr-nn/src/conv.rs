@@ -1,0 +1,393 @@
+//! 3x3 convolution with "same" zero padding, bias and an optional fused nonlinearity.
+//!
+//! Forward: im2col over bands of pixels (about 256 KiB of columns each, so they stay in L2)
+//! followed by one single-threaded `gemm` per band; bands run in parallel on rayon. Every
+//! output value is produced by exactly one band, so the result does not depend on the
+//! number of threads. Backward: the input gradient is the same forward kernel applied to
+//! the output gradient with the kernel flipped and transposed; the weight gradient is
+//! summed over a fixed partition of bands (independent of the thread count) and the
+//! partial sums are added in a fixed order, so it is bit-reproducible too.
+//!
+//! Weights are OIHW (`[cout][cin][3][3]`), activations NCHW.
+
+use rayon::prelude::*;
+
+use crate::parallel::{split_ranges, SharedMut};
+
+/// The elementwise function applied after the convolution and bias.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Nonlinearity {
+    /// No nonlinearity (the network's last convolution).
+    Identity,
+    /// max(0, x): the paper's choice.
+    Relu,
+    /// x for x > 0, slope * x otherwise (the public PyTorch copy uses slope 0.1).
+    LeakyRelu(f32),
+}
+
+impl Nonlinearity {
+    #[inline(always)]
+    pub(crate) fn apply(self, v: f32) -> f32 {
+        match self {
+            Nonlinearity::Identity => v,
+            Nonlinearity::Relu => v.max(0.0),
+            Nonlinearity::LeakyRelu(s) => {
+                if v > 0.0 {
+                    v
+                } else {
+                    v * s
+                }
+            }
+        }
+    }
+
+    /// Derivative expressed through the *output* value (valid because both activations keep
+    /// the sign of their input).
+    #[inline(always)]
+    pub(crate) fn derivative_from_output(self, y: f32) -> f32 {
+        match self {
+            Nonlinearity::Identity => 1.0,
+            Nonlinearity::Relu => {
+                if y > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Nonlinearity::LeakyRelu(s) => {
+                if y > 0.0 {
+                    1.0
+                } else {
+                    s
+                }
+            }
+        }
+    }
+}
+
+/// Shape of a convolution: batch, input channels, output channels, height, width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Batch size.
+    pub n: usize,
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Height.
+    pub h: usize,
+    /// Width.
+    pub w: usize,
+}
+
+impl ConvShape {
+    /// Multiply-adds x 2 of the forward pass.
+    pub fn forward_flops(&self) -> f64 {
+        2.0 * (self.n * self.h * self.w) as f64 * (9 * self.cin) as f64 * self.cout as f64
+    }
+    fn hw(&self) -> usize {
+        self.h * self.w
+    }
+    fn k(&self) -> usize {
+        9 * self.cin
+    }
+    /// Pixels per band: about 256 KiB of im2col columns.
+    fn band(&self) -> usize {
+        (65536 / self.k()).clamp(32, self.hw().max(1))
+    }
+    fn bands_per_image(&self) -> usize {
+        self.hw().div_ceil(self.band())
+    }
+}
+
+/// Writes the im2col columns of pixels `p0..p1` of one image (`cin` planes of `h x w`):
+/// `col[(ci * 9 + ky * 3 + kx) * mb + (p - p0)] = x[ci][y + ky - 1][x + kx - 1]` (0 outside).
+fn im2col(src: &[f32], cin: usize, h: usize, w: usize, p0: usize, p1: usize, col: &mut [f32]) {
+    let mb = p1 - p0;
+    let hw = h * w;
+    for ci in 0..cin {
+        let plane = &src[ci * hw..(ci + 1) * hw];
+        for ky in 0..3usize {
+            for kx in 0..3usize {
+                let row = &mut col[(ci * 9 + ky * 3 + kx) * mb..][..mb];
+                let mut p = p0;
+                while p < p1 {
+                    let y = p / w;
+                    let x0 = p % w;
+                    let x1 = w.min(x0 + (p1 - p));
+                    let seg = &mut row[p - p0..p - p0 + (x1 - x0)];
+                    let sy = y as isize + ky as isize - 1;
+                    if sy < 0 || sy >= h as isize {
+                        seg.fill(0.0);
+                    } else {
+                        let srow = &plane[sy as usize * w..][..w];
+                        // valid x: 0 <= x + kx - 1 < w
+                        let lo = x0.max(1 - kx.min(1)).min(x1);
+                        let hi = x1.min(w + 1 - kx).max(lo);
+                        seg[..lo - x0].fill(0.0);
+                        seg[lo - x0..hi - x0].copy_from_slice(&srow[lo + kx - 1..hi + kx - 1]);
+                        seg[hi - x0..].fill(0.0);
+                    }
+                    p += x1 - x0;
+                }
+            }
+        }
+    }
+}
+
+/// `out = act(conv(x, weight) + bias)` or, with `accumulate`, `out += conv(x, weight)`
+/// (then `bias` must be `None` and `act` Identity).
+///
+/// `x`: `n * cin * h * w`, `weight`: `cout * cin * 9`, `bias`: `cout`, `out`: `n * cout * h * w`.
+/// Lengths are checked by the callers (the ops in this crate); here they are asserted.
+pub fn conv3x3_forward(
+    x: &[f32],
+    s: ConvShape,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    act: Nonlinearity,
+    out: &mut [f32],
+    accumulate: bool,
+) {
+    let hw = s.hw();
+    let k = s.k();
+    assert_eq!(x.len(), s.n * s.cin * hw);
+    assert_eq!(weight.len(), s.cout * k);
+    assert_eq!(out.len(), s.n * s.cout * hw);
+    assert!(bias.is_none_or(|b| b.len() == s.cout));
+    assert!(!accumulate || (bias.is_none() && act == Nonlinearity::Identity));
+    if s.n == 0 || hw == 0 || s.cout == 0 {
+        return;
+    }
+    if s.cin == 0 {
+        if !accumulate {
+            for img in out.chunks_mut(s.cout * hw) {
+                for co in 0..s.cout {
+                    let b = bias.map_or(0.0, |b| b[co]);
+                    img[co * hw..(co + 1) * hw].fill(act.apply(b));
+                }
+            }
+        }
+        return;
+    }
+    let band = s.band();
+    let bpi = s.bands_per_image();
+    let out_ptr = SharedMut(out.as_mut_ptr());
+    (0..s.n * bpi).into_par_iter().for_each_init(Vec::<f32>::new, |col, item| {
+        let img = item / bpi;
+        let p0 = (item % bpi) * band;
+        let p1 = (p0 + band).min(hw);
+        let mb = p1 - p0;
+        col.resize(k * mb, 0.0);
+        im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, col);
+        let out_ptr = out_ptr;
+        // SAFETY: this band writes only out[img][co][p0..p1] for every co; bands are
+        // disjoint pixel ranges of distinct (img, band) pairs, so no two closures alias.
+        // All offsets are within `out` (checked lengths above).
+        unsafe {
+            let dst = out_ptr.0.add(img * s.cout * hw + p0);
+            if let Some(b) = bias {
+                for (co, &bv) in b.iter().enumerate() {
+                    std::slice::from_raw_parts_mut(dst.add(co * hw), mb).fill(bv);
+                }
+            }
+            gemm::gemm(
+                mb,
+                s.cout,
+                k,
+                dst,
+                hw as isize,
+                1,
+                accumulate || bias.is_some(),
+                col.as_ptr(),
+                mb as isize,
+                1,
+                weight.as_ptr(),
+                k as isize,
+                1,
+                1.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::None,
+            );
+            if act != Nonlinearity::Identity {
+                for co in 0..s.cout {
+                    for v in std::slice::from_raw_parts_mut(dst.add(co * hw), mb) {
+                        *v = act.apply(*v);
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// The kernel that maps an output gradient to an input gradient: `wt[ci][co][2-ky][2-kx] =
+/// w[co][ci][ky][kx]`.
+pub(crate) fn flip_transpose(weight: &[f32], cin: usize, cout: usize) -> Vec<f32> {
+    let mut wt = vec![0.0; weight.len()];
+    for co in 0..cout {
+        for ci in 0..cin {
+            for t in 0..9 {
+                wt[(ci * cout + co) * 9 + (8 - t)] = weight[(co * cin + ci) * 9 + t];
+            }
+        }
+    }
+    wt
+}
+
+/// Number of partial weight-gradient sums: fixed by the shape, never by the thread count.
+const WEIGHT_GRAD_PARTS: usize = 16;
+
+/// Backward pass of [`conv3x3_forward`] (non-accumulating form).
+///
+/// `y` is the forward output (needed for the nonlinearity's derivative), `dy` its gradient.
+/// Adds into `dx` (when given), `dw` and `db`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv3x3_backward(
+    x: &[f32],
+    y: &[f32],
+    dy: &[f32],
+    s: ConvShape,
+    weight: &[f32],
+    act: Nonlinearity,
+    dx: Option<&mut [f32]>,
+    dw: &mut [f32],
+    db: &mut [f32],
+) {
+    let hw = s.hw();
+    let k = s.k();
+    assert_eq!(y.len(), s.n * s.cout * hw);
+    assert_eq!(dy.len(), y.len());
+    assert_eq!(dw.len(), s.cout * k);
+    assert_eq!(db.len(), s.cout);
+    if s.n == 0 || hw == 0 || s.cout == 0 {
+        return;
+    }
+    // Gradient before the nonlinearity.
+    let pre: std::borrow::Cow<[f32]> = if act == Nonlinearity::Identity {
+        std::borrow::Cow::Borrowed(dy)
+    } else {
+        let mut g = vec![0.0; dy.len()];
+        crate::parallel::par_for_each_mut(&mut g, |i, v| *v = dy[i] * act.derivative_from_output(y[i]));
+        std::borrow::Cow::Owned(g)
+    };
+    let dpre: &[f32] = &pre;
+
+    if let Some(dx) = dx {
+        let wt = flip_transpose(weight, s.cin, s.cout);
+        let sx = ConvShape { n: s.n, cin: s.cout, cout: s.cin, h: s.h, w: s.w };
+        conv3x3_forward(dpre, sx, &wt, None, Nonlinearity::Identity, dx, true);
+    }
+    if s.cin == 0 {
+        for (co, d) in db.iter_mut().enumerate() {
+            *d += (0..s.n).map(|i| dpre[(i * s.cout + co) * hw..][..hw].iter().sum::<f32>()).sum::<f32>();
+        }
+        return;
+    }
+
+    let band = s.band();
+    let bpi = s.bands_per_image();
+    let items = s.n * bpi;
+    let parts = split_ranges(items, WEIGHT_GRAD_PARTS);
+    let partials: Vec<(Vec<f32>, Vec<f32>)> = parts
+        .into_par_iter()
+        .map(|range| {
+            let mut pw = vec![0.0f32; s.cout * k];
+            let mut pb = vec![0.0f32; s.cout];
+            let mut col = Vec::new();
+            for item in range {
+                let img = item / bpi;
+                let p0 = (item % bpi) * band;
+                let p1 = (p0 + band).min(hw);
+                let mb = p1 - p0;
+                col.resize(k * mb, 0.0);
+                im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, &mut col);
+                let g = &dpre[img * s.cout * hw..(img + 1) * s.cout * hw];
+                for (co, b) in pb.iter_mut().enumerate() {
+                    *b += g[co * hw + p0..co * hw + p1].iter().sum::<f32>();
+                }
+                // SAFETY: pw is cout x k row-major (owned, exclusive); lhs reads g[co][p0..p1]
+                // (co < cout, in bounds); rhs reads col[kk * mb + p] (kk < k, p < mb).
+                unsafe {
+                    gemm::gemm(
+                        s.cout,
+                        k,
+                        mb,
+                        pw.as_mut_ptr(),
+                        1,
+                        k as isize,
+                        true,
+                        g.as_ptr().add(p0),
+                        1,
+                        hw as isize,
+                        col.as_ptr(),
+                        mb as isize,
+                        1,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            (pw, pb)
+        })
+        .collect();
+    for (pw, pb) in &partials {
+        for (d, v) in dw.iter_mut().zip(pw) {
+            *d += v;
+        }
+        for (d, v) in db.iter_mut().zip(pb) {
+            *d += v;
+        }
+    }
+}
+
+/// Plain-loop reference forward, in f64, for tests.
+pub fn reference_conv3x3(
+    x: &[f64],
+    s: ConvShape,
+    weight: &[f64],
+    bias: &[f64],
+    act: Nonlinearity,
+) -> Vec<f64> {
+    let mut out = vec![0.0; s.n * s.cout * s.h * s.w];
+    for i in 0..s.n {
+        for co in 0..s.cout {
+            for y in 0..s.h {
+                for xx in 0..s.w {
+                    let mut acc = bias[co];
+                    for ci in 0..s.cin {
+                        for ky in 0..3 {
+                            for kx in 0..3 {
+                                let sy = y as isize + ky as isize - 1;
+                                let sx = xx as isize + kx as isize - 1;
+                                if sy >= 0 && sy < s.h as isize && sx >= 0 && sx < s.w as isize {
+                                    acc += weight[((co * s.cin + ci) * 3 + ky) * 3 + kx]
+                                        * x[((i * s.cin + ci) * s.h + sy as usize) * s.w + sx as usize];
+                                }
+                            }
+                        }
+                    }
+                    let v = match act {
+                        Nonlinearity::Identity => acc,
+                        Nonlinearity::Relu => acc.max(0.0),
+                        Nonlinearity::LeakyRelu(sl) => {
+                            if acc > 0.0 {
+                                acc
+                            } else {
+                                acc * sl as f64
+                            }
+                        }
+                    };
+                    out[((i * s.cout + co) * s.h + y) * s.w + xx] = v;
+                }
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,1 @@
+//! dasr-nn (being written)

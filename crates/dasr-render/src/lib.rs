@@ -1,0 +1,36 @@
+//! `dasr-render`: a deterministic, physically based unidirectional path
+//! tracer that produces colour, auxiliary buffers and per-pixel sample
+//! statistics for any integer sample-count map.
+//!
+//! - **Input**: a [`Scene`] (meshes, materials, textures, instances with
+//!   optional linear motion, a camera, an environment), built in code, loaded
+//!   from a scene file, or made by the procedural generator; [`RenderSettings`]
+//!   and a per-pixel sample-count map.
+//! - **Output**: [`RenderBuffers`] of per-pixel *sums* (colour, squared
+//!   colour, albedo, normal, depth, visibility) and sample counts, written to
+//!   EXR/PNG on request.
+//! - **Invariant**: the k-th sample of a pixel is a pure function of
+//!   (scene, seed, pixel, k), so output is bit-identical on any thread count
+//!   and a render can be continued with more samples.
+//! - **Does not know** about sampling maps, networks, the render simulator
+//!   or training: it renders the counts it is given.
+#![warn(missing_docs)]
+
+pub mod buffers;
+pub mod camera;
+pub mod environment;
+pub mod error;
+pub mod lights;
+pub mod materials;
+pub mod mesh;
+pub mod scene;
+pub mod textures;
+
+pub use buffers::{AuxSample, RenderBuffers};
+pub use camera::Camera;
+pub use error::{RenderError, Result};
+pub use environment::Environment;
+pub use materials::{Albedo, Bsdf, Material, MaterialId};
+pub use mesh::TriangleMesh;
+pub use scene::{Instance, Motion, Scene};
+pub use textures::{ImageTexture, Texture, TextureId};
