@@ -16,6 +16,7 @@
 //!   or training: it renders the counts it is given.
 #![warn(missing_docs)]
 
+pub mod accel;
 pub mod buffers;
 pub mod camera;
 pub mod environment;
@@ -23,14 +24,18 @@ pub mod error;
 pub mod lights;
 pub mod materials;
 pub mod mesh;
+pub mod microfacet;
+pub mod output;
+pub mod sampler;
 pub mod scene;
 pub mod textures;
+pub mod warp;
 
 pub use buffers::{AuxSample, RenderBuffers};
 pub use camera::Camera;
 pub use error::{RenderError, Result};
 pub use environment::Environment;
-pub use materials::{Albedo, Bsdf, Material, MaterialId};
+pub use materials::{Albedo, Bsdf, BsdfSample, Material, MaterialId, SurfaceBsdf};
 pub use mesh::TriangleMesh;
 pub use scene::{Instance, Motion, Scene};
 pub use textures::{ImageTexture, Texture, TextureId};

@@ -1,0 +1,280 @@
+//! Writing and reading renders: single-part OpenEXR files with named channels
+//! (full-range f32, readable by the reference OpenEXR library and viewers)
+//! and sRGB PNG previews with a tone map.
+//!
+//! EXR channel layout of a written [`RenderBuffers`] (per-pixel *means*):
+//!
+//! | channel | meaning |
+//! |---|---|
+//! | `R`, `G`, `B` | mean linear radiance |
+//! | `albedo.R/G/B` | mean albedo |
+//! | `normal.X/Y/Z` | mean world-space shading normal |
+//! | `depth.Z` | mean camera distance |
+//! | `visibility.Y` | mean direct-light visibility |
+//! | `variance.R/G/B` | unbiased per-pixel sample variance of colour (0 below 2 spp) |
+//! | `spp` | samples taken at the pixel |
+//!
+//! Every write goes to a temporary file beside the target and is renamed into
+//! place, so a reader never sees a half-written image.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use exr::prelude::*;
+use glam::Vec3;
+
+use crate::buffers::RenderBuffers;
+use crate::error::{RenderError, Result};
+
+/// Channel names of an EXR written by [`write_exr`], in the file's (sorted) order.
+pub const EXR_CHANNELS: [&str; 15] = [
+    "B", "G", "R", "albedo.B", "albedo.G", "albedo.R", "depth.Z", "normal.X", "normal.Y", "normal.Z", "spp",
+    "variance.B", "variance.G", "variance.R", "visibility.Y",
+];
+
+/// A decoded EXR image: its size and its channels by name.
+#[derive(Clone, Debug)]
+pub struct ExrImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Channel name to row-major samples.
+    pub channels: HashMap<String, Vec<f32>>,
+}
+
+impl ExrImage {
+    /// The samples of a channel, or an error naming the file and channel.
+    pub fn channel(&self, name: &str, path: &Path) -> Result<&[f32]> {
+        self.channels.get(name).map(Vec::as_slice).ok_or_else(|| RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!(
+                "missing channel '{name}' (present: {:?})",
+                self.sorted_names()
+            ),
+        })
+    }
+
+    fn sorted_names(&self) -> Vec<&str> {
+        let mut names: Vec<&str> = self.channels.keys().map(String::as_str).collect();
+        names.sort_unstable();
+        names
+    }
+}
+
+/// A temporary path beside `path`, unique to this process.
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Writes with `write` into a temporary file, then renames it over `path`.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| RenderError::io(dir, e))?;
+    }
+    let tmp = temp_path(path);
+    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| RenderError::io(path, e)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Writes named f32 channels of a `width` x `height` image as one-part EXR.
+pub fn write_exr_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: Vec<(String, Vec<f32>)>,
+) -> Result<()> {
+    let n = width as usize * height as usize;
+    for (name, data) in &channels {
+        if data.len() != n {
+            return Err(RenderError::Image {
+                path: path.to_path_buf(),
+                message: format!("channel '{name}' has {} samples, expected {n}", data.len()),
+            });
+        }
+    }
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
+        .into_iter()
+        .map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data)))
+        .collect();
+    let layer = Layer::new(
+        (width as usize, height as usize),
+        LayerAttributes::named("dasr"),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let image = Image::from_layer(layer);
+    write_atomically(path, |tmp| {
+        let file = File::create(tmp).map_err(|e| RenderError::io(tmp, e))?;
+        image.write().to_buffered(BufWriter::new(file)).map_err(|e| RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!("could not write EXR: {e}"),
+        })
+    })
+}
+
+fn split3(v: &[Vec3]) -> [Vec<f32>; 3] {
+    [v.iter().map(|c| c.x).collect(), v.iter().map(|c| c.y).collect(), v.iter().map(|c| c.z).collect()]
+}
+
+/// Writes a render's per-pixel means, variance and sample counts (see the
+/// module docs for the channels).
+pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
+    let mut channels = Vec::with_capacity(15);
+    let mut push3 = |names: [&str; 3], v: Vec<Vec3>| {
+        for (name, data) in names.into_iter().zip(split3(&v)) {
+            channels.push((name.to_string(), data));
+        }
+    };
+    push3(["R", "G", "B"], buffers.mean_color());
+    push3(["albedo.R", "albedo.G", "albedo.B"], buffers.mean_albedo());
+    push3(["normal.X", "normal.Y", "normal.Z"], buffers.mean_normal());
+    push3(["variance.R", "variance.G", "variance.B"], buffers.color_variance());
+    channels.push(("depth.Z".into(), buffers.mean_depth()));
+    channels.push(("visibility.Y".into(), buffers.mean_visibility()));
+    channels.push(("spp".into(), buffers.spp.iter().map(|&n| n as f32).collect()));
+    write_exr_channels(path, buffers.width, buffers.height, channels)
+}
+
+/// Reads every channel of the first part of an EXR file as f32. Non-finite
+/// samples are an error naming the file, the channel and the pixel.
+pub fn read_exr(path: &Path) -> Result<ExrImage> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("not a readable EXR: {e}") })?;
+    let layer = image.layer_data;
+    let (width, height) = (layer.size.width() as u32, layer.size.height() as u32);
+    let mut channels = HashMap::new();
+    for channel in layer.channel_data.list {
+        let name = channel.name.to_string();
+        let data: Vec<f32> = channel.sample_data.values_as_f32().collect();
+        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+            return Err(RenderError::Image {
+                path: path.to_path_buf(),
+                message: format!(
+                    "channel '{name}' has a non-finite value {} at pixel ({}, {})",
+                    data[i],
+                    i % width.max(1) as usize,
+                    i / width.max(1) as usize
+                ),
+            });
+        }
+        channels.insert(name, data);
+    }
+    Ok(ExrImage { width, height, channels })
+}
+
+/// Reads an EXR written by [`write_exr`] back into sums (means times spp).
+/// Round-trips up to f32 rounding.
+pub fn read_exr_buffers(path: &Path) -> Result<RenderBuffers> {
+    let img = read_exr(path)?;
+    let mut b = RenderBuffers::new(img.width, img.height);
+    let spp = img.channel("spp", path)?;
+    for (i, &s) in spp.iter().enumerate() {
+        if s < 0.0 || s.fract() != 0.0 || s > u32::MAX as f32 {
+            return Err(RenderError::Image {
+                path: path.to_path_buf(),
+                message: format!("channel 'spp' holds {s} at pixel {i}, expected a non-negative integer"),
+            });
+        }
+        b.spp[i] = s as u32;
+    }
+    let get3 = |names: [&str; 3]| -> Result<Vec<Vec3>> {
+        let [x, y, z] = [img.channel(names[0], path)?, img.channel(names[1], path)?, img.channel(names[2], path)?];
+        Ok((0..x.len()).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
+    };
+    let color = get3(["R", "G", "B"])?;
+    let albedo = get3(["albedo.R", "albedo.G", "albedo.B"])?;
+    let normal = get3(["normal.X", "normal.Y", "normal.Z"])?;
+    let variance = get3(["variance.R", "variance.G", "variance.B"])?;
+    let depth = img.channel("depth.Z", path)?;
+    let vis = img.channel("visibility.Y", path)?;
+    for i in 0..b.len() {
+        let n = b.spp[i] as f32;
+        b.color_sum[i] = color[i] * n;
+        b.albedo_sum[i] = albedo[i] * n;
+        b.normal_sum[i] = normal[i] * n;
+        b.depth_sum[i] = depth[i] * n;
+        b.visibility_sum[i] = vis[i] * n;
+        // sum of squares = (n - 1) var + n mean^2
+        b.color_sq_sum[i] = variance[i] * (n - 1.0).max(0.0) + color[i] * color[i] * n;
+    }
+    Ok(b)
+}
+
+/// How linear radiance becomes a displayable 8-bit value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ToneMap {
+    /// Scale by 2^exposure and clip to [0, 1].
+    Clamp {
+        /// Exposure in stops.
+        exposure: f32,
+    },
+    /// Scale by 2^exposure, then the ACES filmic fit of Narkowicz (2015).
+    Filmic {
+        /// Exposure in stops.
+        exposure: f32,
+    },
+}
+
+impl Default for ToneMap {
+    fn default() -> Self {
+        ToneMap::Filmic { exposure: 0.0 }
+    }
+}
+
+impl ToneMap {
+    /// Maps one linear value to display-linear [0, 1].
+    pub fn apply(self, x: f32) -> f32 {
+        let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
+        match self {
+            ToneMap::Clamp { exposure } => (x * exposure.exp2()).min(1.0),
+            ToneMap::Filmic { exposure } => {
+                let x = x * exposure.exp2();
+                ((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)).clamp(0.0, 1.0)
+            }
+        }
+    }
+}
+
+/// The sRGB transfer function (linear [0, 1] to encoded [0, 1]).
+pub fn linear_to_srgb(x: f32) -> f32 {
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Writes linear RGB pixels as a tone-mapped sRGB PNG.
+pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[Vec3], tone: ToneMap) -> Result<()> {
+    if pixels.len() != width as usize * height as usize {
+        return Err(RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!("{} pixels for a {width}x{height} image", pixels.len()),
+        });
+    }
+    let bytes: Vec<u8> = pixels
+        .iter()
+        .flat_map(|c| c.to_array())
+        .map(|v| (linear_to_srgb(tone.apply(v)) * 255.0 + 0.5) as u8)
+        .collect();
+    write_atomically(path, |tmp| {
+        image::save_buffer_with_format(tmp, &bytes, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
+            .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("could not write PNG: {e}") })
+    })
+}

@@ -1,0 +1,144 @@
+//! EXR and PNG output: round trips, channel names, atomicity, bad files, and
+//! readability by the reference OpenEXR library.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use dasr_render::output::{read_exr, read_exr_buffers, write_exr, write_png, ToneMap, EXR_CHANNELS};
+use dasr_render::RenderBuffers;
+use glam::Vec3;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dasr-output-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A small render with distinct values in every buffer, including a firefly
+/// far above f16's range.
+fn sample_buffers() -> RenderBuffers {
+    let (w, h) = (7, 5);
+    let mut b = RenderBuffers::new(w, h);
+    for i in 0..b.len() {
+        let n = (i % 4) as u32; // includes zero-sample pixels
+        let c = Vec3::new(i as f32 * 0.25, 1.0 + i as f32, 0.5);
+        b.spp[i] = n;
+        b.color_sum[i] = c * n as f32;
+        b.color_sq_sum[i] = (c * c + Vec3::splat(0.75)) * n as f32;
+        b.albedo_sum[i] = Vec3::new(0.1, 0.2, 0.3) * n as f32;
+        b.normal_sum[i] = Vec3::new(0.0, 1.0, 0.0) * n as f32;
+        b.depth_sum[i] = 2.5 * n as f32;
+        b.visibility_sum[i] = 0.5 * n as f32;
+    }
+    b.color_sum[3] = Vec3::new(1.0e6, 0.0, 0.0) * b.spp[3] as f32;
+    b.color_sq_sum[3] = Vec3::new(1.0e12, 0.0, 0.0) * b.spp[3] as f32;
+    b
+}
+
+#[test]
+fn exr_round_trip_keeps_every_buffer_and_full_range() {
+    let dir = temp_dir("roundtrip");
+    let path = dir.join("render.exr");
+    let b = sample_buffers();
+    write_exr(&path, &b).unwrap();
+    let img = read_exr(&path).unwrap();
+    let mut names: Vec<&str> = img.channels.keys().map(String::as_str).collect();
+    names.sort_unstable();
+    assert_eq!(names, EXR_CHANNELS);
+    assert_eq!(img.channel("R", &path).unwrap()[3], 1.0e6, "fireflies keep full range (no f16)");
+
+    let back = read_exr_buffers(&path).unwrap();
+    assert_eq!(back.spp, b.spp);
+    for i in 0..b.len() {
+        let rel = |a: Vec3, e: Vec3| ((a - e).abs().max_element()) / e.abs().max_element().max(1.0);
+        assert!(rel(back.color_sum[i], b.color_sum[i]) < 1e-6, "colour at {i}");
+        assert!(rel(back.albedo_sum[i], b.albedo_sum[i]) < 1e-6, "albedo at {i}");
+        assert!((back.depth_sum[i] - b.depth_sum[i]).abs() < 1e-5, "depth at {i}");
+        if b.spp[i] >= 2 {
+            assert!(rel(back.color_sq_sum[i], b.color_sq_sum[i]) < 1e-4, "squares at {i}");
+        }
+    }
+    // No temporary file is left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn truncated_and_garbage_exr_files_are_errors_naming_the_file() {
+    let dir = temp_dir("bad");
+    let path = dir.join("render.exr");
+    write_exr(&path, &sample_buffers()).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut.exr");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = read_exr(&cut).unwrap_err().to_string();
+    assert!(err.contains("cut.exr"), "{err}");
+    let junk = dir.join("junk.exr");
+    std::fs::write(&junk, b"not an exr at all").unwrap();
+    assert!(read_exr(&junk).unwrap_err().to_string().contains("junk.exr"));
+    let missing = dir.join("missing.exr");
+    assert!(read_exr(&missing).unwrap_err().to_string().contains("missing.exr"));
+}
+
+#[test]
+fn non_finite_values_in_an_exr_are_rejected_with_channel_and_pixel() {
+    let dir = temp_dir("nan");
+    let path = dir.join("nan.exr");
+    let mut data = vec![0.5f32; 6];
+    data[4] = f32::NAN;
+    dasr_render::output::write_exr_channels(&path, 3, 2, vec![("R".into(), data)]).unwrap();
+    let err = read_exr(&path).unwrap_err().to_string();
+    assert!(err.contains("nan.exr") && err.contains("'R'") && err.contains("(1, 1)"), "{err}");
+}
+
+#[test]
+fn png_preview_is_written_and_tone_map_is_monotone_and_bounded() {
+    let dir = temp_dir("png");
+    let path = dir.join("preview.png");
+    let px: Vec<Vec3> = (0..12).map(|i| Vec3::splat(i as f32 * 0.3)).collect();
+    write_png(&path, 4, 3, &px, ToneMap::default()).unwrap();
+    let img = image::open(&path).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (4, 3));
+    for tone in [ToneMap::Filmic { exposure: 0.0 }, ToneMap::Clamp { exposure: 1.0 }] {
+        let mut prev = -1.0;
+        for x in [0.0, 1e-4, 0.01, 0.5, 1.0, 10.0, 1e6, f32::INFINITY, f32::NAN] {
+            let y = tone.apply(x);
+            assert!((0.0..=1.0).contains(&y), "{tone:?}({x}) = {y}");
+            if x.is_finite() {
+                assert!(y >= prev, "{tone:?} not monotone at {x}");
+                prev = y;
+            }
+        }
+    }
+    assert!(write_png(&path, 5, 3, &px, ToneMap::default()).is_err());
+}
+
+/// The reference OpenEXR library (Python bindings, installed by `.ci/run`)
+/// reads what we write, with the same channel names and values.
+#[test]
+fn reference_openexr_reads_our_files() {
+    let dir = temp_dir("openexr");
+    let path = dir.join("render.exr");
+    let b = sample_buffers();
+    write_exr(&path, &b).unwrap();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/check_exr.py");
+    let out = Command::new("python3").arg(script).arg(&path).output();
+    let out = match out {
+        Ok(o) if o.status.success() => String::from_utf8(o.stdout).unwrap(),
+        Ok(o) if std::env::var_os("DASR_SKIP_OPENEXR").is_some() => {
+            eprintln!("skipped: {}", String::from_utf8_lossy(&o.stderr));
+            return;
+        }
+        other => panic!(
+            "python3 tools/check_exr.py failed (install with `pip install openexr numpy`, or set DASR_SKIP_OPENEXR=1): {other:?}"
+        ),
+    };
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), EXR_CHANNELS.len(), "{out}");
+    let r: Vec<&str> = lines.iter().find(|l| l.starts_with("R ")).unwrap().split(' ').collect();
+    assert_eq!(r[3], "1000000", "max of R as read by OpenEXR: {out}");
+    assert_eq!(r[4], "7x5");
+    let mean_r: f64 = b.mean_color().iter().map(|c| c.x as f64).sum::<f64>() / b.len() as f64;
+    let got: f64 = r[1].parse().unwrap();
+    assert!((got - mean_r).abs() / mean_r < 1e-6, "{got} vs {mean_r}");
+}
