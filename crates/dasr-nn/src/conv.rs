@@ -93,7 +93,7 @@ impl ConvShape {
     }
     /// Pixels per band: about 256 KiB of im2col columns.
     fn band(&self) -> usize {
-        (65536 / self.k()).clamp(32, self.hw().max(1))
+        (65536 / self.k()).max(32).min(self.hw().max(1))
     }
     fn bands_per_image(&self) -> usize {
         self.hw().div_ceil(self.band())
@@ -390,4 +390,119 @@ pub fn reference_conv3x3(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn rand_vec(rng: &mut rand_pcg::Pcg64, n: usize, scale: f32) -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(-scale..scale)).collect()
+    }
+
+    /// Forward against the reference loop, backward against f64 finite differences of it.
+    fn check(s: ConvShape, act: Nonlinearity, fd_probes: usize) {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let hw = s.h * s.w;
+        let x = rand_vec(&mut rng, s.n * s.cin * hw, 1.0);
+        let w = rand_vec(&mut rng, s.cout * s.cin * 9, 0.5);
+        let b = rand_vec(&mut rng, s.cout, 0.5);
+        let r = rand_vec(&mut rng, s.n * s.cout * hw, 1.0);
+        let f64v = |v: &[f32]| v.iter().map(|&a| a as f64).collect::<Vec<f64>>();
+        let (x64, w64, b64, r64) = (f64v(&x), f64v(&w), f64v(&b), f64v(&r));
+
+        let mut y = vec![0.0; s.n * s.cout * hw];
+        conv3x3_forward(&x, s, &w, Some(&b), act, &mut y, false);
+        let yref = reference_conv3x3(&x64, s, &w64, &b64, act);
+        for (i, (a, e)) in y.iter().zip(&yref).enumerate() {
+            assert!((*a as f64 - e).abs() < 1e-4 * (1.0 + e.abs()) * (s.cin as f64).sqrt(), "y[{i}] {a} vs {e}");
+        }
+
+        let mut dx = vec![0.0; x.len()];
+        let mut dw = vec![0.0; w.len()];
+        let mut db = vec![0.0; b.len()];
+        conv3x3_backward(&x, &y, &r, s, &w, act, Some(&mut dx), &mut dw, &mut db);
+        let loss = |x: &[f64], w: &[f64], b: &[f64]| -> f64 {
+            reference_conv3x3(x, s, w, b, act).iter().zip(&r64).map(|(a, b)| a * b).sum()
+        };
+        let h = 1e-6;
+        let fd = |v: &mut Vec<f64>, i: usize, which: u8| -> f64 {
+            let orig = v[i];
+            v[i] = orig + h;
+            let lp = match which {
+                0 => loss(v, &w64, &b64),
+                1 => loss(&x64, v, &b64),
+                _ => loss(&x64, &w64, v),
+            };
+            v[i] = orig - h;
+            let lm = match which {
+                0 => loss(v, &w64, &b64),
+                1 => loss(&x64, v, &b64),
+                _ => loss(&x64, &w64, v),
+            };
+            v[i] = orig;
+            (lp - lm) / (2.0 * h)
+        };
+        let tol = |e: f64| 2e-3 * (1.0 + e.abs());
+        let (mut xv, mut wv, mut bv) = (x64.clone(), w64.clone(), b64.clone());
+        for p in 0..fd_probes {
+            let i = (p * 7919) % x.len();
+            let e = fd(&mut xv, i, 0);
+            assert!((dx[i] as f64 - e).abs() < tol(e), "dx[{i}] {} vs {e}", dx[i]);
+            let i = (p * 104729) % w.len();
+            let e = fd(&mut wv, i, 1);
+            assert!((dw[i] as f64 - e).abs() < tol(e), "dw[{i}] {} vs {e}", dw[i]);
+            let i = p % b.len();
+            let e = fd(&mut bv, i, 2);
+            assert!((db[i] as f64 - e).abs() < tol(e), "db[{i}] {} vs {e}", db[i]);
+        }
+    }
+
+    #[test]
+    fn small_odd_shape_all_nonlinearities() {
+        let s = ConvShape { n: 2, cin: 3, cout: 4, h: 5, w: 7 };
+        check(s, Nonlinearity::Identity, 12);
+        check(s, Nonlinearity::Relu, 12);
+        check(s, Nonlinearity::LeakyRelu(0.1), 12);
+    }
+
+    #[test]
+    fn many_bands_with_partial_rows() {
+        // k = 2700 -> 32-pixel bands that start mid-row.
+        let s = ConvShape { n: 1, cin: 300, cout: 3, h: 9, w: 11 };
+        check(s, Nonlinearity::Relu, 6);
+    }
+
+    #[test]
+    fn single_pixel_and_single_row() {
+        check(ConvShape { n: 1, cin: 2, cout: 2, h: 1, w: 1 }, Nonlinearity::Identity, 4);
+        check(ConvShape { n: 3, cin: 2, cout: 5, h: 1, w: 9 }, Nonlinearity::Relu, 4);
+    }
+
+    #[test]
+    fn bit_identical_on_one_and_two_threads() {
+        let s = ConvShape { n: 3, cin: 8, cout: 6, h: 33, w: 70 };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let x = rand_vec(&mut rng, s.n * s.cin * s.h * s.w, 1.0);
+        let w = rand_vec(&mut rng, s.cout * s.cin * 9, 0.5);
+        let b = rand_vec(&mut rng, s.cout, 0.5);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut y = vec![0.0; s.n * s.cout * s.h * s.w];
+                conv3x3_forward(&x, s, &w, Some(&b), Nonlinearity::Relu, &mut y, false);
+                let dy: Vec<f32> = y.iter().map(|v| v * 0.5 - 0.1).collect();
+                let mut dx = vec![0.0; x.len()];
+                let mut dw = vec![0.0; w.len()];
+                let mut db = vec![0.0; b.len()];
+                conv3x3_backward(&x, &y, &dy, s, &w, Nonlinearity::Relu, Some(&mut dx), &mut dw, &mut db);
+                (y, dx, dw, db)
+            })
+        };
+        let a = run(1);
+        let b2 = run(2);
+        let c = run(3);
+        assert!(a == b2 && a == c);
+    }
 }
