@@ -1,0 +1,166 @@
+//! `RenderSimulator`: any per-pixel sample count, composed from a view's
+//! [`PowerOfTwoRenders`] (Sec. 4.1, Eq. 2) instead of rendered live.
+//!
+//! One alternative is drawn per level for each composition (a seeded draw),
+//! the same alternative for every pixel of that level, as in the paper.
+//!
+//! The adaptive case (1 spp, then s(p) more) is composed as two disjoint
+//! renders: the initial 1-spp image is level 0 of one alternative, and the
+//! additional samples are composed from levels whose level-0 alternative is a
+//! *different* one, so the two never share samples. Their sample-weighted
+//! combination is distributed like 1 + s(p) spp rendered at once.
+
+use rand::Rng;
+
+use crate::combine::{combine_two, compose_binary};
+use crate::error::{Result, SimulatorError};
+use crate::planar::{PlanarImage, Region};
+use crate::store::PowerOfTwoRenders;
+
+/// What to do with counts above the store's capacity (2^levels − 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Overflow {
+    /// An error naming the pixel (the default).
+    #[default]
+    Error,
+    /// Counts are clamped to the capacity; the clamped counts are reported.
+    Clamp,
+    /// Up to the capacity as usual; the excess samples are taken as converged,
+    /// i.e. weighted with the reference: `(c I_c + (s − c) I_ref) / s`. This is
+    /// what the authors' public code does above its largest level.
+    BlendToReference,
+}
+
+/// An image composed by the simulator and the per-pixel counts it stands for.
+#[derive(Clone, Debug)]
+pub struct SimulatedRender {
+    /// Per-pixel means over the composed samples.
+    pub image: PlanarImage,
+    /// Samples per pixel the image stands for (after any clamping).
+    pub counts: Vec<u32>,
+}
+
+/// Composes images of any per-pixel sample count from one stored view.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderSimulator<'a> {
+    renders: &'a PowerOfTwoRenders,
+}
+
+impl<'a> RenderSimulator<'a> {
+    /// A simulator over one view's renders.
+    pub fn new(renders: &'a PowerOfTwoRenders) -> Self {
+        RenderSimulator { renders }
+    }
+
+    /// The view's renders.
+    pub fn renders(&self) -> &'a PowerOfTwoRenders {
+        self.renders
+    }
+
+    /// Largest count composable without overflow.
+    pub fn capacity(&self) -> u32 {
+        self.renders.manifest.layout.capacity()
+    }
+
+    /// Image size of the view.
+    pub fn size(&self) -> (u32, u32) {
+        (self.renders.manifest.width, self.renders.manifest.height)
+    }
+
+    /// Draws one alternative per level.
+    pub fn draw_alternatives(&self, rng: &mut impl Rng) -> Vec<u32> {
+        let a = self.renders.manifest.layout.alternatives;
+        (0..self.renders.levels.len()).map(|_| rng.gen_range(0..a)).collect()
+    }
+
+    fn level_images(&self, alternatives: &[u32]) -> Result<Vec<&'a PlanarImage>> {
+        if alternatives.len() != self.renders.levels.len() {
+            return Err(SimulatorError::Shape(format!(
+                "{} alternatives given for {} levels",
+                alternatives.len(),
+                self.renders.levels.len()
+            )));
+        }
+        alternatives
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                self.renders.levels[i].get(a as usize).ok_or_else(|| {
+                    SimulatorError::Shape(format!("level {i} has no alternative {a}"))
+                })
+            })
+            .collect()
+    }
+
+    /// `I_s` over `region` for per-pixel `counts` (row-major over the region),
+    /// from the given alternative of each level. Zero counts give zero pixels.
+    pub fn compose(
+        &self,
+        counts: &[u32],
+        region: Region,
+        alternatives: &[u32],
+        overflow: Overflow,
+    ) -> Result<SimulatedRender> {
+        let levels = self.level_images(alternatives)?;
+        let cap = self.capacity();
+        if overflow == Overflow::Error || counts.iter().all(|&s| s <= cap) {
+            let image = compose_binary(&levels, region, counts)?;
+            return Ok(SimulatedRender { image, counts: counts.to_vec() });
+        }
+        let clamped: Vec<u32> = counts.iter().map(|&s| s.min(cap)).collect();
+        let image = compose_binary(&levels, region, &clamped)?;
+        match overflow {
+            Overflow::Clamp => Ok(SimulatedRender { image, counts: clamped }),
+            _ => {
+                let excess: Vec<u32> = counts.iter().map(|&s| s.saturating_sub(cap)).collect();
+                let reference = self.renders.reference.crop(region)?;
+                let image = combine_two(&image, &clamped, &reference, &excess)?;
+                Ok(SimulatedRender { image, counts: counts.to_vec() })
+            }
+        }
+    }
+
+    /// The initial 1-spp render over `region`: level 0 of `alternative`.
+    pub fn initial(&self, region: Region, alternative: u32) -> Result<PlanarImage> {
+        let level0 = self.renders.levels.first().ok_or_else(|| SimulatorError::Shape("store has no levels".into()))?;
+        level0
+            .get(alternative as usize)
+            .ok_or_else(|| SimulatorError::Shape(format!("level 0 has no alternative {alternative}")))?
+            .crop(region)
+    }
+
+    /// The initial 1 spp (level 0, `initial_alternative`) plus `extra[p]`
+    /// additional samples, composed from renders disjoint from the initial
+    /// one. The result stands for `1 + extra[p]` samples. Needs at least two
+    /// alternatives.
+    pub fn compose_adaptive(
+        &self,
+        initial_alternative: u32,
+        extra: &[u32],
+        region: Region,
+        rng: &mut impl Rng,
+        overflow: Overflow,
+    ) -> Result<SimulatedRender> {
+        let a = self.renders.manifest.layout.alternatives;
+        if a < 2 {
+            return Err(SimulatorError::Shape(
+                "adaptive composition needs at least 2 alternatives per level (the initial 1 spp must not be reused)".into(),
+            ));
+        }
+        let mut alternatives = self.draw_alternatives(rng);
+        // Level 0: any alternative but the initial one.
+        let k = rng.gen_range(0..a - 1);
+        alternatives[0] = if k >= initial_alternative { k + 1 } else { k };
+        let initial = self.initial(region, initial_alternative)?;
+        let extra_render = self.compose(extra, region, &alternatives, overflow)?;
+        let ones = vec![1u32; region.len()];
+        let image = combine_two(&initial, &ones, &extra_render.image, &extra_render.counts)?;
+        let counts = extra_render.counts.iter().map(|&s| s + 1).collect();
+        Ok(SimulatedRender { image, counts })
+    }
+
+    /// The ground truth over `region`.
+    pub fn reference(&self, region: Region) -> Result<PlanarImage> {
+        self.renders.reference.crop(region)
+    }
+}
