@@ -1,9 +1,29 @@
-//! Materials: a BSDF plus emission. BSDFs are evaluated and sampled in the
-//! local shading frame (z = shading normal).
+//! Materials: a BSDF plus emission, and the per-shading-point
+//! [`SurfaceBsdf`] that the integrator evaluates, samples and asks for pdfs.
+//!
+//! BSDFs are evaluated and sampled in the local shading frame (z = shading
+//! normal); directions `wo`, `wi` point away from the surface and are unit
+//! length. Conventions, shared by every lobe:
+//! - [`SurfaceBsdf::eval`] returns f(wo, wi) · |cos θi| (zero for delta lobes);
+//! - [`SurfaceBsdf::sample`] returns `weight = f · |cos θi| / pdf`;
+//! - [`SurfaceBsdf::pdf`] is the solid-angle density of `sample` over its
+//!   non-delta part (the exact mixture over lobes), zero for delta lobes. A
+//!   delta sample carries `delta = true` and, as its `pdf`, the discrete
+//!   probability of the lobe chosen (1 for a mirror).
+//!
+//! Transport mode: we trace **radiance** from the camera, so refraction
+//! scales by 1 / η'² where η' is the relative index of the crossing (η
+//! entering, 1/η leaving), as pbrt-v4 does in radiance mode; `eval`, `pdf` and
+//! `sample` agree on it. Diffuse, conductor and glossy surfaces are
+//! two-sided: a `wo` below the surface mirrors the frame (the integrator
+//! normally flips it first). A dielectric's frame z points outside, and
+//! `wo.z < 0` means the ray is inside.
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
-use crate::textures::TextureId;
+use crate::microfacet::{fresnel_dielectric, fresnel_schlick, reflect, refract, Ggx};
+use crate::textures::{Texture, TextureId};
+use crate::warp::{cosine_hemisphere_pdf, square_to_cosine_hemisphere};
 
 /// Index into [`crate::Scene::materials`].
 pub type MaterialId = u32;
@@ -61,4 +81,624 @@ pub struct Material {
     pub bsdf: Bsdf,
     /// Emitted radiance (zero for non-emitters).
     pub emission: Vec3,
+}
+
+// ---------------------------------------------------------------------------
+// Looking up textures: scene material -> SurfaceBsdf at a shading point
+// ---------------------------------------------------------------------------
+
+/// Colour returned for a texture id that does not exist in the scene, so a
+/// broken reference is visible instead of a panic (loaders reject it earlier).
+pub const MISSING_TEXTURE_COLOUR: Vec3 = Vec3::new(1.0, 0.0, 1.0);
+
+impl Albedo {
+    /// The reflectance at texture coordinates `uv`, clamped to [0, 1] with
+    /// NaN mapped to 0 so a BSDF never creates energy.
+    #[inline]
+    pub fn eval(&self, uv: Vec2, textures: &[Texture]) -> Vec3 {
+        let c = match self {
+            Albedo::Constant(c) => *c,
+            Albedo::Texture(id) => match textures.get(*id) {
+                Some(t) => t.eval(uv),
+                None => MISSING_TEXTURE_COLOUR,
+            },
+        };
+        c.max(Vec3::ZERO).min(Vec3::ONE)
+    }
+
+    /// Whether the albedo needs a texture lookup (false for constants).
+    pub fn is_textured(&self) -> bool {
+        matches!(self, Albedo::Texture(_))
+    }
+}
+
+/// A usable index of refraction: non-finite or non-positive values become 1
+/// (an index-matched, invisible interface).
+#[inline]
+fn sane_eta(eta: f32) -> f32 {
+    if eta > 0.0 && eta.is_finite() {
+        eta
+    } else {
+        1.0
+    }
+}
+
+/// Roughness as stored in a material -> alpha of a [`SurfaceBsdf`]: zero,
+/// negative or NaN is smooth (0), anything else is clamped to [MIN_ALPHA, 1].
+#[inline]
+fn sane_alpha(roughness: f32) -> f32 {
+    Ggx::new(roughness).map_or(0.0, |g| g.alpha)
+}
+
+impl Bsdf {
+    /// The BSDF at one shading point with textures looked up at `uv`.
+    #[inline]
+    pub fn at(&self, uv: Vec2, textures: &[Texture]) -> SurfaceBsdf {
+        match self {
+            Bsdf::Diffuse { albedo } => SurfaceBsdf::Diffuse { albedo: albedo.eval(uv, textures) },
+            Bsdf::Conductor { albedo, roughness } => SurfaceBsdf::Conductor {
+                f0: albedo.eval(uv, textures),
+                alpha: sane_alpha(*roughness),
+            },
+            Bsdf::Dielectric { ior, roughness, tint } => SurfaceBsdf::Dielectric {
+                eta: sane_eta(*ior),
+                alpha: sane_alpha(*roughness),
+                tint: tint.max(Vec3::ZERO).min(Vec3::ONE),
+            },
+            Bsdf::Glossy { albedo, roughness, ior } => SurfaceBsdf::Glossy {
+                albedo: albedo.eval(uv, textures),
+                alpha: sane_alpha(*roughness),
+                eta: sane_eta(*ior),
+            },
+        }
+    }
+
+    /// Whether evaluating this BSDF needs a texture lookup.
+    pub fn is_textured(&self) -> bool {
+        match self {
+            Bsdf::Diffuse { albedo } | Bsdf::Conductor { albedo, .. } | Bsdf::Glossy { albedo, .. } => {
+                albedo.is_textured()
+            }
+            Bsdf::Dielectric { .. } => false,
+        }
+    }
+
+    /// Whether any lobe is specular or glossy (conductor, dielectric, glossy).
+    pub fn is_glossy_or_specular(&self) -> bool {
+        !matches!(self, Bsdf::Diffuse { .. })
+    }
+
+    /// Whether light can pass through the surface (dielectrics).
+    pub fn is_transmissive(&self) -> bool {
+        matches!(self, Bsdf::Dielectric { .. })
+    }
+}
+
+// ---------------------------------------------------------------------------
+// SurfaceBsdf: the BSDF at one shading point
+// ---------------------------------------------------------------------------
+
+/// Cosines this close to zero graze the horizon: no scattering there, so
+/// nothing divides by a vanishing cosine.
+const COS_EPS: f32 = 1e-7;
+
+/// A relative index this close to 1 is index-matched: the interface is
+/// treated as a smooth pass-through (the rough transmission half-vector
+/// degenerates at η = 1).
+const ETA_MATCHED: f32 = 1e-3;
+
+/// The lowest probability of picking the specular lobe of a glossy surface,
+/// so highlights are found by BSDF sampling even over bright bases.
+const GLOSSY_MIN_SPECULAR_PROB: f32 = 0.25;
+
+/// A BSDF at one shading point with textures already looked up.
+///
+/// Local frame: z = shading normal. For `Diffuse`, `Conductor` and `Glossy`
+/// the integrator flips the frame so that `wo.z > 0` (they are two-sided and
+/// mirror the frame themselves otherwise); for `Dielectric` the frame's z is
+/// the normal on the *outside* of the object and `wo.z < 0` means the ray is
+/// inside.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SurfaceBsdf {
+    /// Lambertian reflection, f = albedo / π.
+    Diffuse {
+        /// Reflectance in [0, 1].
+        albedo: Vec3,
+    },
+    /// GGX conductor with Schlick Fresnel; `alpha == 0` is a perfect mirror.
+    Conductor {
+        /// Normal-incidence reflectance (Schlick F0).
+        f0: Vec3,
+        /// GGX alpha; 0 (or negative/NaN) is a delta mirror, positive values
+        /// are clamped to [[`crate::microfacet::MIN_ALPHA`], 1].
+        alpha: f32,
+    },
+    /// Glass: exact dielectric Fresnel, refraction with the 1/η'² radiance
+    /// factor; smooth (delta) when `alpha == 0` or `eta` ≈ 1, GGX otherwise
+    /// (Walter et al. 2007).
+    Dielectric {
+        /// Relative index of refraction, inside over outside.
+        eta: f32,
+        /// GGX alpha, 0 = smooth.
+        alpha: f32,
+        /// Multiplies every transmission event (each crossing of the surface).
+        tint: Vec3,
+    },
+    /// Plastic: a Lambertian base under a GGX dielectric coating.
+    ///
+    /// The approximation: f = D·G2·F(wo·h) / (4 cos θo cos θi)
+    /// + albedo/π · (1 − F(cos θo)) · (1 − F(cos θi)), with F the exact
+    /// dielectric Fresnel of `eta`. The diffuse term is weighted by the
+    /// Fresnel transmittance of both directions, which keeps it reciprocal
+    /// and the sum energy-bounded (no internal inter-reflection is
+    /// modelled, so it slightly under-estimates the base).
+    Glossy {
+        /// Base (diffuse) reflectance.
+        albedo: Vec3,
+        /// GGX alpha of the coating; 0 is a delta (mirror) coating.
+        alpha: f32,
+        /// Index of refraction of the coating.
+        eta: f32,
+    },
+}
+
+/// A direction drawn by [`SurfaceBsdf::sample`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BsdfSample {
+    /// The sampled incident direction (unit, local frame).
+    pub wi: Vec3,
+    /// f · |cos θi| / pdf.
+    pub weight: Vec3,
+    /// Solid-angle pdf of `wi` (the mixture over lobes), or for a delta
+    /// sample the discrete probability of the delta lobe chosen.
+    pub pdf: f32,
+    /// Whether `wi` came from a delta lobe (no MIS with light sampling).
+    pub delta: bool,
+}
+
+#[inline]
+fn flip_z(w: Vec3) -> Vec3 {
+    Vec3::new(w.x, w.y, -w.z)
+}
+
+/// Mirror direction of `wo` about the shading normal.
+#[inline]
+fn mirror(wo: Vec3) -> Vec3 {
+    Vec3::new(-wo.x, -wo.y, wo.z)
+}
+
+/// Two-sided reflection: mirrors both directions when `wo` is below.
+#[inline]
+fn two_sided(wo: Vec3, wi: Vec3) -> (Vec3, Vec3) {
+    if wo.z < 0.0 {
+        (flip_z(wo), flip_z(wi))
+    } else {
+        (wo, wi)
+    }
+}
+
+impl SurfaceBsdf {
+    /// f(wo, wi) · |cos θi|; zero for delta lobes.
+    #[inline]
+    pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        match *self {
+            SurfaceBsdf::Diffuse { albedo } => {
+                let (wo, wi) = two_sided(wo, wi);
+                if wo.z > COS_EPS && wi.z > COS_EPS {
+                    albedo * (wi.z * std::f32::consts::FRAC_1_PI)
+                } else {
+                    Vec3::ZERO
+                }
+            }
+            SurfaceBsdf::Conductor { f0, alpha } => match Ggx::new(alpha) {
+                Some(g) => {
+                    let (wo, wi) = two_sided(wo, wi);
+                    conductor_eval(g, f0, wo, wi)
+                }
+                None => Vec3::ZERO,
+            },
+            SurfaceBsdf::Dielectric { eta, alpha, tint } => match rough_dielectric(eta, alpha) {
+                Some((g, eta)) => dielectric_eval(g, eta, tint, wo, wi),
+                None => Vec3::ZERO,
+            },
+            SurfaceBsdf::Glossy { albedo, alpha, eta } => {
+                let (wo, wi) = two_sided(wo, wi);
+                glossy_eval(albedo, Ggx::new(alpha), sane_eta(eta), wo, wi)
+            }
+        }
+    }
+
+    /// Solid-angle pdf with which [`SurfaceBsdf::sample`] draws `wi`; zero
+    /// for delta lobes.
+    #[inline]
+    pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        match *self {
+            SurfaceBsdf::Diffuse { .. } => {
+                let (wo, wi) = two_sided(wo, wi);
+                if wo.z > COS_EPS && wi.z > COS_EPS {
+                    cosine_hemisphere_pdf(wi.z)
+                } else {
+                    0.0
+                }
+            }
+            SurfaceBsdf::Conductor { alpha, .. } => match Ggx::new(alpha) {
+                Some(g) => {
+                    let (wo, wi) = two_sided(wo, wi);
+                    conductor_pdf(g, wo, wi)
+                }
+                None => 0.0,
+            },
+            SurfaceBsdf::Dielectric { eta, alpha, .. } => match rough_dielectric(eta, alpha) {
+                Some((g, eta)) => dielectric_pdf(g, eta, wo, wi),
+                None => 0.0,
+            },
+            SurfaceBsdf::Glossy { albedo, alpha, eta } => {
+                let (wo, wi) = two_sided(wo, wi);
+                glossy_pdf(albedo, Ggx::new(alpha), sane_eta(eta), wo, wi)
+            }
+        }
+    }
+
+    /// Draws an incident direction for `wo` from two uniform numbers `u`
+    /// (the direction) and one `uc` (the lobe choice). `None` when no
+    /// direction carries energy (grazing `wo`, a sample below the surface).
+    #[inline]
+    pub fn sample(&self, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
+        match *self {
+            SurfaceBsdf::Dielectric { eta, alpha, tint } => match rough_dielectric(eta, alpha) {
+                Some((g, eta)) => dielectric_sample(g, eta, tint, wo, u, uc),
+                None => smooth_dielectric_sample(sane_eta(eta), tint, wo, uc),
+            },
+            _ => {
+                let below = wo.z < 0.0;
+                let wo_up = if below { flip_z(wo) } else { wo };
+                let s = match *self {
+                    SurfaceBsdf::Diffuse { albedo } => diffuse_sample(albedo, wo_up, u),
+                    SurfaceBsdf::Conductor { f0, alpha } => match Ggx::new(alpha) {
+                        Some(g) => conductor_sample(g, f0, wo_up, u),
+                        None => mirror_sample(f0, wo_up),
+                    },
+                    SurfaceBsdf::Glossy { albedo, alpha, eta } => {
+                        glossy_sample(albedo, Ggx::new(alpha), sane_eta(eta), wo_up, u, uc)
+                    }
+                    SurfaceBsdf::Dielectric { .. } => None,
+                };
+                s.map(|mut s| {
+                    if below {
+                        s.wi = flip_z(s.wi);
+                    }
+                    s
+                })
+            }
+        }
+    }
+
+    /// Whether every lobe is delta (smooth glass, mirror): light sampling is
+    /// pointless at such a vertex.
+    #[inline]
+    pub fn is_delta(&self) -> bool {
+        match *self {
+            SurfaceBsdf::Diffuse { .. } | SurfaceBsdf::Glossy { .. } => false,
+            SurfaceBsdf::Conductor { alpha, .. } => Ggx::new(alpha).is_none(),
+            SurfaceBsdf::Dielectric { eta, alpha, .. } => rough_dielectric(eta, alpha).is_none(),
+        }
+    }
+
+    /// The reflectance reported in the albedo auxiliary buffer: the diffuse
+    /// albedo, the conductor's F0, or a dielectric's transmission tint.
+    #[inline]
+    pub fn albedo(&self) -> Vec3 {
+        match *self {
+            SurfaceBsdf::Diffuse { albedo } | SurfaceBsdf::Glossy { albedo, .. } => albedo,
+            SurfaceBsdf::Conductor { f0, .. } => f0,
+            SurfaceBsdf::Dielectric { tint, .. } => tint,
+        }
+    }
+
+    /// Whether light passes through (dielectrics): the frame must not be
+    /// flipped to the side of `wo`.
+    #[inline]
+    pub fn is_transmissive(&self) -> bool {
+        matches!(self, SurfaceBsdf::Dielectric { .. })
+    }
+}
+
+// --- Lambertian ------------------------------------------------------------
+
+#[inline]
+fn diffuse_sample(albedo: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+    if wo.z <= COS_EPS {
+        return None;
+    }
+    let wi = square_to_cosine_hemisphere(u);
+    if wi.z <= COS_EPS {
+        return None;
+    }
+    Some(BsdfSample { wi, weight: albedo, pdf: cosine_hemisphere_pdf(wi.z), delta: false })
+}
+
+// --- Conductor ---------------------------------------------------------------
+
+#[inline]
+fn mirror_sample(f0: Vec3, wo: Vec3) -> Option<BsdfSample> {
+    if wo.z <= COS_EPS {
+        return None;
+    }
+    Some(BsdfSample { wi: mirror(wo), weight: fresnel_schlick(f0, wo.z), pdf: 1.0, delta: true })
+}
+
+#[inline]
+fn conductor_eval(g: Ggx, f0: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
+    if wo.z <= COS_EPS || wi.z <= COS_EPS {
+        return Vec3::ZERO;
+    }
+    let h = (wo + wi).normalize();
+    // D G2 F / (4 cos_o cos_i), times cos_i.
+    fresnel_schlick(f0, wo.dot(h)) * (g.d(h) * g.g2(wo, wi) / (4.0 * wo.z))
+}
+
+#[inline]
+fn conductor_pdf(g: Ggx, wo: Vec3, wi: Vec3) -> f32 {
+    if wo.z <= COS_EPS || wi.z <= COS_EPS {
+        return 0.0;
+    }
+    let h = (wo + wi).normalize();
+    // pdf_visible(wo, h) / (4 wo·h); the wo·h cancels.
+    g.g1(wo) * g.d(h) / (4.0 * wo.z)
+}
+
+#[inline]
+fn conductor_sample(g: Ggx, f0: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+    if wo.z <= COS_EPS {
+        return None;
+    }
+    let h = g.sample_visible(wo, u);
+    let wi = reflect(wo, h);
+    let wo_h = wo.dot(h);
+    if wi.z <= COS_EPS || wo_h <= 0.0 {
+        return None;
+    }
+    let g1 = g.g1(wo);
+    let pdf = g1 * g.d(h) / (4.0 * wo.z);
+    if !(pdf > 0.0 && pdf.is_finite()) {
+        return None;
+    }
+    let weight = fresnel_schlick(f0, wo_h) * (g.g2(wo, wi) / g1);
+    Some(BsdfSample { wi, weight, pdf, delta: false })
+}
+
+// --- Dielectric --------------------------------------------------------------
+
+/// The rough distribution and sane η of a dielectric, or `None` when it is
+/// smooth (alpha 0 or η index-matched).
+#[inline]
+fn rough_dielectric(eta: f32, alpha: f32) -> Option<(Ggx, f32)> {
+    let eta = sane_eta(eta);
+    if (eta - 1.0).abs() < ETA_MATCHED {
+        return None;
+    }
+    Ggx::new(alpha).map(|g| (g, eta))
+}
+
+#[inline]
+fn smooth_dielectric_sample(eta: f32, tint: Vec3, wo: Vec3, uc: f32) -> Option<BsdfSample> {
+    let cos_o = wo.z;
+    if cos_o.abs() <= COS_EPS {
+        return None;
+    }
+    let r = fresnel_dielectric(cos_o, eta);
+    let reflection = BsdfSample { wi: mirror(wo), weight: Vec3::ONE, pdf: r, delta: true };
+    if uc < r {
+        return Some(reflection);
+    }
+    match refract(wo, Vec3::Z, eta) {
+        Some((wi, etap)) if wi.z.abs() > COS_EPS => Some(BsdfSample {
+            wi,
+            // (1 - R) tint / η'² over the probability (1 - R).
+            weight: tint / (etap * etap),
+            pdf: 1.0 - r,
+            delta: true,
+        }),
+        // Total internal reflection has r = 1 and never gets here; a
+        // transmitted direction at the horizon carries nothing.
+        _ => None,
+    }
+}
+
+/// The generalised half vector of Walter et al. for (wo, wi), oriented to
+/// +z, with the crossing's η' (1 for reflection), or `None` for
+/// configurations that carry no energy (back-facing microfacets).
+#[inline]
+fn dielectric_half_vector(eta: f32, wo: Vec3, wi: Vec3) -> Option<(Vec3, f32, bool)> {
+    let (cos_o, cos_i) = (wo.z, wi.z);
+    if cos_o.abs() <= COS_EPS || cos_i.abs() <= COS_EPS {
+        return None;
+    }
+    let reflection = cos_o * cos_i > 0.0;
+    let etap = if reflection {
+        1.0
+    } else if cos_o > 0.0 {
+        eta
+    } else {
+        1.0 / eta
+    };
+    let wm = wi * etap + wo;
+    let len2 = wm.length_squared();
+    if !(len2 > 1e-20) {
+        return None;
+    }
+    let mut wm = wm * len2.sqrt().recip();
+    if wm.z < 0.0 {
+        wm = -wm;
+    }
+    if wm.dot(wi) * cos_i <= 0.0 || wm.dot(wo) * cos_o <= 0.0 {
+        return None;
+    }
+    Some((wm, etap, reflection))
+}
+
+#[inline]
+fn dielectric_eval(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
+    let Some((wm, etap, reflection)) = dielectric_half_vector(eta, wo, wi) else {
+        return Vec3::ZERO;
+    };
+    let wo_m = wo.dot(wm);
+    let f = fresnel_dielectric(wo_m, eta);
+    let dg = g.d(wm) * g.g2(wo, wi);
+    if reflection {
+        // D G2 F / (4 |cos_o cos_i|), times |cos_i|.
+        return Vec3::splat(dg * f / (4.0 * wo.z.abs()));
+    }
+    let wi_m = wi.dot(wm);
+    let denom = (wi_m + wo_m / etap) * (wi_m + wo_m / etap);
+    if !(denom > 0.0) {
+        return Vec3::ZERO;
+    }
+    // D (1 - F) G2 |wi·m wo·m| / (|cos_o cos_i| denom), times |cos_i|, / η'².
+    let ft = dg * (1.0 - f) * (wi_m * wo_m / (denom * wo.z)).abs() / (etap * etap);
+    if ft.is_finite() {
+        tint * ft
+    } else {
+        Vec3::ZERO
+    }
+}
+
+#[inline]
+fn dielectric_pdf(g: Ggx, eta: f32, wo: Vec3, wi: Vec3) -> f32 {
+    let Some((wm, etap, reflection)) = dielectric_half_vector(eta, wo, wi) else {
+        return 0.0;
+    };
+    let wo_m = wo.dot(wm);
+    let r = fresnel_dielectric(wo_m, eta);
+    if reflection {
+        return g.g1(wo) * g.d(wm) / (4.0 * wo.z.abs()) * r;
+    }
+    let wi_m = wi.dot(wm);
+    let denom = (wi_m + wo_m / etap) * (wi_m + wo_m / etap);
+    if !(denom > 0.0) {
+        return 0.0;
+    }
+    let pdf = g.pdf_visible(wo, wm) * (wi_m.abs() / denom) * (1.0 - r);
+    if pdf.is_finite() {
+        pdf
+    } else {
+        0.0
+    }
+}
+
+#[inline]
+fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
+    let cos_o = wo.z;
+    if cos_o.abs() <= COS_EPS {
+        return None;
+    }
+    let wm = g.sample_visible(wo, u);
+    let wo_m = wo.dot(wm);
+    if wo_m * cos_o <= 0.0 {
+        return None;
+    }
+    let r = fresnel_dielectric(wo_m, eta);
+    let g1 = g.g1(wo);
+    let (wi, weight, pdf) = if uc < r {
+        let wi = reflect(wo, wm);
+        if wi.z * cos_o <= 0.0 || wi.z.abs() <= COS_EPS {
+            return None;
+        }
+        let pdf = g1 * g.d(wm) / (4.0 * cos_o.abs()) * r;
+        (wi, Vec3::splat(g.g2(wo, wi) / g1), pdf)
+    } else {
+        let (wi, etap) = refract(wo, wm, eta)?;
+        if wi.z * cos_o >= 0.0 || wi.z.abs() <= COS_EPS {
+            return None;
+        }
+        let wi_m = wi.dot(wm);
+        let denom = (wi_m + wo_m / etap) * (wi_m + wo_m / etap);
+        if !(denom > 0.0) {
+            return None;
+        }
+        let pdf = g.pdf_visible(wo, wm) * (wi_m.abs() / denom) * (1.0 - r);
+        (wi, tint * (g.g2(wo, wi) / (g1 * etap * etap)), pdf)
+    };
+    if !(pdf > 0.0 && pdf.is_finite()) || !weight.is_finite() {
+        return None;
+    }
+    Some(BsdfSample { wi, weight, pdf, delta: false })
+}
+
+// --- Glossy (plastic) ----------------------------------------------------------
+
+/// Probability of sampling the coating rather than the base: the estimated
+/// share F(cos θo) : (1 − F(cos θo)) · mean(albedo), at least
+/// [`GLOSSY_MIN_SPECULAR_PROB`] while the coating reflects anything.
+#[inline]
+fn glossy_specular_prob(albedo: Vec3, eta: f32, cos_o: f32) -> f32 {
+    let ws = fresnel_dielectric(cos_o, eta);
+    let wd = (1.0 - ws) * (albedo.x + albedo.y + albedo.z) * (1.0 / 3.0);
+    if ws <= 0.0 {
+        0.0
+    } else if wd <= 0.0 {
+        1.0
+    } else {
+        (ws / (ws + wd)).max(GLOSSY_MIN_SPECULAR_PROB)
+    }
+}
+
+#[inline]
+fn glossy_eval(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, wi: Vec3) -> Vec3 {
+    if wo.z <= COS_EPS || wi.z <= COS_EPS {
+        return Vec3::ZERO;
+    }
+    let t = (1.0 - fresnel_dielectric(wo.z, eta)) * (1.0 - fresnel_dielectric(wi.z, eta));
+    let mut f = albedo * (t * wi.z * std::f32::consts::FRAC_1_PI);
+    if let Some(g) = g {
+        let h = (wo + wi).normalize();
+        f += Vec3::splat(g.d(h) * g.g2(wo, wi) * fresnel_dielectric(wo.dot(h), eta) / (4.0 * wo.z));
+    }
+    f
+}
+
+#[inline]
+fn glossy_pdf(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, wi: Vec3) -> f32 {
+    if wo.z <= COS_EPS || wi.z <= COS_EPS {
+        return 0.0;
+    }
+    let ps = glossy_specular_prob(albedo, eta, wo.z);
+    let mut pdf = (1.0 - ps) * cosine_hemisphere_pdf(wi.z);
+    if let Some(g) = g {
+        let h = (wo + wi).normalize();
+        pdf += ps * g.g1(wo) * g.d(h) / (4.0 * wo.z);
+    }
+    pdf
+}
+
+#[inline]
+fn glossy_sample(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
+    if wo.z <= COS_EPS {
+        return None;
+    }
+    let ps = glossy_specular_prob(albedo, eta, wo.z);
+    let wi = if uc < ps {
+        match g {
+            Some(g) => reflect(wo, g.sample_visible(wo, u)),
+            None => {
+                let f = fresnel_dielectric(wo.z, eta);
+                return Some(BsdfSample { wi: mirror(wo), weight: Vec3::splat(f / ps), pdf: ps, delta: true });
+            }
+        }
+    } else {
+        square_to_cosine_hemisphere(u)
+    };
+    if wi.z <= COS_EPS {
+        return None;
+    }
+    // One-sample MIS over the lobes: the full f over the full mixture pdf.
+    let pdf = glossy_pdf(albedo, g, eta, wo, wi);
+    if !(pdf > 0.0 && pdf.is_finite()) {
+        return None;
+    }
+    let weight = glossy_eval(albedo, g, eta, wo, wi) / pdf;
+    if !weight.is_finite() {
+        return None;
+    }
+    Some(BsdfSample { wi, weight, pdf, delta: false })
 }

@@ -1,0 +1,183 @@
+//! The GGX (Trowbridge–Reitz) microfacet distribution and Fresnel terms
+//! shared by the conductor, rough dielectric and glossy BSDFs.
+//!
+//! All directions are in the local shading frame (z = macro-surface normal)
+//! and unit length. Masking–shadowing is Smith's height-correlated form;
+//! normals are drawn from the distribution of *visible* normals (Heitz 2018,
+//! "Sampling the GGX Distribution of Visible Normals"), which keeps sample
+//! weights bounded by 1 (`G2 / G1`).
+
+use std::f32::consts::{FRAC_1_PI, PI};
+
+use glam::{Vec2, Vec3};
+
+/// The smallest alpha used for a rough lobe. Below it the lobe's peak
+/// (1 / (π α²)) and its pdf stop being representable robustly in f32
+/// alongside grazing cosines; an alpha of exactly 0 is a delta lobe instead.
+pub const MIN_ALPHA: f32 = 1e-3;
+
+/// An isotropic GGX distribution of microfacet normals.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ggx {
+    /// Roughness alpha in [`MIN_ALPHA`], 1].
+    pub alpha: f32,
+}
+
+impl Ggx {
+    /// The rough distribution for `alpha`, or `None` when `alpha` is zero,
+    /// negative or NaN (a smooth, delta surface). Positive alphas are clamped
+    /// to [`MIN_ALPHA`], 1].
+    #[inline]
+    pub fn new(alpha: f32) -> Option<Ggx> {
+        if alpha > 0.0 {
+            Some(Ggx { alpha: alpha.max(MIN_ALPHA).min(1.0) })
+        } else {
+            None
+        }
+    }
+
+    /// Normal distribution D(h) for a unit microfacet normal `h` (zero below the horizon).
+    #[inline]
+    pub fn d(&self, h: Vec3) -> f32 {
+        if h.z <= 0.0 {
+            return 0.0;
+        }
+        let a2 = self.alpha * self.alpha;
+        // D = 1 / (π α² (sin²θ/α² + cos²θ)²), which never divides by cos θ.
+        let t = (h.x * h.x + h.y * h.y) / a2 + h.z * h.z;
+        FRAC_1_PI / (a2 * t * t)
+    }
+
+    /// Smith's Λ(w); infinite at the horizon.
+    #[inline]
+    pub fn lambda(&self, w: Vec3) -> f32 {
+        let z2 = w.z * w.z;
+        let a2t2 = self.alpha * self.alpha * (w.x * w.x + w.y * w.y) / z2;
+        if a2t2 < f32::MAX {
+            // (sqrt(1 + x) - 1) / 2 without cancellation for small x.
+            a2t2 / (2.0 * ((1.0 + a2t2).sqrt() + 1.0))
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// Smith masking G1(w) = 1 / (1 + Λ(w)).
+    #[inline]
+    pub fn g1(&self, w: Vec3) -> f32 {
+        1.0 / (1.0 + self.lambda(w))
+    }
+
+    /// Height-correlated masking–shadowing G2(wo, wi) = 1 / (1 + Λ(wo) + Λ(wi)).
+    #[inline]
+    pub fn g2(&self, wo: Vec3, wi: Vec3) -> f32 {
+        1.0 / (1.0 + self.lambda(wo) + self.lambda(wi))
+    }
+
+    /// Samples a microfacet normal (always in the upper hemisphere) from the
+    /// distribution of normals visible from `wo`. A `wo` below the surface is
+    /// mirrored through the origin first, as pbrt-v4 does, so the density is
+    /// [`Ggx::pdf_visible`] for either side.
+    #[inline]
+    pub fn sample_visible(&self, wo: Vec3, u: Vec2) -> Vec3 {
+        let a = self.alpha;
+        let mut vh = Vec3::new(a * wo.x, a * wo.y, wo.z).normalize_or(Vec3::Z);
+        if vh.z < 0.0 {
+            vh = -vh;
+        }
+        // Orthonormal basis around the stretched view direction.
+        let len2 = vh.x * vh.x + vh.y * vh.y;
+        let t1 = if len2 > 0.0 {
+            Vec3::new(-vh.y, vh.x, 0.0) * len2.sqrt().recip()
+        } else {
+            Vec3::X
+        };
+        let t2 = vh.cross(t1);
+        // Uniform point on the projected hemisphere (a half disk warped by vh.z).
+        let r = u.x.sqrt();
+        let (s, c) = (2.0 * PI * u.y).sin_cos();
+        let p1 = r * c;
+        let mut p2 = r * s;
+        let blend = 0.5 * (1.0 + vh.z);
+        p2 = (1.0 - blend) * (1.0 - p1 * p1).max(0.0).sqrt() + blend * p2;
+        let nh = p1 * t1 + p2 * t2 + (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt() * vh;
+        // Unstretch.
+        Vec3::new(a * nh.x, a * nh.y, nh.z.max(0.0)).normalize_or(Vec3::Z)
+    }
+
+    /// Solid-angle density of [`Ggx::sample_visible`]:
+    /// G1(wo) · |wo·h| · D(h) / |wo.z|.
+    #[inline]
+    pub fn pdf_visible(&self, wo: Vec3, h: Vec3) -> f32 {
+        let cos_o = wo.z.abs();
+        if cos_o == 0.0 {
+            return 0.0;
+        }
+        self.g1(wo) * wo.dot(h).abs() * self.d(h) / cos_o
+    }
+}
+
+/// Schlick's approximation of conductor Fresnel reflectance with tint `f0`.
+#[inline]
+pub fn fresnel_schlick(f0: Vec3, cos_theta: f32) -> Vec3 {
+    let m = (1.0 - cos_theta.abs()).clamp(0.0, 1.0);
+    let m2 = m * m;
+    f0 + (Vec3::ONE - f0) * (m2 * m2 * m)
+}
+
+/// Exact unpolarised Fresnel reflectance of a dielectric interface with
+/// relative index `eta` (inside over outside). A negative `cos_theta_i`
+/// means the incident direction is inside, and `eta` is inverted. Returns 1
+/// under total internal reflection.
+#[inline]
+pub fn fresnel_dielectric(cos_theta_i: f32, eta: f32) -> f32 {
+    let mut cos_i = cos_theta_i.clamp(-1.0, 1.0);
+    let mut eta = eta;
+    if cos_i < 0.0 {
+        eta = 1.0 / eta;
+        cos_i = -cos_i;
+    }
+    let sin2_i = 1.0 - cos_i * cos_i;
+    let sin2_t = sin2_i / (eta * eta);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = (1.0 - sin2_t).max(0.0).sqrt();
+    let r_parl = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    let r_perp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    let f = 0.5 * (r_parl * r_parl + r_perp * r_perp);
+    if f.is_finite() {
+        f.clamp(0.0, 1.0)
+    } else {
+        1.0
+    }
+}
+
+/// Mirror reflection of `w` about the unit normal `n`.
+#[inline]
+pub fn reflect(w: Vec3, n: Vec3) -> Vec3 {
+    2.0 * w.dot(n) * n - w
+}
+
+/// Refraction of `w` (pointing away from the surface) through the interface
+/// with unit normal `n` and relative index `eta` (the side `n` points into
+/// has index 1). Returns the transmitted direction and the relative index
+/// `etap` of the crossing (eta when entering, 1/eta when leaving), or `None`
+/// under total internal reflection.
+#[inline]
+pub fn refract(w: Vec3, n: Vec3, eta: f32) -> Option<(Vec3, f32)> {
+    let mut cos_i = n.dot(w);
+    let mut eta = eta;
+    let mut n = n;
+    if cos_i < 0.0 {
+        eta = 1.0 / eta;
+        cos_i = -cos_i;
+        n = -n;
+    }
+    let sin2_i = (1.0 - cos_i * cos_i).max(0.0);
+    let sin2_t = sin2_i / (eta * eta);
+    if sin2_t >= 1.0 {
+        return None;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    Some((-w / eta + (cos_i / eta - cos_t) * n, eta))
+}
