@@ -25,12 +25,10 @@ pub mod lights;
 pub mod materials;
 pub mod mesh;
 pub mod microfacet;
-pub mod microfacet;
 pub mod output;
 pub mod sampler;
 pub mod scene;
 pub mod textures;
-pub mod warp;
 pub mod warp;
 
 pub use buffers::{AuxSample, RenderBuffers};
