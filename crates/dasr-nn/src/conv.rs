@@ -506,3 +506,67 @@ mod tests {
         assert!(a == b2 && a == c);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The differentiable op on feature maps.
+
+use crate::error::{NnError, Result};
+use crate::feature_map::{unary_op, FeatureMap};
+use crate::params::{ConvLayer, ParamSnapshot};
+use dfdx::prelude::{Cpu, Tape};
+
+/// `act(conv3x3(x) + bias)` with the layer's parameters from `params`; differentiable in
+/// `x` (when it carries a gradient cell) and in the parameters (when `params` is traced).
+pub fn conv3x3<T: Tape<f32, Cpu>>(
+    x: FeatureMap<T>,
+    params: &ParamSnapshot,
+    layer: &ConvLayer,
+    act: Nonlinearity,
+) -> Result<FeatureMap<T>> {
+    let [n, cin, h, w] = x.shape;
+    if cin != layer.cin {
+        return Err(NnError::shape(&format!("{} input", layer.name), format!("N x {} x H x W", layer.cin), &x.shape));
+    }
+    let wl = layer.weight_len();
+    if layer.weight_offset + wl > params.values.len() || layer.bias_offset + layer.cout > params.values.len() {
+        return Err(NnError::invalid(&layer.name, "parameter offsets outside the parameter vector"));
+    }
+    let s = ConvShape { n, cin, cout: layer.cout, h, w };
+    let (xdata, _, xgrad, tape) = x.into_parts();
+    let weight = &params.values[layer.weight_offset..layer.weight_offset + wl];
+    let bias = &params.values[layer.bias_offset..layer.bias_offset + layer.cout];
+    let mut out = vec![0.0; n * layer.cout * h * w];
+    conv3x3_forward(&xdata, s, weight, Some(bias), act, &mut out, false);
+    if !T::OWNS_TAPE || (xgrad.is_none() && params.grad.is_none()) {
+        return Ok(unary_op(xgrad, tape, out, [n, layer.cout, h, w], false, |_, _| {}));
+    }
+    let y = std::sync::Arc::new(out);
+    let y2 = y.clone();
+    let pvals = params.values.clone();
+    let pgrad = params.grad.clone();
+    let (wo, bo, cout) = (layer.weight_offset, layer.bias_offset, layer.cout);
+    let wants = xgrad.is_some() || params.grad.is_some();
+    let mut fm = unary_op(xgrad, tape, Vec::new(), [n, cout, h, w], wants, move |dy, dx| {
+        let weight = &pvals[wo..wo + wl];
+        let mut dw = vec![0.0; wl];
+        let mut db = vec![0.0; cout];
+        match dx {
+            Some(dx) => dx.accumulate(n * cin * h * w, |d| {
+                conv3x3_backward(&xdata, &y2, dy, s, weight, act, Some(d), &mut dw, &mut db)
+            }),
+            None => conv3x3_backward(&xdata, &y2, dy, s, weight, act, None, &mut dw, &mut db),
+        }
+        if let Some(pg) = pgrad {
+            pg.accumulate(pvals.len(), |g| {
+                for (a, b) in g[wo..wo + wl].iter_mut().zip(&dw) {
+                    *a += b;
+                }
+                for (a, b) in g[bo..bo + cout].iter_mut().zip(&db) {
+                    *a += b;
+                }
+            });
+        }
+    });
+    fm.data = y;
+    Ok(fm)
+}

@@ -58,13 +58,14 @@ impl<T: Tape<f32, Cpu>> FeatureMap<T> {
     }
 
     /// Wraps a dfdx tensor (one copy). When the tape is owned and `need_grad` is set, the
-    /// gradient that reaches this feature map is added to the tensor's gradient.
+    /// gradient that reaches this feature map is added to the tensor's gradient; without
+    /// `need_grad` no op computes a gradient for it (saves the first layer's input gradient).
     pub fn from_tensor(t: Tensor4<T>, need_grad: bool) -> Self {
         let (n, c, h, w) = *t.shape();
         let (t, mut tape) = t.split_tape();
         let data = t.as_vec();
-        let grad = if T::OWNS_TAPE { Some(GradCell::default()) } else { None };
-        if let (true, Some(cell)) = (need_grad, grad.clone()) {
+        let grad = if T::OWNS_TAPE && need_grad { Some(GradCell::default()) } else { None };
+        if let Some(cell) = grad.clone() {
             let ghost = t.ghost();
             tape.add_backward_op(move |grads| {
                 let g = cell.take();
@@ -131,5 +132,96 @@ impl<T: Tape<f32, Cpu>> FeatureMap<T> {
 
     pub(crate) fn into_parts(self) -> (Arc<Vec<f32>>, [usize; 4], Option<GradCell>, T) {
         (self.data, self.shape, self.grad, self.tape)
+    }
+}
+
+/// Builds the output of a one-input op and registers its backward.
+///
+/// The output gets a gradient cell when the tape is owned and `wants_grad` (something upstream
+/// needs a gradient: the input, a second input or parameters). `backward(dy, dx_cell)` runs
+/// when a gradient reached the output; `dx_cell` is the input's cell if it has one.
+pub(crate) fn unary_op<T: Tape<f32, Cpu>>(
+    input_grad: Option<GradCell>,
+    mut tape: T,
+    out: Vec<f32>,
+    out_shape: [usize; 4],
+    wants_grad: bool,
+    backward: impl FnOnce(&[f32], Option<&GradCell>) + 'static,
+) -> FeatureMap<T> {
+    let out_grad = if T::OWNS_TAPE && wants_grad { Some(GradCell::default()) } else { None };
+    if let Some(og) = out_grad.clone() {
+        tape.add_backward_op(move |_| {
+            let dy = og.take();
+            if !dy.is_empty() {
+                backward(&dy, input_grad.as_ref());
+            }
+            Ok(())
+        });
+    }
+    FeatureMap { data: Arc::new(out), shape: out_shape, grad: out_grad, tape }
+}
+
+/// Test helpers shared by the op modules.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::*;
+
+    /// Runs `op` on `x` through a dfdx tape and returns `(y, dL/dx)` for `L = sum(y * r)`,
+    /// with `r` generated from the output shape.
+    pub(crate) fn grad_through(
+        x: Vec<f32>,
+        shape: [usize; 4],
+        r: impl Fn(usize) -> f32,
+        op: impl FnOnce(FeatureMap<OwnedTape<f32, Cpu>>) -> FeatureMap<OwnedTape<f32, Cpu>>,
+    ) -> (Vec<f32>, [usize; 4], Vec<f32>) {
+        let dev = Cpu::default();
+        let [n, c, h, w] = shape;
+        let xt: Tensor4 = dev.tensor_from_vec(x, (n, c, h, w));
+        let f = FeatureMap::from_tensor(xt.leaky_trace(), true);
+        let y = op(f);
+        let ys = y.shape();
+        let yt = y.into_tensor(&dev).unwrap();
+        let rv: Vec<f32> = (0..ys.iter().product::<usize>()).map(r).collect();
+        let rt: Tensor4 = dev.tensor_from_vec(rv, (ys[0], ys[1], ys[2], ys[3]));
+        let yv = yt.retaped::<NoneTape>().as_vec();
+        let loss = (yt * rt).sum();
+        let g = loss.backward();
+        (yv, ys, g.get(&xt).as_vec())
+    }
+
+    /// Deterministic pseudo-random values in [-1, 1).
+    pub(crate) fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// Central finite difference in f64 of `L(x) = sum(f(x) * r)`.
+    pub(crate) fn fd_grad(x: &[f32], r: &[f64], f: impl Fn(&[f64]) -> Vec<f64>) -> Vec<f64> {
+        let mut xv: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        let h = 1e-6;
+        let loss = |xv: &[f64]| f(xv).iter().zip(r).map(|(a, b)| a * b).sum::<f64>();
+        (0..x.len())
+            .map(|i| {
+                let o = xv[i];
+                xv[i] = o + h;
+                let lp = loss(&xv);
+                xv[i] = o - h;
+                let lm = loss(&xv);
+                xv[i] = o;
+                (lp - lm) / (2.0 * h)
+            })
+            .collect()
+    }
+
+    pub(crate) fn assert_close(a: &[f32], b: &[f64], tol: f64, what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}: length");
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!((*x as f64 - y).abs() <= tol * (1.0 + y.abs()), "{what}[{i}]: {x} vs {y}");
+        }
     }
 }

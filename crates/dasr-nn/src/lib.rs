@@ -1,9 +1,16 @@
 //! dasr-nn: the networks of Deep Adaptive Sampling (Kuznetsov et al. 2018), on dfdx.
 #![warn(missing_docs)]
 
+pub mod architecture;
 pub mod conv;
+pub mod padding;
+pub mod unet;
 pub mod error;
 pub mod feature_map;
+pub mod params;
+pub mod pool;
+pub mod upsample;
+pub mod concat;
 pub(crate) mod parallel;
 
 pub use conv::{ConvShape, Nonlinearity};

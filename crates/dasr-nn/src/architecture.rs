@@ -1,0 +1,146 @@
+//! U-Net architectures (Fig. 3 of the paper): channel widths, inputs and outputs, and the
+//! layout of the flat parameter vector with standard (PyTorch-style) names.
+//!
+//! dfdx's optimisers need parameters with compile-time shapes, so each architecture is a
+//! type whose parameter count is a compile-time constant computed by [`param_count`].
+
+use dfdx::shapes::{Const, ConstDim};
+
+use crate::conv::Nonlinearity;
+use crate::params::ConvLayer;
+
+/// Number of encoder (and decoder) units.
+pub const LEVELS: usize = 5;
+
+/// Inputs are padded to a multiple of this (five 2x2 poolings).
+pub const SIZE_MULTIPLE: usize = 1 << LEVELS;
+
+/// A U-Net architecture: 5 encoder units (two 3x3 convs, then 2x2 max-pool), a bottleneck
+/// (two 3x3 convs), 5 decoder units (2x upsample, concat with the encoder unit's output,
+/// two 3x3 convs) and a final 3x3 conv to the output channels, without nonlinearity.
+pub trait Architecture: 'static + Send + Sync + Copy + Default + std::fmt::Debug {
+    /// Name stored in weight files.
+    const NAME: &'static str;
+    /// Input channels.
+    const IN: usize;
+    /// Output channels.
+    const OUT: usize;
+    /// Widths of encoder units 0..5 and of the bottleneck; decoder unit i has width WIDTHS[i].
+    const WIDTHS: [usize; LEVELS + 1];
+    /// The nonlinearity after every conv but the last.
+    const ACTIVATION: Nonlinearity;
+    /// Total parameter count as a dfdx dimension (`Const<{ param_count(..) }>`).
+    type NumParams: ConstDim;
+}
+
+const fn conv_params(cin: usize, cout: usize) -> usize {
+    cout * cin * 9 + cout
+}
+
+/// Total number of parameters of a U-Net with these inputs, outputs and widths.
+pub const fn param_count(inp: usize, out: usize, widths: [usize; LEVELS + 1]) -> usize {
+    let mut n = 0;
+    let mut c = inp;
+    let mut i = 0;
+    while i < LEVELS {
+        n += conv_params(c, widths[i]) + conv_params(widths[i], widths[i]);
+        c = widths[i];
+        i += 1;
+    }
+    n += conv_params(c, widths[LEVELS]) + conv_params(widths[LEVELS], widths[LEVELS]);
+    c = widths[LEVELS];
+    let mut j = LEVELS;
+    while j > 0 {
+        j -= 1;
+        n += conv_params(c + widths[j], widths[j]) + conv_params(widths[j], widths[j]);
+        c = widths[j];
+    }
+    n + conv_params(c, out)
+}
+
+/// The conv layers of a U-Net in execution order, with their names and parameter offsets.
+/// The last entry is the output conv.
+pub fn layers(inp: usize, out: usize, widths: [usize; LEVELS + 1]) -> Vec<ConvLayer> {
+    let mut v = Vec::new();
+    let mut off = 0;
+    let mut push = |name: String, cin: usize, cout: usize| {
+        let l = ConvLayer { name, cin, cout, weight_offset: off, bias_offset: off + cout * cin * 9 };
+        off += conv_params(cin, cout);
+        v.push(l);
+    };
+    let mut c = inp;
+    for (i, &w) in widths.iter().take(LEVELS).enumerate() {
+        push(format!("enc{i}.conv0"), c, w);
+        push(format!("enc{i}.conv1"), w, w);
+        c = w;
+    }
+    push("bottleneck.conv0".into(), c, widths[LEVELS]);
+    push("bottleneck.conv1".into(), widths[LEVELS], widths[LEVELS]);
+    c = widths[LEVELS];
+    for j in (0..LEVELS).rev() {
+        push(format!("dec{j}.conv0"), c + widths[j], widths[j]);
+        push(format!("dec{j}.conv1"), widths[j], widths[j]);
+        c = widths[j];
+    }
+    push("output".into(), c, out);
+    v
+}
+
+macro_rules! architecture {
+    ($(#[$meta:meta])* $ty:ident, $name:literal, $inp:literal -> $out:literal, $widths:expr) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+        pub struct $ty;
+        impl Architecture for $ty {
+            const NAME: &'static str = $name;
+            const IN: usize = $inp;
+            const OUT: usize = $out;
+            const WIDTHS: [usize; LEVELS + 1] = $widths;
+            const ACTIVATION: Nonlinearity = Nonlinearity::Relu;
+            type NumParams = Const<{ param_count($inp, $out, $widths) }>;
+        }
+    };
+}
+
+/// Widths of the paper's source network (Chaitanya et al. 2017; the public copy of this
+/// paper's code): 32, 43, 57, 76, 101, bottleneck 101.
+pub const PAPER_WIDTHS: [usize; LEVELS + 1] = [32, 43, 57, 76, 101, 101];
+
+/// A smaller network for CPU inference: about a quarter of the paper's FLOPs.
+pub const CPU_WIDTHS: [usize; LEVELS + 1] = [16, 24, 32, 48, 64, 64];
+
+/// Input channels of both networks: colour (3), albedo (3), normal (3), depth, visibility.
+pub const INPUT_CHANNELS: usize = 11;
+
+architecture!(
+    /// Sampling-map network with the paper's widths: 11 buffers -> 1 logit per pixel.
+    PaperSamplingMap, "paper-sampling-map", 11 -> 1, PAPER_WIDTHS
+);
+architecture!(
+    /// Denoiser with the paper's widths: averaged colour + 8 auxiliary channels -> RGB.
+    PaperDenoiser, "paper-denoiser", 11 -> 3, PAPER_WIDTHS
+);
+architecture!(
+    /// Sampling-map network, CPU widths.
+    CpuSamplingMap, "cpu-sampling-map", 11 -> 1, CPU_WIDTHS
+);
+architecture!(
+    /// Denoiser, CPU widths.
+    CpuDenoiser, "cpu-denoiser", 11 -> 3, CPU_WIDTHS
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_network_has_1_16_million_parameters() {
+        let n = param_count(11, 3, PAPER_WIDTHS);
+        assert!((1_155_000..1_165_000).contains(&n), "{n}");
+        let l = layers(11, 3, PAPER_WIDTHS);
+        let last = l.last().unwrap();
+        assert_eq!(last.bias_offset + last.cout, n);
+        assert_eq!(l.len(), 23);
+        assert_eq!(l[0].name, "enc0.conv0");
+    }
+}

@@ -1,0 +1,180 @@
+//! The U-Net (Fig. 3): its parameters as one dfdx tensor, and its forward pass built from
+//! this crate's ops, for training (with a tape) and for inference.
+
+use std::marker::PhantomData;
+
+use dfdx::prelude::*;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+use crate::architecture::{layers, Architecture, LEVELS, SIZE_MULTIPLE};
+use crate::concat::concat_channels;
+use crate::conv::{conv3x3, Nonlinearity};
+use crate::error::{NnError, Result};
+use crate::feature_map::{FeatureMap, Tensor4};
+use crate::padding::{crop_to, pad_to};
+use crate::params::{ConvLayer, ParamSnapshot};
+use crate::pool::max_pool2x2;
+use crate::upsample::upsample2x;
+
+/// Which gradients a taped forward pass computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Gradients {
+    /// Gradient with respect to the network input (needed when the input depends on
+    /// another network, as the denoiser's input depends on the sampling map).
+    pub input: bool,
+    /// Gradient with respect to the parameters (off for a frozen network).
+    pub params: bool,
+}
+
+impl Gradients {
+    /// Parameters only: training one network on fixed inputs.
+    pub const PARAMS: Self = Self { input: false, params: true };
+    /// Input only: a frozen network in the middle of a chain.
+    pub const INPUT: Self = Self { input: true, params: false };
+    /// Both.
+    pub const ALL: Self = Self { input: true, params: true };
+}
+
+/// A U-Net with architecture `A`. All parameters live in `params`, laid out as
+/// [`UNet::layers`] says (OIHW weights then bias per conv).
+pub struct UNet<A: Architecture, E: Dtype = f32, D: Device<E> = Cpu> {
+    /// The flat parameter vector.
+    pub params: Tensor<(A::NumParams,), E, D>,
+    arch: PhantomData<A>,
+}
+
+impl<A: Architecture, E: Dtype, D: Device<E>> Clone for UNet<A, E, D> {
+    fn clone(&self) -> Self {
+        Self { params: self.params.clone(), arch: PhantomData }
+    }
+}
+
+impl<A: Architecture, E: Dtype, D: Device<E>> std::fmt::Debug for UNet<A, E, D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "UNet<{}>({} parameters)", A::NAME, <A::NumParams as ConstDim>::SIZE)
+    }
+}
+
+fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let ls = layers(A::IN, A::OUT, A::WIDTHS);
+    let mut v = vec![0.0f32; <A::NumParams as ConstDim>::SIZE];
+    for (i, l) in ls.iter().enumerate() {
+        let gain = if i + 1 == ls.len() { 1.0 } else { 2.0 };
+        let std = (gain / (9 * l.cin).max(1) as f64).sqrt();
+        let d = Normal::new(0.0, std).expect("finite std");
+        for w in &mut v[l.weight_offset..l.weight_offset + l.weight_len()] {
+            *w = d.sample(&mut rng) as f32;
+        }
+    }
+    v
+}
+
+fn reset_params<A: Architecture>(t: &mut Tensor<(A::NumParams,), f32, Cpu>) -> std::result::Result<(), CpuError> {
+    t.copy_from(&he_init::<A>(0));
+    Ok(())
+}
+
+impl<A: Architecture> TensorCollection<f32, Cpu> for UNet<A, f32, Cpu> {
+    type To<E2: Dtype, D2: Device<E2>> = UNet<A, E2, D2>;
+
+    fn iter_tensors<V: ModuleVisitor<Self, f32, Cpu>>(visitor: &mut V) -> std::result::Result<Option<Self::To<V::E2, V::D2>>, V::Err> {
+        visitor.visit_fields(
+            Self::tensor("params", |s| &s.params, |s| &mut s.params, TensorOptions::reset_with(reset_params::<A>)),
+            |params| UNet { params, arch: PhantomData },
+        )
+    }
+}
+
+impl<A: Architecture> UNet<A, f32, Cpu> {
+    /// A network with He-initialised weights and zero biases.
+    pub fn new(dev: &Cpu, seed: u64) -> Result<Self> {
+        let params = dev.try_tensor_from_vec(he_init::<A>(seed), (<A::NumParams>::default(),))?;
+        Ok(Self { params, arch: PhantomData })
+    }
+
+    /// Wraps existing parameter values (length must be the architecture's count).
+    pub fn from_params(dev: &Cpu, values: Vec<f32>) -> Result<Self> {
+        let n = <A::NumParams as ConstDim>::SIZE;
+        if values.len() != n {
+            return Err(NnError::shape("UNet params", format!("[{n}]"), &[values.len()]));
+        }
+        Ok(Self { params: dev.try_tensor_from_vec(values, (<A::NumParams>::default(),))?, arch: PhantomData })
+    }
+
+    /// The conv layers in execution order (the last is the output conv).
+    pub fn layers() -> Vec<ConvLayer> {
+        layers(A::IN, A::OUT, A::WIDTHS)
+    }
+
+    /// Number of parameters.
+    pub fn num_params() -> usize {
+        <A::NumParams as ConstDim>::SIZE
+    }
+
+    /// Runs the network on a feature map of any height and width (padded to a multiple of
+    /// 32 internally, cropped back). With an owned tape, `grads` selects which gradients
+    /// the backward pass computes; parameter gradients go to `self.params`.
+    pub fn forward_features<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: Gradients) -> Result<FeatureMap<T>> {
+        let [_, c, h, w] = x.shape();
+        if c != A::IN {
+            return Err(NnError::shape(&format!("{} input", A::NAME), format!("N x {} x H x W", A::IN), &x.shape()));
+        }
+        let trace = T::OWNS_TAPE && grads.params;
+        let snap = ParamSnapshot::new(self.params.as_vec(), trace);
+        let (data, shape, grad, mut tape) = x.into_parts();
+        if trace {
+            // Registered before every conv, so it runs after all of them in the backward pass.
+            let ghost = self.params.ghost();
+            let s2 = snap.clone();
+            tape.add_backward_op(move |g| {
+                let pg = s2.take_grad();
+                if !pg.is_empty() {
+                    let dst = g.get_or_alloc_mut(&ghost)?;
+                    for (d, s) in dst.iter_mut().zip(&pg) {
+                        *d += s;
+                    }
+                }
+                Ok(())
+            });
+        }
+        let x = FeatureMap { data, shape, grad, tape };
+        let ph = h.div_ceil(SIZE_MULTIPLE).max(1) * SIZE_MULTIPLE;
+        let pw = w.div_ceil(SIZE_MULTIPLE).max(1) * SIZE_MULTIPLE;
+        let mut f = pad_to(x, ph, pw)?;
+        let ls = Self::layers();
+        let act = A::ACTIVATION;
+        let mut skips = Vec::with_capacity(LEVELS);
+        let mut li = 0;
+        let mut next = |f, act: Nonlinearity| -> Result<FeatureMap<T>> {
+            let r = conv3x3(f, &snap, &ls[li], act);
+            li += 1;
+            r
+        };
+        for _ in 0..LEVELS {
+            f = next(f, act)?;
+            f = next(f, act)?;
+            skips.push(f.branch());
+            f = max_pool2x2(f)?;
+        }
+        f = next(f, act)?;
+        f = next(f, act)?;
+        for skip in skips.iter().rev() {
+            f = upsample2x(f)?;
+            f = concat_channels(f, skip)?;
+            f = next(f, act)?;
+            f = next(f, act)?;
+        }
+        f = next(f, Nonlinearity::Identity)?;
+        crop_to(f, h, w)
+    }
+
+    /// Runs the network on a dfdx tensor `N x IN x H x W`. With `OwnedTape`, this is the
+    /// training forward pass (gradients as `grads` says); with `NoneTape`, inference.
+    pub fn forward<T: Tape<f32, Cpu>>(&self, x: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+        let dev = x.device().clone();
+        let f = FeatureMap::from_tensor(x, grads.input);
+        self.forward_features(f, grads)?.into_tensor(&dev)
+    }
+}
