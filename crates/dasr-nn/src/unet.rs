@@ -178,3 +178,102 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
         self.forward_features(f, grads)?.into_tensor(&dev)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::architecture::CpuDenoiser;
+    use dfdx::optim::{Adam, AdamConfig};
+    use crate::feature_map::testing::values;
+
+    fn input(dev: &Cpu, n: usize, h: usize, w: usize) -> Tensor4 {
+        dev.tensor_from_vec(values(n * 11 * h * w, 9), (n, 11, h, w))
+    }
+
+    #[test]
+    fn any_size_in_same_size_out() {
+        let dev = Cpu::default();
+        let net = UNet::<CpuDenoiser>::new(&dev, 1).unwrap();
+        let y = net.forward(input(&dev, 1, 5, 37), Gradients::PARAMS).unwrap();
+        assert_eq!(*y.shape(), (1, 3, 5, 37));
+        assert!(y.as_vec().iter().all(|v| v.is_finite()));
+        let bad: Tensor4 = dev.zeros_like(&(1, 4, 8, 8));
+        assert!(matches!(net.forward(bad, Gradients::PARAMS), Err(NnError::Shape { .. })));
+    }
+
+    #[test]
+    fn adam_reduces_the_loss() {
+        let dev = Cpu::default();
+        let mut net = UNet::<CpuDenoiser>::new(&dev, 2).unwrap();
+        let mut opt = Adam::new(&net, AdamConfig { lr: 1e-3, ..Default::default() });
+        let x = input(&dev, 2, 16, 16);
+        let target: Tensor4 = dev.tensor_from_vec(values(2 * 3 * 16 * 16, 4).iter().map(|v| v * 0.5).collect(), (2, 3, 16, 16));
+        let mut grads = net.alloc_grads();
+        let mut losses = Vec::new();
+        for _ in 0..30 {
+            let y = net.forward(x.clone().traced(grads), Gradients::PARAMS).unwrap();
+            let loss = mse_loss(y, target.clone());
+            losses.push(loss.array());
+            grads = loss.backward();
+            opt.update(&mut net, &grads).unwrap();
+            net.zero_grads(&mut grads);
+        }
+        assert!(losses[29] < 0.7 * losses[0], "{losses:?}");
+    }
+
+    #[test]
+    fn parameter_and_input_gradients_match_finite_differences() {
+        let dev = Cpu::default();
+        let net = UNet::<CpuDenoiser>::new(&dev, 3).unwrap();
+        let x = input(&dev, 1, 8, 8);
+        let r: Tensor4 = dev.tensor_from_vec(values(3 * 64, 5), (1, 3, 8, 8));
+        let loss_of = |net: &UNet<CpuDenoiser>, x: Tensor4| -> f64 {
+            let y = net.forward(x, Gradients::PARAMS).unwrap();
+            y.as_vec().iter().zip(r.as_vec()).map(|(a, b)| *a as f64 * b as f64).sum()
+        };
+        let y = net.forward(x.leaky_trace(), Gradients::ALL).unwrap();
+        let g = (y * r.clone()).sum().backward();
+        let gp = g.get(&net.params).as_vec();
+        let gx = g.get(&x).as_vec();
+        let p0 = net.params.as_vec();
+        // Probe the output conv's bias, a first-layer weight and a bottleneck weight.
+        let ls = UNet::<CpuDenoiser>::layers();
+        let probes = [ls[22].bias_offset, ls[0].weight_offset + 5, ls[10].weight_offset + 17, ls[21].weight_offset + 3];
+        for &i in &probes {
+            let h = 1e-2f32;
+            let mut p = p0.clone();
+            p[i] += h;
+            let lp = loss_of(&UNet::from_params(&dev, p.clone()).unwrap(), x.clone());
+            p[i] -= 2.0 * h;
+            let lm = loss_of(&UNet::from_params(&dev, p).unwrap(), x.clone());
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((gp[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "param {i}: {} vs {fd}", gp[i]);
+        }
+        let xv = x.as_vec();
+        for i in [0usize, 100, 400, 703] {
+            let h = 1e-2f32;
+            let mut v = xv.clone();
+            v[i] += h;
+            let lp = loss_of(&net, dev.tensor_from_vec(v.clone(), (1, 11, 8, 8)));
+            v[i] -= 2.0 * h;
+            let lm = loss_of(&net, dev.tensor_from_vec(v, (1, 11, 8, 8)));
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((gx[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "input {i}: {} vs {fd}", gx[i]);
+        }
+    }
+
+    #[test]
+    fn training_step_is_bit_identical_on_one_and_two_threads() {
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+                let dev = Cpu::default();
+                let net = UNet::<CpuDenoiser>::new(&dev, 4).unwrap();
+                let x = input(&dev, 2, 32, 32);
+                let y = net.forward(x.leaky_trace(), Gradients::ALL).unwrap();
+                let g = y.square().sum().backward();
+                (g.get(&net.params).as_vec(), g.get(&x).as_vec())
+            })
+        };
+        assert!(run(1) == run(2));
+    }
+}
