@@ -30,11 +30,13 @@
 pub mod combine;
 pub mod error;
 pub mod planar;
+pub mod render_store;
 pub mod simulator;
 pub mod store;
 
 pub use combine::{bit, capacity, combine_two, compose_binary, levels_of};
 pub use error::{Result, SimulatorError};
 pub use planar::{PlanarImage, Region, CHANNELS, CHANNEL_NAMES};
+pub use render_store::{image_seed, render_view, ViewSpec};
 pub use simulator::{Overflow, RenderSimulator, SimulatedRender};
 pub use store::{PowerOfTwoRenders, StoreLayout, ViewManifest};

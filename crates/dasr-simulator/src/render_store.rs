@@ -1,0 +1,85 @@
+//! Rendering a view's [`PowerOfTwoRenders`] with `dasr-render`: every level
+//! and alternative with its own seed (so all images are independent), and
+//! the reference with another.
+
+use std::time::Instant;
+
+use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
+
+use crate::error::Result;
+use crate::planar::PlanarImage;
+use crate::store::{FileEntry, PowerOfTwoRenders, StoreLayout, ViewManifest, FORMAT_VERSION};
+
+/// The seed of level `level`, alternative `alternative` (`None`: the
+/// reference) of a view whose base seed is `base`: a SplitMix64 mix, so seeds
+/// of different images and views never coincide in practice.
+pub fn image_seed(base: u64, level: Option<u32>, alternative: u32) -> u64 {
+    let tag = match level {
+        Some(l) => ((l as u64) << 32) | alternative as u64,
+        None => u64::MAX,
+    };
+    let mut z = base ^ tag.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// What identifies a stored view besides its pixels.
+#[derive(Clone, Debug)]
+pub struct ViewSpec {
+    /// View name, e.g. `train/proc-00012`.
+    pub view: String,
+    /// Configuration key (generator, renderer and settings).
+    pub config_key: String,
+    /// Base seed of the view's renders.
+    pub seed: u64,
+}
+
+/// Renders every level, alternative and the reference of one view.
+/// `settings` gives size and path depth; its seed is replaced per image.
+/// `progress(done_spp, total_spp)` is called after each image.
+pub fn render_view(
+    scene: &PreparedScene,
+    settings: RenderSettings,
+    layout: StoreLayout,
+    spec: &ViewSpec,
+    progress: &dyn Fn(u64, u64),
+) -> Result<PowerOfTwoRenders> {
+    let start = Instant::now();
+    let total = layout.samples_per_view();
+    let mut done = 0u64;
+    let mut invalid = 0u64;
+    let mut files = Vec::new();
+    let mut render = |level: Option<u32>, alternative: u32, spp: u32| -> Result<PlanarImage> {
+        let seed = image_seed(spec.seed, level, alternative);
+        let buffers = Renderer::new(scene, settings.seed(seed)).render_uniform(spp)?;
+        invalid += buffers.invalid_samples;
+        done += spp as u64;
+        progress(done, total);
+        files.push(FileEntry { name: String::new(), level, alternative, spp, seed, bytes: 0, crc32: 0 });
+        Ok(PlanarImage::from_buffers(&buffers))
+    };
+    let mut levels = Vec::with_capacity(layout.levels as usize);
+    for i in 0..layout.levels {
+        let mut alts = Vec::with_capacity(layout.alternatives as usize);
+        for a in 0..layout.alternatives {
+            alts.push(render(Some(i), a, 1 << i)?);
+        }
+        levels.push(alts);
+    }
+    let reference = render(None, 0, layout.reference_spp)?;
+    let manifest = ViewManifest {
+        format_version: FORMAT_VERSION,
+        view: spec.view.clone(),
+        config_key: spec.config_key.clone(),
+        width: settings.width,
+        height: settings.height,
+        layout,
+        files,
+        render_seconds: start.elapsed().as_secs_f64(),
+        invalid_samples: invalid,
+    };
+    let renders = PowerOfTwoRenders { manifest, levels, reference };
+    renders.validate()?;
+    Ok(renders)
+}
