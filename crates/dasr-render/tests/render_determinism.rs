@@ -1,0 +1,166 @@
+//! The sample-count contract: sample k of pixel p is a pure function of
+//! (scene, seed, p, k). Bit-identical output on any thread count and tiling,
+//! continuation equal to one render with the summed counts, zero-count pixels
+//! untouched, independent seeds, and documented behaviour for degenerate
+//! scenes and bad requests.
+
+mod render_support;
+
+use dasr_render::*;
+use glam::Vec3;
+use render_support::*;
+
+fn small_box() -> (PreparedScene, RenderSettings) {
+    let scene = cornell_box();
+    (PreparedScene::new(&scene).unwrap(), RenderSettings::new(24, 20))
+}
+
+fn varied_counts(n: usize) -> Vec<u32> {
+    (0..n).map(|p| ((p * 7919) % 5) as u32).collect()
+}
+
+#[test]
+fn bit_identical_on_one_and_two_threads_and_any_tiling() {
+    let (scene, settings) = small_box();
+    let counts = varied_counts(24 * 20);
+    let run = |threads: usize, tile: u32| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let settings = RenderSettings { tile_size: tile, ..settings };
+        pool.install(|| Renderer::new(&scene, settings).render_counts(&counts).unwrap())
+    };
+    let a = run(1, 16);
+    let b = run(2, 16);
+    let c = run(2, 5);
+    assert_eq!(a, b);
+    assert_eq!(a, c);
+    assert!(a.color_sum.iter().any(|c| c.max_element() > 0.0));
+}
+
+#[test]
+fn continuing_a_render_equals_one_render_with_summed_counts() {
+    let (scene, settings) = small_box();
+    let n = 24 * 20;
+    let r = Renderer::new(&scene, settings);
+    let more = varied_counts(n);
+    let mut cont = r.render_uniform(1).unwrap();
+    r.render_more(&mut cont, &more).unwrap();
+    let total: Vec<u32> = more.iter().map(|c| c + 1).collect();
+    let once = r.render_counts(&total).unwrap();
+    assert_eq!(cont, once);
+    // And 1 + 2 + (s - 2) in three steps as well, where s >= 2.
+    let mut three = r.render_uniform(1).unwrap();
+    let two: Vec<u32> = more.iter().map(|&c| c.min(2)).collect();
+    let rest: Vec<u32> = more.iter().map(|&c| c - c.min(2)).collect();
+    r.render_more(&mut three, &two).unwrap();
+    r.render_more(&mut three, &rest).unwrap();
+    assert_eq!(three, once);
+}
+
+#[test]
+fn zero_count_pixels_stay_zero_and_cost_nothing() {
+    let (scene, settings) = small_box();
+    let counts = varied_counts(24 * 20);
+    let mut b = RenderBuffers::new(24, 20);
+    let stats = Renderer::new(&scene, settings).render_more_with_stats(&mut b, &counts).unwrap();
+    assert_eq!(stats.samples, counts.iter().map(|&c| c as u64).sum::<u64>());
+    for p in 0..b.len() {
+        assert_eq!(b.spp[p], counts[p]);
+        if counts[p] == 0 {
+            assert_eq!(b.color_sum[p], Vec3::ZERO);
+            assert_eq!(b.albedo_sum[p], Vec3::ZERO);
+            assert_eq!(b.depth_sum[p], 0.0);
+            assert_eq!(b.visibility_sum[p], 0.0);
+        }
+    }
+    // An all-zero map traces nothing.
+    let mut z = RenderBuffers::new(24, 20);
+    let stats = Renderer::new(&scene, settings).render_more_with_stats(&mut z, &vec![0; 24 * 20]).unwrap();
+    assert_eq!((stats.samples, stats.rays), (0, 0));
+    assert_eq!(z, RenderBuffers::new(24, 20));
+}
+
+/// Different seeds give independent noise: the correlation between the
+/// per-pixel deviations from a converged reference is near zero, while the
+/// same seed correlates perfectly.
+#[test]
+fn different_seeds_give_independent_images() {
+    let (scene, settings) = small_box();
+    let r0 = Renderer::new(&scene, RenderSettings { seed: 1, ..settings }).render_uniform(2).unwrap();
+    let r1 = Renderer::new(&scene, RenderSettings { seed: 2, ..settings }).render_uniform(2).unwrap();
+    let r0b = Renderer::new(&scene, RenderSettings { seed: 1, ..settings }).render_uniform(2).unwrap();
+    assert_eq!(r0, r0b);
+    let reference = Renderer::new(&scene, RenderSettings { seed: 99, ..settings }).render_uniform(64).unwrap();
+    let lum = |b: &RenderBuffers| b.mean_color().iter().map(|c| (c.x + c.y + c.z) as f64 / 3.0).collect::<Vec<_>>();
+    let (a, b, m) = (lum(&r0), lum(&r1), lum(&reference));
+    let da: Vec<f64> = a.iter().zip(&m).map(|(x, y)| x - y).collect();
+    let db: Vec<f64> = b.iter().zip(&m).map(|(x, y)| x - y).collect();
+    let corr = |u: &[f64], v: &[f64]| {
+        let n = u.len() as f64;
+        let (mu, mv) = (u.iter().sum::<f64>() / n, v.iter().sum::<f64>() / n);
+        let cov: f64 = u.iter().zip(v).map(|(x, y)| (x - mu) * (y - mv)).sum();
+        let su: f64 = u.iter().map(|x| (x - mu).powi(2)).sum();
+        let sv: f64 = v.iter().map(|y| (y - mv).powi(2)).sum();
+        cov / (su * sv).sqrt()
+    };
+    let c = corr(&da, &db);
+    // 480 pixels: independent noise has |r| ~ 1/sqrt(480) = 0.046 (the shared
+    // reference's own noise adds a small positive bias); 0.2 is > 4 sigma.
+    assert!(c.abs() < 0.2, "noise correlation between seeds {c}");
+    assert!(corr(&da, &da) > 0.999);
+}
+
+#[test]
+fn empty_scene_and_scene_without_lights_render_black() {
+    // Documented behaviour: black colour, miss conventions in the aux buffers.
+    let empty = Scene::default();
+    let b = render(&empty, 8, 8, 2, |_| {});
+    assert!(b.color_sum.iter().all(|c| *c == Vec3::ZERO));
+    assert!(b.normal_sum.iter().all(|c| *c == Vec3::ZERO));
+    assert!(b.visibility_sum.iter().all(|&v| v == 2.0));
+    let mut dark = cornell_box();
+    for m in &mut dark.materials {
+        m.emission = Vec3::ZERO;
+    }
+    let b = render(&dark, 8, 8, 2, |_| {});
+    assert!(b.color_sum.iter().all(|c| *c == Vec3::ZERO));
+    assert!(b.depth_sum.iter().any(|&d| d > 0.0), "geometry is still seen in the aux buffers");
+    assert_eq!(b.invalid_samples, 0);
+}
+
+#[test]
+fn bad_requests_are_errors() {
+    let (scene, settings) = small_box();
+    let r = Renderer::new(&scene, settings);
+    assert!(matches!(r.render_counts(&[1, 2, 3]), Err(RenderError::InvalidRequest(_))));
+    let mut wrong = RenderBuffers::new(3, 3);
+    assert!(r.render_more(&mut wrong, &[1; 9]).is_err());
+    let mut full = RenderBuffers::new(24, 20);
+    full.spp[0] = u32::MAX;
+    assert!(r.render_more(&mut full, &vec![1; 24 * 20]).is_err());
+    let zero = Renderer::new(&scene, RenderSettings::new(0, 0));
+    assert_eq!(zero.render_uniform(3).unwrap().len(), 0);
+    // A broken camera is caught at preparation.
+    let mut s = cornell_box();
+    s.camera.target = s.camera.position;
+    assert!(matches!(PreparedScene::new(&s), Err(RenderError::InvalidScene(_))));
+    // NaN vertices are an error naming the mesh.
+    let mut s = cornell_box();
+    s.meshes[0].positions[0].x = f32::NAN;
+    let e = PreparedScene::new(&s).unwrap_err();
+    assert!(matches!(e, RenderError::InvalidMesh { .. }), "{e}");
+}
+
+#[test]
+fn progress_reports_every_sample() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let (scene, settings) = small_box();
+    let last = AtomicU64::new(0);
+    let total_seen = AtomicU64::new(0);
+    let r = Renderer::new(&scene, settings).with_progress(|done, total| {
+        last.fetch_max(done, Ordering::Relaxed);
+        total_seen.store(total, Ordering::Relaxed);
+    });
+    r.render_uniform(2).unwrap();
+    assert_eq!(last.load(Ordering::Relaxed), 2 * 24 * 20);
+    assert_eq!(total_seen.load(Ordering::Relaxed), 2 * 24 * 20);
+}
