@@ -633,10 +633,12 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
 #[inline]
 fn glossy_specular_prob(albedo: Vec3, eta: f32, cos_o: f32) -> f32 {
     let ws = fresnel_dielectric(cos_o, eta);
+    // Below this the coating is index-matched in all but rounding.
+    if ws < 1e-6 {
+        return 0.0;
+    }
     let wd = (1.0 - ws) * (albedo.x + albedo.y + albedo.z) * (1.0 / 3.0);
-    if ws <= 0.0 {
-        0.0
-    } else if wd <= 0.0 {
+    if wd <= 0.0 {
         1.0
     } else {
         (ws / (ws + wd)).max(GLOSSY_MIN_SPECULAR_PROB)

@@ -136,12 +136,13 @@ pub fn fresnel_dielectric(cos_theta_i: f32, eta: f32) -> f32 {
         eta = 1.0 / eta;
         cos_i = -cos_i;
     }
-    let sin2_i = 1.0 - cos_i * cos_i;
-    let sin2_t = sin2_i / (eta * eta);
-    if sin2_t >= 1.0 {
+    // cos²θt = 1 − sin²θi / η² = (η² − 1 + cos²θi) / η², in the form with
+    // the least cancellation near the critical angle.
+    let cos2_t = (eta * eta - 1.0 + cos_i * cos_i) / (eta * eta);
+    if !(cos2_t > 0.0) {
         return 1.0;
     }
-    let cos_t = (1.0 - sin2_t).max(0.0).sqrt();
+    let cos_t = cos2_t.sqrt();
     let r_parl = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
     let r_perp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
     let f = 0.5 * (r_parl * r_parl + r_perp * r_perp);
