@@ -26,3 +26,6 @@ fn main() {
     }
     println!("bwd {:.2} ms; fwd+bwd {:.2} ms", bestb * 1e3, (best + bestb) * 1e3);
 }
+
+#[allow(dead_code)]
+fn unet_step() {}

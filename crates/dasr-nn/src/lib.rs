@@ -5,6 +5,7 @@ pub mod architecture;
 pub mod conv;
 pub mod padding;
 pub mod unet;
+pub mod sampling_map;
 pub mod error;
 pub mod feature_map;
 pub mod params;
