@@ -33,8 +33,10 @@ pub mod output;
 pub mod render;
 pub mod sampler;
 pub mod scene;
+pub mod scene_builder;
 pub mod scene_file;
 pub mod shapes;
+pub mod showcase;
 pub mod textures;
 pub mod warp;
 
