@@ -1,7 +1,33 @@
-//! `cargo xtask`: every project command in one place (rendering, datasets,
-//! training, benchmarks, the paper's tables). It exists so that users run one
-//! documented entry point instead of remembering per-crate binaries.
+//! `cargo xtask`: every project command in one place — rendering, datasets,
+//! training, benchmarks and the paper's tables. It exists so that users run
+//! one documented entry point (`cargo xtask --help`) instead of remembering
+//! per-crate binaries; each subcommand and its help text is declared once,
+//! here.
+
+mod render_cmd;
+mod scene_arg;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "dasr project commands", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to EXR (all auxiliary buffers) with a PNG preview beside it.
+    Render(render_cmd::RenderArgs),
+}
 
 fn main() -> anyhow::Result<()> {
-    anyhow::bail!("no commands yet")
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Render(args) => render_cmd::run(args),
+    }
 }
