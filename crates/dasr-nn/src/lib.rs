@@ -6,6 +6,7 @@ pub mod conv;
 pub mod padding;
 pub mod unet;
 pub mod sampling_map;
+pub mod renderer_gradient;
 pub mod error;
 pub mod feature_map;
 pub mod params;
