@@ -127,6 +127,25 @@ pub fn integrate_sphere(n_theta: usize, n_phi: usize, mut f: impl FnMut(Vec3) ->
     sum
 }
 
+/// [`integrate_sphere`] for RGB-valued integrands.
+pub fn integrate_sphere3(n_theta: usize, n_phi: usize, mut f: impl FnMut(Vec3) -> Vec3) -> [f64; 3] {
+    let mut g = [0.0f64; 3];
+    let dt = PI as f64 / n_theta as f64;
+    let dp = 2.0 * PI as f64 / n_phi as f64;
+    for i in 0..n_theta {
+        let theta = (i as f64 + 0.5) * dt;
+        let w = theta.sin() * dt * dp;
+        for j in 0..n_phi {
+            let phi = (j as f64 + 0.5) * dp;
+            let v = f(dir(theta as f32, phi as f32));
+            for k in 0..3 {
+                g[k] += v[k] as f64 * w;
+            }
+        }
+    }
+    g
+}
+
 /// Relative index of the crossing from `wo`'s side to `wi`'s side.
 pub fn etap(b: &SurfaceBsdf, wo: Vec3, wi: Vec3) -> f32 {
     match *b {
