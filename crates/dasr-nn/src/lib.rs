@@ -7,6 +7,7 @@ pub mod padding;
 pub mod unet;
 pub mod sampling_map;
 pub mod renderer_gradient;
+pub mod loss;
 pub mod error;
 pub mod feature_map;
 pub mod params;
