@@ -117,7 +117,7 @@ impl ImageTexture {
         }
         let texels = texels
             .into_iter()
-            .map(|t| if t.is_finite() { t.max(Vec3::ZERO) } else { Vec3::ZERO })
+            .map(|t| Vec3::from_array(t.to_array().map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 })))
             .collect();
         Ok(ImageTexture { width, height, texels })
     }
@@ -168,6 +168,9 @@ fn hash2(x: i32, y: i32, seed: u32) -> u32 {
 /// (C¹) interpolated.
 #[inline]
 fn value_noise(p: Vec2, seed: u32) -> f32 {
+    // Far from the origin f32 has no fractional bits left anyway; clamping
+    // keeps the lattice arithmetic finite (and maps NaN to the bound).
+    let p = p.clamp(Vec2::splat(-1e7), Vec2::splat(1e7));
     let (fx, fy) = (p.x.floor(), p.y.floor());
     let (ix, iy) = (fx as i32, fy as i32);
     let (tx, ty) = (p.x - fx, p.y - fy);
@@ -204,6 +207,16 @@ fn finite_uv(uv: Vec2) -> Vec2 {
     )
 }
 
+/// A blend weight in [0, 1] (NaN, from NaN parameters, becomes 0).
+#[inline]
+fn finite_weight(t: f32) -> f32 {
+    if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
 impl Texture {
     /// Linear RGB at texture coordinates `uv`; finite for any input.
     #[inline]
@@ -221,14 +234,14 @@ impl Texture {
             }
             Texture::Noise { a, b, scale, octaves, seed } => {
                 let t = fbm(finite_uv(uv) * *scale, *octaves, *seed);
-                a.lerp(*b, t)
+                a.lerp(*b, finite_weight(t))
             }
             Texture::Marble { a, b, scale, turbulence, seed } => {
                 let p = finite_uv(uv) * *scale;
                 let phase = p.x + turbulence * fbm(p, 5, *seed);
                 let t = 0.5 + 0.5 * (std::f32::consts::TAU * phase).sin();
                 // Sharpen into veins.
-                a.lerp(*b, t * t * t)
+                a.lerp(*b, finite_weight(t * t * t))
             }
         }
     }
