@@ -27,14 +27,14 @@ pub mod lights;
 pub mod materials;
 pub mod mesh;
 pub mod mesh_validation;
-pub mod microfacet;
 pub mod obj;
+pub mod microfacet;
 pub mod output;
 pub mod render;
 pub mod sampler;
 pub mod scene;
-pub mod scene_builder;
 pub mod scene_file;
+pub mod scene_builder;
 pub mod shapes;
 pub mod showcase;
 pub mod textures;
@@ -51,3 +51,8 @@ pub use mesh::TriangleMesh;
 pub use mesh_validation::SceneSummary;
 pub use scene::{Instance, Motion, Scene};
 pub use textures::{ImageTexture, Texture, TextureId};
+
+/// Identifies the renderer's output distribution. Bump it whenever a change
+/// alters what a render of the same scene and seed produces (sampler,
+/// integrator, materials), so stored datasets keyed by it are re-rendered.
+pub const RENDERER_VERSION: &str = "dasr-render 0.1.0/1";
