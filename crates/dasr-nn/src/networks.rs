@@ -1,0 +1,91 @@
+//! The two networks of the method: the sampling-map network (11 buffers -> 1 logit per
+//! pixel) and the denoiser (averaged colour + 8 auxiliary channels -> RGB), each a U-Net
+//! with its input preprocessing.
+
+use dfdx::prelude::*;
+
+use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
+use crate::error::{NnError, Result};
+use crate::feature_map::{FeatureMap, Tensor4};
+use crate::preprocess::{InputNormalisation, CHANNELS};
+use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
+use crate::unet::{Gradients, UNet};
+
+fn check_io<A: Architecture>(out: usize) -> Result<()> {
+    if A::IN != CHANNELS || A::OUT != out {
+        return Err(NnError::invalid(A::NAME, format!("architecture maps {} -> {}, expected {CHANNELS} -> {out}", A::IN, A::OUT)));
+    }
+    Ok(())
+}
+
+fn run<A: Architecture, T: Tape<f32, Cpu>>(unet: &UNet<A>, norm: &InputNormalisation, x: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+    let dev = x.device().clone();
+    let f = FeatureMap::from_tensor(x, grads.input);
+    let f = norm.apply(f)?;
+    unet.forward_features(f, grads)?.into_tensor(&dev)
+}
+
+/// The sampling-map network of Sec. 3: raw 1-spp buffers in, one logit per pixel out.
+#[derive(Clone, Debug)]
+pub struct SamplingMapNetwork<A: Architecture = PaperSamplingMap> {
+    /// The U-Net (pass it to dfdx's optimiser).
+    pub unet: UNet<A>,
+    /// Statistics for the standardised input channels.
+    pub normalisation: InputNormalisation,
+}
+
+impl<A: Architecture> SamplingMapNetwork<A> {
+    /// A freshly initialised network.
+    pub fn new(dev: &Cpu, seed: u64, normalisation: InputNormalisation) -> Result<Self> {
+        check_io::<A>(1)?;
+        normalisation.validate()?;
+        Ok(Self { unet: UNet::new(dev, seed)?, normalisation })
+    }
+
+    /// Logits x for raw buffers `N x 11 x H x W` (linear colour, albedo, normal, depth,
+    /// visibility), differentiable when the input carries a tape.
+    pub fn logits<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+        run(&self.unet, &self.normalisation, buffers, grads)
+    }
+
+    /// Inference: the integer map of additional samples (Eq. 1).
+    pub fn sampling_map(&self, buffers: &Tensor4, cfg: &SamplingMapConfig) -> Result<SamplingMap> {
+        let x = self.logits(buffers.clone(), Gradients::PARAMS)?;
+        let (n, _, h, w) = *x.shape();
+        normalise_logits(&x.as_vec(), [n, h, w], cfg)
+    }
+}
+
+/// The denoiser of Sec. 3: averaged colour and auxiliary buffers in, RGB out.
+/// It works in log(1 + radiance) space; [`Denoiser::denoise`] returns linear radiance.
+#[derive(Clone, Debug)]
+pub struct Denoiser<A: Architecture = PaperDenoiser> {
+    /// The U-Net (pass it to dfdx's optimiser).
+    pub unet: UNet<A>,
+    /// Statistics for the standardised input channels.
+    pub normalisation: InputNormalisation,
+}
+
+impl<A: Architecture> Denoiser<A> {
+    /// A freshly initialised network.
+    pub fn new(dev: &Cpu, seed: u64, normalisation: InputNormalisation) -> Result<Self> {
+        check_io::<A>(3)?;
+        normalisation.validate()?;
+        Ok(Self { unet: UNet::new(dev, seed)?, normalisation })
+    }
+
+    /// Training forward: raw buffers `N x 11 x H x W` -> log(1 + RGB) `N x 3 x H x W`
+    /// (compare with [`crate::loss::denoising_loss`]).
+    pub fn forward_log<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+        run(&self.unet, &self.normalisation, buffers, grads)
+    }
+
+    /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`.
+    pub fn denoise(&self, buffers: &Tensor4) -> Result<Tensor4> {
+        let y = self.forward_log(buffers.clone(), Gradients::PARAMS)?;
+        let dev = y.device().clone();
+        let s = *y.shape();
+        let v: Vec<f32> = y.as_vec().into_iter().map(|v| v.exp_m1().max(0.0)).collect();
+        Ok(dev.try_tensor_from_vec(v, s)?)
+    }
+}

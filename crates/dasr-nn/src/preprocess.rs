@@ -1,0 +1,175 @@
+//! Input preprocessing (Sec. 5): log(1 + x) for colour and depth, per-channel standardisation
+//! (training-set mean and standard deviation) for albedo, normal and visibility.
+//!
+//! Input channel order of both networks: colour RGB (0..3), albedo RGB (3..6), shading
+//! normal (6..9), depth (9), direct-illumination visibility (10).
+
+use rayon::prelude::*;
+
+use dfdx::prelude::*;
+
+use crate::error::{NnError, Result};
+use crate::feature_map::{unary_op, FeatureMap};
+
+/// Number of input channels.
+pub const CHANNELS: usize = 11;
+/// Channels compressed with log(1 + max(x, 0)).
+pub const LOG_CHANNELS: [usize; 4] = [0, 1, 2, 9];
+/// Channels standardised with training-set statistics, in the order of [`InputNormalisation::mean`].
+pub const STANDARDISED_CHANNELS: [usize; 7] = [3, 4, 5, 6, 7, 8, 10];
+
+/// Per-channel statistics of the standardised channels, stored with the weights.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InputNormalisation {
+    /// Mean of each channel of [`STANDARDISED_CHANNELS`].
+    pub mean: [f32; 7],
+    /// Standard deviation of each channel (> 0).
+    pub std: [f32; 7],
+}
+
+impl Default for InputNormalisation {
+    /// The identity standardisation (mean 0, std 1), for untrained networks.
+    fn default() -> Self {
+        Self { mean: [0.0; 7], std: [1.0; 7] }
+    }
+}
+
+/// Accumulates training-set statistics, image by image (f64 sums).
+#[derive(Clone, Debug, Default)]
+pub struct NormalisationStatistics {
+    sum: [f64; 7],
+    sum_sq: [f64; 7],
+    count: u64,
+}
+
+impl NormalisationStatistics {
+    /// Adds a batch of raw (linear) inputs, `n x 11 x h x w` NCHW.
+    pub fn add(&mut self, buffers: &[f32], n: usize, h: usize, w: usize) -> Result<()> {
+        let hw = h * w;
+        if buffers.len() != n * CHANNELS * hw {
+            return Err(NnError::shape("normalisation statistics input", format!("{n} x 11 x {h} x {w}"), &[buffers.len()]));
+        }
+        for i in 0..n {
+            for (k, &c) in STANDARDISED_CHANNELS.iter().enumerate() {
+                for &v in &buffers[(i * CHANNELS + c) * hw..][..hw] {
+                    self.sum[k] += v as f64;
+                    self.sum_sq[k] += v as f64 * v as f64;
+                }
+            }
+        }
+        self.count += (n * hw) as u64;
+        Ok(())
+    }
+
+    /// The statistics (a std below 1e-6 is replaced by 1: constant channels).
+    pub fn finish(&self) -> InputNormalisation {
+        let mut out = InputNormalisation::default();
+        if self.count == 0 {
+            return out;
+        }
+        for k in 0..7 {
+            let m = self.sum[k] / self.count as f64;
+            let var = (self.sum_sq[k] / self.count as f64 - m * m).max(0.0);
+            out.mean[k] = m as f32;
+            out.std[k] = if var.sqrt() > 1e-6 { var.sqrt() as f32 } else { 1.0 };
+        }
+        out
+    }
+}
+
+impl InputNormalisation {
+    /// Checks the statistics are finite with positive deviations.
+    pub fn validate(&self) -> Result<()> {
+        if self.mean.iter().chain(&self.std).any(|v| !v.is_finite()) || self.std.iter().any(|&s| s <= 0.0) {
+            return Err(NnError::invalid("input normalisation", format!("needs finite means and positive deviations, got {self:?}")));
+        }
+        Ok(())
+    }
+
+    /// Per input channel: `Some((mean, std))` for standardised channels, `None` for log ones.
+    fn channel(&self, c: usize) -> Option<(f32, f32)> {
+        STANDARDISED_CHANNELS.iter().position(|&s| s == c).map(|k| (self.mean[k], self.std[k]))
+    }
+
+    /// Preprocesses raw (linear) network inputs, differentiably (colour gradients flow
+    /// back to the rendered image in training).
+    pub fn apply<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+        let [n, c, h, w] = x.shape();
+        if c != CHANNELS {
+            return Err(NnError::shape("network input buffers", format!("N x {CHANNELS} x H x W"), &x.shape()));
+        }
+        let hw = h * w;
+        let (data, _, grad, tape) = x.into_parts();
+        let mut out = vec![0.0; data.len()];
+        let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
+        if hw > 0 {
+            out.par_chunks_mut(hw).enumerate().for_each(|(p, o)| {
+                let s = &data[p * hw..][..hw];
+                match stats[p % CHANNELS] {
+                    Some((m, sd)) => o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v - m) / sd),
+                    None => o.iter_mut().zip(s).for_each(|(o, &v)| *o = v.max(0.0).ln_1p()),
+                }
+            });
+        }
+        let wants = grad.is_some();
+        Ok(unary_op(grad, tape, out, [n, c, h, w], wants, move |dy, dx| {
+            if let Some(dx) = dx {
+                dx.accumulate(data.len(), |d| {
+                    d.par_chunks_mut(hw.max(1)).enumerate().for_each(|(p, dp)| {
+                        let s = &data[p * hw..][..hw];
+                        let g = &dy[p * hw..][..hw];
+                        match stats[p % CHANNELS] {
+                            Some((_, sd)) => dp.iter_mut().zip(g).for_each(|(d, &g)| *d += g / sd),
+                            None => dp.iter_mut().zip(g.iter().zip(s)).for_each(|(d, (&g, &v))| {
+                                if v > 0.0 {
+                                    *d += g / (1.0 + v);
+                                }
+                            }),
+                        }
+                    })
+                })
+            }
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::feature_map::testing::*;
+
+    #[test]
+    fn statistics_standardise_the_training_set() {
+        let (n, h, w) = (2, 4, 5);
+        let x: Vec<f32> = values(n * CHANNELS * h * w, 3).iter().map(|v| v * 3.0 + 1.5).collect();
+        let mut st = NormalisationStatistics::default();
+        st.add(&x, n, h, w).unwrap();
+        let norm = st.finish();
+        norm.validate().unwrap();
+        let f = FeatureMap::from_vec(x, [n, CHANNELS, h, w], NoneTape).unwrap();
+        let y = norm.apply(f).unwrap();
+        for &c in &STANDARDISED_CHANNELS {
+            let vals: Vec<f64> = (0..n).flat_map(|i| y.data()[(i * CHANNELS + c) * h * w..][..h * w].to_vec()).map(|v| v as f64).collect();
+            let m = vals.iter().sum::<f64>() / vals.len() as f64;
+            let v = vals.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / vals.len() as f64;
+            assert!(m.abs() < 1e-4 && (v - 1.0).abs() < 1e-3, "channel {c}: {m} {v}");
+        }
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let norm = InputNormalisation { mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5], std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25] };
+        let shape = [1, CHANNELS, 2, 3];
+        let x: Vec<f32> = values(66, 8).iter().map(|v| v * 2.0 + 0.5).collect();
+        let r = |i: usize| (i % 5) as f32 - 2.0;
+        let (_, _, dx) = grad_through(x.clone(), shape, r, |f| norm.apply(f).unwrap());
+        let r64: Vec<f64> = (0..66).map(|i| r(i) as f64).collect();
+        let reference = |v: &[f64]| -> Vec<f64> {
+            v.iter().enumerate().map(|(i, &a)| match norm.channel(i / 6 % CHANNELS) {
+                Some((m, s)) => (a - m as f64) / s as f64,
+                None => a.max(0.0).ln_1p(),
+            }).collect()
+        };
+        assert_close(&dx, &fd_grad(&x, &r64, reference), 1e-4, "dx");
+    }
+}
