@@ -19,6 +19,9 @@
 //! normally flips it first). A dielectric's frame z points outside, and
 //! `wo.z < 0` means the ray is inside.
 
+// Comparisons like `!(pdf > 0.0)` are deliberate: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use glam::{Vec2, Vec3};
 
 use crate::microfacet::{fresnel_dielectric, fresnel_schlick, reflect, refract, Ggx};
@@ -226,8 +229,9 @@ pub enum SurfaceBsdf {
     },
     /// Plastic: a Lambertian base under a GGX dielectric coating.
     ///
-    /// The approximation: f = D·G2·F(wo·h) / (4 cos θo cos θi)
-    /// + albedo/π · (1 − F(cos θo)) · (1 − F(cos θi)), with F the exact
+    /// The approximation:
+    /// `f = D·G2·F(wo·h) / (4 cos θo cos θi) + albedo/π · (1 − F(cos θo)) · (1 − F(cos θi))`,
+    /// with F the exact
     /// dielectric Fresnel of `eta`. The diffuse term is weighted by the
     /// Fresnel transmittance of both directions, which keeps it reciprocal
     /// and the sum energy-bounded (no internal inter-reflection is
@@ -619,7 +623,7 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
         let pdf = g.pdf_visible(wo, wm) * (wi_m.abs() / denom) * (1.0 - r);
         (wi, tint * (g.g2(wo, wi) / (g1 * etap * etap)), pdf)
     };
-    if !(pdf > 0.0 && pdf.is_finite()) || !weight.is_finite() {
+    if !(pdf > 0.0 && pdf.is_finite() && weight.is_finite()) {
         return None;
     }
     Some(BsdfSample { wi, weight, pdf, delta: false })

@@ -7,6 +7,9 @@
 //! "Sampling the GGX Distribution of Visible Normals"), which keeps sample
 //! weights bounded by 1 (`G2 / G1`).
 
+// Comparisons like `!(x > 0.0)` are deliberate: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::f32::consts::{FRAC_1_PI, PI};
 
 use glam::{Vec2, Vec3};
@@ -30,7 +33,7 @@ impl Ggx {
     #[inline]
     pub fn new(alpha: f32) -> Option<Ggx> {
         if alpha > 0.0 {
-            Some(Ggx { alpha: alpha.max(MIN_ALPHA).min(1.0) })
+            Some(Ggx { alpha: alpha.clamp(MIN_ALPHA, 1.0) })
         } else {
             None
         }

@@ -65,7 +65,7 @@ fn samples_follow_the_pdf_chi_square() {
     let mut rng = Rng(12);
     let mut worst = (0.0f64, String::new());
     for c in all_cases() {
-        if c.bsdf.is_delta() || !(alpha_of(&c.bsdf) >= 0.1) {
+        if c.bsdf.is_delta() || alpha_of(&c.bsdf) < 0.1 {
             continue;
         }
         let mut wos = vec![dir(0.0, 0.0), dir(45f32.to_radians(), 0.4), dir(80f32.to_radians(), 1.1)];

@@ -10,6 +10,7 @@ use bsdf_common::{all_cases, alpha_of, dir, etap, outgoing_dirs, Rng};
 use dasr_render::microfacet::MIN_ALPHA;
 use dasr_render::SurfaceBsdf;
 use glam::{Vec2, Vec3};
+use std::f32::consts::{PI, TAU};
 use proptest::prelude::*;
 
 fn rel_close(a: f32, b: f32, tol: f32) -> bool {
@@ -114,8 +115,8 @@ fn reflection_is_reciprocal_and_transmission_obeys_eta_squared() {
         }
         let tol = tol_for(&c.bsdf).max(1e-3);
         for _ in 0..3000 {
-            let wo = bsdf_common::dir((rng.f32() * 0.99 * std::f32::consts::PI).max(1e-3), rng.f32() * 6.28);
-            let wi = bsdf_common::dir((rng.f32() * 0.99 * std::f32::consts::PI).max(1e-3), rng.f32() * 6.28);
+            let wo = bsdf_common::dir((rng.f32() * 0.99 * PI).max(1e-3), rng.f32() * TAU);
+            let wi = bsdf_common::dir((rng.f32() * 0.99 * PI).max(1e-3), rng.f32() * TAU);
             if !c.bsdf.is_transmissive() && wo.z * wi.z < 0.0 {
                 assert_eq!(c.bsdf.eval(wo, wi), Vec3::ZERO, "{}: reflection-only BSDF transmits", c.name);
                 continue;
@@ -210,8 +211,8 @@ fn two_sided_surfaces_mirror_the_frame() {
             continue;
         }
         for _ in 0..200 {
-            let wo = dir(rng.f32() * 1.5, rng.f32() * 6.28);
-            let wi = dir(rng.f32() * 1.5, rng.f32() * 6.28);
+            let wo = dir(rng.f32() * 1.5, rng.f32() * TAU);
+            let wi = dir(rng.f32() * 1.5, rng.f32() * TAU);
             let flip = |w: Vec3| Vec3::new(w.x, w.y, -w.z);
             assert_eq!(c.bsdf.eval(wo, wi), c.bsdf.eval(flip(wo), flip(wi)), "{}", c.name);
             assert_eq!(c.bsdf.pdf(wo, wi), c.bsdf.pdf(flip(wo), flip(wi)), "{}", c.name);
@@ -273,8 +274,8 @@ fn bad_parameters_never_give_nan() {
             ];
             for b in bsdfs {
                 for _ in 0..50 {
-                    let wo = dir(rng.f32() * 3.14, rng.f32() * 6.28);
-                    let wi = dir(rng.f32() * 3.14, rng.f32() * 6.28);
+                    let wo = dir(rng.f32() * PI, rng.f32() * TAU);
+                    let wi = dir(rng.f32() * PI, rng.f32() * TAU);
                     assert_finite(&format!("{b:?}"), &b, wo, wi, rng.vec2(), rng.f32());
                 }
             }
