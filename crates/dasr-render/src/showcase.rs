@@ -139,11 +139,11 @@ fn library() -> Scene {
     let wall = b.diffuse_textured("wallpaper", Texture::Noise { a: Vec3::new(0.55, 0.5, 0.4), b: Vec3::new(0.7, 0.65, 0.52), scale: 12.0, octaves: 3, seed: 5 });
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     let shelf_mat = b.diffuse_textured("shelf", wood(2, true));
-    let lamp = b.emitter("panel", Vec3::splat(6.0));
+    let lamp = b.emitter("panel", Vec3::splat(15.0));
     let size = Vec3::new(6.0, 3.0, 6.0);
     b.room(size, floor, wall, ceiling, &[Window { wall: 1, u: (0.35, 0.75), v: (0.3, 0.85) }], 0.5);
-    b.environment(Environment::Sky { zenith: Vec3::new(1.2, 1.5, 2.2), horizon: Vec3::new(2.5, 2.4, 2.2), ground: Vec3::splat(0.3) });
-    b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.5, -Vec3::Z * 0.5, lamp).flipped());
+    b.environment(Environment::Sky { zenith: Vec3::new(3.0, 3.8, 5.5), horizon: Vec3::new(6.0, 5.8, 5.3), ground: Vec3::splat(0.8) });
+    b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.6, -Vec3::Z * 0.6, lamp).flipped());
     let book_colours: Vec<Vec3> = (0..6).map(|_| rng.hue(0.7, 0.5)).collect();
     let book_mats: Vec<_> = book_colours.iter().enumerate().map(|(i, &c)| b.glossy(&format!("book{i}"), c, 0.4)).collect();
     // Two bookcases: along the back wall and the left wall.
@@ -218,7 +218,7 @@ fn dining() -> Scene {
     let wall = b.diffuse("wall", Vec3::new(0.7, 0.6, 0.5));
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     b.room(Vec3::new(5.0, 3.0, 5.0), floor, wall, ceiling, &[Window { wall: 2, u: (0.55, 0.9), v: (0.35, 0.85) }], 1.0);
-    b.environment(Environment::Sky { zenith: Vec3::new(0.6, 0.8, 1.4), horizon: Vec3::new(1.6, 1.5, 1.3), ground: Vec3::splat(0.2) });
+    b.environment(Environment::Sky { zenith: Vec3::new(1.5, 2.0, 3.5), horizon: Vec3::new(4.0, 3.8, 3.3), ground: Vec3::splat(0.5) });
     let table = b.glossy_textured("table", wood(7, true), 0.08);
     let cloth = b.diffuse("runner", Vec3::new(0.6, 0.1, 0.1));
     let mut t = shapes::cuboid(Vec3::new(-1.0, 0.72, -0.6), Vec3::new(1.0, 0.77, 0.6), table);
@@ -244,12 +244,12 @@ fn dining() -> Scene {
     let bottle = [Vec2::new(0.0, 0.0), Vec2::new(0.06, 0.0), Vec2::new(0.065, 0.02), Vec2::new(0.065, 0.2), Vec2::new(0.05, 0.25), Vec2::new(0.018, 0.3), Vec2::new(0.016, 0.36), Vec2::new(0.0, 0.36)];
     b.add(shapes::lathe(Vec3::new(-0.1, 0.772, 0.0), &bottle, 32, green_glass));
     // Pendant lamp.
-    let lamp = b.emitter("lamp", Vec3::splat(12.0));
+    let lamp = b.emitter("lamp", Vec3::splat(30.0));
     let shade = b.conductor("shade", Vec3::new(0.2, 0.2, 0.22), 0.3);
     b.add(shapes::quad(Vec3::new(0.0, 1.9, 0.0), Vec3::X * 0.2, Vec3::Z * 0.2, lamp).flipped());
     b.add(shapes::rod(Vec3::new(0.0, 1.91, 0.0), Vec3::new(0.0, 3.0, 0.0), 0.008, 6, shade));
     b.add(shapes::cone(Vec3::new(0.0, 1.9, 0.0), Vec3::new(0.0, 2.1, 0.0), 0.3, 24, shade));
-    b.camera(Vec3::new(0.2, 1.35, 1.6), Vec3::new(-0.05, 0.82, 0.0), 42.0);
+    b.camera(Vec3::new(0.25, 1.25, 1.25), Vec3::new(-0.05, 0.84, 0.0), 40.0);
     b.finish()
 }
 
@@ -259,7 +259,7 @@ fn stairway() -> Scene {
     let floor = b.diffuse_textured("tiles", Texture::Checker { a: Vec3::new(0.6, 0.55, 0.5), b: Vec3::new(0.3, 0.27, 0.25), scale: 2.0 });
     let stone = b.glossy("stone", Vec3::new(0.6, 0.58, 0.55), 0.35);
     let metal = b.conductor("rail", Vec3::new(0.8, 0.8, 0.82), 0.25);
-    let lamp = b.emitter("hidden lamp", Vec3::new(30.0, 26.0, 20.0));
+    let lamp = b.emitter("hidden lamp", Vec3::new(60.0, 52.0, 40.0));
     let size = Vec3::new(4.0, 6.0, 6.0);
     b.room(size, floor, plaster, plaster, &[], 1.0);
     // Stairs up along +Z on the left, to a landing at the back.
@@ -365,8 +365,8 @@ fn monkey() -> Scene {
     b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.6, -Vec3::Z * 0.6, lamp).flipped());
     b.add(shapes::cylinder(Vec3::ZERO, Vec3::Y * 0.6, 0.35, 32, true, plinth));
     let head = head_mesh(fur);
-    b.place(head, Affine3A::from_rotation_translation(Quat::from_rotation_y(-0.35), Vec3::new(-0.25, 1.15, 0.0)), Some(Vec3::new(0.5, 0.08, 0.0)));
-    b.camera(Vec3::new(0.0, 1.4, 3.2), Vec3::new(0.0, 1.0, 0.0), 45.0);
+    b.place(head, Affine3A::from_rotation_translation(Quat::from_rotation_y(-0.35), Vec3::new(-0.25, 1.15, 0.0)), Some(Vec3::new(0.25, 0.05, 0.0)));
+    b.camera(Vec3::new(0.0, 1.45, 2.3), Vec3::new(0.0, 1.05, 0.0), 50.0);
     b.scene.camera.shutter_open = 0.0;
     b.scene.camera.shutter_close = 1.0;
     b.finish()
