@@ -1,0 +1,37 @@
+//! The equal-quality (EQ) search of Table 1 and Fig. 6: for one test view,
+//! the smallest integer uniform spp whose denoised error is at or below a
+//! target (the error of our method).
+//!
+//! It scans spp = 1, 2, 3, … in order and stops at the first count that
+//! meets the target. Uniform renders nest (k + 1 spp is k spp plus one more
+//! sample per pixel, see `Renderer::render_more`), so the caller's evaluator
+//! renders one more spp per step and the search renders exactly the answer's
+//! samples — no more counts than needed — at the price of one denoiser run
+//! per step. It makes no monotonicity assumption: it returns the definition.
+
+/// The result of an EQ search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EqualQuality {
+    /// The smallest spp meeting the target, `None` if even `max_spp` did not.
+    pub spp: Option<u32>,
+    /// Every (spp, error) evaluated, in order.
+    pub evaluations: Vec<(u32, f64)>,
+}
+
+/// Scans uniform spp from 1 to `max_spp`; `error(spp)` renders (continuing
+/// the previous render) and returns the denoised error at that count.
+pub fn equal_quality_spp<E>(
+    target: f64,
+    max_spp: u32,
+    mut error: impl FnMut(u32) -> Result<f64, E>,
+) -> Result<EqualQuality, E> {
+    let mut evaluations = Vec::new();
+    for spp in 1..=max_spp {
+        let e = error(spp)?;
+        evaluations.push((spp, e));
+        if e <= target {
+            return Ok(EqualQuality { spp: Some(spp), evaluations });
+        }
+    }
+    Ok(EqualQuality { spp: None, evaluations })
+}
