@@ -20,6 +20,10 @@ use crate::error::Result;
 use crate::input::InitialRender;
 use crate::variance::RELATIVE_EPSILON;
 
+/// Relative errors below this are rounding noise and count as zero (f32
+/// rounding of a filtered constant gives relative errors near 1e-14).
+pub const ROUNDING_FLOOR: f32 = 1e-9;
+
 /// Parameters of the SURE sampler.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SureConfig {
@@ -93,7 +97,9 @@ pub fn sure_density(input: &InitialRender, cfg: &SureConfig) -> Vec<f32> {
         .map(|(s, f)| {
             let rel = s.max(Vec3::ZERO) / (*f * *f + Vec3::splat(RELATIVE_EPSILON));
             let d = rel.x + rel.y + rel.z;
-            [if d.is_finite() { d } else { 0.0 }]
+            // Below ROUNDING_FLOOR the estimate is f32 rounding of (F(y) − y)²
+            // on a noise-free image, not error.
+            [if d.is_finite() && d > ROUNDING_FLOOR { d } else { 0.0 }]
         })
         .collect();
     let guide = Guide::new(input.width, input.height, &input.albedo, &input.normal, &input.depth, &cfg.smoothing);
