@@ -30,6 +30,7 @@ pub mod mesh_validation;
 pub mod obj;
 pub mod microfacet;
 pub mod output;
+pub mod procedural;
 pub mod render;
 pub mod sampler;
 pub mod scene;
