@@ -24,7 +24,9 @@
 
 use glam::{Vec2, Vec3};
 
-use crate::microfacet::{fresnel_dielectric, fresnel_schlick, reflect, refract, Ggx};
+use crate::microfacet::{
+    fresnel_diffuse_reflectance, fresnel_dielectric, fresnel_schlick, reflect, refract, Ggx, FRESNEL_DIFFUSE_MAX_ETA,
+};
 use crate::textures::{Texture, TextureId};
 use crate::warp::{cosine_hemisphere_pdf, square_to_cosine_hemisphere};
 
@@ -229,13 +231,19 @@ pub enum SurfaceBsdf {
     },
     /// Plastic: a Lambertian base under a GGX dielectric coating.
     ///
-    /// The approximation:
-    /// `f = D·G2·F(wo·h) / (4 cos θo cos θi) + albedo/π · (1 − F(cos θo)) · (1 − F(cos θi))`,
-    /// with F the exact
-    /// dielectric Fresnel of `eta`. The diffuse term is weighted by the
-    /// Fresnel transmittance of both directions, which keeps it reciprocal
-    /// and the sum energy-bounded (no internal inter-reflection is
-    /// modelled, so it slightly under-estimates the base).
+    /// The model (Mitsuba's `plastic`/`roughplastic` with `nonlinear = true`,
+    /// except that the base is seen through the *smooth* Fresnel
+    /// transmittance rather than tabulated rough transmittances):
+    /// `f = D·G2·F(wo·h) / (4 cos θo cos θi)
+    ///    + (1 − F(cos θo)) · (1 − F(cos θi)) · a / (1 − a·R_int) / (π η²)`,
+    /// with F the exact dielectric Fresnel of `eta`, a the albedo and R_int
+    /// the coating's internal diffuse reflectance (light bouncing between
+    /// base and coating). It is reciprocal, and a white smooth coating
+    /// (`alpha == 0`) conserves energy exactly. Rough coatings lose energy
+    /// where the rough lobe reflects less than the smooth F(cos θo) that the
+    /// base is weighted by: under 5% up to θo = 45°, but up to ~25% at
+    /// grazing angles (alpha 0.5, θo = 80°). It never creates energy.
+    /// `eta` is clamped to [1, 4].
     Glossy {
         /// Base (diffuse) reflectance.
         albedo: Vec3,
@@ -307,7 +315,7 @@ impl SurfaceBsdf {
             },
             SurfaceBsdf::Glossy { albedo, alpha, eta } => {
                 let (wo, wi) = two_sided(wo, wi);
-                glossy_eval(albedo, Ggx::new(alpha), sane_eta(eta), wo, wi)
+                Plastic::new(albedo, alpha, eta).eval(wo, wi)
             }
         }
     }
@@ -338,7 +346,7 @@ impl SurfaceBsdf {
             },
             SurfaceBsdf::Glossy { albedo, alpha, eta } => {
                 let (wo, wi) = two_sided(wo, wi);
-                glossy_pdf(albedo, Ggx::new(alpha), sane_eta(eta), wo, wi)
+                Plastic::new(albedo, alpha, eta).pdf(wo, wi)
             }
         }
     }
@@ -363,7 +371,7 @@ impl SurfaceBsdf {
                         None => mirror_sample(f0, wo_up),
                     },
                     SurfaceBsdf::Glossy { albedo, alpha, eta } => {
-                        glossy_sample(albedo, Ggx::new(alpha), sane_eta(eta), wo_up, u, uc)
+                        Plastic::new(albedo, alpha, eta).sample(wo_up, u, uc)
                     }
                     SurfaceBsdf::Dielectric { .. } => None,
                 };
@@ -631,80 +639,113 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
 
 // --- Glossy (plastic) ----------------------------------------------------------
 
-/// Probability of sampling the coating rather than the base: the estimated
-/// share F(cos θo) : (1 − F(cos θo)) · mean(albedo), at least
-/// [`GLOSSY_MIN_SPECULAR_PROB`] while the coating reflects anything.
-#[inline]
-fn glossy_specular_prob(albedo: Vec3, eta: f32, cos_o: f32) -> f32 {
-    let ws = fresnel_dielectric(cos_o, eta);
-    // Below this the coating is index-matched in all but rounding.
-    if ws < 1e-6 {
-        return 0.0;
-    }
-    let wd = (1.0 - ws) * (albedo.x + albedo.y + albedo.z) * (1.0 / 3.0);
-    if wd <= 0.0 {
-        1.0
-    } else {
-        (ws / (ws + wd)).max(GLOSSY_MIN_SPECULAR_PROB)
-    }
+/// A glossy coating's index is kept in [1, FRESNEL_DIFFUSE_MAX_ETA]: a
+/// coating optically thinner than the outside (η < 1) would reflect more
+/// than the smooth Fresnel the base is weighted by (total internal
+/// reflection at tilted microfacets) and so create energy, and above the
+/// table's range the internal reflectance is unknown.
+const GLOSSY_ETA_MIN: f32 = 1.0;
+
+/// The two lobes of a glossy surface, with the per-point constants of the
+/// base computed once per call.
+struct Plastic {
+    ggx: Option<Ggx>,
+    eta: f32,
+    /// albedo / (1 − albedo · R_int) / η²: the base seen through the
+    /// coating, summed over internal bounces.
+    base: Vec3,
+    /// Probability-free estimate of the base's directional albedo factor
+    /// (1 − R_int) · a / (1 − a · R_int) for the mean albedo a.
+    base_albedo: f32,
 }
 
-#[inline]
-fn glossy_eval(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, wi: Vec3) -> Vec3 {
-    if wo.z <= COS_EPS || wi.z <= COS_EPS {
-        return Vec3::ZERO;
+impl Plastic {
+    #[inline]
+    fn new(albedo: Vec3, alpha: f32, eta: f32) -> Plastic {
+        let eta = sane_eta(eta).clamp(GLOSSY_ETA_MIN, FRESNEL_DIFFUSE_MAX_ETA);
+        let r_int = fresnel_diffuse_reflectance(1.0 / eta);
+        let base = albedo / ((Vec3::ONE - albedo * r_int) * (eta * eta));
+        let a = (albedo.x + albedo.y + albedo.z) * (1.0 / 3.0);
+        let base_albedo = (1.0 - r_int) * a / (1.0 - a * r_int);
+        Plastic { ggx: Ggx::new(alpha), eta, base, base_albedo }
     }
-    let t = (1.0 - fresnel_dielectric(wo.z, eta)) * (1.0 - fresnel_dielectric(wi.z, eta));
-    let mut f = albedo * (t * wi.z * std::f32::consts::FRAC_1_PI);
-    if let Some(g) = g {
-        let h = (wo + wi).normalize();
-        f += Vec3::splat(g.d(h) * g.g2(wo, wi) * fresnel_dielectric(wo.dot(h), eta) / (4.0 * wo.z));
-    }
-    f
-}
 
-#[inline]
-fn glossy_pdf(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, wi: Vec3) -> f32 {
-    if wo.z <= COS_EPS || wi.z <= COS_EPS {
-        return 0.0;
-    }
-    let ps = glossy_specular_prob(albedo, eta, wo.z);
-    let mut pdf = (1.0 - ps) * cosine_hemisphere_pdf(wi.z);
-    if let Some(g) = g {
-        let h = (wo + wi).normalize();
-        pdf += ps * g.g1(wo) * g.d(h) / (4.0 * wo.z);
-    }
-    pdf
-}
-
-#[inline]
-fn glossy_sample(albedo: Vec3, g: Option<Ggx>, eta: f32, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
-    if wo.z <= COS_EPS {
-        return None;
-    }
-    let ps = glossy_specular_prob(albedo, eta, wo.z);
-    let wi = if uc < ps {
-        match g {
-            Some(g) => reflect(wo, g.sample_visible(wo, u)),
-            None => {
-                let f = fresnel_dielectric(wo.z, eta);
-                return Some(BsdfSample { wi: mirror(wo), weight: Vec3::splat(f / ps), pdf: ps, delta: true });
-            }
+    /// Probability of sampling the coating rather than the base: the
+    /// estimated share F(cos θo) : (1 − F(cos θo)) · base albedo, at least
+    /// [`GLOSSY_MIN_SPECULAR_PROB`] while the coating reflects anything.
+    #[inline]
+    fn specular_prob(&self, cos_o: f32) -> f32 {
+        let ws = fresnel_dielectric(cos_o, self.eta);
+        // Below this the coating is index-matched in all but rounding.
+        if ws < 1e-6 {
+            return 0.0;
         }
-    } else {
-        square_to_cosine_hemisphere(u)
-    };
-    if wi.z <= COS_EPS {
-        return None;
+        let wd = (1.0 - ws) * self.base_albedo;
+        if wd <= 0.0 {
+            1.0
+        } else {
+            (ws / (ws + wd)).max(GLOSSY_MIN_SPECULAR_PROB)
+        }
     }
-    // One-sample MIS over the lobes: the full f over the full mixture pdf.
-    let pdf = glossy_pdf(albedo, g, eta, wo, wi);
-    if !(pdf > 0.0 && pdf.is_finite()) {
-        return None;
+
+    #[inline]
+    fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        if wo.z <= COS_EPS || wi.z <= COS_EPS {
+            return Vec3::ZERO;
+        }
+        let eta = self.eta;
+        let t = (1.0 - fresnel_dielectric(wo.z, eta)) * (1.0 - fresnel_dielectric(wi.z, eta));
+        let mut f = self.base * (t * wi.z * std::f32::consts::FRAC_1_PI);
+        if let Some(g) = self.ggx {
+            let h = (wo + wi).normalize();
+            f += Vec3::splat(g.d(h) * g.g2(wo, wi) * fresnel_dielectric(wo.dot(h), eta) / (4.0 * wo.z));
+        }
+        f
     }
-    let weight = glossy_eval(albedo, g, eta, wo, wi) / pdf;
-    if !weight.is_finite() {
-        return None;
+
+    #[inline]
+    fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        if wo.z <= COS_EPS || wi.z <= COS_EPS {
+            return 0.0;
+        }
+        let ps = self.specular_prob(wo.z);
+        let mut pdf = (1.0 - ps) * cosine_hemisphere_pdf(wi.z);
+        if let Some(g) = self.ggx {
+            let h = (wo + wi).normalize();
+            pdf += ps * g.g1(wo) * g.d(h) / (4.0 * wo.z);
+        }
+        pdf
     }
-    Some(BsdfSample { wi, weight, pdf, delta: false })
+
+    #[inline]
+    fn sample(&self, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
+        if wo.z <= COS_EPS {
+            return None;
+        }
+        let ps = self.specular_prob(wo.z);
+        let wi = if uc < ps {
+            match self.ggx {
+                Some(g) => reflect(wo, g.sample_visible(wo, u)),
+                None => {
+                    let f = fresnel_dielectric(wo.z, self.eta);
+                    return Some(BsdfSample { wi: mirror(wo), weight: Vec3::splat(f / ps), pdf: ps, delta: true });
+                }
+            }
+        } else {
+            square_to_cosine_hemisphere(u)
+        };
+        if wi.z <= COS_EPS {
+            return None;
+        }
+        // One-sample MIS over the lobes: the full f over the full mixture pdf.
+        let pdf = self.pdf(wo, wi);
+        if !(pdf > 0.0 && pdf.is_finite()) {
+            return None;
+        }
+        let weight = self.eval(wo, wi) / pdf;
+        if !weight.is_finite() {
+            return None;
+        }
+        Some(BsdfSample { wi, weight, pdf, delta: false })
+    }
 }

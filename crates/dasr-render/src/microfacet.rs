@@ -11,6 +11,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::f32::consts::{FRAC_1_PI, PI};
+use std::sync::OnceLock;
 
 use glam::{Vec2, Vec3};
 
@@ -153,6 +154,57 @@ pub fn fresnel_dielectric(cos_theta_i: f32, eta: f32) -> f32 {
         f.clamp(0.0, 1.0)
     } else {
         1.0
+    }
+}
+
+/// Largest relative index tabulated by [`fresnel_diffuse_reflectance`];
+/// larger indices use its value.
+pub const FRESNEL_DIFFUSE_MAX_ETA: f32 = 4.0;
+
+const FDR_TABLE_SIZE: usize = 256;
+
+/// F̄(η) on η = 1 ..= [`FRESNEL_DIFFUSE_MAX_ETA`], built on first use by a
+/// 4096-point midpoint rule (f64 accumulation); linear interpolation in
+/// the table is accurate to about 1e-4.
+fn fdr_table() -> &'static [f32; FDR_TABLE_SIZE] {
+    static TABLE: OnceLock<[f32; FDR_TABLE_SIZE]> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = [0.0f32; FDR_TABLE_SIZE];
+        const N: usize = 4096;
+        for (i, v) in t.iter_mut().enumerate() {
+            let eta = 1.0 + (FRESNEL_DIFFUSE_MAX_ETA - 1.0) * i as f32 / (FDR_TABLE_SIZE - 1) as f32;
+            let mut sum = 0.0f64;
+            for k in 0..N {
+                let mu = (k as f32 + 0.5) / N as f32;
+                sum += 2.0 * mu as f64 * fresnel_dielectric(mu, eta) as f64;
+            }
+            *v = (sum / N as f64) as f32;
+        }
+        t
+    })
+}
+
+/// Diffuse Fresnel reflectance F̄(η) = ∫₀¹ 2μ F(μ, η) dμ: the fraction of
+/// uniform (cosine-weighted) light arriving from the side of index 1 that
+/// the interface reflects. For η < 1 it uses the identity
+/// F̄(η) = 1 − η² (1 − F̄(1/η)), so the internal diffuse reflectance of a
+/// coating of index η is `fresnel_diffuse_reflectance(1 / η)`.
+pub fn fresnel_diffuse_reflectance(eta: f32) -> f32 {
+    if !(eta > 0.0) {
+        return 0.0;
+    }
+    let lookup = |eta: f32| {
+        let x = ((eta.min(FRESNEL_DIFFUSE_MAX_ETA) - 1.0) / (FRESNEL_DIFFUSE_MAX_ETA - 1.0)
+            * (FDR_TABLE_SIZE - 1) as f32)
+            .max(0.0);
+        let i = (x as usize).min(FDR_TABLE_SIZE - 2);
+        let t = fdr_table();
+        t[i] + (t[i + 1] - t[i]) * (x - i as f32)
+    };
+    if eta >= 1.0 {
+        lookup(eta)
+    } else {
+        (1.0 - eta * eta * (1.0 - lookup(1.0 / eta))).clamp(0.0, 1.0)
     }
 }
 

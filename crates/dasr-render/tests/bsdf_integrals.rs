@@ -15,6 +15,7 @@
 mod bsdf_common;
 
 use bsdf_common::{all_cases, alpha_of, chi_square, dir, etap, integrate_sphere, integrate_sphere3, outgoing_dirs, Rng};
+use dasr_render::microfacet::{fresnel_dielectric, fresnel_diffuse_reflectance};
 use dasr_render::SurfaceBsdf;
 use glam::Vec3;
 
@@ -180,7 +181,48 @@ fn energy_is_conserved_exactly_where_it_must_be() {
     assert!(nd.x > 0.99, "rough white conductor a=0.05: {nd}");
     let (nd, _, _) = mc_albedo(&SurfaceBsdf::Dielectric { eta: 1.5, alpha: 0.05, tint: Vec3::ONE }, wo, n, &mut rng);
     assert!(nd.x > 0.99, "rough glass a=0.05: {nd}");
-    // The glossy base shows through the coating: white plastic keeps most energy.
-    let (nd, d, _) = mc_albedo(&SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha: 0.3, eta: 1.5 }, wo, n, &mut rng);
-    assert!((nd + d).x > 0.85, "white plastic: {}", nd + d);
+    // White plastic: a smooth coating conserves energy exactly (the
+    // internal bounces return what the coating's Fresnel holds back) for any
+    // index; rough coatings stay within 10% of 1 up to 45°.
+    for eta in [1.2f32, 1.5, 2.4, 4.0] {
+        for deg in [0.0f32, 45.0, 80.0] {
+            let wo = dir(deg.to_radians(), 0.1);
+            let b = SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha: 0.0, eta };
+            let grid = integrate_sphere(GRID_SMOOTH, GRID_SMOOTH, |wi| b.eval(wo, wi).x as f64);
+            let total = grid + fresnel_dielectric(wo.z, eta) as f64;
+            assert!((total - 1.0).abs() < 2e-3, "smooth white plastic eta={eta} at {deg}°: albedo {total}");
+            // (Common plastics; at η = 2.4 and alpha 1 the rough lobe's
+            // single-scattering loss alone is 12% at normal incidence.)
+            for alpha in [0.1f32, 0.5, 1.0].into_iter().filter(|_| eta <= 1.5) {
+                let b = SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha, eta };
+                let (nd, d, _) = mc_albedo(&b, wo, n, &mut rng);
+                // The base is weighted by the smooth transmittance 1 − F(cos θo),
+                // but at grazing angles a rough coating reflects far less than
+                // F(cos θo): energy is lost there (documented approximation).
+                let low = if deg < 60.0 { 0.9 } else { 0.5 };
+                assert!((low..1.01).contains(&(nd + d).x), "rough white plastic eta={eta} a={alpha} at {deg}°: {}", nd + d);
+            }
+        }
+    }
+}
+
+const GRID_SMOOTH: usize = 200;
+
+#[test]
+fn diffuse_fresnel_reflectance_matches_quadrature() {
+    for eta in [1.0f32, 1.05, 1.33, 1.5, 2.0, 2.4, 3.9, 1.0 / 1.5, 0.5, 0.3] {
+        let n = 200_000;
+        let direct: f64 = (0..n)
+            .map(|k| {
+                let mu = (k as f32 + 0.5) / n as f32;
+                2.0 * mu as f64 * fresnel_dielectric(mu, eta) as f64
+            })
+            .sum::<f64>()
+            / n as f64;
+        let table = fresnel_diffuse_reflectance(eta) as f64;
+        assert!((table - direct).abs() < 2e-4, "F̄({eta}) = {table}, quadrature {direct}");
+    }
+    // Glass: 9.2% of diffuse light is reflected from outside, 59.6% from inside.
+    assert!((fresnel_diffuse_reflectance(1.5) - 0.0918).abs() < 2e-4);
+    assert!((fresnel_diffuse_reflectance(1.0 / 1.5) - 0.5963).abs() < 2e-4);
 }

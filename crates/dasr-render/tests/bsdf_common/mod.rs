@@ -73,6 +73,8 @@ pub fn all_cases() -> Vec<Case> {
         }
     }
     v.push(case("glossy eta=1", SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha: 0.3, eta: 1.0 }));
+    v.push(case("glossy eta=2.4", SurfaceBsdf::Glossy { albedo: Vec3::splat(0.6), alpha: 0.2, eta: 2.4 }));
+    v.push(case("glossy eta=0.7 (clamped)", SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha: 0.2, eta: 0.7 }));
     v
 }
 
