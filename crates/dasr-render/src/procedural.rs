@@ -332,7 +332,8 @@ impl Generator {
             }
             1 => {
                 let stem = self.b.diffuse("stem", Vec3::new(0.2, 0.35, 0.1));
-                let leaf = self.b.glossy("leaf", self.rng.hue(0.7, 0.45) * Vec3::new(0.4, 1.0, 0.4), 0.4);
+                let leaf_colour = self.rng.hue(0.7, 0.45) * Vec3::new(0.4, 1.0, 0.4);
+                let leaf = if self.fx.glossy { self.b.glossy("leaf", leaf_colour, 0.4) } else { self.b.diffuse("leaf", leaf_colour) };
                 let leaves = self.rng.int(5, 12);
                 let seed = self.rng.next_u64();
                 shapes::plant(base, self.rng.range(0.6, 1.6), leaves, seed, stem, leaf)
