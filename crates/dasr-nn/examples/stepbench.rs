@@ -13,7 +13,7 @@ fn main() {
     let mut best = f64::MAX;
     for i in 0..8 {
         let t0 = Instant::now();
-        let y = net.forward(x.clone().traced(grads), Gradients::PARAMS).unwrap();
+        let y = net.forward(x.clone().traced(grads), GradientFlow::PARAMS).unwrap();
         let t1 = t0.elapsed().as_secs_f64();
         let loss = mse_loss(y, t.clone());
         grads = loss.backward();
@@ -29,7 +29,7 @@ fn main() {
     let mut bi = f64::MAX;
     for _ in 0..5 {
         let t0 = Instant::now();
-        let _ = net.forward(xi.clone(), Gradients::PARAMS).unwrap();
+        let _ = net.forward(xi.clone(), GradientFlow::PARAMS).unwrap();
         bi = bi.min(t0.elapsed().as_secs_f64());
     }
     println!("infer 256x256 {:.1} ms", bi * 1e3);

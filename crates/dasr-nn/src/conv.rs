@@ -91,13 +91,20 @@ impl ConvShape {
     fn k(&self) -> usize {
         9 * self.cin
     }
-    /// Pixels per band: about 256 KiB of im2col columns.
+    /// Pixels per band: a multiple of 16 (the gemm micro-kernel's rows) whose im2col
+    /// columns take about `band_bytes()` (fits in L2 next to gemm's packed panels).
     fn band(&self) -> usize {
-        (65536 / self.k()).max(32).min(self.hw().max(1))
+        let target = band_bytes() / (4 * self.k());
+        (target / 16 * 16).clamp(16, 512).min(self.hw().max(1))
     }
     fn bands_per_image(&self) -> usize {
         self.hw().div_ceil(self.band())
     }
+}
+
+fn band_bytes() -> usize {
+    static B: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *B.get_or_init(|| std::env::var("DASR_CONV_BAND_BYTES").ok().and_then(|v| v.parse().ok()).unwrap_or(128 << 10))
 }
 
 /// Writes the im2col columns of pixels `p0..p1` of one image (`cin` planes of `h x w`):
@@ -156,6 +163,27 @@ pub fn conv3x3_forward(
     assert_eq!(out.len(), s.n * s.cout * hw);
     assert!(bias.is_none_or(|b| b.len() == s.cout));
     assert!(!accumulate || (bias.is_none() && act == Nonlinearity::Identity));
+    if s.n == 0 || hw == 0 || s.cout == 0 {
+        return;
+    }
+    if s.cin > 0 && crate::conv_direct::available() {
+        return crate::conv_direct::forward(x, s, weight, bias, act, out, accumulate);
+    }
+    conv3x3_forward_gemm(x, s, weight, bias, act, out, accumulate)
+}
+
+/// The portable path of [`conv3x3_forward`]: banded im2col + gemm.
+pub fn conv3x3_forward_gemm(
+    x: &[f32],
+    s: ConvShape,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    act: Nonlinearity,
+    out: &mut [f32],
+    accumulate: bool,
+) {
+    let hw = s.hw();
+    let k = s.k();
     if s.n == 0 || hw == 0 || s.cout == 0 {
         return;
     }
@@ -280,6 +308,16 @@ pub fn conv3x3_backward(
         let sx = ConvShape { n: s.n, cin: s.cout, cout: s.cin, h: s.h, w: s.w };
         conv3x3_forward(dpre, sx, &wt, None, Nonlinearity::Identity, dx, true);
     }
+    if s.cin > 0 && crate::conv_direct::available() {
+        return crate::conv_direct::weight_grad(x, dpre, s, dw, db);
+    }
+    weight_grad_gemm(x, dpre, s, dw, db);
+}
+
+/// The portable weight gradient: banded im2col + gemm.
+fn weight_grad_gemm(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &mut [f32]) {
+    let hw = s.hw();
+    let k = s.k();
     if s.cin == 0 {
         for (co, d) in db.iter_mut().enumerate() {
             *d += (0..s.n).map(|i| dpre[(i * s.cout + co) * hw..][..hw].iter().sum::<f32>()).sum::<f32>();
@@ -569,4 +607,46 @@ pub fn conv3x3<T: Tape<f32, Cpu>>(
     });
     fm.data = y;
     Ok(fm)
+}
+
+#[cfg(test)]
+mod path_tests {
+    use super::*;
+    use crate::feature_map::testing::values;
+
+    /// The AVX-512 direct kernels (used when available) against the portable gemm path.
+    #[test]
+    fn direct_kernels_match_the_gemm_path() {
+        if !crate::conv_direct::available() {
+            return;
+        }
+        for s in [
+            ConvShape { n: 2, cin: 5, cout: 7, h: 9, w: 37 },
+            ConvShape { n: 1, cin: 3, cout: 13, h: 6, w: 70 },
+            ConvShape { n: 3, cin: 8, cout: 1, h: 4, w: 4 },
+            ConvShape { n: 1, cin: 2, cout: 3, h: 20, w: 1 },
+        ] {
+            let hw = s.h * s.w;
+            let x = values(s.n * s.cin * hw, 1);
+            let w = values(s.cout * s.cin * 9, 2);
+            let b = values(s.cout, 3);
+            for act in [Nonlinearity::Identity, Nonlinearity::Relu, Nonlinearity::LeakyRelu(0.1)] {
+                let mut y1 = vec![0.0; s.n * s.cout * hw];
+                let mut y2 = y1.clone();
+                conv3x3_forward(&x, s, &w, Some(&b), act, &mut y1, false);
+                conv3x3_forward_gemm(&x, s, &w, Some(&b), act, &mut y2, false);
+                for (a, e) in y1.iter().zip(&y2) {
+                    assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} {act:?}: {a} vs {e}");
+                }
+            }
+            let dy = values(s.n * s.cout * hw, 4);
+            let (mut w1, mut b1) = (vec![0.0; w.len()], vec![0.0; b.len()]);
+            let (mut w2, mut b2) = (w1.clone(), b1.clone());
+            crate::conv_direct::weight_grad(&x, &dy, s, &mut w1, &mut b1);
+            weight_grad_gemm(&x, &dy, s, &mut w2, &mut b2);
+            for (a, e) in w1.iter().zip(&w2).chain(b1.iter().zip(&b2)) {
+                assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} dw: {a} vs {e}");
+            }
+        }
+    }
 }

@@ -3,6 +3,7 @@
 
 pub mod architecture;
 pub mod conv;
+mod conv_direct;
 pub mod padding;
 pub mod unet;
 pub mod sampling_map;

@@ -9,7 +9,7 @@ use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
 use crate::preprocess::{InputNormalisation, CHANNELS};
 use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
-use crate::unet::{Gradients, UNet};
+use crate::unet::{GradientFlow, UNet};
 
 fn check_io<A: Architecture>(out: usize) -> Result<()> {
     if A::IN != CHANNELS || A::OUT != out {
@@ -18,7 +18,7 @@ fn check_io<A: Architecture>(out: usize) -> Result<()> {
     Ok(())
 }
 
-fn run<A: Architecture, T: Tape<f32, Cpu>>(unet: &UNet<A>, norm: &InputNormalisation, x: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+fn run<A: Architecture, T: Tape<f32, Cpu>>(unet: &UNet<A>, norm: &InputNormalisation, x: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
     let dev = x.device().clone();
     let f = FeatureMap::from_tensor(x, grads.input);
     let f = norm.apply(f)?;
@@ -44,13 +44,13 @@ impl<A: Architecture> SamplingMapNetwork<A> {
 
     /// Logits x for raw buffers `N x 11 x H x W` (linear colour, albedo, normal, depth,
     /// visibility), differentiable when the input carries a tape.
-    pub fn logits<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+    pub fn logits<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
         run(&self.unet, &self.normalisation, buffers, grads)
     }
 
     /// Inference: the integer map of additional samples (Eq. 1).
     pub fn sampling_map(&self, buffers: &Tensor4, cfg: &SamplingMapConfig) -> Result<SamplingMap> {
-        let x = self.logits(buffers.clone(), Gradients::PARAMS)?;
+        let x = self.logits(buffers.clone(), GradientFlow::PARAMS)?;
         let (n, _, h, w) = *x.shape();
         normalise_logits(&x.as_vec(), [n, h, w], cfg)
     }
@@ -76,13 +76,13 @@ impl<A: Architecture> Denoiser<A> {
 
     /// Training forward: raw buffers `N x 11 x H x W` -> log(1 + RGB) `N x 3 x H x W`
     /// (compare with [`crate::loss::denoising_loss`]).
-    pub fn forward_log<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+    pub fn forward_log<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
         run(&self.unet, &self.normalisation, buffers, grads)
     }
 
     /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`.
     pub fn denoise(&self, buffers: &Tensor4) -> Result<Tensor4> {
-        let y = self.forward_log(buffers.clone(), Gradients::PARAMS)?;
+        let y = self.forward_log(buffers.clone(), GradientFlow::PARAMS)?;
         let dev = y.device().clone();
         let s = *y.shape();
         let v: Vec<f32> = y.as_vec().into_iter().map(|v| v.exp_m1().max(0.0)).collect();

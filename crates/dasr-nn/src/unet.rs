@@ -19,7 +19,7 @@ use crate::upsample::upsample2x;
 
 /// Which gradients a taped forward pass computes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Gradients {
+pub struct GradientFlow {
     /// Gradient with respect to the network input (needed when the input depends on
     /// another network, as the denoiser's input depends on the sampling map).
     pub input: bool,
@@ -27,7 +27,7 @@ pub struct Gradients {
     pub params: bool,
 }
 
-impl Gradients {
+impl GradientFlow {
     /// Parameters only: training one network on fixed inputs.
     pub const PARAMS: Self = Self { input: false, params: true };
     /// Input only: a frozen network in the middle of a chain.
@@ -116,7 +116,7 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
     /// Runs the network on a feature map of any height and width (padded to a multiple of
     /// 32 internally, cropped back). With an owned tape, `grads` selects which gradients
     /// the backward pass computes; parameter gradients go to `self.params`.
-    pub fn forward_features<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: Gradients) -> Result<FeatureMap<T>> {
+    pub fn forward_features<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: GradientFlow) -> Result<FeatureMap<T>> {
         let [_, c, h, w] = x.shape();
         if c != A::IN {
             return Err(NnError::shape(&format!("{} input", A::NAME), format!("N x {} x H x W", A::IN), &x.shape()));
@@ -172,7 +172,7 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
 
     /// Runs the network on a dfdx tensor `N x IN x H x W`. With `OwnedTape`, this is the
     /// training forward pass (gradients as `grads` says); with `NoneTape`, inference.
-    pub fn forward<T: Tape<f32, Cpu>>(&self, x: Tensor4<T>, grads: Gradients) -> Result<Tensor4<T>> {
+    pub fn forward<T: Tape<f32, Cpu>>(&self, x: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
         let dev = x.device().clone();
         let f = FeatureMap::from_tensor(x, grads.input);
         self.forward_features(f, grads)?.into_tensor(&dev)
@@ -194,11 +194,11 @@ mod tests {
     fn any_size_in_same_size_out() {
         let dev = Cpu::default();
         let net = UNet::<CpuDenoiser>::new(&dev, 1).unwrap();
-        let y = net.forward(input(&dev, 1, 5, 37), Gradients::PARAMS).unwrap();
+        let y = net.forward(input(&dev, 1, 5, 37), GradientFlow::PARAMS).unwrap();
         assert_eq!(*y.shape(), (1, 3, 5, 37));
         assert!(y.as_vec().iter().all(|v| v.is_finite()));
         let bad: Tensor4 = dev.zeros_like(&(1, 4, 8, 8));
-        assert!(matches!(net.forward(bad, Gradients::PARAMS), Err(NnError::Shape { .. })));
+        assert!(matches!(net.forward(bad, GradientFlow::PARAMS), Err(NnError::Shape { .. })));
     }
 
     #[test]
@@ -211,7 +211,7 @@ mod tests {
         let mut grads = net.alloc_grads();
         let mut losses = Vec::new();
         for _ in 0..30 {
-            let y = net.forward(x.clone().traced(grads), Gradients::PARAMS).unwrap();
+            let y = net.forward(x.clone().traced(grads), GradientFlow::PARAMS).unwrap();
             let loss = mse_loss(y, target.clone());
             losses.push(loss.array());
             grads = loss.backward();
@@ -228,10 +228,10 @@ mod tests {
         let x = input(&dev, 1, 8, 8);
         let r: Tensor4 = dev.tensor_from_vec(values(3 * 64, 5), (1, 3, 8, 8));
         let loss_of = |net: &UNet<CpuDenoiser>, x: Tensor4| -> f64 {
-            let y = net.forward(x, Gradients::PARAMS).unwrap();
+            let y = net.forward(x, GradientFlow::PARAMS).unwrap();
             y.as_vec().iter().zip(r.as_vec()).map(|(a, b)| *a as f64 * b as f64).sum()
         };
-        let y = net.forward(x.leaky_trace(), Gradients::ALL).unwrap();
+        let y = net.forward(x.leaky_trace(), GradientFlow::ALL).unwrap();
         let g = (y * r.clone()).sum().backward();
         let gp = g.get(&net.params).as_vec();
         let gx = g.get(&x).as_vec();
@@ -269,7 +269,7 @@ mod tests {
                 let dev = Cpu::default();
                 let net = UNet::<CpuDenoiser>::new(&dev, 4).unwrap();
                 let x = input(&dev, 2, 32, 32);
-                let y = net.forward(x.leaky_trace(), Gradients::ALL).unwrap();
+                let y = net.forward(x.leaky_trace(), GradientFlow::ALL).unwrap();
                 let g = y.square().sum().backward();
                 (g.get(&net.params).as_vec(), g.get(&x).as_vec())
             })

@@ -1,0 +1,318 @@
+//! AVX-512 direct 3x3 convolution: the hot kernel of the forward pass and of the input
+//! gradient. No im2col: the input is copied once into a zero-padded buffer and the
+//! micro-kernel reads shifted rows of it directly. A tile is 6 output channels x up to 64
+//! pixels of one output row (24 accumulators in zmm registers); each of the `9 * cin`
+//! steps loads up to 4 input vectors and broadcasts 6 weights for 24 FMAs.
+//!
+//! Every output value is computed by one tile in a fixed order of (ci, ky, kx), so the
+//! result does not depend on the thread count. The safe reference is the im2col + gemm
+//! path in `conv.rs` (and `reference_conv3x3`); the tests compare all three.
+
+#![allow(unsafe_code)]
+
+use rayon::prelude::*;
+
+use crate::conv::{ConvShape, Nonlinearity};
+use crate::parallel::SharedMut;
+
+/// Output channels per tile.
+const COB: usize = 6;
+/// Extra zeros after the padded input so the last tile's full-width loads stay in bounds.
+const SLACK: usize = 64;
+
+/// Whether this CPU can run the kernel.
+pub(crate) fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *OK.get_or_init(|| std::arch::is_x86_feature_detected!("avx512f") && std::env::var_os("DASR_NO_AVX512").is_none())
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Weights `[cout][cin][9]` repacked as `[cout / 6 blocks][cin][9][6]`, zero-filled.
+fn pack_weights(w: &[f32], cin: usize, cout: usize) -> Vec<f32> {
+    let blocks = cout.div_ceil(COB);
+    let mut p = vec![0.0; blocks * cin * 9 * COB];
+    for co in 0..cout {
+        let (b, c) = (co / COB, co % COB);
+        for ci in 0..cin {
+            for t in 0..9 {
+                p[((b * cin + ci) * 9 + t) * COB + c] = w[(co * cin + ci) * 9 + t];
+            }
+        }
+    }
+    p
+}
+
+/// Output rows per work item: the item pads `ROWS + 2` input rows of every channel into a
+/// per-thread buffer (reused, so no fresh pages), then runs the tiles of its rows.
+const ROWS: usize = 4;
+
+/// Copies input rows `y0 - 1 .. y0 + rows + 1` of `cin` planes (`h x w`) into `buf` as
+/// zero-padded rows of `w + 2`, plane after plane, followed by `SLACK` zeros.
+fn pad_rows(x: &[f32], cin: usize, h: usize, w: usize, y0: usize, rows: usize, buf: &mut Vec<f32>) {
+    let wp = w + 2;
+    let rp = rows + 2;
+    buf.clear();
+    buf.resize(cin * rp * wp + SLACK, 0.0);
+    for ci in 0..cin {
+        for r in 0..rp {
+            let sy = y0 as isize + r as isize - 1;
+            if sy >= 0 && (sy as usize) < h {
+                let src = &x[(ci * h + sy as usize) * w..][..w];
+                buf[(ci * rp + r) * wp + 1..][..w].copy_from_slice(src);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod kernel {
+    use super::COB;
+    use crate::conv::Nonlinearity;
+    use std::arch::x86_64::*;
+
+    /// One tile: `NV` vectors of 16 pixels (the last masked by `tail`) x 6 output channels.
+    ///
+    /// # Safety
+    /// AVX-512F must be available. `src` points at padded input (plane 0, row y, column x0)
+    /// and `src + ci * plane + ky * row + kx + 16 * NV` must be readable for all ci < cin,
+    /// ky, kx < 3. `wts` holds `cin * 9 * 6` values. For each c < `valid`, `out[c]` must be
+    /// writable for the pixels selected by the masks.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn tile<const NV: usize>(
+        src: *const f32,
+        plane: usize,
+        row: usize,
+        cin: usize,
+        wts: *const f32,
+        bias: &[f32; COB],
+        out: &[*mut f32; COB],
+        valid: usize,
+        tail: u16,
+        act: Nonlinearity,
+        accumulate: bool,
+    ) {
+        let mut acc = [[_mm512_setzero_ps(); NV]; COB];
+        for ci in 0..cin {
+            let base = src.add(ci * plane);
+            let wb = wts.add(ci * 9 * COB);
+            for ky in 0..3 {
+                for kx in 0..3 {
+                    let s = base.add(ky * row + kx);
+                    let mut xs = [_mm512_setzero_ps(); NV];
+                    for (v, x) in xs.iter_mut().enumerate() {
+                        *x = _mm512_loadu_ps(s.add(16 * v));
+                    }
+                    let wv = wb.add((ky * 3 + kx) * COB);
+                    for (c, a) in acc.iter_mut().enumerate() {
+                        let b = _mm512_set1_ps(*wv.add(c));
+                        for v in 0..NV {
+                            a[v] = _mm512_fmadd_ps(xs[v], b, a[v]);
+                        }
+                    }
+                }
+            }
+        }
+        let zero = _mm512_setzero_ps();
+        for c in 0..valid {
+            let bv = _mm512_set1_ps(bias[c]);
+            for v in 0..NV {
+                let m: u16 = if v + 1 == NV { tail } else { 0xffff };
+                let p = out[c].add(16 * v);
+                let mut r = _mm512_add_ps(acc[c][v], bv);
+                if accumulate {
+                    r = _mm512_add_ps(r, _mm512_maskz_loadu_ps(m, p));
+                }
+                r = match act {
+                    Nonlinearity::Identity => r,
+                    Nonlinearity::Relu => _mm512_max_ps(r, zero),
+                    Nonlinearity::LeakyRelu(sl) => {
+                        let neg = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(r, zero);
+                        _mm512_mask_blend_ps(neg, _mm512_mul_ps(r, _mm512_set1_ps(sl)), r)
+                    }
+                };
+                _mm512_mask_storeu_ps(p, m, r);
+            }
+        }
+    }
+
+    /// Weight-gradient tile: for 3 output channels and one input channel, the 27 sums
+    /// `sum_{y, x} dy[c][y][x] * xpad[y + ky][x + kx]` over `rows` rows of width `w`,
+    /// added to `acc_out[c * 9 + ky * 3 + kx]`.
+    ///
+    /// # Safety
+    /// AVX-512F must be available. `dy[c]` (c < `valid`) points at `rows` rows of `w`
+    /// values (stride `w`); `xp` at a padded plane with row stride `row` holding `rows + 2`
+    /// rows, readable 16 values past each row's `w + 2` (slack).
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn weight_grad_tile(dy: &[*const f32; 3], valid: usize, xp: *const f32, row: usize, rows: usize, w: usize, acc_out: &mut [f32; 27]) {
+        let mut acc = [[_mm512_setzero_ps(); 9]; 3];
+        for y in 0..rows {
+            let mut x0 = 0;
+            while x0 < w {
+                let rem = w - x0;
+                let m: u16 = if rem >= 16 { 0xffff } else { (1u16 << rem) - 1 };
+                let mut d = [_mm512_setzero_ps(); 3];
+                for c in 0..valid {
+                    d[c] = _mm512_maskz_loadu_ps(m, dy[c].add(y * w + x0));
+                }
+                for ky in 0..3 {
+                    for kx in 0..3 {
+                        let xv = _mm512_maskz_loadu_ps(m, xp.add((y + ky) * row + x0 + kx));
+                        for c in 0..3 {
+                            acc[c][ky * 3 + kx] = _mm512_fmadd_ps(d[c], xv, acc[c][ky * 3 + kx]);
+                        }
+                    }
+                }
+                x0 += 16;
+            }
+        }
+        for c in 0..valid {
+            for t in 0..9 {
+                acc_out[c * 9 + t] += _mm512_reduce_add_ps(acc[c][t]);
+            }
+        }
+    }
+}
+
+/// Same contract as [`crate::conv::conv3x3_forward`]; requires [`available`].
+pub(crate) fn forward(x: &[f32], s: ConvShape, weight: &[f32], bias: Option<&[f32]>, act: Nonlinearity, out: &mut [f32], accumulate: bool) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        assert!(available());
+        let (h, w) = (s.h, s.w);
+        let wp = w + 2;
+        let wts = pack_weights(weight, s.cin, s.cout);
+        let blocks = s.cout.div_ceil(COB);
+        let bands = h.div_ceil(ROWS);
+        let out_ptr = SharedMut(out.as_mut_ptr());
+        (0..s.n * bands).into_par_iter().for_each_init(Vec::new, |buf, item| {
+            let (img, y0) = (item / bands, (item % bands) * ROWS);
+            let rows = (h - y0).min(ROWS);
+            pad_rows(&x[img * s.cin * h * w..(img + 1) * s.cin * h * w], s.cin, h, w, y0, rows, buf);
+            let plane = (rows + 2) * wp;
+            let out_ptr = out_ptr;
+            for y in y0..y0 + rows {
+                let mut x0 = 0;
+                while x0 < w {
+                    let len = (w - x0).min(64);
+                    let nv = len.div_ceil(16);
+                    let rem = len - 16 * (nv - 1);
+                    let tail: u16 = if rem == 16 { 0xffff } else { (1u16 << rem) - 1 };
+                    for b in 0..blocks {
+                        let valid = (s.cout - b * COB).min(COB);
+                        let mut bs = [0.0f32; COB];
+                        let mut outs = [std::ptr::null_mut(); COB];
+                        for c in 0..valid {
+                            let co = b * COB + c;
+                            bs[c] = bias.map_or(0.0, |bb| bb[co]);
+                            // SAFETY: in-bounds offset of `out` (co < cout, y < h, x0 < w).
+                            outs[c] = unsafe { out_ptr.0.add(((img * s.cout + co) * h + y) * w + x0) };
+                        }
+                        // SAFETY: avx512f checked by `available`. The source is padded row
+                        // y - y0 (input row y - 1), column x0 of plane 0 of `buf`; the
+                        // kernel reads up to plane cin - 1, row + 2, column x0 + 2 + 64,
+                        // inside `buf` thanks to SLACK. Weights hold cin * 9 * 6 values per
+                        // block. Each item writes only its own rows of image img, and the
+                        // masks keep stores within the row, so items never alias.
+                        unsafe {
+                            let src = buf.as_ptr().add((y - y0) * wp + x0);
+                            let wb = wts.as_ptr().add(b * s.cin * 9 * COB);
+                            match nv {
+                                1 => kernel::tile::<1>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
+                                2 => kernel::tile::<2>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
+                                3 => kernel::tile::<3>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
+                                _ => kernel::tile::<4>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
+                            }
+                        }
+                    }
+                    x0 += len;
+                }
+            }
+        });
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (x, s, weight, bias, act, out, accumulate);
+        unreachable!("direct kernel requested without AVX-512");
+    }
+}
+
+/// Rows per work item of the weight gradient (longer pixel loops per horizontal sum).
+const ROWS_DW: usize = 16;
+/// Number of partial weight-gradient sums: fixed by the shape, never by the thread count.
+const PARTS: usize = 16;
+
+/// Adds the weight and bias gradients of a conv with input `x` and pre-activation output
+/// gradient `dpre` to `dw` (`[cout][cin][9]`) and `db`; requires [`available`].
+pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        assert!(available());
+        let (h, w) = (s.h, s.w);
+        let wp = w + 2;
+        let bands = h.div_ceil(ROWS_DW);
+        let items = s.n * bands;
+        let parts = crate::parallel::split_ranges(items, PARTS);
+        let partials: Vec<(Vec<f32>, Vec<f32>)> = parts
+            .into_par_iter()
+            .map(|range| {
+                let mut pw = vec![0.0f32; s.cout * s.cin * 9];
+                let mut pb = vec![0.0f32; s.cout];
+                let mut buf = Vec::new();
+                for item in range {
+                    let (img, y0) = (item / bands, (item % bands) * ROWS_DW);
+                    let rows = (h - y0).min(ROWS_DW);
+                    pad_rows(&x[img * s.cin * h * w..(img + 1) * s.cin * h * w], s.cin, h, w, y0, rows, &mut buf);
+                    let plane = (rows + 2) * wp;
+                    let g = &dpre[img * s.cout * h * w..(img + 1) * s.cout * h * w];
+                    for (co, b) in pb.iter_mut().enumerate() {
+                        *b += g[co * h * w + y0 * w..co * h * w + (y0 + rows) * w].iter().sum::<f32>();
+                    }
+                    for ci in 0..s.cin {
+                        for cb in (0..s.cout).step_by(3) {
+                            let valid = (s.cout - cb).min(3);
+                            let mut dys = [std::ptr::null(); 3];
+                            for c in 0..valid {
+                                dys[c] = g[(cb + c) * h * w + y0 * w..].as_ptr();
+                            }
+                            let mut acc = [0.0f32; 27];
+                            // SAFETY: avx512f checked; dys[c] points at `rows` rows of
+                            // channel cb + c starting at row y0 (in bounds of `g`); the
+                            // padded plane ci of `buf` holds rows + 2 rows of w + 2 values
+                            // and SLACK zeros after the last plane cover the 16-wide reads.
+                            unsafe {
+                                kernel::weight_grad_tile(&dys, valid, buf.as_ptr().add(ci * plane), wp, rows, w, &mut acc);
+                            }
+                            for c in 0..valid {
+                                for t in 0..9 {
+                                    pw[((cb + c) * s.cin + ci) * 9 + t] += acc[c * 9 + t];
+                                }
+                            }
+                        }
+                    }
+                }
+                (pw, pb)
+            })
+            .collect();
+        for (pw, pb) in &partials {
+            for (d, v) in dw.iter_mut().zip(pw) {
+                *d += v;
+            }
+            for (d, v) in db.iter_mut().zip(pb) {
+                *d += v;
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (x, dpre, s, dw, db);
+        unreachable!("direct kernel requested without AVX-512");
+    }
+}
