@@ -475,7 +475,7 @@ fn conductor_sample(g: Ggx, f0: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
     if !(pdf > 0.0 && pdf.is_finite()) {
         return None;
     }
-    let weight = fresnel_schlick(f0, wo_h) * (g.g2(wo, wi) / g1);
+    let weight = fresnel_schlick(f0, wo_h) * g.g1(wi);
     Some(BsdfSample { wi, weight, pdf, delta: false })
 }
 
@@ -617,7 +617,7 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
             return None;
         }
         let pdf = g1 * g.d(wm) / (4.0 * cos_o.abs()) * r;
-        (wi, Vec3::splat(g.g2(wo, wi) / g1), pdf)
+        (wi, Vec3::splat(g.g1(wi)), pdf)
     } else {
         let (wi, etap) = refract(wo, wm, eta)?;
         if wi.z * cos_o >= 0.0 || wi.z.abs() <= COS_EPS {
@@ -629,7 +629,7 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
             return None;
         }
         let pdf = g.pdf_visible(wo, wm) * (wi_m.abs() / denom) * (1.0 - r);
-        (wi, tint * (g.g2(wo, wi) / (g1 * etap * etap)), pdf)
+        (wi, tint * (g.g1(wi) / (etap * etap)), pdf)
     };
     if !(pdf > 0.0 && pdf.is_finite() && weight.is_finite()) {
         return None;

@@ -2,10 +2,13 @@
 //! shared by the conductor, rough dielectric and glossy BSDFs.
 //!
 //! All directions are in the local shading frame (z = macro-surface normal)
-//! and unit length. Masking–shadowing is Smith's height-correlated form;
-//! normals are drawn from the distribution of *visible* normals (Heitz 2018,
-//! "Sampling the GGX Distribution of Visible Normals"), which keeps sample
-//! weights bounded by 1 (`G2 / G1`).
+//! and unit length. Masking–shadowing is Smith's *separable* form
+//! G1(wo)·G1(wi), as in Mitsuba 3 and pbrt-v3, so converged images agree with
+//! Mitsuba 3 (pbrt-v4's height-correlated form is a few percent brighter on
+//! rough lobes; it is kept as [`Ggx::g2_height_correlated`]). Normals are
+//! drawn from the distribution of *visible* normals (Heitz 2018, "Sampling
+//! the GGX Distribution of Visible Normals"), which makes sample weights
+//! F·G1(wi) ≤ 1.
 
 // Comparisons like `!(x > 0.0)` are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -71,9 +74,16 @@ impl Ggx {
         1.0 / (1.0 + self.lambda(w))
     }
 
-    /// Height-correlated masking–shadowing G2(wo, wi) = 1 / (1 + Λ(wo) + Λ(wi)).
+    /// Separable masking–shadowing G2(wo, wi) = G1(wo) · G1(wi), used by
+    /// every BSDF here.
     #[inline]
     pub fn g2(&self, wo: Vec3, wi: Vec3) -> f32 {
+        self.g1(wo) * self.g1(wi)
+    }
+
+    /// Height-correlated masking–shadowing 1 / (1 + Λ(wo) + Λ(wi)) (pbrt-v4).
+    #[inline]
+    pub fn g2_height_correlated(&self, wo: Vec3, wi: Vec3) -> f32 {
         1.0 / (1.0 + self.lambda(wo) + self.lambda(wi))
     }
 
@@ -109,14 +119,16 @@ impl Ggx {
     }
 
     /// Solid-angle density of [`Ggx::sample_visible`]:
-    /// G1(wo) · |wo·h| · D(h) / |wo.z|.
+    /// G1(wo) · max(0, wo'·h) · D(h) / |wo.z|, with wo' = wo mirrored to
+    /// the upper hemisphere as in sampling (back-facing normals are never drawn).
     #[inline]
     pub fn pdf_visible(&self, wo: Vec3, h: Vec3) -> f32 {
         let cos_o = wo.z.abs();
-        if cos_o == 0.0 {
+        let wo_h = if wo.z < 0.0 { -wo.dot(h) } else { wo.dot(h) };
+        if cos_o == 0.0 || wo_h <= 0.0 {
             return 0.0;
         }
-        self.g1(wo) * wo.dot(h).abs() * self.d(h) / cos_o
+        self.g1(wo) * wo_h * self.d(h) / cos_o
     }
 }
 

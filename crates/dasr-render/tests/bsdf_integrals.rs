@@ -226,3 +226,28 @@ fn diffuse_fresnel_reflectance_matches_quadrature() {
     assert!((fresnel_diffuse_reflectance(1.5) - 0.0918).abs() < 2e-4);
     assert!((fresnel_diffuse_reflectance(1.0 / 1.5) - 0.5963).abs() < 2e-4);
 }
+
+#[test]
+fn ggx_is_normalised_and_visible_normals_project_to_cos_theta() {
+    use dasr_render::microfacet::Ggx;
+    for alpha in [0.05f32, 0.2, 0.6, 1.0] {
+        let g = Ggx::new(alpha).unwrap();
+        let n_grid = if alpha < 0.2 { 700 } else { 300 };
+        // Projected microfacet area equals the macro-surface area: ∫ D(h) cos θh dω = 1.
+        let proj = integrate_sphere(n_grid, n_grid, |h| (g.d(h) * h.z.max(0.0)) as f64);
+        assert!((proj - 1.0).abs() < 5e-3, "alpha {alpha}: ∫D cos = {proj}");
+        for deg in [0.0f32, 45.0, 80.0] {
+            let wo = dir(deg.to_radians(), 0.5);
+            // Visible projected area (Heitz's weak white furnace): ∫ G1(wo) max(0, wo·h) D(h) dω = cos θo.
+            let vis = integrate_sphere(n_grid, n_grid, |h| (g.g1(wo) * wo.dot(h).max(0.0) * g.d(h)) as f64);
+            assert!((vis - wo.z as f64).abs() < 5e-3, "alpha {alpha} at {deg}°: {vis} vs {}", wo.z);
+            // pdf_visible integrates to 1 (the same integral over cos θo).
+            let p = integrate_sphere(n_grid, n_grid, |h| g.pdf_visible(wo, h) as f64);
+            assert!((p - 1.0).abs() < 5e-3 / wo.z as f64, "alpha {alpha} at {deg}°: ∫pdf_visible = {p}");
+        }
+        assert!((g.g1(glam::Vec3::Z) - 1.0).abs() < 1e-6);
+        assert_eq!(g.g1(glam::Vec3::X), 0.0);
+        let (a, b) = (dir(0.3, 0.0), dir(1.2, 2.0));
+        assert!(g.g2(a, b) <= g.g2_height_correlated(a, b) + 1e-7);
+    }
+}
