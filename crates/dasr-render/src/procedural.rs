@@ -231,7 +231,7 @@ impl Generator {
             }
             3 => {
                 let t = self.random_texture();
-                if self.rng.chance(0.3) {
+                if self.rng.chance(0.3) && self.fx.glossy {
                     let r = self.rng.range(0.05, 0.4);
                     self.b.glossy_textured(&format!("textured plastic {n}"), t, r)
                 } else {
@@ -433,10 +433,12 @@ impl Generator {
         let n = self.rng.int(2, max_objects.max(2));
         let mut centres = Vec::new();
         let mut moving = 0;
-        for i in 0..n {
+        let mut placed = 0;
+        for _ in 0..n {
             let r = self.rng.range(0.2, 0.6);
             let Some(p) = self.free_spot(usable, r) else { continue };
-            let mat = self.object_material(forced.get(i as usize).copied());
+            let mat = self.object_material(forced.get(placed).copied());
+            placed += 1;
             let (mesh, centre) = self.object(p, r, mat);
             let motion = if self.fx.motion_blur && (moving == 0 || self.rng.chance(0.3)) {
                 moving += 1;
@@ -446,6 +448,13 @@ impl Generator {
             };
             self.b.place(mesh, Affine3A::IDENTITY, motion);
             centres.push(centre);
+        }
+        // Forced kinds that found no floor space: small balls in mid-air.
+        for &kind in forced.iter().skip(placed) {
+            let mat = self.object_material(Some(kind));
+            let c = Vec3::new(self.rng.range(-usable.x, usable.x), self.rng.range(0.5, 0.8) * size.y, self.rng.range(-usable.y, usable.y));
+            self.b.add(shapes::uv_sphere(c, 0.2, 24, 12, mat));
+            centres.push(c);
         }
         if self.fx.thin_structures {
             let mut placed = 0;
