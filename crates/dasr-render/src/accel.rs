@@ -1,5 +1,6 @@
-//! Ray–scene intersection: a compressed wide BVH (obvhs' CWBVH) per group of
-//! triangles, and a small top level over moving instances.
+//! Ray–scene intersection: a wide BVH (built by obvhs as a CWBVH, traversed by
+//! [`crate::bvh8`]) per group of triangles, and a small top level over moving
+//! instances.
 //!
 //! obvhs knows neither instance transforms nor motion, so this module adds
 //! them on top:
@@ -23,15 +24,10 @@
 
 use std::time::Duration;
 
-// `UVec2` is used inside obvhs' `traverse!` macro.
-use glam::{Affine3A, Mat3, UVec2, Vec2, Vec3, Vec3A};
-use obvhs::{
-    aabb::Aabb,
-    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
-    ray::Ray as BvhRay,
-    triangle::Triangle,
-    BvhBuildParams,
-};
+use glam::{Affine3A, Mat3, Vec2, Vec3, Vec3A};
+use obvhs::{aabb::Aabb, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle, BvhBuildParams};
+
+use crate::bvh8::{Bvh8, IsectTri};
 
 use crate::error::{RenderError, Result};
 use crate::materials::MaterialId;
@@ -43,44 +39,6 @@ pub const NO_LIGHT: u32 = u32::MAX;
 // ---------------------------------------------------------------------------
 // Triangles
 // ---------------------------------------------------------------------------
-
-/// A triangle laid out for intersection: `e1 = v0 - v1`, `e2 = v2 - v0`,
-/// `ng = e1 × e2` (which is `-(v1 - v0) × (v2 - v0)`).
-#[derive(Clone, Copy, Debug, Default)]
-#[repr(C)]
-struct IsectTri {
-    v0: Vec3A,
-    e1: Vec3A,
-    e2: Vec3A,
-    ng: Vec3A,
-}
-
-impl IsectTri {
-    fn new(v0: Vec3, v1: Vec3, v2: Vec3) -> Self {
-        let (v0, v1, v2) = (Vec3A::from(v0), Vec3A::from(v1), Vec3A::from(v2));
-        let e1 = v0 - v1;
-        let e2 = v2 - v0;
-        IsectTri { v0, e1, e2, ng: e1.cross(e2) }
-    }
-
-    /// Möller–Trumbore: `(t, u, v)` with the hit at `(1-u-v) v0 + u v1 + v v2`,
-    /// or `t = INFINITY` for a miss. Edges are inclusive.
-    #[inline(always)]
-    fn intersect(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> (f32, f32, f32) {
-        let c = self.v0 - origin;
-        let r = dir.cross(c);
-        let det = self.ng.dot(dir);
-        let inv_det = 1.0 / det;
-        let u = r.dot(self.e2) * inv_det;
-        let v = r.dot(self.e1) * inv_det;
-        let t = self.ng.dot(c) * inv_det;
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0 && t < tmax && det != 0.0 {
-            (t, u, v)
-        } else {
-            (f32::INFINITY, 0.0, 0.0)
-        }
-    }
-}
 
 /// Per-triangle data needed only at the closest hit.
 #[derive(Clone, Copy, Debug)]
@@ -149,7 +107,7 @@ pub struct BuildTri {
 /// A CWBVH over triangles in one space, with data in leaf order.
 #[derive(Clone, Debug)]
 struct TriangleBvh {
-    bvh: CwBvh,
+    bvh: Bvh8,
     isect: Vec<IsectTri>,
     shade: Vec<ShadeTri>,
     bounds: Aabb,
@@ -185,57 +143,17 @@ impl TriangleBvh {
                 bounds.extend(p.into());
             }
         }
-        Some(TriangleBvh { bvh, isect, shade, bounds })
+        Some(TriangleBvh { bvh: Bvh8::from_cwbvh(&bvh), isect, shade, bounds })
     }
 
     #[inline(always)]
     fn closest(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
-        let ray = bvh_ray(origin, dir, tmax);
-        let mut best = (tmax, u32::MAX, 0.0f32, 0.0f32);
-        let mut traverse_ray = ray;
-        let mut state = self.bvh.new_traversal(ray.direction);
-        let mut node;
-        obvhs::traverse!(self.bvh, node, state, node.intersect_ray(&traverse_ray, state.oct_inv4), {
-            let id = state.primitive_id;
-            // SAFETY: primitive ids produced by traversal index `primitive_indices`,
-            // which has exactly `isect.len()` entries (built together above).
-            let tri = unsafe { self.isect.get_unchecked(id as usize) };
-            let (t, u, v) = tri.intersect(origin, dir, traverse_ray.tmax);
-            if t < traverse_ray.tmax {
-                best = (t, id, u, v);
-                traverse_ray.tmax = t;
-            }
-        });
-        best
+        self.bvh.closest(&self.isect, origin, dir, tmax)
     }
 
     #[inline(always)]
     fn occluded(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> bool {
-        let ray = bvh_ray(origin, dir, tmax);
-        let mut state = self.bvh.new_traversal(ray.direction);
-        let mut node;
-        let mut hit = false;
-        obvhs::traverse!(self.bvh, node, state, node.intersect_ray(&ray, state.oct_inv4), {
-            // SAFETY: as in `closest`.
-            let tri = unsafe { self.isect.get_unchecked(state.primitive_id as usize) };
-            if tri.intersect(origin, dir, tmax).0 < tmax {
-                hit = true;
-                break;
-            }
-        });
-        hit
-    }
-}
-
-#[inline(always)]
-fn bvh_ray(origin: Vec3A, direction: Vec3A, tmax: f32) -> BvhRay {
-    use obvhs::ray::safe_inverse;
-    BvhRay {
-        origin,
-        direction,
-        inv_direction: Vec3A::new(safe_inverse(direction.x), safe_inverse(direction.y), safe_inverse(direction.z)),
-        tmin: 0.0,
-        tmax,
+        self.bvh.occluded(&self.isect, origin, dir, tmax)
     }
 }
 
@@ -594,7 +512,7 @@ mod tests {
         let t = IsectTri::new(Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 3.0, 0.0));
         let o = Vec3A::new(0.5, 0.7, 1.0);
         let d = Vec3A::new(0.1, 0.2, -1.0).normalize();
-        let (th, u, v) = t.intersect(o, d, f32::INFINITY);
+        let (th, u, v) = t.intersect(o, d, f32::INFINITY).unwrap();
         let p = o + d * th;
         let q = Vec3A::new(0.0, 0.0, 0.0) * (1.0 - u - v) + Vec3A::new(2.0, 0.0, 0.0) * u + Vec3A::new(0.0, 3.0, 0.0) * v;
         assert!((p - q).length() < 1e-5, "{p} vs {q}");
@@ -613,6 +531,18 @@ mod tests {
         assert!(acc.occluded::<false>(Vec3::new(0.3, 0.2, 0.0), Vec3::NEG_Z, 2.5, 0.0));
         assert!(!acc.occluded::<false>(Vec3::new(0.3, 0.2, 0.0), Vec3::NEG_Z, 1.9, 0.0));
         assert!(!acc.occluded::<false>(Vec3::new(0.3, 0.2, 0.0), Vec3::Z, 10.0, 0.0));
+    }
+
+    #[test]
+    fn a_single_triangle_is_found() {
+        let mut s = quad_scene(None);
+        s.meshes[0].indices.truncate(1);
+        s.meshes[0].material_ids.truncate(1);
+        let acc = build(&s);
+        assert_eq!(acc.triangle_count(), 1);
+        assert!(acc.intersect::<false>(Vec3::new(0.5, -0.5, 0.0), Vec3::NEG_Z, f32::INFINITY, 0.0).is_some());
+        assert!(acc.intersect::<false>(Vec3::new(-0.5, 0.5, 0.0), Vec3::NEG_Z, f32::INFINITY, 0.0).is_none());
+        assert!(acc.occluded::<false>(Vec3::new(0.5, -0.5, 0.0), Vec3::NEG_Z, 5.0, 0.0));
     }
 
     #[test]
@@ -688,7 +618,7 @@ mod tests {
         for _ in 0..2000 {
             let o = Vec3::new(r(), r(), r()) * 4.0;
             let d = Vec3::new(r(), r(), r()).normalize_or(Vec3::X);
-            let brute = tris.iter().map(|t| t.intersect(o.into(), d.into(), f32::INFINITY).0).fold(f32::INFINITY, f32::min);
+            let brute = tris.iter().map(|t| t.intersect(o.into(), d.into(), f32::INFINITY).map_or(f32::INFINITY, |h| h.0)).fold(f32::INFINITY, f32::min);
             let got = acc.intersect::<false>(o, d, f32::INFINITY, 0.0).map_or(f32::INFINITY, |h| h.t);
             assert_eq!(brute.is_finite(), got.is_finite());
             if brute.is_finite() {

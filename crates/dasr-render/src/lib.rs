@@ -18,6 +18,7 @@
 
 pub mod accel;
 pub mod buffers;
+mod bvh8;
 pub mod camera;
 pub mod environment;
 pub mod error;

@@ -1,0 +1,358 @@
+//! The ray-traversal kernel: an 8-wide BVH with full-precision child boxes,
+//! decompressed from obvhs' compressed wide BVH (CWBVH), and the
+//! ray–triangle test.
+//!
+//! obvhs builds an excellent tree (PLOC + reinsertion, collapsed to 8-wide
+//! nodes), but its CPU traversal dequantises every child box from bytes on
+//! every visit. For incoherent single rays it measured faster to store the
+//! eight child boxes as f32 planes (192 bytes a node), test all eight in one
+//! auto-vectorised loop against the ray's precomputed `origin / direction`,
+//! and visit internal children nearest first. The boxes are the CWBVH's own
+//! (conservatively rounded) child boxes, so the tree is the same.
+
+use std::mem::MaybeUninit;
+
+use glam::Vec3A;
+use obvhs::cwbvh::CwBvh;
+
+/// A triangle laid out for intersection: `e1 = v0 - v1`, `e2 = v2 - v0`,
+/// `ng = e1 × e2` (which is `-(v1 - v0) × (v2 - v0)`).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+pub(crate) struct IsectTri {
+    v0: Vec3A,
+    e1: Vec3A,
+    e2: Vec3A,
+    ng: Vec3A,
+}
+
+impl IsectTri {
+    pub(crate) fn new(v0: glam::Vec3, v1: glam::Vec3, v2: glam::Vec3) -> Self {
+        let (v0, v1, v2) = (Vec3A::from(v0), Vec3A::from(v1), Vec3A::from(v2));
+        let e1 = v0 - v1;
+        let e2 = v2 - v0;
+        IsectTri { v0, e1, e2, ng: e1.cross(e2) }
+    }
+
+    /// Möller–Trumbore with the division deferred to hits: `(t, u, v)` with
+    /// the hit at `(1-u-v) v0 + u v1 + v v2` for t in (0, tmax), or `None`.
+    /// Edges are inclusive.
+    #[inline(always)]
+    pub(crate) fn intersect(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> Option<(f32, f32, f32)> {
+        let c = self.v0 - origin;
+        let r = dir.cross(c);
+        let det = self.ng.dot(dir);
+        let sign = if det < 0.0 { -1.0 } else { 1.0 };
+        let adet = det * sign;
+        let u = r.dot(self.e2) * sign;
+        let v = r.dot(self.e1) * sign;
+        let t = self.ng.dot(c) * sign;
+        if u >= 0.0 && v >= 0.0 && u + v <= adet && t > 0.0 && t < tmax * adet && adet > 0.0 {
+            let inv = 1.0 / adet;
+            let t = t * inv;
+            // The scaled comparison can admit t == tmax after rounding.
+            (t < tmax).then_some((t, u * inv, v * inv))
+        } else {
+            None
+        }
+    }
+}
+
+const LEAF: u32 = 1 << 31;
+/// Traversal stack entries: at most 7 per level of an 8-wide tree, so any
+/// tree up to 18 levels deep fits (obvhs' CWBVH validation caps depth at 32
+/// levels; deeper subtrees than 18 would be skipped, never overrun). Left
+/// uninitialised: zeroing it per ray cost more than a triangle test.
+const STACK: usize = 128;
+const COUNT_SHIFT: u32 = 27;
+const START_MASK: u32 = (1 << COUNT_SHIFT) - 1;
+
+/// Eight child boxes as planes, and what each child is.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node8 {
+    /// lo[axis][child], hi[axis][child]; empty slots are inverted boxes.
+    lo: [[f32; 8]; 3],
+    hi: [[f32; 8]; 3],
+    /// Internal: node index. Leaf: `LEAF | count << 27 | first triangle`.
+    child: [u32; 8],
+}
+
+/// An 8-wide BVH over triangles stored in leaf order.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Bvh8 {
+    nodes: Vec<Node8>,
+}
+
+/// A ray prepared for box tests: the near/far plane choice by octant and
+/// `origin * inv_dir`, so each slab is one fused multiply-add.
+struct BoxRay {
+    inv: [f32; 3],
+    oi: [f32; 3],
+    neg: [bool; 3],
+}
+
+impl BoxRay {
+    #[inline(always)]
+    fn new(o: Vec3A, d: Vec3A) -> BoxRay {
+        let inv = Vec3A::new(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
+        BoxRay { inv: inv.into(), oi: (o * inv).into(), neg: [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0] }
+    }
+}
+
+#[inline(always)]
+fn safe_inverse(x: f32) -> f32 {
+    if x.abs() <= f32::EPSILON {
+        1.0f32.copysign(x) / f32::EPSILON
+    } else {
+        1.0 / x
+    }
+}
+
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+impl Node8 {
+    /// Entry distances of the eight children and the mask of those the ray
+    /// overlaps within [0, tmax]. Portable reference version.
+    #[allow(dead_code)]
+    #[inline(always)]
+    fn intersect_scalar(&self, r: &BoxRay, tmax: f32) -> ([f32; 8], u32) {
+        let pick = |axis: usize| {
+            if r.neg[axis] {
+                (&self.hi[axis], &self.lo[axis])
+            } else {
+                (&self.lo[axis], &self.hi[axis])
+            }
+        };
+        let (nx, fx) = pick(0);
+        let (ny, fy) = pick(1);
+        let (nz, fz) = pick(2);
+        let mut tnear = [0.0f32; 8];
+        let mut mask = 0u32;
+        for i in 0..8 {
+            let t0x = nx[i] * r.inv[0] - r.oi[0];
+            let t0y = ny[i] * r.inv[1] - r.oi[1];
+            let t0z = nz[i] * r.inv[2] - r.oi[2];
+            let t1x = fx[i] * r.inv[0] - r.oi[0];
+            let t1y = fy[i] * r.inv[1] - r.oi[1];
+            let t1z = fz[i] * r.inv[2] - r.oi[2];
+            let tn = fmax(fmax(t0x, t0y), fmax(t0z, 0.0));
+            let tf = fmin(fmin(t1x, t1y), fmin(t1z, tmax));
+            tnear[i] = tn;
+            mask |= ((tn <= tf) as u32) << i;
+        }
+        (tnear, mask)
+    }
+
+    /// [`Node8::intersect_scalar`] with 8-wide AVX: one instruction per slab
+    /// and axis for all eight children.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    #[inline(always)]
+    fn intersect(&self, r: &BoxRay, tmax: f32) -> ([f32; 8], u32) {
+        use std::arch::x86_64::*;
+        let planes = |axis: usize| {
+            if r.neg[axis] {
+                (&self.hi[axis], &self.lo[axis])
+            } else {
+                (&self.lo[axis], &self.hi[axis])
+            }
+        };
+        let (nx, fx) = planes(0);
+        let (ny, fy) = planes(1);
+        let (nz, fz) = planes(2);
+        let mut tnear = [0.0f32; 8];
+        // SAFETY: AVX is enabled at compile time (the cfg above); every load and
+        // the store are unaligned-tolerant (`loadu`/`storeu`) on [f32; 8] arrays.
+        let mask = unsafe {
+            let slab = |planes: &[f32; 8], axis: usize| {
+                _mm256_sub_ps(
+                    _mm256_mul_ps(_mm256_loadu_ps(planes.as_ptr()), _mm256_set1_ps(r.inv[axis])),
+                    _mm256_set1_ps(r.oi[axis]),
+                )
+            };
+            let tn = _mm256_max_ps(
+                _mm256_max_ps(slab(nx, 0), slab(ny, 1)),
+                _mm256_max_ps(slab(nz, 2), _mm256_setzero_ps()),
+            );
+            let tf = _mm256_min_ps(
+                _mm256_min_ps(slab(fx, 0), slab(fy, 1)),
+                _mm256_min_ps(slab(fz, 2), _mm256_set1_ps(tmax)),
+            );
+            _mm256_storeu_ps(tnear.as_mut_ptr(), tn);
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32
+        };
+        (tnear, mask)
+    }
+
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    #[inline(always)]
+    fn intersect(&self, r: &BoxRay, tmax: f32) -> ([f32; 8], u32) {
+        self.intersect_scalar(r, tmax)
+    }
+}
+
+impl Bvh8 {
+    /// Decompresses a CWBVH (whose primitive order the triangles follow).
+    pub(crate) fn from_cwbvh(cw: &CwBvh) -> Bvh8 {
+        let nodes = cw
+            .nodes
+            .iter()
+            .map(|n| {
+                let mut out = Node8 { lo: [[f32::INFINITY; 8]; 3], hi: [[f32::NEG_INFINITY; 8]; 3], child: [0; 8] };
+                for c in 0..8 {
+                    if n.is_child_empty(c) {
+                        continue;
+                    }
+                    let b = n.child_aabb(c);
+                    for a in 0..3 {
+                        out.lo[a][c] = b.min[a];
+                        out.hi[a][c] = b.max[a];
+                    }
+                    out.child[c] = if n.is_leaf(c) {
+                        let (start, count) = n.child_primitives(c);
+                        assert!(start <= START_MASK && count < 8, "BVH leaf out of encodable range");
+                        LEAF | count << COUNT_SHIFT | start
+                    } else {
+                        n.child_node_index(c)
+                    };
+                }
+                out
+            })
+            .collect();
+        Bvh8 { nodes }
+    }
+
+    /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX` for a miss.
+    #[inline(always)]
+    pub(crate) fn closest(&self, tris: &[IsectTri], o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+        let mut best = (tmax, u32::MAX, 0.0f32, 0.0f32);
+        if self.nodes.is_empty() {
+            return best;
+        }
+        let ray = BoxRay::new(o, d);
+        let mut stack = [const { MaybeUninit::<(u32, f32)>::uninit() }; STACK];
+        stack[0] = MaybeUninit::new((0, 0.0));
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            // SAFETY: entries below `sp` have all been written.
+            let (node, t_entry) = unsafe { stack[sp].assume_init() };
+            if t_entry >= best.0 {
+                continue;
+            }
+            let n = &self.nodes[node as usize];
+            let (tnear, mut mask) = n.intersect(&ray, best.0);
+            let base = sp;
+            while mask != 0 {
+                let c = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let child = n.child[c];
+                if child & LEAF != 0 {
+                    let start = (child & START_MASK) as usize;
+                    let count = ((child & !LEAF) >> COUNT_SHIFT) as usize;
+                    for (k, tri) in tris[start..start + count].iter().enumerate() {
+                        if let Some((t, u, v)) = tri.intersect(o, d, best.0) {
+                            best = (t, (start + k) as u32, u, v);
+                        }
+                    }
+                } else if sp < stack.len() {
+                    // Insert keeping [base, sp) sorted by decreasing entry distance,
+                    // so the nearest child is popped first.
+                    let t = tnear[c];
+                    let mut j = sp;
+                    // SAFETY: j - 1 is in [base, sp), all written.
+                    while j > base && unsafe { stack[j - 1].assume_init().1 } < t {
+                        stack[j] = stack[j - 1];
+                        j -= 1;
+                    }
+                    stack[j] = MaybeUninit::new((child, t));
+                    sp += 1;
+                }
+            }
+        }
+        best
+    }
+
+    /// True when some triangle is hit in (0, tmax).
+    #[inline(always)]
+    pub(crate) fn occluded(&self, tris: &[IsectTri], o: Vec3A, d: Vec3A, tmax: f32) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let ray = BoxRay::new(o, d);
+        let mut stack = [const { MaybeUninit::<u32>::uninit() }; STACK];
+        stack[0] = MaybeUninit::new(0);
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            // SAFETY: entries below `sp` have all been written.
+            let n = &self.nodes[unsafe { stack[sp].assume_init() } as usize];
+            let (_, mut mask) = n.intersect(&ray, tmax);
+            while mask != 0 {
+                let c = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let child = n.child[c];
+                if child & LEAF != 0 {
+                    let start = (child & START_MASK) as usize;
+                    let count = ((child & !LEAF) >> COUNT_SHIFT) as usize;
+                    if tris[start..start + count].iter().any(|t| t.intersect(o, d, tmax).is_some()) {
+                        return true;
+                    }
+                } else if sp < stack.len() {
+                    stack[sp] = MaybeUninit::new(child);
+                    sp += 1;
+                }
+            }
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn simd_box_test_matches_the_scalar_reference() {
+        let mut rng = crate::sampler::SampleStream::new(11, 0, 0);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        for _ in 0..500 {
+            let mut n = Node8 { lo: [[f32::INFINITY; 8]; 3], hi: [[f32::NEG_INFINITY; 8]; 3], child: [0; 8] };
+            for c in 0..7 {
+                for a in 0..3 {
+                    let (x, y) = (r() * 3.0, r() * 3.0);
+                    n.lo[a][c] = x.min(y);
+                    n.hi[a][c] = x.max(y);
+                }
+            }
+            let o = Vec3A::new(r(), r(), r()) * 4.0;
+            let d = Vec3A::new(r(), r(), r()).normalize_or(Vec3A::X);
+            let ray = BoxRay::new(o, d);
+            let tmax = 2.0 + r();
+            let (ta, ma) = n.intersect(&ray, tmax);
+            let (tb, mb) = n.intersect_scalar(&ray, tmax);
+            assert_eq!(ma, mb);
+            for c in 0..8 {
+                if ma & (1 << c) != 0 {
+                    assert_eq!(ta[c], tb[c]);
+                }
+            }
+        }
+    }
+}
