@@ -36,7 +36,7 @@ impl SceneSummary {
 
 impl TriangleMesh {
     /// Checks that the mesh can be rendered with `material_count` materials:
-    /// finite positions, normals and uvs; normals and uvs empty or one per
+    /// finite positions, normals (of non-zero length) and uvs; normals and uvs empty or one per
     /// position; one material id per triangle, in range; every index in
     /// range. The error names the mesh and the first offending element.
     pub fn validate(&self, material_count: usize) -> Result<()> {
@@ -51,6 +51,9 @@ impl TriangleMesh {
             }
             if let Some(i) = self.normals.iter().position(|v| !v.is_finite()) {
                 return bad(format!("vertex {i} has a non-finite normal {}", self.normals[i]));
+            }
+            if let Some(i) = self.normals.iter().position(|v| !(v.length_squared() > 1e-20)) {
+                return bad(format!("vertex {i} has a zero-length normal"));
             }
         }
         if !self.uvs.is_empty() {
@@ -123,7 +126,8 @@ impl TriangleMesh {
     }
 }
 
-fn check_material(m: &Material, index: usize, texture_count: usize) -> Result<()> {
+/// Checks one material's parameters and texture references.
+pub(crate) fn check_material(m: &Material, index: usize, texture_count: usize) -> Result<()> {
     let bad = |what: String| Err(RenderError::InvalidScene(format!("material {index} '{}': {what}", m.name)));
     let albedo_ok = |a: &Albedo| -> std::result::Result<(), String> {
         match a {

@@ -11,6 +11,15 @@
 //!
 //! **Seed ranges**: [`TRAIN_SEEDS`] and [`TEST_SEEDS`] are disjoint, so
 //! training and test sets never share a scene.
+//!
+//! ```
+//! use dasr_render::procedural::{generate_scene, Effect, GeneratorFlags, TRAIN_SEEDS};
+//!
+//! let flags = GeneratorFlags { glass: Effect::On, motion_blur: Effect::Off, ..GeneratorFlags::default() };
+//! let scene = generate_scene(TRAIN_SEEDS.start + 7, &flags);
+//! assert!(scene.validate()?.has_light());
+//! # Ok::<(), dasr_render::RenderError>(())
+//! ```
 
 use std::ops::Range;
 

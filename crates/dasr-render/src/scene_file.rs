@@ -10,6 +10,31 @@
 //! file). Relative paths are resolved against the scene file's directory.
 //! Vectors are arrays of three numbers; colours are linear RGB.
 //!
+//! ```
+//! use std::path::Path;
+//! use dasr_render::scene_file::parse_scene_str;
+//!
+//! let text = r#"
+//! [camera]
+//! position = [0, 1, 4]
+//! target = [0, 1, 0]
+//!
+//! [materials.lamp]
+//! type = "diffuse"
+//! albedo = [0, 0, 0]
+//! emission = [4, 4, 4]
+//!
+//! [[objects]]
+//! shape = { type = "sphere", radius = 0.5 }
+//! material = "lamp"
+//! translate = [0, 1, 0]
+//! "#;
+//! let loaded = parse_scene_str(text, Path::new("."), Path::new("inline.toml"))?;
+//! assert_eq!(loaded.scene.instances.len(), 1);
+//! assert_eq!(loaded.render.spp, 64); // the [render] defaults
+//! # Ok::<(), dasr_render::RenderError>(())
+//! ```
+//!
 //! # Keys
 //! ```toml
 //! [render]                    # optional; defaults for the render command
@@ -440,9 +465,8 @@ impl Builder<'_> {
         };
         let material = Material { name: name.to_string(), bsdf, emission: m.emission.map(Vec3::from).unwrap_or(Vec3::ZERO) };
         // Parameter ranges, checked here so the error carries the line.
-        let mut probe = Scene { materials: vec![material.clone()], textures: self.scene.textures.clone(), ..Scene::default() };
-        probe.materials[0].name = name.to_string();
-        probe.validate().map_err(|e| self.err(e.to_string().trim_start_matches("invalid scene: ").to_string()))?;
+        crate::mesh_validation::check_material(&material, self.scene.materials.len(), self.scene.textures.len())
+            .map_err(|e| self.err(e.to_string().trim_start_matches("invalid scene: ").to_string()))?;
         Ok(material)
     }
 
