@@ -2,8 +2,18 @@ use dasr_nn::architecture::*;
 use dasr_nn::unet::*;
 use dfdx::prelude::*;
 use std::time::Instant;
+fn cpu_ns() -> u64 {
+    let mut total = 0;
+    for e in std::fs::read_dir("/proc/self/task").unwrap() {
+        if let Ok(s) = std::fs::read_to_string(e.unwrap().path().join("schedstat")) {
+            total += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
+        }
+    }
+    total
+}
 fn main() {
     let size: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(64);
+    if std::env::var_os("NO_MALLOPT").is_none() { dasr_nn::allocator::keep_freed_memory(); }
     let dev = Cpu::default();
     let mut net = UNet::<PaperDenoiser>::new(&dev, 1).unwrap();
     let mut opt = dfdx::optim::Adam::new(&net, Default::default());
@@ -13,15 +23,19 @@ fn main() {
     let mut best = f64::MAX;
     for i in 0..8 {
         let t0 = Instant::now();
+        let c0 = cpu_ns();
         let y = net.forward(x.clone().traced(grads), GradientFlow::PARAMS).unwrap();
         let t1 = t0.elapsed().as_secs_f64();
+        let c1 = cpu_ns();
         let loss = mse_loss(y, t.clone());
         grads = loss.backward();
         let t2 = t0.elapsed().as_secs_f64();
+        let c2 = cpu_ns();
         opt.update(&mut net, &grads).unwrap();
         net.zero_grads(&mut grads);
         let e = t0.elapsed().as_secs_f64();
-        println!("step {i}: fwd {:.1} ms, +bwd {:.1} ms, total {:.1} ms", t1 * 1e3, t2 * 1e3, e * 1e3);
+        let c3 = cpu_ns();
+        println!("step {i}: fwd {:.1} ms, +bwd {:.1} ms, total {:.1} ms; cpu fwd {:.1} bwd {:.1} adam {:.1}", t1 * 1e3, t2 * 1e3, e * 1e3, (c1 - c0) as f64 / 1e6, (c2 - c1) as f64 / 1e6, (c3 - c2) as f64 / 1e6);
         best = best.min(e);
     }
     println!("best step {:.1} ms", best * 1e3);

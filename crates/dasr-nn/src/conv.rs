@@ -166,7 +166,7 @@ pub fn conv3x3_forward(
     if s.n == 0 || hw == 0 || s.cout == 0 {
         return;
     }
-    if s.cin > 0 && crate::conv_direct::available() {
+    if crate::conv_direct::use_for(&s) {
         return crate::conv_direct::forward(x, s, weight, bias, act, out, accumulate);
     }
     conv3x3_forward_gemm(x, s, weight, bias, act, out, accumulate)
@@ -308,7 +308,7 @@ pub fn conv3x3_backward(
         let sx = ConvShape { n: s.n, cin: s.cout, cout: s.cin, h: s.h, w: s.w };
         conv3x3_forward(dpre, sx, &wt, None, Nonlinearity::Identity, dx, true);
     }
-    if s.cin > 0 && crate::conv_direct::available() {
+    if crate::conv_direct::use_for(&s) {
         return crate::conv_direct::weight_grad(x, dpre, s, dw, db);
     }
     weight_grad_gemm(x, dpre, s, dw, db);
@@ -344,7 +344,7 @@ fn weight_grad_gemm(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &
                 im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, &mut col);
                 let g = &dpre[img * s.cout * hw..(img + 1) * s.cout * hw];
                 for (co, b) in pb.iter_mut().enumerate() {
-                    *b += g[co * hw + p0..co * hw + p1].iter().sum::<f32>();
+                    *b += crate::parallel::sum_f32(&g[co * hw + p0..co * hw + p1]);
                 }
                 // SAFETY: pw is cout x k row-major (owned, exclusive); lhs reads g[co][p0..p1]
                 // (co < cout, in bounds); rhs reads col[kk * mb + p] (kk < k, p < mb).

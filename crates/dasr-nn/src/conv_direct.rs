@@ -22,6 +22,17 @@ const SLACK: usize = 64;
 
 /// Whether this CPU can run the kernel.
 pub(crate) fn available() -> bool {
+    available_on_cpu()
+}
+
+/// Whether the direct kernels are used for this shape: the AVX-512 kernels vectorise
+/// along image rows, so rows narrower than 8 pixels go to the im2col + gemm path, which
+/// batches pixels across rows.
+pub(crate) fn use_for(s: &crate::conv::ConvShape) -> bool {
+    s.cin > 0 && s.w >= 8 && available_on_cpu()
+}
+
+fn available_on_cpu() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
@@ -273,7 +284,7 @@ pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32],
                     let plane = (rows + 2) * wp;
                     let g = &dpre[img * s.cout * h * w..(img + 1) * s.cout * h * w];
                     for (co, b) in pb.iter_mut().enumerate() {
-                        *b += g[co * h * w + y0 * w..co * h * w + (y0 + rows) * w].iter().sum::<f32>();
+                        *b += crate::parallel::sum_f32(&g[co * h * w + y0 * w..co * h * w + (y0 + rows) * w]);
                     }
                     for ci in 0..s.cin {
                         for cb in (0..s.cout).step_by(3) {

@@ -1,6 +1,7 @@
 //! dasr-nn: the networks of Deep Adaptive Sampling (Kuznetsov et al. 2018), on dfdx.
 #![warn(missing_docs)]
 
+pub mod allocator;
 pub mod architecture;
 pub mod conv;
 mod conv_direct;

@@ -37,3 +37,23 @@ pub(crate) fn par_for_each_mut(out: &mut [f32], f: impl Fn(usize, &mut f32) + Sy
         }
     });
 }
+
+/// Sum with 16 interleaved partial sums (vectorisable, and in a fixed order).
+pub(crate) fn sum_f32(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let chunks = v.chunks_exact(16);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, b) in acc.iter_mut().zip(c) {
+            *a += b;
+        }
+    }
+    let mut s = 0.0;
+    for a in acc {
+        s += a;
+    }
+    for b in rest {
+        s += b;
+    }
+    s
+}
