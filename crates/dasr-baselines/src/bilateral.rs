@@ -63,58 +63,111 @@ impl Guide {
     }
 }
 
+/// e^x for x <= 0 (clamped below at -87), in a form the compiler
+/// vectorises: 2^(x log2 e) split into an integer part (put in the exponent
+/// bits) and a fraction (a degree-5 polynomial). Relative error < 2e-7.
+#[inline(always)]
+pub fn exp_neg(x: f32) -> f32 {
+    let t = (x.max(-87.0)) * std::f32::consts::LOG2_E;
+    let i = t.floor();
+    let f = t - i;
+    // 2^f on [0, 1): minimax polynomial.
+    let p = 1.0
+        + f * (0.693_147_2
+            + f * (0.240_226_5 + f * (0.055_504_11 + f * (0.009_618_129 + f * (0.001_333_355 + f * 0.000_154_035_3)))));
+    f32::from_bits(((i as i32 + 127) as u32) << 23) * p
+}
+
 /// Filters `C`-channel values with the guide. Returns the filtered values
 /// and each pixel's normalised self-weight `w_pp / Σ_q w_pq` (the filter's
 /// derivative with respect to its own input).
+///
+/// Loop order: for each output row, for each window offset (dx, dy), over
+/// every pixel of the row at once — contiguous in x, so the feature
+/// distance, the exponential and the accumulation vectorise. Each output is
+/// accumulated in a fixed offset order, independent of the thread count.
 pub fn cross_bilateral<const C: usize>(values: &[[f32; C]], guide: &Guide, sigma_spatial: f32) -> (Vec<[f32; C]>, Vec<f32>) {
-    let (w, h) = (guide.width as i32, guide.height as i32);
+    let (w, h) = (guide.width as usize, guide.height as usize);
     assert_eq!(values.len(), guide.features.len(), "one value per guide pixel");
     if sigma_spatial <= 0.0 {
         return (values.to_vec(), vec![1.0; values.len()]);
     }
-    let r = (2.0 * sigma_spatial).ceil() as i32;
-    let side = (2 * r + 1) as usize;
-    let spatial: Vec<f32> = (0..side * side)
-        .map(|k| {
-            let (dx, dy) = ((k % side) as i32 - r, (k / side) as i32 - r);
-            (-((dx * dx + dy * dy) as f32) / (2.0 * sigma_spatial * sigma_spatial)).exp()
-        })
-        .collect();
-    let feats = &guide.features;
+    let r = (2.0 * sigma_spatial).ceil() as isize;
+    // Planar features and values, so rows are contiguous slices.
+    let m = w * h;
+    let mut planes = vec![0.0f32; 7 * m];
+    for (p, f) in guide.features.iter().enumerate() {
+        for k in 0..7 {
+            planes[k * m + p] = f[k];
+        }
+    }
+    let mut vplanes = vec![0.0f32; C * m];
+    for (p, v) in values.iter().enumerate() {
+        for c in 0..C {
+            vplanes[c * m + p] = v[c];
+        }
+    }
+    let inv2s2 = 1.0 / (2.0 * sigma_spatial * sigma_spatial);
     let rows: Vec<(Vec<[f32; C]>, Vec<f32>)> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut out = Vec::with_capacity(w as usize);
-            let mut selfw = Vec::with_capacity(w as usize);
-            for x in 0..w {
-                let p = (y * w + x) as usize;
-                let fp = feats[p];
-                let mut acc = [0.0f32; C];
-                let mut wsum = 0.0f32;
-                for yy in (y - r).max(0)..=(y + r).min(h - 1) {
-                    let srow = ((yy - y + r) as usize) * side;
-                    for xx in (x - r).max(0)..=(x + r).min(w - 1) {
-                        let q = (yy * w + xx) as usize;
-                        let fq = &feats[q];
-                        let mut d = 0.0f32;
-                        for k in 0..7 {
-                            let t = fp[k] - fq[k];
-                            d += t * t;
+            let mut acc = vec![0.0f32; C * w];
+            let mut wsum = vec![0.0f32; w];
+            let mut d = vec![0.0f32; w];
+            for dy in -r..=r {
+                let yy = y as isize + dy;
+                if yy < 0 || yy >= h as isize {
+                    continue;
+                }
+                let yy = yy as usize;
+                for dx in -r..=r {
+                    let spatial = (-((dx * dx + dy * dy) as f32) * inv2s2).exp();
+                    // Output pixels x whose neighbour x + dx is inside the row.
+                    let (x0, x1) = ((-dx).max(0), w as isize - dx.max(0));
+                    if x0 >= x1 {
+                        continue;
+                    }
+                    let (x0, x1) = (x0 as usize, x1 as usize);
+                    let n = x1 - x0;
+                    let q0 = (x0 as isize + dx) as usize;
+                    let dd = &mut d[x0..x1];
+                    dd.fill(0.0);
+                    for k in 0..7 {
+                        let plane = &planes[k * m..(k + 1) * m];
+                        let fp = &plane[y * w + x0..y * w + x1];
+                        let fq = &plane[yy * w + q0..yy * w + q0 + n];
+                        for i in 0..n {
+                            let t = fp[i] - fq[i];
+                            dd[i] += t * t;
                         }
-                        let wt = spatial[srow + (xx - x + r) as usize] * (-0.5 * d).exp();
-                        wsum += wt;
-                        for c in 0..C {
-                            acc[c] += wt * values[q][c];
+                    }
+                    for i in 0..n {
+                        dd[i] = spatial * exp_neg(-0.5 * dd[i]);
+                    }
+                    let ws = &mut wsum[x0..x1];
+                    for i in 0..n {
+                        ws[i] += dd[i];
+                    }
+                    for c in 0..C {
+                        let vq = &vplanes[c * m + yy * w + q0..c * m + yy * w + q0 + n];
+                        let a = &mut acc[c * w + x0..c * w + x1];
+                        for i in 0..n {
+                            a[i] += dd[i] * vq[i];
                         }
                     }
                 }
-                // The centre tap has weight 1, so wsum >= 1.
-                for a in acc.iter_mut() {
-                    *a /= wsum;
-                }
-                out.push(acc);
-                selfw.push(1.0 / wsum);
             }
+            // The centre tap has weight 1, so wsum >= 1.
+            let out = (0..w)
+                .map(|x| {
+                    let mut o = [0.0f32; C];
+                    for c in 0..C {
+                        o[c] = acc[c * w + x] / wsum[x];
+                    }
+                    o
+                })
+                .collect();
+            let selfw = wsum.iter().map(|&s| 1.0 / s).collect();
             (out, selfw)
         })
         .collect();
