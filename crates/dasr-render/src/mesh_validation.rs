@@ -52,7 +52,7 @@ impl TriangleMesh {
             if let Some(i) = self.normals.iter().position(|v| !v.is_finite()) {
                 return bad(format!("vertex {i} has a non-finite normal {}", self.normals[i]));
             }
-            if let Some(i) = self.normals.iter().position(|v| !(v.length_squared() > 1e-20)) {
+            if let Some(i) = self.normals.iter().position(|v| v.length_squared() <= 1e-20) {
                 return bad(format!("vertex {i} has a zero-length normal"));
             }
         }
@@ -187,10 +187,8 @@ fn check_texture(t: &Texture, index: usize) -> Result<()> {
                 return bad("non-finite texel".into());
             }
         }
-        Texture::Checker { a, b, scale } => {
-            if !(a.is_finite() && b.is_finite() && scale.is_finite()) {
-                return bad("non-finite checker parameters".into());
-            }
+        Texture::Checker { a, b, scale } if !(a.is_finite() && b.is_finite() && scale.is_finite()) => {
+            return bad("non-finite checker parameters".into());
         }
         _ => {}
     }

@@ -103,7 +103,7 @@ impl ObjScene {
 
 /// Options tobj parses with: triangulated, one index per vertex.
 fn tobj_options() -> tobj::LoadOptions {
-    tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true, ..Default::default() }
+    tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true }
 }
 
 /// Runs a tobj parse, turning a panic inside the parser (which no input
@@ -181,9 +181,7 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
     // A broken MTL is reported before the OBJ's own problems: it is named.
     let mut records = records.into_inner();
     if let Some(pos) = records.iter().position(|r| r.outcome.is_err()) {
-        if let Err(e) = records.swap_remove(pos).outcome {
-            return Err(e);
-        }
+        records.swap_remove(pos).outcome?;
     }
     let (models, materials) = match parsed {
         Ok(v) => v,
@@ -317,7 +315,7 @@ fn texture_path(dir: &Path, arg: &str) -> PathBuf {
 /// Decodes an image file as sRGB and converts it to linear RGB.
 pub fn load_texture(path: &Path) -> std::result::Result<ImageTexture, String> {
     let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
-    let img = guarded(|| image::load_from_memory(&bytes)).map_err(|m| m)?.map_err(|e| e.to_string())?;
+    let img = guarded(|| image::load_from_memory(&bytes))?.map_err(|e| e.to_string())?;
     let rgb = img.to_rgb8();
     ImageTexture::from_srgb8(rgb.width(), rgb.height(), rgb.as_raw()).map_err(|e| e.to_string())
 }
@@ -412,10 +410,10 @@ fn convert_mesh(m: &tobj::Mesh, name: &str, material: MaterialId) -> std::result
         material_ids: vec![material; indices.len()],
         indices,
     };
-    if mesh.normals.iter().any(|v| !(v.length_squared() > 1e-20)) {
+    if mesh.normals.iter().any(|v| v.length_squared() <= 1e-20) {
         let smooth = mesh.vertex_normals();
         for (v, s) in mesh.normals.iter_mut().zip(smooth) {
-            if !(v.length_squared() > 1e-20) {
+            if v.length_squared() <= 1e-20 {
                 *v = s;
             }
         }

@@ -415,7 +415,7 @@ impl Builder<'_> {
         if camera.aperture_radius > 0.0 && camera.focus_distance <= 0.0 {
             return bad("focus_distance must be > 0 with an aperture");
         }
-        if !(shutter[0] <= shutter[1]) {
+        if shutter[0] > shutter[1] {
             return bad("shutter must be [open, close] with open <= close");
         }
         Ok(camera)

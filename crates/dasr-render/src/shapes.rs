@@ -49,7 +49,7 @@ impl MeshBuilder {
         let (pa, pb, pc) = (m.positions[a as usize], m.positions[b as usize], m.positions[c as usize]);
         let ng = (pb - pa).cross(pc - pa);
         let scale = (pb - pa).length_squared().max((pc - pa).length_squared()).max((pc - pb).length_squared());
-        if !(ng.length() > 1e-6 * scale) {
+        if ng.length() <= 1e-6 * scale || ng.is_nan() {
             return;
         }
         let ns = m.normals[a as usize] + m.normals[b as usize] + m.normals[c as usize];

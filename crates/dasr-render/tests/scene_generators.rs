@@ -29,7 +29,12 @@ fn check_renders(name: &str, scene: &Scene) {
 
 #[test]
 fn seed_ranges_never_overlap() {
-    assert!(TRAIN_SEEDS.end <= TEST_SEEDS.start || TEST_SEEDS.end <= TRAIN_SEEDS.start);
+    // Two ranges are disjoint when the later start is at or past the earlier end.
+    let (train, test) = (TRAIN_SEEDS, TEST_SEEDS);
+    assert!(train.start.max(test.start) >= train.end.min(test.end), "{train:?} and {test:?} overlap");
+    for edge in [train.start, train.end - 1, test.start, test.end - 1] {
+        assert!(!(train.contains(&edge) && test.contains(&edge)), "seed {edge} is in both");
+    }
     assert!(!TRAIN_SEEDS.is_empty() && !TEST_SEEDS.is_empty());
 }
 
