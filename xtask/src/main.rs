@@ -4,6 +4,7 @@
 //! per-crate binaries; each subcommand and its help text is declared once,
 //! here.
 
+mod dataset_cmd;
 mod render_cmd;
 mod scene_arg;
 
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Render a scene to EXR (all auxiliary buffers) with a PNG preview beside it.
     Render(render_cmd::RenderArgs),
+    /// Render the training/validation/test power-of-two stores (resumable, shardable).
+    Dataset(dataset_cmd::DatasetArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -29,5 +32,6 @@ fn main() -> anyhow::Result<()> {
         .init();
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
+        Command::Dataset(args) => dataset_cmd::run(args),
     }
 }

@@ -1,11 +1,13 @@
 //! How a scene is named on the command line: a TOML scene file path,
 //! `showcase:NAME` (one of `dasr_render::showcase::showcase_names()`, or
-//! `showcase:cornell-box`), or `procedural:SEED` once the generator lands.
+//! `showcase:cornell-box`), or `procedural:SEED` (the seeded generator with
+//! its default flags).
 
 use std::path::Path;
 
 use anyhow::Context;
 use dasr_render::scene_file::{load_scene_description, RenderDefaults};
+use dasr_render::procedural::{generate_scene, GeneratorFlags};
 use dasr_render::{showcase, Scene};
 
 /// A scene and the render defaults that came with it.
@@ -26,6 +28,11 @@ pub fn load(arg: &str) -> anyhow::Result<NamedScene> {
             })?
         };
         return Ok(NamedScene { scene, defaults: RenderDefaults::default(), label: name.to_string() });
+    }
+    if let Some(seed) = arg.strip_prefix("procedural:") {
+        let seed: u64 = seed.parse().with_context(|| format!("'{seed}' is not a seed (procedural:SEED)"))?;
+        let scene = generate_scene(seed, &GeneratorFlags::default());
+        return Ok(NamedScene { scene, defaults: RenderDefaults::default(), label: format!("procedural-{seed}") });
     }
     let path = Path::new(arg);
     let d = load_scene_description(path).with_context(|| format!("loading scene '{arg}'"))?;

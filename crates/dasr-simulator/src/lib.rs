@@ -28,6 +28,7 @@
 #![warn(missing_docs)]
 
 pub mod combine;
+pub mod dataset;
 pub mod error;
 pub mod planar;
 pub mod render_store;

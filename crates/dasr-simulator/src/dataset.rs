@@ -1,0 +1,403 @@
+//! The dataset: training, validation and test views, each stored as
+//! [`PowerOfTwoRenders`], built resumably and shardably from disjoint seed
+//! ranges of the procedural generator plus the showcase scenes.
+//!
+//! Layout on disk: `ROOT/<profile>-<key>/<split>/<view>/` (one store per
+//! view). The key hashes the profile's settings and the renderer version,
+//! and every view's manifest also records a hash of its scene's content, so
+//! a changed generator, scene or renderer never mixes with old renders: a
+//! view whose manifest does not match is simply rendered again.
+//!
+//! Resumable: a finished view has a complete manifest (written last, after
+//! every image, each atomically), so a rerun skips it and a killed run loses
+//! at most the view in progress. Shardable: `Shard { index, count }` takes
+//! every `count`-th view, so machines or jobs can split one dataset.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use dasr_render::procedural::{generate_scene, GeneratorFlags, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::render::{PreparedScene, RenderSettings};
+use dasr_render::{showcase, Scene};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, SimulatorError};
+use crate::render_store::{render_view, ViewSpec};
+use crate::store::{PowerOfTwoRenders, StoreLayout};
+
+/// Which part of the dataset a view belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Split {
+    /// Training views.
+    Train,
+    /// Held-out views for validation losses during training.
+    Validation,
+    /// Test views (Table 1), including the showcase scenes.
+    Test,
+}
+
+impl Split {
+    /// Directory name of the split.
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Validation => "validation",
+            Split::Test => "test",
+        }
+    }
+}
+
+/// Where a view's scene comes from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ViewSource {
+    /// `dasr_render::procedural::generate_scene(seed, default flags)`.
+    Procedural {
+        /// Generator seed.
+        seed: u64,
+    },
+    /// A named showcase scene.
+    Showcase {
+        /// Its name.
+        name: String,
+    },
+}
+
+impl ViewSource {
+    /// Builds the scene.
+    pub fn scene(&self) -> Result<Scene> {
+        match self {
+            ViewSource::Procedural { seed } => Ok(generate_scene(*seed, &GeneratorFlags::default())),
+            ViewSource::Showcase { name } => Ok(showcase::showcase(name)?),
+        }
+    }
+}
+
+/// One view to render.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ViewPlan {
+    /// The split.
+    pub split: Split,
+    /// Unique name within the split, e.g. `proc-000012` or `showcase-library`.
+    pub name: String,
+    /// The scene.
+    pub source: ViewSource,
+    /// Base render seed of the view.
+    pub seed: u64,
+}
+
+/// Size and contents of a dataset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetProfile {
+    /// Profile name (part of the directory name).
+    pub name: String,
+    /// Image width of every view.
+    pub width: u32,
+    /// Image height of every view.
+    pub height: u32,
+    /// Maximum path depth.
+    pub max_depth: u32,
+    /// Levels, alternatives, reference spp.
+    pub layout: StoreLayout,
+    /// Number of procedural training views.
+    pub train_views: u32,
+    /// Number of procedural validation views.
+    pub validation_views: u32,
+    /// Number of procedural test views.
+    pub test_views: u32,
+    /// Whether the showcase scenes join the test split.
+    pub showcase: bool,
+}
+
+impl DatasetProfile {
+    /// Sized for the 2-core machine: 128 training views at 128x128 (patches
+    /// are 64-128 px), 8 validation and 32 test views, the six showcase
+    /// scenes; levels 1..32 spp with 2 alternatives, 1024-spp references.
+    pub fn default_profile() -> Self {
+        DatasetProfile {
+            name: "default".into(),
+            width: 128,
+            height: 128,
+            max_depth: 5,
+            layout: StoreLayout::default(),
+            train_views: 128,
+            validation_views: 8,
+            test_views: 32,
+            showcase: true,
+        }
+    }
+
+    /// The paper's scale: 700 training views, 60 test scenes, 512x512.
+    pub fn paper() -> Self {
+        DatasetProfile {
+            name: "paper".into(),
+            width: 512,
+            height: 512,
+            max_depth: 8,
+            layout: StoreLayout { levels: 7, alternatives: 3, reference_spp: 4096 },
+            train_views: 700,
+            validation_views: 20,
+            test_views: 60,
+            showcase: true,
+        }
+    }
+
+    /// A few tiny views, for tests and smoke runs.
+    pub fn tiny() -> Self {
+        DatasetProfile {
+            name: "tiny".into(),
+            width: 32,
+            height: 32,
+            max_depth: 4,
+            layout: StoreLayout { levels: 4, alternatives: 2, reference_spp: 64 },
+            train_views: 3,
+            validation_views: 1,
+            test_views: 2,
+            showcase: false,
+        }
+    }
+
+    /// A profile by name.
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "default" => Some(Self::default_profile()),
+            "paper" => Some(Self::paper()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    /// The views of the profile, in build order. Training, validation and
+    /// test views come from disjoint seed ranges of the generator:
+    /// training from the start of `TRAIN_SEEDS`, validation from its end
+    /// (counting down), test from the start of `TEST_SEEDS`.
+    pub fn plan(&self) -> Vec<ViewPlan> {
+        let mut views = Vec::new();
+        let proc = |split: Split, seed: u64| ViewPlan {
+            split,
+            name: format!("proc-{seed:08}"),
+            source: ViewSource::Procedural { seed },
+            seed: seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ split as u64,
+        };
+        for i in 0..self.train_views as u64 {
+            views.push(proc(Split::Train, TRAIN_SEEDS.start + i));
+        }
+        for i in 0..self.validation_views as u64 {
+            views.push(proc(Split::Validation, TRAIN_SEEDS.end - 1 - i));
+        }
+        for i in 0..self.test_views as u64 {
+            views.push(proc(Split::Test, TEST_SEEDS.start + i));
+        }
+        if self.showcase {
+            for (k, name) in showcase::showcase_names().iter().enumerate() {
+                views.push(ViewPlan {
+                    split: Split::Test,
+                    name: format!("showcase-{name}"),
+                    source: ViewSource::Showcase { name: name.to_string() },
+                    seed: 0x5C0_0000 + k as u64,
+                });
+            }
+        }
+        views
+    }
+
+    /// Samples rendered for the whole dataset.
+    pub fn total_samples(&self) -> u64 {
+        self.plan().len() as u64 * self.layout.samples_per_view() * self.width as u64 * self.height as u64
+    }
+}
+
+/// FNV-1a over formatted text, so a scene can be hashed through `Debug`
+/// without building the string.
+struct Fnv(u64);
+
+impl std::fmt::Write for Fnv {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for b in s.bytes() {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01B3);
+        }
+        Ok(())
+    }
+}
+
+/// A stable 64-bit hash of anything printable with `Debug`.
+pub fn debug_hash(value: &impl std::fmt::Debug) -> u64 {
+    let mut h = Fnv(0xCBF2_9CE4_8422_2325);
+    let _ = write!(h, "{value:?}");
+    h.0
+}
+
+/// Which part of the views a build takes: views with `i % count == index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard's index, below `count`.
+    pub index: u32,
+    /// Number of shards.
+    pub count: u32,
+}
+
+impl Shard {
+    /// The whole dataset.
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `i/n`.
+    pub fn parse(text: &str) -> Option<Shard> {
+        let (i, n) = text.split_once('/')?;
+        let (index, count) = (i.trim().parse().ok()?, n.trim().parse().ok()?);
+        (count > 0 && index < count).then_some(Shard { index, count })
+    }
+}
+
+/// What a build did.
+#[derive(Clone, Debug, Default)]
+pub struct BuildReport {
+    /// Views rendered by this run.
+    pub rendered: usize,
+    /// Views found complete and skipped.
+    pub skipped: usize,
+    /// Views found damaged or stale and rendered again.
+    pub replaced: usize,
+    /// Seconds spent rendering.
+    pub render_seconds: f64,
+    /// Bytes on disk of the views of this shard.
+    pub bytes: u64,
+}
+
+/// Progress of a build, for a progress bar.
+#[derive(Clone, Debug)]
+pub enum BuildEvent<'a> {
+    /// A view is about to be rendered (index within the shard, shard size).
+    ViewStarted {
+        /// The view.
+        view: &'a ViewPlan,
+        /// Its index within this shard.
+        index: usize,
+        /// Views in this shard.
+        of: usize,
+    },
+    /// Samples rendered so far for the current view, out of its total.
+    Samples(u64, u64),
+    /// A view was skipped (already complete).
+    Skipped(&'a ViewPlan),
+    /// A view was finished.
+    ViewFinished(&'a ViewPlan, f64),
+}
+
+/// A dataset on disk: a root directory and a profile.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    /// The root under which datasets live (e.g. `data/`).
+    pub root: PathBuf,
+    /// The profile.
+    pub profile: DatasetProfile,
+}
+
+impl Dataset {
+    /// A dataset of `profile` under `root`.
+    pub fn new(root: impl Into<PathBuf>, profile: DatasetProfile) -> Self {
+        Dataset { root: root.into(), profile }
+    }
+
+    /// Key of the configuration: profile settings and renderer version.
+    pub fn key(&self) -> String {
+        format!("{:016x}", debug_hash(&(&self.profile, dasr_render::RENDERER_VERSION)))
+    }
+
+    /// This dataset's directory.
+    pub fn dir(&self) -> PathBuf {
+        self.root.join(format!("{}-{}", self.profile.name, &self.key()[..12]))
+    }
+
+    /// A view's directory.
+    pub fn view_dir(&self, view: &ViewPlan) -> PathBuf {
+        self.dir().join(view.split.name()).join(&view.name)
+    }
+
+    /// The key recorded in a view's manifest: the dataset key and a hash of
+    /// the view's scene content and seed.
+    pub fn view_key(&self, view: &ViewPlan, scene: &Scene) -> String {
+        format!("{}-{:016x}", self.key(), debug_hash(&(scene, view.seed)))
+    }
+
+    /// Renders every view of `shard` that is not complete. Complete views
+    /// are skipped; damaged, partial or stale ones are rendered again.
+    pub fn build(&self, shard: Shard, progress: &dyn Fn(BuildEvent)) -> Result<BuildReport> {
+        let plan: Vec<ViewPlan> = self
+            .profile
+            .plan()
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| *i as u32 % shard.count == shard.index)
+            .map(|(_, v)| v)
+            .collect();
+        std::fs::create_dir_all(self.dir()).map_err(|e| SimulatorError::io(self.dir(), e))?;
+        let profile_json = serde_json::to_vec_pretty(&self.profile).expect("profile serialises");
+        crate::store::write_atomically(&self.dir().join("profile.json"), &profile_json)?;
+        let mut report = BuildReport::default();
+        let p = &self.profile;
+        let settings = RenderSettings::new(p.width, p.height).max_depth(p.max_depth);
+        for (index, view) in plan.iter().enumerate() {
+            let dir = self.view_dir(view);
+            let scene = view.source.scene()?;
+            let key = self.view_key(view, &scene);
+            if PowerOfTwoRenders::is_complete(&dir, &key) {
+                report.skipped += 1;
+                progress(BuildEvent::Skipped(view));
+                report.bytes += dir_bytes(&dir);
+                continue;
+            }
+            if dir.exists() {
+                report.replaced += 1;
+                tracing::warn!("{}: incomplete, damaged or stale; rendering it again", dir.display());
+                std::fs::remove_dir_all(&dir).map_err(|e| SimulatorError::io(&dir, e))?;
+            }
+            progress(BuildEvent::ViewStarted { view, index, of: plan.len() });
+            let start = Instant::now();
+            let prepared = PreparedScene::new(&scene)?;
+            let spec = ViewSpec { view: format!("{}/{}", view.split.name(), view.name), config_key: key, seed: view.seed };
+            let mut renders = render_view(&prepared, settings, p.layout, &spec, &|d, t| progress(BuildEvent::Samples(d, t)))?;
+            renders.save(&dir)?;
+            let secs = start.elapsed().as_secs_f64();
+            report.rendered += 1;
+            report.render_seconds += secs;
+            report.bytes += dir_bytes(&dir);
+            progress(BuildEvent::ViewFinished(view, secs));
+        }
+        Ok(report)
+    }
+
+    /// Loads every view of a split, verifying each; an incomplete or stale
+    /// view is an error that says to run the dataset build.
+    pub fn load_split(&self, split: Split) -> Result<Vec<PowerOfTwoRenders>> {
+        self.profile
+            .plan()
+            .iter()
+            .filter(|v| v.split == split)
+            .map(|v| self.load_view(v))
+            .collect()
+    }
+
+    /// Loads one view, verifying that it is complete and current.
+    pub fn load_view(&self, view: &ViewPlan) -> Result<PowerOfTwoRenders> {
+        let dir = self.view_dir(view);
+        let scene = view.source.scene()?;
+        let key = self.view_key(view, &scene);
+        let renders = PowerOfTwoRenders::load(&dir)?;
+        if renders.manifest.config_key != key {
+            return Err(SimulatorError::Mismatch {
+                path: crate::store::manifest_path(&dir),
+                message: format!(
+                    "view was rendered for key {}, this configuration is {key}; run `cargo xtask dataset` again",
+                    renders.manifest.config_key
+                ),
+            });
+        }
+        Ok(renders)
+    }
+}
+
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum())
+        .unwrap_or(0)
+}

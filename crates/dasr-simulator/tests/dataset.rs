@@ -1,0 +1,81 @@
+//! The dataset: disjoint splits, resumable and shardable builds, damage
+//! detection, and keys that never mix configurations.
+
+use std::collections::HashSet;
+
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Shard, Split, ViewSource};
+
+fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
+    profile
+        .plan()
+        .into_iter()
+        .filter(|v| v.split == split)
+        .filter_map(|v| match v.source {
+            ViewSource::Procedural { seed } => Some(seed),
+            ViewSource::Showcase { .. } => None,
+        })
+        .collect()
+}
+
+#[test]
+fn training_validation_and_test_views_never_share_a_procedural_seed() {
+    for profile in [DatasetProfile::default_profile(), DatasetProfile::paper(), DatasetProfile::tiny()] {
+        let (train, val, test) = (seeds(&profile, Split::Train), seeds(&profile, Split::Validation), seeds(&profile, Split::Test));
+        assert_eq!(train.len(), profile.train_views as usize, "{}", profile.name);
+        assert_eq!(val.len(), profile.validation_views as usize);
+        assert_eq!(test.len(), profile.test_views as usize);
+        assert!(train.is_disjoint(&test) && train.is_disjoint(&val) && val.is_disjoint(&test), "{}", profile.name);
+        let names: HashSet<(Split, String)> = profile.plan().into_iter().map(|v| (v.split, v.name)).collect();
+        assert_eq!(names.len(), profile.plan().len(), "view names are unique");
+    }
+}
+
+#[test]
+fn shards_partition_the_views() {
+    assert_eq!(Shard::parse("1/3"), Some(Shard { index: 1, count: 3 }));
+    assert_eq!(Shard::parse("3/3"), None);
+    assert_eq!(Shard::parse("0/0"), None);
+    assert_eq!(Shard::parse("x"), None);
+}
+
+#[test]
+fn a_build_resumes_skips_finished_views_and_replaces_damaged_ones() {
+    let root = std::env::temp_dir().join(format!("dasr-dataset-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let dataset = Dataset::new(&root, DatasetProfile::tiny());
+    let n = dataset.profile.plan().len();
+
+    // Two shards together render every view once.
+    let a = dataset.build(Shard { index: 0, count: 2 }, &|_| {}).unwrap();
+    let b = dataset.build(Shard { index: 1, count: 2 }, &|_| {}).unwrap();
+    assert_eq!(a.rendered + b.rendered, n);
+    assert_eq!(a.skipped + b.skipped, 0);
+
+    // A rerun renders nothing.
+    let again = dataset.build(Shard::ALL, &|_| {}).unwrap();
+    assert_eq!((again.rendered, again.skipped), (0, n));
+
+    // A damaged file and a view killed before its manifest are rendered again.
+    let views = dataset.profile.plan();
+    let damaged = dataset.view_dir(&views[0]).join("level02-alt1.plane");
+    let mut bytes = std::fs::read(&damaged).unwrap();
+    bytes[100] ^= 1;
+    std::fs::write(&damaged, bytes).unwrap();
+    std::fs::remove_file(dataset.view_dir(&views[1]).join("manifest.json")).unwrap();
+    assert!(dataset.load_view(&views[0]).is_err());
+    let repaired = dataset.build(Shard::ALL, &|_| {}).unwrap();
+    assert_eq!((repaired.rendered, repaired.replaced, repaired.skipped), (2, 2, n - 2));
+
+    let train = dataset.load_split(Split::Train).unwrap();
+    assert_eq!(train.len(), dataset.profile.train_views as usize);
+    assert!(train.iter().all(|r| r.manifest.width == 32 && r.levels.len() == 4));
+    assert_eq!(dataset.load_split(Split::Test).unwrap().len(), 2);
+
+    // A changed configuration lives in another directory: nothing is mixed.
+    let mut other = DatasetProfile::tiny();
+    other.max_depth += 1;
+    let other = Dataset::new(&root, other);
+    assert_ne!(other.dir(), dataset.dir());
+    assert!(other.load_split(Split::Train).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
