@@ -611,12 +611,13 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
     }
     let r = fresnel_dielectric(wo_m, eta);
     let g1 = g.g1(wo);
+    let d = g.d(wm);
     let (wi, weight, pdf) = if uc < r {
         let wi = reflect(wo, wm);
         if wi.z * cos_o <= 0.0 || wi.z.abs() <= COS_EPS {
             return None;
         }
-        let pdf = g1 * g.d(wm) / (4.0 * cos_o.abs()) * r;
+        let pdf = g1 * d / (4.0 * cos_o.abs()) * r;
         (wi, Vec3::splat(g.g1(wi)), pdf)
     } else {
         let (wi, etap) = refract(wo, wm, eta)?;
@@ -628,7 +629,8 @@ fn dielectric_sample(g: Ggx, eta: f32, tint: Vec3, wo: Vec3, u: Vec2, uc: f32) -
         if !(denom > 0.0) {
             return None;
         }
-        let pdf = g.pdf_visible(wo, wm) * (wi_m.abs() / denom) * (1.0 - r);
+        // pdf_visible(wo, wm) = G1(wo) |wo·wm| D(wm) / |cos θo|.
+        let pdf = g1 * wo_m.abs() * d / cos_o.abs() * (wi_m.abs() / denom) * (1.0 - r);
         (wi, tint * (g.g1(wi) / (etap * etap)), pdf)
     };
     if !(pdf > 0.0 && pdf.is_finite() && weight.is_finite()) {
@@ -670,51 +672,55 @@ impl Plastic {
         Plastic { ggx: Ggx::new(alpha), eta, base, base_albedo }
     }
 
-    /// Probability of sampling the coating rather than the base: the
-    /// estimated share F(cos θo) : (1 − F(cos θo)) · base albedo, at least
-    /// [`GLOSSY_MIN_SPECULAR_PROB`] while the coating reflects anything.
+    /// Probability of sampling the coating rather than the base, given the
+    /// Fresnel reflectance `fo` = F(cos θo): the estimated share
+    /// fo : (1 − fo) · base albedo, at least [`GLOSSY_MIN_SPECULAR_PROB`]
+    /// while the coating reflects anything.
     #[inline]
-    fn specular_prob(&self, cos_o: f32) -> f32 {
-        let ws = fresnel_dielectric(cos_o, self.eta);
+    fn specular_prob(&self, fo: f32) -> f32 {
         // Below this the coating is index-matched in all but rounding.
-        if ws < 1e-6 {
+        if fo < 1e-6 {
             return 0.0;
         }
-        let wd = (1.0 - ws) * self.base_albedo;
+        let wd = (1.0 - fo) * self.base_albedo;
         if wd <= 0.0 {
             1.0
         } else {
-            (ws / (ws + wd)).max(GLOSSY_MIN_SPECULAR_PROB)
+            (fo / (fo + wd)).max(GLOSSY_MIN_SPECULAR_PROB)
         }
+    }
+
+    /// f · cos θi and the mixture pdf together, sharing the Fresnel term
+    /// at θo and the half vector.
+    #[inline]
+    fn eval_pdf(&self, wo: Vec3, wi: Vec3, fo: f32) -> (Vec3, f32) {
+        if wo.z <= COS_EPS || wi.z <= COS_EPS {
+            return (Vec3::ZERO, 0.0);
+        }
+        let eta = self.eta;
+        let ps = self.specular_prob(fo);
+        let t = (1.0 - fo) * (1.0 - fresnel_dielectric(wi.z, eta));
+        let mut f = self.base * (t * wi.z * std::f32::consts::FRAC_1_PI);
+        let mut pdf = (1.0 - ps) * cosine_hemisphere_pdf(wi.z);
+        if let Some(g) = self.ggx {
+            let h = (wo + wi).normalize();
+            let d = g.d(h);
+            let g1o = g.g1(wo);
+            let inv_4o = 1.0 / (4.0 * wo.z);
+            f += Vec3::splat(d * g1o * g.g1(wi) * fresnel_dielectric(wo.dot(h), eta) * inv_4o);
+            pdf += ps * g1o * d * inv_4o;
+        }
+        (f, pdf)
     }
 
     #[inline]
     fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
-        if wo.z <= COS_EPS || wi.z <= COS_EPS {
-            return Vec3::ZERO;
-        }
-        let eta = self.eta;
-        let t = (1.0 - fresnel_dielectric(wo.z, eta)) * (1.0 - fresnel_dielectric(wi.z, eta));
-        let mut f = self.base * (t * wi.z * std::f32::consts::FRAC_1_PI);
-        if let Some(g) = self.ggx {
-            let h = (wo + wi).normalize();
-            f += Vec3::splat(g.d(h) * g.g2(wo, wi) * fresnel_dielectric(wo.dot(h), eta) / (4.0 * wo.z));
-        }
-        f
+        self.eval_pdf(wo, wi, fresnel_dielectric(wo.z, self.eta)).0
     }
 
     #[inline]
     fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
-        if wo.z <= COS_EPS || wi.z <= COS_EPS {
-            return 0.0;
-        }
-        let ps = self.specular_prob(wo.z);
-        let mut pdf = (1.0 - ps) * cosine_hemisphere_pdf(wi.z);
-        if let Some(g) = self.ggx {
-            let h = (wo + wi).normalize();
-            pdf += ps * g.g1(wo) * g.d(h) / (4.0 * wo.z);
-        }
-        pdf
+        self.eval_pdf(wo, wi, fresnel_dielectric(wo.z, self.eta)).1
     }
 
     #[inline]
@@ -722,13 +728,13 @@ impl Plastic {
         if wo.z <= COS_EPS {
             return None;
         }
-        let ps = self.specular_prob(wo.z);
+        let fo = fresnel_dielectric(wo.z, self.eta);
+        let ps = self.specular_prob(fo);
         let wi = if uc < ps {
             match self.ggx {
                 Some(g) => reflect(wo, g.sample_visible(wo, u)),
                 None => {
-                    let f = fresnel_dielectric(wo.z, self.eta);
-                    return Some(BsdfSample { wi: mirror(wo), weight: Vec3::splat(f / ps), pdf: ps, delta: true });
+                    return Some(BsdfSample { wi: mirror(wo), weight: Vec3::splat(fo / ps), pdf: ps, delta: true });
                 }
             }
         } else {
@@ -738,11 +744,11 @@ impl Plastic {
             return None;
         }
         // One-sample MIS over the lobes: the full f over the full mixture pdf.
-        let pdf = self.pdf(wo, wi);
+        let (f, pdf) = self.eval_pdf(wo, wi, fo);
         if !(pdf > 0.0 && pdf.is_finite()) {
             return None;
         }
-        let weight = self.eval(wo, wi) / pdf;
+        let weight = f / pdf;
         if !weight.is_finite() {
             return None;
         }
