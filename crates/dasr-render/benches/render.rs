@@ -1,7 +1,9 @@
 //! Renderer throughput and the cost of each feature.
 //!
 //! Prints samples/s and rays/s for a Cornell box at 256x256, max depth 5,
-//! on 2 threads (the performance target is 5 M samples/s), then, for each
+//! on 2 threads (the performance target is 5 M samples/s; the box is the
+//! showcase's copy of Mitsuba 3's `cornell_box()`), and for every showcase
+//! scene; then, for each
 //! feature, the render time of the same scene with the feature enabled over
 //! without it, measured interleaved in the same run (best of several
 //! repeats), then runs criterion on the headline case.
@@ -9,12 +11,10 @@
 //! `cargo bench -p dasr-render --bench render` (set `DASR_BENCH_QUICK=1` to
 //! skip criterion).
 
-#[path = "../tests/render_support/mod.rs"]
-mod render_support;
-
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, Criterion};
+use dasr_render::showcase::{cornell_box, showcase, showcase_names};
 use dasr_render::*;
 use glam::Vec3;
 
@@ -39,15 +39,19 @@ fn time_render(scene: &PreparedScene, settings: RenderSettings, spp: u32) -> (f6
     (t.elapsed().as_secs_f64(), stats)
 }
 
-/// CPU time of this process so far (user + system), from /proc (Linux; 0 elsewhere).
-/// The machine may be shared, so the report gives work per CPU-second too.
+/// CPU time of this process so far: the sum over its threads of the
+/// nanosecond run time in /proc/self/task/*/schedstat (Linux; 0 elsewhere).
+/// The machine may be shared, so the report gives work per CPU-second too,
+/// and feature costs are ratios of CPU time.
 fn cpu_seconds() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
-    let Some(rest) = stat.rsplit(')').next() else { return 0.0 };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // Fields 14 and 15 of stat (utime, stime), counted after the command name.
-    (ticks(11) + ticks(12)) / 100.0
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return 0.0 };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
+            ns += s.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        }
+    }
+    ns as f64 * 1e-9
 }
 
 fn throughput(name: &str, scene: &Scene, spp: u32, repeats: usize) {
@@ -80,18 +84,25 @@ fn throughput(name: &str, scene: &Scene, spp: u32, repeats: usize) {
     });
 }
 
-/// Best-of-`repeats` time of each of two renders, interleaved.
+/// Best-of-`repeats` CPU time of each of two renders, interleaved (CPU time,
+/// not wall time, so other processes on the machine matter less).
 fn ratio(a: (&PreparedScene, RenderSettings), b: (&PreparedScene, RenderSettings), spp: u32, repeats: usize) -> (f64, f64) {
+    let cpu = |s: (&PreparedScene, RenderSettings)| {
+        let c0 = cpu_seconds();
+        let (wall, _) = time_render(s.0, s.1, spp);
+        let c = cpu_seconds() - c0;
+        if c > 0.0 { c } else { wall }
+    };
     let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..repeats {
-        ta = ta.min(time_render(a.0, a.1, spp).0);
-        tb = tb.min(time_render(b.0, b.1, spp).0);
+        ta = ta.min(cpu(a));
+        tb = tb.min(cpu(b));
     }
     (ta, tb)
 }
 
 fn feature_costs() {
-    let base_scene = render_support::cornell_box();
+    let base_scene = cornell_box();
     let base = PreparedScene::new(&base_scene).expect("scene");
     let spec = settings(Kernel::Specialised);
     let mut variants: Vec<(&str, Scene)> = Vec::new();
@@ -133,19 +144,19 @@ fn feature_costs() {
 
     let pool = pool();
     pool.install(|| {
-        println!("feature cost on the Cornell box (time with / time without, best of 5, 1 spp):");
-        let (tg, ts) = ratio((&base, settings(Kernel::General)), (&base, spec), 1, 5);
-        println!("  {:<34} {:>5.3}  ({:.1} ms vs {:.1} ms)", "general kernel vs specialised", tg / ts, tg * 1e3, ts * 1e3);
+        println!("feature cost on the Cornell box (CPU time with / without, best of 5, 2 spp at 256x256):");
+        let (tg, ts) = ratio((&base, settings(Kernel::General)), (&base, spec), 2, 5);
+        println!("  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)", "general kernel vs specialised", tg / ts, tg * 1e3, ts * 1e3);
         for (name, scene) in &variants {
             let p = PreparedScene::new(scene).expect("scene");
-            let (tw, to) = ratio((&p, spec), (&base, spec), 1, 5);
-            println!("  {:<34} {:>5.3}  ({:.1} ms vs {:.1} ms)", format!("{name} on vs off"), tw / to, tw * 1e3, to * 1e3);
+            let (tw, to) = ratio((&p, spec), (&base, spec), 2, 5);
+            println!("  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)", format!("{name} on vs off"), tw / to, tw * 1e3, to * 1e3);
         }
     });
 }
 
 fn bench_cornell(c: &mut Criterion) {
-    let prepared = PreparedScene::new(&render_support::cornell_box()).expect("scene");
+    let prepared = PreparedScene::new(&cornell_box()).expect("scene");
     let pool = pool();
     let mut g = c.benchmark_group("cornell_256_depth5_2threads");
     g.sample_size(10).measurement_time(Duration::from_secs(5)).warm_up_time(Duration::from_secs(1));
@@ -160,7 +171,10 @@ fn bench_cornell(c: &mut Criterion) {
 criterion_group!(benches, bench_cornell);
 
 fn main() {
-    throughput("cornell box", &render_support::cornell_box(), 8, 3);
+    throughput("cornell-box (Mitsuba's)", &cornell_box(), 8, 3);
+    for name in showcase_names().iter().filter(|n| **n != "cornell-box") {
+        throughput(name, &showcase(name).expect("showcase scene"), 1, 2);
+    }
     feature_costs();
     if std::env::var_os("DASR_BENCH_QUICK").is_none() {
         benches();

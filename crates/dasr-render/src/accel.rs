@@ -51,6 +51,9 @@ struct ShadeTri {
     uv: [Vec2; 3],
     material: MaterialId,
     light: u32,
+    /// The shading normal is the geometric normal everywhere (no vertex
+    /// normals, or all of them parallel to `ng`): skip interpolation.
+    flat: bool,
 }
 
 /// The shading inputs at a ray hit, in world space.
@@ -138,7 +141,8 @@ impl TriangleBvh {
             let t = kept[i as usize];
             isect.push(IsectTri::new(t.p[0], t.p[1], t.p[2]));
             let ng = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]).normalize();
-            shade.push(ShadeTri { ng, n: t.n, uv: t.uv, material: t.material, light: t.light });
+            let flat = t.n.iter().all(|n| *n == Vec3::ZERO) || t.n.iter().all(|n| n.normalize_or_zero().dot(ng).abs() > 1.0 - 1e-6);
+            shade.push(ShadeTri { ng, n: t.n, uv: t.uv, material: t.material, light: t.light, flat });
             for p in t.p {
                 bounds.extend(p.into());
             }
@@ -366,9 +370,15 @@ impl SceneAccel {
         };
         let w = 1.0 - hit.u - hit.v;
         let mut ng = shade.ng;
-        let mut ns = shade.n[0] * w + shade.n[1] * hit.u + shade.n[2] * hit.v;
         if let Some((m, _)) = xf {
             ng = (m.normal_to_world * ng).normalize_or_zero();
+        }
+        let uv = shade.uv[0] * w + shade.uv[1] * hit.u + shade.uv[2] * hit.v;
+        if shade.flat {
+            return SurfacePoint { p, ng, ns: ng, uv, material: shade.material, light: shade.light };
+        }
+        let mut ns = shade.n[0] * w + shade.n[1] * hit.u + shade.n[2] * hit.v;
+        if let Some((m, _)) = xf {
             ns = m.normal_to_world * ns;
         }
         let ns = ns.normalize_or_zero();
@@ -379,7 +389,6 @@ impl SceneAccel {
         } else {
             ns
         };
-        let uv = shade.uv[0] * w + shade.uv[1] * hit.u + shade.uv[2] * hit.v;
         SurfacePoint { p, ng, ns, uv, material: shade.material, light: shade.light }
     }
 }
@@ -456,13 +465,18 @@ fn mesh_triangles(
     Ok(out)
 }
 
+/// The distance [`offset_origin`] moves a ray origin at `p`.
+#[inline(always)]
+pub fn origin_offset(p: Vec3) -> f32 {
+    2.0e-5 * (1.0 + p.abs().max_element())
+}
+
 /// Moves a ray origin off a surface at `p` with unit geometric normal `ng`
 /// to the side of `dir`, by an amount that grows with the coordinates'
 /// magnitude (f32 rounding error in the hit point grows the same way).
 #[inline(always)]
 pub fn offset_origin(p: Vec3, ng: Vec3, dir: Vec3) -> Vec3 {
-    let scale = 1.0 + p.abs().max_element();
-    let eps = 2.0e-5 * scale;
+    let eps = origin_offset(p);
     if ng.dot(dir) >= 0.0 {
         p + ng * eps
     } else {

@@ -95,17 +95,11 @@ struct BoxRay {
 impl BoxRay {
     #[inline(always)]
     fn new(o: Vec3A, d: Vec3A) -> BoxRay {
-        let inv = Vec3A::new(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
+        // One vector division; components too small to invert become ±1/ε
+        // (as obvhs does) so no slab computes inf · 0.
+        let tiny = d.abs().cmple(Vec3A::splat(f32::EPSILON));
+        let inv = Vec3A::select(tiny, Vec3A::ONE.copysign(d) / f32::EPSILON, Vec3A::ONE / d);
         BoxRay { inv: inv.into(), oi: (o * inv).into(), neg: [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0] }
-    }
-}
-
-#[inline(always)]
-fn safe_inverse(x: f32) -> f32 {
-    if x.abs() <= f32::EPSILON {
-        1.0f32.copysign(x) / f32::EPSILON
-    } else {
-        1.0 / x
     }
 }
 

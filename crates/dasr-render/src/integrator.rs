@@ -18,7 +18,7 @@
 
 use glam::{Vec2, Vec3};
 
-use crate::accel::{offset_origin, NO_LIGHT};
+use crate::accel::{offset_origin, origin_offset, NO_LIGHT};
 use crate::buffers::AuxSample;
 use crate::camera::PreparedCamera;
 use crate::materials::SurfaceBsdf;
@@ -210,7 +210,7 @@ impl PathTracer<'_> {
                     if contributes || depth == 1 {
                         let origin = offset_origin(sp.p, ng, ls.wi);
                         let tmax = if ls.dist.is_finite() {
-                            (ls.dist - (origin - sp.p).length()) * (1.0 - 2e-4)
+                            (ls.dist - origin_offset(sp.p)) * (1.0 - 2e-4)
                         } else {
                             f32::INFINITY
                         };
@@ -245,7 +245,8 @@ impl PathTracer<'_> {
                 }
                 break;
             }
-            let wi_world = frame.to_world(bs.wi).normalize();
+            // Unit in an orthonormal frame (to rounding): no renormalisation.
+            let wi_world = frame.to_world(bs.wi);
             prev_delta = bs.delta;
             prev_pdf = bs.pdf;
             prev_p = sp.p;

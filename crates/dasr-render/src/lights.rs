@@ -78,12 +78,18 @@ pub struct LightSample {
     pub pdf: f32,
 }
 
+/// One alias-table entry: everything a draw touches, in one place.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct AliasEntry {
+    prob: f32,
+    alias: u32,
+    pmf: f32,
+}
+
 /// Walker's alias table: O(1) sampling of a discrete distribution.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AliasTable {
-    prob: Vec<f32>,
-    alias: Vec<u32>,
-    pmf: Vec<f32>,
+    entries: Vec<AliasEntry>,
 }
 
 impl AliasTable {
@@ -114,37 +120,45 @@ impl AliasTable {
             }
         }
         // Leftovers (rounding) keep probability 1 of choosing themselves.
-        AliasTable { prob, alias, pmf }
+        let entries = (0..n).map(|i| AliasEntry { prob: prob[i], alias: alias[i], pmf: pmf[i] }).collect();
+        AliasTable { entries }
     }
 
     /// Number of entries.
     pub fn len(&self) -> usize {
-        self.pmf.len()
+        self.entries.len()
     }
 
     /// True when there is nothing to sample.
     pub fn is_empty(&self) -> bool {
-        self.pmf.is_empty()
+        self.entries.is_empty()
     }
 
     /// Probability of entry `i`.
     #[inline]
     pub fn pmf(&self, i: usize) -> f32 {
-        self.pmf[i]
+        self.entries[i].pmf
+    }
+
+    /// Draws an entry from `u` in [0, 1): `(index, probability)`.
+    #[inline]
+    pub fn sample_with_pmf(&self, u: f32) -> (usize, f32) {
+        let n = self.entries.len();
+        let x = u * n as f32;
+        let i = (x as usize).min(n - 1);
+        let e = self.entries[i];
+        if x - (i as f32) < e.prob {
+            (i, e.pmf)
+        } else {
+            let a = e.alias as usize;
+            (a, self.entries[a].pmf)
+        }
     }
 
     /// Draws an entry from `u` in [0, 1).
     #[inline]
     pub fn sample(&self, u: f32) -> usize {
-        let n = self.prob.len();
-        let x = u * n as f32;
-        let i = (x as usize).min(n - 1);
-        let frac = x - i as f32;
-        if frac < self.prob[i] {
-            i
-        } else {
-            self.alias[i] as usize
-        }
+        self.sample_with_pmf(u).0
     }
 }
 
@@ -198,8 +212,7 @@ impl LightSampler {
         if self.table.is_empty() {
             return None;
         }
-        let i = self.table.sample(u_select);
-        let pmf = self.table.pmf(i);
+        let (i, pmf) = self.table.sample_with_pmf(u_select);
         if Some(i) == self.env_index {
             let env = self.environment.as_ref()?;
             let (wi, radiance, pdf) = env.sample(u);
