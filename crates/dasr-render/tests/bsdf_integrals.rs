@@ -64,7 +64,6 @@ fn pdf_integrates_to_the_non_delta_sample_fraction() {
 #[test]
 fn samples_follow_the_pdf_chi_square() {
     let mut rng = Rng(12);
-    let mut worst = (0.0f64, String::new());
     for c in all_cases() {
         if c.bsdf.is_delta() || alpha_of(&c.bsdf) < 0.1 {
             continue;
@@ -83,14 +82,10 @@ fn samples_follow_the_pdf_chi_square() {
                 || b.sample(wo, rng.vec2(), rng.f32()).filter(|s| !s.delta).map(|s| s.wi),
                 |wi| b.pdf(wo, wi) as f64,
             );
-            if z > worst.0 {
-                worst = (z, format!("{} wo={wo}", c.name));
-            }
             // z = 4.5 is a p-value of about 3e-6 for a correct sampler.
             assert!(z < 4.5, "{} wo={wo}: chi2 = {chi2:.1} with {dof} dof (z = {z:.2})", c.name);
         }
     }
-    eprintln!("worst chi-square z = {:.2} ({})", worst.0, worst.1);
 }
 
 /// Monte Carlo directional albedo in importance units: (non-delta mean,
