@@ -29,7 +29,7 @@ use crate::scene_builder::{SceneBuilder, SceneRng, Window};
 use crate::shapes;
 use crate::textures::Texture;
 
-const NAMES: &[&str] = &["cornell-box", "library", "dining", "stairway", "spaceship", "monkey", "plants"];
+const NAMES: &[&str] = &["cornell-box", "cornell-spheres", "library", "dining", "stairway", "spaceship", "monkey", "plants"];
 
 /// The names [`showcase`] accepts.
 pub fn showcase_names() -> &'static [&'static str] {
@@ -40,6 +40,7 @@ pub fn showcase_names() -> &'static [&'static str] {
 pub fn showcase(name: &str) -> Result<Scene> {
     Ok(match name {
         "cornell-box" | "cornell_box" | "cornell" => cornell_box(),
+        "cornell-spheres" => cornell_spheres(),
         "library" => library(),
         "dining" => dining(),
         "stairway" => stairway(),
@@ -112,6 +113,38 @@ pub fn cornell_box() -> Scene {
     b.scene.add_instance(crate::scene::Instance::new(cube_mesh, tall));
     b.camera(Vec3::new(0.0, 0.0, 3.9), Vec3::ZERO, 39.3077);
     b.finish()
+}
+
+/// The Cornell box of [`cornell_box`] with its two boxes replaced by a
+/// mirror sphere and a glass sphere (the classic caustics setup), to check
+/// specular transport against an independent renderer:
+///
+/// - mirror: [`crate::Bsdf::Conductor`] with F0 = 1 and roughness 0 (a
+///   perfect mirror, Mitsuba's `conductor` with `material = "none"`),
+///   centre (-0.42, -0.7, -0.3), radius 0.3;
+/// - glass: smooth [`crate::Bsdf::Dielectric`] of IOR 1.5, clear, centre
+///   (0.42, -0.7, 0.3), radius 0.3.
+///
+/// Both are UV spheres of 64 segments and 32 rings with smooth normals
+/// (export the meshes to compare exactly).
+pub fn cornell_spheres() -> Scene {
+    let mut s = cornell_box();
+    s.instances.retain(|i| s.meshes[i.mesh].name != "cornell box");
+    let mirror = s.add_material(crate::materials::Material {
+        name: "mirror".into(),
+        bsdf: crate::materials::Bsdf::Conductor { albedo: crate::materials::Albedo::Constant(Vec3::ONE), roughness: 0.0 },
+        emission: Vec3::ZERO,
+    });
+    let glass = s.add_material(crate::materials::Material {
+        name: "glass".into(),
+        bsdf: crate::materials::Bsdf::Dielectric { ior: 1.5, roughness: 0.0, tint: Vec3::ONE },
+        emission: Vec3::ZERO,
+    });
+    for (centre, mat, name) in [(Vec3::new(-0.42, -0.7, -0.3), mirror, "mirror sphere"), (Vec3::new(0.42, -0.7, 0.3), glass, "glass sphere")] {
+        let m = s.add_mesh(shapes::uv_sphere(centre, 0.3, 64, 32, mat).named(name));
+        s.add_instance(crate::scene::Instance::new(m, Affine3A::IDENTITY));
+    }
+    s
 }
 
 /// Renames a mesh in a builder chain.
