@@ -4,16 +4,19 @@ for crates/dasr-render/tests/scene_reference.rs.
 `box`: Mitsuba's own `mi.cornell_box()` scene. `spheres`: the same box with its
 two boxes replaced by a mirror sphere and a glass sphere, the UV spheres
 tessellated exactly as dasr's `shapes::uv_sphere(centre, 0.3, 64, 32)` does
-(`showcase::cornell_spheres()`). Both with max_depth 5 and a box pixel filter, to
+(`showcase::cornell_spheres()`). `rough`: those spheres made a GGX conductor
+of alpha 0.2 (F = 1) and a GGX dielectric of alpha 0.1. All with max_depth 5 and a box pixel filter, to
 match dasr's settings.
 
     python3 -m venv mi && mi/bin/pip install mitsuba numpy
     mi/bin/python mitsuba3_cornell_box.py box 64 1024
     mi/bin/python mitsuba3_cornell_box.py spheres 64 4096
+    mi/bin/python mitsuba3_cornell_box.py rough 64 1024
 
 printed (Mitsuba 3.9.1, scalar_rgb):
     box:     mean [0.22718173 0.13871387 0.05955231]
     spheres: mean [0.24949157 0.15208037 0.06567875]
+    rough:   mean [0.24688493 0.15076557 0.06515373]
 and the 4 x 4 block means that are the constants in the test.
 """
 import math
@@ -68,7 +71,7 @@ d['sensor']['film']['width'] = size
 d['sensor']['film']['height'] = size
 d['sensor']['film']['rfilter'] = {'type': 'box'}
 d['sensor']['sampler'] = {'type': 'independent', 'sample_count': spp}
-if which == 'spheres':
+if which in ('spheres', 'rough'):
     del d['small-box'], d['large-box']
     uv_sphere_obj('mirror_sphere.obj', (-0.42, -0.7, -0.3), 0.3)
     uv_sphere_obj('glass_sphere.obj', (0.42, -0.7, 0.3), 0.3)
@@ -77,6 +80,10 @@ if which == 'spheres':
                             'specular_reflectance': {'type': 'rgb', 'value': [1, 1, 1]}}}
     d['glass'] = {'type': 'obj', 'filename': 'glass_sphere.obj', 'face_normals': False,
                   'bsdf': {'type': 'dielectric', 'int_ior': 1.5, 'ext_ior': 1.0}}
+if which == 'rough':
+    d['mirror']['bsdf'] = {'type': 'roughconductor', 'material': 'none', 'distribution': 'ggx', 'alpha': 0.2,
+                           'specular_reflectance': {'type': 'rgb', 'value': [1, 1, 1]}}
+    d['glass']['bsdf'] = {'type': 'roughdielectric', 'distribution': 'ggx', 'alpha': 0.1, 'int_ior': 1.5, 'ext_ior': 1.0}
 scene = mi.load_dict(d)
 t = time.time()
 img = np.array(mi.render(scene, spp=spp))

@@ -1,15 +1,16 @@
 //! The Cornell box against an independent renderer. Mitsuba 3 rendered
-//! `mi.cornell_box()` (and the same box with a mirror and a glass sphere) at
+//! `mi.cornell_box()` (and the same box with a mirror and a glass sphere,
+//! smooth and GGX-rough) at
 //! 64 x 64, max depth 5, box filter (scenes/reference/mitsuba3_cornell_box.py);
 //! its image means and 4 x 4 block means are below. dasr's
 //! `showcase::cornell_box()` and `showcase::cornell_spheres()` must
 //! reproduce them: this checks the scene definitions (geometry,
 //! orientation, materials, light, camera) and the renderer together,
-//! including specular reflection and refraction.
+//! including specular and rough (GGX) reflection and refraction.
 
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 use dasr_render::showcase::{cornell_box, cornell_spheres};
-use dasr_render::Scene;
+use dasr_render::{Albedo, Bsdf, Scene};
 use glam::Vec3;
 
 type Blocks = [[[f32; 3]; 4]; 4];
@@ -30,6 +31,15 @@ const SPHERES_BLOCKS: Blocks = [
     [[0.16482, 0.01798, 0.00800], [0.27390, 0.13603, 0.05934], [0.25314, 0.14382, 0.05964], [0.04765, 0.07518, 0.01055]],
     [[0.13833, 0.01622, 0.00717], [0.24429, 0.12694, 0.05532], [0.21924, 0.12488, 0.05170], [0.04362, 0.06249, 0.00952]],
     [[0.14125, 0.04554, 0.02013], [0.20142, 0.10273, 0.04470], [0.18363, 0.10637, 0.04491], [0.07488, 0.05856, 0.01727]],
+];
+
+/// Mitsuba 3.9.1 (scalar_rgb), `rough`, 1024 spp.
+const ROUGH_MEAN: [f32; 3] = [0.246885, 0.150766, 0.065154];
+const ROUGH_BLOCKS: Blocks = [
+    [[0.08120, 0.01391, 0.00538], [0.95210, 0.68401, 0.32626], [0.93537, 0.68650, 0.32529], [0.03678, 0.03260, 0.00599]],
+    [[0.16419, 0.01788, 0.00796], [0.27262, 0.13554, 0.05913], [0.25283, 0.14371, 0.05961], [0.04768, 0.07517, 0.01055]],
+    [[0.13730, 0.01608, 0.00711], [0.24074, 0.12609, 0.05511], [0.20965, 0.11933, 0.04925], [0.04256, 0.06150, 0.00925]],
+    [[0.13951, 0.04509, 0.01995], [0.19363, 0.09886, 0.04299], [0.17138, 0.09865, 0.04180], [0.07261, 0.05733, 0.01682]],
 ];
 
 /// Renders `scene` at 32 x 32 with 1024 spp (1M paths) and compares the
@@ -73,4 +83,17 @@ fn cornell_box_matches_mitsuba3() {
 #[test]
 fn cornell_box_with_mirror_and_glass_spheres_matches_mitsuba3() {
     check_against_mitsuba("cornell spheres", &cornell_spheres(), SPHERES_MEAN, &SPHERES_BLOCKS);
+}
+
+#[test]
+fn cornell_box_with_rough_conductor_and_rough_glass_matches_mitsuba3() {
+    let mut scene = cornell_spheres();
+    for m in &mut scene.materials {
+        match m.name.as_str() {
+            "mirror" => m.bsdf = Bsdf::Conductor { albedo: Albedo::Constant(Vec3::ONE), roughness: 0.2 },
+            "glass" => m.bsdf = Bsdf::Dielectric { ior: 1.5, roughness: 0.1, tint: Vec3::ONE },
+            _ => {}
+        }
+    }
+    check_against_mitsuba("rough spheres", &scene, ROUGH_MEAN, &ROUGH_BLOCKS);
 }
