@@ -318,3 +318,30 @@ fn example_scenes_load_and_are_lit() {
     assert!(room.instances.iter().any(|i| i.motion.is_some()));
     assert!(room.camera.aperture_radius > 0.0);
 }
+
+#[test]
+fn obj_texture_coordinates_follow_the_obj_convention() {
+    // A 2 x 2 image: top row red, green; bottom row blue, white. OBJ's
+    // vt (0, 0) is the image's bottom-left, so the quad's corner there is blue.
+    let mut img = image::RgbImage::new(2, 2);
+    img.put_pixel(0, 0, image::Rgb([255, 0, 0]));
+    img.put_pixel(1, 0, image::Rgb([0, 255, 0]));
+    img.put_pixel(0, 1, image::Rgb([0, 0, 255]));
+    img.put_pixel(1, 1, image::Rgb([255, 255, 255]));
+    let dir = TempDir::new("uv");
+    img.save(dir.path().join("quad.png")).unwrap();
+    dir.write("m.mtl", "newmtl q\nmap_Kd quad.png\n");
+    let path = dir.write("m.obj", format!("mtllib m.mtl\n{CUBE_FACE}usemtl q\nf 1/1/1 2/2/1 3/3/1 4/4/1\n"));
+    let obj = load_obj(&path).unwrap();
+    let mesh = &obj.meshes[0];
+    let Bsdf::Diffuse { albedo: Albedo::Texture(t) } = &obj.materials[mesh.material_ids[0] as usize].bsdf else { panic!() };
+    let tex = &obj.textures[*t];
+    // The vertex at the position origin has vt (0, 0); a quarter texel in, the colour is blue.
+    let origin = mesh.positions.iter().position(|p| *p == Vec3::ZERO).unwrap();
+    let uv = mesh.uvs[origin];
+    assert_eq!(uv, glam::Vec2::ZERO);
+    let c = tex.eval(glam::Vec2::new(0.25, 0.25));
+    assert!(c.z > 0.99 && c.x < 0.01 && c.y < 0.01, "bottom-left should be blue, got {c}");
+    let c = tex.eval(glam::Vec2::new(0.25, 0.75));
+    assert!(c.x > 0.99 && c.y < 0.01, "top-left should be red, got {c}");
+}
