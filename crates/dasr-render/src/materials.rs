@@ -18,6 +18,21 @@
 //! two-sided: a `wo` below the surface mirrors the frame (the integrator
 //! normally flips it first). A dielectric's frame z points outside, and
 //! `wo.z < 0` means the ray is inside.
+//!
+//! Equivalents in Mitsuba 3 (for comparing converged images with an
+//! independent renderer; GGX everywhere with `sample_visible = true` and
+//! Smith's separable masking, as here):
+//! - `Diffuse` = `diffuse`.
+//! - `Conductor` = `roughconductor` (or `conductor` at alpha 0) with
+//!   `material = "none"` and `specular_reflectance = f0` — identical for
+//!   F0 = 1; otherwise Mitsuba lacks Schlick's brightening towards grazing.
+//! - `Dielectric` = `dielectric` / `roughdielectric` with `int_ior = eta`,
+//!   `ext_ior = 1`, `specular_transmittance = tint` (also applied per
+//!   crossing, and the same 1/η'² radiance scaling).
+//! - `Glossy` at alpha 0 = `plastic` with `nonlinear = true`,
+//!   `int_ior = eta`; rough = `roughplastic` with `nonlinear = true`, up to
+//!   the base's transmittance (smooth Fresnel here, tabulated rough
+//!   transmittance there).
 
 // Comparisons like `!(pdf > 0.0)` are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -203,6 +218,21 @@ const GLOSSY_MIN_SPECULAR_PROB: f32 = 0.25;
 /// mirror the frame themselves otherwise); for `Dielectric` the frame's z is
 /// the normal on the *outside* of the object and `wo.z < 0` means the ray is
 /// inside.
+///
+/// ```
+/// use dasr_render::{Albedo, Bsdf, SurfaceBsdf};
+/// use glam::{Vec2, Vec3};
+///
+/// // Look the material up at a shading point, then sample a bounce.
+/// let plastic = Bsdf::Glossy { albedo: Albedo::Constant(Vec3::splat(0.8)), roughness: 0.2, ior: 1.5 };
+/// let bsdf: SurfaceBsdf = plastic.at(Vec2::ZERO, &[]);
+/// let wo = Vec3::new(0.6, 0.0, 0.8); // local frame: z is the shading normal
+/// let s = bsdf.sample(wo, Vec2::new(0.3, 0.7), 0.5).expect("wo is above the surface");
+/// // The weight is f·|cos θi| / pdf, and pdf() reproduces the sample's pdf.
+/// let expected = bsdf.eval(wo, s.wi) / bsdf.pdf(wo, s.wi);
+/// assert!((s.weight - expected).abs().max_element() < 1e-4);
+/// assert!((s.pdf - bsdf.pdf(wo, s.wi)).abs() < 1e-4 * s.pdf);
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SurfaceBsdf {
     /// Lambertian reflection, f = albedo / π.
