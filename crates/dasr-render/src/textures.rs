@@ -136,9 +136,15 @@ impl ImageTexture {
         let y = ((1.0 - v) - (1.0 - v).floor()) * h as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let wrap = |i: f32, n: usize| (i as i64).rem_euclid(n as i64) as usize;
-        let (xa, xb) = (wrap(x0, w), wrap(x0 + 1.0, w));
-        let (ya, yb) = (wrap(y0, h), wrap(y0 + 1.0, h));
+        // After wrapping, x0 is in -1 ..= w - 1: wrap by comparison, not division.
+        let wrap_pair = |i: f32, n: usize| {
+            let i = i as i64;
+            let a = if i < 0 { n - 1 } else { (i as usize).min(n - 1) };
+            let b = if i + 1 >= n as i64 { 0 } else { (i + 1).max(0) as usize };
+            (a, b)
+        };
+        let (xa, xb) = wrap_pair(x0, w);
+        let (ya, yb) = wrap_pair(y0, h);
         let t = |x: usize, y: usize| self.texels[y * w + x];
         let top = t(xa, ya).lerp(t(xb, ya), fx);
         let bottom = t(xa, yb).lerp(t(xb, yb), fx);

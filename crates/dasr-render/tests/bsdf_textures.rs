@@ -213,3 +213,34 @@ proptest! {
         prop_assert!(c.min_element() >= -1e-6 && c.max_element() <= 2.0 + 1e-5, "{c}");
     }
 }
+
+/// Straightforward bilinear lookup with modular wrapping, to check the
+/// optimised one against.
+fn reference_bilinear(t: &ImageTexture, uv: Vec2) -> Vec3 {
+    let (w, h) = (t.width as i64, t.height as i64);
+    let x = uv.x as f64 * w as f64 - 0.5;
+    let y = (1.0 - uv.y as f64) * h as f64 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+    let at = |i: i64, j: i64| t.texels[(j.rem_euclid(h) * w + i.rem_euclid(w)) as usize];
+    let (i, j) = (x0 as i64, y0 as i64);
+    let top = at(i, j) * (1.0 - fx) + at(i + 1, j) * fx;
+    let bottom = at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+proptest! {
+    #[test]
+    fn image_lookup_matches_the_reference(u in -3.0f32..3.0, v in -3.0f32..3.0, w in 1u32..6, h in 1u32..6, seed in any::<u64>()) {
+        let mut s = seed;
+        let texels = (0..w * h)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                Vec3::new((s >> 40) as f32 / (1u64 << 24) as f32, (s >> 20 & 0xff) as f32 / 255.0, 0.5)
+            })
+            .collect();
+        let t = ImageTexture::from_linear(w, h, texels).unwrap();
+        let (got, want) = (t.eval(Vec2::new(u, v)), reference_bilinear(&t, Vec2::new(u, v)));
+        prop_assert!(close(got, want, 1e-4), "{got} vs {want}");
+    }
+}
