@@ -177,7 +177,15 @@ fn library() -> Scene {
     b.room(size, floor, wall, ceiling, &[Window { wall: 1, u: (0.35, 0.75), v: (0.3, 0.85) }], 0.5);
     b.environment(Environment::Sky { zenith: Vec3::new(3.0, 3.8, 5.5), horizon: Vec3::new(6.0, 5.8, 5.3), ground: Vec3::splat(0.8) });
     b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.6, -Vec3::Z * 0.6, lamp).flipped());
-    let book_colours: Vec<Vec3> = (0..6).map(|_| rng.hue(0.7, 0.5)).collect();
+    let book_colours = [
+        Vec3::new(0.45, 0.05, 0.04),
+        Vec3::new(0.05, 0.25, 0.08),
+        Vec3::new(0.04, 0.07, 0.3),
+        Vec3::new(0.6, 0.42, 0.1),
+        Vec3::new(0.3, 0.04, 0.12),
+        Vec3::new(0.05, 0.3, 0.3),
+        Vec3::new(0.7, 0.65, 0.55),
+    ];
     let book_mats: Vec<_> = book_colours.iter().enumerate().map(|(i, &c)| b.glossy(&format!("book{i}"), c, 0.4)).collect();
     // Two bookcases: along the back wall and the left wall.
     for (origin, along, depth_dir) in [
@@ -251,7 +259,7 @@ fn dining() -> Scene {
     let wall = b.diffuse("wall", Vec3::new(0.7, 0.6, 0.5));
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     b.room(Vec3::new(5.0, 3.0, 5.0), floor, wall, ceiling, &[Window { wall: 2, u: (0.55, 0.9), v: (0.35, 0.85) }], 1.0);
-    b.environment(Environment::Sky { zenith: Vec3::new(1.5, 2.0, 3.5), horizon: Vec3::new(4.0, 3.8, 3.3), ground: Vec3::splat(0.5) });
+    b.environment(Environment::Sky { zenith: Vec3::new(2.5, 3.2, 5.5), horizon: Vec3::new(6.5, 6.2, 5.4), ground: Vec3::splat(0.8) });
     let table = b.glossy_textured("table", wood(7, true), 0.08);
     let cloth = b.diffuse("runner", Vec3::new(0.6, 0.1, 0.1));
     let mut t = shapes::cuboid(Vec3::new(-1.0, 0.72, -0.6), Vec3::new(1.0, 0.77, 0.6), table);
@@ -277,7 +285,7 @@ fn dining() -> Scene {
     let bottle = [Vec2::new(0.0, 0.0), Vec2::new(0.06, 0.0), Vec2::new(0.065, 0.02), Vec2::new(0.065, 0.2), Vec2::new(0.05, 0.25), Vec2::new(0.018, 0.3), Vec2::new(0.016, 0.36), Vec2::new(0.0, 0.36)];
     b.add(shapes::lathe(Vec3::new(-0.1, 0.772, 0.0), &bottle, 32, green_glass));
     // Pendant lamp.
-    let lamp = b.emitter("lamp", Vec3::splat(30.0));
+    let lamp = b.emitter("lamp", Vec3::splat(60.0));
     let shade = b.conductor("shade", Vec3::new(0.2, 0.2, 0.22), 0.3);
     b.add(shapes::quad(Vec3::new(0.0, 1.9, 0.0), Vec3::X * 0.2, Vec3::Z * 0.2, lamp).flipped());
     b.add(shapes::rod(Vec3::new(0.0, 1.91, 0.0), Vec3::new(0.0, 3.0, 0.0), 0.008, 6, shade));
