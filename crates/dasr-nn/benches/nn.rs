@@ -1,1 +1,113 @@
-fn main() {}
+//! Benchmarks of dasr-nn: GFLOP/s of the 3x3 conv, throughput of the other ops, ms per Adam
+//! training step of the paper's U-Net (batch 6, 64x64 and 128x128) and ms to infer one
+//! 256x256 image with both networks. Run with
+//! `CARGO_TARGET_DIR=/work/target-nn cargo bench -p dasr-nn --bench nn`.
+//!
+//! PyTorch on the same 2-core machine (issue 4): conv 32->32 on 6x32x128x128 13-15 ms
+//! forward and 41-43 ms forward+backward; U-Net step 196 ms (64x64) and 622 ms (128x128);
+//! inference of one 256x256 image 123 ms.
+
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use dasr_nn::architecture::*;
+use dasr_nn::concat::concat_channels;
+use dasr_nn::conv::*;
+use dasr_nn::feature_map::{FeatureMap, Tensor4};
+use dasr_nn::loss::denoising_loss;
+use dasr_nn::networks::{Denoiser, SamplingMapNetwork};
+use dasr_nn::pool::max_pool2x2;
+use dasr_nn::preprocess::InputNormalisation;
+use dasr_nn::unet::GradientFlow;
+use dasr_nn::upsample::upsample2x;
+use dfdx::prelude::*;
+
+fn data(n: usize, seed: u32) -> Vec<f32> {
+    (0..n).map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32 / (1u32 << 24) as f32 - 0.5).collect()
+}
+
+fn ops(c: &mut Criterion) {
+    let s = ConvShape { n: 6, cin: 32, cout: 32, h: 128, w: 128 };
+    let x = data(s.n * s.cin * s.h * s.w, 1);
+    let w: Vec<f32> = data(s.cout * s.cin * 9, 2).iter().map(|v| v * 0.1).collect();
+    let b = data(s.cout, 3);
+    let mut y = vec![0.0f32; s.n * s.cout * s.h * s.w];
+    let mut g = c.benchmark_group("ops");
+    g.sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(4));
+    g.throughput(Throughput::Elements(s.forward_flops() as u64));
+    g.bench_function("conv3x3 32->32 6x128x128 forward (elements = FLOP)", |bch| {
+        bch.iter(|| conv3x3_forward(&x, s, &w, Some(&b), Nonlinearity::Relu, &mut y, false))
+    });
+    let dy = data(y.len(), 4);
+    let (mut dx, mut dw, mut db) = (vec![0.0; x.len()], vec![0.0; w.len()], vec![0.0; b.len()]);
+    g.throughput(Throughput::Elements(3 * s.forward_flops() as u64));
+    g.bench_function("conv3x3 32->32 6x128x128 forward+backward (elements = FLOP)", |bch| {
+        bch.iter(|| {
+            conv3x3_forward(&x, s, &w, Some(&b), Nonlinearity::Relu, &mut y, false);
+            conv3x3_backward(&x, &y, &dy, s, &w, Nonlinearity::Relu, Some(&mut dx), &mut dw, &mut db);
+        })
+    });
+    let bytes = (x.len() * 4) as u64;
+    g.throughput(Throughput::Bytes(bytes));
+    g.bench_function("max_pool2x2 6x32x128x128 (bytes read)", |bch| {
+        bch.iter(|| max_pool2x2(FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap()).unwrap())
+    });
+    g.bench_function("upsample2x 6x32x64x64 -> 128x128 (bytes written / 4)", |bch| {
+        bch.iter(|| upsample2x(FeatureMap::from_vec(x[..x.len() / 4].to_vec(), [6, 32, 64, 64], NoneTape).unwrap()).unwrap())
+    });
+    let skip = FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap();
+    g.bench_function("concat 6x(32+32)x128x128 (bytes per input)", |bch| {
+        bch.iter(|| concat_channels(FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap(), &skip).unwrap())
+    });
+    g.finish();
+}
+
+fn train_step(c: &mut Criterion) {
+    let dev = Cpu::default();
+    let mut g = c.benchmark_group("train_step_paper_unet_batch6");
+    g.sample_size(10).warm_up_time(Duration::from_secs(2)).measurement_time(Duration::from_secs(8));
+    for size in [64usize, 128] {
+        let mut net = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
+        let mut opt = dfdx::optim::Adam::new(&net.unet, AdamConfig { lr: 1e-4, ..Default::default() });
+        let x: Tensor4 = dev.tensor_from_vec(data(6 * 11 * size * size, 5).iter().map(|v| v + 0.5).collect(), (6, 11, size, size));
+        let t: Tensor4 = dev.tensor_from_vec(data(6 * 3 * size * size, 6).iter().map(|v| v + 0.5).collect(), (6, 3, size, size));
+        let mut grads = Some(net.unet.alloc_grads());
+        g.bench_function(BenchmarkId::from_parameter(format!("{size}x{size}")), |bch| {
+            bch.iter(|| {
+                let gr = grads.take().unwrap();
+                let y = net.forward_log(x.clone().traced(gr), GradientFlow::PARAMS).unwrap();
+                let loss = denoising_loss(y, &t).unwrap();
+                let mut gr = loss.backward();
+                opt.update(&mut net.unet, &gr).unwrap();
+                net.unet.zero_grads(&mut gr);
+                grads = Some(gr);
+            })
+        });
+    }
+    g.finish();
+}
+
+fn inference(c: &mut Criterion) {
+    let dev = Cpu::default();
+    let x: Tensor4 = dev.tensor_from_vec(data(11 * 256 * 256, 7).iter().map(|v| v + 0.5).collect(), (1, 11, 256, 256));
+    let mut g = c.benchmark_group("inference_256x256");
+    g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
+    let norm = InputNormalisation::default();
+    let ps = SamplingMapNetwork::<PaperSamplingMap>::new(&dev, 1, norm.clone()).unwrap();
+    let pd = Denoiser::<PaperDenoiser>::new(&dev, 2, norm.clone()).unwrap();
+    let cs = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm.clone()).unwrap();
+    let cd = Denoiser::<CpuDenoiser>::new(&dev, 4, norm).unwrap();
+    g.bench_function("paper sampling-map network", |b| b.iter(|| ps.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
+    g.bench_function("paper denoiser", |b| b.iter(|| pd.denoise(&x).unwrap()));
+    g.bench_function("cpu sampling-map network", |b| b.iter(|| cs.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
+    g.bench_function("cpu denoiser", |b| b.iter(|| cd.denoise(&x).unwrap()));
+    g.finish();
+}
+
+fn setup() -> Criterion {
+    dasr_nn::allocator::keep_freed_memory();
+    Criterion::default()
+}
+
+criterion_group! { name = benches; config = setup(); targets = ops, train_step, inference }
+criterion_main!(benches);

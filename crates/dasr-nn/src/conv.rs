@@ -208,12 +208,11 @@ pub fn conv3x3_forward_gemm(
         let mb = p1 - p0;
         col.resize(k * mb, 0.0);
         im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, col);
-        let out_ptr = out_ptr;
         // SAFETY: this band writes only out[img][co][p0..p1] for every co; bands are
         // disjoint pixel ranges of distinct (img, band) pairs, so no two closures alias.
         // All offsets are within `out` (checked lengths above).
         unsafe {
-            let dst = out_ptr.0.add(img * s.cout * hw + p0);
+            let dst = out_ptr.ptr().add(img * s.cout * hw + p0);
             if let Some(b) = bias {
                 for (co, &bv) in b.iter().enumerate() {
                     std::slice::from_raw_parts_mut(dst.add(co * hw), mb).fill(bv);

@@ -68,14 +68,23 @@ const ROWS: usize = 4;
 fn pad_rows(x: &[f32], cin: usize, h: usize, w: usize, y0: usize, rows: usize, buf: &mut Vec<f32>) {
     let wp = w + 2;
     let rp = rows + 2;
-    buf.clear();
-    buf.resize(cin * rp * wp + SLACK, 0.0);
+    let len = cin * rp * wp;
+    // Every value of buf[..len] is written below, and the slack is zeroed, so the buffer
+    // is only grown (never cleared): no memset of the whole buffer per work item.
+    if buf.len() < len + SLACK {
+        buf.resize(len + SLACK, 0.0);
+    }
+    buf[len..len + SLACK].fill(0.0);
     for ci in 0..cin {
         for r in 0..rp {
+            let dst = &mut buf[(ci * rp + r) * wp..][..wp];
             let sy = y0 as isize + r as isize - 1;
             if sy >= 0 && (sy as usize) < h {
-                let src = &x[(ci * h + sy as usize) * w..][..w];
-                buf[(ci * rp + r) * wp + 1..][..w].copy_from_slice(src);
+                dst[0] = 0.0;
+                dst[1..=w].copy_from_slice(&x[(ci * h + sy as usize) * w..][..w]);
+                dst[w + 1] = 0.0;
+            } else {
+                dst.fill(0.0);
             }
         }
     }
@@ -95,7 +104,7 @@ mod kernel {
     /// ky, kx < 3. `wts` holds `cin * 9 * 6` values. For each c < `valid`, `out[c]` must be
     /// writable for the pixels selected by the masks.
     #[target_feature(enable = "avx512f")]
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
     pub(super) unsafe fn tile<const NV: usize>(
         src: *const f32,
         plane: usize,
@@ -208,7 +217,6 @@ pub(crate) fn forward(x: &[f32], s: ConvShape, weight: &[f32], bias: Option<&[f3
             let rows = (h - y0).min(ROWS);
             pad_rows(&x[img * s.cin * h * w..(img + 1) * s.cin * h * w], s.cin, h, w, y0, rows, buf);
             let plane = (rows + 2) * wp;
-            let out_ptr = out_ptr;
             for y in y0..y0 + rows {
                 let mut x0 = 0;
                 while x0 < w {
@@ -224,7 +232,7 @@ pub(crate) fn forward(x: &[f32], s: ConvShape, weight: &[f32], bias: Option<&[f3
                             let co = b * COB + c;
                             bs[c] = bias.map_or(0.0, |bb| bb[co]);
                             // SAFETY: in-bounds offset of `out` (co < cout, y < h, x0 < w).
-                            outs[c] = unsafe { out_ptr.0.add(((img * s.cout + co) * h + y) * w + x0) };
+                            outs[c] = unsafe { out_ptr.ptr().add(((img * s.cout + co) * h + y) * w + x0) };
                         }
                         // SAFETY: avx512f checked by `available`. The source is padded row
                         // y - y0 (input row y - 1), column x0 of plane 0 of `buf`; the

@@ -229,6 +229,7 @@ mod tests {
     use super::*;
     use crate::feature_map::testing::values;
 
+    #[allow(clippy::needless_range_loop)]
     fn reference_loss(p: &[f64], t: &[f64], [n, c, h, w]: [usize; 4]) -> f64 {
         let (gk, lk) = kernels_2d();
         let conv = |x: &[f64], k: &[[f64; TAPS]; TAPS]| -> Vec<f64> {

@@ -7,6 +7,7 @@ use dfdx::prelude::*;
 use crate::error::{NnError, Result};
 use crate::feature_map::{unary_op, FeatureMap};
 
+#[allow(clippy::too_many_arguments)]
 fn copy_window(src: &[f32], sh: usize, sw: usize, dst: &mut [f32], dh: usize, dw: usize, planes: usize, add: bool) {
     // Copies the common top-left (min h) x (min w) window of each plane.
     let (h, w) = (sh.min(dh), sw.min(dw));

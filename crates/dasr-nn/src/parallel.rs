@@ -11,6 +11,13 @@ unsafe impl Send for SharedMut {}
 // SAFETY: as above.
 unsafe impl Sync for SharedMut {}
 
+impl SharedMut {
+    /// The pointer (a method, so closures capture the whole Sync wrapper).
+    pub(crate) fn ptr(&self) -> *mut f32 {
+        self.0
+    }
+}
+
 /// Splits `len` items into `parts` contiguous ranges (the last ones may be one shorter).
 pub(crate) fn split_ranges(len: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
     let parts = parts.clamp(1, len.max(1));

@@ -1,0 +1,23 @@
+use dasr_nn::prelude::*;
+use dfdx::prelude::*;
+fn cpu_ns() -> u64 {
+    let mut total = 0;
+    for e in std::fs::read_dir("/proc/self/task").unwrap() {
+        if let Ok(s) = std::fs::read_to_string(e.unwrap().path().join("schedstat")) {
+            total += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
+        }
+    }
+    total
+}
+fn main() {
+    dasr_nn::allocator::keep_freed_memory();
+    let dev = Cpu::default();
+    let net = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
+    let x: Tensor4 = dev.tensor_from_vec(vec![0.5; 11 * 256 * 256], (1, 11, 256, 256));
+    for _ in 0..6 {
+        let t = std::time::Instant::now();
+        let c = cpu_ns();
+        let _ = net.denoise(&x).unwrap();
+        println!("{:.1} ms wall, {:.1} ms cpu", t.elapsed().as_secs_f64() * 1e3, (cpu_ns() - c) as f64 / 1e6);
+    }
+}
