@@ -9,7 +9,7 @@
 //! repeats), then runs criterion on the headline case.
 //!
 //! `cargo bench -p dasr-render --bench render` (set `DASR_BENCH_QUICK=1` to
-//! skip criterion).
+//! skip criterion, `DASR_BENCH_PROFILE=1` to run only a longer Cornell box).
 
 use std::time::{Duration, Instant};
 
@@ -171,6 +171,11 @@ fn bench_cornell(c: &mut Criterion) {
 criterion_group!(benches, bench_cornell);
 
 fn main() {
+    if std::env::var_os("DASR_BENCH_PROFILE").is_some() {
+        // A longer Cornell-box run alone, for `perf record`.
+        throughput("cornell-box (Mitsuba's)", &cornell_box(), 16, 4);
+        return;
+    }
     throughput("cornell-box (Mitsuba's)", &cornell_box(), 8, 3);
     for name in showcase_names().iter().filter(|n| **n != "cornell-box") {
         throughput(name, &showcase(name).expect("showcase scene"), 1, 2);

@@ -133,6 +133,8 @@ impl TriangleBvh {
             .iter()
             .map(|t| Triangle { v0: t.p[0].into(), v1: t.p[1].into(), v2: t.p[2].into() })
             .collect();
+        // Measured on the Cornell box: slow_build (spatial pre-splits) and 1-2
+        // triangles per leaf were no faster than this.
         let bvh = build_cwbvh_from_tris(&obvhs_tris, BvhBuildParams::medium_build(), &mut Duration::default());
         let mut isect = Vec::with_capacity(bvh.primitive_indices.len());
         let mut shade = Vec::with_capacity(bvh.primitive_indices.len());

@@ -7,6 +7,22 @@
 //! the result is bit-identical on any thread count, and continuing a render
 //! with [`Renderer::render_more`] gives exactly the buffers a single render
 //! with the summed counts would. A pixel with zero samples costs nothing.
+//!
+//! ```
+//! use dasr_render::{showcase, PreparedScene, RenderSettings, Renderer};
+//!
+//! let scene = PreparedScene::new(&showcase::cornell_box())?;
+//! let renderer = Renderer::new(&scene, RenderSettings::new(16, 16).max_depth(5).seed(7));
+//! // One sample everywhere, then an adaptive map of extra samples (zeros allowed).
+//! let mut buffers = renderer.render_uniform(1)?;
+//! let extra: Vec<u32> = (0..16 * 16).map(|p| (p % 3) as u32).collect();
+//! renderer.render_more(&mut buffers, &extra)?;
+//! assert_eq!(buffers.spp[2], 3);
+//! assert_eq!(buffers.invalid_samples, 0);
+//! let mean = buffers.mean_color(); // per-pixel radiance estimates
+//! assert!(mean[8 * 16 + 8].max_element() > 0.0);
+//! # Ok::<(), dasr_render::RenderError>(())
+//! ```
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
