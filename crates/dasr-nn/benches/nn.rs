@@ -23,7 +23,9 @@ use dasr_nn::upsample::upsample2x;
 use dfdx::prelude::*;
 
 fn data(n: usize, seed: u32) -> Vec<f32> {
-    (0..n).map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32 / (1u32 << 24) as f32 - 0.5).collect()
+    (0..n)
+        .map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32 / (1u32 << 24) as f32 - 0.5)
+        .collect()
 }
 
 fn ops(c: &mut Criterion) {
@@ -53,11 +55,15 @@ fn ops(c: &mut Criterion) {
         bch.iter(|| max_pool2x2(FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap()).unwrap())
     });
     g.bench_function("upsample2x 6x32x64x64 -> 128x128 (bytes written / 4)", |bch| {
-        bch.iter(|| upsample2x(FeatureMap::from_vec(x[..x.len() / 4].to_vec(), [6, 32, 64, 64], NoneTape).unwrap()).unwrap())
+        bch.iter(|| {
+            upsample2x(FeatureMap::from_vec(x[..x.len() / 4].to_vec(), [6, 32, 64, 64], NoneTape).unwrap()).unwrap()
+        })
     });
     let skip = FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap();
     g.bench_function("concat 6x(32+32)x128x128 (bytes per input)", |bch| {
-        bch.iter(|| concat_channels(FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap(), &skip).unwrap())
+        bch.iter(|| {
+            concat_channels(FeatureMap::from_vec(x.clone(), [6, 32, 128, 128], NoneTape).unwrap(), &skip).unwrap()
+        })
     });
     g.finish();
 }
@@ -69,8 +75,10 @@ fn train_step(c: &mut Criterion) {
     for size in [64usize, 128] {
         let mut net = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
         let mut opt = dfdx::optim::Adam::new(&net.unet, AdamConfig { lr: 1e-4, ..Default::default() });
-        let x: Tensor4 = dev.tensor_from_vec(data(6 * 11 * size * size, 5).iter().map(|v| v + 0.5).collect(), (6, 11, size, size));
-        let t: Tensor4 = dev.tensor_from_vec(data(6 * 3 * size * size, 6).iter().map(|v| v + 0.5).collect(), (6, 3, size, size));
+        let x: Tensor4 =
+            dev.tensor_from_vec(data(6 * 11 * size * size, 5).iter().map(|v| v + 0.5).collect(), (6, 11, size, size));
+        let t: Tensor4 =
+            dev.tensor_from_vec(data(6 * 3 * size * size, 6).iter().map(|v| v + 0.5).collect(), (6, 3, size, size));
         let mut grads = Some(net.unet.alloc_grads());
         g.bench_function(BenchmarkId::from_parameter(format!("{size}x{size}")), |bch| {
             bch.iter(|| {

@@ -30,7 +30,12 @@ fn main() {
         best = best.min(t.elapsed().as_secs_f64());
         bestc = bestc.min((cpu_ns() - c) as f64 * 1e-9);
     }
-    println!("fwd wall {:.2} ms ({:.1} GFLOP/s), cpu {:.2} ms", best * 1e3, s.forward_flops() / best / 1e9, bestc * 1e3);
+    println!(
+        "fwd wall {:.2} ms ({:.1} GFLOP/s), cpu {:.2} ms",
+        best * 1e3,
+        s.forward_flops() / best / 1e9,
+        bestc * 1e3
+    );
     let dy = y.clone();
     let mut dx = vec![0.0f32; x.len()];
     let mut dw = vec![0.0f32; wt.len()];

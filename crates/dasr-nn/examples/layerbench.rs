@@ -14,7 +14,17 @@ fn cpu_ns() -> u64 {
 fn main() {
     let size: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(64);
     let ls = layers(11, 3, PAPER_WIDTHS);
-    let lv = |i: usize| if i < 10 { i / 2 } else if i < 12 { 5 } else if i < 22 { 4 - (i - 12) / 2 } else { 0 };
+    let lv = |i: usize| {
+        if i < 10 {
+            i / 2
+        } else if i < 12 {
+            5
+        } else if i < 22 {
+            4 - (i - 12) / 2
+        } else {
+            0
+        }
+    };
     let (mut tf, mut tb) = (0.0, 0.0);
     for (i, l) in ls.iter().enumerate() {
         let hw = size >> lv(i);
@@ -38,7 +48,18 @@ fn main() {
         let bt = (cpu_ns() - c0) as f64 / 5e6;
         tf += f;
         tb += bt;
-        println!("{:18} {:3}->{:3} {:3}x{:3}: fwd {:6.2} ms ({:5.1} GFLOP/s)  bwd {:6.2} ms ({:5.1})", l.name, l.cin, l.cout, hw, hw, f, s.forward_flops() / f / 1e6, bt, 2.0 * s.forward_flops() / bt / 1e6);
+        println!(
+            "{:18} {:3}->{:3} {:3}x{:3}: fwd {:6.2} ms ({:5.1} GFLOP/s)  bwd {:6.2} ms ({:5.1})",
+            l.name,
+            l.cin,
+            l.cout,
+            hw,
+            hw,
+            f,
+            s.forward_flops() / f / 1e6,
+            bt,
+            2.0 * s.forward_flops() / bt / 1e6
+        );
     }
     println!("total fwd {tf:.1} ms bwd {tb:.1} ms (CPU time)");
 }

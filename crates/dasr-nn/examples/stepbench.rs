@@ -13,7 +13,9 @@ fn cpu_ns() -> u64 {
 }
 fn main() {
     let size: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(64);
-    if std::env::var_os("NO_MALLOPT").is_none() { dasr_nn::allocator::keep_freed_memory(); }
+    if std::env::var_os("NO_MALLOPT").is_none() {
+        dasr_nn::allocator::keep_freed_memory();
+    }
     let dev = Cpu::default();
     let mut net = UNet::<PaperDenoiser>::new(&dev, 1).unwrap();
     let mut opt = dfdx::optim::Adam::new(&net, Default::default());
@@ -35,7 +37,15 @@ fn main() {
         net.zero_grads(&mut grads);
         let e = t0.elapsed().as_secs_f64();
         let c3 = cpu_ns();
-        println!("step {i}: fwd {:.1} ms, +bwd {:.1} ms, total {:.1} ms; cpu fwd {:.1} bwd {:.1} adam {:.1}", t1 * 1e3, t2 * 1e3, e * 1e3, (c1 - c0) as f64 / 1e6, (c2 - c1) as f64 / 1e6, (c3 - c2) as f64 / 1e6);
+        println!(
+            "step {i}: fwd {:.1} ms, +bwd {:.1} ms, total {:.1} ms; cpu fwd {:.1} bwd {:.1} adam {:.1}",
+            t1 * 1e3,
+            t2 * 1e3,
+            e * 1e3,
+            (c1 - c0) as f64 / 1e6,
+            (c2 - c1) as f64 / 1e6,
+            (c3 - c2) as f64 / 1e6
+        );
         best = best.min(e);
     }
     println!("best step {:.1} ms", best * 1e3);

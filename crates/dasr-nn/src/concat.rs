@@ -26,7 +26,15 @@ pub fn concat_channels_forward(a: &[f32], ca: usize, b: &[f32], cb: usize, n: us
 }
 
 /// Backward kernel: adds the first `ca` planes of each image of `dy` to `da` (and the rest to `db`).
-pub fn concat_channels_backward(dy: &[f32], ca: usize, cb: usize, n: usize, hw: usize, da: Option<&mut [f32]>, db: Option<&mut [f32]>) {
+pub fn concat_channels_backward(
+    dy: &[f32],
+    ca: usize,
+    cb: usize,
+    n: usize,
+    hw: usize,
+    da: Option<&mut [f32]>,
+    db: Option<&mut [f32]>,
+) {
     assert_eq!(dy.len(), n * (ca + cb) * hw);
     let add = |d: &mut [f32], c0: usize, cc: usize| {
         if hw == 0 {
@@ -92,7 +100,15 @@ mod tests {
         assert_eq!(ys, [n, 5, h, w]);
         let reference = |a: &[f64], b: &[f64]| -> Vec<f64> {
             let hw = h * w;
-            (0..n).flat_map(|i| a[i * 3 * hw..(i + 1) * 3 * hw].iter().chain(&b[i * 2 * hw..(i + 1) * 2 * hw]).copied().collect::<Vec<_>>()).collect()
+            (0..n)
+                .flat_map(|i| {
+                    a[i * 3 * hw..(i + 1) * 3 * hw]
+                        .iter()
+                        .chain(&b[i * 2 * hw..(i + 1) * 2 * hw])
+                        .copied()
+                        .collect::<Vec<_>>()
+                })
+                .collect()
         };
         let b64: Vec<f64> = bv.iter().map(|&v| v as f64).collect();
         let x64: Vec<f64> = x.iter().map(|&v| v as f64).collect();

@@ -385,13 +385,7 @@ fn weight_grad_gemm(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &
 }
 
 /// Plain-loop reference forward, in f64, for tests.
-pub fn reference_conv3x3(
-    x: &[f64],
-    s: ConvShape,
-    weight: &[f64],
-    bias: &[f64],
-    act: Nonlinearity,
-) -> Vec<f64> {
+pub fn reference_conv3x3(x: &[f64], s: ConvShape, weight: &[f64], bias: &[f64], act: Nonlinearity) -> Vec<f64> {
     let mut out = vec![0.0; s.n * s.cout * s.h * s.w];
     for i in 0..s.n {
         for co in 0..s.cout {

@@ -36,7 +36,9 @@ fn available_on_cpu() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *OK.get_or_init(|| std::arch::is_x86_feature_detected!("avx512f") && std::env::var_os("DASR_NO_AVX512").is_none())
+        *OK.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx512f") && std::env::var_os("DASR_NO_AVX512").is_none()
+        })
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -171,7 +173,15 @@ mod kernel {
     /// values (stride `w`); `xp` at a padded plane with row stride `row` holding `rows + 2`
     /// rows, readable 16 values past each row's `w + 2` (slack).
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn weight_grad_tile(dy: &[*const f32; 3], valid: usize, xp: *const f32, row: usize, rows: usize, w: usize, acc_out: &mut [f32; 27]) {
+    pub(super) unsafe fn weight_grad_tile(
+        dy: &[*const f32; 3],
+        valid: usize,
+        xp: *const f32,
+        row: usize,
+        rows: usize,
+        w: usize,
+        acc_out: &mut [f32; 27],
+    ) {
         let mut acc = [[_mm512_setzero_ps(); 9]; 3];
         for y in 0..rows {
             let mut x0 = 0;
@@ -202,7 +212,15 @@ mod kernel {
 }
 
 /// Same contract as [`crate::conv::conv3x3_forward`]; requires [`available`].
-pub(crate) fn forward(x: &[f32], s: ConvShape, weight: &[f32], bias: Option<&[f32]>, act: Nonlinearity, out: &mut [f32], accumulate: bool) {
+pub(crate) fn forward(
+    x: &[f32],
+    s: ConvShape,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    act: Nonlinearity,
+    out: &mut [f32],
+    accumulate: bool,
+) {
     #[cfg(target_arch = "x86_64")]
     {
         assert!(available());
@@ -244,10 +262,18 @@ pub(crate) fn forward(x: &[f32], s: ConvShape, weight: &[f32], bias: Option<&[f3
                             let src = buf.as_ptr().add((y - y0) * wp + x0);
                             let wb = wts.as_ptr().add(b * s.cin * 9 * COB);
                             match nv {
-                                1 => kernel::tile::<1>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
-                                2 => kernel::tile::<2>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
-                                3 => kernel::tile::<3>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
-                                _ => kernel::tile::<4>(src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate),
+                                1 => kernel::tile::<1>(
+                                    src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate,
+                                ),
+                                2 => kernel::tile::<2>(
+                                    src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate,
+                                ),
+                                3 => kernel::tile::<3>(
+                                    src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate,
+                                ),
+                                _ => kernel::tile::<4>(
+                                    src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate,
+                                ),
                             }
                         }
                     }
@@ -307,7 +333,15 @@ pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32],
                             // padded plane ci of `buf` holds rows + 2 rows of w + 2 values
                             // and SLACK zeros after the last plane cover the 16-wide reads.
                             unsafe {
-                                kernel::weight_grad_tile(&dys, valid, buf.as_ptr().add(ci * plane), wp, rows, w, &mut acc);
+                                kernel::weight_grad_tile(
+                                    &dys,
+                                    valid,
+                                    buf.as_ptr().add(ci * plane),
+                                    wp,
+                                    rows,
+                                    w,
+                                    &mut acc,
+                                );
                             }
                             for c in 0..valid {
                                 for t in 0..9 {

@@ -44,10 +44,12 @@ fn filters() -> Filters {
     let z: f64 = g.iter().sum();
     g.iter_mut().for_each(|v| *v /= z);
     let s4 = SIGMA.powi(4);
-    let a: Vec<f64> = (0..TAPS).map(|i| {
-        let x = i as f64 - RADIUS as f64;
-        (x * x - SIGMA * SIGMA) / s4 * g[i]
-    }).collect();
+    let a: Vec<f64> = (0..TAPS)
+        .map(|i| {
+            let x = i as f64 - RADIUS as f64;
+            (x * x - SIGMA * SIGMA) / s4 * g[i]
+        })
+        .collect();
     // sum of the 2D LoG = 2 * sum(a) * sum(g); shift by its mean
     let total = 2.0 * a.iter().sum::<f64>() * g.iter().sum::<f64>();
     let mut out = Filters { g: [0.0; TAPS], a: [0.0; TAPS], shift: (total / (TAPS * TAPS) as f64) as f32 };
@@ -73,7 +75,15 @@ pub fn kernels_2d() -> ([[f64; TAPS]; TAPS], [[f64; TAPS]; TAPS]) {
 }
 
 /// `out += scale * rows(fx) then cols(fy)` of one `h x w` plane, zero padding.
-fn separable_add(src: &[f32], h: usize, w: usize, fx: &[f32; TAPS], fy: &[f32; TAPS], tmp: &mut Vec<f32>, out: &mut [f32]) {
+fn separable_add(
+    src: &[f32],
+    h: usize,
+    w: usize,
+    fx: &[f32; TAPS],
+    fy: &[f32; TAPS],
+    tmp: &mut Vec<f32>,
+    out: &mut [f32],
+) {
     tmp.clear();
     tmp.resize(h * w, 0.0);
     for y in 0..h {
@@ -162,10 +172,14 @@ pub fn loss_and_gradient(prediction: &[f32], target: &[f32], shape: [usize; 4]) 
             .zip(target.par_chunks(1 << 14))
             .zip(gp.par_chunks(1 << 14).zip(gt.par_chunks(1 << 14)))
             .map(|((p, t), (a, b))| {
-                p.iter().zip(t).zip(a.iter().zip(b)).map(|((p, t), (a, b))| {
-                    let wgt = 1.0 / (t.abs() + RELATIVE_EPSILON) as f64;
-                    0.5 * (((p - t).abs() as f64) + ((a - b).abs() as f64)) * wgt
-                }).sum::<f64>()
+                p.iter()
+                    .zip(t)
+                    .zip(a.iter().zip(b))
+                    .map(|((p, t), (a, b))| {
+                        let wgt = 1.0 / (t.abs() + RELATIVE_EPSILON) as f64;
+                        0.5 * (((p - t).abs() as f64) + ((a - b).abs() as f64)) * wgt
+                    })
+                    .sum::<f64>()
             })
             .collect();
         parts.iter().sum::<f64>() / k
@@ -194,7 +208,10 @@ fn sign(v: f32) -> f32 {
 
 /// The loss as a dfdx op: `prediction_log` (with tape) against `target_log`, both
 /// `N x C x H x W` in log(1 + radiance) space. Returns a scalar tensor.
-pub fn denoising_loss<T: Tape<f32, Cpu>>(prediction_log: Tensor4<T>, target_log: &Tensor4) -> Result<Tensor<(), f32, Cpu, T>> {
+pub fn denoising_loss<T: Tape<f32, Cpu>>(
+    prediction_log: Tensor4<T>,
+    target_log: &Tensor4,
+) -> Result<Tensor<(), f32, Cpu, T>> {
     let shape = *prediction_log.shape();
     if *target_log.shape() != shape {
         let (a, b, c, d) = *target_log.shape();
@@ -256,7 +273,8 @@ mod tests {
         let g = |x: &[f64]| conv(&conv(x, &gk), &lk);
         let (gp, gt) = (g(p), g(t));
         let e = RELATIVE_EPSILON as f64;
-        (0..p.len()).map(|i| 0.5 * ((p[i] - t[i]).abs() + (gp[i] - gt[i]).abs()) / (t[i].abs() + e)).sum::<f64>() / p.len() as f64
+        (0..p.len()).map(|i| 0.5 * ((p[i] - t[i]).abs() + (gp[i] - gt[i]).abs()) / (t[i].abs() + e)).sum::<f64>()
+            / p.len() as f64
     }
 
     #[test]

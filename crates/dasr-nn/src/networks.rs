@@ -13,12 +13,20 @@ use crate::unet::{GradientFlow, UNet};
 
 fn check_io<A: Architecture>(out: usize) -> Result<()> {
     if A::IN != CHANNELS || A::OUT != out {
-        return Err(NnError::invalid(A::NAME, format!("architecture maps {} -> {}, expected {CHANNELS} -> {out}", A::IN, A::OUT)));
+        return Err(NnError::invalid(
+            A::NAME,
+            format!("architecture maps {} -> {}, expected {CHANNELS} -> {out}", A::IN, A::OUT),
+        ));
     }
     Ok(())
 }
 
-fn run<A: Architecture, T: Tape<f32, Cpu>>(unet: &UNet<A>, norm: &InputNormalisation, x: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
+fn run<A: Architecture, T: Tape<f32, Cpu>>(
+    unet: &UNet<A>,
+    norm: &InputNormalisation,
+    x: Tensor4<T>,
+    grads: GradientFlow,
+) -> Result<Tensor4<T>> {
     let dev = x.device().clone();
     let f = FeatureMap::from_tensor(x, grads.input);
     let f = norm.apply(f)?;

@@ -47,7 +47,11 @@ impl NormalisationStatistics {
     pub fn add(&mut self, buffers: &[f32], n: usize, h: usize, w: usize) -> Result<()> {
         let hw = h * w;
         if buffers.len() != n * CHANNELS * hw {
-            return Err(NnError::shape("normalisation statistics input", format!("{n} x 11 x {h} x {w}"), &[buffers.len()]));
+            return Err(NnError::shape(
+                "normalisation statistics input",
+                format!("{n} x 11 x {h} x {w}"),
+                &[buffers.len()],
+            ));
         }
         for i in 0..n {
             for (k, &c) in STANDARDISED_CHANNELS.iter().enumerate() {
@@ -81,7 +85,10 @@ impl InputNormalisation {
     /// Checks the statistics are finite with positive deviations.
     pub fn validate(&self) -> Result<()> {
         if self.mean.iter().chain(&self.std).any(|v| !v.is_finite()) || self.std.iter().any(|&s| s <= 0.0) {
-            return Err(NnError::invalid("input normalisation", format!("needs finite means and positive deviations, got {self:?}")));
+            return Err(NnError::invalid(
+                "input normalisation",
+                format!("needs finite means and positive deviations, got {self:?}"),
+            ));
         }
         Ok(())
     }
@@ -149,7 +156,10 @@ mod tests {
         let f = FeatureMap::from_vec(x, [n, CHANNELS, h, w], NoneTape).unwrap();
         let y = norm.apply(f).unwrap();
         for &c in &STANDARDISED_CHANNELS {
-            let vals: Vec<f64> = (0..n).flat_map(|i| y.data()[(i * CHANNELS + c) * h * w..][..h * w].to_vec()).map(|v| v as f64).collect();
+            let vals: Vec<f64> = (0..n)
+                .flat_map(|i| y.data()[(i * CHANNELS + c) * h * w..][..h * w].to_vec())
+                .map(|v| v as f64)
+                .collect();
             let m = vals.iter().sum::<f64>() / vals.len() as f64;
             let v = vals.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / vals.len() as f64;
             assert!(m.abs() < 1e-4 && (v - 1.0).abs() < 1e-3, "channel {c}: {m} {v}");
@@ -158,17 +168,21 @@ mod tests {
 
     #[test]
     fn gradient_matches_finite_differences() {
-        let norm = InputNormalisation { mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5], std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25] };
+        let norm =
+            InputNormalisation { mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5], std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25] };
         let shape = [1, CHANNELS, 2, 3];
         let x: Vec<f32> = values(66, 8).iter().map(|v| v * 2.0 + 0.5).collect();
         let r = |i: usize| (i % 5) as f32 - 2.0;
         let (_, _, dx) = grad_through(x.clone(), shape, r, |f| norm.apply(f).unwrap());
         let r64: Vec<f64> = (0..66).map(|i| r(i) as f64).collect();
         let reference = |v: &[f64]| -> Vec<f64> {
-            v.iter().enumerate().map(|(i, &a)| match norm.channel(i / 6 % CHANNELS) {
-                Some((m, s)) => (a - m as f64) / s as f64,
-                None => a.max(0.0).ln_1p(),
-            }).collect()
+            v.iter()
+                .enumerate()
+                .map(|(i, &a)| match norm.channel(i / 6 % CHANNELS) {
+                    Some((m, s)) => (a - m as f64) / s as f64,
+                    None => a.max(0.0).ln_1p(),
+                })
+                .collect()
         };
         assert_close(&dx, &fd_grad(&x, &r64, reference), 1e-4, "dx");
     }

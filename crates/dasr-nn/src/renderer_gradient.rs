@@ -44,17 +44,29 @@ pub fn renderer_gradient<T: Tape<f32, Cpu>>(
 ) -> Result<Tensor4<T>> {
     let (n, one, h, w) = *additional.shape();
     if one != 1 || [n, h, w] != map.shape {
-        return Err(NnError::shape("renderer_gradient samples", format!("{} x 1 x {} x {}", map.shape[0], map.shape[1], map.shape[2]), &[n, one, h, w]));
+        return Err(NnError::shape(
+            "renderer_gradient samples",
+            format!("{} x 1 x {} x {}", map.shape[0], map.shape[1], map.shape[2]),
+            &[n, one, h, w],
+        ));
     }
     let (cn, c, ch, cw) = *converged.shape();
     if (cn, ch, cw) != (n, h, w) || out_channels < c {
-        return Err(NnError::shape("renderer_gradient converged image", format!("{n} x C x {h} x {w} with C <= {out_channels}"), &[cn, c, ch, cw]));
+        return Err(NnError::shape(
+            "renderer_gradient converged image",
+            format!("{n} x C x {h} x {w} with C <= {out_channels}"),
+            &[cn, c, ch, cw],
+        ));
     }
     let total = map.total_samples();
     let image = renderer.render(&total);
     let hw = h * w;
     if image.len() != n * out_channels * hw {
-        return Err(NnError::RendererOutput { tensor: "rendered image I_s".into(), expected: n * out_channels * hw, got: image.len() });
+        return Err(NnError::RendererOutput {
+            tensor: "rendered image I_s".into(),
+            expected: n * out_channels * hw,
+            got: image.len(),
+        });
     }
     let dev = additional.device().clone();
     let (s, mut tape) = additional.split_tape();
@@ -102,7 +114,9 @@ mod tests {
         let add: Vec<u32> = (0..m).map(|_| rng.gen_range(3..15)).collect();
         let map = SamplingMap { shape: [1, 20, 20], additional: add.clone() };
         // Current estimates I_s from s = 1 + additional samples.
-        let cur: Vec<f64> = (0..m).map(|p| (0..add[p] + 1).map(|_| sample(&mut rng, mu[p])).sum::<f64>() / (add[p] + 1) as f64).collect();
+        let cur: Vec<f64> = (0..m)
+            .map(|p| (0..add[p] + 1).map(|_| sample(&mut rng, mu[p])).sum::<f64>() / (add[p] + 1) as f64)
+            .collect();
 
         let dev = Cpu::default();
         let s: Tensor4 = dev.tensor_from_vec(add.iter().map(|&v| v as f32).collect(), (1, 1, 20, 20));
@@ -114,7 +128,8 @@ mod tests {
         };
         let img = renderer_gradient(s.leaky_trace(), &map, &reference, 1, &mut renderer).unwrap();
         // L = sum_p |I(p) - mu(p)|: the gradient is sign(I - mu) (mu - I_s) / s = -|I_s - mu| / s.
-        let sign: Tensor4 = dev.tensor_from_vec(cur.iter().zip(&mu).map(|(a, b)| (a - b).signum() as f32).collect(), (1, 1, 20, 20));
+        let sign: Tensor4 =
+            dev.tensor_from_vec(cur.iter().zip(&mu).map(|(a, b)| (a - b).signum() as f32).collect(), (1, 1, 20, 20));
         let grad = (img * sign).sum().backward().get(&s).as_vec();
 
         // Monte Carlo over many draws of one more sample at each pixel: the expected change
@@ -167,6 +182,9 @@ mod tests {
         // three colour channels, each (1 - 0.5) / 1; the two aux channels add nothing
         assert!(g.iter().all(|&v| (v - 1.5).abs() < 1e-6), "{g:?}");
         let mut bad = |_: &[u32]| vec![0.0f32; 3];
-        assert!(matches!(renderer_gradient(s.clone(), &map, &reference, 5, &mut bad), Err(NnError::RendererOutput { .. })));
+        assert!(matches!(
+            renderer_gradient(s.clone(), &map, &reference, 5, &mut bad),
+            Err(NnError::RendererOutput { .. })
+        ));
     }
 }

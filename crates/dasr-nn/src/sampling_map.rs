@@ -70,7 +70,10 @@ struct RealMap {
 
 fn budget(cfg: &SamplingMapConfig, m: usize) -> Result<u64> {
     if !(cfg.average_samples.is_finite() && cfg.average_samples >= 0.0) {
-        return Err(NnError::invalid("average_samples", format!("must be finite and >= 0, got {}", cfg.average_samples)));
+        return Err(NnError::invalid(
+            "average_samples",
+            format!("must be finite and >= 0, got {}", cfg.average_samples),
+        ));
     }
     let b = (cfg.average_samples * m as f64).round() as u64;
     if let Some(cap) = cfg.cap {
@@ -199,7 +202,10 @@ pub fn normalise_logits(logits: &[f32], shape: [usize; 3], cfg: &SamplingMapConf
 /// Eq. 1 as a differentiable op. Returns the integer map and a tensor `n x 1 x h x w` whose
 /// values are the additional samples (as f32) and whose backward pass differentiates the
 /// real-valued normalisation (rounding passed through).
-pub fn sampling_map<T: Tape<f32, Cpu>>(logits: Tensor4<T>, cfg: &SamplingMapConfig) -> Result<(SamplingMap, Tensor4<T>)> {
+pub fn sampling_map<T: Tape<f32, Cpu>>(
+    logits: Tensor4<T>,
+    cfg: &SamplingMapConfig,
+) -> Result<(SamplingMap, Tensor4<T>)> {
     let (n, c, h, w) = *logits.shape();
     if c != 1 {
         return Err(NnError::shape("sampling-map logits", "N x 1 x H x W", &[n, c, h, w]));
@@ -273,7 +279,10 @@ mod tests {
     fn budget_over_capacity_is_an_error() {
         let cfg = SamplingMapConfig { average_samples: 3.0, cap: Some(2) };
         assert!(matches!(normalise_logits(&[0.0; 4], [1, 2, 2], &cfg), Err(NnError::BudgetExceedsCapacity { .. })));
-        assert!(matches!(normalise_logits(&[0.0, f32::NAN], [1, 1, 2], &SamplingMapConfig::default()), Err(NnError::InvalidArgument { .. })));
+        assert!(matches!(
+            normalise_logits(&[0.0, f32::NAN], [1, 1, 2], &SamplingMapConfig::default()),
+            Err(NnError::InvalidArgument { .. })
+        ));
     }
 
     #[test]
@@ -288,7 +297,8 @@ mod tests {
     fn gradient_is_the_exact_normalisation_gradient() {
         for cap in [None, Some(4u32)] {
             let dev = Cpu::default();
-            let xv: Vec<f32> = (0..2 * 6).map(|i| ((i * 7) % 5) as f32 * 0.6 - 1.0 + if i == 3 { 2.5 } else { 0.0 }).collect();
+            let xv: Vec<f32> =
+                (0..2 * 6).map(|i| ((i * 7) % 5) as f32 * 0.6 - 1.0 + if i == 3 { 2.5 } else { 0.0 }).collect();
             let r: Vec<f32> = (0..12).map(|i| ((i * 3) % 7) as f32 - 3.0).collect();
             let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (2, 1, 2, 3));
             let cfg = SamplingMapConfig { average_samples: 3.0, cap };
@@ -297,7 +307,12 @@ mod tests {
             let g = (s * rt).sum().backward().get(&x).as_vec();
             let b = budget(&cfg, 6).unwrap();
             let loss = |xv: &[f32]| -> f64 {
-                xv.chunks(6).enumerate().map(|(i, img)| real_map(img, b, cap).s.iter().zip(&r[i * 6..]).map(|(a, b)| a * *b as f64).sum::<f64>()).sum()
+                xv.chunks(6)
+                    .enumerate()
+                    .map(|(i, img)| {
+                        real_map(img, b, cap).s.iter().zip(&r[i * 6..]).map(|(a, b)| a * *b as f64).sum::<f64>()
+                    })
+                    .sum()
             };
             for j in 0..12 {
                 let h = 1e-3f32;

@@ -79,7 +79,9 @@ fn reset_params<A: Architecture>(t: &mut Tensor<(A::NumParams,), f32, Cpu>) -> s
 impl<A: Architecture> TensorCollection<f32, Cpu> for UNet<A, f32, Cpu> {
     type To<E2: Dtype, D2: Device<E2>> = UNet<A, E2, D2>;
 
-    fn iter_tensors<V: ModuleVisitor<Self, f32, Cpu>>(visitor: &mut V) -> std::result::Result<Option<Self::To<V::E2, V::D2>>, V::Err> {
+    fn iter_tensors<V: ModuleVisitor<Self, f32, Cpu>>(
+        visitor: &mut V,
+    ) -> std::result::Result<Option<Self::To<V::E2, V::D2>>, V::Err> {
         visitor.visit_fields(
             Self::tensor("params", |s| &s.params, |s| &mut s.params, TensorOptions::reset_with(reset_params::<A>)),
             |params| UNet { params, arch: PhantomData },
@@ -183,8 +185,8 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
 mod tests {
     use super::*;
     use crate::architecture::CpuDenoiser;
-    use dfdx::optim::{Adam, AdamConfig};
     use crate::feature_map::testing::values;
+    use dfdx::optim::{Adam, AdamConfig};
 
     fn input(dev: &Cpu, n: usize, h: usize, w: usize) -> Tensor4 {
         dev.tensor_from_vec(values(n * 11 * h * w, 9), (n, 11, h, w))
@@ -207,7 +209,8 @@ mod tests {
         let mut net = UNet::<CpuDenoiser>::new(&dev, 2).unwrap();
         let mut opt = Adam::new(&net, AdamConfig { lr: 1e-3, ..Default::default() });
         let x = input(&dev, 2, 16, 16);
-        let target: Tensor4 = dev.tensor_from_vec(values(2 * 3 * 16 * 16, 4).iter().map(|v| v * 0.5).collect(), (2, 3, 16, 16));
+        let target: Tensor4 =
+            dev.tensor_from_vec(values(2 * 3 * 16 * 16, 4).iter().map(|v| v * 0.5).collect(), (2, 3, 16, 16));
         let mut grads = net.alloc_grads();
         let mut losses = Vec::new();
         for _ in 0..30 {

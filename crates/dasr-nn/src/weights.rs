@@ -30,20 +30,30 @@ pub struct WeightsMetadata {
 }
 
 /// Writes `unet`'s parameters and metadata to `path` atomically.
-pub fn save_weights<A: Architecture>(path: &Path, unet: &UNet<A>, normalisation: &InputNormalisation, training: &serde_json::Value) -> Result<()> {
+pub fn save_weights<A: Architecture>(
+    path: &Path,
+    unet: &UNet<A>,
+    normalisation: &InputNormalisation,
+    training: &serde_json::Value,
+) -> Result<()> {
     let values = unet.params.as_vec();
     let layers = UNet::<A>::layers();
     let mut bufs: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for l in &layers {
         let w = &values[l.weight_offset..l.weight_offset + l.weight_len()];
         let b = &values[l.bias_offset..l.bias_offset + l.cout];
-        bufs.push((format!("{}.weight", l.name), vec![l.cout, l.cin, 3, 3], w.iter().flat_map(|v| v.to_le_bytes()).collect()));
+        bufs.push((
+            format!("{}.weight", l.name),
+            vec![l.cout, l.cin, 3, 3],
+            w.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ));
         bufs.push((format!("{}.bias", l.name), vec![l.cout], b.iter().flat_map(|v| v.to_le_bytes()).collect()));
     }
     let views: Vec<(String, ::safetensors::tensor::TensorView)> = bufs
         .iter()
         .map(|(n, s, d)| {
-            let v = ::safetensors::tensor::TensorView::new(::safetensors::Dtype::F32, s.clone(), d).map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+            let v = ::safetensors::tensor::TensorView::new(::safetensors::Dtype::F32, s.clone(), d)
+                .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
             Ok((n.clone(), v))
         })
         .collect::<Result<_>>()?;
@@ -57,8 +67,12 @@ pub fn save_weights<A: Architecture>(path: &Path, unet: &UNet<A>, normalisation:
     meta.insert("activation".to_string(), json(&A::ACTIVATION));
     meta.insert("normalisation".to_string(), json(normalisation));
     meta.insert("training".to_string(), training.to_string());
-    meta.insert("layout".to_string(), "conv weights OIHW float32; NCHW activations; last conv `output` has no activation".to_string());
-    let bytes = ::safetensors::serialize(views, &Some(meta)).map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    meta.insert(
+        "layout".to_string(),
+        "conv weights OIHW float32; NCHW activations; last conv `output` has no activation".to_string(),
+    );
+    let bytes = ::safetensors::serialize(views, &Some(meta))
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
     let io = |e| NnError::Io { path: path.into(), source: e };
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));
     std::fs::write(&tmp, &bytes).map_err(io)?;
@@ -83,8 +97,10 @@ mod erased {
 /// architecture, every tensor's name, dtype and shape, and that all values are finite.
 pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
-    let st = ::safetensors::SafeTensors::deserialize(&bytes).map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let st = ::safetensors::SafeTensors::deserialize(&bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
     let meta = header.metadata().clone().unwrap_or_default();
     let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
@@ -94,24 +110,30 @@ pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>,
     if get("architecture")? != A::NAME {
         return Err(mismatch(format!("metadata `architecture` is `{}`, expected `{}`", get("architecture")?, A::NAME)));
     }
-    let widths: Vec<usize> = serde_json::from_str(get("widths")?).map_err(|e| mismatch(format!("metadata `widths`: {e}")))?;
+    let widths: Vec<usize> =
+        serde_json::from_str(get("widths")?).map_err(|e| mismatch(format!("metadata `widths`: {e}")))?;
     if widths != A::WIDTHS {
         return Err(mismatch(format!("metadata `widths` is {widths:?}, expected {:?}", A::WIDTHS)));
     }
-    let normalisation: InputNormalisation = serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
+    let normalisation: InputNormalisation =
+        serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
     normalisation.validate().map_err(|e| mismatch(e.to_string()))?;
-    let training: serde_json::Value = serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
+    let training: serde_json::Value =
+        serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
 
     let layers = UNet::<A>::layers();
     let expected: usize = 2 * layers.len();
     if st.len() != expected {
-        let names: Vec<String> = layers.iter().flat_map(|l| [format!("{}.weight", l.name), format!("{}.bias", l.name)]).collect();
+        let names: Vec<String> =
+            layers.iter().flat_map(|l| [format!("{}.weight", l.name), format!("{}.bias", l.name)]).collect();
         let extra: Vec<String> = st.names().into_iter().filter(|n| !names.contains(n)).cloned().collect();
         return Err(mismatch(format!("holds {} tensors, expected {expected}; unexpected: {extra:?}", st.len())));
     }
     let mut values = vec![0.0f32; UNet::<A>::num_params()];
     for l in &layers {
-        for (suffix, shape, off) in [("weight", vec![l.cout, l.cin, 3, 3], l.weight_offset), ("bias", vec![l.cout], l.bias_offset)] {
+        for (suffix, shape, off) in
+            [("weight", vec![l.cout, l.cin, 3, 3], l.weight_offset), ("bias", vec![l.cout], l.bias_offset)]
+        {
             let name = format!("{}.{suffix}", l.name);
             let t = st.tensor(&name).map_err(|_| mismatch(format!("tensor `{name}` is missing")))?;
             if t.dtype() != ::safetensors::Dtype::F32 {
