@@ -6,7 +6,9 @@
 //! `showcase::cornell_box()` and `showcase::cornell_spheres()` must
 //! reproduce them: this checks the scene definitions (geometry,
 //! orientation, materials, light, camera) and the renderer together,
-//! including specular and rough (GGX) reflection and refraction.
+//! including specular and rough (GGX) reflection and refraction; and the
+//! example OBJ room with image textures, loaded by both renderers' own OBJ
+//! and image loaders.
 
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 use dasr_render::showcase::{cornell_box, cornell_spheres};
@@ -42,13 +44,26 @@ const ROUGH_BLOCKS: Blocks = [
     [[0.13951, 0.04509, 0.01995], [0.19363, 0.09886, 0.04299], [0.17138, 0.09865, 0.04180], [0.07261, 0.05733, 0.01682]],
 ];
 
+/// Mitsuba 3.9.1 (scalar_rgb), scenes/assets/room.obj without its metal plate, 1024 spp.
+const ROOM_MEAN: [f32; 3] = [0.158938, 0.082495, 0.049070];
+const ROOM_BLOCKS: Blocks = [
+    [[0.14204, 0.03262, 0.02101], [0.16804, 0.10845, 0.07585], [0.20622, 0.14916, 0.10638], [0.14473, 0.10136, 0.07029]],
+    [[0.18261, 0.03963, 0.02543], [0.21300, 0.13962, 0.09234], [0.27381, 0.20742, 0.15036], [0.20922, 0.15481, 0.11040]],
+    [[0.12018, 0.03409, 0.01167], [0.14858, 0.05792, 0.01819], [0.16555, 0.07212, 0.02915], [0.13211, 0.06053, 0.02726]],
+    [[0.09881, 0.03568, 0.01030], [0.11235, 0.04175, 0.01208], [0.11931, 0.04485, 0.01294], [0.10645, 0.03990, 0.01145]],
+];
+
 /// Renders `scene` at 32 x 32 with 1024 spp (1M paths) and compares the
 /// image mean (relative tolerance 1.5 %) and 4 x 4 block means (8 % +
 /// 0.003) with Mitsuba's. Measured over seeds at this sample count, the
 /// image mean's relative standard deviation is 0.35 % (box) and 0.3 %
 /// (spheres), a block's about 1.5 %: the tolerances are over 4 sigma.
 fn check_against_mitsuba(name: &str, scene: &Scene, mean_ref: [f32; 3], blocks_ref: &Blocks) {
-    let (size, spp) = (32u32, 1024u32);
+    check_against_mitsuba_spp(name, scene, mean_ref, blocks_ref, 1024);
+}
+
+fn check_against_mitsuba_spp(name: &str, scene: &Scene, mean_ref: [f32; 3], blocks_ref: &Blocks, spp: u32) {
+    let size = 32u32;
     let prepared = PreparedScene::new(scene).unwrap();
     let settings = RenderSettings::new(size, size).max_depth(5).seed(7);
     let buffers = Renderer::new(&prepared, settings).render_uniform(spp).unwrap();
@@ -96,4 +111,27 @@ fn cornell_box_with_rough_conductor_and_rough_glass_matches_mitsuba3() {
         }
     }
     check_against_mitsuba("rough spheres", &scene, ROUGH_MEAN, &ROUGH_BLOCKS);
+}
+
+#[test]
+fn textured_obj_room_matches_mitsuba3() {
+    // The OBJ/MTL/PNG pipeline (tobj, MTL mapping, sRGB decoding, uv
+    // convention, bilinear lookup) against Mitsuba's own loaders. The image
+    // mean's relative standard deviation at 512 spp is 0.1 %, so 256 spp
+    // keeps the 1.5 % tolerance far away from noise.
+    let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/assets");
+    let mut scene = Scene::default();
+    let meshes = dasr_render::obj::load_obj(&assets.join("room.obj")).unwrap().append_to(&mut scene);
+    for m in meshes {
+        if scene.meshes[m].name != "metal" {
+            scene.add_instance(dasr_render::Instance::new(m, glam::Affine3A::IDENTITY));
+        }
+    }
+    scene.camera = dasr_render::Camera {
+        position: Vec3::new(0.6, 1.4, 3.6),
+        target: Vec3::new(0.0, 0.6, 0.0),
+        vertical_fov_deg: 50.0,
+        ..dasr_render::Camera::default()
+    };
+    check_against_mitsuba_spp("textured room", &scene, ROOM_MEAN, &ROOM_BLOCKS, 256);
 }
