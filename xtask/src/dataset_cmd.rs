@@ -31,7 +31,7 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
     let profile = DatasetProfile::by_name(&args.profile)
         .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
     let shard = Shard::parse(&args.shard).with_context(|| format!("--shard '{}' is not i/n with i < n", args.shard))?;
-    let dataset = Dataset::new(&args.root, profile);
+    let dataset = Dataset::new(&args.root, profile)?;
     let plan = dataset.profile.plan();
     let per_view = dataset.profile.layout.samples_per_view() * (dataset.profile.width * dataset.profile.height) as u64;
     println!(

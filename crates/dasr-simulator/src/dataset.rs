@@ -17,7 +17,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dasr_render::procedural::{generate_scene, GeneratorFlags, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::procedural::{generate_scene, Effect, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::render::Renderer;
 use dasr_render::render::{PreparedScene, RenderSettings};
 use dasr_render::{showcase, Scene};
 use serde::{Deserialize, Serialize};
@@ -227,6 +228,31 @@ pub fn debug_hash(value: &impl std::fmt::Debug) -> u64 {
     h.0
 }
 
+/// A fingerprint of the renderer's actual output: a hash of tiny renders of
+/// the Cornell box and of a generated scene with every effect on. Any change
+/// to the sampler, integrator, materials or generator that alters pixels
+/// changes it, so the dataset key follows the code without anyone having to
+/// remember to bump [`dasr_render::RENDERER_VERSION`].
+pub fn renderer_fingerprint() -> Result<u64> {
+    let on = GeneratorFlags {
+        glossy: Effect::On,
+        glass: Effect::On,
+        depth_of_field: Effect::On,
+        motion_blur: Effect::On,
+        textures: Effect::On,
+        thin_structures: Effect::On,
+        lighting: Lighting::Windows,
+        max_objects: 4,
+    };
+    let mut h = 0u64;
+    for scene in [showcase::cornell_box(), generate_scene(1, &on)] {
+        let prepared = PreparedScene::new(&scene)?;
+        let b = Renderer::new(&prepared, RenderSettings::new(12, 12).max_depth(6).seed(7)).render_uniform(2)?;
+        h ^= debug_hash(&b).rotate_left(17);
+    }
+    Ok(h)
+}
+
 /// Which part of the views a build takes: views with `i % count == index`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
@@ -290,17 +316,19 @@ pub struct Dataset {
     pub root: PathBuf,
     /// The profile.
     pub profile: DatasetProfile,
+    fingerprint: u64,
 }
 
 impl Dataset {
-    /// A dataset of `profile` under `root`.
-    pub fn new(root: impl Into<PathBuf>, profile: DatasetProfile) -> Self {
-        Dataset { root: root.into(), profile }
+    /// A dataset of `profile` under `root` (renders the renderer fingerprint).
+    pub fn new(root: impl Into<PathBuf>, profile: DatasetProfile) -> Result<Self> {
+        Ok(Dataset { root: root.into(), profile, fingerprint: renderer_fingerprint()? })
     }
 
-    /// Key of the configuration: profile settings and renderer version.
+    /// Key of the configuration: profile settings, renderer version and the
+    /// renderer's output fingerprint.
     pub fn key(&self) -> String {
-        format!("{:016x}", debug_hash(&(&self.profile, dasr_render::RENDERER_VERSION)))
+        format!("{:016x}", debug_hash(&(&self.profile, dasr_render::RENDERER_VERSION, self.fingerprint)))
     }
 
     /// This dataset's directory.

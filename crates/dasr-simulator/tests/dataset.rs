@@ -31,6 +31,13 @@ fn training_validation_and_test_views_never_share_a_procedural_seed() {
 }
 
 #[test]
+fn the_renderer_fingerprint_is_deterministic() {
+    let a = dasr_simulator::dataset::renderer_fingerprint().unwrap();
+    let b = dasr_simulator::dataset::renderer_fingerprint().unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
 fn shards_partition_the_views() {
     assert_eq!(Shard::parse("1/3"), Some(Shard { index: 1, count: 3 }));
     assert_eq!(Shard::parse("3/3"), None);
@@ -42,7 +49,7 @@ fn shards_partition_the_views() {
 fn a_build_resumes_skips_finished_views_and_replaces_damaged_ones() {
     let root = std::env::temp_dir().join(format!("dasr-dataset-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    let dataset = Dataset::new(&root, DatasetProfile::tiny());
+    let dataset = Dataset::new(&root, DatasetProfile::tiny()).unwrap();
     let n = dataset.profile.plan().len();
 
     // Two shards together render every view once.
@@ -74,7 +81,7 @@ fn a_build_resumes_skips_finished_views_and_replaces_damaged_ones() {
     // A changed configuration lives in another directory: nothing is mixed.
     let mut other = DatasetProfile::tiny();
     other.max_depth += 1;
-    let other = Dataset::new(&root, other);
+    let other = Dataset::new(&root, other).unwrap();
     assert_ne!(other.dir(), dataset.dir());
     assert!(other.load_split(Split::Train).is_err());
     let _ = std::fs::remove_dir_all(&root);
