@@ -34,6 +34,19 @@ impl SceneSummary {
     }
 }
 
+impl std::fmt::Display for SceneSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} triangles ({} emissive), {} moving instances, {}",
+            self.triangles,
+            self.emissive_triangles,
+            self.moving_instances,
+            if self.has_environment { "environment light" } else { "no environment" }
+        )
+    }
+}
+
 impl TriangleMesh {
     /// Checks that the mesh can be rendered with `material_count` materials:
     /// finite positions, normals (of non-zero length) and uvs; normals and uvs empty or one per
@@ -283,6 +296,12 @@ mod tests {
         assert_eq!(m.indices, vec![[0, 1, 2]]);
         assert_eq!(m.material_ids.len(), 1);
         m.validate(1).unwrap();
+    }
+
+    #[test]
+    fn summary_prints_itself() {
+        let s = SceneSummary { triangles: 12, emissive_triangles: 2, has_environment: false, moving_instances: 1 };
+        assert_eq!(s.to_string(), "12 triangles (2 emissive), 1 moving instances, no environment");
     }
 
     #[test]
