@@ -68,10 +68,19 @@ impl Ggx {
         }
     }
 
-    /// Smith masking G1(w) = 1 / (1 + Λ(w)).
+    /// Smith masking G1(w) = 1 / (1 + Λ(w)), in the form
+    /// 2|cos θ| / (|cos θ| + sqrt(cos²θ + α² sin²θ)): one division, no
+    /// division by cos θ, and exactly 0 at the horizon.
     #[inline]
     pub fn g1(&self, w: Vec3) -> f32 {
-        1.0 / (1.0 + self.lambda(w))
+        let z = w.z.abs();
+        let a2 = self.alpha * self.alpha;
+        let denom = z + (z * z + a2 * (w.x * w.x + w.y * w.y)).sqrt();
+        if denom > 0.0 {
+            2.0 * z / denom
+        } else {
+            0.0
+        }
     }
 
     /// Separable masking–shadowing G2(wo, wi) = G1(wo) · G1(wi), used by
@@ -159,9 +168,11 @@ pub fn fresnel_dielectric(cos_theta_i: f32, eta: f32) -> f32 {
         return 1.0;
     }
     let cos_t = cos2_t.sqrt();
-    let r_parl = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
-    let r_perp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
-    let f = 0.5 * (r_parl * r_parl + r_perp * r_perp);
+    // r_parl = a / b and r_perp = c / d, summed over one division.
+    let (a, b) = (eta * cos_i - cos_t, eta * cos_i + cos_t);
+    let (c, d) = (cos_i - eta * cos_t, cos_i + eta * cos_t);
+    let (b2, d2) = (b * b, d * d);
+    let f = 0.5 * (a * a * d2 + c * c * b2) / (b2 * d2);
     if f.is_finite() {
         f.clamp(0.0, 1.0)
     } else {

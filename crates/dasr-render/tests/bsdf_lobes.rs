@@ -321,3 +321,37 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn microfacet_terms_match_textbook_forms() {
+    use dasr_render::microfacet::{fresnel_dielectric, fresnel_schlick, Ggx};
+    // Exact Fresnel against the two-ratio textbook form in f64.
+    for eta in [1.0f64, 1.2, 1.5, 2.4, 1.0 / 1.5, 0.5] {
+        for i in 0..=200 {
+            let cos_i = -1.0 + 2.0 * i as f64 / 200.0;
+            let (c, e) = if cos_i < 0.0 { (-cos_i, 1.0 / eta) } else { (cos_i, eta) };
+            let sin2_t = (1.0 - c * c) / (e * e);
+            let want = if sin2_t >= 1.0 {
+                1.0
+            } else {
+                let ct = (1.0 - sin2_t).sqrt();
+                let rs = (e * c - ct) / (e * c + ct);
+                let rp = (c - e * ct) / (c + e * ct);
+                0.5 * (rs * rs + rp * rp)
+            };
+            let got = fresnel_dielectric(cos_i as f32, eta as f32) as f64;
+            assert!((got - want).abs() < 2e-4 || (c < 1e-3), "F({cos_i}, {eta}) = {got}, want {want}");
+        }
+    }
+    assert!((fresnel_schlick(Vec3::splat(0.04), 1.0) - Vec3::splat(0.04)).abs().max_element() < 1e-7);
+    assert_eq!(fresnel_schlick(Vec3::splat(0.04), 0.0), Vec3::ONE);
+    // G1 against 1 / (1 + Λ).
+    for alpha in [MIN_ALPHA, 0.1, 0.5, 1.0] {
+        let g = Ggx::new(alpha).unwrap();
+        for i in 1..100 {
+            let w = dir(i as f32 / 100.0 * std::f32::consts::FRAC_PI_2, 0.3);
+            let want = 1.0 / (1.0 + g.lambda(w));
+            assert!((g.g1(w) - want).abs() < 1e-5, "G1 at alpha {alpha}, {w}: {} vs {want}", g.g1(w));
+        }
+    }
+}
