@@ -111,7 +111,6 @@ pub struct BuildTri {
 #[derive(Clone, Debug)]
 struct TriangleBvh {
     bvh: Bvh8,
-    isect: Vec<IsectTri>,
     shade: Vec<ShadeTri>,
     bounds: Aabb,
 }
@@ -149,17 +148,17 @@ impl TriangleBvh {
                 bounds.extend(p.into());
             }
         }
-        Some(TriangleBvh { bvh: Bvh8::from_cwbvh(&bvh), isect, shade, bounds })
+        Some(TriangleBvh { bvh: Bvh8::from_cwbvh(&bvh, &isect), shade, bounds })
     }
 
     #[inline(always)]
     fn closest(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
-        self.bvh.closest(&self.isect, origin, dir, tmax)
+        self.bvh.closest(origin, dir, tmax)
     }
 
     #[inline(always)]
     fn occluded(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> bool {
-        self.bvh.occluded(&self.isect, origin, dir, tmax)
+        self.bvh.occluded(origin, dir, tmax)
     }
 }
 
@@ -303,8 +302,8 @@ impl SceneAccel {
 
     /// Number of triangles in the BVHs.
     pub fn triangle_count(&self) -> usize {
-        self.static_group.as_ref().map_or(0, |g| g.isect.len())
-            + self.moving.iter().map(|m| m.bvh.isect.len()).sum::<usize>()
+        self.static_group.as_ref().map_or(0, |g| g.shade.len())
+            + self.moving.iter().map(|m| m.bvh.shade.len()).sum::<usize>()
     }
 
     /// The closest hit along `origin + t dir`, t in (0, tmax), at shutter

@@ -7,12 +7,13 @@
 //! every visit. For incoherent single rays it measured faster to store the
 //! eight child boxes as f32 planes (192 bytes a node), test all eight in one
 //! auto-vectorised loop against the ray's precomputed `origin / direction`,
-//! and visit internal children nearest first. The boxes are the CWBVH's own
+//! and visit internal children nearest first; a leaf's (at most three)
+//! triangles are tested together, 4-wide. The boxes are the CWBVH's own
 //! (conservatively rounded) child boxes, so the tree is the same.
 
 use std::mem::MaybeUninit;
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use obvhs::cwbvh::CwBvh;
 
 /// A triangle laid out for intersection: `e1 = v0 - v1`, `e2 = v2 - v0`,
@@ -34,9 +35,12 @@ impl IsectTri {
         IsectTri { v0, e1, e2, ng: e1.cross(e2) }
     }
 
+    /// The scalar reference for [`TriPack`] (tests compare the two).
+    ///
     /// Möller–Trumbore with the division deferred to hits: `(t, u, v)` with
     /// the hit at `(1-u-v) v0 + u v1 + v v2` for t in (0, tmax), or `None`.
     /// Edges are inclusive.
+    #[cfg_attr(not(test), allow(dead_code))]
     #[inline(always)]
     pub(crate) fn intersect(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> Option<(f32, f32, f32)> {
         let c = self.v0 - origin;
@@ -58,14 +62,97 @@ impl IsectTri {
     }
 }
 
+/// The triangles of one leaf (at most 4; the CWBVH leaves hold up to 3),
+/// structure-of-arrays, tested together with 4-wide SIMD. Unused lanes are
+/// all zero: their determinant is 0, so they never hit.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(16))]
+struct TriPack {
+    v0: [Vec4; 3],
+    e1: [Vec4; 3],
+    e2: [Vec4; 3],
+    ng: [Vec4; 3],
+    /// Triangle index of each lane (leaf order).
+    prim: [u32; 4],
+}
+
+impl TriPack {
+    fn new(tris: &[IsectTri], start: usize) -> TriPack {
+        let mut p = TriPack::default();
+        for (lane, t) in tris.iter().enumerate() {
+            for a in 0..3 {
+                p.v0[a][lane] = t.v0[a];
+                p.e1[a][lane] = t.e1[a];
+                p.e2[a][lane] = t.e2[a];
+                p.ng[a][lane] = t.ng[a];
+            }
+            p.prim[lane] = (start + lane) as u32;
+        }
+        p
+    }
+
+    /// [`IsectTri::intersect`] on all lanes: the nearest hit `(t, triangle, u, v)`.
+    #[inline(always)]
+    fn intersect(&self, o: Vec3A, d: Vec3A, tmax: f32) -> Option<(f32, u32, f32, f32)> {
+        let (mask, t, u, v, adet) = self.lanes(o, d, tmax);
+        if mask == 0 {
+            return None;
+        }
+        let inv = Vec4::ONE / adet;
+        let t = t * inv;
+        let mut best: Option<(f32, u32, f32, f32)> = None;
+        let mut m = mask;
+        while m != 0 {
+            let lane = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if t[lane] < best.map_or(tmax, |b| b.0) {
+                best = Some((t[lane], self.prim[lane], u[lane] * inv[lane], v[lane] * inv[lane]));
+            }
+        }
+        best
+    }
+
+    /// True when some lane is hit in (0, tmax).
+    #[inline(always)]
+    fn any_hit(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
+        self.lanes(o, d, tmax).0 != 0
+    }
+
+    /// The lanes' Möller–Trumbore terms, sign-corrected but not yet divided
+    /// by the determinant: (hit mask, t·|det|, u·|det|, v·|det|, |det|).
+    #[inline(always)]
+    fn lanes(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (u32, Vec4, Vec4, Vec4, Vec4) {
+        let (dx, dy, dz) = (Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z));
+        let cx = self.v0[0] - Vec4::splat(o.x);
+        let cy = self.v0[1] - Vec4::splat(o.y);
+        let cz = self.v0[2] - Vec4::splat(o.z);
+        let rx = dy * cz - dz * cy;
+        let ry = dz * cx - dx * cz;
+        let rz = dx * cy - dy * cx;
+        let det = self.ng[0] * dx + self.ng[1] * dy + self.ng[2] * dz;
+        let sign = Vec4::ONE.copysign(det);
+        let adet = det * sign;
+        let u = (rx * self.e2[0] + ry * self.e2[1] + rz * self.e2[2]) * sign;
+        let v = (rx * self.e1[0] + ry * self.e1[1] + rz * self.e1[2]) * sign;
+        let t = (self.ng[0] * cx + self.ng[1] * cy + self.ng[2] * cz) * sign;
+        let zero = Vec4::ZERO;
+        let hit = u.cmpge(zero)
+            & v.cmpge(zero)
+            & (u + v).cmple(adet)
+            & t.cmpgt(zero)
+            & t.cmplt(adet * tmax)
+            & adet.cmpgt(zero);
+        (hit.bitmask(), t, u, v, adet)
+    }
+}
+
 const LEAF: u32 = 1 << 31;
 /// Traversal stack entries: at most 7 per level of an 8-wide tree, so any
 /// tree up to 18 levels deep fits (obvhs' CWBVH validation caps depth at 32
 /// levels; deeper subtrees than 18 would be skipped, never overrun). Left
 /// uninitialised: zeroing it per ray cost more than a triangle test.
 const STACK: usize = 128;
-const COUNT_SHIFT: u32 = 27;
-const START_MASK: u32 = (1 << COUNT_SHIFT) - 1;
+const START_MASK: u32 = LEAF - 1;
 
 /// Eight child boxes as planes, and what each child is.
 #[derive(Clone, Copy, Debug)]
@@ -74,7 +161,7 @@ struct Node8 {
     /// lo[axis][child], hi[axis][child]; empty slots are inverted boxes.
     lo: [[f32; 8]; 3],
     hi: [[f32; 8]; 3],
-    /// Internal: node index. Leaf: `LEAF | count << 27 | first triangle`.
+    /// Internal: node index. Leaf: `LEAF | pack index`.
     child: [u32; 8],
 }
 
@@ -82,6 +169,7 @@ struct Node8 {
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh8 {
     nodes: Vec<Node8>,
+    packs: Vec<TriPack>,
 }
 
 /// A ray prepared for box tests: the near/far plane choice by octant and
@@ -202,8 +290,9 @@ impl Node8 {
 }
 
 impl Bvh8 {
-    /// Decompresses a CWBVH (whose primitive order the triangles follow).
-    pub(crate) fn from_cwbvh(cw: &CwBvh) -> Bvh8 {
+    /// Decompresses a CWBVH; `tris` are in its primitive order.
+    pub(crate) fn from_cwbvh(cw: &CwBvh, tris: &[IsectTri]) -> Bvh8 {
+        let mut packs = Vec::new();
         let nodes = cw
             .nodes
             .iter()
@@ -220,8 +309,10 @@ impl Bvh8 {
                     }
                     out.child[c] = if n.is_leaf(c) {
                         let (start, count) = n.child_primitives(c);
-                        assert!(start <= START_MASK && count < 8, "BVH leaf out of encodable range");
-                        LEAF | count << COUNT_SHIFT | start
+                        let (start, count) = (start as usize, (count as usize).min(4));
+                        packs.push(TriPack::new(&tris[start..start + count], start));
+                        assert!(packs.len() <= START_MASK as usize, "too many BVH leaves to encode");
+                        LEAF | (packs.len() - 1) as u32
                     } else {
                         n.child_node_index(c)
                     };
@@ -229,12 +320,12 @@ impl Bvh8 {
                 out
             })
             .collect();
-        Bvh8 { nodes }
+        Bvh8 { nodes, packs }
     }
 
     /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX` for a miss.
     #[inline(always)]
-    pub(crate) fn closest(&self, tris: &[IsectTri], o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+    pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
         let mut best = (tmax, u32::MAX, 0.0f32, 0.0f32);
         if self.nodes.is_empty() {
             return best;
@@ -258,12 +349,8 @@ impl Bvh8 {
                 mask &= mask - 1;
                 let child = n.child[c];
                 if child & LEAF != 0 {
-                    let start = (child & START_MASK) as usize;
-                    let count = ((child & !LEAF) >> COUNT_SHIFT) as usize;
-                    for (k, tri) in tris[start..start + count].iter().enumerate() {
-                        if let Some((t, u, v)) = tri.intersect(o, d, best.0) {
-                            best = (t, (start + k) as u32, u, v);
-                        }
+                    if let Some(h) = self.packs[(child & START_MASK) as usize].intersect(o, d, best.0) {
+                        best = h;
                     }
                 } else if sp < stack.len() {
                     // Insert keeping [base, sp) sorted by decreasing entry distance,
@@ -285,7 +372,7 @@ impl Bvh8 {
 
     /// True when some triangle is hit in (0, tmax).
     #[inline(always)]
-    pub(crate) fn occluded(&self, tris: &[IsectTri], o: Vec3A, d: Vec3A, tmax: f32) -> bool {
+    pub(crate) fn occluded(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
         if self.nodes.is_empty() {
             return false;
         }
@@ -303,9 +390,7 @@ impl Bvh8 {
                 mask &= mask - 1;
                 let child = n.child[c];
                 if child & LEAF != 0 {
-                    let start = (child & START_MASK) as usize;
-                    let count = ((child & !LEAF) >> COUNT_SHIFT) as usize;
-                    if tris[start..start + count].iter().any(|t| t.intersect(o, d, tmax).is_some()) {
+                    if self.packs[(child & START_MASK) as usize].any_hit(o, d, tmax) {
                         return true;
                     }
                 } else if sp < stack.len() {
@@ -321,6 +406,42 @@ impl Bvh8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn triangle_pack_matches_the_scalar_test() {
+        let mut rng = crate::sampler::SampleStream::new(12, 0, 0);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        let mut hits = 0;
+        for _ in 0..2000 {
+            let count = 1 + (r().abs() * 2.99) as usize;
+            let tris: Vec<IsectTri> = (0..count)
+                .map(|_| {
+                    let c = glam::Vec3::new(r(), r(), r());
+                    IsectTri::new(c, c + glam::Vec3::new(r(), r(), r()), c + glam::Vec3::new(r(), r(), r()))
+                })
+                .collect();
+            let pack = TriPack::new(&tris, 10);
+            let o = Vec3A::new(r(), r(), r()) * 3.0;
+            // Aim near the first triangle so about half the rays hit something.
+            let d = (tris[0].v0 - tris[0].e1 * 0.3 + tris[0].e2 * 0.3 + Vec3A::new(r(), r(), r()) * 0.3 - o)
+                .normalize_or(Vec3A::X);
+            let tmax = 1.0 + 3.0 * r().abs();
+            let scalar = tris
+                .iter()
+                .enumerate()
+                .filter_map(|(i, t)| t.intersect(o, d, tmax).map(|h| (h.0, 10 + i as u32)))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let packed = pack.intersect(o, d, tmax);
+            assert_eq!(scalar.is_some(), packed.is_some());
+            assert_eq!(pack.any_hit(o, d, tmax), scalar.is_some());
+            if let (Some(s), Some(p)) = (scalar, packed) {
+                hits += 1;
+                assert_eq!(s.1, p.1);
+                assert!((s.0 - p.0).abs() <= 1e-6 * s.0.max(1.0));
+            }
+        }
+        assert!(hits > 50);
+    }
 
     #[test]
     fn simd_box_test_matches_the_scalar_reference() {
