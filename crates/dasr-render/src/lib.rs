@@ -28,6 +28,7 @@ pub mod lights;
 pub mod materials;
 pub mod mesh;
 pub mod mesh_validation;
+pub mod mitsuba_export;
 pub mod obj;
 pub mod microfacet;
 pub mod output;
