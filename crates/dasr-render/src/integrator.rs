@@ -235,7 +235,8 @@ impl PathTracer<'_> {
             let u_bsdf = rng.next_2d();
             let u_lobe = rng.next_f32();
             let Some(bs) = bsdf.sample(wo, u_bsdf, u_lobe) else { break };
-            if !(bs.pdf > 0.0) {
+            // NaN-safe: a NaN pdf ends the path too.
+            if bs.pdf.is_nan() || bs.pdf <= 0.0 {
                 break;
             }
             beta *= bs.weight;

@@ -53,7 +53,8 @@ impl TriangleLight {
         let e2 = p[2] - p[0];
         let c = e1.cross(e2);
         let area = 0.5 * c.length();
-        if !(area > 0.0 && area.is_finite()) || !(luminance(radiance) > 0.0) || !radiance.is_finite() {
+        let emits = area > 0.0 && area.is_finite() && luminance(radiance) > 0.0 && radiance.is_finite();
+        if !emits {
             return None;
         }
         Some(TriangleLight { p0: p[0], e1, e2, n: c / (2.0 * area), area, radiance })
@@ -217,7 +218,8 @@ impl LightSampler {
             let env = self.environment.as_ref()?;
             let (wi, radiance, pdf) = env.sample(u);
             let pdf = pdf * pmf;
-            if !(pdf > 0.0) || !pdf.is_finite() {
+            let valid = pdf > 0.0 && pdf.is_finite();
+            if !valid {
                 return None;
             }
             return Some(LightSample { wi, dist: f32::INFINITY, radiance, pdf });
@@ -229,7 +231,7 @@ impl LightSampler {
         let d = q - p;
         let dist2 = d.length_squared();
         let dist = dist2.sqrt();
-        if !(dist > 0.0) {
+        if dist.is_nan() || dist <= 0.0 {
             return None;
         }
         let wi = d / dist;

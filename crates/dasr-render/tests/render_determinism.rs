@@ -63,9 +63,9 @@ fn zero_count_pixels_stay_zero_and_cost_nothing() {
     let mut b = RenderBuffers::new(24, 20);
     let stats = Renderer::new(&scene, settings).render_more_with_stats(&mut b, &counts).unwrap();
     assert_eq!(stats.samples, counts.iter().map(|&c| c as u64).sum::<u64>());
-    for p in 0..b.len() {
-        assert_eq!(b.spp[p], counts[p]);
-        if counts[p] == 0 {
+    for (p, &c) in counts.iter().enumerate() {
+        assert_eq!(b.spp[p], c);
+        if c == 0 {
             assert_eq!(b.color_sum[p], Vec3::ZERO);
             assert_eq!(b.albedo_sum[p], Vec3::ZERO);
             assert_eq!(b.depth_sum[p], 0.0);
