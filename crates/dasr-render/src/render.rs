@@ -397,6 +397,13 @@ impl<'a> Renderer<'a> {
             }
         }
         buffers.invalid_samples += stats.invalid_samples;
+        if stats.invalid_samples > 0 {
+            tracing::warn!(
+                invalid = stats.invalid_samples,
+                samples = stats.samples,
+                "samples with NaN or infinite radiance were counted with zero radiance"
+            );
+        }
         Ok(stats)
     }
 }

@@ -164,3 +164,30 @@ fn progress_reports_every_sample() {
     assert_eq!(last.load(Ordering::Relaxed), 2 * 24 * 20);
     assert_eq!(total_seen.load(Ordering::Relaxed), 2 * 24 * 20);
 }
+
+/// Non-finite values from the scene data never reach a buffer: such samples
+/// are counted in `invalid_samples` (and in `spp`) and contribute zero.
+#[test]
+fn non_finite_samples_are_counted_not_averaged() {
+    let mut s = cornell_box();
+    let t = s.add_texture(Texture::Image(ImageTexture { width: 1, height: 1, texels: vec![Vec3::new(f32::NAN, f32::INFINITY, 1.0)] }));
+    s.materials[0].bsdf = Bsdf::Diffuse { albedo: Albedo::Texture(t) };
+    let b = render(&s, 16, 16, 2, |_| {});
+    let finite3 = |v: &Vec<Vec3>| v.iter().all(|c| c.is_finite());
+    assert!(finite3(&b.color_sum) && finite3(&b.color_sq_sum) && finite3(&b.albedo_sum) && finite3(&b.normal_sum));
+    assert!(b.depth_sum.iter().chain(&b.visibility_sum).all(|v| v.is_finite()));
+    assert!(b.spp.iter().all(|&n| n == 2));
+    // Either the texture lookup sanitises the texel or the samples are counted.
+    let (mean, _) = mean_and_stderr(&b);
+    assert!(mean.is_finite());
+
+    // A finite but enormous emitter: radiance squared overflows, so those
+    // samples must be counted as invalid rather than put into the sums.
+    let mut s = cornell_box();
+    let light = s.materials.iter().position(|m| m.emission.max_element() > 0.0).unwrap();
+    s.materials[light].emission = Vec3::splat(3.0e38);
+    let b = render(&s, 16, 16, 2, |_| {});
+    assert!(b.invalid_samples > 0, "overflowing samples are counted");
+    assert!(b.color_sum.iter().chain(&b.color_sq_sum).all(|c| c.is_finite()));
+    assert_eq!(b.spp.iter().map(|&n| n as u64).sum::<u64>(), 2 * 16 * 16);
+}
