@@ -7,8 +7,8 @@
 //! every visit. For incoherent single rays it measured faster to store the
 //! eight child boxes as f32 planes (192 bytes a node), test all eight in one
 //! auto-vectorised loop against the ray's precomputed `origin / direction`,
-//! and visit internal children nearest first; a leaf's (at most three)
-//! triangles are tested together, 4-wide. The boxes are the CWBVH's own
+//! and visit children (inner nodes and leaves alike) nearest first; a leaf's
+//! (at most three) triangles are tested together, 4-wide. The boxes are the CWBVH's own
 //! (conservatively rounded) child boxes, so the tree is the same.
 
 use std::mem::MaybeUninit;
@@ -341,20 +341,21 @@ impl Bvh8 {
             if t_entry >= best.0 {
                 continue;
             }
+            if node & LEAF != 0 {
+                if let Some(h) = self.packs[(node & START_MASK) as usize].intersect(o, d, best.0) {
+                    best = h;
+                }
+                continue;
+            }
             let n = &self.nodes[node as usize];
             let (tnear, mut mask) = n.intersect(&ray, best.0);
             let base = sp;
             while mask != 0 {
                 let c = mask.trailing_zeros() as usize;
                 mask &= mask - 1;
-                let child = n.child[c];
-                if child & LEAF != 0 {
-                    if let Some(h) = self.packs[(child & START_MASK) as usize].intersect(o, d, best.0) {
-                        best = h;
-                    }
-                } else if sp < stack.len() {
-                    // Insert keeping [base, sp) sorted by decreasing entry distance,
-                    // so the nearest child is popped first.
+                if sp < stack.len() {
+                    // Leaves and nodes alike, kept sorted by decreasing entry
+                    // distance in [base, sp): the nearest is visited first.
                     let t = tnear[c];
                     let mut j = sp;
                     // SAFETY: j - 1 is in [base, sp), all written.
@@ -362,7 +363,7 @@ impl Bvh8 {
                         stack[j] = stack[j - 1];
                         j -= 1;
                     }
-                    stack[j] = MaybeUninit::new((child, t));
+                    stack[j] = MaybeUninit::new((n.child[c], t));
                     sp += 1;
                 }
             }
