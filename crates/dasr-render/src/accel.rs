@@ -1,5 +1,5 @@
 //! Ray–scene intersection: a wide BVH (built by obvhs as a CWBVH, traversed by
-//! [`crate::bvh8`]) per group of triangles, and a small top level over moving
+//! the private `bvh8` kernel) per group of triangles, and a small top level over moving
 //! instances.
 //!
 //! obvhs knows neither instance transforms nor motion, so this module adds
