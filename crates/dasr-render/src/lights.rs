@@ -230,11 +230,13 @@ impl LightSampler {
         let q = light.p0 + light.e1 * b1 + light.e2 * b2;
         let d = q - p;
         let dist2 = d.length_squared();
-        let dist = dist2.sqrt();
-        if dist.is_nan() || dist <= 0.0 {
+        // One square root and one division for direction, distance and pdf.
+        let inv_dist = dist2.sqrt().recip();
+        if !inv_dist.is_finite() {
             return None;
         }
-        let wi = d / dist;
+        let wi = d * inv_dist;
+        let dist = dist2 * inv_dist;
         let cos_l = -light.n.dot(wi);
         if cos_l <= 0.0 {
             return None;
