@@ -35,3 +35,26 @@ pub fn equal_quality_spp<E>(
     }
     Ok(EqualQuality { spp: None, evaluations })
 }
+
+/// The EQ search against the real renderer: renders 1 spp, then one more
+/// spp per step with `Renderer::render_more` (so the buffers at step k are
+/// exactly a k-spp render), and evaluates `error` (e.g. denoise and rMSE
+/// against the reference) until it meets `target`. Returns the search and
+/// the buffers at the answer (or at `max_spp`); the samples rendered are
+/// exactly `answer × pixels`.
+pub fn equal_quality_uniform(
+    renderer: &dasr_render::Renderer<'_>,
+    target: f64,
+    max_spp: u32,
+    mut error: impl FnMut(&dasr_render::RenderBuffers) -> f64,
+) -> dasr_render::Result<(EqualQuality, dasr_render::RenderBuffers)> {
+    let s = renderer.settings();
+    let m = s.width as usize * s.height as usize;
+    let mut buffers = dasr_render::RenderBuffers::new(s.width, s.height);
+    let ones = vec![1u32; m];
+    let eq = equal_quality_spp(target, max_spp, |_| -> dasr_render::Result<f64> {
+        renderer.render_more(&mut buffers, &ones)?;
+        Ok(error(&buffers))
+    })?;
+    Ok((eq, buffers))
+}

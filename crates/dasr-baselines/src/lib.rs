@@ -44,7 +44,7 @@ pub mod variance;
 
 pub use bilateral::{cross_bilateral, BilateralParams, Guide};
 pub use budget::distribute;
-pub use equal_quality::{equal_quality_spp, EqualQuality};
+pub use equal_quality::{equal_quality_spp, equal_quality_uniform, EqualQuality};
 pub use error::{BaselineError, Result};
 pub use input::{luminance, InitialRender};
 pub use strategy::SamplingStrategy;

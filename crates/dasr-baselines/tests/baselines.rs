@@ -236,3 +236,29 @@ fn equal_quality_search_stops_at_the_first_count_meeting_the_target() {
     assert_eq!(never.spp, None);
     assert_eq!(never.evaluations.len(), 6);
 }
+
+/// Against the real renderer: the search renders exactly the answer's samples,
+/// and its buffers equal a direct render at that count.
+#[test]
+fn equal_quality_uniform_renders_exactly_the_answer() {
+    use dasr_render::{showcase, PreparedScene, RenderSettings, Renderer};
+    let prepared = PreparedScene::new(&showcase::cornell_box()).unwrap();
+    let settings = RenderSettings::new(16, 16).max_depth(3).seed(5);
+    let renderer = Renderer::new(&prepared, settings);
+    let reference = Renderer::new(&prepared, settings.seed(99)).render_uniform(256).unwrap().mean_color();
+    let rmse = |b: &RenderBuffers| -> f64 {
+        b.mean_color().iter().zip(&reference).map(|(x, y)| {
+            let d = *x - *y;
+            ((d * d) / (*y * *y + Vec3::splat(0.01))).element_sum() as f64 / 3.0
+        }).sum::<f64>() / reference.len() as f64
+    };
+    // Target: the error of an independent 6-spp render.
+    let target = rmse(&Renderer::new(&prepared, settings.seed(1234)).render_uniform(6).unwrap());
+    let (eq, buffers) = equal_quality_uniform(&renderer, target, 64, rmse).unwrap();
+    let spp = eq.spp.expect("64 spp beats 6");
+    assert!((2..=20).contains(&spp), "EQ spp {spp} for a 6-spp target");
+    assert!(buffers.spp.iter().all(|&s| s == spp), "exactly the answer's samples were rendered");
+    assert_eq!(buffers, renderer.render_uniform(spp).unwrap(), "the continued render is the direct one");
+    let errors: Vec<f64> = eq.evaluations.iter().map(|e| e.1).collect();
+    assert!(errors[..errors.len() - 1].iter().all(|&e| e > target) && *errors.last().unwrap() <= target);
+}
