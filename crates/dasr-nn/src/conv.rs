@@ -1,18 +1,15 @@
-//! 3x3 convolution with "same" zero padding, bias and an optional fused nonlinearity.
+//! 3x3 convolution with "same" zero padding, bias and an optional fused nonlinearity:
+//! the shapes, the dispatch between kernels, the backward pass, the differentiable op on
+//! [`FeatureMap`]s and a plain-loop reference.
 //!
-//! Forward: im2col over bands of pixels (about 256 KiB of columns each, so they stay in L2)
-//! followed by one single-threaded `gemm` per band; bands run in parallel on rayon. Every
-//! output value is produced by exactly one band, so the result does not depend on the
-//! number of threads. Backward: the input gradient is the same forward kernel applied to
-//! the output gradient with the kernel flipped and transposed; the weight gradient is
-//! summed over a fixed partition of bands (independent of the thread count) and the
-//! partial sums are added in a fixed order, so it is bit-reproducible too.
+//! Kernels: AVX-512 direct convolution (`conv_direct`, no im2col) where the CPU has it and
+//! rows are at least 8 pixels wide, else banded im2col + `gemm` (`conv_gemm`). Both run in
+//! parallel on rayon and are deterministic: every output value is produced by one work
+//! item, and weight-gradient partial sums use a partition fixed by the shape (never by the
+//! thread count), added in a fixed order. Backward: the input gradient is the forward
+//! kernel applied to the output gradient with the kernel flipped and transposed.
 //!
 //! Weights are OIHW (`[cout][cin][3][3]`), activations NCHW.
-
-use rayon::prelude::*;
-
-use crate::parallel::{split_ranges, SharedMut};
 
 /// The elementwise function applied after the convolution and bias.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -85,60 +82,20 @@ impl ConvShape {
     pub fn forward_flops(&self) -> f64 {
         2.0 * (self.n * self.h * self.w) as f64 * (9 * self.cin) as f64 * self.cout as f64
     }
-    fn hw(&self) -> usize {
+    pub(crate) fn hw(&self) -> usize {
         self.h * self.w
     }
-    fn k(&self) -> usize {
+    pub(crate) fn k(&self) -> usize {
         9 * self.cin
     }
     /// Pixels per band: a multiple of 16 (the gemm micro-kernel's rows) whose im2col
     /// columns take about `band_bytes()` (fits in L2 next to gemm's packed panels).
-    fn band(&self) -> usize {
-        let target = band_bytes() / (4 * self.k());
+    pub(crate) fn band(&self) -> usize {
+        let target = crate::conv_gemm::band_bytes() / (4 * self.k());
         (target / 16 * 16).clamp(16, 512).min(self.hw().max(1))
     }
-    fn bands_per_image(&self) -> usize {
+    pub(crate) fn bands_per_image(&self) -> usize {
         self.hw().div_ceil(self.band())
-    }
-}
-
-fn band_bytes() -> usize {
-    static B: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
-    *B.get_or_init(|| std::env::var("DASR_CONV_BAND_BYTES").ok().and_then(|v| v.parse().ok()).unwrap_or(128 << 10))
-}
-
-/// Writes the im2col columns of pixels `p0..p1` of one image (`cin` planes of `h x w`):
-/// `col[(ci * 9 + ky * 3 + kx) * mb + (p - p0)] = x[ci][y + ky - 1][x + kx - 1]` (0 outside).
-fn im2col(src: &[f32], cin: usize, h: usize, w: usize, p0: usize, p1: usize, col: &mut [f32]) {
-    let mb = p1 - p0;
-    let hw = h * w;
-    for ci in 0..cin {
-        let plane = &src[ci * hw..(ci + 1) * hw];
-        for ky in 0..3usize {
-            for kx in 0..3usize {
-                let row = &mut col[(ci * 9 + ky * 3 + kx) * mb..][..mb];
-                let mut p = p0;
-                while p < p1 {
-                    let y = p / w;
-                    let x0 = p % w;
-                    let x1 = w.min(x0 + (p1 - p));
-                    let seg = &mut row[p - p0..p - p0 + (x1 - x0)];
-                    let sy = y as isize + ky as isize - 1;
-                    if sy < 0 || sy >= h as isize {
-                        seg.fill(0.0);
-                    } else {
-                        let srow = &plane[sy as usize * w..][..w];
-                        // valid x: 0 <= x + kx - 1 < w
-                        let lo = x0.max(1 - kx.min(1)).min(x1);
-                        let hi = x1.min(w + 1 - kx).max(lo);
-                        seg[..lo - x0].fill(0.0);
-                        seg[lo - x0..hi - x0].copy_from_slice(&srow[lo + kx - 1..hi + kx - 1]);
-                        seg[hi - x0..].fill(0.0);
-                    }
-                    p += x1 - x0;
-                }
-            }
-        }
     }
 }
 
@@ -169,85 +126,7 @@ pub fn conv3x3_forward(
     if crate::conv_direct::use_for(&s) {
         return crate::conv_direct::forward(x, s, weight, bias, act, out, accumulate);
     }
-    conv3x3_forward_gemm(x, s, weight, bias, act, out, accumulate)
-}
-
-/// The portable path of [`conv3x3_forward`]: banded im2col + gemm.
-pub fn conv3x3_forward_gemm(
-    x: &[f32],
-    s: ConvShape,
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    act: Nonlinearity,
-    out: &mut [f32],
-    accumulate: bool,
-) {
-    let hw = s.hw();
-    let k = s.k();
-    if s.n == 0 || hw == 0 || s.cout == 0 {
-        return;
-    }
-    if s.cin == 0 {
-        if !accumulate {
-            for img in out.chunks_mut(s.cout * hw) {
-                for co in 0..s.cout {
-                    let b = bias.map_or(0.0, |b| b[co]);
-                    img[co * hw..(co + 1) * hw].fill(act.apply(b));
-                }
-            }
-        }
-        return;
-    }
-    let band = s.band();
-    let bpi = s.bands_per_image();
-    let out_ptr = SharedMut(out.as_mut_ptr());
-    (0..s.n * bpi).into_par_iter().for_each_init(Vec::<f32>::new, |col, item| {
-        let img = item / bpi;
-        let p0 = (item % bpi) * band;
-        let p1 = (p0 + band).min(hw);
-        let mb = p1 - p0;
-        col.resize(k * mb, 0.0);
-        im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, col);
-        // SAFETY: this band writes only out[img][co][p0..p1] for every co; bands are
-        // disjoint pixel ranges of distinct (img, band) pairs, so no two closures alias.
-        // All offsets are within `out` (checked lengths above).
-        unsafe {
-            let dst = out_ptr.ptr().add(img * s.cout * hw + p0);
-            if let Some(b) = bias {
-                for (co, &bv) in b.iter().enumerate() {
-                    std::slice::from_raw_parts_mut(dst.add(co * hw), mb).fill(bv);
-                }
-            }
-            gemm::gemm(
-                mb,
-                s.cout,
-                k,
-                dst,
-                hw as isize,
-                1,
-                accumulate || bias.is_some(),
-                col.as_ptr(),
-                mb as isize,
-                1,
-                weight.as_ptr(),
-                k as isize,
-                1,
-                1.0,
-                1.0,
-                false,
-                false,
-                false,
-                gemm::Parallelism::None,
-            );
-            if act != Nonlinearity::Identity {
-                for co in 0..s.cout {
-                    for v in std::slice::from_raw_parts_mut(dst.add(co * hw), mb) {
-                        *v = act.apply(*v);
-                    }
-                }
-            }
-        }
-    });
+    crate::conv_gemm::forward(x, s, weight, bias, act, out, accumulate)
 }
 
 /// The kernel that maps an output gradient to an input gradient: `wt[ci][co][2-ky][2-kx] =
@@ -263,9 +142,6 @@ pub(crate) fn flip_transpose(weight: &[f32], cin: usize, cout: usize) -> Vec<f32
     }
     wt
 }
-
-/// Number of partial weight-gradient sums: fixed by the shape, never by the thread count.
-const WEIGHT_GRAD_PARTS: usize = 16;
 
 /// Backward pass of [`conv3x3_forward`] (non-accumulating form).
 ///
@@ -310,78 +186,7 @@ pub fn conv3x3_backward(
     if crate::conv_direct::use_for(&s) {
         return crate::conv_direct::weight_grad(x, dpre, s, dw, db);
     }
-    weight_grad_gemm(x, dpre, s, dw, db);
-}
-
-/// The portable weight gradient: banded im2col + gemm.
-fn weight_grad_gemm(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &mut [f32]) {
-    let hw = s.hw();
-    let k = s.k();
-    if s.cin == 0 {
-        for (co, d) in db.iter_mut().enumerate() {
-            *d += (0..s.n).map(|i| dpre[(i * s.cout + co) * hw..][..hw].iter().sum::<f32>()).sum::<f32>();
-        }
-        return;
-    }
-
-    let band = s.band();
-    let bpi = s.bands_per_image();
-    let items = s.n * bpi;
-    let parts = split_ranges(items, WEIGHT_GRAD_PARTS);
-    let partials: Vec<(Vec<f32>, Vec<f32>)> = parts
-        .into_par_iter()
-        .map(|range| {
-            let mut pw = vec![0.0f32; s.cout * k];
-            let mut pb = vec![0.0f32; s.cout];
-            let mut col = Vec::new();
-            for item in range {
-                let img = item / bpi;
-                let p0 = (item % bpi) * band;
-                let p1 = (p0 + band).min(hw);
-                let mb = p1 - p0;
-                col.resize(k * mb, 0.0);
-                im2col(&x[img * s.cin * hw..(img + 1) * s.cin * hw], s.cin, s.h, s.w, p0, p1, &mut col);
-                let g = &dpre[img * s.cout * hw..(img + 1) * s.cout * hw];
-                for (co, b) in pb.iter_mut().enumerate() {
-                    *b += crate::parallel::sum_f32(&g[co * hw + p0..co * hw + p1]);
-                }
-                // SAFETY: pw is cout x k row-major (owned, exclusive); lhs reads g[co][p0..p1]
-                // (co < cout, in bounds); rhs reads col[kk * mb + p] (kk < k, p < mb).
-                unsafe {
-                    gemm::gemm(
-                        s.cout,
-                        k,
-                        mb,
-                        pw.as_mut_ptr(),
-                        1,
-                        k as isize,
-                        true,
-                        g.as_ptr().add(p0),
-                        1,
-                        hw as isize,
-                        col.as_ptr(),
-                        mb as isize,
-                        1,
-                        1.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
-                    );
-                }
-            }
-            (pw, pb)
-        })
-        .collect();
-    for (pw, pb) in &partials {
-        for (d, v) in dw.iter_mut().zip(pw) {
-            *d += v;
-        }
-        for (d, v) in db.iter_mut().zip(pb) {
-            *d += v;
-        }
-    }
+    crate::conv_gemm::weight_grad(x, dpre, s, dw, db);
 }
 
 /// Plain-loop reference forward, in f64, for tests.
@@ -627,7 +432,7 @@ mod path_tests {
                 let mut y1 = vec![0.0; s.n * s.cout * hw];
                 let mut y2 = y1.clone();
                 conv3x3_forward(&x, s, &w, Some(&b), act, &mut y1, false);
-                conv3x3_forward_gemm(&x, s, &w, Some(&b), act, &mut y2, false);
+                crate::conv_gemm::forward(&x, s, &w, Some(&b), act, &mut y2, false);
                 for (a, e) in y1.iter().zip(&y2) {
                     assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} {act:?}: {a} vs {e}");
                 }
@@ -636,7 +441,7 @@ mod path_tests {
             let (mut w1, mut b1) = (vec![0.0; w.len()], vec![0.0; b.len()]);
             let (mut w2, mut b2) = (w1.clone(), b1.clone());
             crate::conv_direct::weight_grad(&x, &dy, s, &mut w1, &mut b1);
-            weight_grad_gemm(&x, &dy, s, &mut w2, &mut b2);
+            crate::conv_gemm::weight_grad(&x, &dy, s, &mut w2, &mut b2);
             for (a, e) in w1.iter().zip(&w2).chain(b1.iter().zip(&b2)) {
                 assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} dw: {a} vs {e}");
             }

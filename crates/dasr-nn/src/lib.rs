@@ -62,6 +62,7 @@ pub mod architecture;
 pub mod concat;
 pub mod conv;
 mod conv_direct;
+mod conv_gemm;
 pub mod error;
 pub mod feature_map;
 pub mod loss;
