@@ -1,7 +1,7 @@
 //! Compares the baseline sampling maps on procedural test scenes, *without*
 //! a denoiser: 1 spp, then 3 more on average placed by each map, and the
 //! rMSE of the resulting 4-spp render against a 512-spp reference. This is
-//! the evidence behind the variance sampler's default (relative luminance
+//! the evidence behind the variance sampler's default (absolute luminance
 //! variance); with a denoiser the ranking may differ (see Table 1).
 //!
 //!     cargo run --release -p dasr-baselines --example compare_maps -- [SCENES] [SIZE]
@@ -31,13 +31,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let size: u32 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(128);
     let strategies = [
         ("uniform", SamplingStrategy::Uniform),
-        ("variance rel-lum (default)", SamplingStrategy::Variance(VarianceConfig { relative: true, per_channel: false })),
-        ("variance abs-lum", SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: false })),
+        ("variance rel-lum", SamplingStrategy::Variance(VarianceConfig { relative: true, per_channel: false })),
+        ("variance abs-lum (default)", SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: false })),
         ("variance rel-rgb", SamplingStrategy::Variance(VarianceConfig { relative: true, per_channel: true })),
         ("variance abs-rgb", SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: true })),
         ("sure", SamplingStrategy::Sure(SureConfig::default())),
     ];
     let mut totals = vec![0.0f64; strategies.len()];
+    // Per-scene log ratio to uniform: the mean rMSE is dominated by the odd
+    // firefly, so the summary is the geometric mean of per-scene ratios.
+    let mut log_ratio = vec![0.0f64; strategies.len()];
+    let mut wins = vec![0u32; strategies.len()];
     let mut secs = vec![0.0f64; strategies.len()];
     for k in 0..scenes {
         let seed = TEST_SEEDS.start + k;
@@ -58,16 +62,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             totals[i] += e;
             row.push(e);
         }
+        for i in 0..row.len() {
+            log_ratio[i] += (row[i] / row[0]).ln();
+        }
+        let best = (0..row.len()).min_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap_or(0);
+        wins[best] += 1;
         println!("scene {seed}: {}", row.iter().map(|e| format!("{e:.4}")).collect::<Vec<_>>().join("  "));
     }
     println!("\n{scenes} procedural test scenes at {size}x{size}, 1 + 3 adaptive spp, no denoiser:");
-    println!("{:<28} {:>12} {:>12} {:>12}", "strategy", "mean rMSE", "vs uniform", "map ms");
+    println!("{:<28} {:>12} {:>14} {:>6} {:>10}", "strategy", "mean rMSE", "geo-mean ratio", "wins", "map ms");
     for (i, (name, _)) in strategies.iter().enumerate() {
         println!(
-            "{:<28} {:>12.5} {:>12.3} {:>12.1}",
+            "{:<28} {:>12.5} {:>14.3} {:>6} {:>10.1}",
             name,
             totals[i] / scenes as f64,
-            totals[i] / totals[0],
+            (log_ratio[i] / scenes as f64).exp(),
+            wins[i],
             secs[i] * 1e3 / scenes as f64
         );
     }

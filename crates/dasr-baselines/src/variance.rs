@@ -7,12 +7,16 @@
 //! variance is the unbiased sample variance of the patch's values, computed
 //! in two passes in f64 so that fireflies do not cancel it away.
 //!
-//! Choice of density (documented, configurable): by default the map is
-//! proportional to the *relative* variance of *luminance*,
-//! `var(L) / (mean(L)² + ε)` with ε = 0.01 — the quantity the evaluation
-//! metric (rMSE) weighs — rather than absolute variance, which would spend
-//! nearly the whole budget on the brightest regions. Per-channel and
-//! absolute variants are available for comparison.
+//! Choice of density (documented, configurable, measured): by default the map
+//! is proportional to the *absolute* variance of *luminance*. On 24
+//! procedural test scenes at 128x128 (1 spp + 3 adaptive, no denoiser;
+//! `cargo run --release -p dasr-baselines --example compare_maps -- 24 128`)
+//! the geometric mean of per-scene rMSE relative to uniform was 0.564 for
+//! absolute luminance, 0.656 relative RGB, 0.659 absolute RGB and 0.673
+//! relative luminance, and absolute luminance also had the lowest mean rMSE
+//! (0.32 against 0.44–0.75): relative variance spends the budget in dark
+//! regions and leaves fireflies in bright ones under-sampled. The ranking
+//! with each method's own denoiser is re-checked by `reproduce-table1`.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -74,7 +78,7 @@ pub struct VarianceConfig {
 
 impl Default for VarianceConfig {
     fn default() -> Self {
-        VarianceConfig { relative: true, per_channel: false }
+        VarianceConfig { relative: false, per_channel: false }
     }
 }
 
