@@ -1,3 +1,4 @@
+//! Inference timing of the paper denoiser on one 256x256 image (wall and CPU time).
 use dasr_nn::prelude::*;
 use dfdx::prelude::*;
 fn cpu_ns() -> u64 {

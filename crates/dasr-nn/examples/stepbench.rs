@@ -1,3 +1,4 @@
+//! Training-step timing of the paper U-Net (wall and CPU time): `stepbench [size]`.
 use dasr_nn::architecture::*;
 use dasr_nn::unet::*;
 use dfdx::prelude::*;
