@@ -145,6 +145,9 @@ impl PreparedScene {
     /// parameter at fault. An empty scene and a scene without lights are
     /// valid and render black (plus the environment, if any).
     pub fn new(scene: &Scene) -> Result<PreparedScene> {
+        // Every check on the description (references, finiteness, material
+        // parameters, textures) in one place, for hand-built scenes too.
+        scene.validate()?;
         scene.camera.prepare(1, 1)?;
         for (i, m) in scene.materials.iter().enumerate() {
             if !m.emission.is_finite() || m.emission.min_element() < 0.0 {

@@ -172,14 +172,9 @@ fn non_finite_samples_are_counted_not_averaged() {
     let mut s = cornell_box();
     let t = s.add_texture(Texture::Image(ImageTexture { width: 1, height: 1, texels: vec![Vec3::new(f32::NAN, f32::INFINITY, 1.0)] }));
     s.materials[0].bsdf = Bsdf::Diffuse { albedo: Albedo::Texture(t) };
-    let b = render(&s, 16, 16, 2, |_| {});
-    let finite3 = |v: &Vec<Vec3>| v.iter().all(|c| c.is_finite());
-    assert!(finite3(&b.color_sum) && finite3(&b.color_sq_sum) && finite3(&b.albedo_sum) && finite3(&b.normal_sum));
-    assert!(b.depth_sum.iter().chain(&b.visibility_sum).all(|v| v.is_finite()));
-    assert!(b.spp.iter().all(|&n| n == 2));
-    // Either the texture lookup sanitises the texel or the samples are counted.
-    let (mean, _) = mean_and_stderr(&b);
-    assert!(mean.is_finite());
+    // A non-finite texel is rejected when the scene is prepared, naming the texture.
+    let err = PreparedScene::new(&s).unwrap_err().to_string();
+    assert!(err.contains("texture"), "{err}");
 
     // A finite but enormous emitter: radiance squared overflows, so those
     // samples must be counted as invalid rather than put into the sums.
