@@ -50,7 +50,9 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
     }
     let multi = MultiProgress::new();
     let views_bar = multi.add(ProgressBar::new(0));
-    views_bar.set_style(ProgressStyle::with_template("views {pos}/{len} [{elapsed_precise}] {wide_bar} ETA {eta}").expect("template"));
+    views_bar.set_style(
+        ProgressStyle::with_template("views {pos}/{len} [{elapsed_precise}] {wide_bar} ETA {eta}").expect("template"),
+    );
     let view_bar = multi.add(ProgressBar::new(0));
     view_bar.set_style(ProgressStyle::with_template("  {msg} {wide_bar} {percent}%").expect("template"));
     let start = Instant::now();

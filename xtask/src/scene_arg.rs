@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use anyhow::Context;
-use dasr_render::scene_file::{load_scene_description, RenderDefaults};
 use dasr_render::procedural::{generate_scene, GeneratorFlags};
+use dasr_render::scene_file::{load_scene_description, RenderDefaults};
 use dasr_render::{showcase, Scene};
 
 /// A scene and the render defaults that came with it.
@@ -24,7 +24,10 @@ pub fn load(arg: &str) -> anyhow::Result<NamedScene> {
             showcase::cornell_box()
         } else {
             showcase::showcase(name).with_context(|| {
-                format!("unknown showcase scene '{name}' (known: cornell-box, {})", showcase::showcase_names().join(", "))
+                format!(
+                    "unknown showcase scene '{name}' (known: cornell-box, {})",
+                    showcase::showcase_names().join(", ")
+                )
             })?
         };
         return Ok(NamedScene { scene, defaults: RenderDefaults::default(), label: name.to_string() });

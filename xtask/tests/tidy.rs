@@ -41,7 +41,11 @@ fn code_is_formatted() {
         eprintln!("rustfmt is not installed; skipping");
         return;
     }
-    assert!(out.status.success(), "run `cargo fmt --all`; unformatted files:\n{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "run `cargo fmt --all`; unformatted files:\n{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }
 
 #[test]
@@ -49,7 +53,11 @@ fn every_library_states_its_job_in_a_crate_doc() {
     for krate in std::fs::read_dir(workspace_root().join("crates")).unwrap().flatten() {
         let lib = krate.path().join("src/lib.rs");
         let text = std::fs::read_to_string(&lib).unwrap();
-        assert!(text.starts_with("//!"), "{} must open with a `//!` doc stating its job, inputs and outputs", lib.display());
+        assert!(
+            text.starts_with("//!"),
+            "{} must open with a `//!` doc stating its job, inputs and outputs",
+            lib.display()
+        );
         assert!(text.contains(" know"), "{} must say what the crate deliberately does not know", lib.display());
     }
 }
@@ -71,5 +79,9 @@ fn libraries_have_no_debug_output_or_unfinished_code() {
             }
         }
     }
-    assert!(offences.is_empty(), "libraries report through return values and `tracing`, not prints:\n{}", offences.join("\n"));
+    assert!(
+        offences.is_empty(),
+        "libraries report through return values and `tracing`, not prints:\n{}",
+        offences.join("\n")
+    );
 }

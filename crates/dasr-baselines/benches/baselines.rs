@@ -36,13 +36,21 @@ fn bench(c: &mut Criterion) {
         g.throughput(Throughput::Elements((w * h) as u64));
         g.sample_size(10);
         g.bench_function("copy_colour", |b| b.iter(|| black_box(input.color.clone())));
-        for s in [SamplingStrategy::Uniform, SamplingStrategy::Variance(VarianceConfig::default()), SamplingStrategy::Sure(SureConfig::default())] {
-            g.bench_function(format!("{}_map", s.name()), |b| b.iter(|| black_box(s.map(&input, 3, Some(63)).unwrap())));
+        for s in [
+            SamplingStrategy::Uniform,
+            SamplingStrategy::Variance(VarianceConfig::default()),
+            SamplingStrategy::Sure(SureConfig::default()),
+        ] {
+            g.bench_function(format!("{}_map", s.name()), |b| {
+                b.iter(|| black_box(s.map(&input, 3, Some(63)).unwrap()))
+            });
         }
         let guide = Guide::new(w, h, &input.albedo, &input.normal, &input.depth, &BilateralParams::spatial(0.0));
         let vals: Vec<[f32; 3]> = input.color.iter().map(|c| c.to_array()).collect();
         for sigma in [1.0f32, 2.0, 4.0] {
-            g.bench_function(format!("cross_bilateral_rgb_sigma{sigma}"), |b| b.iter(|| black_box(cross_bilateral(&vals, &guide, sigma))));
+            g.bench_function(format!("cross_bilateral_rgb_sigma{sigma}"), |b| {
+                b.iter(|| black_box(cross_bilateral(&vals, &guide, sigma)))
+            });
         }
         g.finish();
     }

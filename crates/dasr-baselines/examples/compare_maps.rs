@@ -32,7 +32,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let strategies = [
         ("uniform", SamplingStrategy::Uniform),
         ("variance rel-lum", SamplingStrategy::Variance(VarianceConfig { relative: true, per_channel: false })),
-        ("variance abs-lum (default)", SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: false })),
+        (
+            "variance abs-lum (default)",
+            SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: false }),
+        ),
         ("variance rel-rgb", SamplingStrategy::Variance(VarianceConfig { relative: true, per_channel: true })),
         ("variance abs-rgb", SamplingStrategy::Variance(VarianceConfig { relative: false, per_channel: true })),
         ("sure", SamplingStrategy::Sure(SureConfig::default())),

@@ -86,7 +86,11 @@ pub fn exp_neg(x: f32) -> f32 {
 /// every pixel of the row at once — contiguous in x, so the feature
 /// distance, the exponential and the accumulation vectorise. Each output is
 /// accumulated in a fixed offset order, independent of the thread count.
-pub fn cross_bilateral<const C: usize>(values: &[[f32; C]], guide: &Guide, sigma_spatial: f32) -> (Vec<[f32; C]>, Vec<f32>) {
+pub fn cross_bilateral<const C: usize>(
+    values: &[[f32; C]],
+    guide: &Guide,
+    sigma_spatial: f32,
+) -> (Vec<[f32; C]>, Vec<f32>) {
     let (w, h) = (guide.width as usize, guide.height as usize);
     assert_eq!(values.len(), guide.features.len(), "one value per guide pixel");
     if sigma_spatial <= 0.0 {

@@ -17,10 +17,17 @@ use crate::error::{BaselineError, Result};
 pub fn distribute(weights: &[f32], total: u64, cap: Option<u32>) -> Result<Vec<u32>> {
     let m = weights.len();
     if m == 0 {
-        return if total == 0 { Ok(Vec::new()) } else { Err(BaselineError::Budget(format!("{total} samples for an empty image"))) };
+        return if total == 0 {
+            Ok(Vec::new())
+        } else {
+            Err(BaselineError::Budget(format!("{total} samples for an empty image")))
+        };
     }
     if let Some(i) = weights.iter().position(|w| !w.is_finite() || *w < 0.0) {
-        return Err(BaselineError::Budget(format!("weight {} at pixel index {i} is not a finite non-negative number", weights[i])));
+        return Err(BaselineError::Budget(format!(
+            "weight {} at pixel index {i} is not a finite non-negative number",
+            weights[i]
+        )));
     }
     if let Some(cap) = cap {
         if (cap as u64) * (m as u64) < total {
@@ -62,7 +69,12 @@ pub fn distribute(weights: &[f32], total: u64, cap: Option<u32>) -> Result<Vec<u
     // from the smallest fractional parts.
     let mut p = 0;
     while assigned > total {
-        let q = (0..m).filter(|&q| counts[q] > 0).min_by(|&a, &b| (targets[a] - targets[a].floor()).total_cmp(&(targets[b] - targets[b].floor())).then(a.cmp(&b))).unwrap_or(p);
+        let q = (0..m)
+            .filter(|&q| counts[q] > 0)
+            .min_by(|&a, &b| {
+                (targets[a] - targets[a].floor()).total_cmp(&(targets[b] - targets[b].floor())).then(a.cmp(&b))
+            })
+            .unwrap_or(p);
         counts[q] -= 1;
         targets[q] = counts[q] as f64;
         assigned -= 1;

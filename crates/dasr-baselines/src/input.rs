@@ -62,7 +62,12 @@ impl InitialRender {
         check3("albedo", &b.albedo_sum, w)?;
         check3("normal", &b.normal_sum, w)?;
         if let Some(i) = b.depth_sum.iter().position(|d| !d.is_finite()) {
-            return Err(BaselineError::NonFinite { buffer: "depth", value: b.depth_sum[i], x: i as u32 % w, y: i as u32 / w });
+            return Err(BaselineError::NonFinite {
+                buffer: "depth",
+                value: b.depth_sum[i],
+                x: i as u32 % w,
+                y: i as u32 / w,
+            });
         }
         let r = InitialRender {
             width: b.width,

@@ -33,7 +33,9 @@ impl SamplingStrategy {
     /// `budget × pixels` in total, each at most `cap` when given.
     pub fn map(&self, input: &InitialRender, budget: u32, cap: Option<u32>) -> Result<Vec<u32>> {
         match self {
-            SamplingStrategy::Uniform => distribute(&vec![1.0; input.pixels()], budget as u64 * input.pixels() as u64, cap),
+            SamplingStrategy::Uniform => {
+                distribute(&vec![1.0; input.pixels()], budget as u64 * input.pixels() as u64, cap)
+            }
             SamplingStrategy::Variance(cfg) => variance_map(input, budget, *cfg, cap),
             SamplingStrategy::Sure(cfg) => sure_map(input, budget, cfg, cap),
         }

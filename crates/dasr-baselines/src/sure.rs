@@ -68,7 +68,8 @@ pub fn sure_estimate(input: &InitialRender, cfg: &SureConfig) -> SureEstimate {
     let var = input.variance_of_mean();
     let values: Vec<[f32; 3]> = input.color.iter().map(|c| c.to_array()).collect();
     let m = input.pixels();
-    let mut best = SureEstimate { filtered: vec![Vec3::ZERO; m], sure: vec![Vec3::splat(f32::INFINITY); m], best: vec![0; m] };
+    let mut best =
+        SureEstimate { filtered: vec![Vec3::ZERO; m], sure: vec![Vec3::splat(f32::INFINITY); m], best: vec![0; m] };
     let mut best_total = vec![f32::INFINITY; m];
     for (k, &sigma) in cfg.spatial_sigmas.iter().enumerate() {
         let (filtered, selfw) = cross_bilateral(&values, &guide, sigma);

@@ -110,17 +110,31 @@ fn variance_sampler_puts_samples_where_the_noise_is() {
     let mut rng = Pcg64::seed_from_u64(1);
     let noise: Vec<f32> = (0..64 * 32).map(|_| rng.gen::<f32>()).collect();
     // Right half: noisy values around 0.5; left half: a constant 0.5.
-    let b = render(64, 32, |x, y| Vec3::splat(if x >= 32 { 2.0 * noise[(y * 64 + x) as usize] * 0.5 } else { 0.5 }), |_, _| Vec3::splat(0.5));
+    let b = render(
+        64,
+        32,
+        |x, y| Vec3::splat(if x >= 32 { 2.0 * noise[(y * 64 + x) as usize] * 0.5 } else { 0.5 }),
+        |_, _| Vec3::splat(0.5),
+    );
     let input = InitialRender::from_buffers(&b).unwrap();
     for s in [SamplingStrategy::Variance(VarianceConfig::default()), SamplingStrategy::Sure(SureConfig::default())] {
         let map = s.map(&input, 3, None).unwrap();
-        let (left, right): (u32, u32) = (0..64 * 32).fold((0, 0), |(l, r), i| if i % 64 < 28 { (l + map[i], r) } else if i % 64 >= 36 { (l, r + map[i]) } else { (l, r) });
+        let (left, right): (u32, u32) = (0..64 * 32).fold((0, 0), |(l, r), i| {
+            if i % 64 < 28 {
+                (l + map[i], r)
+            } else if i % 64 >= 36 {
+                (l, r + map[i])
+            } else {
+                (l, r)
+            }
+        });
         assert!(right > 4 * left.max(1), "{}: left {left} right {right}", s.name());
     }
 }
 
 fn guide_two_regions(w: u32, h: u32) -> Guide {
-    let albedo: Vec<Vec3> = (0..w * h).map(|i| if i % w < w / 2 { Vec3::splat(0.1) } else { Vec3::splat(0.9) }).collect();
+    let albedo: Vec<Vec3> =
+        (0..w * h).map(|i| if i % w < w / 2 { Vec3::splat(0.1) } else { Vec3::splat(0.9) }).collect();
     let normal = vec![Vec3::Z; (w * h) as usize];
     let depth = vec![1.0; (w * h) as usize];
     Guide::new(w, h, &albedo, &normal, &depth, &BilateralParams::spatial(0.0))
@@ -149,7 +163,14 @@ fn cross_bilateral_identity_constant_and_edges() {
         assert!(l < 1e-6 && r > 1.0 - 1e-6, "edge blurred: {l} {r}");
     }
     // Without the guide edge the same step is blurred.
-    let flat = Guide::new(w, h, &vec![Vec3::splat(0.5); 200], &vec![Vec3::Z; 200], &vec![1.0; 200], &BilateralParams::spatial(0.0));
+    let flat = Guide::new(
+        w,
+        h,
+        &vec![Vec3::splat(0.5); 200],
+        &vec![Vec3::Z; 200],
+        &vec![1.0; 200],
+        &BilateralParams::spatial(0.0),
+    );
     let (out, _) = cross_bilateral(&step, &flat, 3.0);
     assert!(out[(w / 2 - 1) as usize][0] > 0.2);
 }
@@ -162,7 +183,9 @@ fn sure_matches_the_true_mse_on_average() {
     let (w, h) = (24u32, 16u32);
     let m = (w * h) as usize;
     let guide = guide_two_regions(w, h);
-    let clean: Vec<Vec3> = (0..m).map(|i| Vec3::splat(0.2 + 0.02 * (i % w as usize) as f32 + if i % w as usize >= 12 { 0.5 } else { 0.0 })).collect();
+    let clean: Vec<Vec3> = (0..m)
+        .map(|i| Vec3::splat(0.2 + 0.02 * (i % w as usize) as f32 + if i % w as usize >= 12 { 0.5 } else { 0.0 }))
+        .collect();
     let sigma2: Vec<Vec3> = (0..m).map(|i| Vec3::splat(0.01 + 0.05 * ((i / w as usize) as f32 / h as f32))).collect();
     let mut rng = Pcg64::seed_from_u64(9);
     let draws = 400;
@@ -247,10 +270,15 @@ fn equal_quality_uniform_renders_exactly_the_answer() {
     let renderer = Renderer::new(&prepared, settings);
     let reference = Renderer::new(&prepared, settings.seed(99)).render_uniform(256).unwrap().mean_color();
     let rmse = |b: &RenderBuffers| -> f64 {
-        b.mean_color().iter().zip(&reference).map(|(x, y)| {
-            let d = *x - *y;
-            ((d * d) / (*y * *y + Vec3::splat(0.01))).element_sum() as f64 / 3.0
-        }).sum::<f64>() / reference.len() as f64
+        b.mean_color()
+            .iter()
+            .zip(&reference)
+            .map(|(x, y)| {
+                let d = *x - *y;
+                ((d * d) / (*y * *y + Vec3::splat(0.01))).element_sum() as f64 / 3.0
+            })
+            .sum::<f64>()
+            / reference.len() as f64
     };
     // Target: the error of an independent 6-spp render.
     let target = rmse(&Renderer::new(&prepared, settings.seed(1234)).render_uniform(6).unwrap());

@@ -86,12 +86,21 @@ fn throughput(name: &str, scene: &Scene, spp: u32, repeats: usize) {
 
 /// Best-of-`repeats` CPU time of each of two renders, interleaved (CPU time,
 /// not wall time, so other processes on the machine matter less).
-fn ratio(a: (&PreparedScene, RenderSettings), b: (&PreparedScene, RenderSettings), spp: u32, repeats: usize) -> (f64, f64) {
+fn ratio(
+    a: (&PreparedScene, RenderSettings),
+    b: (&PreparedScene, RenderSettings),
+    spp: u32,
+    repeats: usize,
+) -> (f64, f64) {
     let cpu = |s: (&PreparedScene, RenderSettings)| {
         let c0 = cpu_seconds();
         let (wall, _) = time_render(s.0, s.1, spp);
         let c = cpu_seconds() - c0;
-        if c > 0.0 { c } else { wall }
+        if c > 0.0 {
+            c
+        } else {
+            wall
+        }
     };
     let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..repeats {
@@ -146,11 +155,23 @@ fn feature_costs() {
     pool.install(|| {
         println!("feature cost on the Cornell box (CPU time with / without, best of 5, 2 spp at 256x256):");
         let (tg, ts) = ratio((&base, settings(Kernel::General)), (&base, spec), 2, 5);
-        println!("  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)", "general kernel vs specialised", tg / ts, tg * 1e3, ts * 1e3);
+        println!(
+            "  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)",
+            "general kernel vs specialised",
+            tg / ts,
+            tg * 1e3,
+            ts * 1e3
+        );
         for (name, scene) in &variants {
             let p = PreparedScene::new(scene).expect("scene");
             let (tw, to) = ratio((&p, spec), (&base, spec), 2, 5);
-            println!("  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)", format!("{name} on vs off"), tw / to, tw * 1e3, to * 1e3);
+            println!(
+                "  {:<34} {:>5.3}  ({:.0} vs {:.0} CPU-ms)",
+                format!("{name} on vs off"),
+                tw / to,
+                tw * 1e3,
+                to * 1e3
+            );
         }
     });
 }

@@ -128,10 +128,8 @@ impl TriangleBvh {
         if kept.is_empty() {
             return None;
         }
-        let obvhs_tris: Vec<Triangle> = kept
-            .iter()
-            .map(|t| Triangle { v0: t.p[0].into(), v1: t.p[1].into(), v2: t.p[2].into() })
-            .collect();
+        let obvhs_tris: Vec<Triangle> =
+            kept.iter().map(|t| Triangle { v0: t.p[0].into(), v1: t.p[1].into(), v2: t.p[2].into() }).collect();
         // Measured on the Cornell box: slow_build (spatial pre-splits) and 1-2
         // triangles per leaf were no faster than this.
         let bvh = build_cwbvh_from_tris(&obvhs_tris, BvhBuildParams::medium_build(), &mut Duration::default());
@@ -142,7 +140,8 @@ impl TriangleBvh {
             let t = kept[i as usize];
             isect.push(IsectTri::new(t.p[0], t.p[1], t.p[2]));
             let ng = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]).normalize();
-            let flat = t.n.iter().all(|n| *n == Vec3::ZERO) || t.n.iter().all(|n| n.normalize_or_zero().dot(ng).abs() > 1.0 - 1e-6);
+            let flat = t.n.iter().all(|n| *n == Vec3::ZERO)
+                || t.n.iter().all(|n| n.normalize_or_zero().dot(ng).abs() > 1.0 - 1e-6);
             shade.push(ShadeTri { ng, n: t.n, uv: t.uv, material: t.material, light: t.light, flat });
             for p in t.p {
                 bounds.extend(p.into());
@@ -418,11 +417,7 @@ fn mesh_triangles(
         return Err(bad(format!("{} uvs for {nv} positions", mesh.uvs.len())));
     }
     if mesh.material_ids.len() != mesh.indices.len() {
-        return Err(bad(format!(
-            "{} material ids for {} triangles",
-            mesh.material_ids.len(),
-            mesh.indices.len()
-        )));
+        return Err(bad(format!("{} material ids for {} triangles", mesh.material_ids.len(), mesh.indices.len())));
     }
     if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
         return Err(bad(format!("vertex {i} has a non-finite position {}", mesh.positions[i])));
@@ -529,7 +524,8 @@ mod tests {
         let d = Vec3A::new(0.1, 0.2, -1.0).normalize();
         let (th, u, v) = t.intersect(o, d, f32::INFINITY).unwrap();
         let p = o + d * th;
-        let q = Vec3A::new(0.0, 0.0, 0.0) * (1.0 - u - v) + Vec3A::new(2.0, 0.0, 0.0) * u + Vec3A::new(0.0, 3.0, 0.0) * v;
+        let q =
+            Vec3A::new(0.0, 0.0, 0.0) * (1.0 - u - v) + Vec3A::new(2.0, 0.0, 0.0) * u + Vec3A::new(0.0, 3.0, 0.0) * v;
         assert!((p - q).length() < 1e-5, "{p} vs {q}");
     }
 
@@ -633,7 +629,10 @@ mod tests {
         for _ in 0..2000 {
             let o = Vec3::new(r(), r(), r()) * 4.0;
             let d = Vec3::new(r(), r(), r()).normalize_or(Vec3::X);
-            let brute = tris.iter().map(|t| t.intersect(o.into(), d.into(), f32::INFINITY).map_or(f32::INFINITY, |h| h.0)).fold(f32::INFINITY, f32::min);
+            let brute = tris
+                .iter()
+                .map(|t| t.intersect(o.into(), d.into(), f32::INFINITY).map_or(f32::INFINITY, |h| h.0))
+                .fold(f32::INFINITY, f32::min);
             let got = acc.intersect::<false>(o, d, f32::INFINITY, 0.0).map_or(f32::INFINITY, |h| h.t);
             assert_eq!(brute.is_finite(), got.is_finite());
             if brute.is_finite() {

@@ -268,10 +268,8 @@ impl Node8 {
                     _mm256_set1_ps(r.oi[axis]),
                 )
             };
-            let tn = _mm256_max_ps(
-                _mm256_max_ps(slab(nx, 0), slab(ny, 1)),
-                _mm256_max_ps(slab(nz, 2), _mm256_setzero_ps()),
-            );
+            let tn =
+                _mm256_max_ps(_mm256_max_ps(slab(nx, 0), slab(ny, 1)), _mm256_max_ps(slab(nz, 2), _mm256_setzero_ps()));
             let tf = _mm256_min_ps(
                 _mm256_min_ps(slab(fx, 0), slab(fy, 1)),
                 _mm256_min_ps(slab(fz, 2), _mm256_set1_ps(tmax)),

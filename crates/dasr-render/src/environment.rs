@@ -13,8 +13,8 @@ use std::f32::consts::{FRAC_1_PI, PI};
 use glam::{Vec2, Vec3};
 
 use crate::warp::{
-    square_to_cosine_hemisphere, square_to_uniform_hemisphere, square_to_uniform_sphere,
-    UNIFORM_HEMISPHERE_PDF, UNIFORM_SPHERE_PDF,
+    square_to_cosine_hemisphere, square_to_uniform_hemisphere, square_to_uniform_sphere, UNIFORM_HEMISPHERE_PDF,
+    UNIFORM_SPHERE_PDF,
 };
 
 /// Radiance arriving from infinitely far away, for rays that miss everything.

@@ -65,10 +65,7 @@ impl SceneFeatures {
         let mut f = SceneFeatures {
             motion,
             depth_of_field: scene.camera.aperture_radius > 0.0,
-            environment: scene
-                .environment
-                .as_ref()
-                .is_some_and(|e| e.average_radiance().max_element() > 0.0),
+            environment: scene.environment.as_ref().is_some_and(|e| e.average_radiance().max_element() > 0.0),
             ..SceneFeatures::default()
         };
         for (m, _) in scene.materials.iter().zip(&used).filter(|(_, &u)| u) {

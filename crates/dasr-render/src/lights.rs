@@ -102,10 +102,8 @@ impl AliasTable {
         if n == 0 || total <= 0.0 {
             return AliasTable::default();
         }
-        let pmf: Vec<f32> = weights
-            .iter()
-            .map(|&w| if w.is_finite() && w > 0.0 { (w as f64 / total) as f32 } else { 0.0 })
-            .collect();
+        let pmf: Vec<f32> =
+            weights.iter().map(|&w| if w.is_finite() && w > 0.0 { (w as f64 / total) as f32 } else { 0.0 }).collect();
         let mut scaled: Vec<f64> =
             weights.iter().map(|&w| if w.is_finite() && w > 0.0 { w as f64 / total * n as f64 } else { 0.0 }).collect();
         let mut prob = vec![1.0f32; n];
@@ -303,12 +301,7 @@ mod tests {
         // analytic solid angle of a small distant square (two triangles).
         let a = 0.1f32;
         let z = 2.0f32;
-        let quad = [
-            Vec3::new(-a, -a, z),
-            Vec3::new(a, -a, z),
-            Vec3::new(a, a, z),
-            Vec3::new(-a, a, z),
-        ];
+        let quad = [Vec3::new(-a, -a, z), Vec3::new(a, -a, z), Vec3::new(a, a, z), Vec3::new(-a, a, z)];
         // Front faces point towards -z (towards the origin).
         let t0 = TriangleLight::new([quad[0], quad[2], quad[1]], Vec3::ONE).unwrap();
         let t1 = TriangleLight::new([quad[0], quad[3], quad[2]], Vec3::ONE).unwrap();

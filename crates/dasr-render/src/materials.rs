@@ -161,10 +161,9 @@ impl Bsdf {
     pub fn at(&self, uv: Vec2, textures: &[Texture]) -> SurfaceBsdf {
         match self {
             Bsdf::Diffuse { albedo } => SurfaceBsdf::Diffuse { albedo: albedo.eval(uv, textures) },
-            Bsdf::Conductor { albedo, roughness } => SurfaceBsdf::Conductor {
-                f0: albedo.eval(uv, textures),
-                alpha: sane_alpha(*roughness),
-            },
+            Bsdf::Conductor { albedo, roughness } => {
+                SurfaceBsdf::Conductor { f0: albedo.eval(uv, textures), alpha: sane_alpha(*roughness) }
+            }
             Bsdf::Dielectric { ior, roughness, tint } => SurfaceBsdf::Dielectric {
                 eta: sane_eta(*ior),
                 alpha: sane_alpha(*roughness),
@@ -405,9 +404,7 @@ impl SurfaceBsdf {
                         Some(g) => conductor_sample(g, f0, wo_up, u),
                         None => mirror_sample(f0, wo_up),
                     },
-                    SurfaceBsdf::Glossy { albedo, alpha, eta } => {
-                        Plastic::new(albedo, alpha, eta).sample(wo_up, u, uc)
-                    }
+                    SurfaceBsdf::Glossy { albedo, alpha, eta } => Plastic::new(albedo, alpha, eta).sample(wo_up, u, uc),
                     SurfaceBsdf::Dielectric { .. } => None,
                 };
                 s.map(|mut s| {

@@ -251,7 +251,13 @@ impl Scene {
             summary.triangles += mesh.indices.len();
             let emissive = |m: u32| self.materials.get(m as usize).is_some_and(|m| m.emission.max_element() > 0.0);
             summary.emissive_triangles += match inst.material_override {
-                Some(m) => if emissive(m) { mesh.indices.len() } else { 0 },
+                Some(m) => {
+                    if emissive(m) {
+                        mesh.indices.len()
+                    } else {
+                        0
+                    }
+                }
                 None => mesh.material_ids.iter().filter(|&&m| emissive(m)).count(),
             };
         }
@@ -261,7 +267,10 @@ impl Scene {
                 Environment::Constant(c) => (c.is_finite() && c.min_element() >= 0.0, c.max_element() > 0.0),
                 Environment::Sky { zenith, horizon, ground } => {
                     let all = [*zenith, *horizon, *ground];
-                    (all.iter().all(|c| c.is_finite() && c.min_element() >= 0.0), all.iter().any(|c| c.max_element() > 0.0))
+                    (
+                        all.iter().all(|c| c.is_finite() && c.min_element() >= 0.0),
+                        all.iter().any(|c| c.max_element() > 0.0),
+                    )
                 }
             };
             if !ok {

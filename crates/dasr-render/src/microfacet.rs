@@ -109,11 +109,7 @@ impl Ggx {
         }
         // Orthonormal basis around the stretched view direction.
         let len2 = vh.x * vh.x + vh.y * vh.y;
-        let t1 = if len2 > 0.0 {
-            Vec3::new(-vh.y, vh.x, 0.0) * len2.sqrt().recip()
-        } else {
-            Vec3::X
-        };
+        let t1 = if len2 > 0.0 { Vec3::new(-vh.y, vh.x, 0.0) * len2.sqrt().recip() } else { Vec3::X };
         let t2 = vh.cross(t1);
         // Uniform point on the projected hemisphere (a half disk warped by vh.z).
         let r = u.x.sqrt();

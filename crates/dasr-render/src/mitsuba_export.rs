@@ -50,19 +50,35 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RenderError + '_ {
 /// `scene.xml`, `mesh_*.obj` and `texture_*.exr`/`sky.exr`, rendering at
 /// `width` x `height` with `spp` samples and paths of at most `max_depth`
 /// segments (Mitsuba's `max_depth` counts the same way).
-pub fn export_mitsuba(scene: &Scene, dir: &Path, width: u32, height: u32, spp: u32, max_depth: u32) -> Result<MitsubaExport> {
+pub fn export_mitsuba(
+    scene: &Scene,
+    dir: &Path,
+    width: u32,
+    height: u32,
+    spp: u32,
+    max_depth: u32,
+) -> Result<MitsubaExport> {
     scene.validate()?;
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let mut approx = Vec::new();
     let mut xml = String::from("<scene version=\"3.0.0\">\n");
-    let _ = writeln!(xml, "  <integrator type=\"path\"><integer name=\"max_depth\" value=\"{max_depth}\"/></integrator>");
+    let _ =
+        writeln!(xml, "  <integrator type=\"path\"><integer name=\"max_depth\" value=\"{max_depth}\"/></integrator>");
     // Camera.
     let c = &scene.camera;
     let lens = c.aperture_radius > 0.0;
     let _ = writeln!(xml, "  <sensor type=\"{}\">", if lens { "thinlens" } else { "perspective" });
-    let _ = writeln!(xml, "    <string name=\"fov_axis\" value=\"y\"/>\n    <float name=\"fov\" value=\"{}\"/>", c.vertical_fov_deg);
+    let _ = writeln!(
+        xml,
+        "    <string name=\"fov_axis\" value=\"y\"/>\n    <float name=\"fov\" value=\"{}\"/>",
+        c.vertical_fov_deg
+    );
     if lens {
-        let _ = writeln!(xml, "    <float name=\"aperture_radius\" value=\"{}\"/>\n    <float name=\"focus_distance\" value=\"{}\"/>", c.aperture_radius, c.focus_distance);
+        let _ = writeln!(
+            xml,
+            "    <float name=\"aperture_radius\" value=\"{}\"/>\n    <float name=\"focus_distance\" value=\"{}\"/>",
+            c.aperture_radius, c.focus_distance
+        );
     }
     let _ = writeln!(
         xml,
@@ -71,7 +87,8 @@ pub fn export_mitsuba(scene: &Scene, dir: &Path, width: u32, height: u32, spp: u
         v3(c.target),
         v3(c.up)
     );
-    let _ = writeln!(xml, "    <sampler type=\"independent\"><integer name=\"sample_count\" value=\"{spp}\"/></sampler>");
+    let _ =
+        writeln!(xml, "    <sampler type=\"independent\"><integer name=\"sample_count\" value=\"{spp}\"/></sampler>");
     let _ = writeln!(
         xml,
         "    <film type=\"hdrfilm\"><integer name=\"width\" value=\"{width}\"/><integer name=\"height\" value=\"{height}\"/><rfilter type=\"box\"/><string name=\"pixel_format\" value=\"rgb\"/></film>\n  </sensor>"
@@ -92,7 +109,9 @@ pub fn export_mitsuba(scene: &Scene, dir: &Path, width: u32, height: u32, spp: u
                     // Two squares of 1 / scale each make one period.
                     Texture::Checker { scale, .. } if scale.abs() > 1e-6 => 2.0 / scale.abs(),
                     _ => {
-                        approx.push(format!("texture {i} is procedural and aperiodic, baked over uv [0, 1) and repeated"));
+                        approx.push(format!(
+                            "texture {i} is procedural and aperiodic, baked over uv [0, 1) and repeated"
+                        ));
                         1.0
                     }
                 };
@@ -169,7 +188,8 @@ pub fn export_mitsuba(scene: &Scene, dir: &Path, width: u32, height: u32, spp: u
                 !has_n
             );
             if emission.max_element() > 0.0 {
-                let _ = write!(xml, "<emitter type=\"area\"><rgb name=\"radiance\" value=\"{}\"/></emitter>", v3(emission));
+                let _ =
+                    write!(xml, "<emitter type=\"area\"><rgb name=\"radiance\" value=\"{}\"/></emitter>", v3(emission));
             }
             xml += "</shape>\n";
         }
@@ -177,7 +197,8 @@ pub fn export_mitsuba(scene: &Scene, dir: &Path, width: u32, height: u32, spp: u
     // Environment.
     match &scene.environment {
         Some(Environment::Constant(c)) => {
-            let _ = writeln!(xml, "  <emitter type=\"constant\"><rgb name=\"radiance\" value=\"{}\"/></emitter>", v3(*c));
+            let _ =
+                writeln!(xml, "  <emitter type=\"constant\"><rgb name=\"radiance\" value=\"{}\"/></emitter>", v3(*c));
         }
         Some(env @ Environment::Sky { .. }) => {
             approx.push(format!("the sky is baked to a {}x{} lat-long map", 2 * BAKE_SIZE, BAKE_SIZE));
@@ -222,7 +243,9 @@ fn reflectance(name: &str, a: &Albedo, textures: &[(String, f32)]) -> String {
 
 fn bsdf_xml(m: &Material, i: usize, textures: &[(String, f32)], approx: &mut Vec<String>) -> String {
     let body = match &m.bsdf {
-        Bsdf::Diffuse { albedo } => format!("<bsdf type=\"diffuse\">{}</bsdf>", reflectance("reflectance", albedo, textures)),
+        Bsdf::Diffuse { albedo } => {
+            format!("<bsdf type=\"diffuse\">{}</bsdf>", reflectance("reflectance", albedo, textures))
+        }
         Bsdf::Conductor { albedo, roughness } => {
             if *albedo != Albedo::Constant(Vec3::ONE) {
                 approx.push(format!("material '{}': Schlick F0 conductor as a constant reflectance", m.name));
@@ -267,7 +290,12 @@ fn bsdf_xml(m: &Material, i: usize, textures: &[(String, f32)], approx: &mut Vec
 
 fn write_rgb_exr(path: &Path, w: u32, h: u32, texels: &[Vec3]) -> Result<()> {
     let ch = |f: fn(&Vec3) -> f32| texels.iter().map(f).collect::<Vec<f32>>();
-    crate::output::write_exr_channels(path, w, h, vec![("R".into(), ch(|c| c.x)), ("G".into(), ch(|c| c.y)), ("B".into(), ch(|c| c.z))])
+    crate::output::write_exr_channels(
+        path,
+        w,
+        h,
+        vec![("R".into(), ch(|c| c.x)), ("G".into(), ch(|c| c.y)), ("B".into(), ch(|c| c.z))],
+    )
 }
 
 #[cfg(test)]

@@ -81,7 +81,9 @@ impl ObjScene {
                 }
             };
             match &mut m.bsdf {
-                Bsdf::Diffuse { albedo } | Bsdf::Conductor { albedo, .. } | Bsdf::Glossy { albedo, .. } => shift(albedo),
+                Bsdf::Diffuse { albedo } | Bsdf::Conductor { albedo, .. } | Bsdf::Glossy { albedo, .. } => {
+                    shift(albedo)
+                }
                 Bsdf::Dielectric { .. } => {}
             }
             scene.materials.push(m);
@@ -147,7 +149,8 @@ fn obj_error(path: &Path, message: String) -> RenderError {
 /// Reads a file as UTF-8 text, naming the file on failure.
 fn read_text(path: &Path, what: &str) -> Result<String> {
     let bytes = std::fs::read(path).map_err(|e| RenderError::io(path, e))?;
-    String::from_utf8(bytes).map_err(|e| obj_error(path, format!("{what} is not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
+    String::from_utf8(bytes)
+        .map_err(|e| obj_error(path, format!("{what} is not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
 }
 
 /// One MTL library that the OBJ referenced, and how it went.
@@ -176,8 +179,9 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
         records.borrow_mut().push(MtlRecord { path: mtl_path, outcome });
         ret
     };
-    let parsed = guarded(|| tobj::load_obj_buf(&mut BufReader::new(Cursor::new(text.as_bytes())), &tobj_options(), loader))
-        .map_err(|m| obj_error(path, m))?;
+    let parsed =
+        guarded(|| tobj::load_obj_buf(&mut BufReader::new(Cursor::new(text.as_bytes())), &tobj_options(), loader))
+            .map_err(|m| obj_error(path, m))?;
     // A broken MTL is reported before the OBJ's own problems: it is named.
     let mut records = records.into_inner();
     if let Some(pos) = records.iter().position(|r| r.outcome.is_err()) {
@@ -250,7 +254,8 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
                 (out.materials.len() - 1) as MaterialId
             }),
         };
-        let mut mesh = convert_mesh(&model.mesh, &name, mid).map_err(|m| obj_error(path, format!("object '{name}': {m}")))?;
+        let mut mesh =
+            convert_mesh(&model.mesh, &name, mid).map_err(|m| obj_error(path, format!("object '{name}': {m}")))?;
         let dropped = mesh.remove_degenerate_triangles();
         if dropped > 0 {
             tracing::warn!("{}: object '{name}': dropped {dropped} zero-area triangles", path.display());
@@ -269,7 +274,9 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
 /// (The inner result is always `Ok`; it carries tobj's own map type.)
 fn load_mtl_text(mtl_path: &Path, obj_path: &Path) -> std::result::Result<tobj::MTLLoadResult, RenderError> {
     let text = match std::fs::read(mtl_path) {
-        Ok(b) => String::from_utf8(b).map_err(|_| obj_error(mtl_path, format!("MTL file (referenced by {}) is not UTF-8 text", obj_path.display())))?,
+        Ok(b) => String::from_utf8(b).map_err(|_| {
+            obj_error(mtl_path, format!("MTL file (referenced by {}) is not UTF-8 text", obj_path.display()))
+        })?,
         Err(e) => {
             return Err(obj_error(
                 mtl_path,
@@ -299,7 +306,11 @@ fn load_mtl_text(mtl_path: &Path, obj_path: &Path) -> std::result::Result<tobj::
 fn resolve(dir: &Path, name: &str) -> PathBuf {
     let name = name.trim().replace('\\', "/");
     let p = Path::new(&name);
-    if p.is_absolute() { p.to_path_buf() } else { dir.join(p) }
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        dir.join(p)
+    }
 }
 
 /// The file of a `map_Kd` statement: the whole argument if that file exists,

@@ -30,8 +30,21 @@ use crate::error::{RenderError, Result};
 
 /// Channel names of an EXR written by [`write_exr`], in the file's (sorted) order.
 pub const EXR_CHANNELS: [&str; 15] = [
-    "B", "G", "R", "albedo.B", "albedo.G", "albedo.R", "depth.Z", "normal.X", "normal.Y", "normal.Z", "spp",
-    "variance.B", "variance.G", "variance.R", "visibility.Y",
+    "B",
+    "G",
+    "R",
+    "albedo.B",
+    "albedo.G",
+    "albedo.R",
+    "depth.Z",
+    "normal.X",
+    "normal.Y",
+    "normal.Z",
+    "spp",
+    "variance.B",
+    "variance.G",
+    "variance.R",
+    "visibility.Y",
 ];
 
 /// A decoded EXR image: its size and its channels by name.
@@ -50,10 +63,7 @@ impl ExrImage {
     pub fn channel(&self, name: &str, path: &Path) -> Result<&[f32]> {
         self.channels.get(name).map(Vec::as_slice).ok_or_else(|| RenderError::Image {
             path: path.to_path_buf(),
-            message: format!(
-                "missing channel '{name}' (present: {:?})",
-                self.sorted_names()
-            ),
+            message: format!("missing channel '{name}' (present: {:?})", self.sorted_names()),
         })
     }
 
@@ -71,10 +81,7 @@ pub(crate) fn temp_path(path: &Path) -> PathBuf {
 }
 
 /// Writes with `write` into a temporary file, then renames it over `path`.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<()>,
-) -> Result<()> {
+pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| RenderError::io(dir, e))?;
     }
@@ -87,12 +94,7 @@ pub fn write_atomically(
 }
 
 /// Writes named f32 channels of a `width` x `height` image as one-part EXR.
-pub fn write_exr_channels(
-    path: &Path,
-    width: u32,
-    height: u32,
-    channels: Vec<(String, Vec<f32>)>,
-) -> Result<()> {
+pub fn write_exr_channels(path: &Path, width: u32, height: u32, channels: Vec<(String, Vec<f32>)>) -> Result<()> {
     let n = width as usize * height as usize;
     for (name, data) in &channels {
         if data.len() != n {
@@ -102,10 +104,8 @@ pub fn write_exr_channels(
             });
         }
     }
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
-        .into_iter()
-        .map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data)))
-        .collect();
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
+        channels.into_iter().map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data))).collect();
     let layer = Layer::new(
         (width as usize, height as usize),
         LayerAttributes::named("dasr"),
@@ -115,10 +115,10 @@ pub fn write_exr_channels(
     let image = Image::from_layer(layer);
     write_atomically(path, |tmp| {
         let file = File::create(tmp).map_err(|e| RenderError::io(tmp, e))?;
-        image.write().to_buffered(BufWriter::new(file)).map_err(|e| RenderError::Image {
-            path: path.to_path_buf(),
-            message: format!("could not write EXR: {e}"),
-        })
+        image
+            .write()
+            .to_buffered(BufWriter::new(file))
+            .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("could not write EXR: {e}") })
     })
 }
 
@@ -268,11 +268,8 @@ pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[Vec3], tone: To
             message: format!("{} pixels for a {width}x{height} image", pixels.len()),
         });
     }
-    let bytes: Vec<u8> = pixels
-        .iter()
-        .flat_map(|c| c.to_array())
-        .map(|v| (linear_to_srgb(tone.apply(v)) * 255.0 + 0.5) as u8)
-        .collect();
+    let bytes: Vec<u8> =
+        pixels.iter().flat_map(|c| c.to_array()).map(|v| (linear_to_srgb(tone.apply(v)) * 255.0 + 0.5) as u8).collect();
     write_atomically(path, |tmp| {
         image::save_buffer_with_format(tmp, &bytes, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
             .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("could not write PNG: {e}") })

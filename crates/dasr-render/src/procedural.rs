@@ -198,7 +198,11 @@ impl Generator {
             .map(|i| {
                 let (x, y) = (i % w, i / w);
                 let k = if diagonal { x + y } else { x };
-                if (k / period) % 2 == 0 { a } else { b }
+                if (k / period) % 2 == 0 {
+                    a
+                } else {
+                    b
+                }
             })
             .collect();
         Texture::Image(crate::textures::ImageTexture { width: w, height: h, texels })
@@ -222,7 +226,12 @@ impl Generator {
         match kind {
             1 => {
                 if self.rng.chance(0.5) {
-                    let f0 = *self.rng.pick(&[Vec3::new(0.95, 0.64, 0.54), Vec3::new(0.95, 0.93, 0.88), Vec3::new(1.0, 0.78, 0.34), Vec3::splat(0.6)]);
+                    let f0 = *self.rng.pick(&[
+                        Vec3::new(0.95, 0.64, 0.54),
+                        Vec3::new(0.95, 0.93, 0.88),
+                        Vec3::new(1.0, 0.78, 0.34),
+                        Vec3::splat(0.6),
+                    ]);
                     let r = if self.rng.chance(0.25) { 0.0 } else { self.rng.range(0.02, 0.4) };
                     self.b.conductor(&format!("metal {n}"), f0, r)
                 } else {
@@ -277,7 +286,11 @@ impl Generator {
         let mesh = match self.rng.int(0, 6) {
             0 => {
                 let size = Vec3::new(self.rng.range(0.6, 1.4) * r, h, self.rng.range(0.6, 1.4) * r);
-                let m = shapes::cuboid(Vec3::new(-size.x * 0.5, 0.0, -size.z * 0.5), Vec3::new(size.x * 0.5, size.y, size.z * 0.5), mat);
+                let m = shapes::cuboid(
+                    Vec3::new(-size.x * 0.5, 0.0, -size.z * 0.5),
+                    Vec3::new(size.x * 0.5, size.y, size.z * 0.5),
+                    mat,
+                );
                 m.transformed(&Affine3A::from_rotation_translation(spin, base))
             }
             1 => shapes::uv_sphere(base + Vec3::Y * r, r, 32, 16, mat),
@@ -289,13 +302,23 @@ impl Generator {
                 if self.rng.chance(0.5) {
                     t.transformed(&Affine3A::from_translation(base + Vec3::Y * minor))
                 } else {
-                    t.transformed(&Affine3A::from_rotation_translation(spin * Quat::from_rotation_x(std::f32::consts::FRAC_PI_2), base + Vec3::Y * r))
+                    t.transformed(&Affine3A::from_rotation_translation(
+                        spin * Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+                        base + Vec3::Y * r,
+                    ))
                 }
             }
             5 => {
                 // A vase.
                 let (a, b2, c) = (self.rng.range(0.5, 0.9), self.rng.range(0.7, 1.0), self.rng.range(0.3, 0.6));
-                let profile = [Vec2::new(0.0, 0.0), Vec2::new(a * r, 0.0), Vec2::new(b2 * r, h * 0.4), Vec2::new(c * r, h * 0.85), Vec2::new(c * r * 1.1, h), Vec2::new(0.0, h)];
+                let profile = [
+                    Vec2::new(0.0, 0.0),
+                    Vec2::new(a * r, 0.0),
+                    Vec2::new(b2 * r, h * 0.4),
+                    Vec2::new(c * r, h * 0.85),
+                    Vec2::new(c * r * 1.1, h),
+                    Vec2::new(0.0, h),
+                ];
                 shapes::lathe(base, &profile, 32, mat)
             }
             _ => {
@@ -306,7 +329,10 @@ impl Generator {
                 for _ in 0..self.rng.int(2, 4) {
                     let bh = s * self.rng.range(0.5, 1.0);
                     let rot = Quat::from_rotation_y(self.rng.range(0.0, 1.5));
-                    m.append(&shapes::cuboid(Vec3::new(-s * 0.7, 0.0, -s * 0.7), Vec3::new(s * 0.7, bh, s * 0.7), mat).transformed(&Affine3A::from_rotation_translation(rot, base + Vec3::Y * y)));
+                    m.append(
+                        &shapes::cuboid(Vec3::new(-s * 0.7, 0.0, -s * 0.7), Vec3::new(s * 0.7, bh, s * 0.7), mat)
+                            .transformed(&Affine3A::from_rotation_translation(rot, base + Vec3::Y * y)),
+                    );
                     y += bh;
                     s *= 0.7;
                 }
@@ -326,14 +352,28 @@ impl Generator {
             0 => {
                 let s = r * 0.7;
                 let lift = Vec3::Y * (s + wire);
-                let corners: Vec<Vec3> = (0..8).map(|i| Vec3::new(if i & 1 == 0 { -s } else { s }, if i & 2 == 0 { -s } else { s }, if i & 4 == 0 { -s } else { s })).collect();
+                let corners: Vec<Vec3> = (0..8)
+                    .map(|i| {
+                        Vec3::new(
+                            if i & 1 == 0 { -s } else { s },
+                            if i & 2 == 0 { -s } else { s },
+                            if i & 4 == 0 { -s } else { s },
+                        )
+                    })
+                    .collect();
                 let mut m = TriangleMesh { name: "wire cube".into(), ..Default::default() };
                 let spin = Quat::from_rotation_y(self.rng.range(0.0, 1.5));
                 for i in 0..8usize {
                     for bit in [1usize, 2, 4] {
                         let j = i | bit;
                         if j != i {
-                            m.append(&shapes::rod(base + lift + spin * corners[i], base + lift + spin * corners[j], wire, 6, metal));
+                            m.append(&shapes::rod(
+                                base + lift + spin * corners[i],
+                                base + lift + spin * corners[j],
+                                wire,
+                                6,
+                                metal,
+                            ));
                         }
                     }
                 }
@@ -342,7 +382,11 @@ impl Generator {
             1 => {
                 let stem = self.b.diffuse("stem", Vec3::new(0.2, 0.35, 0.1));
                 let leaf_colour = self.rng.hue(0.7, 0.45) * Vec3::new(0.4, 1.0, 0.4);
-                let leaf = if self.fx.glossy { self.b.glossy("leaf", leaf_colour, 0.4) } else { self.b.diffuse("leaf", leaf_colour) };
+                let leaf = if self.fx.glossy {
+                    self.b.glossy("leaf", leaf_colour, 0.4)
+                } else {
+                    self.b.diffuse("leaf", leaf_colour)
+                };
                 let leaves = self.rng.int(5, 12);
                 let seed = self.rng.next_u64();
                 shapes::plant(base, self.rng.range(0.6, 1.6), leaves, seed, stem, leaf)
@@ -356,7 +400,13 @@ impl Generator {
                     let off = dir * ((k as f32 / (n - 1) as f32 - 0.5) * 2.0 * r);
                     m.append(&shapes::rod(base + off, base + off + Vec3::Y * h, wire, 6, metal));
                 }
-                m.append(&shapes::rod(base - dir * r + Vec3::Y * h, base + dir * r + Vec3::Y * h, wire * 1.5, 6, metal));
+                m.append(&shapes::rod(
+                    base - dir * r + Vec3::Y * h,
+                    base + dir * r + Vec3::Y * h,
+                    wire * 1.5,
+                    6,
+                    metal,
+                ));
                 m
             }
         }
@@ -392,7 +442,8 @@ impl Generator {
             for _ in 0..count {
                 let wall = self.rng.int(0, 4) as u8;
                 let (u0, v0) = (self.rng.range(0.1, 0.6), self.rng.range(0.25, 0.55));
-                let w = Window { wall, u: (u0, u0 + self.rng.range(0.15, 0.35)), v: (v0, v0 + self.rng.range(0.2, 0.4)) };
+                let w =
+                    Window { wall, u: (u0, u0 + self.rng.range(0.15, 0.35)), v: (v0, v0 + self.rng.range(0.2, 0.4)) };
                 if windows.iter().all(|x: &Window| x.wall != wall) {
                     windows.push(w);
                 }
@@ -407,7 +458,8 @@ impl Generator {
             let dir_out = if w.wall == 4 { (Vec3::Y + self.rng.colour(-0.4, 0.4)).normalize() } else { dir_out };
             let dist = self.rng.range(6.0, 12.0);
             let sun_size = self.rng.range(0.5, 1.5);
-            let sun_radiance = Vec3::new(1.0, 0.9, 0.75) * self.rng.range(150.0, 400.0) * (dist / 8.0).powi(2) / (sun_size * sun_size);
+            let sun_radiance =
+                Vec3::new(1.0, 0.9, 0.75) * self.rng.range(150.0, 400.0) * (dist / 8.0).powi(2) / (sun_size * sun_size);
             let sun = self.b.emitter("sun", sun_radiance);
             let (t, bt) = ortho(dir_out);
             // Facing back along -dir_out, towards the window.
@@ -419,7 +471,11 @@ impl Generator {
             let count = self.rng.int(1, 3);
             for k in 0..count {
                 let (w, d) = (self.rng.range(0.25, 0.9), self.rng.range(0.25, 0.9));
-                let c = Vec3::new(self.rng.range(-half.x + 0.6, half.x - 0.6), size.y - 0.01, self.rng.range(-half.y + 0.6, half.y - 0.6));
+                let c = Vec3::new(
+                    self.rng.range(-half.x + 0.6, half.x - 0.6),
+                    size.y - 0.01,
+                    self.rng.range(-half.y + 0.6, half.y - 0.6),
+                );
                 let power = self.rng.range(15.0, 60.0) / count as f32;
                 let colour = Vec3::ONE - self.rng.colour(0.0, 0.25);
                 let lamp = self.b.emitter(&format!("ceiling light {k}"), colour * power / (4.0 * w * d));
@@ -451,7 +507,11 @@ impl Generator {
             let (mesh, centre) = self.object(p, r, mat);
             let motion = if self.fx.motion_blur && (moving == 0 || self.rng.chance(0.3)) {
                 moving += 1;
-                Some(Vec3::new(self.rng.range(-1.0, 1.0), self.rng.range(0.0, 0.5), self.rng.range(-1.0, 1.0)).normalize() * self.rng.range(0.1, 0.5))
+                Some(
+                    Vec3::new(self.rng.range(-1.0, 1.0), self.rng.range(0.0, 0.5), self.rng.range(-1.0, 1.0))
+                        .normalize()
+                        * self.rng.range(0.1, 0.5),
+                )
             } else {
                 None
             };
@@ -461,7 +521,11 @@ impl Generator {
         // Forced kinds that found no floor space: small balls in mid-air.
         for &kind in forced.iter().skip(placed) {
             let mat = self.object_material(Some(kind));
-            let c = Vec3::new(self.rng.range(-usable.x, usable.x), self.rng.range(0.5, 0.8) * size.y, self.rng.range(-usable.y, usable.y));
+            let c = Vec3::new(
+                self.rng.range(-usable.x, usable.x),
+                self.rng.range(0.5, 0.8) * size.y,
+                self.rng.range(-usable.y, usable.y),
+            );
             self.b.add(shapes::uv_sphere(c, 0.2, 24, 12, mat));
             centres.push(c);
         }
@@ -478,7 +542,13 @@ impl Generator {
             if placed == 0 {
                 // Guarantee one: a rod across the room near the ceiling.
                 let metal = self.object_material(Some(0));
-                self.b.add(shapes::rod(Vec3::new(-half.x + 0.1, size.y * 0.8, 0.0), Vec3::new(half.x - 0.1, size.y * 0.7, 0.3), 0.01, 6, metal));
+                self.b.add(shapes::rod(
+                    Vec3::new(-half.x + 0.1, size.y * 0.8, 0.0),
+                    Vec3::new(half.x - 0.1, size.y * 0.7, 0.3),
+                    0.01,
+                    6,
+                    metal,
+                ));
             }
         }
         if self.fx.motion_blur && moving == 0 {
@@ -499,7 +569,11 @@ impl Generator {
             _ => Vec2::new(along * half.x, half.y - inset),
         };
         let position = Vec3::new(pos2.x, self.rng.range(0.6, (size.y - 0.4).min(2.2)), pos2.y);
-        let target = if centres.is_empty() || self.rng.chance(0.2) { Vec3::new(0.0, 0.8, 0.0) } else { *self.rng.pick(&centres) };
+        let target = if centres.is_empty() || self.rng.chance(0.2) {
+            Vec3::new(0.0, 0.8, 0.0)
+        } else {
+            *self.rng.pick(&centres)
+        };
         let fov = self.rng.range(35.0, 65.0);
         self.b.camera(position, target, fov);
         if self.fx.depth_of_field {
@@ -560,7 +634,10 @@ mod tests {
             let (c, out) = window_frame(size, &Window { wall, u: (0.4, 0.6), v: (0.4, 0.6) });
             let h = size * 0.5;
             assert!(c.x.abs() <= h.x + 1e-5 && c.z.abs() <= h.z + 1e-5 && c.y >= 0.0 && c.y <= size.y + 1e-5);
-            assert!((c + out * 0.1 - Vec3::new(0.0, size.y * 0.5, 0.0)).length() > (c - Vec3::new(0.0, size.y * 0.5, 0.0)).length());
+            assert!(
+                (c + out * 0.1 - Vec3::new(0.0, size.y * 0.5, 0.0)).length()
+                    > (c - Vec3::new(0.0, size.y * 0.5, 0.0)).length()
+            );
         }
     }
 }

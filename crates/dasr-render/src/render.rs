@@ -368,11 +368,19 @@ impl<'a> Renderer<'a> {
                 let (x0, y0) = ((t % tx) * tile, (t / tx) * tile);
                 let (x1, y1) = ((x0 + tile).min(w), (y0 + tile).min(h));
                 let r = match (f.motion, f.depth_of_field, f.textures) {
-                    (false, false, false) => render_tile::<false, false, false>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (false, false, true) => render_tile::<false, false, true>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (false, true, false) => render_tile::<false, true, false>(&tracer, existing, counts, x0, y0, x1, y1),
+                    (false, false, false) => {
+                        render_tile::<false, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                    }
+                    (false, false, true) => {
+                        render_tile::<false, false, true>(&tracer, existing, counts, x0, y0, x1, y1)
+                    }
+                    (false, true, false) => {
+                        render_tile::<false, true, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                    }
                     (false, true, true) => render_tile::<false, true, true>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (true, false, false) => render_tile::<true, false, false>(&tracer, existing, counts, x0, y0, x1, y1),
+                    (true, false, false) => {
+                        render_tile::<true, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                    }
                     (true, false, true) => render_tile::<true, false, true>(&tracer, existing, counts, x0, y0, x1, y1),
                     (true, true, false) => render_tile::<true, true, false>(&tracer, existing, counts, x0, y0, x1, y1),
                     (true, true, true) => render_tile::<true, true, true>(&tracer, existing, counts, x0, y0, x1, y1),

@@ -71,7 +71,8 @@ impl SceneRng {
     pub fn hue(&mut self, saturation: f32, value: f32) -> Vec3 {
         let h = self.f32() * 6.0;
         let f = h.fract();
-        let (p, q, t) = (value * (1.0 - saturation), value * (1.0 - saturation * f), value * (1.0 - saturation * (1.0 - f)));
+        let (p, q, t) =
+            (value * (1.0 - saturation), value * (1.0 - saturation * f), value * (1.0 - saturation * (1.0 - f)));
         match h as u32 {
             0 => Vec3::new(value, t, p),
             1 => Vec3::new(q, value, p),
@@ -187,10 +188,19 @@ impl SceneBuilder {
     /// [-size.x/2, size.x/2], z in [-size.z/2, size.z/2], walls and ceiling
     /// facing inwards, with openings cut for `windows`. Floor uvs are in
     /// scene units times `floor_uv_scale`.
-    pub fn room(&mut self, size: Vec3, floor: MaterialId, walls: MaterialId, ceiling: MaterialId, windows: &[Window], floor_uv_scale: f32) {
+    pub fn room(
+        &mut self,
+        size: Vec3,
+        floor: MaterialId,
+        walls: MaterialId,
+        ceiling: MaterialId,
+        windows: &[Window],
+        floor_uv_scale: f32,
+    ) {
         let h = size * 0.5;
         let mut mesh = TriangleMesh { name: "room".into(), ..TriangleMesh::default() };
-        let floor_q = shapes::quad(Vec3::ZERO, Vec3::X * h.x, -Vec3::Z * h.z, floor).with_uv_scale(Vec2::new(size.x, size.z) * floor_uv_scale);
+        let floor_q = shapes::quad(Vec3::ZERO, Vec3::X * h.x, -Vec3::Z * h.z, floor)
+            .with_uv_scale(Vec2::new(size.x, size.z) * floor_uv_scale);
         mesh.append(&floor_q);
         // (corner, u along the wall, v up the wall, inward normal)
         let walls_def = [
@@ -216,7 +226,14 @@ impl SceneBuilder {
 
 /// A rectangle `corner + s u + t v` (s, t in [0, 1]) facing `n`, with an
 /// optional rectangular hole `((s0, s1), (t0, t1))`, as up to four quads.
-pub fn wall_with_hole(corner: Vec3, u: Vec3, v: Vec3, n: Vec3, hole: Option<((f32, f32), (f32, f32))>, mat: MaterialId) -> TriangleMesh {
+pub fn wall_with_hole(
+    corner: Vec3,
+    u: Vec3,
+    v: Vec3,
+    n: Vec3,
+    hole: Option<((f32, f32), (f32, f32))>,
+    mat: MaterialId,
+) -> TriangleMesh {
     let rect = |s0: f32, s1: f32, t0: f32, t1: f32| {
         let c = corner + u * ((s0 + s1) * 0.5) + v * ((t0 + t1) * 0.5);
         let (hu, hv) = (u * ((s1 - s0) * 0.5), v * ((t1 - t0) * 0.5));

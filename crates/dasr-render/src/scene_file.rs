@@ -331,7 +331,10 @@ impl Builder<'_> {
         let before = &self.text[..at.min(self.text.len())];
         let line = before.matches('\n').count() + 1;
         let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-        RenderError::SceneFile { path: self.path.to_path_buf(), message: format!("line {line}, column {column}: {message}") }
+        RenderError::SceneFile {
+            path: self.path.to_path_buf(),
+            message: format!("line {line}, column {column}: {message}"),
+        }
     }
 
     fn err(&self, message: impl std::fmt::Display) -> RenderError {
@@ -370,7 +373,9 @@ impl Builder<'_> {
         for obj in &doc.objects {
             let at = obj.span().start;
             self.object(obj.get_ref()).map_err(|e| match e {
-                RenderError::SceneFile { message, .. } if !message.starts_with("line ") => self.err_at(at, format!("object: {message}")),
+                RenderError::SceneFile { message, .. } if !message.starts_with("line ") => {
+                    self.err_at(at, format!("object: {message}"))
+                }
                 other => other,
             })?;
         }
@@ -422,9 +427,17 @@ impl Builder<'_> {
     }
 
     fn albedo(&mut self, name: &str, m: &MaterialTable) -> Result<Albedo> {
-        let given = [m.albedo.is_some(), m.albedo_texture.is_some(), m.albedo_checker.is_some(), m.albedo_noise.is_some(), m.albedo_marble.is_some()];
+        let given = [
+            m.albedo.is_some(),
+            m.albedo_texture.is_some(),
+            m.albedo_checker.is_some(),
+            m.albedo_noise.is_some(),
+            m.albedo_marble.is_some(),
+        ];
         if given.iter().filter(|&&g| g).count() > 1 {
-            return Err(self.err("give only one of albedo, albedo_texture, albedo_checker, albedo_noise, albedo_marble"));
+            return Err(
+                self.err("give only one of albedo, albedo_texture, albedo_checker, albedo_noise, albedo_marble")
+            );
         }
         let texture = if let Some(file) = &m.albedo_texture {
             let tex_path = self.dir.join(file);
@@ -447,23 +460,40 @@ impl Builder<'_> {
 
     fn material(&mut self, name: &str, m: &MaterialTable) -> Result<Material> {
         let kind = m.kind;
-        let not_for = |key: &str, ok: bool| if ok { Ok(()) } else { Err(self.err(format!("`{key}` does not apply to a {kind:?} material"))) };
-        let has_albedo = m.albedo.is_some() || m.albedo_texture.is_some() || m.albedo_checker.is_some() || m.albedo_noise.is_some() || m.albedo_marble.is_some();
+        let not_for = |key: &str, ok: bool| {
+            if ok {
+                Ok(())
+            } else {
+                Err(self.err(format!("`{key}` does not apply to a {kind:?} material")))
+            }
+        };
+        let has_albedo = m.albedo.is_some()
+            || m.albedo_texture.is_some()
+            || m.albedo_checker.is_some()
+            || m.albedo_noise.is_some()
+            || m.albedo_marble.is_some();
         not_for("albedo", kind != MaterialKind::Dielectric || !has_albedo)?;
         not_for("roughness", kind != MaterialKind::Diffuse || m.roughness.is_none())?;
         not_for("ior", matches!(kind, MaterialKind::Dielectric | MaterialKind::Glossy) || m.ior.is_none())?;
         not_for("tint", kind == MaterialKind::Dielectric || m.tint.is_none())?;
         let bsdf = match kind {
             MaterialKind::Diffuse => Bsdf::Diffuse { albedo: self.albedo(name, m)? },
-            MaterialKind::Conductor => Bsdf::Conductor { albedo: self.albedo(name, m)?, roughness: m.roughness.unwrap_or(0.0) },
-            MaterialKind::Glossy => Bsdf::Glossy { albedo: self.albedo(name, m)?, roughness: m.roughness.unwrap_or(0.1), ior: m.ior.unwrap_or(1.5) },
+            MaterialKind::Conductor => {
+                Bsdf::Conductor { albedo: self.albedo(name, m)?, roughness: m.roughness.unwrap_or(0.0) }
+            }
+            MaterialKind::Glossy => Bsdf::Glossy {
+                albedo: self.albedo(name, m)?,
+                roughness: m.roughness.unwrap_or(0.1),
+                ior: m.ior.unwrap_or(1.5),
+            },
             MaterialKind::Dielectric => Bsdf::Dielectric {
                 ior: m.ior.unwrap_or(1.5),
                 roughness: m.roughness.unwrap_or(0.0),
                 tint: m.tint.map(Vec3::from).unwrap_or(Vec3::ONE),
             },
         };
-        let material = Material { name: name.to_string(), bsdf, emission: m.emission.map(Vec3::from).unwrap_or(Vec3::ZERO) };
+        let material =
+            Material { name: name.to_string(), bsdf, emission: m.emission.map(Vec3::from).unwrap_or(Vec3::ZERO) };
         // Parameter ranges, checked here so the error carries the line.
         crate::mesh_validation::check_material(&material, self.scene.materials.len(), self.scene.textures.len())
             .map_err(|e| self.err(e.to_string().trim_start_matches("invalid scene: ").to_string()))?;
@@ -475,7 +505,10 @@ impl Builder<'_> {
             let known: Vec<&str> = self.names.keys().map(String::as_str).collect();
             let mut known = known;
             known.sort();
-            self.err_at(name.span().start, format!("unknown material '{}' (defined: {})", name.get_ref(), known.join(", ")))
+            self.err_at(
+                name.span().start,
+                format!("unknown material '{}' (defined: {})", name.get_ref(), known.join(", ")),
+            )
         })
     }
 
@@ -515,7 +548,9 @@ impl Builder<'_> {
                     ids.clone()
                 } else {
                     if !obj_path.is_file() {
-                        return Err(self.err_at(file.span().start, format!("OBJ file {} does not exist", obj_path.display())));
+                        return Err(
+                            self.err_at(file.span().start, format!("OBJ file {} does not exist", obj_path.display()))
+                        );
                     }
                     let ids = load_obj(&obj_path)?.append_to(&mut self.scene);
                     self.obj_cache.insert(obj_path, ids.clone());
@@ -531,13 +566,24 @@ impl Builder<'_> {
             }
         };
         for mesh in meshes {
-            self.scene.add_instance(Instance { mesh, transform, motion, material_override: if o.obj.is_some() { material } else { None } });
+            self.scene.add_instance(Instance {
+                mesh,
+                transform,
+                motion,
+                material_override: if o.obj.is_some() { material } else { None },
+            });
         }
         Ok(())
     }
 
     fn shape(&self, s: &ShapeTable, mat: MaterialId) -> Result<TriangleMesh> {
-        let pos = |v: f32, what: &str| if v.is_finite() && v > 0.0 { Ok(v) } else { Err(self.err(format!("shape {what} must be a positive number"))) };
+        let pos = |v: f32, what: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(self.err(format!("shape {what} must be a positive number")))
+            }
+        };
         let segs = |n: Option<u32>, d: u32| n.unwrap_or(d).clamp(3, MAX_SEGMENTS);
         let mesh = match s {
             ShapeTable::Quad { size } => {
@@ -551,9 +597,13 @@ impl Builder<'_> {
                 }
                 shapes::cuboid(-h, h, mat)
             }
-            ShapeTable::Sphere { radius, segments, rings } => {
-                shapes::uv_sphere(Vec3::ZERO, pos(radius.unwrap_or(0.5), "radius")?, segs(*segments, 48), segs(*rings, 24), mat)
-            }
+            ShapeTable::Sphere { radius, segments, rings } => shapes::uv_sphere(
+                Vec3::ZERO,
+                pos(radius.unwrap_or(0.5), "radius")?,
+                segs(*segments, 48),
+                segs(*rings, 24),
+                mat,
+            ),
             ShapeTable::Cylinder { radius, height, segments, capped } => shapes::cylinder(
                 Vec3::ZERO,
                 Vec3::Y * pos(height.unwrap_or(1.0), "height")?,
@@ -597,7 +647,14 @@ impl Builder<'_> {
                     Some(n) => *self.names.get(n).ok_or_else(|| self.err(format!("unknown leaf_material '{n}'")))?,
                     None => mat,
                 };
-                shapes::plant(Vec3::ZERO, pos(height.unwrap_or(1.0), "height")?, leaves.unwrap_or(8).min(MAX_LEAVES), seed.unwrap_or(0), mat, leaf)
+                shapes::plant(
+                    Vec3::ZERO,
+                    pos(height.unwrap_or(1.0), "height")?,
+                    leaves.unwrap_or(8).min(MAX_LEAVES),
+                    seed.unwrap_or(0),
+                    mat,
+                    leaf,
+                )
             }
         };
         Ok(mesh)
@@ -659,7 +716,9 @@ rotate = [90, 0, 0]
         assert!(e.contains("test.toml") && e.contains("line") && e.contains("colour"), "{e}");
         let e = parse(&MINIMAL.replace("material = \"white\"", "material = \"whyte\"")).unwrap_err().to_string();
         assert!(e.contains("line 17, column 12") && e.contains("whyte"), "{e}");
-        let e = parse(&MINIMAL.replace("albedo = [0.8, 0.8, 0.8]", "albedo = [0.8, 0.8, 0.8]\nroughness = 0.3")).unwrap_err().to_string();
+        let e = parse(&MINIMAL.replace("albedo = [0.8, 0.8, 0.8]", "albedo = [0.8, 0.8, 0.8]\nroughness = 0.3"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("roughness") && e.contains("line 6"), "{e}");
         let e = parse(&MINIMAL.replace("[camera]", "[camera]\nzoom = 2")).unwrap_err().to_string();
         assert!(e.contains("zoom"), "{e}");

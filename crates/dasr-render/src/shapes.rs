@@ -157,9 +157,17 @@ impl TriangleMesh {
         TriangleMesh {
             name: self.name.clone(),
             positions: self.positions.iter().map(|&p| m.transform_point3(p)).collect(),
-            normals: self.normals.iter().map(|&n| Vec3::from(normal_m * glam::Vec3A::from(n)).normalize_or(Vec3::Y)).collect(),
+            normals: self
+                .normals
+                .iter()
+                .map(|&n| Vec3::from(normal_m * glam::Vec3A::from(n)).normalize_or(Vec3::Y))
+                .collect(),
             uvs: self.uvs.clone(),
-            indices: if mirror { self.indices.iter().map(|&[a, b, c]| [a, c, b]).collect() } else { self.indices.clone() },
+            indices: if mirror {
+                self.indices.iter().map(|&[a, b, c]| [a, c, b]).collect()
+            } else {
+                self.indices.clone()
+            },
             material_ids: self.material_ids.clone(),
         }
     }
@@ -211,14 +219,7 @@ pub fn cuboid(min: Vec3, max: Vec3, material: MaterialId) -> TriangleMesh {
     let c = (min + max) * 0.5;
     let h = (max - min) * 0.5;
     let (x, y, z) = (Vec3::X * h.x, Vec3::Y * h.y, Vec3::Z * h.z);
-    let faces = [
-        (c + x, -z, y),
-        (c - x, z, y),
-        (c + y, x, -z),
-        (c - y, x, z),
-        (c + z, x, y),
-        (c - z, -x, y),
-    ];
+    let faces = [(c + x, -z, y), (c - x, z, y), (c + y, x, -z), (c - y, x, z), (c + z, x, y), (c - z, -x, y)];
     let mut mesh = TriangleMesh { name: "box".into(), ..TriangleMesh::default() };
     for (center, u, v) in faces {
         mesh.append(&quad(center, u, v, material));
@@ -270,7 +271,14 @@ pub fn lathe(base: Vec3, profile: &[Vec2], segments: u32, material: MaterialId) 
 
 /// A cylinder of `radius` from `base` to `base + axis`, optionally capped
 /// with flat disks.
-pub fn cylinder(base: Vec3, axis: Vec3, radius: f32, segments: u32, capped: bool, material: MaterialId) -> TriangleMesh {
+pub fn cylinder(
+    base: Vec3,
+    axis: Vec3,
+    radius: f32,
+    segments: u32,
+    capped: bool,
+    material: MaterialId,
+) -> TriangleMesh {
     let (t, bt) = basis(axis);
     let segments = segments.max(3);
     let mut b = MeshBuilder::new("cylinder", material);
@@ -327,7 +335,14 @@ pub fn cone(base: Vec3, apex: Vec3, radius: f32, segments: u32, material: Materi
 
 /// A torus around the Y axis through `center`: tube of radius `minor`
 /// around a circle of radius `major`.
-pub fn torus(center: Vec3, major: f32, minor: f32, segments: u32, tube_segments: u32, material: MaterialId) -> TriangleMesh {
+pub fn torus(
+    center: Vec3,
+    major: f32,
+    minor: f32,
+    segments: u32,
+    tube_segments: u32,
+    material: MaterialId,
+) -> TriangleMesh {
     let mut b = MeshBuilder::new("torus", material);
     b.grid(segments.max(3), tube_segments.max(3), |u, v| {
         let (sp, cp) = (u * TAU).sin_cos();
@@ -350,7 +365,14 @@ pub fn rod(a: Vec3, b: Vec3, radius: f32, segments: u32, material: MaterialId) -
 /// A straight stairway of `steps` solid steps rising along +Y and running
 /// along +Z from `origin` (the front-bottom-left corner), each
 /// `width` x `step_height` x `step_depth`.
-pub fn stairs(origin: Vec3, steps: u32, width: f32, step_depth: f32, step_height: f32, material: MaterialId) -> TriangleMesh {
+pub fn stairs(
+    origin: Vec3,
+    steps: u32,
+    width: f32,
+    step_depth: f32,
+    step_height: f32,
+    material: MaterialId,
+) -> TriangleMesh {
     let mut mesh = TriangleMesh { name: "stairs".into(), ..TriangleMesh::default() };
     for i in 0..steps {
         let min = origin + Vec3::new(0.0, 0.0, i as f32 * step_depth);
@@ -380,7 +402,14 @@ pub fn leaf(base: Vec3, dir: Vec3, length: f32, width: f32, droop: f32, material
 /// A plant: a slightly curved stem of `height` from `base` with `leaves`
 /// leaves spiralling up it. Deterministic in `seed`. Stem triangles get
 /// `stem_material`, leaves `leaf_material`.
-pub fn plant(base: Vec3, height: f32, leaves: u32, seed: u64, stem_material: MaterialId, leaf_material: MaterialId) -> TriangleMesh {
+pub fn plant(
+    base: Vec3,
+    height: f32,
+    leaves: u32,
+    seed: u64,
+    stem_material: MaterialId,
+    leaf_material: MaterialId,
+) -> TriangleMesh {
     let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
     let mut next = move || {
         rng ^= rng << 13;
@@ -476,7 +505,11 @@ mod tests {
     #[test]
     fn transforms_move_points_and_keep_orientation() {
         let s = uv_sphere(Vec3::ZERO, 1.0, 16, 8, 0);
-        let m = Affine3A::from_scale_rotation_translation(Vec3::new(-1.0, 2.0, 1.0), glam::Quat::from_rotation_y(0.3), Vec3::X);
+        let m = Affine3A::from_scale_rotation_translation(
+            Vec3::new(-1.0, 2.0, 1.0),
+            glam::Quat::from_rotation_y(0.3),
+            Vec3::X,
+        );
         let t = s.transformed(&m);
         check(&t);
         assert!(volume(&t) > 0.0);

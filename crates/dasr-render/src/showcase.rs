@@ -29,7 +29,8 @@ use crate::scene_builder::{SceneBuilder, SceneRng, Window};
 use crate::shapes;
 use crate::textures::Texture;
 
-const NAMES: &[&str] = &["cornell-box", "cornell-spheres", "library", "dining", "stairway", "spaceship", "monkey", "plants"];
+const NAMES: &[&str] =
+    &["cornell-box", "cornell-spheres", "library", "dining", "stairway", "spaceship", "monkey", "plants"];
 
 /// The names [`showcase`] accepts.
 pub fn showcase_names() -> &'static [&'static str] {
@@ -83,14 +84,26 @@ pub fn cornell_box() -> Scene {
     let red = b.diffuse("red", Vec3::new(0.570068, 0.0430135, 0.0443706));
     let light = b.material(
         "light",
-        crate::materials::Bsdf::Diffuse { albedo: crate::materials::Albedo::Constant(Vec3::new(0.885809, 0.698859, 0.666422)) },
+        crate::materials::Bsdf::Diffuse {
+            albedo: crate::materials::Albedo::Constant(Vec3::new(0.885809, 0.698859, 0.666422)),
+        },
         Vec3::new(18.387, 13.9873, 6.75357),
     );
     let quad = |c: Vec3, n: Vec3, mat| {
         // A 2 x 2 square centred at c facing n.
-        let (u, v) = if n.y.abs() > 0.5 { (Vec3::X, Vec3::Z) } else if n.x.abs() > 0.5 { (Vec3::Z, Vec3::Y) } else { (Vec3::X, Vec3::Y) };
+        let (u, v) = if n.y.abs() > 0.5 {
+            (Vec3::X, Vec3::Z)
+        } else if n.x.abs() > 0.5 {
+            (Vec3::Z, Vec3::Y)
+        } else {
+            (Vec3::X, Vec3::Y)
+        };
         let q = shapes::quad(c, u, v, mat);
-        if u.cross(v).dot(n) > 0.0 { q } else { q.flipped() }
+        if u.cross(v).dot(n) > 0.0 {
+            q
+        } else {
+            q.flipped()
+        }
     };
     let mut walls = quad(Vec3::new(0.0, -1.0, 0.0), Vec3::Y, white);
     walls.append(&quad(Vec3::new(0.0, 1.0, 0.0), -Vec3::Y, white));
@@ -106,8 +119,16 @@ pub fn cornell_box() -> Scene {
     lamp.name = "cornell light".into();
     b.add(lamp);
     let cube = shapes::cuboid(-Vec3::ONE, Vec3::ONE, white);
-    let short = Affine3A::from_scale_rotation_translation(Vec3::splat(0.3), Quat::from_rotation_y((-17f32).to_radians()), Vec3::new(0.335, -0.7, 0.38));
-    let tall = Affine3A::from_scale_rotation_translation(Vec3::new(0.3, 0.61, 0.3), Quat::from_rotation_y(18.25f32.to_radians()), Vec3::new(-0.33, -0.4, -0.28));
+    let short = Affine3A::from_scale_rotation_translation(
+        Vec3::splat(0.3),
+        Quat::from_rotation_y((-17f32).to_radians()),
+        Vec3::new(0.335, -0.7, 0.38),
+    );
+    let tall = Affine3A::from_scale_rotation_translation(
+        Vec3::new(0.3, 0.61, 0.3),
+        Quat::from_rotation_y(18.25f32.to_radians()),
+        Vec3::new(-0.33, -0.4, -0.28),
+    );
     let cube_mesh = b.scene.add_mesh(TriangleMeshNamed::named(cube, "cornell box"));
     b.scene.add_instance(crate::scene::Instance::new(cube_mesh, short));
     b.scene.add_instance(crate::scene::Instance::new(cube_mesh, tall));
@@ -132,7 +153,10 @@ pub fn cornell_spheres() -> Scene {
     s.instances.retain(|i| s.meshes[i.mesh].name != "cornell box");
     let mirror = s.add_material(crate::materials::Material {
         name: "mirror".into(),
-        bsdf: crate::materials::Bsdf::Conductor { albedo: crate::materials::Albedo::Constant(Vec3::ONE), roughness: 0.0 },
+        bsdf: crate::materials::Bsdf::Conductor {
+            albedo: crate::materials::Albedo::Constant(Vec3::ONE),
+            roughness: 0.0,
+        },
         emission: Vec3::ZERO,
     });
     let glass = s.add_material(crate::materials::Material {
@@ -140,7 +164,9 @@ pub fn cornell_spheres() -> Scene {
         bsdf: crate::materials::Bsdf::Dielectric { ior: 1.5, roughness: 0.0, tint: Vec3::ONE },
         emission: Vec3::ZERO,
     });
-    for (centre, mat, name) in [(Vec3::new(-0.42, -0.7, -0.3), mirror, "mirror sphere"), (Vec3::new(0.42, -0.7, 0.3), glass, "glass sphere")] {
+    for (centre, mat, name) in
+        [(Vec3::new(-0.42, -0.7, -0.3), mirror, "mirror sphere"), (Vec3::new(0.42, -0.7, 0.3), glass, "glass sphere")]
+    {
         let m = s.add_mesh(shapes::uv_sphere(centre, 0.3, 64, 32, mat).named(name));
         s.add_instance(crate::scene::Instance::new(m, Affine3A::IDENTITY));
     }
@@ -161,7 +187,11 @@ impl TriangleMeshNamed for crate::mesh::TriangleMesh {
 
 /// Wood-like grain for floors and tables.
 fn wood(seed: u32, dark: bool) -> Texture {
-    let (a, b) = if dark { (Vec3::new(0.20, 0.10, 0.05), Vec3::new(0.33, 0.18, 0.08)) } else { (Vec3::new(0.45, 0.28, 0.14), Vec3::new(0.62, 0.42, 0.22)) };
+    let (a, b) = if dark {
+        (Vec3::new(0.20, 0.10, 0.05), Vec3::new(0.33, 0.18, 0.08))
+    } else {
+        (Vec3::new(0.45, 0.28, 0.14), Vec3::new(0.62, 0.42, 0.22))
+    };
     Texture::Marble { a, b, scale: 6.0, turbulence: 1.5, seed }
 }
 
@@ -169,13 +199,26 @@ fn library() -> Scene {
     let mut b = SceneBuilder::new();
     let mut rng = SceneRng::new(0x11b);
     let floor = b.glossy_textured("floor", wood(1, false), 0.25);
-    let wall = b.diffuse_textured("wallpaper", Texture::Noise { a: Vec3::new(0.55, 0.5, 0.4), b: Vec3::new(0.7, 0.65, 0.52), scale: 12.0, octaves: 3, seed: 5 });
+    let wall = b.diffuse_textured(
+        "wallpaper",
+        Texture::Noise {
+            a: Vec3::new(0.55, 0.5, 0.4),
+            b: Vec3::new(0.7, 0.65, 0.52),
+            scale: 12.0,
+            octaves: 3,
+            seed: 5,
+        },
+    );
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     let shelf_mat = b.diffuse_textured("shelf", wood(2, true));
     let lamp = b.emitter("panel", Vec3::splat(15.0));
     let size = Vec3::new(6.0, 3.0, 6.0);
     b.room(size, floor, wall, ceiling, &[Window { wall: 1, u: (0.35, 0.75), v: (0.3, 0.85) }], 0.5);
-    b.environment(Environment::Sky { zenith: Vec3::new(3.0, 3.8, 5.5), horizon: Vec3::new(6.0, 5.8, 5.3), ground: Vec3::splat(0.8) });
+    b.environment(Environment::Sky {
+        zenith: Vec3::new(3.0, 3.8, 5.5),
+        horizon: Vec3::new(6.0, 5.8, 5.3),
+        ground: Vec3::splat(0.8),
+    });
     b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.6, -Vec3::Z * 0.6, lamp).flipped());
     let book_colours = [
         Vec3::new(0.45, 0.05, 0.04),
@@ -186,12 +229,12 @@ fn library() -> Scene {
         Vec3::new(0.05, 0.3, 0.3),
         Vec3::new(0.7, 0.65, 0.55),
     ];
-    let book_mats: Vec<_> = book_colours.iter().enumerate().map(|(i, &c)| b.glossy(&format!("book{i}"), c, 0.4)).collect();
+    let book_mats: Vec<_> =
+        book_colours.iter().enumerate().map(|(i, &c)| b.glossy(&format!("book{i}"), c, 0.4)).collect();
     // Two bookcases: along the back wall and the left wall.
-    for (origin, along, depth_dir) in [
-        (Vec3::new(-2.6, 0.0, -2.95), Vec3::X, Vec3::Z),
-        (Vec3::new(-2.95, 0.0, 2.2), -Vec3::Z, Vec3::X),
-    ] {
+    for (origin, along, depth_dir) in
+        [(Vec3::new(-2.6, 0.0, -2.95), Vec3::X, Vec3::Z), (Vec3::new(-2.95, 0.0, 2.2), -Vec3::Z, Vec3::X)]
+    {
         let (width, depth, height, shelves) = (3.6, 0.35, 2.4, 4);
         let mut case = crate::mesh::TriangleMesh { name: "bookcase".into(), ..Default::default() };
         let slab = |a: Vec3, b: Vec3| shapes::cuboid(a.min(b), a.max(b), shelf_mat);
@@ -238,7 +281,13 @@ fn library() -> Scene {
 
 /// A closed thin-walled glass profile (r, y): up the outside, down the inside.
 fn wine_glass_profile() -> Vec<Vec2> {
-    let mut p = vec![Vec2::new(0.0, 0.0), Vec2::new(0.07, 0.0), Vec2::new(0.07, 0.006), Vec2::new(0.012, 0.015), Vec2::new(0.008, 0.1)];
+    let mut p = vec![
+        Vec2::new(0.0, 0.0),
+        Vec2::new(0.07, 0.0),
+        Vec2::new(0.07, 0.006),
+        Vec2::new(0.012, 0.015),
+        Vec2::new(0.008, 0.1),
+    ];
     let bowl = 10;
     for i in 0..=bowl {
         let t = i as f32 / bowl as f32;
@@ -255,11 +304,16 @@ fn wine_glass_profile() -> Vec<Vec2> {
 
 fn dining() -> Scene {
     let mut b = SceneBuilder::new();
-    let floor = b.diffuse_textured("floor", Texture::Checker { a: Vec3::splat(0.65), b: Vec3::splat(0.15), scale: 1.0 });
+    let floor =
+        b.diffuse_textured("floor", Texture::Checker { a: Vec3::splat(0.65), b: Vec3::splat(0.15), scale: 1.0 });
     let wall = b.diffuse("wall", Vec3::new(0.7, 0.6, 0.5));
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     b.room(Vec3::new(5.0, 3.0, 5.0), floor, wall, ceiling, &[Window { wall: 2, u: (0.55, 0.9), v: (0.35, 0.85) }], 1.0);
-    b.environment(Environment::Sky { zenith: Vec3::new(2.5, 3.2, 5.5), horizon: Vec3::new(6.5, 6.2, 5.4), ground: Vec3::splat(0.8) });
+    b.environment(Environment::Sky {
+        zenith: Vec3::new(2.5, 3.2, 5.5),
+        horizon: Vec3::new(6.5, 6.2, 5.4),
+        ground: Vec3::splat(0.8),
+    });
     let table = b.glossy_textured("table", wood(7, true), 0.08);
     let cloth = b.diffuse("runner", Vec3::new(0.6, 0.1, 0.1));
     let mut t = shapes::cuboid(Vec3::new(-1.0, 0.72, -0.6), Vec3::new(1.0, 0.77, 0.6), table);
@@ -277,12 +331,34 @@ fn dining() -> Scene {
         let y = 0.772;
         b.add(shapes::lathe(Vec3::new(x, y, z), &profile, 32, glass).named(&format!("wine glass {i}")));
         b.add(shapes::cylinder(Vec3::new(x + 0.22, y, z), Vec3::Y * 0.012, 0.12, 32, true, plate));
-        b.add(shapes::rod(Vec3::new(x + 0.38, y + 0.005, z - 0.08), Vec3::new(x + 0.38, y + 0.005, z + 0.1), 0.006, 6, silver));
+        b.add(shapes::rod(
+            Vec3::new(x + 0.38, y + 0.005, z - 0.08),
+            Vec3::new(x + 0.38, y + 0.005, z + 0.1),
+            0.006,
+            6,
+            silver,
+        ));
     }
     // A tumbler and a bottle.
-    let tumbler = [Vec2::new(0.0, 0.0), Vec2::new(0.045, 0.0), Vec2::new(0.05, 0.11), Vec2::new(0.045, 0.11), Vec2::new(0.04, 0.01), Vec2::new(0.0, 0.01)];
+    let tumbler = [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(0.045, 0.0),
+        Vec2::new(0.05, 0.11),
+        Vec2::new(0.045, 0.11),
+        Vec2::new(0.04, 0.01),
+        Vec2::new(0.0, 0.01),
+    ];
     b.add(shapes::lathe(Vec3::new(0.35, 0.772, 0.15), &tumbler, 32, glass));
-    let bottle = [Vec2::new(0.0, 0.0), Vec2::new(0.06, 0.0), Vec2::new(0.065, 0.02), Vec2::new(0.065, 0.2), Vec2::new(0.05, 0.25), Vec2::new(0.018, 0.3), Vec2::new(0.016, 0.36), Vec2::new(0.0, 0.36)];
+    let bottle = [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(0.06, 0.0),
+        Vec2::new(0.065, 0.02),
+        Vec2::new(0.065, 0.2),
+        Vec2::new(0.05, 0.25),
+        Vec2::new(0.018, 0.3),
+        Vec2::new(0.016, 0.36),
+        Vec2::new(0.0, 0.36),
+    ];
     b.add(shapes::lathe(Vec3::new(-0.1, 0.772, 0.0), &bottle, 32, green_glass));
     // Pendant lamp.
     let lamp = b.emitter("lamp", Vec3::splat(60.0));
@@ -297,7 +373,10 @@ fn dining() -> Scene {
 fn stairway() -> Scene {
     let mut b = SceneBuilder::new();
     let plaster = b.diffuse("plaster", Vec3::new(0.75, 0.72, 0.68));
-    let floor = b.diffuse_textured("tiles", Texture::Checker { a: Vec3::new(0.6, 0.55, 0.5), b: Vec3::new(0.3, 0.27, 0.25), scale: 2.0 });
+    let floor = b.diffuse_textured(
+        "tiles",
+        Texture::Checker { a: Vec3::new(0.6, 0.55, 0.5), b: Vec3::new(0.3, 0.27, 0.25), scale: 2.0 },
+    );
     let stone = b.glossy("stone", Vec3::new(0.6, 0.58, 0.55), 0.35);
     let metal = b.conductor("rail", Vec3::new(0.8, 0.8, 0.82), 0.25);
     let lamp = b.emitter("hidden lamp", Vec3::new(60.0, 52.0, 40.0));
@@ -321,29 +400,45 @@ fn stairway() -> Scene {
         let y = (i + 1) as f32 * rise;
         b.add(shapes::rod(Vec3::new(rail_x, y, z), Vec3::new(rail_x, y + 0.9, z), 0.012, 6, metal));
     }
-    b.add(shapes::rod(Vec3::new(rail_x, rise + 0.9, origin.z + 0.5 * run), Vec3::new(rail_x, landing_y + 0.9, land_z - 0.5 * run), 0.02, 8, metal));
+    b.add(shapes::rod(
+        Vec3::new(rail_x, rise + 0.9, origin.z + 0.5 * run),
+        Vec3::new(rail_x, landing_y + 0.9, land_z - 0.5 * run),
+        0.02,
+        8,
+        metal,
+    ));
     b.camera(Vec3::new(1.6, 1.5, -2.7), Vec3::new(-1.2, 2.0, 1.0), 60.0);
     b.finish()
 }
 
 fn spaceship() -> Scene {
     let mut b = SceneBuilder::new();
-    let ground = b.diffuse_textured("ground", Texture::Checker { a: Vec3::splat(0.7), b: Vec3::splat(0.25), scale: 1.0 });
+    let ground =
+        b.diffuse_textured("ground", Texture::Checker { a: Vec3::splat(0.7), b: Vec3::splat(0.25), scale: 1.0 });
     let hull = b.conductor("hull", Vec3::new(0.85, 0.86, 0.9), 0.15);
     let paint = b.glossy("paint", Vec3::new(0.7, 0.15, 0.1), 0.2);
     let glass = b.glass("canopy", 1.5, 0.0, Vec3::new(0.85, 0.95, 1.0));
     let seat = b.diffuse("seat", Vec3::new(0.1, 0.1, 0.12));
     let glow = b.emitter("engine glow", Vec3::new(8.0, 4.0, 1.5));
     let sun = b.emitter("sun", Vec3::splat(40.0));
-    b.environment(Environment::Sky { zenith: Vec3::new(0.3, 0.45, 0.9), horizon: Vec3::new(0.9, 0.9, 1.0), ground: Vec3::splat(0.1) });
+    b.environment(Environment::Sky {
+        zenith: Vec3::new(0.3, 0.45, 0.9),
+        horizon: Vec3::new(0.9, 0.9, 1.0),
+        ground: Vec3::splat(0.1),
+    });
     b.add(shapes::quad(Vec3::ZERO, Vec3::X * 20.0, -Vec3::Z * 20.0, ground).with_uv_scale(Vec2::splat(20.0)));
     let lift = Vec3::Y * 0.6;
     // Fuselage: a sphere stretched along Z.
-    let body = shapes::uv_sphere(Vec3::ZERO, 1.0, 40, 20, hull).transformed(&Affine3A::from_scale_rotation_translation(Vec3::new(0.45, 0.3, 1.5), Quat::IDENTITY, lift));
+    let body = shapes::uv_sphere(Vec3::ZERO, 1.0, 40, 20, hull)
+        .transformed(&Affine3A::from_scale_rotation_translation(Vec3::new(0.45, 0.3, 1.5), Quat::IDENTITY, lift));
     b.add(body);
     for s in [-1.0f32, 1.0] {
-        let wing = shapes::cuboid(Vec3::new(-0.9, -0.025, -0.5), Vec3::new(0.9, 0.025, 0.35), paint)
-            .transformed(&Affine3A::from_rotation_translation(Quat::from_rotation_z(s * 0.12), lift + Vec3::new(s * 1.0, -0.05, 0.2)));
+        let wing = shapes::cuboid(Vec3::new(-0.9, -0.025, -0.5), Vec3::new(0.9, 0.025, 0.35), paint).transformed(
+            &Affine3A::from_rotation_translation(
+                Quat::from_rotation_z(s * 0.12),
+                lift + Vec3::new(s * 1.0, -0.05, 0.2),
+            ),
+        );
         b.add(wing);
         let eng = Vec3::new(s * 0.45, -0.05, 1.1) + lift;
         b.add(shapes::cylinder(eng - Vec3::Z * 0.9, Vec3::Z * 0.9, 0.14, 24, false, hull));
@@ -352,7 +447,12 @@ fn spaceship() -> Scene {
     b.add(shapes::cone(lift + Vec3::new(0.0, 0.15, 1.2), lift + Vec3::new(0.0, 0.75, 1.45), 0.25, 16, paint));
     // Pilot seat under a glass canopy (a closed ellipsoid).
     b.add(shapes::cuboid(lift + Vec3::new(-0.12, 0.15, -0.75), lift + Vec3::new(0.12, 0.45, -0.45), seat));
-    let canopy = shapes::uv_sphere(Vec3::ZERO, 1.0, 40, 20, glass).transformed(&Affine3A::from_scale_rotation_translation(Vec3::new(0.28, 0.28, 0.6), Quat::IDENTITY, lift + Vec3::new(0.0, 0.22, -0.55)));
+    let canopy =
+        shapes::uv_sphere(Vec3::ZERO, 1.0, 40, 20, glass).transformed(&Affine3A::from_scale_rotation_translation(
+            Vec3::new(0.28, 0.28, 0.6),
+            Quat::IDENTITY,
+            lift + Vec3::new(0.0, 0.22, -0.55),
+        ));
     b.add(canopy);
     b.add(shapes::quad(Vec3::new(4.0, 8.0, -3.0), Vec3::X * 1.0, -Vec3::Z * 1.0, sun).flipped());
     b.camera(Vec3::new(-2.6, 2.0, -3.6), lift + Vec3::new(0.0, 0.1, -0.2), 40.0);
@@ -406,7 +506,11 @@ fn monkey() -> Scene {
     b.add(shapes::quad(Vec3::new(0.0, 2.98, 0.0), Vec3::X * 0.6, -Vec3::Z * 0.6, lamp).flipped());
     b.add(shapes::cylinder(Vec3::ZERO, Vec3::Y * 0.6, 0.35, 32, true, plinth));
     let head = head_mesh(fur);
-    b.place(head, Affine3A::from_rotation_translation(Quat::from_rotation_y(-0.35), Vec3::new(-0.25, 1.15, 0.0)), Some(Vec3::new(0.25, 0.05, 0.0)));
+    b.place(
+        head,
+        Affine3A::from_rotation_translation(Quat::from_rotation_y(-0.35), Vec3::new(-0.25, 1.15, 0.0)),
+        Some(Vec3::new(0.25, 0.05, 0.0)),
+    );
     b.camera(Vec3::new(0.0, 1.45, 2.3), Vec3::new(0.0, 1.05, 0.0), 50.0);
     b.scene.camera.shutter_open = 0.0;
     b.scene.camera.shutter_close = 1.0;
@@ -415,17 +519,35 @@ fn monkey() -> Scene {
 
 fn plants() -> Scene {
     let mut b = SceneBuilder::new();
-    let floor = b.diffuse_textured("floor", Texture::Noise { a: Vec3::new(0.35, 0.3, 0.25), b: Vec3::new(0.55, 0.5, 0.42), scale: 3.0, octaves: 4, seed: 9 });
+    let floor = b.diffuse_textured(
+        "floor",
+        Texture::Noise {
+            a: Vec3::new(0.35, 0.3, 0.25),
+            b: Vec3::new(0.55, 0.5, 0.42),
+            scale: 3.0,
+            octaves: 4,
+            seed: 9,
+        },
+    );
     let wall = b.diffuse("wall", Vec3::new(0.75, 0.75, 0.7));
     let ceiling = b.diffuse("ceiling", Vec3::splat(0.8));
     let pot = b.glossy("terracotta", Vec3::new(0.6, 0.28, 0.15), 0.4);
     let soil = b.diffuse("soil", Vec3::new(0.12, 0.08, 0.05));
     let stem = b.diffuse("stem", Vec3::new(0.25, 0.4, 0.12));
-    let leaf_mats = [b.glossy("leaf a", Vec3::new(0.1, 0.4, 0.08), 0.35), b.glossy("leaf b", Vec3::new(0.2, 0.5, 0.1), 0.4)];
+    let leaf_mats =
+        [b.glossy("leaf a", Vec3::new(0.1, 0.4, 0.08), 0.35), b.glossy("leaf b", Vec3::new(0.2, 0.5, 0.1), 0.4)];
     let light = b.emitter("softbox", Vec3::splat(4.0));
     b.room(Vec3::new(6.0, 3.0, 6.0), floor, wall, ceiling, &[], 1.0);
     b.add(shapes::quad(Vec3::new(-0.5, 2.95, 0.5), Vec3::X * 1.2, -Vec3::Z * 1.0, light).flipped());
-    let pot_profile = [Vec2::new(0.0, 0.0), Vec2::new(0.13, 0.0), Vec2::new(0.17, 0.28), Vec2::new(0.19, 0.3), Vec2::new(0.19, 0.33), Vec2::new(0.16, 0.33), Vec2::new(0.0, 0.29)];
+    let pot_profile = [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(0.13, 0.0),
+        Vec2::new(0.17, 0.28),
+        Vec2::new(0.19, 0.3),
+        Vec2::new(0.19, 0.33),
+        Vec2::new(0.16, 0.33),
+        Vec2::new(0.0, 0.29),
+    ];
     let spots = [(-1.1, -0.8, 0.9), (-0.2, 0.2, 1.2), (0.7, -0.6, 1.0), (1.3, 0.5, 0.7), (-0.9, 0.9, 0.6)];
     for (i, &(x, z, h)) in spots.iter().enumerate() {
         let base = Vec3::new(x, 0.0, z);
@@ -467,7 +589,9 @@ mod tests {
         let light = s.materials.iter().position(|m| m.name == "light").unwrap() as u32;
         let mesh = s.meshes.iter().find(|m| m.material_ids.contains(&light)).unwrap();
         let (lo, hi) = mesh.bounds().unwrap();
-        assert!((lo - Vec3::new(-0.23, 0.99, -0.18)).length() < 1e-5 && (hi - Vec3::new(0.23, 0.99, 0.2)).length() < 1e-5);
+        assert!(
+            (lo - Vec3::new(-0.23, 0.99, -0.18)).length() < 1e-5 && (hi - Vec3::new(0.23, 0.99, 0.2)).length() < 1e-5
+        );
         for t in &mesh.indices {
             let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
             assert!((b - a).cross(c - a).y < 0.0);

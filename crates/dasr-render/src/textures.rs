@@ -159,9 +159,8 @@ impl ImageTexture {
 /// A 32-bit integer hash (lowbias32 by C. Wellons) of a lattice point.
 #[inline]
 fn hash2(x: i32, y: i32, seed: u32) -> u32 {
-    let mut h = (x as u32).wrapping_mul(0x8da6_b343)
-        ^ (y as u32).wrapping_mul(0xd816_3841)
-        ^ seed.wrapping_mul(0xcb1a_b31f);
+    let mut h =
+        (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
     h ^= h >> 16;
     h = h.wrapping_mul(0x7feb_352d);
     h ^= h >> 15;
@@ -182,9 +181,7 @@ fn value_noise(p: Vec2, seed: u32) -> f32 {
     let (tx, ty) = (p.x - fx, p.y - fy);
     let s = |t: f32| t * t * (3.0 - 2.0 * t);
     let (sx, sy) = (s(tx), s(ty));
-    let val = |dx: i32, dy: i32| {
-        hash2(ix.wrapping_add(dx), iy.wrapping_add(dy), seed) as f32 * (1.0 / u32::MAX as f32)
-    };
+    let val = |dx: i32, dy: i32| hash2(ix.wrapping_add(dx), iy.wrapping_add(dy), seed) as f32 * (1.0 / u32::MAX as f32);
     let a = val(0, 0) + (val(1, 0) - val(0, 0)) * sx;
     let b = val(0, 1) + (val(1, 1) - val(0, 1)) * sx;
     (a + (b - a) * sy).clamp(0.0, 1.0)
@@ -207,10 +204,7 @@ fn fbm(p: Vec2, octaves: u32, seed: u32) -> f32 {
 /// Finite texture coordinates (non-finite components become 0).
 #[inline]
 fn finite_uv(uv: Vec2) -> Vec2 {
-    Vec2::new(
-        if uv.x.is_finite() { uv.x } else { 0.0 },
-        if uv.y.is_finite() { uv.y } else { 0.0 },
-    )
+    Vec2::new(if uv.x.is_finite() { uv.x } else { 0.0 }, if uv.y.is_finite() { uv.y } else { 0.0 })
 }
 
 /// A blend weight in [0, 1] (NaN, from NaN parameters, becomes 0).

@@ -24,10 +24,7 @@ fn environments() -> Vec<(&'static str, Environment)> {
     vec![
         ("constant", Environment::Constant(Vec3::new(0.5, 1.0, 2.0))),
         ("sky", sky()),
-        (
-            "sky dark horizon",
-            Environment::Sky { zenith: Vec3::splat(3.0), horizon: Vec3::ZERO, ground: Vec3::ZERO },
-        ),
+        ("sky dark horizon", Environment::Sky { zenith: Vec3::splat(3.0), horizon: Vec3::ZERO, ground: Vec3::ZERO }),
         (
             "sky bright horizon",
             Environment::Sky { zenith: Vec3::splat(0.1), horizon: Vec3::splat(2.0), ground: Vec3::splat(0.5) },
@@ -83,14 +80,8 @@ fn pdf_integrates_to_one() {
 fn samples_follow_the_pdf_chi_square() {
     let mut rng = Rng(22);
     for (name, e) in environments() {
-        let (chi2, dof, z) = chi_square(
-            100_000,
-            16,
-            32,
-            12,
-            || Some(swap_yz(e.sample(rng.vec2()).0)),
-            |d| e.pdf(swap_yz(d)) as f64,
-        );
+        let (chi2, dof, z) =
+            chi_square(100_000, 16, 32, 12, || Some(swap_yz(e.sample(rng.vec2()).0)), |d| e.pdf(swap_yz(d)) as f64);
         assert!(z < 4.5, "{name}: chi2 = {chi2:.1} with {dof} dof (z = {z:.2})");
     }
 }
@@ -102,7 +93,10 @@ fn average_radiance_is_the_sphere_mean_and_sampling_estimates_it() {
         let g = integrate_sphere3(400, 400, |d| e.eval(swap_yz(d)));
         let grid_mean = Vec3::new(g[0] as f32, g[1] as f32, g[2] as f32) / (4.0 * PI);
         let avg = e.average_radiance();
-        assert!((grid_mean - avg).abs().max_element() < 2e-3 * avg.max_element().max(1.0), "{name}: {grid_mean} vs {avg}");
+        assert!(
+            (grid_mean - avg).abs().max_element() < 2e-3 * avg.max_element().max(1.0),
+            "{name}: {grid_mean} vs {avg}"
+        );
         // Importance-sampled estimate of the sphere mean: E[L / pdf] / 4π.
         let n = 50_000;
         let mut sum = Vec3::ZERO;

@@ -22,7 +22,8 @@ fn furnace(bsdf: Bsdf, env: f32) -> Scene {
     let mesh = s.add_mesh(uv_sphere(Vec3::ZERO, 1.0, 48, 24, m));
     s.add_instance(Instance::new(mesh, Affine3A::IDENTITY));
     s.environment = Some(Environment::Constant(Vec3::splat(env)));
-    s.camera = Camera { position: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, vertical_fov_deg: 30.0, ..Camera::default() };
+    s.camera =
+        Camera { position: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, vertical_fov_deg: 30.0, ..Camera::default() };
     s
 }
 
@@ -89,7 +90,13 @@ fn white_floor_under_the_sky_for_every_strategy() {
     let mesh = s.add_mesh(quad(Vec3::ZERO, Vec3::X * 20.0, -Vec3::Z * 20.0, m));
     s.add_instance(Instance::new(mesh, Affine3A::IDENTITY));
     s.environment = Some(Environment::Sky { zenith, horizon, ground });
-    s.camera = Camera { position: Vec3::new(0.0, 2.0, 0.0), target: Vec3::ZERO, up: Vec3::Z, vertical_fov_deg: 30.0, ..Camera::default() };
+    s.camera = Camera {
+        position: Vec3::new(0.0, 2.0, 0.0),
+        target: Vec3::ZERO,
+        up: Vec3::Z,
+        vertical_fov_deg: 30.0,
+        ..Camera::default()
+    };
     // L = (1/π) ∫ L_sky cos dω = h + (z − h) (1/π) ∫ cos² dω = h + 2 (z − h) / 3.
     let expected = horizon + (zenith - horizon) * (2.0 / 3.0);
     for strategy in [LightStrategy::Mis, LightStrategy::BsdfOnly, LightStrategy::LightOnly] {

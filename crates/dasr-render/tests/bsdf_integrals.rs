@@ -14,7 +14,9 @@
 
 mod bsdf_common;
 
-use bsdf_common::{all_cases, alpha_of, chi_square, dir, etap, integrate_sphere, integrate_sphere3, outgoing_dirs, Rng};
+use bsdf_common::{
+    all_cases, alpha_of, chi_square, dir, etap, integrate_sphere, integrate_sphere3, outgoing_dirs, Rng,
+};
 use dasr_render::microfacet::{fresnel_dielectric, fresnel_diffuse_reflectance};
 use dasr_render::SurfaceBsdf;
 use glam::Vec3;
@@ -49,9 +51,7 @@ fn pdf_integrates_to_the_non_delta_sample_fraction() {
             let n_grid = grid_for(&c.bsdf);
             let integral = integrate_sphere(n_grid, n_grid, |wi| c.bsdf.pdf(wo, wi) as f64);
             let n = 20_000;
-            let ok = (0..n)
-                .filter(|_| matches!(c.bsdf.sample(wo, rng.vec2(), rng.f32()), Some(s) if !s.delta))
-                .count();
+            let ok = (0..n).filter(|_| matches!(c.bsdf.sample(wo, rng.vec2(), rng.f32()), Some(s) if !s.delta)).count();
             let frac = ok as f64 / n as f64;
             let sigma = (frac * (1.0 - frac) / n as f64).sqrt();
             assert!(
@@ -121,11 +121,7 @@ fn directional_albedo_is_bounded_and_matches_eval() {
         for wo in outgoing_dirs(&c.bsdf) {
             let (nd, d, se) = mc_albedo(&c.bsdf, wo, 20_000, &mut rng);
             let total = nd + d;
-            assert!(
-                total.max_element() <= 1.0 + 4.0 * se + 1e-3,
-                "{} wo={wo}: albedo {total} > 1 (se {se})",
-                c.name
-            );
+            assert!(total.max_element() <= 1.0 + 4.0 * se + 1e-3, "{} wo={wo}: albedo {total} > 1 (se {se})", c.name);
             if grid_resolvable(&c.bsdf, wo) {
                 let n_grid = grid_for(&c.bsdf);
                 let g = integrate_sphere3(n_grid, n_grid, |wi| {
@@ -167,8 +163,7 @@ fn energy_is_conserved_exactly_where_it_must_be() {
     for eta in [1.5f32, 1.0 / 1.33] {
         for deg in [0.0f32, 30.0, 60.0, 85.0, 120.0, 150.0, 179.0] {
             let wo = dir(deg.to_radians(), 0.9);
-            let (nd, d, se) =
-                mc_albedo(&SurfaceBsdf::Dielectric { eta, alpha: 0.0, tint: Vec3::ONE }, wo, n, &mut rng);
+            let (nd, d, se) = mc_albedo(&SurfaceBsdf::Dielectric { eta, alpha: 0.0, tint: Vec3::ONE }, wo, n, &mut rng);
             assert_eq!(nd, Vec3::ZERO);
             assert!((d.x - 1.0).abs() <= 1e-4 + se, "smooth glass eta={eta} at {deg}°: R+T = {}", d.x);
         }
@@ -198,7 +193,11 @@ fn energy_is_conserved_exactly_where_it_must_be() {
                 // but at grazing angles a rough coating reflects far less than
                 // F(cos θo): energy is lost there (documented approximation).
                 let low = if deg < 60.0 { 0.9 } else { 0.5 };
-                assert!((low..1.01).contains(&(nd + d).x), "rough white plastic eta={eta} a={alpha} at {deg}°: {}", nd + d);
+                assert!(
+                    (low..1.01).contains(&(nd + d).x),
+                    "rough white plastic eta={eta} a={alpha} at {deg}°: {}",
+                    nd + d
+                );
             }
         }
     }

@@ -10,8 +10,8 @@ use bsdf_common::{all_cases, alpha_of, dir, etap, outgoing_dirs, Rng};
 use dasr_render::microfacet::MIN_ALPHA;
 use dasr_render::SurfaceBsdf;
 use glam::{Vec2, Vec3};
-use std::f32::consts::{PI, TAU};
 use proptest::prelude::*;
+use std::f32::consts::{PI, TAU};
 
 fn rel_close(a: f32, b: f32, tol: f32) -> bool {
     (a - b).abs() <= tol * a.abs().max(b.abs()) + 1e-6
@@ -45,7 +45,13 @@ fn sample_pdf_and_weight_match_pdf_and_eval() {
                     continue;
                 }
                 let pdf = c.bsdf.pdf(wo, s.wi);
-                assert!(rel_close(s.pdf, pdf, tol), "{} wo={wo} wi={}: sample pdf {} vs pdf() {pdf}", c.name, s.wi, s.pdf);
+                assert!(
+                    rel_close(s.pdf, pdf, tol),
+                    "{} wo={wo} wi={}: sample pdf {} vs pdf() {pdf}",
+                    c.name,
+                    s.wi,
+                    s.pdf
+                );
                 let f = c.bsdf.eval(wo, s.wi);
                 let expect = f / s.pdf;
                 for k in 0..3 {
@@ -291,8 +297,11 @@ fn any_bsdf() -> impl Strategy<Value = SurfaceBsdf> {
         (c.clone(), c.clone(), c.clone()).prop_map(|(r, g, b)| SurfaceBsdf::Diffuse { albedo: Vec3::new(r, g, b) }),
         (c.clone(), c.clone(), alpha.clone())
             .prop_map(|(r, g, a)| SurfaceBsdf::Conductor { f0: Vec3::new(r, g, 0.5), alpha: a }),
-        (eta.clone(), alpha.clone(), c.clone())
-            .prop_map(|(e, a, t)| SurfaceBsdf::Dielectric { eta: e, alpha: a, tint: Vec3::splat(t) }),
+        (eta.clone(), alpha.clone(), c.clone()).prop_map(|(e, a, t)| SurfaceBsdf::Dielectric {
+            eta: e,
+            alpha: a,
+            tint: Vec3::splat(t)
+        }),
         (c.clone(), alpha, eta).prop_map(|(r, a, e)| SurfaceBsdf::Glossy { albedo: Vec3::splat(r), alpha: a, eta: e }),
     ]
 }

@@ -104,7 +104,10 @@ fn noise_is_bounded_deterministic_continuous_and_seeded() {
         for j in 0..n {
             let uv = Vec2::new(i as f32 / n as f32, j as f32 / n as f32) * 3.0 - 1.0;
             let c = t.eval(uv);
-            assert!(c.cmpge(Vec3::new(0.1, 0.2, 0.3) - 1e-6).all() && c.cmple(Vec3::new(0.9, 0.8, 0.7) + 1e-6).all(), "{c}");
+            assert!(
+                c.cmpge(Vec3::new(0.1, 0.2, 0.3) - 1e-6).all() && c.cmple(Vec3::new(0.9, 0.8, 0.7) + 1e-6).all(),
+                "{c}"
+            );
             assert_eq!(c, t.eval(uv));
             assert!(close(c, t.eval(uv + Vec2::splat(1e-4)), 0.02), "not continuous at {uv}");
             sum += (c.x - 0.1) / 0.8;
@@ -160,12 +163,14 @@ fn materials_become_sane_shading_point_bsdfs() {
         Bsdf::Diffuse { albedo: Albedo::Texture(0) }.at(uv, &tex),
         SurfaceBsdf::Diffuse { albedo: Vec3::splat(0.2) }
     );
-    let SurfaceBsdf::Conductor { alpha, .. } = (Bsdf::Conductor { albedo: Albedo::Constant(Vec3::ONE), roughness: 1e-6 }).at(uv, &tex)
+    let SurfaceBsdf::Conductor { alpha, .. } =
+        (Bsdf::Conductor { albedo: Albedo::Constant(Vec3::ONE), roughness: 1e-6 }).at(uv, &tex)
     else {
         panic!()
     };
     assert_eq!(alpha, MIN_ALPHA, "tiny roughness is clamped, not delta");
-    let SurfaceBsdf::Conductor { alpha, .. } = (Bsdf::Conductor { albedo: Albedo::Constant(Vec3::ONE), roughness: f32::NAN }).at(uv, &tex)
+    let SurfaceBsdf::Conductor { alpha, .. } =
+        (Bsdf::Conductor { albedo: Albedo::Constant(Vec3::ONE), roughness: f32::NAN }).at(uv, &tex)
     else {
         panic!()
     };
@@ -185,10 +190,20 @@ fn any_texture() -> impl Strategy<Value = Texture> {
     prop_oneof![
         Just(Texture::Image(ramp())),
         (0.01f32..100.0).prop_map(|scale| Texture::Checker { a: Vec3::ZERO, b: Vec3::ONE, scale }),
-        (0.01f32..100.0, 0u32..12, any::<u32>())
-            .prop_map(|(scale, octaves, seed)| Texture::Noise { a: Vec3::ZERO, b: Vec3::ONE, scale, octaves, seed }),
-        (0.01f32..100.0, -5.0f32..5.0, any::<u32>())
-            .prop_map(|(scale, turbulence, seed)| Texture::Marble { a: Vec3::ZERO, b: Vec3::ONE, scale, turbulence, seed }),
+        (0.01f32..100.0, 0u32..12, any::<u32>()).prop_map(|(scale, octaves, seed)| Texture::Noise {
+            a: Vec3::ZERO,
+            b: Vec3::ONE,
+            scale,
+            octaves,
+            seed
+        }),
+        (0.01f32..100.0, -5.0f32..5.0, any::<u32>()).prop_map(|(scale, turbulence, seed)| Texture::Marble {
+            a: Vec3::ZERO,
+            b: Vec3::ONE,
+            scale,
+            turbulence,
+            seed
+        }),
     ]
 }
 

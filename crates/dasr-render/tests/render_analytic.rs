@@ -17,7 +17,8 @@ fn furnace_scene(bsdf: Bsdf, env: f32) -> Scene {
     let m = material(&mut s, bsdf, Vec3::ZERO);
     sphere(&mut s, Vec3::ZERO, 1.0, m, false);
     s.environment = Some(Environment::Constant(Vec3::splat(env)));
-    s.camera = Camera { position: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, vertical_fov_deg: 30.0, ..Camera::default() };
+    s.camera =
+        Camera { position: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, vertical_fov_deg: 30.0, ..Camera::default() };
     s
 }
 

@@ -86,7 +86,11 @@ fn misses_and_emitters_follow_their_conventions() {
 #[test]
 fn delta_first_hits_have_zero_visibility_and_their_tint_as_albedo() {
     let mut s = Scene::default();
-    let m = material(&mut s, Bsdf::Conductor { albedo: Albedo::Constant(Vec3::new(0.9, 0.5, 0.2)), roughness: 0.0 }, Vec3::ZERO);
+    let m = material(
+        &mut s,
+        Bsdf::Conductor { albedo: Albedo::Constant(Vec3::new(0.9, 0.5, 0.2)), roughness: 0.0 },
+        Vec3::ZERO,
+    );
     let l = material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::ZERO) }, Vec3::ONE);
     place(&mut s, quad(Vec3::new(0.0, 0.0, -3.0), Vec3::X * 10.0, Vec3::Y * 10.0, m));
     place(&mut s, quad(Vec3::new(0.0, 3.0, 0.0), Vec3::X, Vec3::Z, l));
@@ -104,7 +108,10 @@ fn delta_first_hits_have_zero_visibility_and_their_tint_as_albedo() {
 #[test]
 fn specialised_and_general_kernels_agree() {
     let s = cornell_box();
-    assert_eq!(PreparedScene::new(&s).unwrap().features(), SceneFeatures { area_lights: true, ..SceneFeatures::default() });
+    assert_eq!(
+        PreparedScene::new(&s).unwrap().features(),
+        SceneFeatures { area_lights: true, ..SceneFeatures::default() }
+    );
     let a = render(&s, 24, 24, 16, |r| r.kernel = Kernel::Specialised);
     let b = render(&s, 24, 24, 16, |r| r.kernel = Kernel::General);
     assert_ne!(a, b, "the kernels draw different dimensions");

@@ -11,10 +11,12 @@ use render_support::*;
 /// Columns of row `y` whose value is strictly between dark and bright.
 fn transition_width(b: &RenderBuffers, y: u32) -> usize {
     let c = b.mean_color();
-    (0..b.width).filter(|&x| {
-        let v = c[(y * b.width + x) as usize].x;
-        v > 0.08 && v < 0.92
-    }).count()
+    (0..b.width)
+        .filter(|&x| {
+            let v = c[(y * b.width + x) as usize].x;
+            v > 0.08 && v < 0.92
+        })
+        .count()
 }
 
 /// Two emissive half-planes with vertical edges at x = 0: the top one at the

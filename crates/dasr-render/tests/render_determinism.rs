@@ -170,7 +170,11 @@ fn progress_reports_every_sample() {
 #[test]
 fn non_finite_samples_are_counted_not_averaged() {
     let mut s = cornell_box();
-    let t = s.add_texture(Texture::Image(ImageTexture { width: 1, height: 1, texels: vec![Vec3::new(f32::NAN, f32::INFINITY, 1.0)] }));
+    let t = s.add_texture(Texture::Image(ImageTexture {
+        width: 1,
+        height: 1,
+        texels: vec![Vec3::new(f32::NAN, f32::INFINITY, 1.0)],
+    }));
     s.materials[0].bsdf = Bsdf::Diffuse { albedo: Albedo::Texture(t) };
     // A non-finite texel is rejected when the scene is prepared, naming the texture.
     let err = PreparedScene::new(&s).unwrap_err().to_string();

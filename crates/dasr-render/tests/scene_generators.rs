@@ -3,7 +3,9 @@
 //! each one rendering at a tiny size without invalid samples.
 
 use dasr_render::features::SceneFeatures;
-use dasr_render::procedural::{generate_scene, generate_scene_with_effects, Effect, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::procedural::{
+    generate_scene, generate_scene_with_effects, Effect, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS,
+};
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 use dasr_render::showcase::{showcase, showcase_names};
 use dasr_render::Scene;
@@ -83,9 +85,11 @@ fn flags_force_effects_on_and_off() {
             assert_eq!(has, want, "seed {seed}: thin structures {effect:?}");
         }
         // Lighting.
-        let windows = generate_scene(seed, &GeneratorFlags { lighting: Lighting::Windows, ..GeneratorFlags::default() });
+        let windows =
+            generate_scene(seed, &GeneratorFlags { lighting: Lighting::Windows, ..GeneratorFlags::default() });
         assert!(windows.environment.is_some(), "seed {seed}: windows need a sky");
-        let ceiling = generate_scene(seed, &GeneratorFlags { lighting: Lighting::CeilingLights, ..GeneratorFlags::default() });
+        let ceiling =
+            generate_scene(seed, &GeneratorFlags { lighting: Lighting::CeilingLights, ..GeneratorFlags::default() });
         assert!(ceiling.environment.is_none(), "seed {seed}: a closed room has no sky");
         assert!(ceiling.validate().unwrap().emissive_triangles > 0);
     }

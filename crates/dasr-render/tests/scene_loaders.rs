@@ -91,7 +91,11 @@ fn missing_mtl_is_an_error_naming_both_files() {
 
 #[test]
 fn malformed_mtl_names_the_mtl_and_line() {
-    let msg = obj_error(&format!("mtllib m.mtl\n{CUBE_FACE}usemtl a\nf 1 2 3 4\n"), Some("newmtl a\nKd 0.5 0.5\nNs 10\n"), is_obj);
+    let msg = obj_error(
+        &format!("mtllib m.mtl\n{CUBE_FACE}usemtl a\nf 1 2 3 4\n"),
+        Some("newmtl a\nKd 0.5 0.5\nNs 10\n"),
+        is_obj,
+    );
     assert!(msg.contains("m.mtl") && msg.contains("line 2"), "{msg}");
     let msg = obj_error(&format!("mtllib m.mtl\n{CUBE_FACE}f 1 2 3 4\n"), Some("newmtl a\nNs ten\n"), is_obj);
     assert!(msg.contains("m.mtl") && msg.contains("line 2"), "{msg}");
@@ -165,7 +169,11 @@ fn mtl_maps_onto_the_documented_bsdfs() {
     // Moving into a scene renumbers material and texture ids.
     let mut s = Scene::default();
     s.textures.push(Texture::Checker { a: Vec3::ZERO, b: Vec3::ONE, scale: 1.0 });
-    s.add_material(dasr_render::Material { name: "x".into(), bsdf: Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::ONE) }, emission: Vec3::ZERO });
+    s.add_material(dasr_render::Material {
+        name: "x".into(),
+        bsdf: Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::ONE) },
+        emission: Vec3::ZERO,
+    });
     let ids = scene.append_to(&mut s);
     for &i in &ids {
         s.meshes[i].validate(s.materials.len()).unwrap();
@@ -246,7 +254,10 @@ fn scene_file_errors_name_file_line_and_problem() {
 #[test]
 fn scene_file_missing_texture_and_missing_file() {
     let (e, msg) = scene_error(&SCENE.replace("albedo = [0.8, 0.8, 0.8]", "albedo_texture = \"nope.png\""));
-    assert!(matches!(e, RenderError::Texture { .. }) && msg.contains("nope.png") && msg.contains("scene.toml"), "{msg}");
+    assert!(
+        matches!(e, RenderError::Texture { .. }) && msg.contains("nope.png") && msg.contains("scene.toml"),
+        "{msg}"
+    );
     let e = load_scene_file(std::path::Path::new("/nonexistent/scene.toml")).unwrap_err();
     assert!(matches!(e, RenderError::Io { .. }));
     let dir = TempDir::new("utf8");
@@ -334,7 +345,9 @@ fn obj_texture_coordinates_follow_the_obj_convention() {
     let path = dir.write("m.obj", format!("mtllib m.mtl\n{CUBE_FACE}usemtl q\nf 1/1/1 2/2/1 3/3/1 4/4/1\n"));
     let obj = load_obj(&path).unwrap();
     let mesh = &obj.meshes[0];
-    let Bsdf::Diffuse { albedo: Albedo::Texture(t) } = &obj.materials[mesh.material_ids[0] as usize].bsdf else { panic!() };
+    let Bsdf::Diffuse { albedo: Albedo::Texture(t) } = &obj.materials[mesh.material_ids[0] as usize].bsdf else {
+        panic!()
+    };
     let tex = &obj.textures[*t];
     // The vertex at the position origin has vt (0, 0); a quarter texel in, the colour is blue.
     let origin = mesh.positions.iter().position(|p| *p == Vec3::ZERO).unwrap();

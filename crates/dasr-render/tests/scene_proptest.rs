@@ -27,7 +27,11 @@ fn number() -> impl Strategy<Value = String> {
 
 /// A face corner: v, v/vt, v//vn or v/vt/vn with odd indices.
 fn corner() -> impl Strategy<Value = String> {
-    let idx = prop_oneof![(-6i64..12).prop_map(|i| i.to_string()), Just("".to_string()), Just("-9223372036854775808".to_string())];
+    let idx = prop_oneof![
+        (-6i64..12).prop_map(|i| i.to_string()),
+        Just("".to_string()),
+        Just("-9223372036854775808".to_string())
+    ];
     (idx.clone(), idx.clone(), idx, 0u8..4).prop_map(|(a, b, c, form)| match form {
         0 => a,
         1 => format!("{a}/{b}"),
@@ -54,8 +58,20 @@ fn obj_line() -> impl Strategy<Value = String> {
 
 fn mtl_line() -> impl Strategy<Value = String> {
     let key = prop_oneof![
-        Just("Kd"), Just("Ks"), Just("Ka"), Just("Ke"), Just("Ns"), Just("Ni"), Just("d"), Just("Tr"),
-        Just("Tf"), Just("illum"), Just("map_Kd"), Just("newmtl"), Just("map_Ks"), Just("bump")
+        Just("Kd"),
+        Just("Ks"),
+        Just("Ka"),
+        Just("Ke"),
+        Just("Ns"),
+        Just("Ni"),
+        Just("d"),
+        Just("Tr"),
+        Just("Tf"),
+        Just("illum"),
+        Just("map_Kd"),
+        Just("newmtl"),
+        Just("map_Ks"),
+        Just("bump")
     ];
     prop_oneof![
         6 => (key, prop::collection::vec(number(), 0..5)).prop_map(|(k, v)| format!("{k} {}", v.join(" "))),
@@ -110,7 +126,8 @@ fn mutate(text: &str, muts: &[Mutation]) -> Vec<u8> {
 }
 
 const VALID_OBJ: &str = "mtllib m.mtl\no quad\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nusemtl a\nf 1/1/1 2/2/1 3/3/1 4/4/1\no tri\nusemtl b\nf -1 -2 -3\n";
-const VALID_MTL: &str = "newmtl a\nKd 0.5 0.5 0.5\nmap_Kd t.png\n\nnewmtl b\nKs 0.9 0.9 0.9\nNs 100\nd 0.5\nNi 1.5\nKe 1 1 1\n";
+const VALID_MTL: &str =
+    "newmtl a\nKd 0.5 0.5 0.5\nmap_Kd t.png\n\nnewmtl b\nKs 0.9 0.9 0.9\nNs 100\nd 0.5\nNi 1.5\nKe 1 1 1\n";
 
 /// Loads an OBJ (and MTL) from a fresh directory with a good and a bad
 /// texture beside it; accepted meshes must validate.

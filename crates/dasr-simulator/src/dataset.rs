@@ -382,8 +382,10 @@ impl Dataset {
             progress(BuildEvent::ViewStarted { view, index, of: plan.len() });
             let start = Instant::now();
             let prepared = PreparedScene::new(&scene)?;
-            let spec = ViewSpec { view: format!("{}/{}", view.split.name(), view.name), config_key: key, seed: view.seed };
-            let mut renders = render_view(&prepared, settings, p.layout, &spec, &|d, t| progress(BuildEvent::Samples(d, t)))?;
+            let spec =
+                ViewSpec { view: format!("{}/{}", view.split.name(), view.name), config_key: key, seed: view.seed };
+            let mut renders =
+                render_view(&prepared, settings, p.layout, &spec, &|d, t| progress(BuildEvent::Samples(d, t)))?;
             renders.save(&dir)?;
             let secs = start.elapsed().as_secs_f64();
             report.rendered += 1;
@@ -397,12 +399,7 @@ impl Dataset {
     /// Loads every view of a split, verifying each; an incomplete or stale
     /// view is an error that says to run the dataset build.
     pub fn load_split(&self, split: Split) -> Result<Vec<PowerOfTwoRenders>> {
-        self.profile
-            .plan()
-            .iter()
-            .filter(|v| v.split == split)
-            .map(|v| self.load_view(v))
-            .collect()
+        self.profile.plan().iter().filter(|v| v.split == split).map(|v| self.load_view(v)).collect()
     }
 
     /// Loads one view, verifying that it is complete and current.
@@ -425,7 +422,5 @@ impl Dataset {
 }
 
 fn dir_bytes(dir: &Path) -> u64 {
-    std::fs::read_dir(dir)
-        .map(|rd| rd.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum())
-        .unwrap_or(0)
+    std::fs::read_dir(dir).map(|rd| rd.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum()).unwrap_or(0)
 }

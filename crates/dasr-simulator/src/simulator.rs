@@ -85,9 +85,9 @@ impl<'a> RenderSimulator<'a> {
             .iter()
             .enumerate()
             .map(|(i, &a)| {
-                self.renders.levels[i].get(a as usize).ok_or_else(|| {
-                    SimulatorError::Shape(format!("level {i} has no alternative {a}"))
-                })
+                self.renders.levels[i]
+                    .get(a as usize)
+                    .ok_or_else(|| SimulatorError::Shape(format!("level {i} has no alternative {a}")))
             })
             .collect()
     }
@@ -144,7 +144,8 @@ impl<'a> RenderSimulator<'a> {
         let a = self.renders.manifest.layout.alternatives;
         if a < 2 {
             return Err(SimulatorError::Shape(
-                "adaptive composition needs at least 2 alternatives per level (the initial 1 spp must not be reused)".into(),
+                "adaptive composition needs at least 2 alternatives per level (the initial 1 spp must not be reused)"
+                    .into(),
             ));
         }
         let mut alternatives = self.draw_alternatives(rng);

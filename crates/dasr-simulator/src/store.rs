@@ -199,7 +199,10 @@ impl PowerOfTwoRenders {
         for (i, level) in self.levels.iter().enumerate() {
             for (a, img) in level.iter().enumerate() {
                 if (img.width, img.height) != (m.width, m.height) {
-                    return Err(SimulatorError::Shape(format!("view '{}': level {i} alternative {a} is {}x{}", m.view, img.width, img.height)));
+                    return Err(SimulatorError::Shape(format!(
+                        "view '{}': level {i} alternative {a} is {}x{}",
+                        m.view, img.width, img.height
+                    )));
                 }
                 img.check_finite(&m.view, &format!("level {i} alternative {a}"))?;
             }
@@ -245,7 +248,10 @@ impl PowerOfTwoRenders {
         let manifest: ViewManifest =
             serde_json::from_slice(&bytes).map_err(|e| corrupt(&path, format!("manifest does not parse: {e}")))?;
         if manifest.format_version != FORMAT_VERSION {
-            return Err(corrupt(&path, format!("format version {}, expected {FORMAT_VERSION}", manifest.format_version)));
+            return Err(corrupt(
+                &path,
+                format!("format version {}, expected {FORMAT_VERSION}", manifest.format_version),
+            ));
         }
         Ok(manifest)
     }
@@ -256,7 +262,10 @@ impl PowerOfTwoRenders {
         let layout = manifest.layout;
         let expected = layout.levels as usize * layout.alternatives as usize + 1;
         if manifest.files.len() != expected {
-            return Err(corrupt(&manifest_path(dir), format!("{} files listed, expected {expected}", manifest.files.len())));
+            return Err(corrupt(
+                &manifest_path(dir),
+                format!("{} files listed, expected {expected}", manifest.files.len()),
+            ));
         }
         let mut levels: Vec<Vec<PlanarImage>> = (0..layout.levels).map(|_| Vec::new()).collect();
         let mut reference = None;
@@ -265,7 +274,9 @@ impl PowerOfTwoRenders {
             let bytes = fs::read(&path).map_err(|e| SimulatorError::io(&path, e))?;
             let img = decode(&path, &bytes, entry, manifest.width, manifest.height)?;
             match entry.level {
-                Some(l) if (l as usize) < levels.len() && entry.spp == Self::level_spp(l) => levels[l as usize].push(img),
+                Some(l) if (l as usize) < levels.len() && entry.spp == Self::level_spp(l) => {
+                    levels[l as usize].push(img)
+                }
                 None if entry.spp == layout.reference_spp => reference = Some(img),
                 _ => return Err(corrupt(&path, format!("entry {entry:?} does not fit the layout {layout:?}"))),
             }
@@ -281,11 +292,7 @@ impl PowerOfTwoRenders {
         match Self::read_manifest(dir) {
             Ok(m) if m.config_key == config_key => m.files.iter().all(|f| {
                 fs::read(dir.join(&f.name))
-                    .map(|b| {
-                        b.len() as u64 == f.bytes
-                            && b.len() >= 4
-                            && crc32fast::hash(&b[..b.len() - 4]) == f.crc32
-                    })
+                    .map(|b| b.len() as u64 == f.bytes && b.len() >= 4 && crc32fast::hash(&b[..b.len() - 4]) == f.crc32)
                     .unwrap_or(false)
             }),
             _ => false,

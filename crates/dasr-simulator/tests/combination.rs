@@ -11,7 +11,9 @@ use rand_pcg::Pcg64;
 
 /// Deterministic per-sample value of sample `k` at pixel `p`, channel `c`.
 fn sample_value(p: usize, c: usize, k: usize, scale: f32) -> f32 {
-    let h = (p as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (c as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ (k as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    let h = (p as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (c as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (k as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
     let h = (h ^ (h >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     ((h >> 40) as f32 / (1u64 << 24) as f32) * scale
 }
@@ -69,7 +71,9 @@ fn tagged_store(w: u32, h: u32, levels: u32, alternatives: u32) -> PowerOfTwoRen
             render_seconds: 0.0,
             invalid_samples: 0,
         },
-        levels: (0..levels).map(|i| (0..alternatives).map(|a| constant(w, h, (100 * i + a + 1) as f32)).collect()).collect(),
+        levels: (0..levels)
+            .map(|i| (0..alternatives).map(|a| constant(w, h, (100 * i + a + 1) as f32)).collect())
+            .collect(),
         reference: constant(w, h, -1.0),
     }
 }
@@ -209,7 +213,9 @@ fn adaptive_composition_never_reuses_the_initial_sample() {
         }
     }
     let single = tagged_store(1, 1, 2, 1);
-    assert!(RenderSimulator::new(&single).compose_adaptive(0, &[1], Region::full(1, 1), &mut rng, Overflow::Error).is_err());
+    assert!(RenderSimulator::new(&single)
+        .compose_adaptive(0, &[1], Region::full(1, 1), &mut rng, Overflow::Error)
+        .is_err());
 }
 
 #[test]
@@ -262,7 +268,13 @@ fn non_finite_inputs_are_rejected_naming_view_and_level() {
     let mut store = tagged_store(4, 2, 3, 2);
     store.levels[2][1].plane_mut(9)[5] = f32::NAN;
     let err = store.validate().unwrap_err().to_string();
-    assert!(err.contains("test/tagged") && err.contains("level 2 alternative 1") && err.contains("depth") && err.contains("(1, 1)"), "{err}");
+    assert!(
+        err.contains("test/tagged")
+            && err.contains("level 2 alternative 1")
+            && err.contains("depth")
+            && err.contains("(1, 1)"),
+        "{err}"
+    );
     let dir = std::env::temp_dir().join(format!("dasr-store-nan-{}", std::process::id()));
     assert!(store.save(&dir).is_err(), "a non-finite store is never written");
     let mut store = tagged_store(2, 2, 2, 2);

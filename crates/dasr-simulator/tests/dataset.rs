@@ -20,7 +20,8 @@ fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
 #[test]
 fn training_validation_and_test_views_never_share_a_procedural_seed() {
     for profile in [DatasetProfile::default_profile(), DatasetProfile::paper(), DatasetProfile::tiny()] {
-        let (train, val, test) = (seeds(&profile, Split::Train), seeds(&profile, Split::Validation), seeds(&profile, Split::Test));
+        let (train, val, test) =
+            (seeds(&profile, Split::Train), seeds(&profile, Split::Validation), seeds(&profile, Split::Test));
         assert_eq!(train.len(), profile.train_views as usize, "{}", profile.name);
         assert_eq!(val.len(), profile.validation_views as usize);
         assert_eq!(test.len(), profile.test_views as usize);

@@ -12,7 +12,7 @@ use glam::{Vec2, Vec3};
 
 use super::{mirror, sane_eta, BsdfSample, COS_EPS, ETA_MATCHED, GLOSSY_MIN_SPECULAR_PROB};
 use crate::microfacet::{
-    fresnel_diffuse_reflectance, fresnel_dielectric, fresnel_schlick, reflect, refract, Ggx, FRESNEL_DIFFUSE_MAX_ETA,
+    fresnel_dielectric, fresnel_diffuse_reflectance, fresnel_schlick, reflect, refract, Ggx, FRESNEL_DIFFUSE_MAX_ETA,
 };
 use crate::warp::{cosine_hemisphere_pdf, square_to_cosine_hemisphere};
 

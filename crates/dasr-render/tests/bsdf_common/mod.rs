@@ -60,16 +60,10 @@ pub fn all_cases() -> Vec<Case> {
             ));
         }
     }
-    v.push(case(
-        "dielectric tinted",
-        SurfaceBsdf::Dielectric { eta: 1.5, alpha: 0.2, tint: Vec3::new(0.9, 0.5, 0.2) },
-    ));
+    v.push(case("dielectric tinted", SurfaceBsdf::Dielectric { eta: 1.5, alpha: 0.2, tint: Vec3::new(0.9, 0.5, 0.2) }));
     for alpha in [0.0, MIN_ALPHA, 0.05, 0.3, 0.8] {
         for albedo in [Vec3::ONE, Vec3::new(0.8, 0.4, 0.1)] {
-            v.push(case(
-                format!("glossy albedo={albedo} a={alpha}"),
-                SurfaceBsdf::Glossy { albedo, alpha, eta: 1.5 },
-            ));
+            v.push(case(format!("glossy albedo={albedo} a={alpha}"), SurfaceBsdf::Glossy { albedo, alpha, eta: 1.5 }));
         }
     }
     v.push(case("glossy eta=1", SurfaceBsdf::Glossy { albedo: Vec3::ONE, alpha: 0.3, eta: 1.0 }));
@@ -103,8 +97,7 @@ pub fn dir(theta: f32, phi: f32) -> Vec3 {
 /// Outgoing directions to test a case with: above the surface for all,
 /// also below for dielectrics.
 pub fn outgoing_dirs(b: &SurfaceBsdf) -> Vec<Vec3> {
-    let mut v: Vec<Vec3> =
-        [0.0f32, 30.0, 60.0, 85.0].iter().map(|d| dir(d.to_radians(), 0.7)).collect();
+    let mut v: Vec<Vec3> = [0.0f32, 30.0, 60.0, 85.0].iter().map(|d| dir(d.to_radians(), 0.7)).collect();
     if b.is_transmissive() {
         let below: Vec<Vec3> = v.iter().map(|w| Vec3::new(w.x, w.y, -w.z)).collect();
         v.extend(below);

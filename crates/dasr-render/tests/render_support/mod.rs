@@ -33,7 +33,8 @@ pub fn cornell_box() -> Scene {
     let white = material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::new(0.725, 0.71, 0.68)) }, Vec3::ZERO);
     let red = material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::new(0.63, 0.065, 0.05)) }, Vec3::ZERO);
     let green = material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::new(0.14, 0.45, 0.091)) }, Vec3::ZERO);
-    let light = material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::splat(0.78)) }, Vec3::new(17.0, 12.0, 4.0));
+    let light =
+        material(&mut s, Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::splat(0.78)) }, Vec3::new(17.0, 12.0, 4.0));
     // Floor, ceiling, back wall face into the room; side walls red (left) and green (right).
     place(&mut s, quad(Vec3::ZERO, Vec3::X, -Vec3::Z, white));
     place(&mut s, quad(Vec3::new(0.0, 2.0, 0.0), Vec3::X, Vec3::Z, white));
