@@ -82,18 +82,26 @@ pub fn distribute(weights: &[f32], total: u64, cap: Option<u32>) -> Result<Vec<u
     }
     let mut left = total - assigned;
     if left > 0 {
-        let mut order: Vec<usize> = (0..m).filter(|&p| cap.is_none_or(|c| counts[p] < c)).collect();
-        order.sort_by(|&a, &b| {
-            let (fa, fb) = (targets[a] - targets[a].floor(), targets[b] - targets[b].floor());
-            fb.total_cmp(&fa).then(a.cmp(&b))
-        });
-        for &p in order.iter().cycle() {
-            if left == 0 {
-                break;
+        // The `left` pixels with the largest fractional parts (ties to the
+        // lower index: a total order, so the set is unique). Selecting them is
+        // O(m); only a cap that leaves fewer candidates than samples needs
+        // more than one round.
+        while left > 0 {
+            let frac = |p: usize| targets[p] - targets[p].floor();
+            let by_fraction = |a: &usize, b: &usize| frac(*b).total_cmp(&frac(*a)).then(a.cmp(b));
+            let mut order: Vec<usize> = (0..m).filter(|&p| cap.is_none_or(|c| counts[p] < c)).collect();
+            let take = (left as usize).min(order.len());
+            if take < order.len() {
+                order.select_nth_unstable_by(take, by_fraction);
             }
-            if cap.is_none_or(|c| counts[p] < c) {
+            for &p in &order[..take] {
                 counts[p] += 1;
-                left -= 1;
+            }
+            left -= take as u64;
+            // A second round (only under a cap) must not favour the same
+            // pixels' fractions again: from here on shares are integral.
+            for p in 0..m {
+                targets[p] = counts[p] as f64;
             }
         }
     }

@@ -105,6 +105,7 @@ pub fn variance_density(input: &InitialRender, cfg: VarianceConfig) -> Vec<f32> 
 fn box4(values: &[f32], width: u32, height: u32) -> Vec<f32> {
     let (w, h) = (width as i64, height as i64);
     (0..values.len())
+        .into_par_iter()
         .map(|i| {
             let (x, y) = (i as i64 % w, i as i64 / w);
             let (mut sum, mut n) = (0.0f64, 0.0f64);
