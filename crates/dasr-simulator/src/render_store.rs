@@ -72,6 +72,7 @@ pub fn render_view(
         format_version: FORMAT_VERSION,
         view: spec.view.clone(),
         config_key: spec.config_key.clone(),
+        renderer_version: dasr_render::RENDERER_VERSION.to_string(),
         width: settings.width,
         height: settings.height,
         layout,

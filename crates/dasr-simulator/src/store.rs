@@ -90,6 +90,9 @@ pub struct ViewManifest {
     /// Key of the configuration that produced it (scene generator, renderer
     /// version, settings); views of different keys are never mixed.
     pub config_key: String,
+    /// [`dasr_render::RENDERER_VERSION`] of the renderer that wrote it.
+    #[serde(default)]
+    pub renderer_version: String,
     /// Image width.
     pub width: u32,
     /// Image height.

@@ -64,6 +64,7 @@ fn tagged_store(w: u32, h: u32, levels: u32, alternatives: u32) -> PowerOfTwoRen
             format_version: FORMAT_VERSION,
             view: "test/tagged".into(),
             config_key: "key".into(),
+            renderer_version: "test".into(),
             width: w,
             height: h,
             layout,
