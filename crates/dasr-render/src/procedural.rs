@@ -105,6 +105,23 @@ pub struct GeneratorFlags {
     pub max_objects: u32,
 }
 
+impl GeneratorFlags {
+    /// Every effect forced on, the given lighting and object limit.
+    pub fn all_on(lighting: Lighting, max_objects: u32) -> Self {
+        let on = Effect::On;
+        GeneratorFlags {
+            glossy: on,
+            glass: on,
+            depth_of_field: on,
+            motion_blur: on,
+            textures: on,
+            thin_structures: on,
+            lighting,
+            max_objects,
+        }
+    }
+}
+
 impl Default for GeneratorFlags {
     fn default() -> Self {
         GeneratorFlags {

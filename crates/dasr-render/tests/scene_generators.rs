@@ -105,16 +105,7 @@ fn generated_scenes_are_valid_and_lit() {
         assert!(s.triangles > 12 && s.triangles < 100_000, "seed {seed}: {} triangles", s.triangles);
     }
     // Everything on at once, and everything off, still valid.
-    let all = GeneratorFlags {
-        glossy: Effect::On,
-        glass: Effect::On,
-        depth_of_field: Effect::On,
-        motion_blur: Effect::On,
-        textures: Effect::On,
-        thin_structures: Effect::On,
-        lighting: Lighting::Windows,
-        max_objects: 12,
-    };
+    let all = GeneratorFlags::all_on(Lighting::Windows, 12);
     let none = GeneratorFlags {
         glossy: Effect::Off,
         glass: Effect::Off,

@@ -17,7 +17,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dasr_render::procedural::{generate_scene, Effect, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::procedural::{generate_scene, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS};
 use dasr_render::render::Renderer;
 use dasr_render::render::{PreparedScene, RenderSettings};
 use dasr_render::{showcase, Scene};
@@ -234,16 +234,7 @@ pub fn debug_hash(value: &impl std::fmt::Debug) -> u64 {
 /// changes it, so the dataset key follows the code without anyone having to
 /// remember to bump [`dasr_render::RENDERER_VERSION`].
 pub fn renderer_fingerprint() -> Result<u64> {
-    let on = GeneratorFlags {
-        glossy: Effect::On,
-        glass: Effect::On,
-        depth_of_field: Effect::On,
-        motion_blur: Effect::On,
-        textures: Effect::On,
-        thin_structures: Effect::On,
-        lighting: Lighting::Windows,
-        max_objects: 4,
-    };
+    let on = GeneratorFlags::all_on(Lighting::Windows, 4);
     let mut h = 0u64;
     for scene in [showcase::cornell_box(), generate_scene(1, &on)] {
         let prepared = PreparedScene::new(&scene)?;
