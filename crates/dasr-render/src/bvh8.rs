@@ -402,6 +402,201 @@ impl Bvh8 {
     }
 }
 
+/// Eight triangles, structure-of-arrays, for one 256-bit test. Unused
+/// lanes are all zero (determinant 0: never hit).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Pack8 {
+    v0: [[f32; 8]; 3],
+    e1: [[f32; 8]; 3],
+    e2: [[f32; 8]; 3],
+    ng: [[f32; 8]; 3],
+}
+
+/// The largest group that [`TriSoup`] tests by brute force instead of
+/// traversing a BVH (measured on the Cornell box's 36 triangles).
+pub(crate) const SOUP_MAX_TRIANGLES: usize = 64;
+
+/// Every triangle of a small group, tested all at once 8 lanes at a time
+/// (AVX2 arithmetic, AVX-512VL masks, 256-bit registers) instead of
+/// traversing a tree: for a few dozen triangles that is a handful of
+/// branch-free vector blocks, cheaper than a node visit plus the leaves
+/// behind it. Triangle `i` (in the order given) is lane `i % 8` of pack
+/// `i / 8`; per lane the arithmetic is [`IsectTri::intersect`]'s (up to
+/// the order of the dot products' additions, so to rounding).
+#[derive(Clone, Debug)]
+pub(crate) struct TriSoup {
+    packs: Vec<Pack8>,
+}
+
+impl TriSoup {
+    /// A soup of `tris`, or `None` when brute force is not available (no
+    /// AVX-512VL in this build) or the group is too large to pay off.
+    pub(crate) fn new(tris: &[IsectTri]) -> Option<TriSoup> {
+        if !cfg!(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))
+            || tris.len() > SOUP_MAX_TRIANGLES
+        {
+            return None;
+        }
+        let mut packs = Vec::new();
+        for chunk in tris.chunks(8) {
+            let mut p = Pack8 { v0: [[0.0; 8]; 3], e1: [[0.0; 8]; 3], e2: [[0.0; 8]; 3], ng: [[0.0; 8]; 3] };
+            for (lane, t) in chunk.iter().enumerate() {
+                for a in 0..3 {
+                    p.v0[a][lane] = t.v0[a];
+                    p.e1[a][lane] = t.e1[a];
+                    p.e2[a][lane] = t.e2[a];
+                    p.ng[a][lane] = t.ng[a];
+                }
+            }
+            packs.push(p);
+        }
+        Some(TriSoup { packs })
+    }
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+mod soup_simd {
+    use std::arch::x86_64::*;
+
+    use glam::Vec3A;
+
+    use super::{Pack8, TriSoup};
+
+    /// The ray's components, broadcast once for all packs.
+    struct Ray8 {
+        o: [__m256; 3],
+        d: [__m256; 3],
+    }
+
+    /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
+    /// (hit mask, t·|det|, u·|det|, v·|det|, |det|) — `TriPack::lanes` 8-wide.
+    #[inline(always)]
+    fn lanes(p: &Pack8, r: &Ray8, tmax: __m256) -> (u8, __m256, __m256, __m256, __m256) {
+        // SAFETY: AVX2 and AVX-512VL are enabled at compile time (the module's
+        // cfg); the loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
+        unsafe {
+            let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
+            let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
+            let cx = sub(ld(&p.v0[0]), r.o[0]);
+            let cy = sub(ld(&p.v0[1]), r.o[1]);
+            let cz = sub(ld(&p.v0[2]), r.o[2]);
+            let [dx, dy, dz] = r.d;
+            let rx = sub(mul(dy, cz), mul(dz, cy));
+            let ry = sub(mul(dz, cx), mul(dx, cz));
+            let rz = sub(mul(dx, cy), mul(dy, cx));
+            let (ngx, ngy, ngz) = (ld(&p.ng[0]), ld(&p.ng[1]), ld(&p.ng[2]));
+            let det = add(add(mul(ngx, dx), mul(ngy, dy)), mul(ngz, dz));
+            // Multiplying by copysign(1, det) is flipping the sign bit: exact.
+            let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
+            let flip = |x: __m256| _mm256_xor_ps(x, sign);
+            let adet = flip(det);
+            let dot = |a: &[[f32; 8]; 3]| add(add(mul(rx, ld(&a[0])), mul(ry, ld(&a[1]))), mul(rz, ld(&a[2])));
+            let u = flip(dot(&p.e2));
+            let v = flip(dot(&p.e1));
+            let t = flip(add(add(mul(ngx, cx), mul(ngy, cy)), mul(ngz, cz)));
+            let zero = _mm256_setzero_ps();
+            let m = _mm256_cmp_ps_mask::<_CMP_GE_OQ>(u, zero)
+                & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(v, zero)
+                & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(add(u, v), adet)
+                & _mm256_cmp_ps_mask::<_CMP_GT_OQ>(t, zero)
+                & _mm256_cmp_ps_mask::<_CMP_LT_OQ>(t, mul(adet, tmax))
+                & _mm256_cmp_ps_mask::<_CMP_GT_OQ>(adet, zero);
+            (m, t, u, v, adet)
+        }
+    }
+
+    #[inline(always)]
+    fn ray(o: Vec3A, d: Vec3A) -> Ray8 {
+        // SAFETY: AVX is enabled at compile time (the module's cfg).
+        unsafe {
+            Ray8 {
+                o: [_mm256_set1_ps(o.x), _mm256_set1_ps(o.y), _mm256_set1_ps(o.z)],
+                d: [_mm256_set1_ps(d.x), _mm256_set1_ps(d.y), _mm256_set1_ps(d.z)],
+            }
+        }
+    }
+
+    impl TriSoup {
+        /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX`
+        /// for a miss.
+        #[inline(always)]
+        pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+            let r = ray(o, d);
+            // SAFETY: AVX2 and AVX-512VL are enabled at compile time (the
+            // module's cfg); the stores write whole [f32; 8] / [u32; 8] arrays.
+            unsafe {
+                let vtmax = _mm256_set1_ps(tmax);
+                let mut best_t = vtmax;
+                let mut best_u = _mm256_setzero_ps();
+                let mut best_v = _mm256_setzero_ps();
+                let mut best_i = _mm256_set1_epi32(-1);
+                let lane_ids = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+                for (pi, p) in self.packs.iter().enumerate() {
+                    // No early-out for a pack without hits: that branch is
+                    // unpredictable, the division is not on the critical path.
+                    let (m, t, u, v, adet) = lanes(p, &r, vtmax);
+                    let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
+                    let t = _mm256_mul_ps(t, inv);
+                    // Strictly nearer: on ties the earlier pack keeps the lane.
+                    let m = m & _mm256_cmp_ps_mask::<_CMP_LT_OQ>(t, best_t);
+                    best_t = _mm256_mask_mov_ps(best_t, m, t);
+                    best_u = _mm256_mask_mov_ps(best_u, m, _mm256_mul_ps(u, inv));
+                    best_v = _mm256_mask_mov_ps(best_v, m, _mm256_mul_ps(v, inv));
+                    let ids = _mm256_add_epi32(lane_ids, _mm256_set1_epi32(8 * pi as i32));
+                    best_i = _mm256_mask_mov_epi32(best_i, m, ids);
+                }
+                let hit = _mm256_cmpneq_epi32_mask(best_i, _mm256_set1_epi32(-1));
+                if hit == 0 {
+                    return (tmax, u32::MAX, 0.0, 0.0);
+                }
+                // Horizontal minimum over the lanes that hit, in every lane.
+                let x = _mm256_mask_mov_ps(_mm256_set1_ps(f32::INFINITY), hit, best_t);
+                let x = _mm256_min_ps(x, _mm256_permute2f128_ps::<1>(x, x));
+                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b01_00_11_10>(x, x));
+                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b10_11_00_01>(x, x));
+                let at_min = hit & _mm256_cmp_ps_mask::<_CMP_EQ_OQ>(best_t, x);
+                // Of equally near hits the lowest lane wins (each lane keeps its
+                // earliest pack): a pure function of the ray, like the rest.
+                let lane = at_min.trailing_zeros() as usize;
+                let mut ts = [0.0f32; 8];
+                let mut us = [0.0f32; 8];
+                let mut vs = [0.0f32; 8];
+                let mut ids = [0u32; 8];
+                _mm256_storeu_ps(ts.as_mut_ptr(), best_t);
+                _mm256_storeu_ps(us.as_mut_ptr(), best_u);
+                _mm256_storeu_ps(vs.as_mut_ptr(), best_v);
+                _mm256_storeu_si256(ids.as_mut_ptr().cast(), best_i);
+                (ts[lane], ids[lane], us[lane], vs[lane])
+            }
+        }
+
+        /// True when some triangle is hit in (0, tmax).
+        #[inline(always)]
+        pub(crate) fn occluded(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
+            let r = ray(o, d);
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
+            let vtmax = unsafe { _mm256_set1_ps(tmax) };
+            // One branch at the end rather than an unpredictable one per pack.
+            self.packs.iter().fold(0u8, |m, p| m | lanes(p, &r, vtmax).0) != 0
+        }
+    }
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+impl TriSoup {
+    // Never constructed without AVX-512VL (`TriSoup::new` returns `None`).
+    #[inline(always)]
+    pub(crate) fn closest(&self, _o: Vec3A, _d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+        (tmax, u32::MAX, 0.0, 0.0)
+    }
+
+    #[inline(always)]
+    pub(crate) fn occluded(&self, _o: Vec3A, _d: Vec3A, _tmax: f32) -> bool {
+        false
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -468,5 +663,52 @@ mod tests {
                 }
             }
         }
+    }
+    #[test]
+    fn triangle_soup_matches_the_scalar_test() {
+        let mut rng = crate::sampler::SampleStream::new(13, 0, 0);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        let mut hits = 0;
+        for round in 0..400 {
+            let count = 1 + round % SOUP_MAX_TRIANGLES;
+            let mut tris: Vec<IsectTri> = (0..count)
+                .map(|_| {
+                    let c = glam::Vec3::new(r(), r(), r());
+                    IsectTri::new(c, c + glam::Vec3::new(r(), r(), r()), c + glam::Vec3::new(r(), r(), r()))
+                })
+                .collect();
+            // A duplicate: an exact tie, which either copy may win.
+            if count > 3 {
+                tris[count - 1] = tris[1];
+            }
+            let Some(soup) = TriSoup::new(&tris) else { return };
+            for _ in 0..20 {
+                let o = Vec3A::new(r(), r(), r()) * 3.0;
+                let d = (Vec3A::new(r(), r(), r()) - o).normalize_or(Vec3A::X);
+                let tmax = if r() > 0.5 { f32::INFINITY } else { 1.0 + 3.0 * r().abs() };
+                let mut scalar: Option<(f32, u32, f32, f32)> = None;
+                for (i, t) in tris.iter().enumerate() {
+                    if let Some((th, u, v)) = t.intersect(o, d, tmax) {
+                        if scalar.is_none_or(|s| th < s.0) {
+                            scalar = Some((th, i as u32, u, v));
+                        }
+                    }
+                }
+                let got = soup.closest(o, d, tmax);
+                assert_eq!(soup.occluded(o, d, tmax), scalar.is_some());
+                match scalar {
+                    Some(s) => {
+                        hits += 1;
+                        // Equal up to the rounding of glam's dot products' order.
+                        let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * a.abs().max(1.0);
+                        assert!(close(s.0, got.0) && close(s.2, got.2) && close(s.3, got.3), "{s:?} vs {got:?}");
+                        let dup = |i: u32| count > 3 && (i == 1 || i as usize == count - 1);
+                        assert!(s.1 == got.1 || (dup(s.1) && dup(got.1)), "{s:?} vs {got:?}");
+                    }
+                    None => assert_eq!(got.1, u32::MAX),
+                }
+            }
+        }
+        assert!(hits > 500, "{hits}");
     }
 }
