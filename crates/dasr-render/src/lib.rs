@@ -58,4 +58,4 @@ pub use textures::{ImageTexture, Texture, TextureId};
 /// Identifies the renderer's output distribution. Bump it whenever a change
 /// alters what a render of the same scene and seed produces (sampler,
 /// integrator, materials), so stored datasets keyed by it are re-rendered.
-pub const RENDERER_VERSION: &str = "dasr-render 0.1.0/1";
+pub const RENDERER_VERSION: &str = "dasr-render 0.1.0/2";

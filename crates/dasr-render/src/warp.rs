@@ -3,7 +3,7 @@
 //! directions or points from two uniform numbers through these, so each warp
 //! and its pdf live in one place and are tested once.
 
-use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, FRAC_PI_4, PI};
+use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
 
 use glam::{Vec2, Vec3};
 
@@ -21,10 +21,28 @@ pub fn square_to_concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) =
-        if o.x.abs() > o.y.abs() { (o.x, FRAC_PI_4 * (o.y / o.x)) } else { (o.y, FRAC_PI_2 - FRAC_PI_4 * (o.x / o.y)) };
-    let (s, c) = theta.sin_cos();
-    Vec2::new(r * c, r * s)
+    // θ = φ or π/2 − φ with |φ| ≤ π/4; cos(π/2 − φ) = sin φ, so one
+    // short polynomial pair replaces a libm call.
+    let wide = o.x.abs() > o.y.abs();
+    let (r, ratio) = if wide { (o.x, o.y / o.x) } else { (o.y, o.x / o.y) };
+    let (s, c) = sin_cos_quarter(FRAC_PI_4 * ratio);
+    if wide {
+        Vec2::new(r * c, r * s)
+    } else {
+        Vec2::new(r * s, r * c)
+    }
+}
+
+/// `(sin x, cos x)` for |x| ≤ π/4 by Taylor polynomials of degree 9 and 10,
+/// whose truncation errors there (< 2e-9 and < 2e-10) are far below f32
+/// rounding; tested against `f32::sin_cos`.
+#[inline(always)]
+pub fn sin_cos_quarter(x: f32) -> (f32, f32) {
+    let x2 = x * x;
+    let s = x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
+    let c =
+        1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
+    (s, c)
 }
 
 /// Cosine-weighted direction on the hemisphere around +z (Malley's method).
@@ -58,4 +76,39 @@ pub fn square_to_uniform_hemisphere(u: Vec2) -> Vec3 {
     let r = (1.0 - z * z).max(0.0).sqrt();
     let (s, c) = (2.0 * PI * u.y).sin_cos();
     Vec3::new(r * c, r * s, z)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f32::consts::FRAC_PI_2;
+
+    use super::*;
+
+    #[test]
+    fn quarter_sin_cos_matches_libm() {
+        for i in 0..=20_000 {
+            let x = FRAC_PI_4 * (i as f32 / 10_000.0 - 1.0);
+            let (s, c) = sin_cos_quarter(x);
+            let (rs, rc) = x.sin_cos();
+            assert!((s - rs).abs() <= 2.5e-7 && (c - rc).abs() <= 2.5e-7, "{x}: {s} {c} vs {rs} {rc}");
+        }
+    }
+
+    #[test]
+    fn concentric_disk_matches_the_trigonometric_map() {
+        for i in 0..200 {
+            for j in 0..200 {
+                let u = Vec2::new(i as f32 / 200.0 + 1e-3, j as f32 / 200.0 + 2e-3);
+                let o = 2.0 * u - Vec2::ONE;
+                let (r, theta) = if o.x.abs() > o.y.abs() {
+                    (o.x, FRAC_PI_4 * (o.y / o.x))
+                } else {
+                    (o.y, FRAC_PI_2 - FRAC_PI_4 * (o.x / o.y))
+                };
+                let (s, c) = theta.sin_cos();
+                let d = square_to_concentric_disk(u);
+                assert!((d - Vec2::new(r * c, r * s)).length() < 1e-6, "{u}: {d}");
+            }
+        }
+    }
 }
