@@ -17,39 +17,50 @@ pub const UNIFORM_HEMISPHERE_PDF: f32 = 0.5 * FRAC_1_PI;
 /// low distortion, so stratification survives).
 #[inline]
 pub fn square_to_concentric_disk(u: Vec2) -> Vec2 {
+    concentric_disk_and_radius(u).0
+}
+
+/// The concentric map's point and its (signed) radius.
+#[inline(always)]
+fn concentric_disk_and_radius(u: Vec2) -> (Vec2, f32) {
     let o = 2.0 * u - Vec2::ONE;
     if o.x == 0.0 && o.y == 0.0 {
-        return Vec2::ZERO;
+        return (Vec2::ZERO, 0.0);
     }
     // θ = φ or π/2 − φ with |φ| ≤ π/4; cos(π/2 − φ) = sin φ, so one
     // short polynomial pair replaces a libm call.
     let wide = o.x.abs() > o.y.abs();
     let (r, ratio) = if wide { (o.x, o.y / o.x) } else { (o.y, o.x / o.y) };
     let (s, c) = sin_cos_quarter(FRAC_PI_4 * ratio);
-    if wide {
-        Vec2::new(r * c, r * s)
-    } else {
-        Vec2::new(r * s, r * c)
-    }
+    let d = if wide { Vec2::new(r * c, r * s) } else { Vec2::new(r * s, r * c) };
+    (d, r)
 }
 
 /// `(sin x, cos x)` for |x| ≤ π/4 by Taylor polynomials of degree 9 and 10,
 /// whose truncation errors there (< 2e-9 and < 2e-10) are far below f32
-/// rounding; tested against `f32::sin_cos`.
+/// rounding; tested against `f32::sin_cos`. Horner steps are fused
+/// multiply-adds (one rounding each, half the latency).
 #[inline(always)]
 pub fn sin_cos_quarter(x: f32) -> (f32, f32) {
     let x2 = x * x;
-    let s = x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
-    let c =
-        1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
+    let s = (1.0 / 362_880.0f32).mul_add(x2, -1.0 / 5040.0).mul_add(x2, 1.0 / 120.0).mul_add(x2, -1.0 / 6.0);
+    let s = (s * x2).mul_add(x, x);
+    let c = (-1.0 / 3_628_800.0f32)
+        .mul_add(x2, 1.0 / 40_320.0)
+        .mul_add(x2, -1.0 / 720.0)
+        .mul_add(x2, 1.0 / 24.0)
+        .mul_add(x2, -0.5)
+        .mul_add(x2, 1.0);
     (s, c)
 }
 
 /// Cosine-weighted direction on the hemisphere around +z (Malley's method).
+/// The height comes from the disk radius (x² + y² = r² up to rounding), so
+/// its square root runs alongside the angle's polynomials.
 #[inline]
 pub fn square_to_cosine_hemisphere(u: Vec2) -> Vec3 {
-    let d = square_to_concentric_disk(u);
-    let z = (1.0 - d.x * d.x - d.y * d.y).max(0.0).sqrt();
+    let (d, r) = concentric_disk_and_radius(u);
+    let z = (1.0 - r * r).max(0.0).sqrt();
     Vec3::new(d.x, d.y, z)
 }
 
@@ -91,6 +102,16 @@ mod tests {
             let (s, c) = sin_cos_quarter(x);
             let (rs, rc) = x.sin_cos();
             assert!((s - rs).abs() <= 2.5e-7 && (c - rc).abs() <= 2.5e-7, "{x}: {s} {c} vs {rs} {rc}");
+        }
+    }
+
+    #[test]
+    fn cosine_hemisphere_directions_are_unit() {
+        for i in 0..100 {
+            for j in 0..100 {
+                let w = square_to_cosine_hemisphere(Vec2::new(i as f32 / 100.0, j as f32 / 100.0 + 1e-3));
+                assert!((w.length() - 1.0).abs() < 1e-6 && w.z >= 0.0, "{w}");
+            }
         }
     }
 
