@@ -375,7 +375,7 @@ impl SceneAccel {
     }
 
     /// World-space shading inputs at a hit of the ray `origin + t dir` at `time`.
-    #[inline]
+    #[inline(always)]
     pub fn surface(&self, hit: &Hit, origin: Vec3, dir: Vec3, time: f32) -> SurfacePoint {
         let p = origin + dir * hit.t;
         let (shade, xf) = if hit.group == 0 {

@@ -206,7 +206,7 @@ impl LightSampler {
     /// Samples a light as seen from `p`: `u_select` picks the light, `u` the
     /// point on it. `None` when the sample carries no light (a triangle seen
     /// from behind, a zero pdf).
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, p: Vec3, u_select: f32, u: Vec2) -> Option<LightSample> {
         if self.table.is_empty() {
             return None;
