@@ -418,7 +418,7 @@ struct Pack8 {
 pub(crate) const SOUP_MAX_TRIANGLES: usize = 64;
 
 /// Every triangle of a small group, tested all at once 8 lanes at a time
-/// (AVX2 arithmetic, AVX-512VL masks, 256-bit registers) instead of
+/// (AVX2, 256-bit registers) instead of
 /// traversing a tree: for a few dozen triangles that is a handful of
 /// branch-free vector blocks, cheaper than a node visit plus the leaves
 /// behind it. Triangle `i` (in the order given) is lane `i % 8` of pack
@@ -431,11 +431,9 @@ pub(crate) struct TriSoup {
 
 impl TriSoup {
     /// A soup of `tris`, or `None` when brute force is not available (no
-    /// AVX-512VL in this build) or the group is too large to pay off.
+    /// AVX2 in this build) or the group is too large to pay off.
     pub(crate) fn new(tris: &[IsectTri]) -> Option<TriSoup> {
-        if !cfg!(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))
-            || tris.len() > SOUP_MAX_TRIANGLES
-        {
+        if !cfg!(all(target_arch = "x86_64", target_feature = "avx2")) || tris.len() > SOUP_MAX_TRIANGLES {
             return None;
         }
         let mut packs = Vec::new();
@@ -455,7 +453,7 @@ impl TriSoup {
     }
 }
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 mod soup_simd {
     use std::arch::x86_64::*;
 
@@ -471,13 +469,14 @@ mod soup_simd {
 
     /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
     /// (hit mask, t·|det|, u·|det|, v·|det|, |det|) — `TriPack::lanes` 8-wide.
+    /// The mask is all-ones in lanes that hit.
     #[inline(always)]
-    fn lanes(p: &Pack8, r: &Ray8, tmax: __m256) -> (u8, __m256, __m256, __m256, __m256) {
-        // SAFETY: AVX2 and AVX-512VL are enabled at compile time (the module's
-        // cfg); the loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
+    fn lanes(p: &Pack8, r: &Ray8, tmax: __m256) -> (__m256, __m256, __m256, __m256, __m256) {
+        // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
+        // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
         unsafe {
             let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
-            let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
+            let (mul, sub, add, and) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps, _mm256_and_ps);
             let cx = sub(ld(&p.v0[0]), r.o[0]);
             let cy = sub(ld(&p.v0[1]), r.o[1]);
             let cz = sub(ld(&p.v0[2]), r.o[2]);
@@ -488,7 +487,7 @@ mod soup_simd {
             let (ngx, ngy, ngz) = (ld(&p.ng[0]), ld(&p.ng[1]), ld(&p.ng[2]));
             let det = add(add(mul(ngx, dx), mul(ngy, dy)), mul(ngz, dz));
             // Multiplying by copysign(1, det) is flipping the sign bit: exact.
-            let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
+            let sign = and(det, _mm256_set1_ps(-0.0));
             let flip = |x: __m256| _mm256_xor_ps(x, sign);
             let adet = flip(det);
             let dot = |a: &[[f32; 8]; 3]| add(add(mul(rx, ld(&a[0])), mul(ry, ld(&a[1]))), mul(rz, ld(&a[2])));
@@ -496,12 +495,16 @@ mod soup_simd {
             let v = flip(dot(&p.e1));
             let t = flip(add(add(mul(ngx, cx), mul(ngy, cy)), mul(ngz, cz)));
             let zero = _mm256_setzero_ps();
-            let m = _mm256_cmp_ps_mask::<_CMP_GE_OQ>(u, zero)
-                & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(v, zero)
-                & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(add(u, v), adet)
-                & _mm256_cmp_ps_mask::<_CMP_GT_OQ>(t, zero)
-                & _mm256_cmp_ps_mask::<_CMP_LT_OQ>(t, mul(adet, tmax))
-                & _mm256_cmp_ps_mask::<_CMP_GT_OQ>(adet, zero);
+            let m = and(
+                and(
+                    and(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(add(u, v), adet),
+                ),
+                and(
+                    and(_mm256_cmp_ps::<_CMP_GT_OQ>(t, zero), _mm256_cmp_ps::<_CMP_LT_OQ>(t, mul(adet, tmax))),
+                    _mm256_cmp_ps::<_CMP_GT_OQ>(adet, zero),
+                ),
+            );
             (m, t, u, v, adet)
         }
     }
@@ -523,14 +526,15 @@ mod soup_simd {
         #[inline(always)]
         pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
             let r = ray(o, d);
-            // SAFETY: AVX2 and AVX-512VL are enabled at compile time (the
-            // module's cfg); the stores write whole [f32; 8] / [u32; 8] arrays.
+            // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
+            // stores write whole [f32; 8] / [u32; 8] arrays.
             unsafe {
                 let vtmax = _mm256_set1_ps(tmax);
                 let mut best_t = vtmax;
                 let mut best_u = _mm256_setzero_ps();
                 let mut best_v = _mm256_setzero_ps();
-                let mut best_i = _mm256_set1_epi32(-1);
+                let mut best_i = _mm256_setzero_si256();
+                let mut hit = _mm256_setzero_ps();
                 let lane_ids = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
                 for (pi, p) in self.packs.iter().enumerate() {
                     // No early-out for a pack without hits: that branch is
@@ -539,23 +543,24 @@ mod soup_simd {
                     let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
                     let t = _mm256_mul_ps(t, inv);
                     // Strictly nearer: on ties the earlier pack keeps the lane.
-                    let m = m & _mm256_cmp_ps_mask::<_CMP_LT_OQ>(t, best_t);
-                    best_t = _mm256_mask_mov_ps(best_t, m, t);
-                    best_u = _mm256_mask_mov_ps(best_u, m, _mm256_mul_ps(u, inv));
-                    best_v = _mm256_mask_mov_ps(best_v, m, _mm256_mul_ps(v, inv));
+                    let m = _mm256_and_ps(m, _mm256_cmp_ps::<_CMP_LT_OQ>(t, best_t));
+                    hit = _mm256_or_ps(hit, m);
+                    best_t = _mm256_blendv_ps(best_t, t, m);
+                    best_u = _mm256_blendv_ps(best_u, _mm256_mul_ps(u, inv), m);
+                    best_v = _mm256_blendv_ps(best_v, _mm256_mul_ps(v, inv), m);
                     let ids = _mm256_add_epi32(lane_ids, _mm256_set1_epi32(8 * pi as i32));
-                    best_i = _mm256_mask_mov_epi32(best_i, m, ids);
+                    best_i =
+                        _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(best_i), _mm256_castsi256_ps(ids), m));
                 }
-                let hit = _mm256_cmpneq_epi32_mask(best_i, _mm256_set1_epi32(-1));
-                if hit == 0 {
+                if _mm256_movemask_ps(hit) == 0 {
                     return (tmax, u32::MAX, 0.0, 0.0);
                 }
                 // Horizontal minimum over the lanes that hit, in every lane.
-                let x = _mm256_mask_mov_ps(_mm256_set1_ps(f32::INFINITY), hit, best_t);
+                let x = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), best_t, hit);
                 let x = _mm256_min_ps(x, _mm256_permute2f128_ps::<1>(x, x));
                 let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b01_00_11_10>(x, x));
                 let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b10_11_00_01>(x, x));
-                let at_min = hit & _mm256_cmp_ps_mask::<_CMP_EQ_OQ>(best_t, x);
+                let at_min = _mm256_movemask_ps(_mm256_and_ps(hit, _mm256_cmp_ps::<_CMP_EQ_OQ>(best_t, x)));
                 // Of equally near hits the lowest lane wins (each lane keeps its
                 // earliest pack): a pure function of the ray, like the rest.
                 let lane = at_min.trailing_zeros() as usize;
@@ -575,17 +580,20 @@ mod soup_simd {
         #[inline(always)]
         pub(crate) fn occluded(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
             let r = ray(o, d);
-            // SAFETY: AVX is enabled at compile time (the module's cfg).
-            let vtmax = unsafe { _mm256_set1_ps(tmax) };
-            // One branch at the end rather than an unpredictable one per pack.
-            self.packs.iter().fold(0u8, |m, p| m | lanes(p, &r, vtmax).0) != 0
+            // SAFETY: AVX2 is enabled at compile time (the module's cfg).
+            unsafe {
+                let vtmax = _mm256_set1_ps(tmax);
+                // One branch at the end rather than an unpredictable one per pack.
+                let m = self.packs.iter().fold(_mm256_setzero_ps(), |m, p| _mm256_or_ps(m, lanes(p, &r, vtmax).0));
+                _mm256_movemask_ps(m) != 0
+            }
         }
     }
 }
 
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
 impl TriSoup {
-    // Never constructed without AVX-512VL (`TriSoup::new` returns `None`).
+    // Never constructed without AVX2 (`TriSoup::new` returns `None`).
     #[inline(always)]
     pub(crate) fn closest(&self, _o: Vec3A, _d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
         (tmax, u32::MAX, 0.0, 0.0)
