@@ -2,17 +2,9 @@
 use dasr_nn::conv::*;
 use std::time::Instant;
 
-fn cpu_ns() -> u64 {
-    // CPU time of the whole process (all threads), from /proc/self/stat utime+stime is too coarse; use schedstat sum over tasks.
-    let mut total = 0;
-    for e in std::fs::read_dir("/proc/self/task").unwrap() {
-        let p = e.unwrap().path().join("schedstat");
-        if let Ok(s) = std::fs::read_to_string(p) {
-            total += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
-        }
-    }
-    total
-}
+#[path = "support/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::cpu_ns;
 
 fn main() {
     let s = ConvShape { n: 6, cin: 32, cout: 32, h: 128, w: 128 };

@@ -1,15 +1,9 @@
 //! Inference timing of the paper denoiser on one 256x256 image (wall and CPU time).
 use dasr_nn::prelude::*;
 use dfdx::prelude::*;
-fn cpu_ns() -> u64 {
-    let mut total = 0;
-    for e in std::fs::read_dir("/proc/self/task").unwrap() {
-        if let Ok(s) = std::fs::read_to_string(e.unwrap().path().join("schedstat")) {
-            total += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
-        }
-    }
-    total
-}
+#[path = "support/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::cpu_ns;
 fn main() {
     dasr_nn::allocator::keep_freed_memory();
     let dev = Cpu::default();

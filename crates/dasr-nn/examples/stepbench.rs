@@ -3,15 +3,9 @@ use dasr_nn::architecture::*;
 use dasr_nn::unet::*;
 use dfdx::prelude::*;
 use std::time::Instant;
-fn cpu_ns() -> u64 {
-    let mut total = 0;
-    for e in std::fs::read_dir("/proc/self/task").unwrap() {
-        if let Ok(s) = std::fs::read_to_string(e.unwrap().path().join("schedstat")) {
-            total += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
-        }
-    }
-    total
-}
+#[path = "support/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::cpu_ns;
 fn main() {
     let size: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(64);
     if std::env::var_os("NO_MALLOPT").is_none() {

@@ -74,6 +74,30 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
     }
 }
 
+/// Weight of emission found by a BSDF-sampled ray (the environment, or an
+/// emitter): 1 after a delta bounce or for an emitter light sampling cannot
+/// pick; otherwise 0 when the strategy ignores BSDF hits, 1 when it has no
+/// light sampling, and the power heuristic against `light_pdf()` for MIS.
+#[inline(always)]
+fn bsdf_hit_weight(
+    prev_delta: bool,
+    light_sampleable: bool,
+    use_nee: bool,
+    use_bsdf_hits: bool,
+    prev_pdf: f32,
+    light_pdf: impl FnOnce() -> f32,
+) -> f32 {
+    if prev_delta || !light_sampleable {
+        1.0
+    } else if !use_bsdf_hits {
+        0.0
+    } else if !use_nee {
+        1.0
+    } else {
+        power_heuristic(prev_pdf, light_pdf())
+    }
+}
+
 /// One sample's result.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PathSample {
@@ -136,15 +160,9 @@ impl PathTracer<'_> {
             let Some(hit) = accel.intersect::<MOTION>(o, d, f32::INFINITY, time) else {
                 if let Some(env) = &scene.environment {
                     let le = env.eval(d);
-                    let w = if prev_delta {
-                        1.0
-                    } else if !use_bsdf_hits {
-                        0.0
-                    } else if !use_nee {
-                        1.0
-                    } else {
-                        power_heuristic(prev_pdf, lights.environment_pdf(d))
-                    };
+                    let w = bsdf_hit_weight(prev_delta, true, use_nee, use_bsdf_hits, prev_pdf, || {
+                        lights.environment_pdf(d)
+                    });
                     l += beta * le * w;
                     if depth == 1 {
                         out.aux.albedo = le.clamp(Vec3::ZERO, Vec3::ONE);
@@ -161,15 +179,9 @@ impl PathTracer<'_> {
             let front = sp.ng.dot(wo_world) > 0.0;
 
             if mat.emissive && front {
-                let w = if prev_delta || sp.light == NO_LIGHT {
-                    1.0
-                } else if !use_bsdf_hits {
-                    0.0
-                } else if !use_nee {
-                    1.0
-                } else {
-                    power_heuristic(prev_pdf, lights.triangle_pdf(sp.light, prev_p, sp.p, d))
-                };
+                let w = bsdf_hit_weight(prev_delta, sp.light != NO_LIGHT, use_nee, use_bsdf_hits, prev_pdf, || {
+                    lights.triangle_pdf(sp.light, prev_p, sp.p, d)
+                });
                 l += beta * mat.emission * w;
             }
 

@@ -39,7 +39,7 @@ fn the_renderer_fingerprint_is_deterministic() {
 }
 
 #[test]
-fn shards_partition_the_views() {
+fn shard_specs_parse_and_reject_bad_ones() {
     assert_eq!(Shard::parse("1/3"), Some(Shard { index: 1, count: 3 }));
     assert_eq!(Shard::parse("3/3"), None);
     assert_eq!(Shard::parse("0/0"), None);
