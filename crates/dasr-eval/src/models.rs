@@ -1,0 +1,367 @@
+//! The trained networks of one profile, read from `models/<profile>/`: the sampling map
+//! and the four denoisers (one per sampling strategy), whichever architecture they were
+//! trained with (the CPU variants or the paper's), detected from each file's
+//! `architecture` metadata.
+//!
+//! Layout (written by the trainer): `sampling-map.safetensors`, `denoiser-ours`,
+//! `denoiser-uniform`, `denoiser-variance`, `denoiser-sure` (`.safetensors`), each with a
+//! `<name>.manifest.json` beside it describing its training.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use dasr_nn::{
+    Architecture, CpuDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig,
+    SamplingMapNetwork, Tensor4,
+};
+use dasr_simulator::PlanarImage;
+use dfdx::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EvalError, Result};
+use crate::method::Method;
+use crate::rgb::RgbImage;
+
+/// File stem of the sampling-map network.
+pub const SAMPLING_MAP_FILE: &str = "sampling-map";
+
+/// File stem of the denoiser trained for `method`'s inputs.
+pub fn denoiser_file(method: Method) -> &'static str {
+    match method {
+        Method::Ours => "denoiser-ours",
+        Method::Uniform => "denoiser-uniform",
+        Method::Variance => "denoiser-variance",
+        Method::Sure => "denoiser-sure",
+    }
+}
+
+/// The training record beside a weight file (`<name>.manifest.json`). Fields the trainer
+/// did not write are `None`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ModelManifest {
+    /// Which network (`sampling-map`, `denoiser-ours`, ...).
+    #[serde(default)]
+    pub network: Option<String>,
+    /// The dataset profile it was trained on.
+    #[serde(default)]
+    pub profile: Option<String>,
+    /// Architecture name.
+    #[serde(default)]
+    pub architecture: Option<String>,
+    /// The dataset's configuration key.
+    #[serde(default)]
+    pub dataset_key: Option<String>,
+    /// Training iterations.
+    #[serde(default)]
+    pub iterations: Option<u64>,
+    /// Training loss at the end.
+    #[serde(default)]
+    pub final_train_loss: Option<f64>,
+    /// Validation loss at the end.
+    #[serde(default)]
+    pub final_validation_loss: Option<f64>,
+    /// Training wall time.
+    #[serde(default)]
+    pub wall_seconds: Option<f64>,
+    /// Git commit of the trainer.
+    #[serde(default)]
+    pub commit: Option<String>,
+}
+
+impl ModelManifest {
+    /// Reads the manifest beside `weights` (`None` if there is none).
+    pub fn read_beside(weights: &Path) -> Result<Option<ModelManifest>> {
+        let path = manifest_path(weights);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| EvalError::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| EvalError::Format { path, message: format!("not a model manifest: {e}") })
+    }
+}
+
+/// `DIR/name.safetensors` → `DIR/name.manifest.json`.
+pub fn manifest_path(weights: &Path) -> PathBuf {
+    let stem = weights.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    weights.with_file_name(format!("{stem}.manifest.json"))
+}
+
+/// The `architecture` metadata of a safetensors weight file, reading only its header.
+pub fn read_architecture(path: &Path) -> Result<String> {
+    if !path.exists() {
+        return Err(EvalError::MissingWeights { path: path.into() });
+    }
+    let bad = |m: String| EvalError::Format { path: path.into(), message: m };
+    let mut f = std::fs::File::open(path).map_err(|e| EvalError::io(path, e))?;
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len).map_err(|_| bad("too short for a safetensors header".into()))?;
+    let len = u64::from_le_bytes(len);
+    let size = f.metadata().map_err(|e| EvalError::io(path, e))?.len();
+    if len > size.saturating_sub(8) || len > 100_000_000 {
+        return Err(bad(format!("safetensors header of {len} bytes in a {size}-byte file")));
+    }
+    let mut header = vec![0u8; len as usize];
+    f.read_exact(&mut header).map_err(|e| EvalError::io(path, e))?;
+    let json: serde_json::Value =
+        serde_json::from_slice(&header).map_err(|e| bad(format!("safetensors header is not JSON: {e}")))?;
+    json.get("__metadata__")
+        .and_then(|m| m.get("architecture"))
+        .and_then(|a| a.as_str())
+        .map(str::to_string)
+        .ok_or_else(|| bad("safetensors metadata has no `architecture`".into()))
+}
+
+fn tensor_of(dev: &Cpu, input: &PlanarImage) -> Result<Tensor4> {
+    let (h, w) = (input.height as usize, input.width as usize);
+    if input.data.len() != dasr_simulator::CHANNELS * h * w {
+        return Err(EvalError::Shape(format!("{} values for an 11-channel {w}x{h} input", input.data.len())));
+    }
+    Ok(dev.tensor_from_vec(input.data.clone(), (1, dasr_simulator::CHANNELS, h, w)))
+}
+
+fn unknown(path: &Path, found: String, a: &'static str, b: &'static str) -> EvalError {
+    EvalError::UnknownArchitecture { path: path.into(), found, expected: vec![a, b] }
+}
+
+/// A denoiser of either architecture.
+#[derive(Clone, Debug)]
+pub enum AnyDenoiser {
+    /// The CPU-sized network (default profile).
+    Cpu(Denoiser<CpuDenoiser>),
+    /// The paper's widths.
+    Paper(Denoiser<PaperDenoiser>),
+}
+
+impl AnyDenoiser {
+    /// Loads a weight file, choosing the type from its `architecture` metadata.
+    pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
+        let arch = read_architecture(path)?;
+        Ok(if arch == CpuDenoiser::NAME {
+            AnyDenoiser::Cpu(Denoiser::load(path, dev)?.0)
+        } else if arch == PaperDenoiser::NAME {
+            AnyDenoiser::Paper(Denoiser::load(path, dev)?.0)
+        } else {
+            return Err(unknown(path, arch, CpuDenoiser::NAME, PaperDenoiser::NAME));
+        })
+    }
+
+    /// The architecture's name.
+    pub fn architecture(&self) -> &'static str {
+        match self {
+            AnyDenoiser::Cpu(_) => CpuDenoiser::NAME,
+            AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
+        }
+    }
+
+    /// Denoises one 11-channel input (averaged colour and auxiliary buffers).
+    pub fn denoise(&self, input: &PlanarImage) -> Result<RgbImage> {
+        let dev = Cpu::default();
+        let x = tensor_of(&dev, input)?;
+        let y = match self {
+            AnyDenoiser::Cpu(d) => d.denoise(&x)?,
+            AnyDenoiser::Paper(d) => d.denoise(&x)?,
+        };
+        let out = RgbImage::new(input.width, input.height, y.as_vec())?;
+        out.check_finite("denoiser output")?;
+        Ok(out)
+    }
+}
+
+/// A sampling-map network of either architecture.
+#[derive(Clone, Debug)]
+pub enum AnySamplingMap {
+    /// The CPU-sized network (default profile).
+    Cpu(SamplingMapNetwork<CpuSamplingMap>),
+    /// The paper's widths.
+    Paper(SamplingMapNetwork<PaperSamplingMap>),
+}
+
+impl AnySamplingMap {
+    /// Loads a weight file, choosing the type from its `architecture` metadata.
+    pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
+        let arch = read_architecture(path)?;
+        Ok(if arch == CpuSamplingMap::NAME {
+            AnySamplingMap::Cpu(SamplingMapNetwork::load(path, dev)?.0)
+        } else if arch == PaperSamplingMap::NAME {
+            AnySamplingMap::Paper(SamplingMapNetwork::load(path, dev)?.0)
+        } else {
+            return Err(unknown(path, arch, CpuSamplingMap::NAME, PaperSamplingMap::NAME));
+        })
+    }
+
+    /// The architecture's name.
+    pub fn architecture(&self) -> &'static str {
+        match self {
+            AnySamplingMap::Cpu(_) => CpuSamplingMap::NAME,
+            AnySamplingMap::Paper(_) => PaperSamplingMap::NAME,
+        }
+    }
+
+    /// The map of additional samples (Eq. 1) for one 1-spp input, row-major.
+    pub fn sampling_map(&self, input: &PlanarImage, cfg: &SamplingMapConfig) -> Result<Vec<u32>> {
+        let dev = Cpu::default();
+        let x = tensor_of(&dev, input)?;
+        let map = match self {
+            AnySamplingMap::Cpu(n) => n.sampling_map(&x, cfg)?,
+            AnySamplingMap::Paper(n) => n.sampling_map(&x, cfg)?,
+        };
+        Ok(map.additional)
+    }
+}
+
+/// Every network of one profile.
+#[derive(Clone, Debug)]
+pub struct Models {
+    /// The directory they came from.
+    pub dir: PathBuf,
+    /// The sampling-map network.
+    pub sampling_map: AnySamplingMap,
+    /// Denoisers, in [`Method::ALL`] order.
+    denoisers: Vec<AnyDenoiser>,
+    /// The manifests (sampling map first, then the denoisers in [`Method::ALL`] order).
+    pub manifests: Vec<(String, Option<ModelManifest>)>,
+}
+
+impl Models {
+    /// Loads `DIR/sampling-map.safetensors` and the four denoisers; a missing file is an
+    /// error naming it and saying how to make it.
+    pub fn load(dir: &Path) -> Result<Models> {
+        let dev = Cpu::default();
+        let file = |stem: &str| dir.join(format!("{stem}.safetensors"));
+        let sm_path = file(SAMPLING_MAP_FILE);
+        // Check every file first, so one error lists the first missing one before any load.
+        for stem in std::iter::once(SAMPLING_MAP_FILE).chain(Method::ALL.iter().map(|&m| denoiser_file(m))) {
+            let p = file(stem);
+            if !p.exists() {
+                return Err(EvalError::MissingWeights { path: p });
+            }
+        }
+        let sampling_map = AnySamplingMap::load(&sm_path, &dev)?;
+        let mut manifests = vec![(SAMPLING_MAP_FILE.to_string(), ModelManifest::read_beside(&sm_path)?)];
+        let mut denoisers = Vec::new();
+        for &m in Method::ALL {
+            let p = file(denoiser_file(m));
+            denoisers.push(AnyDenoiser::load(&p, &dev)?);
+            manifests.push((denoiser_file(m).to_string(), ModelManifest::read_beside(&p)?));
+        }
+        Ok(Models { dir: dir.into(), sampling_map, denoisers, manifests })
+    }
+
+    /// The denoiser trained for `method`'s inputs.
+    pub fn denoiser(&self, method: Method) -> &AnyDenoiser {
+        &self.denoisers[Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL")]
+    }
+
+    /// A stable text that changes whenever any weight file does (sizes and modification
+    /// times are not used: the bytes' hash is), for cache keys.
+    pub fn fingerprint(&self) -> Result<String> {
+        let mut h: u64 = 0xCBF2_9CE4_8422_2325;
+        for stem in std::iter::once(SAMPLING_MAP_FILE).chain(Method::ALL.iter().map(|&m| denoiser_file(m))) {
+            let p = self.dir.join(format!("{stem}.safetensors"));
+            let bytes = std::fs::read(&p).map_err(|e| EvalError::io(&p, e))?;
+            for b in bytes {
+                h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
+            }
+        }
+        Ok(format!("{h:016x}"))
+    }
+
+    /// Writes freshly initialised CPU networks (seeded) into `dir`: for tests and smoke
+    /// runs before trained weights exist. Their outputs mean nothing.
+    pub fn write_untrained(dir: &Path, seed: u64) -> Result<()> {
+        let dev = Cpu::default();
+        std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
+        let norm = dasr_nn::InputNormalisation::default();
+        let training = serde_json::json!({ "untrained": true, "seed": seed });
+        SamplingMapNetwork::<CpuSamplingMap>::new(&dev, seed, norm.clone())?
+            .save(&dir.join(format!("{SAMPLING_MAP_FILE}.safetensors")), &training)?;
+        for (k, &m) in Method::ALL.iter().enumerate() {
+            Denoiser::<CpuDenoiser>::new(&dev, seed + 1 + k as u64, norm.clone())?
+                .save(&dir.join(format!("{}.safetensors", denoiser_file(m))), &training)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmpdir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("dasr-eval-models-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn loads_untrained_cpu_networks_and_detects_their_architecture() {
+        let dir = tmpdir("load");
+        Models::write_untrained(&dir, 5).unwrap();
+        let models = Models::load(&dir).unwrap();
+        assert_eq!(models.sampling_map.architecture(), CpuSamplingMap::NAME);
+        for &m in Method::ALL {
+            assert_eq!(models.denoiser(m).architecture(), CpuDenoiser::NAME);
+        }
+        assert!(models.manifests.iter().all(|(_, m)| m.is_none()));
+        // A 1-spp input gives a map of exactly 3 additional spp on average and a finite image.
+        let mut input = PlanarImage::zeros(20, 12);
+        for (i, v) in input.data.iter_mut().enumerate() {
+            *v = (i % 7) as f32 * 0.1;
+        }
+        let map = models.sampling_map.sampling_map(&input, &SamplingMapConfig::default()).unwrap();
+        assert_eq!(map.iter().sum::<u32>(), 3 * 240);
+        let out = models.denoiser(Method::Ours).denoise(&input).unwrap();
+        assert_eq!((out.width, out.height), (20, 12));
+        // Different seeds give different files, so the fingerprint follows the weights.
+        let f1 = models.fingerprint().unwrap();
+        Models::write_untrained(&dir, 6).unwrap();
+        assert_ne!(Models::load(&dir).unwrap().fingerprint().unwrap(), f1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_missing_file_names_its_path_and_the_command() {
+        let dir = tmpdir("missing");
+        Models::write_untrained(&dir, 1).unwrap();
+        std::fs::remove_file(dir.join("denoiser-sure.safetensors")).unwrap();
+        let e = Models::load(&dir).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("denoiser-sure.safetensors") && text.contains("cargo xtask train"), "{text}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_unknown_architecture_is_an_error_and_a_wrong_type_is_refused() {
+        let dir = tmpdir("arch");
+        Models::write_untrained(&dir, 1).unwrap();
+        // A denoiser file where the sampling map belongs.
+        std::fs::copy(dir.join("denoiser-ours.safetensors"), dir.join("sampling-map.safetensors")).unwrap();
+        match Models::load(&dir) {
+            Err(EvalError::UnknownArchitecture { found, .. }) => assert_eq!(found, CpuDenoiser::NAME),
+            other => panic!("expected UnknownArchitecture, got {other:?}"),
+        }
+        std::fs::write(dir.join("sampling-map.safetensors"), b"not a weight file").unwrap();
+        assert!(matches!(Models::load(&dir), Err(EvalError::Format { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn manifests_are_read_when_present() {
+        let dir = tmpdir("manifest");
+        Models::write_untrained(&dir, 1).unwrap();
+        std::fs::write(
+            dir.join("denoiser-ours.manifest.json"),
+            r#"{"network":"denoiser-ours","profile":"default","iterations":12,"final_validation_loss":0.25}"#,
+        )
+        .unwrap();
+        let models = Models::load(&dir).unwrap();
+        let m = models.manifests.iter().find(|(n, _)| n == "denoiser-ours").unwrap().1.clone().unwrap();
+        assert_eq!((m.iterations, m.final_validation_loss), (Some(12), Some(0.25)));
+        std::fs::write(dir.join("denoiser-ours.manifest.json"), "{oops").unwrap();
+        assert!(matches!(Models::load(&dir), Err(EvalError::Format { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,294 @@
+//! Table 1 from per-view results: the mean of every metric per method over the test views,
+//! the EQ uniform row, and the paper's numbers beside them; as Markdown and CSV.
+//! The headline column is the paper's rMSE (unclipped); the clipped variant sits beside it.
+
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+
+use crate::method::Method;
+use crate::metrics::Metrics;
+use crate::view::ViewResult;
+
+/// The paper's Table 1 (rMSE × 1e-3, mean of 60 test scenes), in [`Method::ALL`] order.
+pub const PAPER_TABLE1: [(Method, f64); 4] =
+    [(Method::Variance, 9.95), (Method::Sure, 8.86), (Method::Uniform, 7.50), (Method::Ours, 6.26)];
+/// The paper's EQ uniform: 6.12 spp on average, reaching rMSE 5.92e-3.
+pub const PAPER_EQ: (f64, f64) = (6.12, 5.92);
+/// The paper's Table 2: SURE from 1, 2 and 3 initial spp (rMSE × 1e-3).
+pub const PAPER_TABLE2: [(u32, f64); 3] = [(1, 8.86), (2, 8.32), (3, 8.08)];
+
+/// One row of Table 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// Row label.
+    pub label: String,
+    /// Mean metrics over the views.
+    pub metrics: Metrics,
+    /// Mean spp.
+    pub mean_spp: f64,
+    /// Mean wall time per view (rendering + map + denoiser), seconds.
+    pub seconds: f64,
+    /// The paper's rMSE × 1e-3, if it reports one.
+    pub paper_rmse_e3: Option<f64>,
+    /// The paper's spp for this row.
+    pub paper_spp: Option<f64>,
+}
+
+/// Table 1 over a set of views.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table1 {
+    /// Number of views averaged.
+    pub views: usize,
+    /// Variance, SURE, Uniform, Ours, then EQ uniform.
+    pub rows: Vec<Row>,
+    /// Views where EQ uniform did not reach ours' error within the cap.
+    pub eq_capped: usize,
+    /// The cap of the EQ search.
+    pub eq_max_spp: u32,
+    /// How many views ours beats each baseline on (by rMSE), in [`Method::ALL`] order.
+    pub ours_wins: Vec<(Method, usize)>,
+}
+
+impl Table1 {
+    /// Averages `results` (any order; an empty set gives an empty table).
+    pub fn from_results(results: &[ViewResult], eq_max_spp: u32) -> Table1 {
+        let mut rows = Vec::new();
+        for &(m, paper) in &PAPER_TABLE1 {
+            let rs: Vec<_> = results.iter().filter_map(|r| r.method(m)).collect();
+            let metrics: Vec<Metrics> = rs.iter().map(|r| r.metrics).collect();
+            if let Some(mean) = Metrics::mean(&metrics) {
+                let n = rs.len() as f64;
+                rows.push(Row {
+                    label: m.label().to_string(),
+                    metrics: mean,
+                    mean_spp: rs.iter().map(|r| r.mean_spp).sum::<f64>() / n,
+                    seconds: rs.iter().map(|r| r.times.total()).sum::<f64>() / n,
+                    paper_rmse_e3: Some(paper),
+                    paper_spp: Some(4.0),
+                });
+            }
+        }
+        let eq: Vec<Metrics> = results.iter().map(|r| r.eq_metrics).collect();
+        if let Some(mean) = Metrics::mean(&eq) {
+            let n = results.len() as f64;
+            rows.push(Row {
+                label: "EQ uniform".into(),
+                metrics: mean,
+                mean_spp: results.iter().map(|r| r.eq.stopped_at as f64).sum::<f64>() / n,
+                seconds: 0.0,
+                paper_rmse_e3: Some(PAPER_EQ.1),
+                paper_spp: Some(PAPER_EQ.0),
+            });
+        }
+        let ours_wins = Method::ALL
+            .iter()
+            .filter(|&&m| m != Method::Ours)
+            .map(|&m| {
+                let wins = results
+                    .iter()
+                    .filter(|r| match (r.method(Method::Ours), r.method(m)) {
+                        (Some(o), Some(b)) => o.metrics.rmse < b.metrics.rmse,
+                        _ => false,
+                    })
+                    .count();
+                (m, wins)
+            })
+            .collect();
+        Table1 {
+            views: results.len(),
+            rows,
+            eq_capped: results.iter().filter(|r| r.eq.spp.is_none()).count(),
+            eq_max_spp,
+            ours_wins,
+        }
+    }
+
+    /// The table as Markdown, with a note on which rMSE it shows.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "Table 1 on {} test views (mean per view; rMSE × 1e-3).", self.views);
+        let _ = writeln!(
+            s,
+            "`rMSE` is the paper's relative MSE, mean of (x − y)² / (y² + 0.01) on linear images; \
+             `rMSE clip` is the same after clipping both images to [0, 1], as the public copy of the \
+             authors' code computes it. PSNR and SSIM are on clipped images. `paper` is the paper's \
+             Table 1 (its own 60 test scenes, 512x512, a GPU-trained network): compare the order and the \
+             ratios, not the values.\n"
+        );
+        let _ = writeln!(s, "| method | spp | rMSE | paper rMSE | rMSE clip | PSNR dB | SMAPE | SSIM | s/view |");
+        let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for r in &self.rows {
+            let paper = match (r.paper_rmse_e3, r.paper_spp) {
+                (Some(e), Some(spp)) if r.label == "EQ uniform" => format!("{e:.2} at {spp:.2} spp"),
+                (Some(e), _) => format!("{e:.2}"),
+                _ => "–".into(),
+            };
+            let secs = if r.seconds > 0.0 { format!("{:.2}", r.seconds) } else { "–".into() };
+            let _ = writeln!(
+                s,
+                "| {} | {:.2} | {:.2} | {} | {:.2} | {:.2} | {:.4} | {:.4} | {} |",
+                r.label,
+                r.mean_spp,
+                r.metrics.rmse * 1e3,
+                paper,
+                r.metrics.rmse_clipped * 1e3,
+                r.metrics.psnr,
+                r.metrics.smape,
+                r.metrics.ssim,
+                secs
+            );
+        }
+        if self.views > 0 {
+            let wins: Vec<String> =
+                self.ours_wins.iter().map(|(m, w)| format!("{} on {w}/{}", m.label(), self.views)).collect();
+            let _ = writeln!(s, "\nOurs has a lower rMSE than {}.", wins.join(", "));
+            let _ = writeln!(
+                s,
+                "EQ uniform: the smallest uniform spp whose denoised rMSE (uniform denoiser) is at most ours, \
+                 searched up to {} spp; {} of {} views did not reach it and count as {} spp.",
+                self.eq_max_spp, self.eq_capped, self.views, self.eq_max_spp
+            );
+        }
+        s
+    }
+
+    /// The table as CSV (one row per method; rMSE values unscaled).
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from(
+            "method,mean_spp,rmse,rmse_clipped,psnr_db,smape,ssim,seconds_per_view,paper_rmse,paper_spp\n",
+        );
+        for r in &self.rows {
+            let opt = |v: Option<f64>, scale: f64| v.map(|v| format!("{}", v * scale)).unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{}",
+                r.label,
+                r.mean_spp,
+                r.metrics.rmse,
+                r.metrics.rmse_clipped,
+                r.metrics.psnr,
+                r.metrics.smape,
+                r.metrics.ssim,
+                r.seconds,
+                opt(r.paper_rmse_e3, 1e-3),
+                opt(r.paper_spp, 1.0)
+            );
+        }
+        s
+    }
+}
+
+/// Per-view CSV: one line per view and method (plus EQ), every metric.
+pub fn per_view_csv(results: &[ViewResult]) -> String {
+    let mut s = String::from(
+        "view,method,mean_spp,rmse,rmse_clipped,psnr_db,smape,ssim,noisy_rmse,t_render_initial,t_map,t_render_adaptive,t_denoise\n",
+    );
+    for r in results {
+        for m in &r.methods {
+            let (x, t) = (&m.metrics, &m.times);
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.view,
+                m.method.name(),
+                m.mean_spp,
+                x.rmse,
+                x.rmse_clipped,
+                x.psnr,
+                x.smape,
+                x.ssim,
+                m.noisy_metrics.rmse,
+                t.render_initial,
+                t.map,
+                t.render_adaptive,
+                t.denoise
+            );
+        }
+        let x = &r.eq_metrics;
+        let _ = writeln!(
+            s,
+            "{},eq-uniform,{},{},{},{},{},{},,,,,",
+            r.view, r.eq.stopped_at, x.rmse, x.rmse_clipped, x.psnr, x.smape, x.ssim
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::method::{EqUniform, PhaseTimes};
+    use crate::view::MethodResult;
+
+    fn metrics(rmse: f64) -> Metrics {
+        Metrics { rmse, rmse_clipped: rmse / 2.0, psnr: 30.0, smape: 0.1, ssim: 0.9 }
+    }
+
+    fn view(name: &str, rmses: [f64; 4], eq_spp: Option<u32>) -> ViewResult {
+        let methods = Method::ALL
+            .iter()
+            .zip(rmses)
+            .map(|(&method, r)| MethodResult {
+                method,
+                metrics: metrics(r),
+                noisy_metrics: metrics(10.0 * r),
+                mean_spp: 4.0,
+                times: PhaseTimes { render_initial: 1.0, map: 0.5, render_adaptive: 2.0, denoise: 0.5 },
+            })
+            .collect();
+        ViewResult {
+            view: name.into(),
+            width: 8,
+            height: 8,
+            seed: 1,
+            methods,
+            eq: EqUniform {
+                target: rmses[3],
+                spp: eq_spp,
+                stopped_at: eq_spp.unwrap_or(64),
+                rmse: 0.0,
+                evaluations: vec![],
+            },
+            eq_metrics: metrics(rmses[3]),
+            seconds: 4.0,
+        }
+    }
+
+    #[test]
+    fn rows_are_means_over_views_in_the_papers_order() {
+        let t = Table1::from_results(
+            &[view("a", [0.010, 0.008, 0.006, 0.004], Some(6)), view("b", [0.020, 0.012, 0.010, 0.012], None)],
+            64,
+        );
+        let labels: Vec<&str> = t.rows.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(labels, ["Variance", "SURE", "Uniform", "Ours", "EQ uniform"]);
+        assert!((t.rows[0].metrics.rmse - 0.015).abs() < 1e-15);
+        assert!((t.rows[3].metrics.rmse - 0.008).abs() < 1e-15);
+        assert_eq!(t.rows[0].seconds, 4.0);
+        assert_eq!(t.rows[4].mean_spp, 35.0); // (6 + 64) / 2, capped views at the cap
+        assert_eq!(t.eq_capped, 1);
+        // Ours beats variance on both, SURE on one, uniform on one.
+        assert_eq!(t.ours_wins, vec![(Method::Variance, 2), (Method::Sure, 1), (Method::Uniform, 1)]);
+        let md = t.to_markdown();
+        assert!(md.contains("| Ours | 4.00 | 8.00 | 6.26 |"), "{md}");
+        assert!(md.contains("5.92 at 6.12 spp"));
+        let csv = t.to_csv();
+        assert_eq!(csv.lines().count(), 6);
+        assert!(csv.lines().nth(4).unwrap().starts_with("Ours,4,0.008,0.004,"));
+    }
+
+    #[test]
+    fn an_empty_set_gives_an_empty_table() {
+        let t = Table1::from_results(&[], 64);
+        assert!(t.rows.is_empty());
+        assert!(t.to_markdown().contains("0 test views"));
+    }
+
+    #[test]
+    fn per_view_csv_has_a_line_per_method_and_eq() {
+        let csv = per_view_csv(&[view("a", [0.01, 0.01, 0.01, 0.01], Some(3))]);
+        assert_eq!(csv.lines().count(), 1 + 5);
+        assert!(csv.lines().last().unwrap().starts_with("a,eq-uniform,3,"));
+    }
+}
