@@ -7,6 +7,7 @@
 mod dataset_cmd;
 mod render_cmd;
 mod scene_arg;
+mod train_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -23,6 +24,8 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Render the training/validation/test power-of-two stores (resumable, shardable).
     Dataset(dataset_cmd::DatasetArgs),
+    /// Train every network (staged, resumable) and export them to models/<profile>/.
+    Train(train_cmd::TrainArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -33,5 +36,6 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
+        Command::Train(args) => train_cmd::run(args),
     }
 }

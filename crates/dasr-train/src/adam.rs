@@ -1,0 +1,96 @@
+//! Adam (Kingma and Ba 2015) on one flat parameter vector, with its state in plain
+//! vectors so a checkpoint can store it and a resumed run continues bit-identically.
+//! The update is dfdx's `Adam` with default settings (β = 0.9, 0.999, ε = 1e-8, no weight
+//! decay), checked against it in a test.
+
+use serde::{Deserialize, Serialize};
+
+/// Adam's hyper-parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f64,
+    /// Decay of the first moment.
+    pub beta1: f64,
+    /// Decay of the second moment.
+    pub beta2: f64,
+    /// Added to the root of the second moment.
+    pub eps: f64,
+}
+
+impl AdamConfig {
+    /// Default betas and epsilon with learning rate `lr`.
+    pub fn with_lr(lr: f64) -> Self {
+        AdamConfig { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+}
+
+/// The optimiser state of one network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Adam {
+    /// Hyper-parameters.
+    pub cfg: AdamConfig,
+    /// Steps taken.
+    pub t: u64,
+    /// First moment.
+    pub m: Vec<f32>,
+    /// Second moment.
+    pub v: Vec<f32>,
+}
+
+impl Adam {
+    /// Fresh state for `n` parameters.
+    pub fn new(n: usize, cfg: AdamConfig) -> Self {
+        Adam { cfg, t: 0, m: vec![0.0; n], v: vec![0.0; n] }
+    }
+
+    /// One update of `params` with gradient `grad` (same length; the caller has checked
+    /// that every value is finite).
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        assert_eq!(params.len(), grad.len(), "Adam: gradient length");
+        assert_eq!(params.len(), self.m.len(), "Adam: parameter count");
+        self.t += 1;
+        let c = self.cfg;
+        let (b1, b2) = (c.beta1 as f32, c.beta2 as f32);
+        let bc1 = 1.0 - c.beta1.powi(self.t as i32) as f32;
+        let bc2 = 1.0 - c.beta2.powi(self.t as i32) as f32;
+        let (lr, eps) = (c.lr as f32, c.eps as f32);
+        for i in 0..params.len() {
+            let g = grad[i];
+            self.m[i] = self.m[i] * b1 + g * (1.0 - b1);
+            self.v[i] = self.v[i] * b2 + g * g * (1.0 - b2);
+            let mh = self.m[i] / bc1;
+            let vh = self.v[i] / bc2;
+            params[i] -= lr * mh / (vh.sqrt() + eps);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dasr_nn::{CpuDenoiser, UNet};
+    use dfdx::optim::Optimizer;
+    use dfdx::prelude::*;
+
+    /// Three steps on a real network agree with dfdx's Adam.
+    #[test]
+    fn matches_dfdx_adam() {
+        let dev = Cpu::default();
+        let mut a = UNet::<CpuDenoiser>::new(&dev, 3).unwrap();
+        let n = UNet::<CpuDenoiser>::num_params();
+        let mut ours = Adam::new(n, super::AdamConfig::with_lr(1e-3));
+        let mut theirs = dfdx::optim::Adam::new(&a, dfdx::optim::AdamConfig { lr: 1e-3, ..Default::default() });
+        let mut p = a.params.as_vec();
+        for k in 0..3 {
+            let g: Vec<f32> = (0..n).map(|i| ((i * 7 + k * 13) % 19) as f32 * 0.01 - 0.09).collect();
+            ours.step(&mut p, &g);
+            let mut grads = a.alloc_grads();
+            grads.get_or_alloc_mut(&a.params).unwrap().copy_from_slice(&g);
+            theirs.update(&mut a, &grads).unwrap();
+        }
+        let q = a.params.as_vec();
+        let worst = p.iter().zip(&q).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "largest difference {worst}");
+    }
+}

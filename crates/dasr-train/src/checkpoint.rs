@@ -1,0 +1,193 @@
+//! Checkpoints: the whole state of a run in one safetensors file — every live network's
+//! parameters and Adam moments as tensors, and the rest (profile, dataset key, phase,
+//! iteration, loss history, finished phases) as JSON metadata. Written to a temporary
+//! file and renamed, so a killed run always finds either the previous checkpoint or the
+//! new one, whole.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::adam::{Adam, AdamConfig};
+use crate::error::{io, Result, TrainError};
+use crate::profile::TrainProfile;
+
+/// Value of the `format` metadata key.
+pub const FORMAT: &str = "dasr-train-checkpoint/1";
+
+/// One point of a loss curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossRecord {
+    /// Phase name.
+    pub phase: String,
+    /// Iteration within the phase (the last of the averaged window).
+    pub iteration: u64,
+    /// Which network the loss trains (`denoiser` or `sampling-map`).
+    pub network: String,
+    /// Mean training loss over the window (NaN-free: skipped steps are not counted).
+    pub train_loss: Option<f64>,
+    /// Validation loss at this iteration, when measured.
+    pub validation_loss: Option<f64>,
+    /// Wall-clock seconds since the run started (summed over resumed sessions).
+    pub elapsed_seconds: f64,
+}
+
+/// What a finished phase left behind.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseResult {
+    /// Phase name.
+    pub phase: String,
+    /// Iterations run.
+    pub iterations: u64,
+    /// Mean training loss over the last window.
+    pub final_train_loss: f64,
+    /// Validation loss at the end.
+    pub final_validation_loss: f64,
+    /// Wall-clock seconds the phase took.
+    pub wall_seconds: f64,
+    /// Steps skipped for non-finite loss or gradient.
+    pub skipped_steps: u64,
+    /// Weight files written, relative to the run directory.
+    pub files: Vec<String>,
+}
+
+/// The JSON part of a checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// The profile the run started with.
+    pub profile: TrainProfile,
+    /// Key of the dataset it trains on.
+    pub dataset_key: String,
+    /// Input normalisation shared by all networks.
+    pub normalisation: dasr_nn::InputNormalisation,
+    /// Phases finished, in order.
+    pub finished: Vec<PhaseResult>,
+    /// The phase in progress and the iterations of it done.
+    pub phase: Option<String>,
+    /// Iterations of the current phase done.
+    pub iteration: u64,
+    /// Running sums of the current window: loss sum, steps.
+    pub window: (f64, u64),
+    /// Steps of the current phase skipped for non-finite values.
+    pub skipped: u64,
+    /// Consecutive skipped steps.
+    pub consecutive_skips: u32,
+    /// Seconds of the current phase so far.
+    pub phase_seconds: f64,
+    /// Seconds of the whole run so far.
+    pub elapsed_seconds: f64,
+    /// Adam step counts of the live networks, by network name.
+    pub adam_steps: HashMap<String, u64>,
+    /// The loss curves.
+    pub history: Vec<LossRecord>,
+    /// The last validation loss of the current phase.
+    pub last_validation: Option<f64>,
+}
+
+/// A live network in a checkpoint: parameters and Adam state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NetworkState {
+    /// Network name (`denoiser`, `sampling-map`).
+    pub name: String,
+    /// Flat parameters.
+    pub params: Vec<f32>,
+    /// Optimiser state (absent for frozen networks).
+    pub adam: Option<Adam>,
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Writes a checkpoint atomically.
+pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<()> {
+    let mut bufs: Vec<(String, Vec<u8>, usize)> = Vec::new();
+    for n in networks {
+        bufs.push((format!("{}.params", n.name), f32_bytes(&n.params), n.params.len()));
+        if let Some(a) = &n.adam {
+            bufs.push((format!("{}.adam_m", n.name), f32_bytes(&a.m), a.m.len()));
+            bufs.push((format!("{}.adam_v", n.name), f32_bytes(&a.v), a.v.len()));
+        }
+    }
+    let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
+    let views = bufs
+        .iter()
+        .map(|(name, bytes, len)| {
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![*len], bytes)
+                .map(|v| (name.clone(), v))
+                .map_err(|e| err(e.to_string()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut meta = HashMap::new();
+    meta.insert("format".to_string(), FORMAT.to_string());
+    meta.insert("state".to_string(), serde_json::to_string(state).map_err(|e| err(e.to_string()))?);
+    let lr: HashMap<&str, AdamConfig> =
+        networks.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.as_str(), a.cfg))).collect();
+    meta.insert("adam".to_string(), serde_json::to_string(&lr).map_err(|e| err(e.to_string()))?);
+    let bytes = safetensors::serialize(views, &Some(meta)).map_err(|e| err(e.to_string()))?;
+    write_atomically(path, &bytes)
+}
+
+/// Writes `bytes` through a temporary file in the same directory and a rename.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(path)(e)
+    })
+}
+
+/// Reads a checkpoint: its state and networks (by name).
+pub fn load(path: &Path) -> Result<(RunState, Vec<NetworkState>)> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| err(format!("not a checkpoint: {e}")))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| err(e.to_string()))?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    if meta.get("format").map(String::as_str) != Some(FORMAT) {
+        return Err(err(format!("metadata `format` is {:?}, expected `{FORMAT}`", meta.get("format"))));
+    }
+    let state: RunState = serde_json::from_str(meta.get("state").ok_or_else(|| err("no `state` metadata".into()))?)
+        .map_err(|e| err(format!("metadata `state`: {e}")))?;
+    let adam: HashMap<String, AdamConfig> =
+        serde_json::from_str(meta.get("adam").ok_or_else(|| err("no `adam` metadata".into()))?)
+            .map_err(|e| err(format!("metadata `adam`: {e}")))?;
+    let read = |name: &str| -> Result<Option<Vec<f32>>> {
+        match st.tensor(name) {
+            Ok(t) => {
+                let v: Vec<f32> =
+                    t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(err(format!("tensor `{name}` has a non-finite value at index {i}")));
+                }
+                Ok(Some(v))
+            }
+            Err(_) => Ok(None),
+        }
+    };
+    let mut names: Vec<String> =
+        st.names().iter().filter_map(|n| n.strip_suffix(".params").map(str::to_string)).collect();
+    names.sort();
+    let mut nets = Vec::new();
+    for name in names {
+        let params = read(&format!("{name}.params"))?.expect("listed");
+        let adam = match (read(&format!("{name}.adam_m"))?, read(&format!("{name}.adam_v"))?, adam.get(&name)) {
+            (Some(m), Some(v), Some(cfg)) => {
+                if m.len() != params.len() || v.len() != params.len() {
+                    return Err(err(format!("Adam state of `{name}` does not match its parameter count")));
+                }
+                let t = *state.adam_steps.get(&name).ok_or_else(|| err(format!("no Adam step count for `{name}`")))?;
+                Some(Adam { cfg: *cfg, t, m, v })
+            }
+            (None, None, _) => None,
+            _ => return Err(err(format!("incomplete Adam state for `{name}`"))),
+        };
+        nets.push(NetworkState { name, params, adam });
+    }
+    Ok((state, nets))
+}

@@ -1,0 +1,137 @@
+//! Loss curves: the run's history as CSV (one row per record) and as a PNG with one panel
+//! per phase, training and validation loss on a log scale.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::checkpoint::{write_atomically, LossRecord};
+use crate::error::{Result, TrainError};
+
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+
+/// Registers the bundled DejaVu Sans as plotters' `sans-serif` (once per process).
+pub fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.6e}")).unwrap_or_default()
+}
+
+/// The history as CSV text.
+pub fn to_csv(history: &[LossRecord]) -> String {
+    let mut s = String::from("phase,iteration,network,train_loss,validation_loss,elapsed_seconds\n");
+    for r in history {
+        s += &format!(
+            "{},{},{},{},{},{:.1}\n",
+            r.phase,
+            r.iteration,
+            r.network,
+            cell(r.train_loss),
+            cell(r.validation_loss),
+            r.elapsed_seconds
+        );
+    }
+    s
+}
+
+/// Writes `losses.csv` and `losses.png` into `dir` (atomically).
+pub fn write(dir: &Path, history: &[LossRecord]) -> Result<()> {
+    write_atomically(&dir.join("losses.csv"), to_csv(history).as_bytes())?;
+    plot(&dir.join("losses.png"), history)
+}
+
+/// Plots the history: one panel per phase (in order of first appearance).
+pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
+    register_font();
+    let mut phases: Vec<&str> = Vec::new();
+    for r in history {
+        if !phases.contains(&r.phase.as_str()) {
+            phases.push(&r.phase);
+        }
+    }
+    if phases.is_empty() {
+        return Ok(());
+    }
+    let cols = phases.len().min(3);
+    let rows = phases.len().div_ceil(cols);
+    let tmp = path.with_extension(format!("tmp{}.png", std::process::id()));
+    let fail = |e: String| TrainError::Plot { path: path.into(), message: e };
+    {
+        let root = BitMapBackend::new(&tmp, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        let panels = root.split_evenly((rows, cols));
+        for (panel, phase) in panels.iter().zip(&phases) {
+            let recs: Vec<&LossRecord> = history.iter().filter(|r| r.phase == *phase).collect();
+            let vals = recs.iter().flat_map(|r| [r.train_loss, r.validation_loss]).flatten().filter(|v| *v > 0.0);
+            let (lo, hi) = vals.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+            if !(lo.is_finite() && hi > 0.0) {
+                continue;
+            }
+            let (lo, hi) = (lo * 0.9, hi * 1.1);
+            let xmax = recs.iter().map(|r| r.iteration).max().unwrap_or(1).max(1);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(*phase, ("sans-serif", 18))
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0u64..xmax, (lo..hi).log_scale())
+                .map_err(|e| fail(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .x_desc("iteration")
+                .y_desc("loss")
+                .label_style(("sans-serif", 12))
+                .draw()
+                .map_err(|e| fail(e.to_string()))?;
+            let mut networks: Vec<&str> = Vec::new();
+            for r in &recs {
+                if !networks.contains(&r.network.as_str()) {
+                    networks.push(&r.network);
+                }
+            }
+            for (k, net) in networks.iter().enumerate() {
+                let colour = Palette99::pick(2 * k).to_rgba();
+                let train: Vec<(u64, f64)> = recs
+                    .iter()
+                    .filter(|r| r.network == *net)
+                    .filter_map(|r| r.train_loss.map(|v| (r.iteration, v)))
+                    .collect();
+                let val: Vec<(u64, f64)> = recs
+                    .iter()
+                    .filter(|r| r.network == *net)
+                    .filter_map(|r| r.validation_loss.map(|v| (r.iteration, v)))
+                    .collect();
+                let c2 = colour;
+                chart
+                    .draw_series(LineSeries::new(train, colour.stroke_width(1)))
+                    .map_err(|e| fail(e.to_string()))?
+                    .label(format!("{net} train"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c2.stroke_width(1)));
+                let c3 = Palette99::pick(2 * k + 1).to_rgba();
+                let c4 = c3;
+                chart
+                    .draw_series(LineSeries::new(val.clone(), c3.stroke_width(2)))
+                    .map_err(|e| fail(e.to_string()))?
+                    .label(format!("{net} validation"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c4.stroke_width(2)));
+                chart
+                    .draw_series(val.iter().map(|&p| Circle::new(p, 3, Palette99::pick(2 * k + 1).filled())))
+                    .map_err(|e| fail(e.to_string()))?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(|e| fail(e.to_string()))?;
+        }
+        root.present().map_err(|e| fail(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(crate::error::io(path))
+}

@@ -1,0 +1,307 @@
+//! Training inputs from the render simulator: random patches of the stored views, drawn
+//! with a seeded generator, transformed by a random [`Dihedral`], and composed at the
+//! per-pixel sample counts a sampling map asks for.
+//!
+//! Every patch keeps the view, region, transform, the alternative of its initial 1-spp
+//! render, and a seed for the simulator's choice of alternatives for the additional
+//! samples (a fresh draw per level each time). Maps are always given in the
+//! *transformed* patch's layout when they come from a network and in the view's layout
+//! when they come from the view (random or baseline maps); [`compose_batch`] takes the
+//! latter, and [`Batch::network_map_to_view`] converts the former.
+
+use dasr_baselines::{distribute, InitialRender, SamplingStrategy};
+use dasr_simulator::{Overflow, PlanarImage, PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::augment::Dihedral;
+use crate::error::{Result, TrainError};
+
+/// The generator of every random choice in training.
+pub type TrainRng = rand_pcg::Pcg64;
+
+/// A generator for one step: a pure function of the run seed, the phase and the
+/// iteration, so a resumed run draws exactly what an uninterrupted one would.
+pub fn step_rng(seed: u64, phase: u64, iteration: u64) -> TrainRng {
+    let mut h = seed ^ 0x9E37_79B9_7F4A_7C15;
+    for v in [phase, iteration] {
+        h = (h ^ v).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^= h >> 31;
+    }
+    TrainRng::seed_from_u64(h)
+}
+
+/// One patch of a training input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PatchDraw {
+    /// Index of the view.
+    pub view: usize,
+    /// The pixels, in the view.
+    pub region: Region,
+    /// Applied to every buffer after composition.
+    pub transform: Dihedral,
+    /// Alternative of level 0 used as the initial 1-spp render.
+    pub initial: u32,
+    /// Seed of the simulator's draw of alternatives for the additional samples.
+    pub seed: u64,
+}
+
+/// Draws `n` patches of side `side` (views smaller than `side` are refused).
+pub fn draw_patches(rng: &mut TrainRng, views: &[PowerOfTwoRenders], side: u32, n: usize) -> Result<Vec<PatchDraw>> {
+    if views.is_empty() {
+        return Err(TrainError::Config("no training views".into()));
+    }
+    (0..n)
+        .map(|_| {
+            let view = rng.gen_range(0..views.len());
+            let m = &views[view].manifest;
+            if m.width < side || m.height < side {
+                return Err(TrainError::Config(format!(
+                    "view {} is {}x{}, smaller than the {side}-pixel patches",
+                    m.view, m.width, m.height
+                )));
+            }
+            let x = rng.gen_range(0..=m.width - side);
+            let y = rng.gen_range(0..=m.height - side);
+            Ok(PatchDraw {
+                view,
+                region: Region { x, y, width: side, height: side },
+                transform: Dihedral(rng.gen_range(0..8)),
+                initial: rng.gen_range(0..m.layout.alternatives),
+                seed: rng.gen(),
+            })
+        })
+        .collect()
+}
+
+/// Whole views, untransformed, with fixed alternatives: the validation inputs.
+pub fn whole_views(views: &[PowerOfTwoRenders], seed: u64) -> Vec<PatchDraw> {
+    views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| PatchDraw {
+            view: i,
+            region: Region::full(v.manifest.width, v.manifest.height),
+            transform: Dihedral::IDENTITY,
+            initial: 0,
+            seed: seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D),
+        })
+        .collect()
+}
+
+/// A batch of patches of one size, in the networks' layout (NCHW, transformed).
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// The patches.
+    pub draws: Vec<PatchDraw>,
+    /// Height of every patch.
+    pub height: usize,
+    /// Width of every patch.
+    pub width: usize,
+    /// The initial 1-spp buffers, `n x 11 x h x w`.
+    pub initial: Vec<f32>,
+    /// The ground-truth colour, linear, `n x 3 x h x w`.
+    pub reference: Vec<f32>,
+}
+
+fn transform(d: &PatchDraw, img: &PlanarImage) -> Vec<f32> {
+    if d.transform == Dihedral::IDENTITY {
+        img.data.clone()
+    } else {
+        d.transform.apply_planes(&img.data, img.width as usize)
+    }
+}
+
+impl Batch {
+    /// Reads the initial renders and ground truth of `draws` (all the same size).
+    pub fn new(views: &[PowerOfTwoRenders], draws: Vec<PatchDraw>) -> Result<Batch> {
+        let (width, height) = match draws.first() {
+            Some(d) => (d.region.width as usize, d.region.height as usize),
+            None => return Err(TrainError::Config("empty batch".into())),
+        };
+        if draws.iter().any(|d| (d.region.width as usize, d.region.height as usize) != (width, height)) {
+            return Err(TrainError::Config("patches of one batch must have one size".into()));
+        }
+        let m = width * height;
+        let mut initial = Vec::with_capacity(draws.len() * CHANNELS * m);
+        let mut reference = Vec::with_capacity(draws.len() * 3 * m);
+        for d in &draws {
+            let sim = RenderSimulator::new(&views[d.view]);
+            initial.extend(transform(d, &sim.initial(d.region, d.initial)?));
+            let r = transform(d, &sim.reference(d.region)?);
+            reference.extend_from_slice(&r[..3 * m]);
+        }
+        Ok(Batch { draws, height, width, initial, reference })
+    }
+
+    /// Batch size.
+    pub fn len(&self) -> usize {
+        self.draws.len()
+    }
+
+    /// True for an empty batch (never built by [`Batch::new`]).
+    pub fn is_empty(&self) -> bool {
+        self.draws.is_empty()
+    }
+
+    /// The ground truth in the loss's log space.
+    pub fn target_log(&self) -> Vec<f32> {
+        dasr_nn::to_log_space(&self.reference)
+    }
+
+    /// A network's map of additional samples for patch `i` (transformed layout) in the
+    /// view's layout.
+    pub fn network_map_to_view(&self, i: usize, additional: &[u32]) -> Vec<u32> {
+        self.draws[i].transform.invert_map(additional, self.width)
+    }
+}
+
+/// Composes, for every patch, the initial render plus `additional[i]` samples (in the
+/// view's layout, one slice per patch), transformed: the denoiser's inputs,
+/// `n x 11 x h x w`. Counts above the store's capacity are an error.
+pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[Vec<u32>]) -> Result<Vec<f32>> {
+    let parts: Vec<Result<Vec<f32>>> = batch
+        .draws
+        .par_iter()
+        .zip(additional.par_iter())
+        .map(|(d, extra)| {
+            let sim = RenderSimulator::new(&views[d.view]);
+            let mut rng = TrainRng::seed_from_u64(d.seed);
+            let r = sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::Error)?;
+            Ok(transform(d, &r.image))
+        })
+        .collect();
+    let mut out = Vec::with_capacity(batch.len() * CHANNELS * batch.width * batch.height);
+    for p in parts {
+        out.extend(p?);
+    }
+    Ok(out)
+}
+
+/// Stage 1's random sampling map for a patch: log-normal weights (spread drawn per map,
+/// from uniform to strongly peaked) on a grid `downscale` times coarser, bilinearly
+/// upsampled, distributed to exactly `average * pixels` additional samples, each at most
+/// `cap`.
+pub fn random_map(
+    rng: &mut TrainRng,
+    width: usize,
+    height: usize,
+    downscale: u32,
+    average: f64,
+    cap: u32,
+) -> Result<Vec<u32>> {
+    let f = downscale.max(1) as usize;
+    let (gw, gh) = (width.div_ceil(f) + 1, height.div_ceil(f) + 1);
+    let spread: f64 = rng.gen_range(0.0..1.5);
+    let grid: Vec<f64> = (0..gw * gh)
+        .map(|_| {
+            let z: f64 = StandardNormal.sample(rng);
+            (spread * z).exp()
+        })
+        .collect();
+    let mut weights = Vec::with_capacity(width * height);
+    for y in 0..height {
+        let gy = (y as f64 + 0.5) / f as f64;
+        let (y0, ty) = (gy.floor() as usize, gy.fract());
+        for x in 0..width {
+            let gx = (x as f64 + 0.5) / f as f64;
+            let (x0, tx) = (gx.floor() as usize, gx.fract());
+            let g = |i: usize, j: usize| grid[j.min(gh - 1) * gw + i.min(gw - 1)];
+            let top = g(x0, y0) * (1.0 - tx) + g(x0 + 1, y0) * tx;
+            let bottom = g(x0, y0 + 1) * (1.0 - tx) + g(x0 + 1, y0 + 1) * tx;
+            weights.push((top * (1.0 - ty) + bottom * ty) as f32);
+        }
+    }
+    let total = (average * (width * height) as f64).round() as u64;
+    Ok(distribute(&weights, total, Some(cap))?)
+}
+
+/// The initial render of a stored view as the baselines see it (1 spp, no per-pixel
+/// variance).
+pub fn initial_render(view: &PowerOfTwoRenders, alternative: u32) -> Result<InitialRender> {
+    let m = &view.manifest;
+    let img = RenderSimulator::new(view).initial(Region::full(m.width, m.height), alternative)?;
+    img.check_finite(&m.view, "initial render")?;
+    let n = img.pixels();
+    let v3 = |c: usize| -> Vec<Vec3> {
+        (0..n).map(|i| Vec3::new(img.data[c * n + i], img.data[(c + 1) * n + i], img.data[(c + 2) * n + i])).collect()
+    };
+    Ok(InitialRender {
+        width: m.width,
+        height: m.height,
+        spp: 1,
+        color: v3(0),
+        sample_variance: vec![Vec3::ZERO; n],
+        albedo: v3(3),
+        normal: v3(6),
+        depth: img.plane(9).to_vec(),
+    })
+}
+
+/// A baseline strategy's maps of every view, for every initial alternative, made on the
+/// whole view (as at test time) and cropped to each patch.
+#[derive(Clone, Debug)]
+pub struct StrategyMaps {
+    /// `maps[view][alternative]`, view layout.
+    maps: Vec<Vec<Vec<u32>>>,
+    widths: Vec<u32>,
+}
+
+impl StrategyMaps {
+    /// Computes the maps (in parallel over views).
+    pub fn new(views: &[PowerOfTwoRenders], strategy: &SamplingStrategy, budget: u32) -> Result<Self> {
+        let maps = views
+            .par_iter()
+            .map(|v| {
+                let cap = Some(v.manifest.layout.capacity());
+                (0..v.manifest.layout.alternatives)
+                    .map(|a| Ok(strategy.map(&initial_render(v, a)?, budget, cap)?))
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(StrategyMaps { maps, widths: views.iter().map(|v| v.manifest.width).collect() })
+    }
+
+    /// The map of a patch, in the view's layout (cropped).
+    pub fn crop(&self, d: &PatchDraw) -> Vec<u32> {
+        let full = &self.maps[d.view][d.initial as usize];
+        let w = self.widths[d.view] as usize;
+        let r = d.region;
+        let mut out = Vec::with_capacity(r.len());
+        for y in r.y as usize..(r.y + r.height) as usize {
+            out.extend_from_slice(&full[y * w + r.x as usize..][..r.width as usize]);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_maps_have_the_budget_and_respect_the_cap() {
+        let mut rng = step_rng(1, 0, 0);
+        for _ in 0..20 {
+            let m = random_map(&mut rng, 24, 16, 8, 3.0, 15).unwrap();
+            assert_eq!(m.len(), 24 * 16);
+            assert_eq!(m.iter().map(|&v| v as u64).sum::<u64>(), 3 * 24 * 16);
+            assert!(m.iter().all(|&v| v <= 15));
+        }
+        // smooth: neighbours differ far less than the map's range, on average
+        let m = random_map(&mut step_rng(2, 0, 0), 64, 64, 8, 3.0, 63).unwrap();
+        let range = (*m.iter().max().unwrap() - *m.iter().min().unwrap()) as f64;
+        let mean_step: f64 = (0..64 * 63).map(|i| (m[i] as f64 - m[i + 1] as f64).abs()).sum::<f64>() / (64.0 * 63.0);
+        assert!(mean_step < 0.2 * range.max(1.0), "mean step {mean_step}, range {range}");
+    }
+
+    #[test]
+    fn step_streams_are_reproducible_and_distinct() {
+        let a: u64 = step_rng(5, 1, 7).gen();
+        assert_eq!(a, step_rng(5, 1, 7).gen::<u64>());
+        assert_ne!(a, step_rng(5, 1, 8).gen::<u64>());
+        assert_ne!(a, step_rng(5, 2, 7).gen::<u64>());
+    }
+}

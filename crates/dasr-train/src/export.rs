@@ -1,0 +1,95 @@
+//! The shipped weights: a finished run's networks copied to `models/<profile>/` under the
+//! names the evaluation reads, each with a `<name>.manifest.json` saying how it was made.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{write_atomically, PhaseResult};
+use crate::error::{io, Result, TrainError};
+use crate::trainer::run_state;
+
+/// (file in `models/<profile>/`, file in the run directory, phases that trained it).
+pub const MODEL_FILES: [(&str, &str, &[&str]); 5] = [
+    ("sampling-map", "stage3-sampling-map", &["stage2-sampling-map", "stage3-joint"]),
+    ("denoiser-ours", "stage3-denoiser", &["stage1-denoiser", "stage3-joint"]),
+    ("denoiser-uniform", "baseline-uniform-denoiser", &["stage1-denoiser", "baseline-uniform"]),
+    ("denoiser-variance", "baseline-variance-denoiser", &["stage1-denoiser", "baseline-variance"]),
+    ("denoiser-sure", "baseline-sure-denoiser", &["stage1-denoiser", "baseline-sure"]),
+];
+
+/// What `<name>.manifest.json` holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelManifest {
+    /// The network's file stem (`sampling-map`, `denoiser-ours`, ...).
+    pub network: String,
+    /// Training profile name.
+    pub profile: String,
+    /// Architecture name stored in the weights (`cpu-denoiser`, ...).
+    pub architecture: String,
+    /// Key of the dataset trained on.
+    pub dataset_key: String,
+    /// Iterations of each phase that trained it, in order.
+    pub phases: Vec<PhaseResult>,
+    /// Sum of the phases' iterations.
+    pub iterations: u64,
+    /// Training loss over the last window of its last phase.
+    pub final_train_loss: f64,
+    /// Validation loss at the end of its last phase.
+    pub final_validation_loss: f64,
+    /// Wall-clock seconds of its phases.
+    pub wall_seconds: f64,
+    /// The commit of the code that trained it (`git rev-parse HEAD` at export).
+    pub commit: Option<String>,
+    /// The full training profile.
+    pub training_profile: crate::TrainProfile,
+}
+
+fn architecture_of(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })?;
+    header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("architecture").cloned())
+        .ok_or_else(|| TrainError::Checkpoint { path: path.into(), message: "no `architecture` metadata".into() })
+}
+
+/// Copies a finished run's networks to `models_dir` with their manifests.
+pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) -> Result<Vec<ModelManifest>> {
+    let state = run_state(run_dir)?
+        .ok_or_else(|| TrainError::Config(format!("{} has no checkpoint: nothing to export", run_dir.display())))?;
+    let mut out = Vec::new();
+    for (name, source, phases) in MODEL_FILES {
+        let results: Vec<PhaseResult> =
+            phases.iter().filter_map(|p| state.finished.iter().find(|r| r.phase == *p).cloned()).collect();
+        if results.len() != phases.len() {
+            return Err(TrainError::Config(format!(
+                "{}: `{name}` needs phases {phases:?} finished; run training to the end first",
+                run_dir.display()
+            )));
+        }
+        let src = run_dir.join(format!("{source}.safetensors"));
+        let bytes = std::fs::read(&src).map_err(io(&src))?;
+        write_atomically(&models_dir.join(format!("{name}.safetensors")), &bytes)?;
+        let last = results.last().expect("at least one phase");
+        let m = ModelManifest {
+            network: name.into(),
+            profile: state.profile.name.clone(),
+            architecture: architecture_of(&src)?,
+            dataset_key: state.dataset_key.clone(),
+            iterations: results.iter().map(|r| r.iterations).sum(),
+            final_train_loss: last.final_train_loss,
+            final_validation_loss: last.final_validation_loss,
+            wall_seconds: results.iter().map(|r| r.wall_seconds).sum(),
+            phases: results,
+            commit: commit.clone(),
+            training_profile: state.profile.clone(),
+        };
+        let json = serde_json::to_string_pretty(&m).expect("plain data serialises");
+        write_atomically(&models_dir.join(format!("{name}.manifest.json")), json.as_bytes())?;
+        out.push(m);
+    }
+    Ok(out)
+}

@@ -1,0 +1,143 @@
+//! `TrainProfile`: the size of a training run — architecture, patch size, iteration
+//! counts per stage, validation and checkpoint cadence. Named profiles: `default` (sized
+//! for the 2-core machine from measured step times), `paper` (the paper's scale) and
+//! `tiny` (seconds, for tests and smoke runs).
+
+use serde::{Deserialize, Serialize};
+
+/// Which network widths to train.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArchitectureChoice {
+    /// `CpuSamplingMap` / `CpuDenoiser`: widths 16..64, for CPUs.
+    Cpu,
+    /// `PaperSamplingMap` / `PaperDenoiser`: widths 32..101 (Chaitanya et al.).
+    Paper,
+}
+
+/// Everything that sizes a training run. Part of every checkpoint: a run only resumes
+/// under the profile it started with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainProfile {
+    /// Profile name (also the `models/<name>/` directory).
+    pub name: String,
+    /// Name of the dataset profile the run trains on (`dasr_simulator::DatasetProfile`).
+    pub dataset: String,
+    /// Network widths.
+    pub architecture: ArchitectureChoice,
+    /// Side of the square training patches, in pixels (at most the view size).
+    pub patch: u32,
+    /// Patches per mini-batch (the paper: 6).
+    pub batch: usize,
+    /// Adam learning rate (the paper: 1e-4).
+    pub learning_rate: f64,
+    /// Stage 1: denoiser alone on random sampling maps.
+    pub stage1_iterations: u64,
+    /// Stage 2: sampling-map network alone, the stage-1 denoiser frozen.
+    pub stage2_iterations: u64,
+    /// Stage 3: both, alternating every iteration (each network is updated on half).
+    pub stage3_iterations: u64,
+    /// Each baseline strategy's denoiser: fine-tuned from the stage-1 denoiser for this
+    /// many iterations on that strategy's inputs (as many updates as the stage-3 denoiser).
+    pub baseline_iterations: u64,
+    /// Additional samples per pixel on average (the paper: 3, for 4 spp in all).
+    pub average_additional: f64,
+    /// Stage 1's random maps are drawn at 1/`random_map_downscale` resolution and
+    /// upsampled (the paper: 8).
+    pub random_map_downscale: u32,
+    /// Validation loss every this many iterations (and at the end of each phase).
+    pub validation_every: u64,
+    /// A checkpoint every this many iterations (and at the end of each phase).
+    pub checkpoint_every: u64,
+    /// Seed of every random choice of the run (patches, maps, alternatives, init).
+    pub seed: u64,
+}
+
+impl TrainProfile {
+    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6. Measured
+    /// step times on this machine (2 cores, quiet): about 0.1 s per denoiser step and
+    /// 0.25 s per sampling-map step, so the whole run (5 networks) takes about an hour.
+    pub fn default_profile() -> Self {
+        TrainProfile {
+            name: "default".into(),
+            dataset: "default".into(),
+            architecture: ArchitectureChoice::Cpu,
+            patch: 64,
+            batch: 6,
+            learning_rate: 1e-4,
+            stage1_iterations: 8000,
+            stage2_iterations: 2000,
+            stage3_iterations: 6000,
+            baseline_iterations: 3000,
+            average_additional: 3.0,
+            random_map_downscale: 8,
+            validation_every: 500,
+            checkpoint_every: 250,
+            seed: 2018,
+        }
+    }
+
+    /// The paper's scale (Sec. 5): 512-pixel patches, 25 000 / 5 000 / 40 000 iterations,
+    /// the paper's widths. Needs the `paper` dataset and a large machine.
+    pub fn paper() -> Self {
+        TrainProfile {
+            name: "paper".into(),
+            dataset: "paper".into(),
+            architecture: ArchitectureChoice::Paper,
+            patch: 512,
+            stage1_iterations: 25_000,
+            stage2_iterations: 5_000,
+            stage3_iterations: 40_000,
+            baseline_iterations: 20_000,
+            validation_every: 1000,
+            checkpoint_every: 500,
+            ..Self::default_profile()
+        }
+    }
+
+    /// Seconds on the `tiny` dataset: for tests and smoke runs.
+    pub fn tiny() -> Self {
+        TrainProfile {
+            name: "tiny".into(),
+            dataset: "tiny".into(),
+            architecture: ArchitectureChoice::Cpu,
+            patch: 32,
+            batch: 2,
+            stage1_iterations: 6,
+            stage2_iterations: 4,
+            stage3_iterations: 6,
+            baseline_iterations: 3,
+            validation_every: 3,
+            checkpoint_every: 2,
+            ..Self::default_profile()
+        }
+    }
+
+    /// A profile by name.
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "default" => Some(Self::default_profile()),
+            "paper" => Some(Self::paper()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    /// Checks the numbers make a run.
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
+        if self.patch == 0 || self.batch == 0 {
+            return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad(format!("learning rate {} must be finite and positive", self.learning_rate));
+        }
+        if !(self.average_additional.is_finite() && self.average_additional >= 0.0) {
+            return bad(format!("average additional samples {} must be finite and >= 0", self.average_additional));
+        }
+        if self.random_map_downscale == 0 || self.validation_every == 0 || self.checkpoint_every == 0 {
+            return bad("random_map_downscale, validation_every and checkpoint_every must be positive".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,654 @@
+//! The staged trainer (Sec. 5): six phases run in order, each resumable from the last
+//! checkpoint.
+//!
+//! | phase                 | trains                 | inputs                                   | starts from            |
+//! |-----------------------|------------------------|------------------------------------------|------------------------|
+//! | `stage1-denoiser`     | denoiser               | random maps, 1/8 res, upsampled, avg 1+3 | fresh                  |
+//! | `stage2-sampling-map` | sampling-map network   | its own maps, denoiser frozen            | fresh                  |
+//! | `stage3-joint`        | both, alternating      | the sampling network's maps              | stages 1 and 2         |
+//! | `baseline-uniform`    | denoiser               | uniform 1+3 spp                          | stage 1                |
+//! | `baseline-variance`   | denoiser               | 4x4-patch variance maps                  | stage 1                |
+//! | `baseline-sure`       | denoiser               | SURE maps                                | stage 1                |
+//!
+//! Stage 2 and the sampling-map half of stage 3 send the loss gradient through the frozen
+//! (or current) denoiser, the renderer gradient (the simulator composes the image for the
+//! map) and Eq. 1 to the sampling network. Every baseline denoiser gets as many updates
+//! after stage 1 as the stage-3 denoiser, so each method is judged with a denoiser tuned
+//! to its own inputs, trained equally long.
+//!
+//! Every random choice of step `i` of phase `k` comes from `step_rng(seed, k, i)`, and the
+//! whole state (parameters, Adam moments, loss windows, history) is in the checkpoint, so
+//! a run killed at any moment and resumed ends bit-identical to an uninterrupted one.
+//! A step whose loss or gradient is not finite is logged and skipped (never applied);
+//! twenty in a row stop the run with an error.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
+use dasr_nn::prelude::*;
+use dasr_nn::NormalisationStatistics;
+use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
+use dfdx::prelude::*;
+
+use crate::adam::{Adam, AdamConfig};
+use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState};
+use crate::curves;
+use crate::data::{compose_batch, draw_patches, random_map, step_rng, whole_views, Batch, StrategyMaps, TrainRng};
+use crate::error::{Result, TrainError};
+use crate::profile::{ArchitectureChoice, TrainProfile};
+
+/// The phases, in order.
+pub const PHASES: [&str; 6] = [
+    "stage1-denoiser",
+    "stage2-sampling-map",
+    "stage3-joint",
+    "baseline-uniform",
+    "baseline-variance",
+    "baseline-sure",
+];
+
+/// Consecutive non-finite steps that stop a run.
+pub const MAX_CONSECUTIVE_SKIPS: u32 = 20;
+
+/// File name of the checkpoint in the run directory.
+pub const CHECKPOINT: &str = "checkpoint.safetensors";
+
+/// Where a run is at, for progress bars.
+#[derive(Clone, Debug)]
+pub struct Progress<'a> {
+    /// Phase name.
+    pub phase: &'a str,
+    /// Iterations of the phase done.
+    pub iteration: u64,
+    /// Iterations of the phase.
+    pub iterations: u64,
+    /// Iterations of the whole run done (all phases).
+    pub run_iteration: u64,
+    /// Iterations of the whole run.
+    pub run_iterations: u64,
+    /// Loss of the last step, when it was finite.
+    pub loss: Option<f64>,
+}
+
+/// How to run.
+pub struct TrainOptions<'a> {
+    /// Checkpoint, intermediate weights and loss curves go here.
+    pub run_dir: PathBuf,
+    /// Stop, as if killed, after this many steps of this call (the steps after the last
+    /// checkpoint are lost, exactly as with a kill). For tests.
+    pub stop_after: Option<u64>,
+    /// Called after every step.
+    pub progress: Option<&'a (dyn Fn(&Progress) + Sync)>,
+}
+
+/// How a call to [`train`] ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunOutcome {
+    /// Every phase is done.
+    Finished(Vec<PhaseResult>),
+    /// Stopped by [`TrainOptions::stop_after`].
+    Stopped {
+        /// The phase at the stop.
+        phase: String,
+        /// Its iteration.
+        iteration: u64,
+    },
+}
+
+/// Iterations of a phase of `profile`.
+pub fn phase_iterations(profile: &TrainProfile, phase: &str) -> u64 {
+    match phase {
+        "stage1-denoiser" => profile.stage1_iterations,
+        "stage2-sampling-map" => profile.stage2_iterations,
+        "stage3-joint" => profile.stage3_iterations,
+        _ => profile.baseline_iterations,
+    }
+}
+
+/// The baseline strategy of a `baseline-*` phase.
+pub fn baseline_strategy(phase: &str) -> Option<SamplingStrategy> {
+    match phase {
+        "baseline-uniform" => Some(SamplingStrategy::Uniform),
+        "baseline-variance" => Some(SamplingStrategy::Variance(VarianceConfig::default())),
+        "baseline-sure" => Some(SamplingStrategy::Sure(SureConfig::default())),
+        _ => None,
+    }
+}
+
+/// Input normalisation from the training views' initial renders (level 0, alternative 0).
+pub fn normalisation_of(views: &[PowerOfTwoRenders]) -> Result<InputNormalisation> {
+    let mut stats = NormalisationStatistics::default();
+    for v in views {
+        let img = RenderSimulator::new(v).initial(Region::full(v.manifest.width, v.manifest.height), 0)?;
+        stats.add(&img.data, 1, img.height as usize, img.width as usize)?;
+    }
+    Ok(stats.finish())
+}
+
+/// Trains every phase of `profile` not yet finished in `opts.run_dir`, resuming from its
+/// checkpoint. `dataset_key` identifies the data; a run directory of another profile or
+/// dataset is refused.
+pub fn train(
+    profile: &TrainProfile,
+    train_views: &[PowerOfTwoRenders],
+    validation_views: &[PowerOfTwoRenders],
+    dataset_key: &str,
+    opts: &TrainOptions,
+) -> Result<RunOutcome> {
+    profile.validate()?;
+    match profile.architecture {
+        ArchitectureChoice::Cpu => {
+            Run::<CpuSamplingMap, CpuDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?.run()
+        }
+        ArchitectureChoice::Paper => {
+            Run::<PaperSamplingMap, PaperDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
+                .run()
+        }
+    }
+}
+
+/// The run directory's state, if it has a checkpoint.
+pub fn run_state(run_dir: &Path) -> Result<Option<RunState>> {
+    let p = run_dir.join(CHECKPOINT);
+    if !p.exists() {
+        return Ok(None);
+    }
+    Ok(Some(checkpoint::load(&p)?.0))
+}
+
+struct Run<'a, SA: Architecture, DA: Architecture> {
+    profile: TrainProfile,
+    train: &'a [PowerOfTwoRenders],
+    val: &'a [PowerOfTwoRenders],
+    dev: Cpu,
+    state: RunState,
+    nets: Vec<NetworkState>,
+    opts: &'a TrainOptions<'a>,
+    cap: u32,
+    steps_this_call: u64,
+    _arch: std::marker::PhantomData<(SA, DA)>,
+}
+
+fn finite(v: &[f32]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
+    fn start(
+        profile: &TrainProfile,
+        train: &'a [PowerOfTwoRenders],
+        val: &'a [PowerOfTwoRenders],
+        dataset_key: &str,
+        opts: &'a TrainOptions<'a>,
+    ) -> Result<Self> {
+        if train.is_empty() || val.is_empty() {
+            return Err(TrainError::Config(format!(
+                "training needs training and validation views ({} and {} given)",
+                train.len(),
+                val.len()
+            )));
+        }
+        let cap = train.iter().chain(val).map(|v| v.manifest.layout.capacity()).min().unwrap_or(0);
+        if (cap as f64) < profile.average_additional {
+            return Err(TrainError::Config(format!(
+                "the stores hold at most {cap} additional samples per pixel, fewer than the average {}",
+                profile.average_additional
+            )));
+        }
+        let path = opts.run_dir.join(CHECKPOINT);
+        let (state, nets) = if path.exists() {
+            let (state, nets) = checkpoint::load(&path)?;
+            if state.profile != *profile {
+                return Err(TrainError::Checkpoint {
+                    path,
+                    message: format!(
+                        "this run was started with another profile (`{}`); use another run directory or delete it",
+                        state.profile.name
+                    ),
+                });
+            }
+            if state.dataset_key != dataset_key {
+                return Err(TrainError::Checkpoint {
+                    path,
+                    message: format!(
+                        "this run trains on dataset `{}`, not `{dataset_key}`; use another run directory",
+                        state.dataset_key
+                    ),
+                });
+            }
+            tracing::info!(
+                "resuming {} at {} iteration {}",
+                opts.run_dir.display(),
+                state.phase.as_deref().unwrap_or("the next phase"),
+                state.iteration
+            );
+            (state, nets)
+        } else {
+            let normalisation = normalisation_of(train)?;
+            tracing::info!("new run in {}; input normalisation {normalisation:?}", opts.run_dir.display());
+            let state = RunState {
+                profile: profile.clone(),
+                dataset_key: dataset_key.to_string(),
+                normalisation,
+                finished: Vec::new(),
+                phase: None,
+                iteration: 0,
+                window: (0.0, 0),
+                skipped: 0,
+                consecutive_skips: 0,
+                phase_seconds: 0.0,
+                elapsed_seconds: 0.0,
+                adam_steps: Default::default(),
+                history: Vec::new(),
+                last_validation: None,
+            };
+            (state, Vec::new())
+        };
+        Ok(Run {
+            profile: profile.clone(),
+            train,
+            val,
+            dev: Cpu::default(),
+            state,
+            nets,
+            opts,
+            cap,
+            steps_this_call: 0,
+            _arch: std::marker::PhantomData,
+        })
+    }
+
+    fn file(&self, name: &str) -> PathBuf {
+        self.opts.run_dir.join(format!("{name}.safetensors"))
+    }
+
+    fn map_config(&self) -> SamplingMapConfig {
+        SamplingMapConfig { average_samples: self.profile.average_additional, cap: Some(self.cap) }
+    }
+
+    fn adam(&self, n: usize) -> Adam {
+        Adam::new(n, AdamConfig::with_lr(self.profile.learning_rate))
+    }
+
+    fn run_iterations(&self) -> u64 {
+        PHASES.iter().map(|p| phase_iterations(&self.profile, p)).sum()
+    }
+
+    fn done_iterations(&self) -> u64 {
+        let done: u64 = self.state.finished.iter().map(|r| r.iterations).sum();
+        done + self.state.iteration
+    }
+
+    fn run(mut self) -> Result<RunOutcome> {
+        std::fs::create_dir_all(&self.opts.run_dir).map_err(crate::error::io(&self.opts.run_dir))?;
+        for (k, phase) in PHASES.iter().enumerate() {
+            if self.state.finished.iter().any(|r| r.phase == *phase) {
+                continue;
+            }
+            if self.state.phase.as_deref() != Some(*phase) {
+                self.begin_phase(phase)?;
+            }
+            if let Some(stop) = self.run_phase(k as u64, phase)? {
+                return Ok(stop);
+            }
+        }
+        Ok(RunOutcome::Finished(self.state.finished.clone()))
+    }
+
+    fn denoiser_from(&self, values: Vec<f32>) -> Result<Denoiser<DA>> {
+        Ok(Denoiser { unet: UNet::from_params(&self.dev, values)?, normalisation: self.state.normalisation.clone() })
+    }
+
+    fn sampler_from(&self, values: Vec<f32>) -> Result<SamplingMapNetwork<SA>> {
+        Ok(SamplingMapNetwork {
+            unet: UNet::from_params(&self.dev, values)?,
+            normalisation: self.state.normalisation.clone(),
+        })
+    }
+
+    fn load_denoiser(&self, name: &str) -> Result<Vec<f32>> {
+        Ok(Denoiser::<DA>::load(&self.file(name), &self.dev)?.0.unet.params.as_vec())
+    }
+
+    fn load_sampler(&self, name: &str) -> Result<Vec<f32>> {
+        Ok(SamplingMapNetwork::<SA>::load(&self.file(name), &self.dev)?.0.unet.params.as_vec())
+    }
+
+    /// Sets up the live networks of a phase that has not started.
+    fn begin_phase(&mut self, phase: &str) -> Result<()> {
+        let seed = self.profile.seed;
+        let fresh_d = || UNet::<DA>::new(&self.dev, seed ^ 0xD1).map(|u| u.params.as_vec());
+        let fresh_s = || UNet::<SA>::new(&self.dev, seed ^ 0x5A).map(|u| u.params.as_vec());
+        let nd = UNet::<DA>::num_params();
+        let ns = UNet::<SA>::num_params();
+        let live = |name: &str, params: Vec<f32>, adam: Option<Adam>| NetworkState { name: name.into(), params, adam };
+        self.nets = match phase {
+            "stage1-denoiser" => vec![live("denoiser", fresh_d()?, Some(self.adam(nd)))],
+            "stage2-sampling-map" => vec![
+                live("denoiser", self.load_denoiser("stage1-denoiser")?, None),
+                live("sampling-map", fresh_s()?, Some(self.adam(ns))),
+            ],
+            "stage3-joint" => vec![
+                live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd))),
+                live("sampling-map", self.load_sampler("stage2-sampling-map")?, Some(self.adam(ns))),
+            ],
+            _ => vec![live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd)))],
+        };
+        self.state.phase = Some(phase.to_string());
+        self.state.iteration = 0;
+        self.state.window = (0.0, 0);
+        self.state.skipped = 0;
+        self.state.consecutive_skips = 0;
+        self.state.phase_seconds = 0.0;
+        self.state.last_validation = None;
+        tracing::info!("phase {phase}: {} iterations", phase_iterations(&self.profile, phase));
+        Ok(())
+    }
+
+    fn net(&self, name: &str) -> usize {
+        self.nets.iter().position(|n| n.name == name).expect("phase set up its networks")
+    }
+
+    fn save_checkpoint(&mut self) -> Result<()> {
+        self.state.adam_steps =
+            self.nets.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.clone(), a.t))).collect();
+        checkpoint::save(&self.opts.run_dir.join(CHECKPOINT), &self.state, &self.nets)?;
+        curves::write(&self.opts.run_dir, &self.state.history)
+    }
+
+    fn run_phase(&mut self, k: u64, phase: &str) -> Result<Option<RunOutcome>> {
+        let iterations = phase_iterations(&self.profile, phase);
+        let strategy = baseline_strategy(phase);
+        let maps = match &strategy {
+            Some(s) => Some(StrategyMaps::new(self.train, s, self.profile.average_additional.round() as u32)?),
+            None => None,
+        };
+        let val_maps = match &strategy {
+            Some(s) => Some(StrategyMaps::new(self.val, s, self.profile.average_additional.round() as u32)?),
+            None => None,
+        };
+        let record_every = (self.profile.validation_every / 10).max(1);
+        let network_of_step = |it: u64| match phase {
+            "stage2-sampling-map" => "sampling-map",
+            "stage3-joint" if it % 2 == 0 => "sampling-map",
+            _ => "denoiser",
+        };
+        while self.state.iteration < iterations {
+            if self.opts.stop_after.is_some_and(|s| self.steps_this_call >= s) {
+                return Ok(Some(RunOutcome::Stopped { phase: phase.into(), iteration: self.state.iteration }));
+            }
+            let it = self.state.iteration;
+            let t0 = Instant::now();
+            let mut rng = step_rng(self.profile.seed, k, it);
+            let net = network_of_step(it);
+            let loss = match (phase, net) {
+                (_, "sampling-map") => self.sampler_step(&mut rng)?,
+                ("stage1-denoiser", _) => {
+                    let batch = self.draw(&mut rng)?;
+                    let add = (0..batch.len())
+                        .map(|_| {
+                            random_map(
+                                &mut rng,
+                                batch.width,
+                                batch.height,
+                                self.profile.random_map_downscale,
+                                self.profile.average_additional,
+                                self.cap,
+                            )
+                        })
+                        .collect::<Result<Vec<_>>>()?;
+                    self.denoiser_step(&batch, &add)?
+                }
+                ("stage3-joint", _) => {
+                    let batch = self.draw(&mut rng)?;
+                    let s = self.sampler_from(self.nets[self.net("sampling-map")].params.clone())?;
+                    let add = self.network_maps(&s, &batch)?;
+                    self.denoiser_step(&batch, &add)?
+                }
+                _ => {
+                    let batch = self.draw(&mut rng)?;
+                    let m = maps.as_ref().expect("baseline phase has maps");
+                    let add: Vec<Vec<u32>> = batch.draws.iter().map(|d| m.crop(d)).collect();
+                    self.denoiser_step(&batch, &add)?
+                }
+            };
+            match loss {
+                Some(l) => {
+                    self.state.consecutive_skips = 0;
+                    self.state.window.0 += l;
+                    self.state.window.1 += 1;
+                }
+                None => {
+                    self.state.skipped += 1;
+                    self.state.consecutive_skips += 1;
+                    tracing::warn!("{phase} iteration {it}: non-finite loss or gradient; step skipped");
+                    if self.state.consecutive_skips >= MAX_CONSECUTIVE_SKIPS {
+                        return Err(TrainError::Diverged {
+                            phase: phase.into(),
+                            count: self.state.consecutive_skips,
+                            iteration: it,
+                        });
+                    }
+                }
+            }
+            self.state.iteration += 1;
+            self.steps_this_call += 1;
+            let dt = t0.elapsed().as_secs_f64();
+            self.state.phase_seconds += dt;
+            self.state.elapsed_seconds += dt;
+            let done = self.state.iteration;
+            if done % record_every == 0 || done == iterations {
+                let (sum, n) = self.state.window;
+                // the stage-3 window mixes both networks' losses: the same objective
+                let network = if phase == "stage1-denoiser" || strategy.is_some() { "denoiser" } else { "pipeline" };
+                self.state.history.push(LossRecord {
+                    phase: phase.into(),
+                    iteration: done,
+                    network: network.into(),
+                    train_loss: (n > 0).then(|| sum / n as f64),
+                    validation_loss: None,
+                    elapsed_seconds: self.state.elapsed_seconds,
+                });
+                self.state.window = (0.0, 0);
+            }
+            if done % self.profile.validation_every == 0 || done == iterations {
+                let t1 = Instant::now();
+                let v = self.validate(phase, val_maps.as_ref())?;
+                let dt = t1.elapsed().as_secs_f64();
+                self.state.phase_seconds += dt;
+                self.state.elapsed_seconds += dt;
+                tracing::info!("{phase} iteration {done}: validation loss {v:.5}");
+                if let Some(last) = self.state.history.last_mut().filter(|r| r.iteration == done && r.phase == phase) {
+                    last.validation_loss = Some(v);
+                }
+                self.state.last_validation = Some(v);
+            }
+            if done % self.profile.checkpoint_every == 0 && done < iterations {
+                self.save_checkpoint()?;
+            }
+            if let Some(p) = self.opts.progress {
+                p(&Progress {
+                    phase,
+                    iteration: done,
+                    iterations,
+                    run_iteration: self.done_iterations(),
+                    run_iterations: self.run_iterations(),
+                    loss,
+                });
+            }
+        }
+        self.finish_phase(phase)?;
+        Ok(None)
+    }
+
+    fn finish_phase(&mut self, phase: &str) -> Result<()> {
+        let training = serde_json::json!({
+            "phase": phase,
+            "profile": self.profile,
+            "dataset_key": self.state.dataset_key,
+            "iterations": self.state.iteration,
+        });
+        let mut files = Vec::new();
+        for n in &self.nets {
+            if n.adam.is_none() {
+                continue; // frozen: not this phase's output
+            }
+            let name = match phase {
+                "stage1-denoiser" | "stage2-sampling-map" => phase.to_string(),
+                _ => format!("{}-{}", phase.trim_end_matches("-joint"), n.name),
+            };
+            let path = self.file(&name);
+            if n.name == "denoiser" {
+                self.denoiser_from(n.params.clone())?.save(&path, &training)?;
+            } else {
+                self.sampler_from(n.params.clone())?.save(&path, &training)?;
+            }
+            files.push(format!("{name}.safetensors"));
+        }
+        let last_train = self.state.history.iter().rev().find(|r| r.phase == phase).and_then(|r| r.train_loss);
+        let result = PhaseResult {
+            phase: phase.into(),
+            iterations: self.state.iteration,
+            final_train_loss: last_train.unwrap_or(f64::NAN),
+            final_validation_loss: self.state.last_validation.unwrap_or(f64::NAN),
+            wall_seconds: self.state.phase_seconds,
+            skipped_steps: self.state.skipped,
+            files,
+        };
+        tracing::info!(
+            "phase {phase} done: {} iterations in {:.0} s, train loss {:.5}, validation loss {:.5}",
+            result.iterations,
+            result.wall_seconds,
+            result.final_train_loss,
+            result.final_validation_loss
+        );
+        self.state.finished.push(result);
+        self.state.phase = None;
+        self.state.iteration = 0;
+        self.nets.clear();
+        self.save_checkpoint()
+    }
+
+    fn draw(&self, rng: &mut TrainRng) -> Result<Batch> {
+        let draws = draw_patches(rng, self.train, self.profile.patch, self.profile.batch)?;
+        Batch::new(self.train, draws)
+    }
+
+    fn tensor(&self, data: Vec<f32>, n: usize, c: usize, h: usize, w: usize) -> Result<Tensor4> {
+        Ok(self.dev.try_tensor_from_vec(data, (n, c, h, w)).map_err(dasr_nn::NnError::from)?)
+    }
+
+    /// The sampling network's maps of a batch (no gradient), in the views' layout.
+    fn network_maps(&self, s: &SamplingMapNetwork<SA>, batch: &Batch) -> Result<Vec<Vec<u32>>> {
+        let x = self.tensor(batch.initial.clone(), batch.len(), CHANNELS, batch.height, batch.width)?;
+        let map = s.sampling_map(&x, &self.map_config())?;
+        Ok((0..batch.len()).map(|i| batch.network_map_to_view(i, map.image(i))).collect())
+    }
+
+    /// One update of the live denoiser on inputs composed for `additional`.
+    fn denoiser_step(&mut self, batch: &Batch, additional: &[Vec<u32>]) -> Result<Option<f64>> {
+        let input = compose_batch(self.train, batch, additional)?;
+        let k = self.net("denoiser");
+        let d = self.denoiser_from(self.nets[k].params.clone())?;
+        let (n, h, w) = (batch.len(), batch.height, batch.width);
+        let x = self.tensor(input, n, CHANNELS, h, w)?;
+        let target = self.tensor(batch.target_log(), n, 3, h, w)?;
+        let grads = d.unet.alloc_grads();
+        let y = d.forward_log(x.traced(grads), GradientFlow::PARAMS)?;
+        let loss = denoising_loss(y, &target)?;
+        let value = loss.array() as f64;
+        let g = loss.backward().get(&d.unet.params).as_vec();
+        Ok(self.apply(k, value, &g))
+    }
+
+    /// Applies a step to live network `k` when loss and gradient are finite.
+    fn apply(&mut self, k: usize, value: f64, grad: &[f32]) -> Option<f64> {
+        if !value.is_finite() || !finite(grad) {
+            return None;
+        }
+        let net = &mut self.nets[k];
+        let mut p = net.params.clone();
+        net.adam.as_mut().expect("live network").step(&mut p, grad);
+        if !finite(&p) {
+            return None; // an update that would poison the weights is rolled back
+        }
+        net.params = p;
+        Some(value)
+    }
+
+    /// One update of the sampling network: loss through the denoiser, the renderer
+    /// gradient (the simulator renders the map) and Eq. 1.
+    fn sampler_step(&mut self, rng: &mut TrainRng) -> Result<Option<f64>> {
+        let batch = self.draw(rng)?;
+        let (n, h, w) = (batch.len(), batch.height, batch.width);
+        let ks = self.net("sampling-map");
+        let s = self.sampler_from(self.nets[ks].params.clone())?;
+        let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
+        let x = self.tensor(batch.initial.clone(), n, CHANNELS, h, w)?;
+        let converged = self.tensor(batch.reference.clone(), n, 3, h, w)?;
+        let target = self.tensor(batch.target_log(), n, 3, h, w)?;
+        let grads = s.unet.alloc_grads();
+        let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
+        let (map, samples) = sampling_map(logits, &self.map_config())?;
+        let mut failure = None;
+        let mut renderer = |total: &[u32]| -> Vec<f32> {
+            let m = h * w;
+            let add: Vec<Vec<u32>> = (0..n)
+                .map(|i| {
+                    batch.network_map_to_view(i, &total[i * m..(i + 1) * m].iter().map(|&t| t - 1).collect::<Vec<_>>())
+                })
+                .collect();
+            match compose_batch(self.train, &batch, &add) {
+                Ok(v) => v,
+                Err(e) => {
+                    failure = Some(e);
+                    vec![0.0; n * CHANNELS * m]
+                }
+            }
+        };
+        let image = renderer_gradient(samples, &map, &converged, CHANNELS, &mut renderer)?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        let y = d.forward_log(image, GradientFlow::INPUT)?;
+        let loss = denoising_loss(y, &target)?;
+        let value = loss.array() as f64;
+        let g = loss.backward().get(&s.unet.params).as_vec();
+        Ok(self.apply(ks, value, &g))
+    }
+
+    /// Validation loss of the phase's pipeline on the whole validation views.
+    fn validate(&self, phase: &str, maps: Option<&StrategyMaps>) -> Result<f64> {
+        let draws = whole_views(self.val, self.profile.seed ^ 0x7A11);
+        let batch = Batch::new(self.val, draws)?;
+        let (n, h, w) = (batch.len(), batch.height, batch.width);
+        let add: Vec<Vec<u32>> = match (phase, maps) {
+            (_, Some(m)) => batch.draws.iter().map(|d| m.crop(d)).collect(),
+            ("stage1-denoiser", _) => {
+                let mut rng = step_rng(self.profile.seed, 1000, 0);
+                (0..n)
+                    .map(|_| {
+                        random_map(
+                            &mut rng,
+                            w,
+                            h,
+                            self.profile.random_map_downscale,
+                            self.profile.average_additional,
+                            self.cap,
+                        )
+                    })
+                    .collect::<Result<_>>()?
+            }
+            _ => {
+                let s = self.sampler_from(self.nets[self.net("sampling-map")].params.clone())?;
+                self.network_maps(&s, &batch)?
+            }
+        };
+        let input = compose_batch(self.val, &batch, &add)?;
+        let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
+        let y = d.forward_log(self.tensor(input, n, CHANNELS, h, w)?, GradientFlow::PARAMS)?;
+        let target = self.tensor(batch.target_log(), n, 3, h, w)?;
+        Ok(denoising_loss(y, &target)?.array() as f64)
+    }
+}

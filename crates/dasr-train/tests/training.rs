@@ -1,0 +1,157 @@
+//! The trainer end to end on the tiny dataset: a killed and resumed run ends bit-identical
+//! to an uninterrupted one, non-finite steps are skipped and never applied, and the
+//! exported networks load with their manifests.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use dasr_nn::{CpuDenoiser, CpuSamplingMap, Denoiser, SamplingMapNetwork};
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
+use dasr_simulator::PowerOfTwoRenders;
+use dasr_train::{export_models, train, RunOutcome, TrainOptions, TrainProfile, MODEL_FILES, PHASES};
+
+struct Data {
+    train: Vec<PowerOfTwoRenders>,
+    val: Vec<PowerOfTwoRenders>,
+    key: String,
+}
+
+fn data() -> &'static Data {
+    static DATA: OnceLock<Data> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let root = std::env::temp_dir().join(format!("dasr-train-data-{}", std::process::id()));
+        let dataset = Dataset::new(&root, DatasetProfile::tiny()).unwrap();
+        dataset.build(dasr_simulator::dataset::Shard::ALL, &|_| {}).unwrap();
+        let d = Data {
+            train: dataset.load_split(Split::Train).unwrap(),
+            val: dataset.load_split(Split::Validation).unwrap(),
+            key: dataset.key(),
+        };
+        let _ = std::fs::remove_dir_all(&root);
+        d
+    })
+}
+
+fn profile() -> TrainProfile {
+    TrainProfile {
+        stage1_iterations: 5,
+        stage2_iterations: 3,
+        stage3_iterations: 4,
+        baseline_iterations: 2,
+        validation_every: 3,
+        checkpoint_every: 2,
+        ..TrainProfile::tiny()
+    }
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dasr-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run(p: &TrainProfile, train_views: &[PowerOfTwoRenders], run_dir: &Path, stop_after: Option<u64>) -> RunOutcome {
+    let d = data();
+    let opts = TrainOptions { run_dir: run_dir.into(), stop_after, progress: None };
+    train(p, train_views, &d.val, &d.key, &opts).unwrap()
+}
+
+/// Every tensor and the metadata of every weight file (metadata key order is not fixed
+/// in the file, so compare parsed contents).
+type Contents = (Vec<(String, Vec<u8>)>, std::collections::BTreeMap<String, String>);
+
+fn contents(bytes: &[u8]) -> Contents {
+    let st = safetensors::SafeTensors::deserialize(bytes).unwrap();
+    let mut tensors: Vec<(String, Vec<u8>)> = st.tensors().into_iter().map(|(n, t)| (n, t.data().to_vec())).collect();
+    tensors.sort();
+    let (_, header) = safetensors::SafeTensors::read_metadata(bytes).unwrap();
+    (tensors, header.metadata().clone().unwrap_or_default().into_iter().collect())
+}
+
+fn weights(run_dir: &Path) -> Vec<(String, Contents)> {
+    let mut v: Vec<(String, Contents)> = std::fs::read_dir(run_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "safetensors") && !p.ends_with("checkpoint.safetensors"))
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), contents(&std::fs::read(&p).unwrap())))
+        .collect();
+    v.sort();
+    v
+}
+
+fn losses(run_dir: &Path) -> Vec<String> {
+    // every column but the wall-clock seconds
+    std::fs::read_to_string(run_dir.join("losses.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+        .collect()
+}
+
+#[test]
+fn a_killed_run_resumes_bit_identically() {
+    let p = profile();
+    let d = data();
+    let (a, b) = (dir("straight"), dir("killed"));
+    let RunOutcome::Finished(results) = run(&p, &d.train, &a, None) else { panic!("not finished") };
+    assert_eq!(results.iter().map(|r| r.phase.as_str()).collect::<Vec<_>>(), PHASES);
+
+    // Killed twice, mid-phase (3 steps: one after a checkpoint), then resumed to the end.
+    assert!(matches!(run(&p, &d.train, &b, Some(3)), RunOutcome::Stopped { .. }));
+    assert!(matches!(run(&p, &d.train, &b, Some(6)), RunOutcome::Stopped { .. }));
+    assert!(matches!(run(&p, &d.train, &b, None), RunOutcome::Finished(_)));
+
+    let (wa, wb) = (weights(&a), weights(&b));
+    assert_eq!(wa.len(), 7, "{:?}", wa.iter().map(|w| &w.0).collect::<Vec<_>>());
+    let differ: Vec<&String> = wa.iter().zip(&wb).filter(|(x, y)| x != y).map(|(x, _)| &x.0).collect();
+    assert!(differ.is_empty(), "{differ:?} differ between the uninterrupted and the resumed run");
+    assert_eq!(losses(&a), losses(&b));
+    assert!(a.join("losses.png").exists());
+
+    // A finished run does nothing more; another profile in the same directory is refused.
+    assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
+    let other = TrainProfile { seed: 1, ..p.clone() };
+    let opts = TrainOptions { run_dir: a.clone(), stop_after: None, progress: None };
+    let e = train(&other, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
+    assert!(e.contains("checkpoint.safetensors") && e.contains("another profile"), "{e}");
+
+    // The export: five networks that load, each with a manifest.
+    let models = dir("models");
+    let manifests = export_models(&a, &models, Some("abc".into())).unwrap();
+    assert_eq!(manifests.len(), MODEL_FILES.len());
+    let dev = dfdx::prelude::Cpu::default();
+    SamplingMapNetwork::<CpuSamplingMap>::load(&models.join("sampling-map.safetensors"), &dev).unwrap();
+    for name in ["ours", "uniform", "variance", "sure"] {
+        Denoiser::<CpuDenoiser>::load(&models.join(format!("denoiser-{name}.safetensors")), &dev).unwrap();
+        let m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(models.join(format!("denoiser-{name}.manifest.json"))).unwrap())
+                .unwrap();
+        assert_eq!(m["dataset_key"], d.key.as_str());
+        assert_eq!(m["commit"], "abc");
+        assert!(m["final_validation_loss"].as_f64().unwrap().is_finite());
+    }
+    for x in [a, b, models] {
+        let _ = std::fs::remove_dir_all(x);
+    }
+}
+
+#[test]
+fn non_finite_steps_are_skipped_and_never_applied() {
+    let d = data();
+    // Poison the ground truth of one training view: every step that draws it has a NaN loss.
+    let mut views = d.train.clone();
+    for v in &mut views[..1] {
+        v.reference.data[5] = f32::NAN;
+    }
+    let p = TrainProfile { stage1_iterations: 12, ..profile() };
+    let r = dir("nan");
+    let RunOutcome::Finished(results) = run(&p, &views, &r, None) else { panic!("not finished") };
+    let skipped: u64 = results.iter().map(|r| r.skipped_steps).sum();
+    assert!(skipped > 0, "some steps drew the poisoned view");
+    assert!(results.iter().all(|r| r.final_validation_loss.is_finite()));
+    // every weight file loads, which checks that every value is finite
+    let dev = dfdx::prelude::Cpu::default();
+    Denoiser::<CpuDenoiser>::load(&r.join("stage1-denoiser.safetensors"), &dev).unwrap();
+    SamplingMapNetwork::<CpuSamplingMap>::load(&r.join("stage3-sampling-map.safetensors"), &dev).unwrap();
+    let _ = std::fs::remove_dir_all(r);
+}

@@ -1,0 +1,90 @@
+//! `cargo xtask train`: the staged trainer over a built dataset — resumable (rerun the
+//! same command after a kill), with a progress bar and ETA, loss curves in the run
+//! directory, and the final networks exported to `models/<profile>/` with manifests.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
+use dasr_train::{export_models, train, RunOutcome, TrainOptions, TrainProfile};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Profile: `default` (2-core machine, about an hour), `paper` (the paper's scale) or `tiny`.
+    #[arg(long, default_value = "default")]
+    pub profile: String,
+    /// Root directory of datasets (build it first with `cargo xtask dataset`).
+    #[arg(long, default_value = "data")]
+    pub data: PathBuf,
+    /// Run directory (checkpoint, loss curves); default `runs/<profile>`.
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Where the final networks go; default `models/<profile>`.
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+    /// Only export a finished run's networks.
+    #[arg(long)]
+    pub export_only: bool,
+}
+
+fn git_commit() -> Option<String> {
+    let out = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
+    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let profile = TrainProfile::by_name(&args.profile)
+        .with_context(|| format!("unknown training profile '{}' (known: default, paper, tiny)", args.profile))?;
+    let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
+    let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
+    if !args.export_only {
+        let dp = DatasetProfile::by_name(&profile.dataset)
+            .with_context(|| format!("training profile names unknown dataset profile '{}'", profile.dataset))?;
+        let dataset = Dataset::new(&args.data, dp)?;
+        let hint = || {
+            format!(
+                "load the dataset {} (build it with `cargo xtask dataset --profile {}`)",
+                dataset.dir().display(),
+                profile.dataset
+            )
+        };
+        let train_views = dataset.load_split(Split::Train).with_context(hint)?;
+        let val_views = dataset.load_split(Split::Validation).with_context(hint)?;
+        println!(
+            "training profile {} on dataset {} ({} training, {} validation views) in {}",
+            profile.name,
+            dataset.key(),
+            train_views.len(),
+            val_views.len(),
+            run_dir.display()
+        );
+        dasr_nn::allocator::keep_freed_memory();
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} ETA {eta}")
+                .expect("template"),
+        );
+        let progress = |p: &dasr_train::Progress| {
+            bar.set_length(p.run_iterations);
+            bar.set_position(p.run_iteration);
+            let loss = p.loss.map(|l| format!("{l:.4}")).unwrap_or_else(|| "skipped".into());
+            bar.set_message(format!("{} {}/{} loss {loss}", p.phase, p.iteration, p.iterations));
+        };
+        let opts = TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: Some(&progress) };
+        let outcome = train(&profile, &train_views, &val_views, &dataset.key(), &opts)?;
+        bar.finish();
+        if let RunOutcome::Finished(results) = &outcome {
+            for r in results {
+                println!(
+                    "  {:<20} {:>6} iterations {:>7.0} s  train {:.5}  validation {:.5}  skipped {}",
+                    r.phase, r.iterations, r.wall_seconds, r.final_train_loss, r.final_validation_loss, r.skipped_steps
+                );
+            }
+        }
+    }
+    let manifests = export_models(&run_dir, &models, git_commit())?;
+    println!("exported {} networks to {}", manifests.len(), models.display());
+    Ok(())
+}
