@@ -219,6 +219,17 @@ mod tests {
         assert_eq!(back, r);
         images.save(&dir.join("img")).unwrap();
         assert_eq!(ViewImages::load(&dir.join("img")).unwrap(), images);
+        // Every figure draws from these.
+        let views = vec![("showcase-cb".to_string(), images.clone()), ("other".to_string(), images)];
+        crate::figures::fig7_grid(&views, &dir.join("fig7.png")).unwrap();
+        crate::figures::fig8_maps(&views, &dir.join("fig8.png")).unwrap();
+        let corr = crate::figures::map_vs_error(&views, &dir.join("mve.png")).unwrap();
+        assert_eq!(corr.len(), 2);
+        crate::figures::fig5_relative_rmse(&[r.clone(), r.clone()], &dir.join("fig5.png")).unwrap();
+        crate::figures::fig6_eq_histogram(&[r.clone()], 4, &dir.join("fig6.png")).unwrap();
+        for f in ["fig7.png", "fig8.png", "mve.png", "fig5.png", "fig6.png"] {
+            assert!(image::open(dir.join(f)).is_ok(), "{f}");
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
