@@ -54,9 +54,12 @@ pub struct TrainProfile {
 }
 
 impl TrainProfile {
-    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6. Measured
-    /// step times on this machine (2 cores, quiet): about 0.1 s per denoiser step and
-    /// 0.25 s per sampling-map step, so the whole run (5 networks) takes about an hour.
+    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6. Step times
+    /// measured on it (`cargo run --release -p dasr-train --example step_times`, 2 cores,
+    /// another build running): 0.087 s per stage-1 iteration, 0.149 s stage 2, 0.121 s
+    /// stage 3, 0.075 s per baseline-denoiser iteration; so these counts take about an
+    /// hour in all. The ratios follow the paper's (stage 3 longest; each baseline
+    /// denoiser gets as many updates as the stage-3 denoiser).
     pub fn default_profile() -> Self {
         TrainProfile {
             name: "default".into(),
@@ -65,10 +68,10 @@ impl TrainProfile {
             patch: 64,
             batch: 6,
             learning_rate: 1e-4,
-            stage1_iterations: 8000,
-            stage2_iterations: 2000,
-            stage3_iterations: 6000,
-            baseline_iterations: 3000,
+            stage1_iterations: 12_000,
+            stage2_iterations: 2_500,
+            stage3_iterations: 10_000,
+            baseline_iterations: 5_000,
             average_additional: 3.0,
             random_map_downscale: 8,
             validation_every: 500,
