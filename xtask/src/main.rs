@@ -4,8 +4,11 @@
 //! per-crate binaries; each subcommand and its help text is declared once,
 //! here.
 
+mod adaptive_cmd;
+mod bench_cmd;
 mod dataset_cmd;
 mod render_cmd;
+mod reproduce_cmd;
 mod scene_arg;
 mod train_cmd;
 
@@ -26,6 +29,21 @@ enum Command {
     Dataset(dataset_cmd::DatasetArgs),
     /// Train every network (staged, resumable) and export them to models/<profile>/.
     Train(train_cmd::TrainArgs),
+    /// The paper's Table 1 on the test split with the trained networks, every method with the
+    /// real renderer; writes tables, Figs. 5-8 and index.md (cached per view, resumable).
+    #[command(name = "reproduce-table1")]
+    ReproduceTable1(reproduce_cmd::Table1Args),
+    /// Table 2: SURE from 1, 2 and 3 initial spp (4 spp in all).
+    #[command(name = "reproduce-table2")]
+    ReproduceTable2(reproduce_cmd::EvalArgs),
+    /// Table 3: the six showcase scenes, per scene.
+    #[command(name = "reproduce-table3")]
+    ReproduceTable3(reproduce_cmd::EvalArgs),
+    /// Fig. 10: batches of (1 spp + map + 3 adaptive), combined and denoised, against spp.
+    Convergence(reproduce_cmd::ConvergenceArgs),
+    /// Wall time (rendering + network or filter) against rMSE at 4, 8 and 16 spp per method on
+    /// the showcase scenes, and the per-spp cost at which adaptive sampling breaks even.
+    Bench(bench_cmd::BenchArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -37,5 +55,10 @@ fn main() -> anyhow::Result<()> {
         Command::Render(args) => render_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Train(args) => train_cmd::run(args),
+        Command::ReproduceTable1(args) => reproduce_cmd::table1(args),
+        Command::ReproduceTable2(args) => reproduce_cmd::table2(args),
+        Command::ReproduceTable3(args) => reproduce_cmd::table3(args),
+        Command::Convergence(args) => reproduce_cmd::convergence(args),
+        Command::Bench(args) => bench_cmd::run(args),
     }
 }

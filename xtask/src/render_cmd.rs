@@ -37,10 +37,21 @@ pub struct RenderArgs {
     /// Exposure of the PNG preview, in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,
+    /// Deep adaptive sampling instead of uniform: 1 spp, the sampling map, `--spp - 1`
+    /// adaptive samples on average (default 3) and the denoiser; writes the denoised image,
+    /// the noisy render (`.noisy.exr`) and the map (`.map.exr`), each with a PNG.
+    #[arg(long)]
+    pub adaptive: bool,
+    /// With --adaptive: the trained networks' directory.
+    #[arg(long, default_value = "models/default")]
+    pub weights: PathBuf,
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let named = scene_arg::load(&args.scene)?;
+    if args.adaptive {
+        return crate::adaptive_cmd::run(&args, named);
+    }
     let d = named.defaults;
     let (w, h) = (args.width.unwrap_or(d.width), args.height.unwrap_or(d.height));
     let spp = args.spp.unwrap_or(d.spp);

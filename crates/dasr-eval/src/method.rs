@@ -129,6 +129,8 @@ pub struct MethodOutput {
     pub noisy: RgbImage,
     /// The denoiser's input: the combined buffers' means.
     pub input: PlanarImage,
+    /// The combined render (initial + additional samples), every buffer.
+    pub buffers: RenderBuffers,
     /// The denoised image.
     pub denoised: RgbImage,
     /// Wall time per phase.
@@ -206,7 +208,7 @@ pub fn run_method(
     let t = Instant::now();
     let denoised = models.denoiser(method).denoise(&input)?;
     times.denoise = t.elapsed().as_secs_f64();
-    Ok(MethodOutput { method, additional, noisy: RgbImage::from_planar(&input), input, denoised, times })
+    Ok(MethodOutput { method, additional, noisy: RgbImage::from_planar(&input), input, buffers, denoised, times })
 }
 
 /// The result of the equal-quality uniform search on one view.

@@ -1,0 +1,77 @@
+//! `cargo xtask render SCENE --adaptive --weights DIR --out FILE.exr`: deep adaptive
+//! sampling of any scene — 1 spp with auxiliary buffers, the trained sampling map, the
+//! adaptive samples with the real renderer, and the trained denoiser. Writes beside FILE:
+//! `FILE.exr` (denoised RGB) and `.png`, `FILE.noisy.exr` (the 1 + s(p) spp render with
+//! every buffer) and `.png`, `FILE.map.exr` (channel `Y`: additional samples) and `.png`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use dasr_eval::figures::{colour_map, save_rgb8};
+use dasr_eval::method::{render_initial, run_method};
+use dasr_eval::{Method, MethodConfig, Models};
+use dasr_render::output::{write_exr, write_exr_channels, write_png, ToneMap};
+use dasr_render::{PreparedScene, RenderSettings, Renderer};
+
+use crate::render_cmd::RenderArgs;
+use crate::scene_arg::NamedScene;
+
+fn beside(out: &Path, suffix: &str, ext: &str) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    out.with_file_name(format!("{stem}{suffix}.{ext}"))
+}
+
+pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
+    let d = named.defaults;
+    let (w, h) = (args.width.unwrap_or(d.width), args.height.unwrap_or(d.height));
+    let total = args.spp.unwrap_or(4);
+    if total < 2 {
+        bail!("--adaptive needs --spp of at least 2 (1 initial + adaptive samples on average)");
+    }
+    let models =
+        Models::load(&args.weights).with_context(|| format!("loading the networks of {}", args.weights.display()))?;
+    let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
+    let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
+    let renderer = Renderer::new(&prepared, settings);
+    let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
+    let initial = render_initial(&renderer, 1)?;
+    let out = run_method(&renderer, &models, Method::Ours, &initial, &cfg)?;
+    let buffers = &out.buffers;
+
+    if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let tone = ToneMap::Filmic { exposure: args.exposure };
+    let planes = |img: &dasr_eval::RgbImage| -> Vec<(String, Vec<f32>)> {
+        ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
+    };
+    write_exr_channels(&args.out, w, h, planes(&out.denoised))?;
+    let png = args.out.with_extension("png");
+    write_png(&png, w, h, &out.denoised.to_pixels(), tone)?;
+    let noisy = beside(&args.out, ".noisy", "exr");
+    write_exr(&noisy, buffers)?;
+    let noisy_png = beside(&args.out, ".noisy", "png");
+    write_png(&noisy_png, w, h, &buffers.mean_color(), tone)?;
+    let map: Vec<f32> = out.additional.iter().map(|&s| s as f32).collect();
+    let map_exr = beside(&args.out, ".map", "exr");
+    write_exr_channels(&map_exr, w, h, vec![("Y".into(), map.clone())])?;
+    let max = map.iter().fold(0.0f32, |a, &b| a.max(b));
+    let rgb: Vec<u8> = colour_map(&map, max).into_iter().flatten().collect();
+    let map_png = beside(&args.out, ".map", "png");
+    save_rgb8(&map_png, w, h, &rgb)?;
+    let t = out.times;
+    println!(
+        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}) with {} networks; render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
+        named.label,
+        total - 1,
+        models.sampling_map.architecture(),
+        t.render_initial,
+        t.render_adaptive,
+        t.map,
+        t.denoise,
+        args.out.display(),
+        noisy.display(),
+        map_exr.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,476 @@
+//! `cargo xtask reproduce-table1` (and `reproduce-table2`, `reproduce-table3`,
+//! `convergence`): the paper's evaluation on the dataset's test split with the trained
+//! networks, every method run with the real renderer. Each view's result is cached under
+//! the output directory (atomic JSON, keyed by the weights, the dataset and the settings),
+//! so an interrupted run resumes where it stopped and a finished one only redraws.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use clap::Args;
+use dasr_eval::figures::{self, method_colour, Series};
+use dasr_eval::method::{render_initial, run_batches, run_method};
+use dasr_eval::metrics::Metrics;
+use dasr_eval::report::{write_index, write_text, RunInfo};
+use dasr_eval::table::{per_view_csv, PAPER_TABLE2};
+use dasr_eval::view::{eval_seed, evaluate_view, ViewImages, ViewResult};
+use dasr_eval::{Method, MethodConfig, Models, RgbImage, Table1};
+use dasr_render::{PreparedScene, RenderSettings, Renderer};
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Split, ViewPlan};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+/// Bump when what a cached view result means changes.
+const CACHE_VERSION: u32 = 1;
+
+/// The paper's six showcase scenes (Table 3).
+pub const TABLE3_SCENES: [&str; 6] = ["library", "dining", "stairway", "spaceship", "monkey", "plants"];
+
+#[derive(Args, Clone)]
+pub struct EvalArgs {
+    /// Dataset and training profile: `default` (the 2-core machine), `paper` or `tiny`.
+    #[arg(long, default_value = "default")]
+    pub profile: String,
+    /// Directory of the trained networks; default `models/<profile>`.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Root directory of datasets (as for `cargo xtask dataset --root`).
+    #[arg(long, default_value = "data")]
+    pub data: PathBuf,
+    /// Output directory (tables, figures, per-view cache).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Evaluate only the first N test views (smoke runs).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Cap of the equal-quality uniform search, in spp.
+    #[arg(long, default_value_t = 64)]
+    pub eq_max_spp: u32,
+}
+
+#[derive(Args)]
+pub struct Table1Args {
+    #[command(flatten)]
+    pub eval: EvalArgs,
+    /// Rebuild the dataset and retrain every network first (`cargo xtask dataset` and
+    /// `cargo xtask train` for the profile), for a reproduction from nothing.
+    #[arg(long)]
+    pub retrain: bool,
+}
+
+#[derive(Args)]
+pub struct ConvergenceArgs {
+    #[command(flatten)]
+    pub eval: EvalArgs,
+    /// Rounds of (1 spp + map + 3 adaptive) to combine.
+    #[arg(long, default_value_t = 8)]
+    pub batches: u32,
+}
+
+/// Everything an evaluation needs, loaded once.
+pub struct EvalContext {
+    pub args: EvalArgs,
+    pub profile: DatasetProfile,
+    pub dataset: Dataset,
+    pub models: Models,
+    pub weights: PathBuf,
+    pub cfg: MethodConfig,
+}
+
+impl EvalContext {
+    pub fn load(args: &EvalArgs) -> anyhow::Result<EvalContext> {
+        let profile = DatasetProfile::by_name(&args.profile)
+            .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
+        let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
+        let models =
+            Models::load(&weights).with_context(|| format!("loading the networks of {}", weights.display()))?;
+        let dataset = Dataset::new(&args.data, profile.clone())?;
+        Ok(EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() })
+    }
+
+    /// The test views (optionally the first `--limit`).
+    pub fn test_views(&self) -> Vec<ViewPlan> {
+        let mut v: Vec<ViewPlan> = self.profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
+        if let Some(n) = self.args.limit {
+            v.truncate(n);
+        }
+        v
+    }
+
+    pub fn models_label(&self) -> String {
+        format!(
+            "{} ({}; denoisers {})",
+            self.weights.display(),
+            self.models.sampling_map.architecture(),
+            self.models.denoiser(Method::Ours).architecture()
+        )
+    }
+
+    /// Loads a view's reference and makes its evaluation renderer settings.
+    pub fn view_setup(&self, view: &ViewPlan) -> anyhow::Result<(RgbImage, PreparedScene, RenderSettings)> {
+        let renders = self.dataset.load_view(view).with_context(|| {
+            format!(
+                "loading test view {} of {} (build it with `cargo xtask dataset --profile {} --root {}`)",
+                view.name,
+                self.dataset.dir().display(),
+                self.profile.name,
+                self.args.data.display()
+            )
+        })?;
+        let reference = RgbImage::from_planar(&renders.reference);
+        let used: Vec<u64> = renders.manifest.files.iter().map(|f| f.seed).collect();
+        let scene = view.source.scene()?;
+        let prepared = PreparedScene::new(&scene).with_context(|| format!("preparing the scene of {}", view.name))?;
+        let p = &self.profile;
+        let settings = RenderSettings::new(p.width, p.height).max_depth(p.max_depth).seed(eval_seed(view.seed, &used));
+        Ok((reference, prepared, settings))
+    }
+
+    /// Cache key of a per-view result: weights, dataset, settings.
+    pub fn cache_key(&self, what: &str) -> anyhow::Result<String> {
+        Ok(format!(
+            "v{CACHE_VERSION}-{what}-{}-{}-{:016x}",
+            self.models.fingerprint()?,
+            self.dataset.key(),
+            dasr_simulator::dataset::debug_hash(&(format!("{:?}", self.cfg), self.args.eq_max_spp))
+        ))
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Cached<T> {
+    key: String,
+    result: T,
+}
+
+fn read_cached<T: for<'de> Deserialize<'de>>(path: &Path, key: &str) -> Option<T> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let c: Cached<T> = serde_json::from_str(&text).ok()?;
+    (c.key == key).then_some(c.result)
+}
+
+fn write_cached<T: Serialize>(path: &Path, key: &str, result: T) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(&Cached { key: key.to_string(), result })?;
+    write_text(path, &text)?;
+    Ok(())
+}
+
+fn bar(n: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(n as u64);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} [{{elapsed_precise}}] {{wide_bar}} {{pos}}/{{len}} {what} {{msg}} ETA {{eta}}"
+        ))
+        .expect("valid template"),
+    );
+    bar
+}
+
+/// Evaluates (or reads from the cache) every view of `views`; showcase views also keep
+/// their images for the figures.
+pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<Vec<ViewResult>> {
+    let key = ctx.cache_key("table1")?;
+    let dir = ctx.args.out.join("views");
+    let pb = bar(views.len(), "views");
+    let mut results = Vec::new();
+    for view in views {
+        pb.set_message(view.name.clone());
+        let path = dir.join(format!("{}.json", view.name));
+        let images_dir = ctx.args.out.join("images").join(&view.name);
+        let showcase = view.name.starts_with("showcase-");
+        if let Some(r) = read_cached::<ViewResult>(&path, &key) {
+            if !showcase || ViewImages::load(&images_dir).is_ok() {
+                results.push(r);
+                pb.inc(1);
+                continue;
+            }
+        }
+        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let renderer = Renderer::new(&prepared, settings);
+        let (r, images) = evaluate_view(&view.name, &renderer, &ctx.models, &reference, &ctx.cfg, ctx.args.eq_max_spp)
+            .with_context(|| format!("evaluating {}", view.name))?;
+        if showcase {
+            images.save(&images_dir)?;
+        }
+        write_cached(&path, &key, &r)?;
+        pb.println(format!(
+            "{}: rMSE x1e-3 variance {:.2}, SURE {:.2}, uniform {:.2}, ours {:.2}; EQ {} spp ({:.1}s)",
+            view.name,
+            r.method(Method::Variance).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
+            r.method(Method::Sure).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
+            r.method(Method::Uniform).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
+            r.method(Method::Ours).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
+            r.eq.spp.map_or(format!(">{}", r.eq.stopped_at), |s| s.to_string()),
+            r.seconds
+        ));
+        results.push(r);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(results)
+}
+
+fn showcase_images(ctx: &EvalContext, results: &[ViewResult], names: &[&str]) -> Vec<(String, ViewImages)> {
+    names
+        .iter()
+        .map(|n| format!("showcase-{n}"))
+        .filter(|n| results.iter().any(|r| &r.view == n))
+        .filter_map(|n| ViewImages::load(&ctx.args.out.join("images").join(&n)).ok().map(|i| (n, i)))
+        .collect()
+}
+
+fn machine_note() -> String {
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    format!(
+        "Machine: {} threads, load average {} at the end.",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+    )
+}
+
+fn retrain(args: &EvalArgs) -> anyhow::Result<()> {
+    let exe = std::env::current_exe()?;
+    let data = args.data.display().to_string();
+    let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&args.profile));
+    let steps: [Vec<String>; 2] = [
+        vec!["dataset".into(), "--profile".into(), args.profile.clone(), "--root".into(), data.clone()],
+        vec![
+            "train".into(),
+            "--profile".into(),
+            args.profile.clone(),
+            "--data".into(),
+            data,
+            "--models".into(),
+            weights.display().to_string(),
+        ],
+    ];
+    for step in steps {
+        println!("--retrain: cargo xtask {}", step.join(" "));
+        let status = std::process::Command::new(&exe).args(&step).status()?;
+        if !status.success() {
+            bail!("--retrain: `cargo xtask {}` failed ({status})", step.join(" "));
+        }
+    }
+    Ok(())
+}
+
+pub fn table1(args: Table1Args) -> anyhow::Result<()> {
+    let start = Instant::now();
+    if args.retrain {
+        retrain(&args.eval)?;
+    }
+    let ctx = EvalContext::load(&args.eval)?;
+    let views = ctx.test_views();
+    println!("Table 1: {} test views of {} with {}", views.len(), ctx.dataset.dir().display(), ctx.models_label());
+    let results = evaluate_views(&ctx, &views)?;
+    let table = Table1::from_results(&results, ctx.args.eq_max_spp);
+    let out = &ctx.args.out;
+    println!("\n{}", table.to_markdown());
+    write_text(&out.join("table1.md"), &table.to_markdown())?;
+    write_text(&out.join("table1.csv"), &table.to_csv())?;
+    write_text(&out.join("per-view.csv"), &per_view_csv(&results))?;
+    figures::fig5_relative_rmse(&results, &out.join("fig5-relative-rmse.png"))?;
+    figures::fig6_eq_histogram(&results, ctx.args.eq_max_spp, &out.join("fig6-eq-histogram.png"))?;
+    let show = showcase_images(&ctx, &results, &TABLE3_SCENES);
+    let mut corr = Vec::new();
+    if !show.is_empty() {
+        figures::fig7_grid(&show, &out.join("fig7-grid.png"))?;
+        figures::fig8_maps(&show, &out.join("fig8-maps.png"))?;
+        corr = figures::map_vs_error(&show, &out.join("map-vs-error.png"))?;
+    }
+    let info = RunInfo {
+        command: format!(
+            "cargo xtask reproduce-table1 --profile {} --weights {} --data {} --out {}",
+            ctx.profile.name,
+            ctx.weights.display(),
+            ctx.args.data.display(),
+            out.display()
+        ),
+        models: ctx.models_label(),
+        dataset: ctx.dataset.dir().display().to_string(),
+        seconds: start.elapsed().as_secs_f64(),
+        machine: machine_note(),
+    };
+    write_index(out, &table, &results, &corr, &info)?;
+    println!(
+        "wrote {}/{{table1.md, table1.csv, per-view.csv, index.md, fig*.png}} in {:.0}s",
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Table 3: the six showcase scenes (their Table 1 results, from the same cache).
+pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
+    let ctx = EvalContext::load(&args)?;
+    let views: Vec<ViewPlan> = ctx
+        .profile
+        .plan()
+        .into_iter()
+        .filter(|v| v.split == Split::Test && TABLE3_SCENES.iter().any(|s| v.name == format!("showcase-{s}")))
+        .collect();
+    if views.is_empty() {
+        bail!("profile {} has no showcase scenes in its test split", ctx.profile.name);
+    }
+    let results = evaluate_views(&ctx, &views)?;
+    let mut s = String::from(
+        "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n\n",
+    );
+    s.push_str("| scene | Variance | SURE | Uniform | Ours | EQ spp |\n|---|---:|---:|---:|---:|---:|\n");
+    for r in &results {
+        let e = |m: Method| r.method(m).map_or(String::new(), |x| format!("{:.2}", x.metrics.rmse * 1e3));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.view.trim_start_matches("showcase-"),
+            e(Method::Variance),
+            e(Method::Sure),
+            e(Method::Uniform),
+            e(Method::Ours),
+            r.eq.spp.map_or(format!(">{}", r.eq.stopped_at), |n| n.to_string())
+        ));
+    }
+    println!("{s}");
+    write_text(&ctx.args.out.join("table3.md"), &s)?;
+    Ok(())
+}
+
+#[derive(Serialize, Deserialize)]
+struct Table2View {
+    /// (initial spp, metrics) of SURE.
+    rows: Vec<(u32, Metrics)>,
+}
+
+/// Table 2: SURE from 1, 2 and 3 initial spp (4 spp in all), with the SURE denoiser.
+pub fn table2(args: EvalArgs) -> anyhow::Result<()> {
+    let ctx = EvalContext::load(&args)?;
+    let views = ctx.test_views();
+    let key = ctx.cache_key("table2")?;
+    let pb = bar(views.len(), "views");
+    let mut all: Vec<Table2View> = Vec::new();
+    for view in &views {
+        pb.set_message(view.name.clone());
+        let path = ctx.args.out.join("table2").join(format!("{}.json", view.name));
+        if let Some(r) = read_cached::<Table2View>(&path, &key) {
+            all.push(r);
+            pb.inc(1);
+            continue;
+        }
+        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let renderer = Renderer::new(&prepared, settings);
+        let mut rows = Vec::new();
+        for initial_spp in 1..=3u32 {
+            let cfg = MethodConfig { initial_spp, additional_spp: 4 - initial_spp, ..ctx.cfg.clone() };
+            let initial = render_initial(&renderer, initial_spp)?;
+            let out = run_method(&renderer, &ctx.models, Method::Sure, &initial, &cfg)?;
+            rows.push((initial_spp, Metrics::compute(&out.denoised, &reference)?));
+        }
+        let r = Table2View { rows };
+        write_cached(&path, &key, &r)?;
+        all.push(r);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let mut s = format!(
+        "Table 2: SURE from 1, 2, 3 initial spp (4 spp in all; SURE denoiser) on {} test views; rMSE × 1e-3 \
+         (paper's, unclipped).\n\n| initial spp | rMSE | paper | rMSE clip | PSNR dB | SSIM |\n|---:|---:|---:|---:|---:|---:|\n",
+        all.len()
+    );
+    for (k, &(spp, paper)) in PAPER_TABLE2.iter().enumerate() {
+        let ms: Vec<Metrics> = all.iter().filter_map(|v| v.rows.get(k).map(|r| r.1)).collect();
+        if let Some(m) = Metrics::mean(&ms) {
+            s.push_str(&format!(
+                "| {spp} | {:.2} | {paper:.2} | {:.2} | {:.2} | {:.4} |\n",
+                m.rmse * 1e3,
+                m.rmse_clipped * 1e3,
+                m.psnr,
+                m.ssim
+            ));
+        }
+    }
+    s.push_str(
+        "\nThe SURE denoiser was trained on 1 + 3 spp inputs; the paper does not say whether it retrained per row.\n",
+    );
+    println!("{s}");
+    write_text(&ctx.args.out.join("table2.md"), &s)?;
+    Ok(())
+}
+
+/// Fig. 10: batches of (1 spp + map + 3 adaptive), combined and denoised, on the showcase
+/// scenes, for every method; rMSE against spp.
+pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
+    let ctx = EvalContext::load(&args.eval)?;
+    let views: Vec<ViewPlan> =
+        ctx.profile.plan().into_iter().filter(|v| v.split == Split::Test && v.name.starts_with("showcase-")).collect();
+    let views: Vec<ViewPlan> = match ctx.args.limit {
+        Some(n) => views.into_iter().take(n).collect(),
+        None => views,
+    };
+    if views.is_empty() {
+        bail!("profile {} has no showcase scenes in its test split", ctx.profile.name);
+    }
+    let pb = bar(views.len() * Method::ALL.len(), "runs");
+    let mut csv = String::from("view,method,batches,mean_spp,rmse,rmse_clipped,psnr_db\n");
+    // Mean rMSE over the views, per method and batch count.
+    let mut sums = vec![vec![0.0f64; args.batches as usize]; Method::ALL.len()];
+    for view in &views {
+        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        for (k, &m) in Method::ALL.iter().enumerate() {
+            pb.set_message(format!("{} {}", view.name, m.name()));
+            let base = settings.seed;
+            let steps = run_batches(
+                &prepared,
+                settings,
+                |b| base ^ ((b as u64 + 1) << 48),
+                &ctx.models,
+                m,
+                &ctx.cfg,
+                args.batches,
+            )?;
+            for s in &steps {
+                let x = Metrics::compute(&s.denoised, &reference)?;
+                sums[k][s.batches as usize - 1] += x.rmse;
+                csv.push_str(&format!(
+                    "{},{},{},{},{},{},{}\n",
+                    view.name,
+                    m.name(),
+                    s.batches,
+                    s.mean_spp,
+                    x.rmse,
+                    x.rmse_clipped,
+                    x.psnr
+                ));
+            }
+            pb.inc(1);
+        }
+    }
+    pb.finish_and_clear();
+    let n = views.len() as f64;
+    let series: Vec<Series> = Method::ALL
+        .iter()
+        .enumerate()
+        .map(|(k, &m)| Series {
+            label: m.label().to_string(),
+            colour: method_colour(m),
+            points: (0..args.batches as usize).map(|b| (4.0 * (b + 1) as f64, sums[k][b] / n)).collect(),
+        })
+        .collect();
+    let out = &ctx.args.out;
+    write_text(&out.join("convergence.csv"), &csv)?;
+    figures::line_plot(
+        &out.join("fig10-convergence.png"),
+        &format!("Fig. 10: batches of 1 spp + map + 3 adaptive (mean of {} showcase scenes)", views.len()),
+        "spp",
+        "rMSE (denoised)",
+        &series,
+        true,
+        true,
+    )?;
+    println!("mean rMSE x1e-3 after each batch of 4 spp:");
+    for (k, &m) in Method::ALL.iter().enumerate() {
+        let v: Vec<String> = sums[k].iter().map(|s| format!("{:.2}", s / n * 1e3)).collect();
+        println!("  {:8} {}", m.label(), v.join(" "));
+    }
+    println!("wrote {}/convergence.csv and fig10-convergence.png", out.display());
+    Ok(())
+}
