@@ -85,6 +85,8 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
                 .configure_mesh()
                 .x_desc("iteration")
                 .y_desc("loss")
+                .y_labels(8)
+                .y_label_formatter(&|v| format!("{v:.3}"))
                 .label_style(("sans-serif", 12))
                 .draw()
                 .map_err(|e| fail(e.to_string()))?;
