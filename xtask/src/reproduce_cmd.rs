@@ -194,7 +194,7 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<V
             images.save(&images_dir)?;
         }
         write_cached(&path, &key, &r)?;
-        pb.println(format!(
+        let line = format!(
             "{}: rMSE x1e-3 variance {:.2}, SURE {:.2}, uniform {:.2}, ours {:.2}; EQ {} spp ({:.1}s)",
             view.name,
             r.method(Method::Variance).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
@@ -203,7 +203,8 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<V
             r.method(Method::Ours).map_or(f64::NAN, |m| m.metrics.rmse * 1e3),
             r.eq.spp.map_or(format!(">{}", r.eq.stopped_at), |s| s.to_string()),
             r.seconds
-        ));
+        );
+        pb.suspend(|| println!("{line}"));
         results.push(r);
         pb.inc(1);
     }

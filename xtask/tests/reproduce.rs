@@ -1,0 +1,117 @@
+//! End to end: `cargo xtask reproduce-table1` on a tiny dataset with untrained networks
+//! (the numbers mean nothing; the plumbing is what is checked), its resume from the cache,
+//! the missing-weights error, and `render --adaptive`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use dasr_eval::Models;
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Shard};
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dasr-xtask-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn xtask(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask")).args(args).output().expect("xtask runs")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
+    let root = tmpdir("table1");
+    let (data, models, out) = (root.join("data"), root.join("models"), root.join("results"));
+    Dataset::new(&data, DatasetProfile::tiny()).unwrap().build(Shard::ALL, &|_| {}).unwrap();
+    Models::write_untrained(&models, 1).unwrap();
+    let args = [
+        "reproduce-table1",
+        "--profile",
+        "tiny",
+        "--weights",
+        s(&models),
+        "--data",
+        s(&data),
+        "--out",
+        s(&out),
+        "--eq-max-spp",
+        "3",
+    ];
+    let first = xtask(&args);
+    assert!(first.status.success(), "{}", text(&first));
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(stdout.contains("| Ours | 4.00 |") && stdout.contains("6.26"), "{stdout}");
+    assert_eq!(stdout.matches("rMSE x1e-3 variance").count(), 2, "two test views evaluated:\n{stdout}");
+    for f in ["table1.md", "table1.csv", "per-view.csv", "index.md", "fig5-relative-rmse.png", "fig6-eq-histogram.png"]
+    {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert_eq!(std::fs::read_dir(out.join("views")).unwrap().count(), 2);
+    let csv = std::fs::read_to_string(out.join("table1.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 6, "{csv}");
+
+    // A second run evaluates nothing and writes the same table.
+    let second = xtask(&args);
+    assert!(second.status.success(), "{}", text(&second));
+    assert_eq!(String::from_utf8_lossy(&second.stdout).matches("rMSE x1e-3 variance").count(), 0);
+    assert_eq!(std::fs::read_to_string(out.join("table1.csv")).unwrap(), csv);
+
+    // Other weights invalidate the cache.
+    Models::write_untrained(&models, 2).unwrap();
+    let third = xtask(&args);
+    assert!(third.status.success(), "{}", text(&third));
+    assert_eq!(String::from_utf8_lossy(&third.stdout).matches("rMSE x1e-3 variance").count(), 2);
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn missing_weights_say_how_to_make_them() {
+    let root = tmpdir("missing");
+    let o = xtask(&["reproduce-table1", "--profile", "tiny", "--weights", s(&root.join("none")), "--data", s(&root)]);
+    assert!(!o.status.success());
+    let t = text(&o);
+    assert!(t.contains("sampling-map.safetensors") && t.contains("cargo xtask train"), "{t}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn render_adaptive_writes_the_denoised_image_the_noisy_render_and_the_map() {
+    let root = tmpdir("adaptive");
+    Models::write_untrained(&root.join("models"), 1).unwrap();
+    let out = root.join("cb.exr");
+    let o = xtask(&[
+        "render",
+        "showcase:cornell-box",
+        "--adaptive",
+        "--weights",
+        s(&root.join("models")),
+        "--width",
+        "24",
+        "--height",
+        "16",
+        "--max-depth",
+        "3",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    for f in ["cb.exr", "cb.png", "cb.noisy.exr", "cb.noisy.png", "cb.map.exr", "cb.map.png"] {
+        assert!(root.join(f).is_file(), "{f} missing");
+    }
+    // The noisy render holds 1 + 3 spp on average, exactly.
+    let noisy = dasr_render::output::read_exr_buffers(&root.join("cb.noisy.exr")).unwrap();
+    assert_eq!(noisy.spp.iter().sum::<u32>(), 4 * 24 * 16);
+    let map = dasr_render::output::read_exr(&root.join("cb.map.exr")).unwrap();
+    let map = map.channel("Y", &root.join("cb.map.exr")).unwrap();
+    assert_eq!(map.iter().sum::<f32>(), 3.0 * 24.0 * 16.0);
+    std::fs::remove_dir_all(&root).unwrap();
+}
