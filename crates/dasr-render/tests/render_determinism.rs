@@ -190,3 +190,89 @@ fn non_finite_samples_are_counted_not_averaged() {
     assert!(b.color_sum.iter().chain(&b.color_sq_sum).all(|c| c.is_finite()));
     assert_eq!(b.spp.iter().map(|&n| n as u64).sum::<u64>(), 2 * 16 * 16);
 }
+
+/// FNV-1a over `Debug` text, as `dasr_simulator::dataset::debug_hash` does.
+fn debug_hash(value: &impl std::fmt::Debug) -> u64 {
+    struct Fnv(u64);
+    impl std::fmt::Write for Fnv {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            for b in s.bytes() {
+                self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01B3);
+            }
+            Ok(())
+        }
+    }
+    let mut h = Fnv(0xCBF2_9CE4_8422_2325);
+    let _ = std::fmt::Write::write_fmt(&mut h, format_args!("{value:?}"));
+    h.0
+}
+
+fn buffers_hash(scene: &Scene, settings: RenderSettings, counts: &[u32]) -> u64 {
+    let prepared = PreparedScene::new(scene).unwrap();
+    let buffers = Renderer::new(&prepared, settings).render_counts(counts).unwrap();
+    debug_hash(&buffers)
+}
+
+/// The renderer's output is pinned bit for bit: rendered datasets and the
+/// networks trained on them are keyed by a fingerprint of it
+/// (`dasr_simulator::dataset::renderer_fingerprint`, reproduced here), so a
+/// speed-up must not move a single bit. A change that alters pixels on
+/// purpose updates these constants (and invalidates the datasets).
+#[test]
+fn output_is_pinned_bit_for_bit() {
+    use dasr_render::procedural::{generate_scene, GeneratorFlags, Lighting};
+    use dasr_render::showcase::{showcase, showcase_names};
+    // Exactly the simulator's fingerprint.
+    let on = GeneratorFlags::all_on(Lighting::Windows, 4);
+    let mut fingerprint = 0u64;
+    for scene in [dasr_render::showcase::cornell_box(), generate_scene(1, &on)] {
+        let s = RenderSettings::new(12, 12).max_depth(6).seed(7);
+        fingerprint ^= buffers_hash(&scene, s, &[2; 144]).rotate_left(17);
+    }
+    // More coverage: every showcase scene, generated scenes with the default
+    // and all-on flags under both lightings, adaptive counts, the general
+    // kernel and the test-only light strategies.
+    let mut more = Vec::new();
+    let adaptive: Vec<u32> = (0..16 * 12).map(|p| ((p * 7919) % 4) as u32).collect();
+    let s = RenderSettings::new(16, 12).max_depth(5).seed(3);
+    for name in showcase_names() {
+        more.push(buffers_hash(&showcase(name).unwrap(), s, &adaptive));
+    }
+    for seed in [0, 2, 5] {
+        more.push(buffers_hash(&generate_scene(seed, &GeneratorFlags::default()), s, &adaptive));
+    }
+    for lighting in [Lighting::CeilingLights, Lighting::Windows] {
+        more.push(buffers_hash(&generate_scene(4, &GeneratorFlags::all_on(lighting, 6)), s, &adaptive));
+    }
+    let cornell = dasr_render::showcase::cornell_box();
+    let deep = RenderSettings { max_depth: 9, rr_depth: 3, ..s };
+    more.push(buffers_hash(&cornell, deep, &adaptive));
+    more.push(buffers_hash(&cornell, RenderSettings { kernel: Kernel::General, ..s }, &adaptive));
+    for strategy in [LightStrategy::BsdfOnly, LightStrategy::LightOnly] {
+        more.push(buffers_hash(&cornell, RenderSettings { strategy, ..s }, &adaptive));
+    }
+    let got = (fingerprint, more);
+    let expected: (u64, Vec<u64>) = (
+        0x0c15_c4ff_86aa_27bb,
+        vec![
+            0x9b4121ab0338787a,
+            0x1a456f07a32d7f34,
+            0x41695943f8a06a78,
+            0x1cf7666959814e04,
+            0x32ed8df6711017cd,
+            0x0cc2f4c81592ba87,
+            0xcc5f9f155e352fbe,
+            0xcb31cb9fd3d49cb0,
+            0xed9e01891ee87172,
+            0x031b39c4bba6afb5,
+            0xc8dee4e55459504b,
+            0xa3051acf915112b8,
+            0xc046fa460c9ea7c3,
+            0x653df33fda099ca7,
+            0x461f0a288673c853,
+            0x797a61e72e3755e7,
+            0xe290ad470581d3b3,
+        ],
+    );
+    assert_eq!(got, expected, "renderer output changed: got {got:x?}");
+}
