@@ -18,9 +18,8 @@ use dasr_eval::metrics::rmse;
 use dasr_eval::report::write_text;
 use dasr_eval::{Method, MethodConfig};
 use dasr_render::Renderer;
-use dasr_simulator::dataset::{Split, ViewPlan};
 
-use crate::reproduce_cmd::{EvalArgs, EvalContext, TABLE3_SCENES};
+use crate::reproduce_cmd::{EvalArgs, EvalContext};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -71,16 +70,7 @@ fn uniform_spp_for(curve: &[(f64, f64)], target: f64) -> Option<f64> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args.eval)?;
-    let views: Vec<ViewPlan> = ctx
-        .profile
-        .plan()
-        .into_iter()
-        .filter(|v| v.split == Split::Test && TABLE3_SCENES.iter().any(|s| v.name == format!("showcase-{s}")))
-        .take(args.eval.limit.unwrap_or(usize::MAX))
-        .collect();
-    if views.is_empty() {
-        bail!("profile {} has no showcase scenes in its test split", ctx.profile.name);
-    }
+    let views = ctx.showcase_views();
     if args.budgets.iter().any(|&b| b < 2) {
         bail!("--budgets must be at least 2 spp (1 initial + additional)");
     }
@@ -161,7 +151,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         .collect();
     figures::line_plot(
         &out.join("bench.png"),
-        &format!("Wall time against rMSE at {:?} spp (mean of {} showcase scenes)", args.budgets, views.len()),
+        &format!("Wall time against rMSE at {:?} spp (mean of {} scenes)", args.budgets, views.len()),
         "seconds per image (render + map + denoise)",
         "rMSE (denoised)",
         &series,
@@ -170,7 +160,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     )?;
 
     let mut md = format!(
-        "# Run time against error\n\n`cargo xtask bench --profile {} --weights {}`; {} showcase scenes at {}x{}, median of {} runs, \
+        "# Run time against error\n\n`cargo xtask bench --profile {} --weights {}`; {} scenes at {}x{}, median of {} runs, \
          {} threads, load average {}.\n\n| method | spp | rMSE ×1e-3 | s total | s render | s map | s denoise |\n|---|---:|---:|---:|---:|---:|---:|\n",
         ctx.profile.name,
         ctx.weights.display(),

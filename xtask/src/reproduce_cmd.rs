@@ -98,6 +98,22 @@ impl EvalContext {
         v
     }
 
+    /// The views of the figures, Table 3, the convergence run and the benchmark: the paper's
+    /// six showcase scenes, or, for a profile without them (e.g. `tiny`), its first two test
+    /// views; at most `--limit`.
+    pub fn showcase_views(&self) -> Vec<ViewPlan> {
+        let test: Vec<ViewPlan> = self.profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
+        let named: Vec<ViewPlan> = TABLE3_SCENES
+            .iter()
+            .filter_map(|s| test.iter().find(|v| v.name == format!("showcase-{s}")).cloned())
+            .collect();
+        let mut v = if named.is_empty() { test.into_iter().take(2).collect() } else { named };
+        if let Some(n) = self.args.limit {
+            v.truncate(n);
+        }
+        v
+    }
+
     pub fn models_label(&self) -> String {
         format!(
             "{} ({}; denoisers {})",
@@ -167,18 +183,19 @@ fn bar(n: usize, what: &str) -> ProgressBar {
     bar
 }
 
-/// Evaluates (or reads from the cache) every view of `views`; showcase views also keep
+/// Evaluates (or reads from the cache) every view of `views`; the showcase views also keep
 /// their images for the figures.
 pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<Vec<ViewResult>> {
     let key = ctx.cache_key("table1")?;
     let dir = ctx.args.out.join("views");
     let pb = bar(views.len(), "views");
+    let figure_views: Vec<String> = ctx.showcase_views().into_iter().map(|v| v.name).collect();
     let mut results = Vec::new();
     for view in views {
         pb.set_message(view.name.clone());
         let path = dir.join(format!("{}.json", view.name));
         let images_dir = ctx.args.out.join("images").join(&view.name);
-        let showcase = view.name.starts_with("showcase-");
+        let showcase = figure_views.contains(&view.name);
         if let Some(r) = read_cached::<ViewResult>(&path, &key) {
             if !showcase || ViewImages::load(&images_dir).is_ok() {
                 results.push(r);
@@ -212,10 +229,10 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<V
     Ok(results)
 }
 
-fn showcase_images(ctx: &EvalContext, results: &[ViewResult], names: &[&str]) -> Vec<(String, ViewImages)> {
-    names
-        .iter()
-        .map(|n| format!("showcase-{n}"))
+fn showcase_images(ctx: &EvalContext, results: &[ViewResult]) -> Vec<(String, ViewImages)> {
+    ctx.showcase_views()
+        .into_iter()
+        .map(|v| v.name)
         .filter(|n| results.iter().any(|r| &r.view == n))
         .filter_map(|n| ViewImages::load(&ctx.args.out.join("images").join(&n)).ok().map(|i| (n, i)))
         .collect()
@@ -273,7 +290,7 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     write_text(&out.join("per-view.csv"), &per_view_csv(&results))?;
     figures::fig5_relative_rmse(&results, &out.join("fig5-relative-rmse.png"))?;
     figures::fig6_eq_histogram(&results, ctx.args.eq_max_spp, &out.join("fig6-eq-histogram.png"))?;
-    let show = showcase_images(&ctx, &results, &TABLE3_SCENES);
+    let show = showcase_images(&ctx, &results);
     let mut corr = Vec::new();
     if !show.is_empty() {
         figures::fig7_grid(&show, &out.join("fig7-grid.png"))?;
@@ -305,15 +322,7 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
 /// Table 3: the six showcase scenes (their Table 1 results, from the same cache).
 pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args)?;
-    let views: Vec<ViewPlan> = ctx
-        .profile
-        .plan()
-        .into_iter()
-        .filter(|v| v.split == Split::Test && TABLE3_SCENES.iter().any(|s| v.name == format!("showcase-{s}")))
-        .collect();
-    if views.is_empty() {
-        bail!("profile {} has no showcase scenes in its test split", ctx.profile.name);
-    }
+    let views = ctx.showcase_views();
     let results = evaluate_views(&ctx, &views)?;
     let mut s = String::from(
         "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n\n",
@@ -401,15 +410,7 @@ pub fn table2(args: EvalArgs) -> anyhow::Result<()> {
 /// scenes, for every method; rMSE against spp.
 pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args.eval)?;
-    let views: Vec<ViewPlan> =
-        ctx.profile.plan().into_iter().filter(|v| v.split == Split::Test && v.name.starts_with("showcase-")).collect();
-    let views: Vec<ViewPlan> = match ctx.args.limit {
-        Some(n) => views.into_iter().take(n).collect(),
-        None => views,
-    };
-    if views.is_empty() {
-        bail!("profile {} has no showcase scenes in its test split", ctx.profile.name);
-    }
+    let views = ctx.showcase_views();
     let pb = bar(views.len() * Method::ALL.len(), "runs");
     let mut csv = String::from("view,method,batches,mean_spp,rmse,rmse_clipped,psnr_db\n");
     // Mean rMSE over the views, per method and batch count.
@@ -460,7 +461,7 @@ pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
     write_text(&out.join("convergence.csv"), &csv)?;
     figures::line_plot(
         &out.join("fig10-convergence.png"),
-        &format!("Fig. 10: batches of 1 spp + map + 3 adaptive (mean of {} showcase scenes)", views.len()),
+        &format!("Fig. 10: batches of 1 spp + map + 3 adaptive (mean of {} scenes)", views.len()),
         "spp",
         "rMSE (denoised)",
         &series,

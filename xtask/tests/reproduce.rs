@@ -65,6 +65,25 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     assert_eq!(String::from_utf8_lossy(&second.stdout).matches("rMSE x1e-3 variance").count(), 0);
     assert_eq!(std::fs::read_to_string(out.join("table1.csv")).unwrap(), csv);
 
+    // The other tables and plots run on the same data (tiny has no showcase scenes: they use
+    // its first test views).
+    let common = ["--profile", "tiny", "--weights", s(&models), "--data", s(&data), "--out", s(&out)];
+    for (cmd, extra, file) in [
+        ("reproduce-table2", vec![], "table2.md"),
+        ("reproduce-table3", vec![], "table3.md"),
+        ("convergence", vec!["--batches", "2"], "fig10-convergence.png"),
+        ("bench", vec!["--budgets", "2,4", "--repeats", "1"], "bench.md"),
+    ] {
+        let mut a = vec![cmd];
+        a.extend(common);
+        a.extend(extra);
+        let o = xtask(&a);
+        assert!(o.status.success(), "{cmd}: {}", text(&o));
+        assert!(out.join(file).is_file(), "{cmd}: {file} missing");
+    }
+    let bench = std::fs::read_to_string(out.join("bench.csv")).unwrap();
+    assert_eq!(bench.lines().count(), 1 + 2 * 2 * 4, "{bench}"); // 2 views x 2 budgets x 4 methods
+
     // Other weights invalidate the cache.
     Models::write_untrained(&models, 2).unwrap();
     let third = xtask(&args);

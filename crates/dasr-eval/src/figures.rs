@@ -453,7 +453,16 @@ pub fn fig6_eq_histogram(results: &[ViewResult], max_spp: u32, path: &Path) -> R
         let mean = spp.iter().map(|&s| s as f64).sum::<f64>() / spp.len().max(1) as f64;
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         let mut chart = ChartBuilder::on(&root)
-            .caption(format!("Fig. 6: EQ uniform spp (mean {mean:.2}; paper 6.12)"), ("sans-serif", 22))
+            .caption(
+                format!(
+                    "Fig. 6: EQ uniform spp (mean {mean:.2}; paper 6.12){}",
+                    match results.iter().filter(|r| r.eq.spp.is_none()).count() {
+                        0 => String::new(),
+                        n => format!("; {n} at the cap {max_spp} did not reach ours"),
+                    }
+                ),
+                ("sans-serif", 20),
+            )
             .margin(14)
             .x_label_area_size(48)
             .y_label_area_size(60)
