@@ -157,14 +157,21 @@ pub fn worst_window(map: &[f32], w: u32, h: u32, side: u32) -> (u32, u32) {
 const PAD: u32 = 6;
 const HEADER: u32 = 24;
 
+/// Integer scale that shows a `w`-pixel-wide image at least 128 pixels wide.
+fn panel_scale(w: u32) -> u32 {
+    128u32.div_ceil(w.max(1)).max(1)
+}
+
 /// Fig. 7: one row per view of reference, Uniform, Variance, SURE and Ours (denoised), each
 /// with a zoomed inset below of the window where the uniform result errs most (outlined on
-/// the reference).
+/// the reference), and each method's rMSE under it.
 pub fn fig7_grid(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     let Some((_, first)) = views.first() else { return Ok(()) };
     let (w, h) = (first.reference.width, first.reference.height);
-    let side = (w.min(h) / 4).max(4);
-    let zoom = (w / side).max(1);
+    let ps = panel_scale(w);
+    let (pw, ph) = (w * ps, h * ps);
+    let side = (w.min(h) / 4).max(4).min(w.min(h));
+    let zoom = (pw / side).max(1);
     let cols: Vec<(&str, Option<Method>)> = vec![
         ("Reference", None),
         ("Uniform", Some(Method::Uniform)),
@@ -172,52 +179,57 @@ pub fn fig7_grid(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
         ("SURE", Some(Method::Sure)),
         ("Ours", Some(Method::Ours)),
     ];
-    let cell_h = h + PAD + side * zoom + PAD;
-    let label_w = 150;
+    let cell_h = ph + PAD + side * zoom + HEADER;
+    let label_w = 120;
     let mut c =
-        Canvas::new(label_w + cols.len() as u32 * (w + PAD) + PAD, HEADER + views.len() as u32 * (cell_h + HEADER));
+        Canvas::new(label_w + cols.len() as u32 * (pw + PAD) + PAD, HEADER + views.len() as u32 * (cell_h + PAD));
     let mut labels = Vec::new();
     for (k, (name, _)) in cols.iter().enumerate() {
-        labels.push(((label_w + k as u32 * (w + PAD)) as i32, 4, name.to_string()));
+        labels.push(((label_w + k as u32 * (pw + PAD)) as i32, 4, name.to_string()));
     }
     for (r, (name, v)) in views.iter().enumerate() {
         if (v.reference.width, v.reference.height) != (w, h) {
             return Err(EvalError::Shape(format!("{name}: every view of a grid must be {w}x{h}")));
         }
-        let y0 = HEADER + r as u32 * (cell_h + HEADER);
+        let y0 = HEADER + r as u32 * (cell_h + PAD);
         let uniform = v.method(Method::Uniform).map(|m| m.2).unwrap_or(&v.reference);
         let err = rmse_map(uniform, &v.reference)?;
         let (ix, iy) = worst_window(&err, w, h, side);
-        labels.push((4, (y0 + h / 2) as i32, name.trim_start_matches("showcase-").to_string()));
+        labels.push((4, (y0 + ph / 2) as i32, name.trim_start_matches("showcase-").to_string()));
         for (k, (_, m)) in cols.iter().enumerate() {
             let img = match m {
                 None => &v.reference,
                 Some(m) => v.method(*m).map(|x| x.2).ok_or_else(|| EvalError::Shape(format!("{name}: no {m:?}")))?,
             };
-            let x0 = label_w + k as u32 * (w + PAD);
-            c.blit(x0, y0, w, h, &display(img), 1);
+            let x0 = label_w + k as u32 * (pw + PAD);
+            c.blit(x0, y0, w, h, &display(img), ps);
             let inset = img.crop(ix, iy, side, side)?;
-            c.blit(x0, y0 + h + PAD, side, side, &display(&inset), zoom);
+            c.blit(x0, y0 + ph + PAD, side, side, &display(&inset), zoom);
             if m.is_none() {
-                c.rect(x0 + ix, y0 + iy, side, side, [230, 30, 30]);
-            }
-            if let Some(m) = m {
+                c.rect(x0 + ix * ps, y0 + iy * ps, side * ps, side * ps, [230, 30, 30]);
+            } else {
                 let e = crate::metrics::rmse(img, &v.reference)?;
-                labels.push(((x0 + 2) as i32, (y0 + cell_h) as i32, format!("{} rMSE {:.2}e-3", m.label(), e * 1e3)));
+                labels.push((
+                    (x0 + 2) as i32,
+                    (y0 + ph + PAD + side * zoom + 4) as i32,
+                    format!("rMSE {:.2}e-3", e * 1e3),
+                ));
             }
         }
     }
-    c.text(path, &labels, 15)?;
+    c.text(path, &labels, 14)?;
     c.save(path)
 }
 
 /// Fig. 8: one row per view of the initial 1-spp render and the additional-sample map of
-/// Variance, SURE and Ours (one colour scale per row, its maximum printed).
+/// Variance, SURE and Ours (one colour scale per row, up to its 99th percentile, printed).
 pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     let Some((_, first)) = views.first() else { return Ok(()) };
     let (w, h) = (first.reference.width, first.reference.height);
     let methods = [Method::Variance, Method::Sure, Method::Ours];
-    let label_w = 150;
+    let ps = panel_scale(w);
+    let (w, h) = (w * ps, h * ps);
+    let label_w = 120;
     let mut c = Canvas::new(label_w + 4 * (w + PAD) + PAD, HEADER + views.len() as u32 * (h + 2 * HEADER));
     let mut labels = vec![(label_w as i32, 4, "1 spp".to_string())];
     for (k, m) in methods.iter().enumerate() {
@@ -226,18 +238,22 @@ pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     for (r, (name, v)) in views.iter().enumerate() {
         let y0 = HEADER + r as u32 * (h + 2 * HEADER);
         labels.push((4, (y0 + h / 2) as i32, name.trim_start_matches("showcase-").to_string()));
-        c.blit(label_w, y0, w, h, &display(&v.initial), 1);
+        c.blit(label_w, y0, w / ps, h / ps, &display(&v.initial), ps);
         let maps: Vec<Vec<f32>> = methods
             .iter()
             .map(|&m| v.method(m).map(|x| x.0.iter().map(|&s| s as f32).collect()).unwrap_or_default())
             .collect();
-        let max = maps.iter().flatten().fold(0.0f32, |a, &b| a.max(b));
+        // One scale per row, topped at the 99th percentile so a few huge counts do not
+        // flatten the rest.
+        let mut all: Vec<f32> = maps.iter().flatten().copied().collect();
+        all.sort_by(f32::total_cmp);
+        let max = all.get(all.len() * 99 / 100).copied().unwrap_or(1.0).max(1.0);
         for (k, map) in maps.iter().enumerate() {
-            if map.len() == (w * h) as usize {
-                c.blit(label_w + (k as u32 + 1) * (w + PAD), y0, w, h, &colour_map(map, max), 1);
+            if map.len() == (w / ps * h / ps) as usize {
+                c.blit(label_w + (k as u32 + 1) * (w + PAD), y0, w / ps, h / ps, &colour_map(map, max), ps);
             }
         }
-        labels.push(((label_w + w + PAD) as i32, (y0 + h + 2) as i32, format!("0 to {max:.0} additional spp")));
+        labels.push(((label_w + w + PAD) as i32, (y0 + h + 2) as i32, format!("0 to {max:.0}+ additional spp")));
     }
     c.text(path, &labels, 15)?;
     c.save(path)
@@ -270,8 +286,10 @@ pub fn correlation(a: &[f32], b: &[f32]) -> f64 {
 /// log(1 + error / mean error).
 pub fn map_vs_error(views: &[(String, ViewImages)], path: &Path) -> Result<Vec<(String, f64)>> {
     let Some((_, first)) = views.first() else { return Ok(Vec::new()) };
-    let (w, h) = (first.reference.width, first.reference.height);
-    let label_w = 150;
+    let (iw, ih) = (first.reference.width, first.reference.height);
+    let ps = panel_scale(iw);
+    let (w, h) = (iw * ps, ih * ps);
+    let label_w = 120;
     let mut c = Canvas::new(label_w + 3 * (w + PAD) + PAD, HEADER + views.len() as u32 * (h + 2 * HEADER));
     let mut labels = vec![
         (label_w as i32, 4, "Reference".to_string()),
@@ -289,11 +307,11 @@ pub fn map_vs_error(views: &[(String, ViewImages)], path: &Path) -> Result<Vec<(
         let rho = correlation(&map, &log_err);
         corr.push((name.clone(), rho));
         labels.push((4, (y0 + h / 2) as i32, name.trim_start_matches("showcase-").to_string()));
-        c.blit(label_w, y0, w, h, &display(&v.reference), 1);
+        c.blit(label_w, y0, iw, ih, &display(&v.reference), ps);
         let max = map.iter().fold(0.0f32, |a, &b| a.max(b));
-        c.blit(label_w + w + PAD, y0, w, h, &colour_map(&map, max), 1);
+        c.blit(label_w + w + PAD, y0, iw, ih, &colour_map(&map, max), ps);
         let emax = log_err.iter().fold(0.0f32, |a, &b| a.max(b));
-        c.blit(label_w + 2 * (w + PAD), y0, w, h, &colour_map(&log_err, emax), 1);
+        c.blit(label_w + 2 * (w + PAD), y0, iw, ih, &colour_map(&log_err, emax), ps);
         labels.push(((label_w + w + PAD) as i32, (y0 + h + 2) as i32, format!("correlation {rho:.2}")));
     }
     c.text(path, &labels, 15)?;
