@@ -86,6 +86,11 @@ pub fn layers(inp: usize, out: usize, widths: [usize; LEVELS + 1]) -> Vec<ConvLa
     v
 }
 
+/// The nonlinearity of every architecture: LeakyReLU with slope 0.1, as in the public copy
+/// of the authors' code. (With plain ReLU, training on the default dataset collapsed within
+/// a few hundred iterations to a network with every unit dead and a constant output.)
+pub const ACTIVATION: Nonlinearity = Nonlinearity::LeakyRelu(0.1);
+
 macro_rules! architecture {
     ($(#[$meta:meta])* $ty:ident, $name:literal, $inp:literal -> $out:literal, $widths:expr) => {
         $(#[$meta])*
@@ -96,7 +101,7 @@ macro_rules! architecture {
             const IN: usize = $inp;
             const OUT: usize = $out;
             const WIDTHS: [usize; LEVELS + 1] = $widths;
-            const ACTIVATION: Nonlinearity = Nonlinearity::Relu;
+            const ACTIVATION: Nonlinearity = ACTIVATION;
             type NumParams = Const<{ param_count($inp, $out, $widths) }>;
         }
     };

@@ -61,7 +61,12 @@ fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
     let ls = layers(A::IN, A::OUT, A::WIDTHS);
     let mut v = vec![0.0f32; <A::NumParams as ConstDim>::SIZE];
     for (i, l) in ls.iter().enumerate() {
-        let gain = if i + 1 == ls.len() { 1.0 } else { 2.0 };
+        // He et al. 2015: gain 2 / (1 + a^2) for a leaky rectifier of slope a
+        let slope = match A::ACTIVATION {
+            Nonlinearity::LeakyRelu(a) => a as f64,
+            _ => 0.0,
+        };
+        let gain = if i + 1 == ls.len() { 1.0 } else { 2.0 / (1.0 + slope * slope) };
         let std = (gain / (9 * l.cin).max(1) as f64).sqrt();
         let d = Normal::new(0.0, std).expect("finite std");
         for w in &mut v[l.weight_offset..l.weight_offset + l.weight_len()] {

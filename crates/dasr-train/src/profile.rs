@@ -60,6 +60,12 @@ impl TrainProfile {
     /// stage 3, 0.075 s per baseline-denoiser iteration; so these counts take about an
     /// hour in all. The ratios follow the paper's (stage 3 longest; each baseline
     /// denoiser gets as many updates as the stage-3 denoiser).
+    ///
+    /// Learning rate 1e-3, not the paper's 1e-4: the paper's rate suits its 512-pixel
+    /// patches and 70 000 iterations; with 64-pixel patches and 10 000 stage-1
+    /// iterations, measured on the validation views (`examples/lr_probe.rs`), stage 1
+    /// reached a loss of 0.159 after 500 iterations at 1e-3 and 0.321 at 1e-4 (noisy
+    /// input: 0.349, a 3x3 box blur: 0.152; `examples/loss_floor.rs`).
     pub fn default_profile() -> Self {
         TrainProfile {
             name: "default".into(),
@@ -67,11 +73,11 @@ impl TrainProfile {
             architecture: ArchitectureChoice::Cpu,
             patch: 64,
             batch: 6,
-            learning_rate: 1e-4,
-            stage1_iterations: 12_000,
-            stage2_iterations: 2_500,
-            stage3_iterations: 10_000,
-            baseline_iterations: 5_000,
+            learning_rate: 1e-3,
+            stage1_iterations: 10_000,
+            stage2_iterations: 2_000,
+            stage3_iterations: 8_000,
+            baseline_iterations: 4_000,
             average_additional: 3.0,
             random_map_downscale: 8,
             validation_every: 500,
@@ -88,6 +94,7 @@ impl TrainProfile {
             dataset: "paper".into(),
             architecture: ArchitectureChoice::Paper,
             patch: 512,
+            learning_rate: 1e-4,
             stage1_iterations: 25_000,
             stage2_iterations: 5_000,
             stage3_iterations: 40_000,
