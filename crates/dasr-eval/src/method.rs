@@ -345,17 +345,23 @@ mod tests {
     }
 
     #[test]
-    fn runs_are_deterministic() {
+    fn runs_are_identical_on_any_thread_count() {
         let (models, dir) = models("determinism");
         let prepared = PreparedScene::new(&showcase::cornell_box()).unwrap();
-        let renderer = Renderer::new(&prepared, RenderSettings::new(12, 12).max_depth(3).seed(2));
+        let renderer = Renderer::new(&prepared, RenderSettings::new(20, 12).max_depth(3).seed(2));
         let cfg = MethodConfig::default();
-        let run = || {
-            let initial = render_initial(&renderer, 1).unwrap();
-            run_method(&renderer, &models, Method::Sure, &initial, &cfg).unwrap()
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let initial = render_initial(&renderer, 1).unwrap();
+                [Method::Sure, Method::Ours, Method::Variance]
+                    .map(|m| run_method(&renderer, &models, m, &initial, &cfg).unwrap())
+                    .map(|o| (o.additional, o.denoised))
+            })
         };
-        let (a, b) = (run(), run());
-        assert_eq!((a.additional, a.denoised), (b.additional, b.denoised));
+        let one = run(1);
+        assert_eq!(run(3), one);
+        assert_eq!(run(1), one);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
