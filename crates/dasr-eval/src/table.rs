@@ -153,10 +153,10 @@ impl Table1 {
         s
     }
 
-    /// The table as CSV (one row per method; rMSE values unscaled).
+    /// The table as CSV (one row per method; our rMSE values unscaled, the paper's × 1e-3 as it prints them).
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
-            "method,mean_spp,rmse,rmse_clipped,psnr_db,smape,ssim,seconds_per_view,paper_rmse,paper_spp\n",
+            "method,mean_spp,rmse,rmse_clipped,psnr_db,smape,ssim,seconds_per_view,paper_rmse_e3,paper_spp\n",
         );
         for r in &self.rows {
             let opt = |v: Option<f64>, scale: f64| v.map(|v| format!("{}", v * scale)).unwrap_or_default();
@@ -171,7 +171,7 @@ impl Table1 {
                 r.metrics.smape,
                 r.metrics.ssim,
                 r.seconds,
-                opt(r.paper_rmse_e3, 1e-3),
+                opt(r.paper_rmse_e3, 1.0),
                 opt(r.paper_spp, 1.0)
             );
         }
