@@ -36,6 +36,7 @@ use obvhs::{aabb::Aabb, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangl
 use crate::bvh8::{Bvh8, IsectTri, TriSoup};
 
 use crate::error::{RenderError, Result};
+use crate::integrator::Frame;
 use crate::materials::MaterialId;
 use crate::scene::Scene;
 
@@ -60,6 +61,10 @@ struct ShadeTri {
     /// The shading normal is the geometric normal everywhere (no vertex
     /// normals, or all of them parallel to `ng`): skip interpolation.
     flat: bool,
+    /// `Frame::from_normal(ng)` and `Frame::from_normal(-ng)`, precomputed
+    /// for flat triangles (what the integrator would compute per hit, bit
+    /// for bit: the same function of the same normal).
+    frames: [Frame; 2],
 }
 
 /// The shading inputs at a ray hit, in world space.
@@ -152,7 +157,8 @@ impl TriangleBvh {
             let ng = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]).normalize();
             let flat = t.n.iter().all(|n| *n == Vec3::ZERO)
                 || t.n.iter().all(|n| n.normalize_or_zero().dot(ng).abs() > 1.0 - 1e-6);
-            shade.push(ShadeTri { ng, n: t.n, uv: t.uv, material: t.material, light: t.light, flat });
+            let frames = [Frame::from_normal(ng), Frame::from_normal(-ng)];
+            shade.push(ShadeTri { ng, n: t.n, uv: t.uv, material: t.material, light: t.light, flat, frames });
             for p in t.p {
                 bounds.extend(p.into());
             }
@@ -372,6 +378,19 @@ impl SceneAccel {
             }
         }
         false
+    }
+
+    /// The shading frame of a hit on a flat static triangle, around `ng`
+    /// (`back = false`) or `-ng` (`back = true`): exactly
+    /// `Frame::from_normal(±ns)` of [`SceneAccel::surface`]'s `ns`, looked up
+    /// instead of computed. `None` for other hits.
+    #[inline(always)]
+    pub fn flat_frame(&self, hit: &Hit, back: bool) -> Option<Frame> {
+        if hit.group != 0 {
+            return None;
+        }
+        let shade = &self.static_group.as_ref()?.shade[hit.prim as usize];
+        shade.flat.then(|| shade.frames[back as usize])
     }
 
     /// World-space shading inputs at a hit of the ray `origin + t dir` at `time`.

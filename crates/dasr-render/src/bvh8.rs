@@ -470,8 +470,12 @@ mod soup_simd {
     /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
     /// (hit mask, t·|det|, u·|det|, v·|det|, |det|) — `TriPack::lanes` 8-wide.
     /// The mask is all-ones in lanes that hit.
+    ///
+    /// With `UNBOUNDED` (tmax = +inf) the test `t < |det| · tmax` is
+    /// `t < +inf`: wherever the mask can be set |det| > 0, and there
+    /// |det| · inf = inf, so the mask is the same without the multiply.
     #[inline(always)]
-    fn lanes(p: &Pack8, r: &Ray8, tmax: __m256) -> (__m256, __m256, __m256, __m256, __m256) {
+    fn lanes<const UNBOUNDED: bool>(p: &Pack8, r: &Ray8, tmax: __m256) -> (__m256, __m256, __m256, __m256, __m256) {
         // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
         // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
         unsafe {
@@ -501,7 +505,10 @@ mod soup_simd {
                     _mm256_cmp_ps::<_CMP_LE_OQ>(add(u, v), adet),
                 ),
                 and(
-                    and(_mm256_cmp_ps::<_CMP_GT_OQ>(t, zero), _mm256_cmp_ps::<_CMP_LT_OQ>(t, mul(adet, tmax))),
+                    and(
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, if UNBOUNDED { tmax } else { mul(adet, tmax) }),
+                    ),
                     _mm256_cmp_ps::<_CMP_GT_OQ>(adet, zero),
                 ),
             );
@@ -525,6 +532,16 @@ mod soup_simd {
         /// for a miss.
         #[inline(always)]
         pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+            // Camera and bounce rays are unbounded.
+            if tmax == f32::INFINITY {
+                self.closest_impl::<true>(o, d, tmax)
+            } else {
+                self.closest_impl::<false>(o, d, tmax)
+            }
+        }
+
+        #[inline(always)]
+        fn closest_impl<const UNBOUNDED: bool>(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
             let r = ray(o, d);
             // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
             // stores write whole [f32; 8] / [u32; 8] arrays.
@@ -539,7 +556,7 @@ mod soup_simd {
                 for (pi, p) in self.packs.iter().enumerate() {
                     // No early-out for a pack without hits: that branch is
                     // unpredictable, the division is not on the critical path.
-                    let (m, t, u, v, adet) = lanes(p, &r, vtmax);
+                    let (m, t, u, v, adet) = lanes::<UNBOUNDED>(p, &r, vtmax);
                     let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
                     let t = _mm256_mul_ps(t, inv);
                     // Strictly nearer: on ties the earlier pack keeps the lane.
@@ -584,7 +601,8 @@ mod soup_simd {
             unsafe {
                 let vtmax = _mm256_set1_ps(tmax);
                 // One branch at the end rather than an unpredictable one per pack.
-                let m = self.packs.iter().fold(_mm256_setzero_ps(), |m, p| _mm256_or_ps(m, lanes(p, &r, vtmax).0));
+                let m =
+                    self.packs.iter().fold(_mm256_setzero_ps(), |m, p| _mm256_or_ps(m, lanes::<false>(p, &r, vtmax).0));
                 _mm256_movemask_ps(m) != 0
             }
         }

@@ -16,7 +16,7 @@
 //! visited, with `DOF = false` no lens sample is drawn, with `TEXTURES =
 //! false` every material's BSDF is the one precomputed at preparation.
 
-use glam::{Vec2, Vec3};
+use glam::{BVec3, Vec2, Vec3};
 
 use crate::accel::{offset_origin, origin_offset, NO_LIGHT};
 use crate::buffers::AuxSample;
@@ -113,7 +113,8 @@ pub struct PathSample {
 pub(crate) struct PathTracer<'a> {
     pub scene: &'a PreparedScene,
     pub camera: PreparedCamera,
-    pub seed: u64,
+    /// [`SampleStream::seed_key`] of the render's seed.
+    pub seed_key: u64,
     pub width: u32,
     pub max_depth: u32,
     pub rr_depth: u32,
@@ -132,7 +133,7 @@ impl PathTracer<'_> {
         let scene = self.scene;
         let accel = &scene.accel;
         let lights = &scene.lights;
-        let mut rng = SampleStream::new(self.seed, py * self.width + px, k);
+        let mut rng = SampleStream::from_seed_key(self.seed_key, py * self.width + px, k);
         let u_film = rng.next_2d();
         let (mut o, mut d) = if DOF {
             let u_lens = rng.next_2d();
@@ -194,8 +195,12 @@ impl PathTracer<'_> {
                 // Without textures every material was precomputed.
                 mat.constant.unwrap_or_else(|| mat.bsdf.at(Vec2::ZERO, &scene.textures))
             };
-            let (ns, ng) = if front || bsdf.is_transmissive() { (sp.ns, sp.ng) } else { (-sp.ns, -sp.ng) };
-            let frame = Frame::from_normal(ns);
+            let back = !(front || bsdf.is_transmissive());
+            let (ns, ng) = if !back { (sp.ns, sp.ng) } else { (-sp.ns, -sp.ng) };
+            let frame = match accel.flat_frame(&hit, back) {
+                Some(f) => f,
+                None => Frame::from_normal(ns),
+            };
             let wo = frame.to_local(wo_world);
             let delta = bsdf.is_delta();
 
@@ -231,13 +236,19 @@ impl PathTracer<'_> {
                         if depth == 1 && !(mat.emissive && front) {
                             out.aux.visibility = if visible { 1.0 } else { 0.0 };
                         }
-                        if visible && contributes {
+                        if contributes {
                             let w = if self.strategy == LightStrategy::Mis {
                                 power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
                             } else {
                                 1.0
                             };
-                            l += beta * f * ls.radiance * (w / ls.pdf);
+                            // Added whether or not the light is visible, with a
+                            // select rather than a branch on the shadow ray (whose
+                            // misprediction discarded the next bounce's work).
+                            // Adding +0 leaves `l` bit for bit: it starts at +0 and
+                            // only ever sums terms >= +0, so it is never -0.
+                            let c = beta * f * ls.radiance * (w / ls.pdf);
+                            l += Vec3::select(BVec3::splat(visible), c, Vec3::ZERO);
                         }
                     }
                 }

@@ -146,11 +146,14 @@ impl AliasTable {
         let x = u * n as f32;
         let i = (x as usize).min(n - 1);
         let e = self.entries[i];
+        // Both candidates loaded, then a select: the comparison is a coin
+        // flip for uneven weights.
+        let a = e.alias as usize;
+        let alias_pmf = self.entries[a].pmf;
         if x - (i as f32) < e.prob {
             (i, e.pmf)
         } else {
-            let a = e.alias as usize;
-            (a, self.entries[a].pmf)
+            (a, alias_pmf)
         }
     }
 

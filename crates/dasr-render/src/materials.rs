@@ -323,19 +323,59 @@ fn two_sided(wo: Vec3, wi: Vec3) -> (Vec3, Vec3) {
     }
 }
 
+/// Lambertian f · cos θi, two-sided.
+#[inline(always)]
+fn diffuse_eval(albedo: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
+    let (wo, wi) = two_sided(wo, wi);
+    if wo.z > COS_EPS && wi.z > COS_EPS {
+        albedo * (wi.z * std::f32::consts::FRAC_1_PI)
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// Lambertian sampling density, two-sided.
+#[inline(always)]
+fn diffuse_pdf(wo: Vec3, wi: Vec3) -> f32 {
+    let (wo, wi) = two_sided(wo, wi);
+    if wo.z > COS_EPS && wi.z > COS_EPS {
+        cosine_hemisphere_pdf(wi.z)
+    } else {
+        0.0
+    }
+}
+
+/// Samples a two-sided reflective lobe: `sample_up` sees `wo` mirrored
+/// above the surface, and its direction is mirrored back.
+#[inline(always)]
+fn two_sided_sample(wo: Vec3, sample_up: impl FnOnce(Vec3) -> Option<BsdfSample>) -> Option<BsdfSample> {
+    let below = wo.z < 0.0;
+    let wo_up = if below { flip_z(wo) } else { wo };
+    sample_up(wo_up).map(|mut s| {
+        if below {
+            s.wi = flip_z(s.wi);
+        }
+        s
+    })
+}
+
 impl SurfaceBsdf {
     /// f(wo, wi) · |cos θi|; zero for delta lobes.
-    #[inline]
+    ///
+    /// Diffuse (the common case) is inlined into the caller, every other
+    /// lobe is one out-of-line call: the path kernel keeps its registers.
+    #[inline(always)]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         match *self {
-            SurfaceBsdf::Diffuse { albedo } => {
-                let (wo, wi) = two_sided(wo, wi);
-                if wo.z > COS_EPS && wi.z > COS_EPS {
-                    albedo * (wi.z * std::f32::consts::FRAC_1_PI)
-                } else {
-                    Vec3::ZERO
-                }
-            }
+            SurfaceBsdf::Diffuse { albedo } => diffuse_eval(albedo, wo, wi),
+            _ => self.eval_other(wo, wi),
+        }
+    }
+
+    #[inline(never)]
+    fn eval_other(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        match *self {
+            SurfaceBsdf::Diffuse { albedo } => diffuse_eval(albedo, wo, wi),
             SurfaceBsdf::Conductor { f0, alpha } => match Ggx::new(alpha) {
                 Some(g) => {
                     let (wo, wi) = two_sided(wo, wi);
@@ -356,17 +396,18 @@ impl SurfaceBsdf {
 
     /// Solid-angle pdf with which [`SurfaceBsdf::sample`] draws `wi`; zero
     /// for delta lobes.
-    #[inline]
+    #[inline(always)]
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         match *self {
-            SurfaceBsdf::Diffuse { .. } => {
-                let (wo, wi) = two_sided(wo, wi);
-                if wo.z > COS_EPS && wi.z > COS_EPS {
-                    cosine_hemisphere_pdf(wi.z)
-                } else {
-                    0.0
-                }
-            }
+            SurfaceBsdf::Diffuse { .. } => diffuse_pdf(wo, wi),
+            _ => self.pdf_other(wo, wi),
+        }
+    }
+
+    #[inline(never)]
+    fn pdf_other(&self, wo: Vec3, wi: Vec3) -> f32 {
+        match *self {
+            SurfaceBsdf::Diffuse { .. } => diffuse_pdf(wo, wi),
             SurfaceBsdf::Conductor { alpha, .. } => match Ggx::new(alpha) {
                 Some(g) => {
                     let (wo, wi) = two_sided(wo, wi);
@@ -388,32 +429,30 @@ impl SurfaceBsdf {
     /// Draws an incident direction for `wo` from two uniform numbers `u`
     /// (the direction) and one `uc` (the lobe choice). `None` when no
     /// direction carries energy (grazing `wo`, a sample below the surface).
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
+        match *self {
+            SurfaceBsdf::Diffuse { albedo } => two_sided_sample(wo, |wo_up| diffuse_sample(albedo, wo_up, u)),
+            _ => self.sample_other(wo, u, uc),
+        }
+    }
+
+    #[inline(never)]
+    fn sample_other(&self, wo: Vec3, u: Vec2, uc: f32) -> Option<BsdfSample> {
         match *self {
             SurfaceBsdf::Dielectric { eta, alpha, tint } => match rough_dielectric(eta, alpha) {
                 Some((g, eta)) => dielectric_sample(g, eta, tint, wo, u, uc),
                 None => smooth_dielectric_sample(sane_eta(eta), tint, wo, uc),
             },
-            _ => {
-                let below = wo.z < 0.0;
-                let wo_up = if below { flip_z(wo) } else { wo };
-                let s = match *self {
-                    SurfaceBsdf::Diffuse { albedo } => diffuse_sample(albedo, wo_up, u),
-                    SurfaceBsdf::Conductor { f0, alpha } => match Ggx::new(alpha) {
-                        Some(g) => conductor_sample(g, f0, wo_up, u),
-                        None => mirror_sample(f0, wo_up),
-                    },
-                    SurfaceBsdf::Glossy { albedo, alpha, eta } => Plastic::new(albedo, alpha, eta).sample(wo_up, u, uc),
-                    SurfaceBsdf::Dielectric { .. } => None,
-                };
-                s.map(|mut s| {
-                    if below {
-                        s.wi = flip_z(s.wi);
-                    }
-                    s
-                })
-            }
+            _ => two_sided_sample(wo, |wo_up| match *self {
+                SurfaceBsdf::Diffuse { albedo } => diffuse_sample(albedo, wo_up, u),
+                SurfaceBsdf::Conductor { f0, alpha } => match Ggx::new(alpha) {
+                    Some(g) => conductor_sample(g, f0, wo_up, u),
+                    None => mirror_sample(f0, wo_up),
+                },
+                SurfaceBsdf::Glossy { albedo, alpha, eta } => Plastic::new(albedo, alpha, eta).sample(wo_up, u, uc),
+                SurfaceBsdf::Dielectric { .. } => None,
+            }),
         }
     }
 

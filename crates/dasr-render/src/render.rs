@@ -347,7 +347,7 @@ impl<'a> Renderer<'a> {
         let tracer = PathTracer {
             scene: self.scene,
             camera,
-            seed: s.seed,
+            seed_key: crate::sampler::SampleStream::seed_key(s.seed),
             width: w,
             max_depth: s.max_depth,
             rr_depth: s.rr_depth,
@@ -431,7 +431,8 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
     y1: u32,
 ) -> Option<TileSums> {
     let w = existing.width as usize;
-    let mut out = TileSums { pixels: Vec::new(), rays: 0, samples: 0, invalid: 0 };
+    let mut out =
+        TileSums { pixels: Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize), rays: 0, samples: 0, invalid: 0 };
     for y in y0..y1 {
         for x in x0..x1 {
             let p = y as usize * w + x as usize;

@@ -35,7 +35,20 @@ impl SampleStream {
     /// The stream of sample `index` of pixel `pixel` (row-major index) under `seed`.
     #[inline]
     pub fn new(seed: u64, pixel: u32, index: u32) -> Self {
-        let seed_key = mix64(seed.wrapping_mul(GOLDEN) ^ 0x5851_f42d_4c95_7f2d);
+        Self::from_seed_key(Self::seed_key(seed), pixel, index)
+    }
+
+    /// The part of the stream key that depends on the seed alone, so a
+    /// render computes it once: `from_seed_key(seed_key(s), p, k)` is
+    /// `new(s, p, k)`.
+    #[inline]
+    pub fn seed_key(seed: u64) -> u64 {
+        mix64(seed.wrapping_mul(GOLDEN) ^ 0x5851_f42d_4c95_7f2d)
+    }
+
+    /// [`SampleStream::new`] from a precomputed [`SampleStream::seed_key`].
+    #[inline(always)]
+    pub fn from_seed_key(seed_key: u64, pixel: u32, index: u32) -> Self {
         let key = mix64(seed_key ^ mix64(((pixel as u64) << 32) | index as u64));
         SampleStream { key, counter: 0 }
     }

@@ -5,7 +5,7 @@
 
 use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
 
-use glam::{Vec2, Vec3};
+use glam::{BVec2, Vec2, Vec3};
 
 /// Density of [`square_to_uniform_sphere`] with respect to solid angle: 1 / (4π).
 pub const UNIFORM_SPHERE_PDF: f32 = 0.25 * FRAC_1_PI;
@@ -29,10 +29,15 @@ fn concentric_disk_and_radius(u: Vec2) -> (Vec2, f32) {
     }
     // θ = φ or π/2 − φ with |φ| ≤ π/4; cos(π/2 − φ) = sin φ, so one
     // short polynomial pair replaces a libm call.
-    let wide = o.x.abs() > o.y.abs();
-    let (r, ratio) = if wide { (o.x, o.y / o.x) } else { (o.y, o.x / o.y) };
+    // Which case applies is a coin flip per sample: selects, not branches
+    // (a mispredicted branch here cost more than the rest of the map). The
+    // values are exactly those of `if wide { (o.x, o.y / o.x) } else { (o.y,
+    // o.x / o.y) }` and `if wide { (r c, r s) } else { (r s, r c) }`.
+    let wide = BVec2::splat(o.x.abs() > o.y.abs());
+    let nd = Vec2::select(wide, Vec2::new(o.y, o.x), o);
+    let (r, ratio) = (nd.y, nd.x / nd.y);
     let (s, c) = sin_cos_quarter(FRAC_PI_4 * ratio);
-    let d = if wide { Vec2::new(r * c, r * s) } else { Vec2::new(r * s, r * c) };
+    let d = Vec2::select(wide, Vec2::new(r * c, r * s), Vec2::new(r * s, r * c));
     (d, r)
 }
 
@@ -57,7 +62,7 @@ pub fn sin_cos_quarter(x: f32) -> (f32, f32) {
 /// Cosine-weighted direction on the hemisphere around +z (Malley's method).
 /// The height comes from the disk radius (x² + y² = r² up to rounding), so
 /// its square root runs alongside the angle's polynomials.
-#[inline]
+#[inline(always)]
 pub fn square_to_cosine_hemisphere(u: Vec2) -> Vec3 {
     let (d, r) = concentric_disk_and_radius(u);
     let z = (1.0 - r * r).max(0.0).sqrt();

@@ -18,7 +18,7 @@ use crate::warp::{cosine_hemisphere_pdf, square_to_cosine_hemisphere};
 
 // --- Lambertian ------------------------------------------------------------
 
-#[inline]
+#[inline(always)]
 pub(super) fn diffuse_sample(albedo: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
     if wo.z <= COS_EPS {
         return None;
