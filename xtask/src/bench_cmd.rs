@@ -211,7 +211,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                     (format!("{n:.1}"), format!("{c:.4}"), if measured > c { "yes" } else { "no" }.to_string())
                 }
                 Some(n) => (format!("{n:.1}"), "never".into(), "no (ours is not better than uniform)".into()),
-                None => (format!("> {}", args.budgets.last().unwrap_or(&b)), "< measured".into(), "yes".into()),
+                None => {
+                    // Uniform needs more than the largest measured budget: the break-even cost is
+                    // below t_map / (max − B), an upper bound, when max > B.
+                    let max = args.budgets.iter().copied().max().unwrap_or(b);
+                    if max > b {
+                        let c = o.map / (max - b) as f64;
+                        let pays = if measured > c { "yes" } else { "unknown (measure larger budgets)" };
+                        (format!("> {max}"), format!("< {c:.4}"), pays.to_string())
+                    } else {
+                        (format!("> {max}"), "unknown".into(), "unknown (measure larger budgets)".into())
+                    }
+                }
             };
             md.push_str(&format!(
                 "| {} | {b} | {n} | {cost} | {measured:.4} | {pays} |\n",
