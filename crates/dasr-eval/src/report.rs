@@ -71,6 +71,20 @@ pub fn write_index(
             let _ = writeln!(s, "{caption}\n\n![{caption}]({file})\n");
         }
     }
+    let extras = [
+        ("table2.md", "Table 2 (SURE from 1, 2, 3 initial spp): `cargo xtask reproduce-table2`"),
+        ("table3.md", "Table 3 (the six showcase scenes): `cargo xtask reproduce-table3`"),
+        ("fig10-convergence.png", "Fig. 10 (convergence in batches of 4 spp): `cargo xtask convergence`"),
+        ("bench.md", "Run time against error and the break-even cost of one spp: `cargo xtask bench`"),
+    ];
+    let present: Vec<_> = extras.iter().filter(|(f, _)| dir.join(f).exists()).collect();
+    if !present.is_empty() {
+        let _ = writeln!(s, "Also in this directory:\n");
+        for (f, what) in present {
+            let _ = writeln!(s, "- [{f}]({f}): {what}");
+        }
+        s.push('\n');
+    }
     if !map_correlation.is_empty() {
         let _ = writeln!(s, "Correlation of our map with log(1 + uniform error / mean error):\n");
         let _ = writeln!(s, "| view | correlation |\n|---|---:|");
