@@ -54,12 +54,14 @@ pub struct TrainProfile {
 }
 
 impl TrainProfile {
-    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6. Step times
-    /// measured on it (`cargo run --release -p dasr-train --example step_times`, 2 cores,
-    /// another build running): 0.087 s per stage-1 iteration, 0.149 s stage 2, 0.121 s
-    /// stage 3, 0.075 s per baseline-denoiser iteration; so these counts take about an
-    /// hour in all. The ratios follow the paper's (stage 3 longest; each baseline
-    /// denoiser gets as many updates as the stage-3 denoiser).
+    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6, about an
+    /// hour in all. Step times measured on it (`cargo run --release -p dasr-train
+    /// --example step_times`, 2 cores, another build running): 0.087 s per stage-1
+    /// iteration, 0.149 s stage 2, 0.121 s stage 3, 0.075 s per baseline-denoiser
+    /// iteration; the shipped run, sharing the machine with evaluation jobs, took about
+    /// twice as long per step. Stage 1 gets the most iterations (the denoiser has the
+    /// most to learn); each baseline denoiser gets as many updates after stage 1 as the
+    /// stage-3 denoiser (2000), so every method's denoiser is trained equally long.
     ///
     /// Learning rate 1e-3, not the paper's 1e-4: the paper's rate suits its 512-pixel
     /// patches and 70 000 iterations; with 64-pixel patches and 10 000 stage-1
@@ -76,8 +78,8 @@ impl TrainProfile {
             learning_rate: 1e-3,
             stage1_iterations: 10_000,
             stage2_iterations: 2_000,
-            stage3_iterations: 8_000,
-            baseline_iterations: 4_000,
+            stage3_iterations: 4_000,
+            baseline_iterations: 2_000,
             average_additional: 3.0,
             random_map_downscale: 8,
             validation_every: 500,
@@ -131,6 +133,22 @@ impl TrainProfile {
             "tiny" => Some(Self::tiny()),
             _ => None,
         }
+    }
+
+    /// True when a run started under `self` may continue under `other`: everything
+    /// but the iteration counts and the validation and checkpoint cadence is equal, so
+    /// a run can be extended (or cut short) without changing what it computes.
+    pub fn same_run(&self, other: &TrainProfile) -> bool {
+        let strip = |p: &TrainProfile| TrainProfile {
+            stage1_iterations: 0,
+            stage2_iterations: 0,
+            stage3_iterations: 0,
+            baseline_iterations: 0,
+            validation_every: 1,
+            checkpoint_every: 1,
+            ..p.clone()
+        };
+        strip(self) == strip(other)
     }
 
     /// Checks the numbers make a run.

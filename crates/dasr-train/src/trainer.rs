@@ -198,8 +198,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         }
         let path = opts.run_dir.join(CHECKPOINT);
         let (state, nets) = if path.exists() {
-            let (state, nets) = checkpoint::load(&path)?;
-            if state.profile != *profile {
+            let (mut state, nets) = checkpoint::load(&path)?;
+            if !state.profile.same_run(profile) {
                 return Err(TrainError::Checkpoint {
                     path,
                     message: format!(
@@ -216,6 +216,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                         state.dataset_key
                     ),
                 });
+            }
+            if state.profile != *profile {
+                tracing::info!("resuming with new iteration counts or cadence: {profile:?}");
+                state.profile = profile.clone();
             }
             tracing::info!(
                 "resuming {} at {} iteration {}",
