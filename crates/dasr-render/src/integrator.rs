@@ -16,7 +16,7 @@
 //! visited, with `DOF = false` no lens sample is drawn, with `TEXTURES =
 //! false` every material's BSDF is the one precomputed at preparation.
 
-use glam::{BVec3, Vec2, Vec3};
+use glam::{BVec3A, Vec2, Vec3, Vec3A};
 
 use crate::accel::{offset_origin, origin_offset, NO_LIGHT};
 use crate::buffers::AuxSample;
@@ -248,7 +248,8 @@ impl PathTracer<'_> {
                             // Adding +0 leaves `l` bit for bit: it starts at +0 and
                             // only ever sums terms >= +0, so it is never -0.
                             let c = beta * f * ls.radiance * (w / ls.pdf);
-                            l += Vec3::select(BVec3::splat(visible), c, Vec3::ZERO);
+                            // (A SIMD select: glam's scalar one compiles to a branch.)
+                            l += Vec3::from(Vec3A::select(BVec3A::splat(visible), c.into(), Vec3A::ZERO));
                         }
                     }
                 }

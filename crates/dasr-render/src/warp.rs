@@ -5,7 +5,7 @@
 
 use std::f32::consts::{FRAC_1_PI, FRAC_PI_4, PI};
 
-use glam::{BVec2, Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 
 /// Density of [`square_to_uniform_sphere`] with respect to solid angle: 1 / (4π).
 pub const UNIFORM_SPHERE_PDF: f32 = 0.25 * FRAC_1_PI;
@@ -33,12 +33,13 @@ fn concentric_disk_and_radius(u: Vec2) -> (Vec2, f32) {
     // (a mispredicted branch here cost more than the rest of the map). The
     // values are exactly those of `if wide { (o.x, o.y / o.x) } else { (o.y,
     // o.x / o.y) }` and `if wide { (r c, r s) } else { (r s, r c) }`.
-    let wide = BVec2::splat(o.x.abs() > o.y.abs());
-    let nd = Vec2::select(wide, Vec2::new(o.y, o.x), o);
+    // (SIMD selects: glam's scalar `Vec2::select` compiles to branches.)
+    let wide = Vec4::splat(o.x.abs()).cmpgt(Vec4::splat(o.y.abs()));
+    let nd = Vec4::select(wide, Vec4::new(o.y, o.x, 0.0, 0.0), Vec4::new(o.x, o.y, 0.0, 0.0));
     let (r, ratio) = (nd.y, nd.x / nd.y);
     let (s, c) = sin_cos_quarter(FRAC_PI_4 * ratio);
-    let d = Vec2::select(wide, Vec2::new(r * c, r * s), Vec2::new(r * s, r * c));
-    (d, r)
+    let d = Vec4::select(wide, Vec4::new(r * c, r * s, 0.0, 0.0), Vec4::new(r * s, r * c, 0.0, 0.0));
+    (Vec2::new(d.x, d.y), r)
 }
 
 /// `(sin x, cos x)` for |x| ≤ π/4 by Taylor polynomials of degree 9 and 10,
