@@ -169,3 +169,27 @@ impl TrainProfile {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_continues_only_under_the_same_computation() {
+        let p = TrainProfile::default_profile();
+        let longer = TrainProfile { stage3_iterations: 40_000, checkpoint_every: 10, ..p.clone() };
+        assert!(p.same_run(&longer), "more iterations or another cadence continue the run");
+        for other in [
+            TrainProfile { learning_rate: 1e-4, ..p.clone() },
+            TrainProfile { patch: 32, ..p.clone() },
+            TrainProfile { seed: 1, ..p.clone() },
+            TrainProfile::paper(),
+        ] {
+            assert!(!p.same_run(&other), "{other:?}");
+        }
+        for q in [TrainProfile::default_profile(), TrainProfile::paper(), TrainProfile::tiny()] {
+            q.validate().unwrap();
+            assert_eq!(TrainProfile::by_name(&q.name), Some(q));
+        }
+    }
+}
