@@ -155,7 +155,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         "seconds per image (render + map + denoise)",
         "rMSE (denoised)",
         &series,
-        true,
+        false,
         true,
     )?;
 

@@ -465,7 +465,7 @@ pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
         "spp",
         "rMSE (denoised)",
         &series,
-        true,
+        false,
         true,
     )?;
     println!("mean rMSE x1e-3 after each batch of 4 spp:");

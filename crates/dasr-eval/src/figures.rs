@@ -339,7 +339,8 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
 }
 
-/// A line plot with markers; `log_x` / `log_y` for logarithmic axes (positive values only).
+/// A line plot with markers; `log_x` / `log_y` ask for logarithmic axes (positive values
+/// only; an axis spanning less than a factor of 20 stays linear so that it has labels).
 pub fn line_plot(
     path: &Path,
     title: &str,
@@ -365,6 +366,10 @@ pub fn line_plot(
         if x0 > x1 {
             (x0, x1, y0, y1) = (1.0, 2.0, 1.0, 2.0);
         }
+        // plotters labels a log axis only at powers of ten: within less than a decade or so
+        // a log axis would have no labels, so such an axis is drawn linear.
+        let log_x = log_x && x0 > 0.0 && x1 / x0 >= 20.0;
+        let log_y = log_y && y0 > 0.0 && y1 / y0 >= 20.0;
         let pad = |a: f64, b: f64, log: bool| {
             if log {
                 (a / 1.2, b * 1.2)
