@@ -174,6 +174,15 @@ impl TriangleBvh {
         }
     }
 
+    /// `(closest(o, d, inf), occluded(o, ds, tmax_s))`, in one pass for a soup.
+    #[inline(always)]
+    fn closest_and_occluded(&self, o: Vec3A, d: Vec3A, ds: Vec3A, tmax_s: f32) -> ((f32, u32, f32, f32), bool) {
+        match &self.soup {
+            Some(s) => s.closest_and_occluded(o, d, ds, tmax_s),
+            None => (self.bvh.closest(o, d, f32::INFINITY), self.bvh.occluded(o, ds, tmax_s)),
+        }
+    }
+
     #[inline(always)]
     fn occluded(&self, origin: Vec3A, dir: Vec3A, tmax: f32) -> bool {
         match &self.soup {
@@ -354,6 +363,32 @@ impl SceneAccel {
             }
         }
         (best.group != u32::MAX).then_some(best)
+    }
+
+    /// `(self.intersect(origin, dir, inf, time), self.occluded(origin,
+    /// shadow_dir, shadow_tmax, time))`, bit for bit, for two rays from one
+    /// origin: a small static group tests both in one pass over its
+    /// triangles, sharing the origin's terms.
+    #[inline(always)]
+    pub fn intersect_and_occluded<const MOTION: bool>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        shadow_dir: Vec3,
+        shadow_tmax: f32,
+        time: f32,
+    ) -> (Option<Hit>, bool) {
+        match &self.static_group {
+            Some(g) if !MOTION || self.moving.is_empty() => {
+                let ((t, prim, u, v), blocked) =
+                    g.closest_and_occluded(Vec3A::from(origin), Vec3A::from(dir), Vec3A::from(shadow_dir), shadow_tmax);
+                ((prim != u32::MAX).then_some(Hit { t, group: 0, prim, u, v }), blocked)
+            }
+            _ => (
+                self.intersect::<MOTION>(origin, dir, f32::INFINITY, time),
+                self.occluded::<MOTION>(origin, shadow_dir, shadow_tmax, time),
+            ),
+        }
     }
 
     /// True when something blocks `origin + t dir` for t in (0, tmax).

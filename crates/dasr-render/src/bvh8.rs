@@ -476,15 +476,41 @@ mod soup_simd {
     /// |det| · inf = inf, so the mask is the same without the multiply.
     #[inline(always)]
     fn lanes<const UNBOUNDED: bool>(p: &Pack8, r: &Ray8, tmax: __m256) -> (__m256, __m256, __m256, __m256, __m256) {
+        let (c, t) = origin_terms(p, &r.o);
+        lanes_from::<UNBOUNDED>(p, c, t, &r.d, tmax)
+    }
+
+    /// The direction-independent terms of [`lanes`] for one origin:
+    /// `c = v0 - o` and `ng · c` (so two rays from one origin share them).
+    #[inline(always)]
+    fn origin_terms(p: &Pack8, o: &[__m256; 3]) -> ([__m256; 3], __m256) {
+        // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
+        // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
+        unsafe {
+            let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
+            let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
+            let cx = sub(ld(&p.v0[0]), o[0]);
+            let cy = sub(ld(&p.v0[1]), o[1]);
+            let cz = sub(ld(&p.v0[2]), o[2]);
+            let (ngx, ngy, ngz) = (ld(&p.ng[0]), ld(&p.ng[1]), ld(&p.ng[2]));
+            ([cx, cy, cz], add(add(mul(ngx, cx), mul(ngy, cy)), mul(ngz, cz)))
+        }
+    }
+
+    /// The rest of [`lanes`] from [`origin_terms`]' `c` and `ng · c`.
+    #[inline(always)]
+    fn lanes_from<const UNBOUNDED: bool>(
+        p: &Pack8,
+        [cx, cy, cz]: [__m256; 3],
+        ng_c: __m256,
+        &[dx, dy, dz]: &[__m256; 3],
+        tmax: __m256,
+    ) -> (__m256, __m256, __m256, __m256, __m256) {
         // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
         // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
         unsafe {
             let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
             let (mul, sub, add, and) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps, _mm256_and_ps);
-            let cx = sub(ld(&p.v0[0]), r.o[0]);
-            let cy = sub(ld(&p.v0[1]), r.o[1]);
-            let cz = sub(ld(&p.v0[2]), r.o[2]);
-            let [dx, dy, dz] = r.d;
             let rx = sub(mul(dy, cz), mul(dz, cy));
             let ry = sub(mul(dz, cx), mul(dx, cz));
             let rz = sub(mul(dx, cy), mul(dy, cx));
@@ -497,7 +523,7 @@ mod soup_simd {
             let dot = |a: &[[f32; 8]; 3]| add(add(mul(rx, ld(&a[0])), mul(ry, ld(&a[1]))), mul(rz, ld(&a[2])));
             let u = flip(dot(&p.e2));
             let v = flip(dot(&p.e1));
-            let t = flip(add(add(mul(ngx, cx), mul(ngy, cy)), mul(ngz, cz)));
+            let t = flip(ng_c);
             let zero = _mm256_setzero_ps();
             let m = and(
                 and(
@@ -513,6 +539,84 @@ mod soup_simd {
                 ),
             );
             (m, t, u, v, adet)
+        }
+    }
+
+    /// The per-lane nearest hit so far of a closest-hit query.
+    struct Nearest {
+        tmax: f32,
+        t: __m256,
+        u: __m256,
+        v: __m256,
+        i: __m256i,
+        hit: __m256,
+    }
+
+    impl Nearest {
+        #[inline(always)]
+        fn new(tmax: f32) -> Nearest {
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
+            unsafe {
+                Nearest {
+                    tmax,
+                    t: _mm256_set1_ps(tmax),
+                    u: _mm256_setzero_ps(),
+                    v: _mm256_setzero_ps(),
+                    i: _mm256_setzero_si256(),
+                    hit: _mm256_setzero_ps(),
+                }
+            }
+        }
+
+        /// Takes pack `pi`'s lanes (from [`lanes`]) that are strictly nearer.
+        #[inline(always)]
+        fn update(&mut self, pi: usize, (m, t, u, v, adet): (__m256, __m256, __m256, __m256, __m256)) {
+            // SAFETY: AVX2 is enabled at compile time (the module's cfg).
+            unsafe {
+                // No early-out for a pack without hits: that branch is
+                // unpredictable, the division is not on the critical path.
+                let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
+                let t = _mm256_mul_ps(t, inv);
+                // Strictly nearer: on ties the earlier pack keeps the lane.
+                let m = _mm256_and_ps(m, _mm256_cmp_ps::<_CMP_LT_OQ>(t, self.t));
+                self.hit = _mm256_or_ps(self.hit, m);
+                self.t = _mm256_blendv_ps(self.t, t, m);
+                self.u = _mm256_blendv_ps(self.u, _mm256_mul_ps(u, inv), m);
+                self.v = _mm256_blendv_ps(self.v, _mm256_mul_ps(v, inv), m);
+                let ids = _mm256_add_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(8 * pi as i32));
+                self.i =
+                    _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(self.i), _mm256_castsi256_ps(ids), m));
+            }
+        }
+
+        /// `(t, triangle, u, v)` of the nearest lane, triangle `u32::MAX` for a miss.
+        #[inline(always)]
+        fn finish(self) -> (f32, u32, f32, f32) {
+            // SAFETY: AVX is enabled at compile time (the module's cfg); the
+            // stores write whole [f32; 8] / [u32; 8] arrays.
+            unsafe {
+                if _mm256_movemask_ps(self.hit) == 0 {
+                    return (self.tmax, u32::MAX, 0.0, 0.0);
+                }
+                // Horizontal minimum over the lanes that hit, in every lane.
+                let x = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), self.t, self.hit);
+                let x = _mm256_min_ps(x, _mm256_permute2f128_ps::<1>(x, x));
+                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b01_00_11_10>(x, x));
+                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b10_11_00_01>(x, x));
+                let at_min = _mm256_movemask_ps(_mm256_and_ps(self.hit, _mm256_cmp_ps::<_CMP_EQ_OQ>(self.t, x)));
+                // Of equally near hits the lowest lane wins (each lane keeps its
+                // earliest pack): a pure function of the ray, like the rest.
+                let lane = at_min.trailing_zeros() as usize;
+                let mut ts = [0.0f32; 8];
+                let mut us = [0.0f32; 8];
+                let mut vs = [0.0f32; 8];
+                let mut ids = [0u32; 8];
+                _mm256_storeu_ps(ts.as_mut_ptr(), self.t);
+                _mm256_storeu_ps(us.as_mut_ptr(), self.u);
+                _mm256_storeu_ps(vs.as_mut_ptr(), self.v);
+                _mm256_storeu_si256(ids.as_mut_ptr().cast(), self.i);
+                (ts[lane], ids[lane], us[lane], vs[lane])
+            }
         }
     }
 
@@ -543,53 +647,41 @@ mod soup_simd {
         #[inline(always)]
         fn closest_impl<const UNBOUNDED: bool>(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
             let r = ray(o, d);
-            // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
-            // stores write whole [f32; 8] / [u32; 8] arrays.
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
+            let vtmax = unsafe { _mm256_set1_ps(tmax) };
+            let mut near = Nearest::new(tmax);
+            for (pi, p) in self.packs.iter().enumerate() {
+                near.update(pi, lanes::<UNBOUNDED>(p, &r, vtmax));
+            }
+            near.finish()
+        }
+
+        /// `(self.closest(o, d, inf), self.occluded(o, ds, tmax_s))` in one
+        /// pass: the two rays share their origin's terms (`v0 - o` and
+        /// `ng · (v0 - o)`), computed once. Each result is bit for bit the
+        /// separate query's (the same operations on the same values).
+        #[inline(always)]
+        pub(crate) fn closest_and_occluded(
+            &self,
+            o: Vec3A,
+            d: Vec3A,
+            ds: Vec3A,
+            tmax_s: f32,
+        ) -> ((f32, u32, f32, f32), bool) {
+            let r = ray(o, d);
+            let rs = ray(o, ds);
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
             unsafe {
-                let vtmax = _mm256_set1_ps(tmax);
-                let mut best_t = vtmax;
-                let mut best_u = _mm256_setzero_ps();
-                let mut best_v = _mm256_setzero_ps();
-                let mut best_i = _mm256_setzero_si256();
-                let mut hit = _mm256_setzero_ps();
-                let lane_ids = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+                let inf = _mm256_set1_ps(f32::INFINITY);
+                let vtmax_s = _mm256_set1_ps(tmax_s);
+                let mut near = Nearest::new(f32::INFINITY);
+                let mut blocked = _mm256_setzero_ps();
                 for (pi, p) in self.packs.iter().enumerate() {
-                    // No early-out for a pack without hits: that branch is
-                    // unpredictable, the division is not on the critical path.
-                    let (m, t, u, v, adet) = lanes::<UNBOUNDED>(p, &r, vtmax);
-                    let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
-                    let t = _mm256_mul_ps(t, inv);
-                    // Strictly nearer: on ties the earlier pack keeps the lane.
-                    let m = _mm256_and_ps(m, _mm256_cmp_ps::<_CMP_LT_OQ>(t, best_t));
-                    hit = _mm256_or_ps(hit, m);
-                    best_t = _mm256_blendv_ps(best_t, t, m);
-                    best_u = _mm256_blendv_ps(best_u, _mm256_mul_ps(u, inv), m);
-                    best_v = _mm256_blendv_ps(best_v, _mm256_mul_ps(v, inv), m);
-                    let ids = _mm256_add_epi32(lane_ids, _mm256_set1_epi32(8 * pi as i32));
-                    best_i =
-                        _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(best_i), _mm256_castsi256_ps(ids), m));
+                    let (c, ng_c) = origin_terms(p, &r.o);
+                    near.update(pi, lanes_from::<true>(p, c, ng_c, &r.d, inf));
+                    blocked = _mm256_or_ps(blocked, lanes_from::<false>(p, c, ng_c, &rs.d, vtmax_s).0);
                 }
-                if _mm256_movemask_ps(hit) == 0 {
-                    return (tmax, u32::MAX, 0.0, 0.0);
-                }
-                // Horizontal minimum over the lanes that hit, in every lane.
-                let x = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), best_t, hit);
-                let x = _mm256_min_ps(x, _mm256_permute2f128_ps::<1>(x, x));
-                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b01_00_11_10>(x, x));
-                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b10_11_00_01>(x, x));
-                let at_min = _mm256_movemask_ps(_mm256_and_ps(hit, _mm256_cmp_ps::<_CMP_EQ_OQ>(best_t, x)));
-                // Of equally near hits the lowest lane wins (each lane keeps its
-                // earliest pack): a pure function of the ray, like the rest.
-                let lane = at_min.trailing_zeros() as usize;
-                let mut ts = [0.0f32; 8];
-                let mut us = [0.0f32; 8];
-                let mut vs = [0.0f32; 8];
-                let mut ids = [0u32; 8];
-                _mm256_storeu_ps(ts.as_mut_ptr(), best_t);
-                _mm256_storeu_ps(us.as_mut_ptr(), best_u);
-                _mm256_storeu_ps(vs.as_mut_ptr(), best_v);
-                _mm256_storeu_si256(ids.as_mut_ptr().cast(), best_i);
-                (ts[lane], ids[lane], us[lane], vs[lane])
+                (near.finish(), _mm256_movemask_ps(blocked) != 0)
             }
         }
 
@@ -620,6 +712,17 @@ impl TriSoup {
     #[inline(always)]
     pub(crate) fn occluded(&self, _o: Vec3A, _d: Vec3A, _tmax: f32) -> bool {
         false
+    }
+
+    #[inline(always)]
+    pub(crate) fn closest_and_occluded(
+        &self,
+        o: Vec3A,
+        d: Vec3A,
+        ds: Vec3A,
+        tmax_s: f32,
+    ) -> ((f32, u32, f32, f32), bool) {
+        (self.closest(o, d, f32::INFINITY), self.occluded(o, ds, tmax_s))
     }
 }
 

@@ -18,7 +18,7 @@
 
 use glam::{BVec3A, Vec2, Vec3, Vec3A};
 
-use crate::accel::{offset_origin, origin_offset, NO_LIGHT};
+use crate::accel::{offset_origin, origin_offset, Hit, NO_LIGHT};
 use crate::buffers::AuxSample;
 use crate::camera::PreparedCamera;
 use crate::materials::SurfaceBsdf;
@@ -98,6 +98,36 @@ fn bsdf_hit_weight(
     }
 }
 
+/// A next-event-estimation shadow ray waiting to be traced, and what it
+/// adds once its visibility is known.
+struct ShadowRay {
+    origin: Vec3,
+    dir: Vec3,
+    tmax: f32,
+    /// The light's contribution if unoccluded (zero unless `contributes`).
+    contribution: Vec3,
+    contributes: bool,
+    /// Whether the result is the first hit's visibility feature.
+    sets_visibility: bool,
+}
+
+impl ShadowRay {
+    #[inline(always)]
+    fn resolve(&self, visible: bool, l: &mut Vec3, aux: &mut AuxSample) {
+        if self.sets_visibility {
+            aux.visibility = if visible { 1.0 } else { 0.0 };
+        }
+        if self.contributes {
+            // Added whether or not the light is visible, with a select rather
+            // than a branch on the shadow ray (whose misprediction discarded
+            // the next bounce's work). Adding +0 leaves `l` bit for bit: it
+            // starts at +0 and only ever sums terms >= +0, so it is never -0.
+            // (A SIMD select: glam's scalar one compiles to a branch.)
+            *l += Vec3::from(Vec3A::select(BVec3A::splat(visible), self.contribution.into(), Vec3A::ZERO));
+        }
+    }
+}
+
 /// One sample's result.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PathSample {
@@ -156,9 +186,15 @@ impl PathTracer<'_> {
         let use_nee = self.strategy != LightStrategy::BsdfOnly;
         let use_bsdf_hits = self.strategy != LightStrategy::LightOnly;
 
+        // The closest hit of (o, d) when it was found together with a shadow ray.
+        let mut next_hit: Option<Option<Hit>> = None;
         loop {
             out.rays += 1;
-            let Some(hit) = accel.intersect::<MOTION>(o, d, f32::INFINITY, time) else {
+            let hit = match next_hit.take() {
+                Some(h) => h,
+                None => accel.intersect::<MOTION>(o, d, f32::INFINITY, time),
+            };
+            let Some(hit) = hit else {
                 if let Some(env) = &scene.environment {
                     let le = env.eval(d);
                     let w = bsdf_hit_weight(prev_delta, true, use_nee, use_bsdf_hits, prev_pdf, || {
@@ -217,6 +253,11 @@ impl PathTracer<'_> {
             }
 
             // Next-event estimation (and the first hit's visibility feature).
+            // The shadow ray is traced after BSDF sampling, together with the
+            // next bounce's ray when they leave from the same point (one pass
+            // over a small group's triangles for both); its contribution is
+            // still added before anything the next vertex adds.
+            let mut shadow: Option<ShadowRay> = None;
             if !delta && !lights.is_empty() {
                 let u_select = rng.next_f32();
                 let u_light = rng.next_2d();
@@ -232,39 +273,52 @@ impl PathTracer<'_> {
                             f32::INFINITY
                         };
                         out.rays += 1;
-                        let visible = !accel.occluded::<MOTION>(origin, ls.wi, tmax, time);
-                        if depth == 1 && !(mat.emissive && front) {
-                            out.aux.visibility = if visible { 1.0 } else { 0.0 };
-                        }
-                        if contributes {
+                        let contribution = if contributes {
                             let w = if self.strategy == LightStrategy::Mis {
                                 power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
                             } else {
                                 1.0
                             };
-                            // Added whether or not the light is visible, with a
-                            // select rather than a branch on the shadow ray (whose
-                            // misprediction discarded the next bounce's work).
-                            // Adding +0 leaves `l` bit for bit: it starts at +0 and
-                            // only ever sums terms >= +0, so it is never -0.
-                            let c = beta * f * ls.radiance * (w / ls.pdf);
-                            // (A SIMD select: glam's scalar one compiles to a branch.)
-                            l += Vec3::from(Vec3A::select(BVec3A::splat(visible), c.into(), Vec3A::ZERO));
-                        }
+                            beta * f * ls.radiance * (w / ls.pdf)
+                        } else {
+                            Vec3::ZERO
+                        };
+                        shadow = Some(ShadowRay {
+                            origin,
+                            dir: ls.wi,
+                            tmax,
+                            contribution,
+                            contributes,
+                            sets_visibility: depth == 1 && !(mat.emissive && front),
+                        });
                     }
                 }
+            }
+            // Traces a pending shadow ray alone and adds what it found.
+            macro_rules! finish_shadow {
+                () => {
+                    if let Some(s) = &shadow {
+                        let visible = !accel.occluded::<MOTION>(s.origin, s.dir, s.tmax, time);
+                        s.resolve(visible, &mut l, &mut out.aux);
+                    }
+                };
             }
 
             // BSDF sampling.
             let u_bsdf = rng.next_2d();
             let u_lobe = rng.next_f32();
-            let Some(bs) = bsdf.sample(wo, u_bsdf, u_lobe) else { break };
+            let Some(bs) = bsdf.sample(wo, u_bsdf, u_lobe) else {
+                finish_shadow!();
+                break;
+            };
             // NaN-safe: a NaN pdf ends the path too.
             if bs.pdf.is_nan() || bs.pdf <= 0.0 {
+                finish_shadow!();
                 break;
             }
             beta *= bs.weight;
             if beta == Vec3::ZERO || !beta.is_finite() {
+                finish_shadow!();
                 if !beta.is_finite() {
                     l = Vec3::NAN;
                 }
@@ -280,6 +334,7 @@ impl PathTracer<'_> {
                 let q = beta.max_element().min(1.0);
                 if q < 1.0 {
                     if rng.next_f32() >= q {
+                        finish_shadow!();
                         break;
                     }
                     beta /= q;
@@ -288,6 +343,17 @@ impl PathTracer<'_> {
             o = offset_origin(sp.p, ng, wi_world);
             d = wi_world;
             depth += 1;
+            if let Some(s) = &shadow {
+                // Bitwise equal origins (the same side of the surface): the
+                // fused query returns exactly the two separate results.
+                if s.origin.to_array().map(f32::to_bits) == o.to_array().map(f32::to_bits) {
+                    let (h, blocked) = accel.intersect_and_occluded::<MOTION>(o, d, s.dir, s.tmax, time);
+                    next_hit = Some(h);
+                    s.resolve(!blocked, &mut l, &mut out.aux);
+                } else {
+                    finish_shadow!();
+                }
+            }
         }
         out.color = l;
         out
