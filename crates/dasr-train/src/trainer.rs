@@ -323,7 +323,19 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     fn begin_phase(&mut self, phase: &str) -> Result<()> {
         let seed = self.profile.seed;
         let fresh_d = || UNet::<DA>::new(&self.dev, seed ^ 0xD1).map(|u| u.params.as_vec());
-        let fresh_s = || UNet::<SA>::new(&self.dev, seed ^ 0x5A).map(|u| u.params.as_vec());
+        // The sampling network starts as the uniform sampler: its output convolution is
+        // zero, so every logit is equal and Eq. 1 gives the uniform map. (From a random
+        // output layer the first maps are far from uniform, and stage 2 started at a
+        // higher loss than stage 1's random maps and did not recover in 500 iterations.)
+        let fresh_s = || {
+            UNet::<SA>::new(&self.dev, seed ^ 0x5A).map(|u| {
+                let mut p = u.params.as_vec();
+                let out = UNet::<SA>::layers().pop().expect("a U-Net has an output layer");
+                p[out.weight_offset..out.weight_offset + out.weight_len()].fill(0.0);
+                p[out.bias_offset..out.bias_offset + out.cout].fill(0.0);
+                p
+            })
+        };
         let nd = UNet::<DA>::num_params();
         let ns = UNet::<SA>::num_params();
         let live = |name: &str, params: Vec<f32>, adam: Option<Adam>| NetworkState { name: name.into(), params, adam };
