@@ -1,9 +1,10 @@
-//! Sends a run back to the start of its current phase: the phase's networks, Adam state
-//! and loss records are dropped, everything finished before it is kept. For when a
-//! phase's set-up changed (e.g. its initialisation) after it started.
+//! Sends a run back to the start of its current phase, or of the finished phases named on
+//! the command line: their networks, Adam state and loss records are dropped; every other
+//! finished phase is kept (its weights stay in the run directory). For when a phase's
+//! set-up changed after it ran.
 //!
 //! ```text
-//! cargo run --release -p dasr-train --example restart_phase -- runs/default
+//! cargo run --release -p dasr-train --example restart_phase -- runs/default [PHASE ...]
 //! ```
 
 use std::path::PathBuf;
@@ -11,21 +12,40 @@ use std::path::PathBuf;
 use dasr_train::checkpoint;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = PathBuf::from(std::env::args().nth(1).ok_or("usage: restart_phase RUN_DIR")?);
+    let mut args = std::env::args().skip(1);
+    let dir = PathBuf::from(args.next().ok_or("usage: restart_phase RUN_DIR [PHASE ...]")?);
+    let named: Vec<String> = args.collect();
     let path = dir.join(dasr_train::trainer::CHECKPOINT);
-    let (mut state, _) = checkpoint::load(&path)?;
-    let phase = state.phase.take().ok_or("no phase in progress")?;
-    let at = state.iteration;
-    state.history.retain(|r| r.phase != phase);
-    state.elapsed_seconds -= state.phase_seconds;
-    state.iteration = 0;
-    state.window = (0.0, 0);
-    state.skipped = 0;
-    state.consecutive_skips = 0;
-    state.phase_seconds = 0.0;
-    state.last_validation = None;
-    state.adam_steps.clear();
-    checkpoint::save(&path, &state, &[])?;
-    println!("{}: {phase} restarts (was at iteration {at})", dir.display());
+    let (mut state, nets) = checkpoint::load(&path)?;
+    let mut drop: Vec<String> = named.clone();
+    if let Some(p) = state.phase.clone() {
+        if named.is_empty() || named.contains(&p) {
+            drop.push(p);
+        }
+    }
+    if drop.is_empty() {
+        return Err("no phase in progress and none named".into());
+    }
+    let keep_current = state.phase.as_ref().is_some_and(|p| !drop.contains(p));
+    for r in state.finished.iter().filter(|r| drop.contains(&r.phase)) {
+        state.elapsed_seconds -= r.wall_seconds;
+    }
+    state.finished.retain(|r| !drop.contains(&r.phase));
+    state.history.retain(|r| !drop.contains(&r.phase));
+    if !keep_current {
+        if state.phase.is_some() {
+            state.elapsed_seconds -= state.phase_seconds;
+        }
+        state.phase = None;
+        state.iteration = 0;
+        state.window = (0.0, 0);
+        state.skipped = 0;
+        state.consecutive_skips = 0;
+        state.phase_seconds = 0.0;
+        state.last_validation = None;
+        state.adam_steps.clear();
+    }
+    checkpoint::save(&path, &state, if keep_current { &nets } else { &[] })?;
+    println!("{}: {} restart", dir.display(), drop.join(", "));
     Ok(())
 }

@@ -160,7 +160,9 @@ impl Batch {
 
 /// Composes, for every patch, the initial render plus `additional[i]` samples (in the
 /// view's layout, one slice per patch), transformed: the denoiser's inputs,
-/// `n x 11 x h x w`. Counts above the store's capacity are an error.
+/// `n x 11 x h x w`. Counts above the store's capacity take the excess samples as
+/// converged (`Overflow::BlendToReference`, as the authors' code does); below it the
+/// composition is exact.
 pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[Vec<u32>]) -> Result<Vec<f32>> {
     let parts: Vec<Result<Vec<f32>>> = batch
         .draws
@@ -169,7 +171,7 @@ pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[V
         .map(|(d, extra)| {
             let sim = RenderSimulator::new(&views[d.view]);
             let mut rng = TrainRng::seed_from_u64(d.seed);
-            let r = sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::Error)?;
+            let r = sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::BlendToReference)?;
             Ok(transform(d, &r.image))
         })
         .collect();

@@ -267,8 +267,12 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.opts.run_dir.join(format!("{name}.safetensors"))
     }
 
+    /// Eq. 1 without a cap, as at test time. (With the store's capacity as a cap, the
+    /// exact gradient is zero on capped pixels, nothing pulls their logits back, and the
+    /// first shipped run's network collapsed to a map that gives every sample to one
+    /// pixel. Counts above the capacity are composed with the excess taken as converged.)
     fn map_config(&self) -> SamplingMapConfig {
-        SamplingMapConfig { average_samples: self.profile.average_additional, cap: Some(self.cap) }
+        SamplingMapConfig { average_samples: self.profile.average_additional, cap: None }
     }
 
     fn adam(&self, n: usize) -> Adam {
