@@ -61,7 +61,7 @@ impl TrainProfile {
     /// iteration; the shipped run, sharing the machine with evaluation jobs, took about
     /// twice as long per step. Stage 1 gets the most iterations (the denoiser has the
     /// most to learn); each baseline denoiser gets as many updates after stage 1 as the
-    /// stage-3 denoiser (1000), so every method's denoiser is trained equally long.
+    /// stage-3 denoiser gets 500 (stage 3 alternates over 1000), the baseline denoisers 1000.
     ///
     /// Learning rate 1e-3, not the paper's 1e-4: the paper's rate suits its 512-pixel
     /// patches and 70 000 iterations; with 64-pixel patches and 10 000 stage-1
@@ -78,7 +78,7 @@ impl TrainProfile {
             learning_rate: 1e-3,
             stage1_iterations: 10_000,
             stage2_iterations: 1_000,
-            stage3_iterations: 2_000,
+            stage3_iterations: 1_000,
             baseline_iterations: 1_000,
             average_additional: 3.0,
             random_map_downscale: 8,
