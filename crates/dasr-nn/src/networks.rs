@@ -33,6 +33,13 @@ fn run<A: Architecture, T: Tape<f32, Cpu>>(
     unet.forward_features(f, grads)?.into_tensor(&dev)
 }
 
+/// Bound of the sampling network's logits. The U-Net is piecewise linear, so its raw
+/// output grows with the input's magnitude; unbounded, the trained network of the first
+/// shipped run gave a bright pixel a logit so far above the rest that Eq. 1 handed it
+/// every sample. With the bound, a pixel's share is at most e^(2 b) = e^4 ≈ 55 times
+/// another's.
+pub const LOGIT_BOUND: f32 = 2.0;
+
 /// The sampling-map network of Sec. 3: raw 1-spp buffers in, one logit per pixel out.
 #[derive(Clone, Debug)]
 pub struct SamplingMapNetwork<A: Architecture = PaperSamplingMap> {
@@ -52,8 +59,11 @@ impl<A: Architecture> SamplingMapNetwork<A> {
 
     /// Logits x for raw buffers `N x 11 x H x W` (linear colour, albedo, normal, depth,
     /// visibility), differentiable when the input carries a tape.
+    /// The U-Net's output is bounded to (-[`LOGIT_BOUND`], [`LOGIT_BOUND`]) by
+    /// `b * tanh(x / b)`, so no pixel can take more than e^(2b) times another's share.
     pub fn logits<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
-        run(&self.unet, &self.normalisation, buffers, grads)
+        let x = run(&self.unet, &self.normalisation, buffers, grads)?;
+        Ok((x * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
     }
 
     /// Inference: the integer map of additional samples (Eq. 1).
