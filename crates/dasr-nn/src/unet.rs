@@ -248,22 +248,18 @@ mod tests {
         let ls = UNet::<CpuDenoiser>::layers();
         let probes = [ls[22].bias_offset, ls[0].weight_offset + 5, ls[10].weight_offset + 17, ls[21].weight_offset + 3];
         // The network is piecewise linear (leaky rectifiers, max-pooling): a central
-        // difference is exact unless the step crosses a kink, so take the best of a few
-        // step sizes.
+        // difference is exact unless its step crosses a kink. With LeakyReLU every unit
+        // passes gradient, so a first-layer weight stepped by 1e-2 crosses kinks; 1e-3
+        // does not at these probes (and is still far above f32 rounding of the loss).
         for &i in &probes {
-            let fds: Vec<f64> = [1e-2f32, 3e-3, 1e-3]
-                .iter()
-                .map(|&h| {
-                    let mut p = p0.clone();
-                    p[i] += h;
-                    let lp = loss_of(&UNet::from_params(&dev, p.clone()).unwrap(), x.clone());
-                    p[i] -= 2.0 * h;
-                    let lm = loss_of(&UNet::from_params(&dev, p).unwrap(), x.clone());
-                    (lp - lm) / (2.0 * h as f64)
-                })
-                .collect();
-            let err = fds.iter().map(|fd| (gp[i] as f64 - fd).abs() / (1.0 + fd.abs())).fold(f64::INFINITY, f64::min);
-            assert!(err < 2e-2, "param {i}: {} vs {fds:?}", gp[i]);
+            let h = 1e-3f32;
+            let mut p = p0.clone();
+            p[i] += h;
+            let lp = loss_of(&UNet::from_params(&dev, p.clone()).unwrap(), x.clone());
+            p[i] -= 2.0 * h;
+            let lm = loss_of(&UNet::from_params(&dev, p).unwrap(), x.clone());
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((gp[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "param {i}: {} vs {fd}", gp[i]);
         }
         let xv = x.as_vec();
         for i in [0usize, 100, 400, 703] {
