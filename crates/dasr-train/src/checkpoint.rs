@@ -129,17 +129,14 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
     write_atomically(path, &bytes)
 }
 
-/// Writes `bytes` through a temporary file in the same directory and a rename.
+/// Writes `bytes` through a temporary file in the same directory and a rename (the
+/// simulator's [`dasr_simulator::store::write_atomically`]), creating the directory.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
     }
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(path)(e)
-    })
+    dasr_simulator::store::write_atomically(path, bytes)
+        .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })
 }
 
 /// Reads a checkpoint: its state and networks (by name).
