@@ -66,6 +66,7 @@ mod conv_gemm;
 pub mod error;
 pub mod feature_map;
 pub mod loss;
+pub mod map_smoothing;
 pub mod networks;
 pub mod padding;
 pub(crate) mod parallel;

@@ -7,6 +7,7 @@ use dfdx::prelude::*;
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
+use crate::map_smoothing::gaussian_smooth;
 use crate::preprocess::{InputNormalisation, CHANNELS};
 use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
 use crate::unet::{GradientFlow, UNet};
@@ -40,6 +41,9 @@ fn run<A: Architecture, T: Tape<f32, Cpu>>(
 /// another's.
 pub const LOGIT_BOUND: f32 = 2.0;
 
+/// Standard deviation, in pixels, of the Gaussian blur of the sampling network's logits.
+pub const LOGIT_SMOOTHING: f32 = 2.0;
+
 /// The sampling-map network of Sec. 3: raw 1-spp buffers in, one logit per pixel out.
 #[derive(Clone, Debug)]
 pub struct SamplingMapNetwork<A: Architecture = PaperSamplingMap> {
@@ -59,11 +63,29 @@ impl<A: Architecture> SamplingMapNetwork<A> {
 
     /// Logits x for raw buffers `N x 11 x H x W` (linear colour, albedo, normal, depth,
     /// visibility), differentiable when the input carries a tape.
-    /// The U-Net's output is bounded to (-[`LOGIT_BOUND`], [`LOGIT_BOUND`]) by
-    /// `b * tanh(x / b)`, so no pixel can take more than e^(2b) times another's share.
+    /// The U-Net's output u is centred on its mean over each image and bounded to
+    /// (-[`LOGIT_BOUND`], [`LOGIT_BOUND`]): `x = b * tanh((u - mean(u)) / b)`, so no pixel can
+    /// take more than e^(2b) times another's share. Eq. 1 ignores a constant added to every
+    /// logit, so nothing in the loss holds the mean of u in place; without the centring it
+    /// drifts under Adam until every logit sits on the bound, the map is uniform and the
+    /// gradient vanishes (what the second shipped run did).
+    /// Before the centring, u is blurred by a Gaussian of [`LOGIT_SMOOTHING`] pixels
+    /// ([`crate::map_smoothing`]), so the map is smooth on that scale.
     pub fn logits<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
-        let x = run(&self.unet, &self.normalisation, buffers, grads)?;
-        Ok((x * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
+        self.logits_smoothed(buffers, grads, LOGIT_SMOOTHING)
+    }
+
+    /// [`SamplingMapNetwork::logits`] with another smoothing width (0: none).
+    pub fn logits_smoothed<T: Tape<f32, Cpu>>(
+        &self,
+        buffers: Tensor4<T>,
+        grads: GradientFlow,
+        sigma: f32,
+    ) -> Result<Tensor4<T>> {
+        let u = gaussian_smooth(run(&self.unet, &self.normalisation, buffers, grads)?, sigma)?;
+        let shape = *u.shape();
+        let mean = u.with_empty_tape().mean::<(usize, usize), Axes2<2, 3>>().broadcast_like::<_, Axes2<2, 3>>(&shape);
+        Ok(((u - mean) * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
     }
 
     /// Inference: the integer map of additional samples (Eq. 1).

@@ -34,3 +34,31 @@ fn loss_gradient_reaches_the_sampling_map_network() {
     assert!(gp.iter().all(|v| v.is_finite()));
     assert!(gp.iter().any(|&v| v != 0.0), "no gradient reached the sampling-map network");
 }
+
+/// Eq. 1 ignores a constant added to every logit, so nothing holds the network output's
+/// mean in place; the logits are centred per image before the bound, so a shifted output
+/// (here: its bias moved by 50) gives the same logits, and the bias gets no gradient.
+#[test]
+fn logits_ignore_a_constant_shift_of_the_network_output() {
+    let dev = Cpu::default();
+    let (h, w) = (8, 12);
+    let norm = InputNormalisation::default();
+    let s = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 5, norm.clone()).unwrap();
+    let buffers: Tensor4 =
+        dev.tensor_from_vec((0..11 * h * w).map(|i| ((i * 7) % 13) as f32 * 0.1).collect(), (2, 11, h / 2, w));
+    let a = s.logits(buffers.clone(), GradientFlow::PARAMS).unwrap().as_vec();
+    let out = UNet::<CpuSamplingMap>::layers().pop().unwrap();
+    let mut p = s.unet.params.as_vec();
+    p[out.bias_offset] += 50.0;
+    let shifted =
+        SamplingMapNetwork::<CpuSamplingMap> { unet: UNet::from_params(&dev, p).unwrap(), normalisation: norm };
+    let b = shifted.logits(buffers.clone(), GradientFlow::PARAMS).unwrap().as_vec();
+    assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-4), "shift changed the logits");
+    assert!(a.iter().all(|v| v.abs() < dasr_nn::networks::LOGIT_BOUND));
+    assert!(a.iter().any(|&v| v != a[0]), "logits should vary over the image");
+    let grads = s.unet.alloc_grads();
+    let r: Tensor4 = dev.tensor_from_vec((0..h * w).map(|i| (i % 5) as f32 - 2.0).collect(), (2, 1, h / 2, w));
+    let g = (s.logits(buffers.traced(grads), GradientFlow::PARAMS).unwrap() * r).sum().backward();
+    let gb = g.get(&s.unet.params).as_vec()[out.bias_offset];
+    assert!(gb.abs() < 1e-4, "output bias gradient {gb}");
+}

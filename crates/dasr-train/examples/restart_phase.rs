@@ -43,6 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state.consecutive_skips = 0;
         state.phase_seconds = 0.0;
         state.last_validation = None;
+        state.best = None;
         state.adam_steps.clear();
     }
     checkpoint::save(&path, &state, if keep_current { &nets } else { &[] })?;

@@ -50,6 +50,18 @@ pub struct PhaseResult {
     pub skipped_steps: u64,
     /// Weight files written, relative to the run directory.
     pub files: Vec<String>,
+    /// Stages 2 and 3: the validation the exported networks were selected by.
+    #[serde(default)]
+    pub selected: Option<Selection>,
+}
+
+/// Where a phase that selects by validation loss found its best networks.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    /// Iterations done when the networks were validated (0: the phase's start).
+    pub iteration: u64,
+    /// Their validation loss.
+    pub validation_loss: f64,
 }
 
 /// The JSON part of a checkpoint.
@@ -83,6 +95,10 @@ pub struct RunState {
     pub history: Vec<LossRecord>,
     /// The last validation loss of the current phase.
     pub last_validation: Option<f64>,
+    /// Stages 2 and 3: the best validation so far in the phase; its networks are kept in
+    /// the checkpoint as `best-<network>`.
+    #[serde(default)]
+    pub best: Option<Selection>,
 }
 
 /// A live network in a checkpoint: parameters and Adam state.

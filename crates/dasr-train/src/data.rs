@@ -243,7 +243,10 @@ pub fn initial_render(view: &PowerOfTwoRenders, alternative: u32) -> Result<Init
 }
 
 /// A baseline strategy's maps of every view, for every initial alternative, made on the
-/// whole view (as at test time) and cropped to each patch.
+/// whole view and without a cap, exactly as at test time, and cropped to each patch.
+/// (Counts above the store's capacity are composed with the excess taken as converged;
+/// the first shipped baselines were trained on maps capped at the capacity and tested on
+/// uncapped ones.)
 #[derive(Clone, Debug)]
 pub struct StrategyMaps {
     /// `maps[view][alternative]`, view layout.
@@ -257,9 +260,8 @@ impl StrategyMaps {
         let maps = views
             .par_iter()
             .map(|v| {
-                let cap = Some(v.manifest.layout.capacity());
                 (0..v.manifest.layout.alternatives)
-                    .map(|a| Ok(strategy.map(&initial_render(v, a)?, budget, cap)?))
+                    .map(|a| Ok(strategy.map(&initial_render(v, a)?, budget, None)?))
                     .collect::<Result<Vec<_>>>()
             })
             .collect::<Result<Vec<_>>>()?;

@@ -30,7 +30,7 @@ pub mod profile;
 pub mod trainer;
 
 pub use augment::Dihedral;
-pub use checkpoint::{LossRecord, PhaseResult, RunState};
+pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
 pub use export::{export_models, ModelManifest, MODEL_FILES};
 pub use profile::{ArchitectureChoice, TrainProfile};

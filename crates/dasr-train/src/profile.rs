@@ -51,6 +51,36 @@ pub struct TrainProfile {
     pub checkpoint_every: u64,
     /// Seed of every random choice of the run (patches, maps, alternatives, init).
     pub seed: u64,
+    /// Adam learning rate of the sampling-map network (stages 2 and 3). Adam moves every
+    /// weight by about this much per step whatever the gradient's size, and the network's
+    /// logits respond strongly to its weights: at 1e-4 they reached the bound within 100
+    /// steps (`examples/sampler_probe.rs`).
+    #[serde(default = "defaults::sampler_learning_rate")]
+    pub sampler_learning_rate: f64,
+    /// Weight of the penalty `mean(x^2)` on the sampling network's centred logits, added
+    /// to its loss. The renderer gradient overestimates what spreading the samples gains
+    /// (measured on the validation views with `examples/oracle_map.rs`: it predicts a
+    /// slope 9x too steep at the uniform map and stays negative where the true loss has
+    /// turned up), so without a restoring force the map keeps spreading past the optimum.
+    #[serde(default = "defaults::logit_penalty")]
+    pub logit_penalty: f64,
+    /// Stages 2 and 3 validate every this many iterations and end with the networks of
+    /// the best validation loss (the start of the phase included), not the last.
+    #[serde(default = "defaults::selection_every")]
+    pub selection_every: u64,
+}
+
+/// Values of the fields added after the first runs, for reading their checkpoints.
+mod defaults {
+    pub fn sampler_learning_rate() -> f64 {
+        super::TrainProfile::default_profile().sampler_learning_rate
+    }
+    pub fn logit_penalty() -> f64 {
+        super::TrainProfile::default_profile().logit_penalty
+    }
+    pub fn selection_every() -> u64 {
+        super::TrainProfile::default_profile().selection_every
+    }
 }
 
 impl TrainProfile {
@@ -85,6 +115,9 @@ impl TrainProfile {
             validation_every: 500,
             checkpoint_every: 250,
             seed: 2018,
+            sampler_learning_rate: 3e-5,
+            logit_penalty: 0.01,
+            selection_every: 50,
         }
     }
 
@@ -121,6 +154,7 @@ impl TrainProfile {
             baseline_iterations: 3,
             validation_every: 3,
             checkpoint_every: 2,
+            selection_every: 2,
             ..Self::default_profile()
         }
     }
@@ -146,6 +180,7 @@ impl TrainProfile {
             baseline_iterations: 0,
             validation_every: 1,
             checkpoint_every: 1,
+            selection_every: 1,
             ..p.clone()
         };
         strip(self) == strip(other)
@@ -157,14 +192,26 @@ impl TrainProfile {
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
         }
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad(format!("learning rate {} must be finite and positive", self.learning_rate));
+        for (what, lr) in [("learning rate", self.learning_rate), ("sampler learning rate", self.sampler_learning_rate)]
+        {
+            if !(lr.is_finite() && lr > 0.0) {
+                return bad(format!("{what} {lr} must be finite and positive"));
+            }
+        }
+        if !(self.logit_penalty.is_finite() && self.logit_penalty >= 0.0) {
+            return bad(format!("logit penalty {} must be finite and >= 0", self.logit_penalty));
         }
         if !(self.average_additional.is_finite() && self.average_additional >= 0.0) {
             return bad(format!("average additional samples {} must be finite and >= 0", self.average_additional));
         }
-        if self.random_map_downscale == 0 || self.validation_every == 0 || self.checkpoint_every == 0 {
-            return bad("random_map_downscale, validation_every and checkpoint_every must be positive".into());
+        if self.random_map_downscale == 0
+            || self.validation_every == 0
+            || self.checkpoint_every == 0
+            || self.selection_every == 0
+        {
+            return bad(
+                "random_map_downscale, validation_every, checkpoint_every and selection_every must be positive".into(),
+            );
         }
         Ok(())
     }
@@ -177,10 +224,12 @@ mod tests {
     #[test]
     fn a_run_continues_only_under_the_same_computation() {
         let p = TrainProfile::default_profile();
-        let longer = TrainProfile { stage3_iterations: 40_000, checkpoint_every: 10, ..p.clone() };
+        let longer = TrainProfile { stage3_iterations: 40_000, checkpoint_every: 10, selection_every: 7, ..p.clone() };
         assert!(p.same_run(&longer), "more iterations or another cadence continue the run");
         for other in [
             TrainProfile { learning_rate: 1e-4, ..p.clone() },
+            TrainProfile { sampler_learning_rate: 1e-4, ..p.clone() },
+            TrainProfile { logit_penalty: 0.0, ..p.clone() },
             TrainProfile { patch: 32, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),

@@ -32,7 +32,7 @@ use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
 use dfdx::prelude::*;
 
 use crate::adam::{Adam, AdamConfig};
-use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState};
+use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, Selection};
 use crate::curves;
 use crate::data::{compose_batch, draw_patches, random_map, step_rng, whole_views, Batch, StrategyMaps, TrainRng};
 use crate::error::{Result, TrainError};
@@ -170,6 +170,15 @@ struct Run<'a, SA: Architecture, DA: Architecture> {
     _arch: std::marker::PhantomData<(SA, DA)>,
 }
 
+/// Prefix of the checkpoint's copies of a phase's best networks.
+const BEST: &str = "best-";
+
+/// Stages 2 and 3 end with the networks of their best validation loss: the renderer
+/// gradient can lead the sampler past the optimum (see `TrainProfile::logit_penalty`).
+fn selects_by_validation(phase: &str) -> bool {
+    matches!(phase, "stage2-sampling-map" | "stage3-joint")
+}
+
 fn finite(v: &[f32]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
@@ -246,6 +255,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 adam_steps: Default::default(),
                 history: Vec::new(),
                 last_validation: None,
+                best: None,
             };
             (state, Vec::new())
         };
@@ -277,6 +287,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 
     fn adam(&self, n: usize) -> Adam {
         Adam::new(n, AdamConfig::with_lr(self.profile.learning_rate))
+    }
+
+    fn sampler_adam(&self, n: usize) -> Adam {
+        Adam::new(n, AdamConfig::with_lr(self.profile.sampler_learning_rate))
     }
 
     fn run_iterations(&self) -> u64 {
@@ -347,11 +361,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             "stage1-denoiser" => vec![live("denoiser", fresh_d()?, Some(self.adam(nd)))],
             "stage2-sampling-map" => vec![
                 live("denoiser", self.load_denoiser("stage1-denoiser")?, None),
-                live("sampling-map", fresh_s()?, Some(self.adam(ns))),
+                live("sampling-map", fresh_s()?, Some(self.sampler_adam(ns))),
             ],
             "stage3-joint" => vec![
                 live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd))),
-                live("sampling-map", self.load_sampler("stage2-sampling-map")?, Some(self.adam(ns))),
+                live("sampling-map", self.load_sampler("stage2-sampling-map")?, Some(self.sampler_adam(ns))),
             ],
             _ => vec![live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd)))],
         };
@@ -362,6 +376,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.state.consecutive_skips = 0;
         self.state.phase_seconds = 0.0;
         self.state.last_validation = None;
+        self.state.best = None;
         tracing::info!("phase {phase}: {} iterations", phase_iterations(&self.profile, phase));
         Ok(())
     }
@@ -389,6 +404,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             None => None,
         };
         let record_every = (self.profile.validation_every / 10).max(1);
+        let selects = selects_by_validation(phase);
+        if selects && self.state.best.is_none() {
+            // the phase's starting point is a candidate: selection never ends worse than it
+            let t1 = Instant::now();
+            let v = self.validate(phase, val_maps.as_ref())?;
+            self.account(t1.elapsed().as_secs_f64());
+            tracing::info!("{phase} start: validation loss {v:.5}");
+            self.keep_best(0, v);
+        }
         let network_of_step = |it: u64| match phase {
             "stage2-sampling-map" => "sampling-map",
             "stage3-joint" if it % 2 == 0 => "sampling-map",
@@ -472,13 +496,17 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 });
                 self.state.window = (0.0, 0);
             }
-            if done % self.profile.validation_every == 0 || done == iterations {
+            if done % self.profile.validation_every == 0
+                || done == iterations
+                || (selects && done % self.profile.selection_every == 0)
+            {
                 let t1 = Instant::now();
                 let v = self.validate(phase, val_maps.as_ref())?;
-                let dt = t1.elapsed().as_secs_f64();
-                self.state.phase_seconds += dt;
-                self.state.elapsed_seconds += dt;
+                self.account(t1.elapsed().as_secs_f64());
                 tracing::info!("{phase} iteration {done}: validation loss {v:.5}");
+                if selects && self.state.best.is_none_or(|b| v < b.validation_loss) {
+                    self.keep_best(done, v);
+                }
                 if let Some(last) = self.state.history.last_mut().filter(|r| r.iteration == done && r.phase == phase) {
                     last.validation_loss = Some(v);
                 }
@@ -502,6 +530,24 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Ok(None)
     }
 
+    fn account(&mut self, seconds: f64) {
+        self.state.phase_seconds += seconds;
+        self.state.elapsed_seconds += seconds;
+    }
+
+    /// Records the live networks as the phase's best so far (`best-<name>` copies).
+    fn keep_best(&mut self, iteration: u64, validation_loss: f64) {
+        let copies: Vec<NetworkState> = self
+            .nets
+            .iter()
+            .filter(|n| n.adam.is_some())
+            .map(|n| NetworkState { name: format!("{BEST}{}", n.name), params: n.params.clone(), adam: None })
+            .collect();
+        self.nets.retain(|n| !n.name.starts_with(BEST));
+        self.nets.extend(copies);
+        self.state.best = Some(Selection { iteration, validation_loss });
+    }
+
     fn finish_phase(&mut self, phase: &str) -> Result<()> {
         let training = serde_json::json!({
             "phase": phase,
@@ -510,19 +556,32 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             "iterations": self.state.iteration,
         });
         let mut files = Vec::new();
+        let selected = self.state.best.filter(|_| selects_by_validation(phase));
+        if let Some(b) = selected {
+            tracing::info!(
+                "{phase}: exporting the networks of iteration {} (validation {:.5})",
+                b.iteration,
+                b.validation_loss
+            );
+        }
         for n in &self.nets {
             if n.adam.is_none() {
-                continue; // frozen: not this phase's output
+                continue; // frozen, or a best copy: not this phase's output as such
             }
+            let best = format!("{BEST}{}", n.name);
+            let params = match selected {
+                Some(_) => &self.nets.iter().find(|b| b.name == best).expect("kept with the selection").params,
+                None => &n.params,
+            };
             let name = match phase {
                 "stage1-denoiser" | "stage2-sampling-map" => phase.to_string(),
                 _ => format!("{}-{}", phase.trim_end_matches("-joint"), n.name),
             };
             let path = self.file(&name);
             if n.name == "denoiser" {
-                self.denoiser_from(n.params.clone())?.save(&path, &training)?;
+                self.denoiser_from(params.clone())?.save(&path, &training)?;
             } else {
-                self.sampler_from(n.params.clone())?.save(&path, &training)?;
+                self.sampler_from(params.clone())?.save(&path, &training)?;
             }
             files.push(format!("{name}.safetensors"));
         }
@@ -535,6 +594,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             wall_seconds: self.state.phase_seconds,
             skipped_steps: self.state.skipped,
             files,
+            selected,
         };
         tracing::info!(
             "phase {phase} done: {} iterations in {:.0} s, train loss {:.5}, validation loss {:.5}",
@@ -546,6 +606,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.state.finished.push(result);
         self.state.phase = None;
         self.state.iteration = 0;
+        self.state.best = None;
         self.nets.clear();
         self.save_checkpoint()
     }
@@ -610,6 +671,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let grads = s.unet.alloc_grads();
         let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
+        let penalty = logits.with_empty_tape().square().mean() * self.profile.logit_penalty as f32;
         let (map, samples) = sampling_map(logits, &self.map_config())?;
         let mut failure = None;
         let mut renderer = |total: &[u32]| -> Vec<f32> {
@@ -633,8 +695,9 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         }
         let y = d.forward_log(image, GradientFlow::INPUT)?;
         let loss = denoising_loss(y, &target)?;
+        // the recorded loss is the denoiser's; the penalty only shapes the update
         let value = loss.array() as f64;
-        let g = loss.backward().get(&s.unet.params).as_vec();
+        let g = (loss + penalty).backward().get(&s.unet.params).as_vec();
         Ok(self.apply(ks, value, &g))
     }
 

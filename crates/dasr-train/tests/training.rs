@@ -95,6 +95,15 @@ fn a_killed_run_resumes_bit_identically() {
     let (a, b) = (dir("straight"), dir("killed"));
     let RunOutcome::Finished(results) = run(&p, &d.train, &a, None) else { panic!("not finished") };
     assert_eq!(results.iter().map(|r| r.phase.as_str()).collect::<Vec<_>>(), PHASES);
+    // Stages 2 and 3 end with their best-validated networks, the start included; the
+    // recorded selection is the lowest validation loss the phase saw.
+    for r in &results {
+        let sel = r.selected;
+        assert_eq!(sel.is_some(), matches!(r.phase.as_str(), "stage2-sampling-map" | "stage3-joint"), "{r:?}");
+        if let Some(s) = sel {
+            assert!(s.iteration <= r.iterations && s.validation_loss.is_finite());
+        }
+    }
 
     // Killed twice, mid-phase (3 steps: one after a checkpoint), then resumed to the end.
     assert!(matches!(run(&p, &d.train, &b, Some(3)), RunOutcome::Stopped { .. }));

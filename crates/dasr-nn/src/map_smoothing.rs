@@ -1,0 +1,140 @@
+//! A Gaussian blur of the sampling network's logits, as a differentiable op.
+//!
+//! The render simulator's denoiser is trained (stage 1) on smooth random maps, and a map
+//! that changes from pixel to pixel gives it noise of a structure it has not seen: on the
+//! validation views, stepping the uniform map's logits against the renderer gradient
+//! *raises* the denoiser's loss unless the step is smoothed (`dasr-train`'s `oracle_map`
+//! example). The blur makes every map the network can produce smooth on the scale `sigma`.
+//!
+//! Separable, truncated at 3 sigma, renormalised at the image border by the weights that
+//! fall inside it: `y_i = sum_j k(i - j) x_j / Z_i`. The backward pass is the adjoint,
+//! `dx_j = sum_i k(i - j) g_i / Z_i`.
+
+use dfdx::prelude::*;
+use rayon::prelude::*;
+
+use crate::error::{NnError, Result};
+use crate::feature_map::Tensor4;
+
+fn kernel(sigma: f32) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as usize;
+    (0..=2 * r).map(|i| (-((i as f32 - r as f32).powi(2)) / (2.0 * sigma * sigma)).exp()).collect()
+}
+
+/// One pass along rows (`stride` 1, `len` = w, `lines` = h) or columns of every plane.
+/// `adjoint` applies the transpose of the normalised blur.
+fn blur_pass(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], horizontal: bool, adjoint: bool) -> Vec<f32> {
+    let r = k.len() / 2;
+    let (len, lines) = if horizontal { (w, h) } else { (h, w) };
+    let at = |line: usize, i: usize| if horizontal { line * w + i } else { i * w + line };
+    // Z_i: the kernel weights inside the image at position i along the pass
+    let z: Vec<f32> = (0..len)
+        .map(|i| (0..k.len()).filter(|&t| (i + t).checked_sub(r).is_some_and(|j| j < len)).map(|t| k[t]).sum())
+        .collect();
+    let mut out = vec![0.0; x.len()];
+    out.par_chunks_mut(h * w).zip(x.par_chunks(h * w)).take(planes).for_each(|(o, p)| {
+        for line in 0..lines {
+            for i in 0..len {
+                let mut acc = 0.0;
+                for (t, &kt) in k.iter().enumerate() {
+                    if let Some(j) = (i + t).checked_sub(r).filter(|&j| j < len) {
+                        // forward: y_i = sum_j k x_j / Z_i; adjoint: dx_i = sum_j k g_j / Z_j
+                        acc += kt * if adjoint { p[at(line, j)] / z[j] } else { p[at(line, j)] };
+                    }
+                }
+                o[at(line, i)] = if adjoint { acc } else { acc / z[i] };
+            }
+        }
+    });
+    out
+}
+
+fn blur(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], adjoint: bool) -> Vec<f32> {
+    if adjoint {
+        // (V H)^T = H^T V^T
+        let t = blur_pass(x, planes, h, w, k, false, true);
+        blur_pass(&t, planes, h, w, k, true, true)
+    } else {
+        let t = blur_pass(x, planes, h, w, k, true, false);
+        blur_pass(&t, planes, h, w, k, false, false)
+    }
+}
+
+/// Blurs every plane of `x` (`N x C x H x W`) with a Gaussian of standard deviation
+/// `sigma` pixels; `sigma == 0` returns `x` unchanged.
+pub fn gaussian_smooth<T: Tape<f32, Cpu>>(x: Tensor4<T>, sigma: f32) -> Result<Tensor4<T>> {
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(NnError::invalid("smoothing sigma", format!("must be finite and >= 0, got {sigma}")));
+    }
+    if sigma == 0.0 {
+        return Ok(x);
+    }
+    let (n, c, h, w) = *x.shape();
+    let k = kernel(sigma);
+    let dev = x.device().clone();
+    let (x, mut tape) = x.split_tape();
+    let y: Tensor4 = dev.try_tensor_from_vec(blur(&x.as_vec(), n * c, h, w, &k, false), (n, c, h, w))?;
+    if T::OWNS_TAPE {
+        let (xg, yg) = (x.ghost(), y.ghost());
+        tape.add_backward_op(move |grads| {
+            let g = grads.get_or_alloc_mut(&yg)?.to_vec();
+            let dx = grads.get_or_alloc_mut(&xg)?;
+            for (a, b) in dx.iter_mut().zip(blur(&g, n * c, h, w, &k, true)) {
+                *a += b;
+            }
+            Ok(())
+        });
+    }
+    Ok(y.put_tape(tape))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_stays_constant_and_mass_moves_locally() {
+        let dev = Cpu::default();
+        let x: Tensor4 = dev.tensor_from_vec(vec![2.5; 2 * 9 * 7], (2, 1, 9, 7));
+        let y = gaussian_smooth(x, 1.5).unwrap().as_vec();
+        assert!(y.iter().all(|v| (v - 2.5).abs() < 1e-5), "{y:?}");
+        let mut v = vec![0.0; 15 * 15];
+        v[7 * 15 + 7] = 1.0;
+        let y = gaussian_smooth(dev.tensor_from_vec(v, (1, 1, 15, 15)), 1.0).unwrap().as_vec();
+        assert!((y.iter().sum::<f32>() - 1.0).abs() < 1e-5, "interior blur keeps the total");
+        assert!(y[7 * 15 + 7] > y[7 * 15 + 8] && y[7 * 15 + 8] > y[7 * 15 + 10] && y[0] == 0.0);
+        assert!((y[6 * 15 + 7] - y[7 * 15 + 6]).abs() < 1e-7, "isotropic");
+    }
+
+    /// The backward pass against finite differences of sum(y * r), borders included.
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let dev = Cpu::default();
+        let (h, w) = (6, 5);
+        let xv: Vec<f32> = (0..2 * h * w).map(|i| ((i * 37) % 11) as f32 * 0.3 - 1.0).collect();
+        let r: Vec<f32> = (0..2 * h * w).map(|i| ((i * 13) % 7) as f32 - 3.0).collect();
+        let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (2, 1, h, w));
+        let rt: Tensor4 = dev.tensor_from_vec(r.clone(), (2, 1, h, w));
+        let g = (gaussian_smooth(x.leaky_trace(), 1.2).unwrap() * rt).sum().backward().get(&x).as_vec();
+        let loss = |v: &[f32]| -> f64 {
+            let y = gaussian_smooth(dev.tensor_from_vec(v.to_vec(), (2, 1, h, w)), 1.2).unwrap().as_vec();
+            y.iter().zip(&r).map(|(a, b)| *a as f64 * *b as f64).sum()
+        };
+        for j in 0..xv.len() {
+            let mut p = xv.clone();
+            p[j] += 1e-2;
+            let lp = loss(&p);
+            p[j] -= 2e-2;
+            let fd = (lp - loss(&p)) / 2e-2;
+            assert!((g[j] as f64 - fd).abs() < 1e-3 * (1.0 + fd.abs()), "x[{j}]: {} vs {fd}", g[j]);
+        }
+    }
+
+    #[test]
+    fn bad_sigma_is_an_error_and_zero_is_identity() {
+        let dev = Cpu::default();
+        let x: Tensor4 = dev.tensor_from_vec(vec![1.0, 2.0, 3.0, 4.0], (1, 1, 2, 2));
+        assert!(gaussian_smooth(x.clone(), f32::NAN).is_err());
+        assert_eq!(gaussian_smooth(x, 0.0).unwrap().as_vec(), vec![1.0, 2.0, 3.0, 4.0]);
+    }
+}

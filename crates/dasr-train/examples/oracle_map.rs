@@ -1,0 +1,204 @@
+//! How much can any sampling map gain with a given denoiser? Evaluates, on the
+//! validation views, the denoiser's loss for maps built with knowledge no sampler has
+//! (the denoiser's own per-pixel error on the uniform input, and the 1-spp input's
+//! error), blended with uniform, beside the uniform map. The error maps are measured on
+//! one draw of the simulator's alternatives and the losses on others, so a map that only
+//! chases one draw's noise does not score.
+//!
+//! ```text
+//! cargo run --release -p dasr-train --example oracle_map -- data runs/default/stage1-denoiser.safetensors [sampling-map]
+//! ```
+
+use dasr_baselines::distribute;
+use dasr_nn::prelude::*;
+use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
+use dasr_simulator::CHANNELS;
+use dasr_train::data::{compose_batch, whole_views, Batch};
+use dfdx::prelude::*;
+
+type DA = dasr_nn::architecture::CpuDenoiser;
+type SA = dasr_nn::architecture::CpuSamplingMap;
+
+fn box_blur(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    let mut out = vec![0.0; v.len()];
+    for y in 0..h {
+        for x in 0..w {
+            let (mut s, mut k) = (0.0, 0.0);
+            for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
+                    s += v[yy * w + xx];
+                    k += 1.0;
+                }
+            }
+            out[y * w + x] = s / k;
+        }
+    }
+    out
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    dasr_nn::allocator::keep_freed_memory();
+    let dataset = Dataset::new(&args[1], DatasetProfile::default_profile())?;
+    let val = dataset.load_split(Split::Validation)?;
+    let dev = Cpu::default();
+    let (d, _) = Denoiser::<DA>::load(std::path::Path::new(&args[2]), &dev)?;
+    let base = whole_views(&val, 77);
+    let batch_with_seed = |s: u64| -> Result<Batch, Box<dyn std::error::Error>> {
+        let draws = base.iter().map(|d| dasr_train::data::PatchDraw { seed: d.seed ^ s, ..*d }).collect();
+        Ok(Batch::new(&val, draws)?)
+    };
+    let b0 = batch_with_seed(0)?;
+    let (n, h, w) = (b0.len(), b0.height, b0.width);
+    let m = h * w;
+    let target: Tensor4 = dev.tensor_from_vec(b0.target_log(), (n, 3, h, w));
+    let tv = b0.target_log();
+    let denoise = |b: &Batch, add: &[Vec<u32>]| -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
+        let input = compose_batch(&val, b, add)?;
+        let y = d.forward_log(dev.tensor_from_vec(input, (n, CHANNELS, h, w)), GradientFlow::PARAMS)?;
+        let yv = y.as_vec();
+        Ok((denoising_loss(y, &target)?.array() as f64, yv))
+    };
+    let seeds: Vec<u64> = (1..=6).map(|k| k * 0x9E37_79B9).collect();
+    let expected = |add: &[Vec<u32>]| -> Result<f64, Box<dyn std::error::Error>> {
+        let mut s = 0.0;
+        for &k in &seeds {
+            s += denoise(&batch_with_seed(k)?, add)?.0;
+        }
+        Ok(s / seeds.len() as f64)
+    };
+    let uniform: Vec<Vec<u32>> = vec![vec![3; m]; n];
+    let lu = expected(&uniform)?;
+    println!("uniform                      {lu:.5}");
+    for extra in [0u32, 1, 2, 5, 7, 15] {
+        let l = expected(&vec![vec![extra; m]; n])?;
+        println!("uniform {:2} spp               {l:.5}", extra + 1);
+    }
+    if std::env::var("ONLY_UNIFORM").is_ok() {
+        return Ok(());
+    }
+
+    // error maps from the draw with seed 0: the denoiser's error on the uniform input, and
+    // the 1-spp input's, per pixel (relative, log space, channel mean)
+    let (_, y0) = denoise(&b0, &uniform)?;
+    let init_log = dasr_nn::to_log_space(&b0.initial);
+    let err = |pred: &dyn Fn(usize, usize, usize) -> f32| -> Vec<Vec<f32>> {
+        (0..n)
+            .map(|i| {
+                (0..m)
+                    .map(|p| {
+                        (0..3)
+                            .map(|c| (pred(i, c, p) - tv[(i * 3 + c) * m + p]).abs() / (tv[(i * 3 + c) * m + p] + 0.01))
+                            .sum::<f32>()
+                            / 3.0
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let denoiser_error = err(&|i, c, p| y0[(i * 3 + c) * m + p]);
+    let input_error = err(&|i, c, p| init_log[(i * CHANNELS + c) * m + p]);
+    for (name, e) in [("denoiser error", &denoiser_error), ("1-spp input error", &input_error)] {
+        for r in [2usize, 6] {
+            for alpha in [0.25f32, 0.5, 1.0] {
+                for gamma in [0.5f32, 1.0] {
+                    let add: Vec<Vec<u32>> = e
+                        .iter()
+                        .map(|ei| {
+                            let b = box_blur(&ei.iter().map(|v| v.powf(gamma)).collect::<Vec<_>>(), w, h, r);
+                            let mean = b.iter().sum::<f32>() / m as f32 + 1e-12;
+                            let wts: Vec<f32> = b.iter().map(|v| alpha * v / mean + (1.0 - alpha)).collect();
+                            distribute(&wts, 3 * m as u64, None).expect("weights")
+                        })
+                        .collect();
+                    let l = expected(&add)?;
+                    println!("{name:18} blur {r} a {alpha:.2} g {gamma:.1}  {l:.5}  ({:+.5} vs uniform)", l - lu);
+                }
+            }
+        }
+    }
+    // The renderer gradient's direction at the uniform map (free per-pixel logits),
+    // averaged over draws other than the ones the losses are measured on.
+    let conv: Tensor4 = dev.tensor_from_vec(b0.reference.clone(), (n, 3, h, w));
+    let cfg = SamplingMapConfig::default();
+    let draws = 8u64;
+    let mean_gradient = |x: &[f32]| -> Result<Vec<f32>, Box<dyn std::error::Error>> {
+        let mut gsum = vec![0.0f32; n * m];
+        for k in 0..draws {
+            let b = batch_with_seed(0xABCD + k * 7919)?;
+            let xt: Tensor4 = dev.tensor_from_vec(x.to_vec(), (n, 1, h, w));
+            let (map, samples) = sampling_map(xt.leaky_trace(), &cfg)?;
+            let mut r = |total: &[u32]| -> Vec<f32> {
+                let add: Vec<Vec<u32>> =
+                    (0..n).map(|i| total[i * m..(i + 1) * m].iter().map(|&t| t - 1).collect()).collect();
+                compose_batch(&val, &b, &add).expect("compose")
+            };
+            let img = renderer_gradient(samples, &map, &conv, CHANNELS, &mut r)?;
+            let y = d.forward_log(img, GradientFlow::INPUT)?;
+            let g = denoising_loss(y, &target)?.backward().get(&xt).as_vec();
+            for (a, b) in gsum.iter_mut().zip(&g) {
+                *a += b / draws as f32;
+            }
+        }
+        Ok(gsum)
+    };
+    let gsum = mean_gradient(&vec![0.0; n * m])?;
+    // Along the line x(t) = t u, u = -(blurred mean gradient at 0) / sd: the loss measured
+    // on fresh draws, and the slope dL/dt the renderer gradient estimates there.
+    let u: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            let gi = box_blur(&gsum[i * m..(i + 1) * m], w, h, 2);
+            let sd = (gi.iter().map(|v| v * v).sum::<f32>() / m as f32).sqrt().max(1e-30);
+            gi.into_iter().map(move |v| -v / sd)
+        })
+        .collect();
+    for t in [0.0f32, 0.25, 0.5, 1.0] {
+        let x: Vec<f32> = u.iter().map(|v| t * v).collect();
+        let map = normalise_logits(&x, [n, h, w], &cfg)?;
+        let add: Vec<Vec<u32>> = (0..n).map(|i| map.image(i).to_vec()).collect();
+        let l = expected(&add)?;
+        let g = mean_gradient(&x)?;
+        let slope: f64 = g.iter().zip(&u).map(|(a, b)| *a as f64 * *b as f64).sum();
+        println!("line t {t:.2}: loss {l:.5} ({:+.5} vs uniform), estimated slope {slope:+.4e}", l - lu);
+    }
+    for i in 0..n {
+        let gi = &gsum[i * m..(i + 1) * m];
+        let e = box_blur(&denoiser_error[i], w, h, 2);
+        let corr = |a: &[f32], b: &[f32]| -> f32 {
+            let (ma, mb) = (a.iter().sum::<f32>() / m as f32, b.iter().sum::<f32>() / m as f32);
+            let cov: f32 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+            let va: f32 = a.iter().map(|x| (x - ma).powi(2)).sum();
+            let vb: f32 = b.iter().map(|y| (y - mb).powi(2)).sum();
+            cov / (va * vb).sqrt().max(1e-30)
+        };
+        let neg: Vec<f32> = gi.iter().map(|v| -v).collect();
+        println!(
+            "view {i}: corr(-grad, denoiser error) raw {:+.3}, both blurred {:+.3}",
+            corr(&neg, &e),
+            corr(&box_blur(&neg, w, h, 2), &e)
+        );
+    }
+    for r in [0usize, 2, 6] {
+        for eta in [0.25f32, 0.5, 1.0, 2.0] {
+            let add: Vec<Vec<u32>> = (0..n)
+                .map(|i| {
+                    let gi = box_blur(&gsum[i * m..(i + 1) * m], w, h, r);
+                    let sd = (gi.iter().map(|v| v * v).sum::<f32>() / m as f32).sqrt().max(1e-30);
+                    let x: Vec<f32> = gi.iter().map(|v| -eta * v / sd).collect();
+                    normalise_logits(&x, [1, h, w], &cfg).expect("map").additional
+                })
+                .collect();
+            let l = expected(&add)?;
+            println!("against the mean gradient, blur {r}, step {eta:.2} sd: {l:.5} ({:+.5} vs uniform)", l - lu);
+        }
+    }
+    if let Some(path) = args.get(3) {
+        let (s, _) = SamplingMapNetwork::<SA>::load(std::path::Path::new(path), &dev)?;
+        let x: Tensor4 = dev.tensor_from_vec(b0.initial.clone(), (n, CHANNELS, h, w));
+        let map = s.sampling_map(&x, &SamplingMapConfig::default())?;
+        let add: Vec<Vec<u32>> = (0..n).map(|i| map.image(i).to_vec()).collect();
+        let l = expected(&add)?;
+        println!("sampling network {path}: {l:.5} ({:+.5} vs uniform)", l - lu);
+    }
+    Ok(())
+}
