@@ -427,6 +427,10 @@ pub(crate) const SOUP_MAX_TRIANGLES: usize = 64;
 #[derive(Clone, Debug)]
 pub(crate) struct TriSoup {
     packs: Vec<Pack8>,
+    /// Packs tested 8 lanes wide: all, or all but a last one of at most 4
+    /// triangles, tested 4 wide (the same arithmetic on half the lanes).
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    wide: usize,
 }
 
 impl TriSoup {
@@ -449,7 +453,8 @@ impl TriSoup {
             }
             packs.push(p);
         }
-        Some(TriSoup { packs })
+        let wide = if tris.len() % 8 != 0 && tris.len() % 8 <= 4 { packs.len() - 1 } else { packs.len() };
+        Some(TriSoup { packs, wide })
     }
 }
 
@@ -461,10 +466,154 @@ mod soup_simd {
 
     use super::{Pack8, TriSoup};
 
+    /// A float vector of 8 lanes (AVX) or 4 (SSE: a soup's last pack when
+    /// it holds at most 4 triangles, whose other lanes would be padding).
+    /// Each lane's arithmetic is the same IEEE single-precision operations
+    /// at either width, so the results are bit for bit the same.
+    trait Lanes: Copy {
+        /// The first lanes of a pack's row.
+        fn load(a: &[f32; 8]) -> Self;
+        fn splat(x: f32) -> Self;
+        fn zero() -> Self;
+        fn add(self, b: Self) -> Self;
+        fn sub(self, b: Self) -> Self;
+        fn mul(self, b: Self) -> Self;
+        fn div(self, b: Self) -> Self;
+        fn and(self, b: Self) -> Self;
+        fn or(self, b: Self) -> Self;
+        fn xor(self, b: Self) -> Self;
+        fn ge(self, b: Self) -> Self;
+        fn le(self, b: Self) -> Self;
+        fn gt(self, b: Self) -> Self;
+        fn lt(self, b: Self) -> Self;
+        /// The value in the low lanes of an 8-lane vector, the other lanes zero.
+        fn widen(self) -> __m256;
+        /// The low lanes of an 8-lane vector.
+        fn narrow(x: __m256) -> Self;
+    }
+
+    macro_rules! lanes_impl {
+        ($t:ty, $load:ident, $set1:ident, $zero:ident, $add:ident, $sub:ident, $mul:ident, $div:ident,
+         $and:ident, $or:ident, $xor:ident, $cmp:ident, |$w:ident| $widen:expr, |$n:ident| $narrow:expr) => {
+            // SAFETY (every method): AVX2 is enabled at compile time (the
+            // module's cfg); `load` reads the first lanes of a [f32; 8] row
+            // inside a 32-byte-aligned `Pack8`, aligned for either width.
+            impl Lanes for $t {
+                #[inline(always)]
+                fn load(a: &[f32; 8]) -> Self {
+                    unsafe { $load(a.as_ptr()) }
+                }
+                #[inline(always)]
+                fn splat(x: f32) -> Self {
+                    unsafe { $set1(x) }
+                }
+                #[inline(always)]
+                fn zero() -> Self {
+                    unsafe { $zero() }
+                }
+                #[inline(always)]
+                fn add(self, b: Self) -> Self {
+                    unsafe { $add(self, b) }
+                }
+                #[inline(always)]
+                fn sub(self, b: Self) -> Self {
+                    unsafe { $sub(self, b) }
+                }
+                #[inline(always)]
+                fn mul(self, b: Self) -> Self {
+                    unsafe { $mul(self, b) }
+                }
+                #[inline(always)]
+                fn div(self, b: Self) -> Self {
+                    unsafe { $div(self, b) }
+                }
+                #[inline(always)]
+                fn and(self, b: Self) -> Self {
+                    unsafe { $and(self, b) }
+                }
+                #[inline(always)]
+                fn or(self, b: Self) -> Self {
+                    unsafe { $or(self, b) }
+                }
+                #[inline(always)]
+                fn xor(self, b: Self) -> Self {
+                    unsafe { $xor(self, b) }
+                }
+                #[inline(always)]
+                fn ge(self, b: Self) -> Self {
+                    unsafe { $cmp::<_CMP_GE_OQ>(self, b) }
+                }
+                #[inline(always)]
+                fn le(self, b: Self) -> Self {
+                    unsafe { $cmp::<_CMP_LE_OQ>(self, b) }
+                }
+                #[inline(always)]
+                fn gt(self, b: Self) -> Self {
+                    unsafe { $cmp::<_CMP_GT_OQ>(self, b) }
+                }
+                #[inline(always)]
+                fn lt(self, b: Self) -> Self {
+                    unsafe { $cmp::<_CMP_LT_OQ>(self, b) }
+                }
+                #[inline(always)]
+                fn widen(self) -> __m256 {
+                    let $w = self;
+                    $widen
+                }
+                #[inline(always)]
+                fn narrow(x: __m256) -> Self {
+                    let $n = x;
+                    $narrow
+                }
+            }
+        };
+    }
+
+    lanes_impl!(
+        __m256,
+        _mm256_load_ps,
+        _mm256_set1_ps,
+        _mm256_setzero_ps,
+        _mm256_add_ps,
+        _mm256_sub_ps,
+        _mm256_mul_ps,
+        _mm256_div_ps,
+        _mm256_and_ps,
+        _mm256_or_ps,
+        _mm256_xor_ps,
+        _mm256_cmp_ps,
+        |x| x,
+        |x| x
+    );
+    lanes_impl!(
+        __m128,
+        _mm_load_ps,
+        _mm_set1_ps,
+        _mm_setzero_ps,
+        _mm_add_ps,
+        _mm_sub_ps,
+        _mm_mul_ps,
+        _mm_div_ps,
+        _mm_and_ps,
+        _mm_or_ps,
+        _mm_xor_ps,
+        _mm_cmp_ps,
+        |x| unsafe { _mm256_set_m128(_mm_setzero_ps(), x) },
+        |x| unsafe { _mm256_castps256_ps128(x) }
+    );
+
     /// The ray's components, broadcast once for all packs.
-    struct Ray8 {
-        o: [__m256; 3],
-        d: [__m256; 3],
+    #[derive(Clone, Copy)]
+    struct Ray<V> {
+        o: [V; 3],
+        d: [V; 3],
+    }
+
+    impl<V: Lanes> Ray<V> {
+        #[inline(always)]
+        fn new(o: Vec3A, d: Vec3A) -> Ray<V> {
+            Ray { o: [V::splat(o.x), V::splat(o.y), V::splat(o.z)], d: [V::splat(d.x), V::splat(d.y), V::splat(d.z)] }
+        }
     }
 
     /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
@@ -475,71 +624,50 @@ mod soup_simd {
     /// `t < +inf`: wherever the mask can be set |det| > 0, and there
     /// |det| · inf = inf, so the mask is the same without the multiply.
     #[inline(always)]
-    fn lanes<const UNBOUNDED: bool>(p: &Pack8, r: &Ray8, tmax: __m256) -> (__m256, __m256, __m256, __m256, __m256) {
+    fn lanes<V: Lanes, const UNBOUNDED: bool>(p: &Pack8, r: &Ray<V>, tmax: V) -> (V, V, V, V, V) {
         let (c, t) = origin_terms(p, &r.o);
-        lanes_from::<UNBOUNDED>(p, c, t, &r.d, tmax)
+        lanes_from::<V, UNBOUNDED>(p, c, t, &r.d, tmax)
     }
 
     /// The direction-independent terms of [`lanes`] for one origin:
     /// `c = v0 - o` and `ng · c` (so two rays from one origin share them).
     #[inline(always)]
-    fn origin_terms(p: &Pack8, o: &[__m256; 3]) -> ([__m256; 3], __m256) {
-        // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
-        // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
-        unsafe {
-            let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
-            let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
-            let cx = sub(ld(&p.v0[0]), o[0]);
-            let cy = sub(ld(&p.v0[1]), o[1]);
-            let cz = sub(ld(&p.v0[2]), o[2]);
-            let (ngx, ngy, ngz) = (ld(&p.ng[0]), ld(&p.ng[1]), ld(&p.ng[2]));
-            ([cx, cy, cz], add(add(mul(ngx, cx), mul(ngy, cy)), mul(ngz, cz)))
-        }
+    fn origin_terms<V: Lanes>(p: &Pack8, o: &[V; 3]) -> ([V; 3], V) {
+        let cx = V::load(&p.v0[0]).sub(o[0]);
+        let cy = V::load(&p.v0[1]).sub(o[1]);
+        let cz = V::load(&p.v0[2]).sub(o[2]);
+        let (ngx, ngy, ngz) = (V::load(&p.ng[0]), V::load(&p.ng[1]), V::load(&p.ng[2]));
+        ([cx, cy, cz], ngx.mul(cx).add(ngy.mul(cy)).add(ngz.mul(cz)))
     }
 
     /// The rest of [`lanes`] from [`origin_terms`]' `c` and `ng · c`.
     #[inline(always)]
-    fn lanes_from<const UNBOUNDED: bool>(
+    fn lanes_from<V: Lanes, const UNBOUNDED: bool>(
         p: &Pack8,
-        [cx, cy, cz]: [__m256; 3],
-        ng_c: __m256,
-        &[dx, dy, dz]: &[__m256; 3],
-        tmax: __m256,
-    ) -> (__m256, __m256, __m256, __m256, __m256) {
-        // SAFETY: AVX2 is enabled at compile time (the module's cfg); the
-        // loads read [f32; 8] arrays inside a 32-byte-aligned `Pack8`.
-        unsafe {
-            let ld = |a: &[f32; 8]| _mm256_load_ps(a.as_ptr());
-            let (mul, sub, add, and) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps, _mm256_and_ps);
-            let rx = sub(mul(dy, cz), mul(dz, cy));
-            let ry = sub(mul(dz, cx), mul(dx, cz));
-            let rz = sub(mul(dx, cy), mul(dy, cx));
-            let (ngx, ngy, ngz) = (ld(&p.ng[0]), ld(&p.ng[1]), ld(&p.ng[2]));
-            let det = add(add(mul(ngx, dx), mul(ngy, dy)), mul(ngz, dz));
-            // Multiplying by copysign(1, det) is flipping the sign bit: exact.
-            let sign = and(det, _mm256_set1_ps(-0.0));
-            let flip = |x: __m256| _mm256_xor_ps(x, sign);
-            let adet = flip(det);
-            let dot = |a: &[[f32; 8]; 3]| add(add(mul(rx, ld(&a[0])), mul(ry, ld(&a[1]))), mul(rz, ld(&a[2])));
-            let u = flip(dot(&p.e2));
-            let v = flip(dot(&p.e1));
-            let t = flip(ng_c);
-            let zero = _mm256_setzero_ps();
-            let m = and(
-                and(
-                    and(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(add(u, v), adet),
-                ),
-                and(
-                    and(
-                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
-                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, if UNBOUNDED { tmax } else { mul(adet, tmax) }),
-                    ),
-                    _mm256_cmp_ps::<_CMP_GT_OQ>(adet, zero),
-                ),
-            );
-            (m, t, u, v, adet)
-        }
+        [cx, cy, cz]: [V; 3],
+        ng_c: V,
+        &[dx, dy, dz]: &[V; 3],
+        tmax: V,
+    ) -> (V, V, V, V, V) {
+        let rx = dy.mul(cz).sub(dz.mul(cy));
+        let ry = dz.mul(cx).sub(dx.mul(cz));
+        let rz = dx.mul(cy).sub(dy.mul(cx));
+        let (ngx, ngy, ngz) = (V::load(&p.ng[0]), V::load(&p.ng[1]), V::load(&p.ng[2]));
+        let det = ngx.mul(dx).add(ngy.mul(dy)).add(ngz.mul(dz));
+        // Multiplying by copysign(1, det) is flipping the sign bit: exact.
+        let sign = det.and(V::splat(-0.0));
+        let adet = det.xor(sign);
+        let dot = |a: &[[f32; 8]; 3]| rx.mul(V::load(&a[0])).add(ry.mul(V::load(&a[1]))).add(rz.mul(V::load(&a[2])));
+        let u = dot(&p.e2).xor(sign);
+        let v = dot(&p.e1).xor(sign);
+        let t = ng_c.xor(sign);
+        let zero = V::zero();
+        let m = u
+            .ge(zero)
+            .and(v.ge(zero))
+            .and(u.add(v).le(adet))
+            .and(t.gt(zero).and(t.lt(if UNBOUNDED { tmax } else { adet.mul(tmax) })).and(adet.gt(zero)));
+        (m, t, u, v, adet)
     }
 
     /// The per-lane nearest hit so far of a closest-hit query.
@@ -570,19 +698,21 @@ mod soup_simd {
 
         /// Takes pack `pi`'s lanes (from [`lanes`]) that are strictly nearer.
         #[inline(always)]
-        fn update(&mut self, pi: usize, (m, t, u, v, adet): (__m256, __m256, __m256, __m256, __m256)) {
+        fn update<V: Lanes>(&mut self, pi: usize, (m, t, u, v, adet): (V, V, V, V, V)) {
+            // No early-out for a pack without hits: that branch is
+            // unpredictable, the division is not on the critical path.
+            let inv = V::splat(1.0).div(adet);
+            let t = t.mul(inv);
+            // Strictly nearer: on ties the earlier pack keeps the lane.
+            // (A 4-lane pack's other lanes get a zero mask: no hit.)
+            let m = m.and(t.lt(V::narrow(self.t))).widen();
+            let (t, u, v) = (t.widen(), u.mul(inv).widen(), v.mul(inv).widen());
             // SAFETY: AVX2 is enabled at compile time (the module's cfg).
             unsafe {
-                // No early-out for a pack without hits: that branch is
-                // unpredictable, the division is not on the critical path.
-                let inv = _mm256_div_ps(_mm256_set1_ps(1.0), adet);
-                let t = _mm256_mul_ps(t, inv);
-                // Strictly nearer: on ties the earlier pack keeps the lane.
-                let m = _mm256_and_ps(m, _mm256_cmp_ps::<_CMP_LT_OQ>(t, self.t));
                 self.hit = _mm256_or_ps(self.hit, m);
                 self.t = _mm256_blendv_ps(self.t, t, m);
-                self.u = _mm256_blendv_ps(self.u, _mm256_mul_ps(u, inv), m);
-                self.v = _mm256_blendv_ps(self.v, _mm256_mul_ps(v, inv), m);
+                self.u = _mm256_blendv_ps(self.u, u, m);
+                self.v = _mm256_blendv_ps(self.v, v, m);
                 let ids = _mm256_add_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(8 * pi as i32));
                 self.i =
                     _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(self.i), _mm256_castsi256_ps(ids), m));
@@ -620,18 +750,15 @@ mod soup_simd {
         }
     }
 
-    #[inline(always)]
-    fn ray(o: Vec3A, d: Vec3A) -> Ray8 {
-        // SAFETY: AVX is enabled at compile time (the module's cfg).
-        unsafe {
-            Ray8 {
-                o: [_mm256_set1_ps(o.x), _mm256_set1_ps(o.y), _mm256_set1_ps(o.z)],
-                d: [_mm256_set1_ps(d.x), _mm256_set1_ps(d.y), _mm256_set1_ps(d.z)],
-            }
-        }
-    }
-
     impl TriSoup {
+        /// The packs tested 8 lanes wide, and the last pack if it is tested
+        /// 4 wide (at most 4 triangles).
+        #[inline(always)]
+        fn split(&self) -> (&[Pack8], Option<&Pack8>) {
+            let (wide, narrow) = self.packs.split_at(self.wide);
+            (wide, narrow.first())
+        }
+
         /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX`
         /// for a miss.
         #[inline(always)]
@@ -646,12 +773,16 @@ mod soup_simd {
 
         #[inline(always)]
         fn closest_impl<const UNBOUNDED: bool>(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
-            let r = ray(o, d);
-            // SAFETY: AVX is enabled at compile time (the module's cfg).
-            let vtmax = unsafe { _mm256_set1_ps(tmax) };
+            let (wide, narrow) = self.split();
+            let r = Ray::<__m256>::new(o, d);
+            let vtmax = <__m256 as Lanes>::splat(tmax);
             let mut near = Nearest::new(tmax);
-            for (pi, p) in self.packs.iter().enumerate() {
-                near.update(pi, lanes::<UNBOUNDED>(p, &r, vtmax));
+            for (pi, p) in wide.iter().enumerate() {
+                near.update(pi, lanes::<_, UNBOUNDED>(p, &r, vtmax));
+            }
+            if let Some(p) = narrow {
+                let r = Ray::<__m128>::new(o, d);
+                near.update(wide.len(), lanes::<_, UNBOUNDED>(p, &r, <__m128 as Lanes>::splat(tmax)));
             }
             near.finish()
         }
@@ -668,35 +799,51 @@ mod soup_simd {
             ds: Vec3A,
             tmax_s: f32,
         ) -> ((f32, u32, f32, f32), bool) {
-            let r = ray(o, d);
-            let rs = ray(o, ds);
-            // SAFETY: AVX is enabled at compile time (the module's cfg).
-            unsafe {
-                let inf = _mm256_set1_ps(f32::INFINITY);
-                let vtmax_s = _mm256_set1_ps(tmax_s);
-                let mut near = Nearest::new(f32::INFINITY);
-                let mut blocked = _mm256_setzero_ps();
-                for (pi, p) in self.packs.iter().enumerate() {
-                    let (c, ng_c) = origin_terms(p, &r.o);
-                    near.update(pi, lanes_from::<true>(p, c, ng_c, &r.d, inf));
-                    blocked = _mm256_or_ps(blocked, lanes_from::<false>(p, c, ng_c, &rs.d, vtmax_s).0);
-                }
-                (near.finish(), _mm256_movemask_ps(blocked) != 0)
+            #[inline(always)]
+            fn both<V: Lanes>(
+                p: &Pack8,
+                pi: usize,
+                r: &Ray<V>,
+                rs: &Ray<V>,
+                vtmax_s: V,
+                near: &mut Nearest,
+                blocked: V,
+            ) -> V {
+                let (c, ng_c) = origin_terms(p, &r.o);
+                near.update(pi, lanes_from::<V, true>(p, c, ng_c, &r.d, V::splat(f32::INFINITY)));
+                blocked.or(lanes_from::<V, false>(p, c, ng_c, &rs.d, vtmax_s).0)
             }
+            let (wide, narrow) = self.split();
+            let (r, rs) = (Ray::<__m256>::new(o, d), Ray::<__m256>::new(o, ds));
+            let vtmax_s = <__m256 as Lanes>::splat(tmax_s);
+            let mut near = Nearest::new(f32::INFINITY);
+            let mut blocked = <__m256 as Lanes>::zero();
+            for (pi, p) in wide.iter().enumerate() {
+                blocked = both(p, pi, &r, &rs, vtmax_s, &mut near, blocked);
+            }
+            if let Some(p) = narrow {
+                let (r, rs) = (Ray::<__m128>::new(o, d), Ray::<__m128>::new(o, ds));
+                let b = both(p, wide.len(), &r, &rs, <__m128 as Lanes>::splat(tmax_s), &mut near, Lanes::zero());
+                blocked = blocked.or(b.widen());
+            }
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
+            (near.finish(), unsafe { _mm256_movemask_ps(blocked) } != 0)
         }
 
         /// True when some triangle is hit in (0, tmax).
         #[inline(always)]
         pub(crate) fn occluded(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
-            let r = ray(o, d);
-            // SAFETY: AVX2 is enabled at compile time (the module's cfg).
-            unsafe {
-                let vtmax = _mm256_set1_ps(tmax);
-                // One branch at the end rather than an unpredictable one per pack.
-                let m =
-                    self.packs.iter().fold(_mm256_setzero_ps(), |m, p| _mm256_or_ps(m, lanes::<false>(p, &r, vtmax).0));
-                _mm256_movemask_ps(m) != 0
+            let (wide, narrow) = self.split();
+            let r = Ray::<__m256>::new(o, d);
+            let vtmax = <__m256 as Lanes>::splat(tmax);
+            // One branch at the end rather than an unpredictable one per pack.
+            let mut m = wide.iter().fold(<__m256 as Lanes>::zero(), |m, p| m.or(lanes::<_, false>(p, &r, vtmax).0));
+            if let Some(p) = narrow {
+                let r = Ray::<__m128>::new(o, d);
+                m = m.or(lanes::<_, false>(p, &r, <__m128 as Lanes>::splat(tmax)).0.widen());
             }
+            // SAFETY: AVX is enabled at compile time (the module's cfg).
+            unsafe { _mm256_movemask_ps(m) != 0 }
         }
     }
 }
