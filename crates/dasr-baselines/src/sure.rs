@@ -35,12 +35,26 @@ pub struct SureConfig {
     pub smoothing: BilateralParams,
 }
 
+/// The tuned setting: filters of 1, 2 and 4 pixels, feature bandwidths twice
+/// [`BilateralParams::spatial`]'s (albedo 0.2, normal 0.5, ln-depth 0.1), the map smoothed
+/// over 4 pixels. Chosen on the validation views from a grid of 27 settings (filter sets
+/// {0.5-2, 1-4, 1-8}, smoothing {1, 2, 4}, feature bandwidths x{0.5, 1, 2}) by the loss of
+/// the stage-1 denoiser, which was trained on random maps and so favours no strategy
+/// (`cargo run --release -p dasr-train --example baseline_tuning`): 0.0716 against 0.0810
+/// for the first setting (smoothing 2, default features) and 0.0686 for uniform.
 impl Default for SureConfig {
     fn default() -> Self {
+        let f = BilateralParams::spatial(0.0);
+        let features = BilateralParams {
+            sigma_spatial: 0.0,
+            sigma_albedo: 2.0 * f.sigma_albedo,
+            sigma_normal: 2.0 * f.sigma_normal,
+            sigma_depth: 2.0 * f.sigma_depth,
+        };
         SureConfig {
             spatial_sigmas: vec![1.0, 2.0, 4.0],
-            features: BilateralParams::spatial(0.0),
-            smoothing: BilateralParams::spatial(2.0),
+            features,
+            smoothing: BilateralParams { sigma_spatial: 4.0, ..features },
         }
     }
 }

@@ -76,9 +76,13 @@ pub struct VarianceConfig {
     pub per_channel: bool,
 }
 
+/// Relative, per-channel variance: on the validation views the stage-1 denoiser's loss
+/// was 0.0940 with it, 0.0941 relative luminance, 0.1012 absolute luminance (the first
+/// setting; its maps gave one pixel up to 201 additional samples against 73) and 0.0686
+/// with uniform (`cargo run --release -p dasr-train --example baseline_tuning`).
 impl Default for VarianceConfig {
     fn default() -> Self {
-        VarianceConfig { relative: false, per_channel: false }
+        VarianceConfig { relative: true, per_channel: true }
     }
 }
 

@@ -64,8 +64,9 @@ pub struct TrainProfile {
     /// turned up), so without a restoring force the map keeps spreading past the optimum.
     #[serde(default = "defaults::logit_penalty")]
     pub logit_penalty: f64,
-    /// Stages 2 and 3 validate every this many iterations and end with the networks of
-    /// the best validation loss (the start of the phase included), not the last.
+    /// Every phase after stage 1 (stages 2 and 3 and the baseline denoisers) validates
+    /// every this many iterations and ends with the networks of the best validation loss
+    /// (the start of the phase included), not the last.
     #[serde(default = "defaults::selection_every")]
     pub selection_every: u64,
 }

@@ -173,10 +173,13 @@ struct Run<'a, SA: Architecture, DA: Architecture> {
 /// Prefix of the checkpoint's copies of a phase's best networks.
 const BEST: &str = "best-";
 
-/// Stages 2 and 3 end with the networks of their best validation loss: the renderer
-/// gradient can lead the sampler past the optimum (see `TrainProfile::logit_penalty`).
+/// Every phase after stage 1 ends with the networks of its best validation loss: the
+/// renderer gradient can lead the sampler past the optimum (see
+/// `TrainProfile::logit_penalty`), and the fine-tuned denoisers' validation loss moves by
+/// several per cent between checks. The baseline denoisers are selected the same way as
+/// the stage-3 pair, so no method gets a selection the others do not.
 fn selects_by_validation(phase: &str) -> bool {
-    matches!(phase, "stage2-sampling-map" | "stage3-joint")
+    phase != "stage1-denoiser"
 }
 
 fn finite(v: &[f32]) -> bool {

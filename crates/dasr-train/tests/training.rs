@@ -95,11 +95,11 @@ fn a_killed_run_resumes_bit_identically() {
     let (a, b) = (dir("straight"), dir("killed"));
     let RunOutcome::Finished(results) = run(&p, &d.train, &a, None) else { panic!("not finished") };
     assert_eq!(results.iter().map(|r| r.phase.as_str()).collect::<Vec<_>>(), PHASES);
-    // Stages 2 and 3 end with their best-validated networks, the start included; the
-    // recorded selection is the lowest validation loss the phase saw.
+    // Every phase after stage 1 ends with its best-validated networks, the start
+    // included; the recorded selection is the lowest validation loss the phase saw.
     for r in &results {
         let sel = r.selected;
-        assert_eq!(sel.is_some(), matches!(r.phase.as_str(), "stage2-sampling-map" | "stage3-joint"), "{r:?}");
+        assert_eq!(sel.is_some(), r.phase != "stage1-denoiser", "{r:?}");
         if let Some(s) = sel {
             assert!(s.iteration <= r.iterations && s.validation_loss.is_finite());
         }
