@@ -37,6 +37,10 @@ pub struct ModelManifest {
     pub final_train_loss: f64,
     /// Validation loss at the end of its last phase.
     pub final_validation_loss: f64,
+    /// The validation its last phase selected these weights by (every phase after stage
+    /// 1 exports its best-validated networks): iteration and loss.
+    #[serde(default)]
+    pub selected: Option<crate::Selection>,
     /// Wall-clock seconds of its phases.
     pub wall_seconds: f64,
     /// The commit of the code that trained it (`git rev-parse HEAD` at export).
@@ -82,6 +86,7 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
             iterations: results.iter().map(|r| r.iterations).sum(),
             final_train_loss: last.final_train_loss,
             final_validation_loss: last.final_validation_loss,
+            selected: last.selected,
             wall_seconds: results.iter().map(|r| r.wall_seconds).sum(),
             phases: results,
             commit: commit.clone(),

@@ -138,6 +138,7 @@ fn a_killed_run_resumes_bit_identically() {
         assert_eq!(m["dataset_key"], d.key.as_str());
         assert_eq!(m["commit"], "abc");
         assert!(m["final_validation_loss"].as_f64().unwrap().is_finite());
+        assert!(m["selected"]["validation_loss"].as_f64().unwrap().is_finite());
     }
     for x in [a, b, models] {
         let _ = std::fs::remove_dir_all(x);
