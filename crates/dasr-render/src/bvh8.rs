@@ -136,12 +136,9 @@ impl TriPack {
         let v = (rx * self.e1[0] + ry * self.e1[1] + rz * self.e1[2]) * sign;
         let t = (self.ng[0] * cx + self.ng[1] * cy + self.ng[2] * cz) * sign;
         let zero = Vec4::ZERO;
-        let hit = u.cmpge(zero)
-            & v.cmpge(zero)
-            & (u + v).cmple(adet)
-            & t.cmpgt(zero)
-            & t.cmplt(adet * tmax)
-            & adet.cmpgt(zero);
+        // `adet > 0`, the scalar reference's last test, is implied (see the
+        // soup's `lanes_from`): at +0 or NaN, `0 < t < adet · tmax` fails.
+        let hit = u.cmpge(zero) & v.cmpge(zero) & (u + v).cmple(adet) & t.cmpgt(zero) & t.cmplt(adet * tmax);
         (hit.bitmask(), t, u, v, adet)
     }
 }
@@ -619,14 +616,10 @@ mod soup_simd {
     /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
     /// (hit mask, t·|det|, u·|det|, v·|det|, |det|) — `TriPack::lanes` 8-wide.
     /// The mask is all-ones in lanes that hit.
-    ///
-    /// With `UNBOUNDED` (tmax = +inf) the test `t < |det| · tmax` is
-    /// `t < +inf`: wherever the mask can be set |det| > 0, and there
-    /// |det| · inf = inf, so the mask is the same without the multiply.
     #[inline(always)]
-    fn lanes<V: Lanes, const UNBOUNDED: bool>(p: &Pack8, r: &Ray<V>, tmax: V) -> (V, V, V, V, V) {
+    fn lanes<V: Lanes>(p: &Pack8, r: &Ray<V>, tmax: V) -> (V, V, V, V, V) {
         let (c, t) = origin_terms(p, &r.o);
-        lanes_from::<V, UNBOUNDED>(p, c, t, &r.d, tmax)
+        lanes_from::<V>(p, c, t, &r.d, tmax)
     }
 
     /// The direction-independent terms of [`lanes`] for one origin:
@@ -642,7 +635,7 @@ mod soup_simd {
 
     /// The rest of [`lanes`] from [`origin_terms`]' `c` and `ng · c`.
     #[inline(always)]
-    fn lanes_from<V: Lanes, const UNBOUNDED: bool>(
+    fn lanes_from<V: Lanes>(
         p: &Pack8,
         [cx, cy, cz]: [V; 3],
         ng_c: V,
@@ -662,11 +655,11 @@ mod soup_simd {
         let v = dot(&p.e1).xor(sign);
         let t = ng_c.xor(sign);
         let zero = V::zero();
-        let m = u
-            .ge(zero)
-            .and(v.ge(zero))
-            .and(u.add(v).le(adet))
-            .and(t.gt(zero).and(t.lt(if UNBOUNDED { tmax } else { adet.mul(tmax) })).and(adet.gt(zero)));
+        // No separate `|det| > 0` test (the scalar reference's last one): it
+        // is implied. |det| is +0, positive or NaN; at +0 (a ray parallel to
+        // the plane) `|det| · tmax` is ±0 or NaN, and at NaN it is NaN, so
+        // `0 < t < |det| · tmax` fails, for tmax = +inf too (0 · inf = NaN).
+        let m = u.ge(zero).and(v.ge(zero)).and(u.add(v).le(adet)).and(t.gt(zero)).and(t.lt(adet.mul(tmax)));
         (m, t, u, v, adet)
     }
 
@@ -763,26 +756,16 @@ mod soup_simd {
         /// for a miss.
         #[inline(always)]
         pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
-            // Camera and bounce rays are unbounded.
-            if tmax == f32::INFINITY {
-                self.closest_impl::<true>(o, d, tmax)
-            } else {
-                self.closest_impl::<false>(o, d, tmax)
-            }
-        }
-
-        #[inline(always)]
-        fn closest_impl<const UNBOUNDED: bool>(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
             let (wide, narrow) = self.split();
             let r = Ray::<__m256>::new(o, d);
             let vtmax = <__m256 as Lanes>::splat(tmax);
             let mut near = Nearest::new(tmax);
             for (pi, p) in wide.iter().enumerate() {
-                near.update(pi, lanes::<_, UNBOUNDED>(p, &r, vtmax));
+                near.update(pi, lanes(p, &r, vtmax));
             }
             if let Some(p) = narrow {
                 let r = Ray::<__m128>::new(o, d);
-                near.update(wide.len(), lanes::<_, UNBOUNDED>(p, &r, <__m128 as Lanes>::splat(tmax)));
+                near.update(wide.len(), lanes(p, &r, <__m128 as Lanes>::splat(tmax)));
             }
             near.finish()
         }
@@ -810,8 +793,8 @@ mod soup_simd {
                 blocked: V,
             ) -> V {
                 let (c, ng_c) = origin_terms(p, &r.o);
-                near.update(pi, lanes_from::<V, true>(p, c, ng_c, &r.d, V::splat(f32::INFINITY)));
-                blocked.or(lanes_from::<V, false>(p, c, ng_c, &rs.d, vtmax_s).0)
+                near.update(pi, lanes_from::<V>(p, c, ng_c, &r.d, V::splat(f32::INFINITY)));
+                blocked.or(lanes_from::<V>(p, c, ng_c, &rs.d, vtmax_s).0)
             }
             let (wide, narrow) = self.split();
             let (r, rs) = (Ray::<__m256>::new(o, d), Ray::<__m256>::new(o, ds));
@@ -837,10 +820,10 @@ mod soup_simd {
             let r = Ray::<__m256>::new(o, d);
             let vtmax = <__m256 as Lanes>::splat(tmax);
             // One branch at the end rather than an unpredictable one per pack.
-            let mut m = wide.iter().fold(<__m256 as Lanes>::zero(), |m, p| m.or(lanes::<_, false>(p, &r, vtmax).0));
+            let mut m = wide.iter().fold(<__m256 as Lanes>::zero(), |m, p| m.or(lanes(p, &r, vtmax).0));
             if let Some(p) = narrow {
                 let r = Ray::<__m128>::new(o, d);
-                m = m.or(lanes::<_, false>(p, &r, <__m128 as Lanes>::splat(tmax)).0.widen());
+                m = m.or(lanes(p, &r, <__m128 as Lanes>::splat(tmax)).0.widen());
             }
             // SAFETY: AVX is enabled at compile time (the module's cfg).
             unsafe { _mm256_movemask_ps(m) != 0 }

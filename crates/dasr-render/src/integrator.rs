@@ -231,15 +231,6 @@ impl PathTracer<'_> {
                 // Without textures every material was precomputed.
                 mat.constant.unwrap_or_else(|| mat.bsdf.at(Vec2::ZERO, &scene.textures))
             };
-            let back = !(front || bsdf.is_transmissive());
-            let (ns, ng) = if !back { (sp.ns, sp.ng) } else { (-sp.ns, -sp.ng) };
-            let frame = match accel.flat_frame(&hit, back) {
-                Some(f) => f,
-                None => Frame::from_normal(ns),
-            };
-            let wo = frame.to_local(wo_world);
-            let delta = bsdf.is_delta();
-
             if depth == 1 {
                 out.aux.albedo = bsdf.albedo();
                 out.aux.normal = if sp.ns.dot(wo_world) >= 0.0 { sp.ns } else { -sp.ns };
@@ -248,9 +239,18 @@ impl PathTracer<'_> {
                     out.aux.visibility = 1.0;
                 }
             }
+            // The last vertex needs no frame: only its emission counted.
             if depth >= self.max_depth {
                 break;
             }
+            let back = !(front || bsdf.is_transmissive());
+            let (ns, ng) = if !back { (sp.ns, sp.ng) } else { (-sp.ns, -sp.ng) };
+            let frame = match accel.flat_frame(&hit, back) {
+                Some(f) => f,
+                None => Frame::from_normal(ns),
+            };
+            let wo = frame.to_local(wo_world);
+            let delta = bsdf.is_delta();
 
             // Next-event estimation (and the first hit's visibility feature).
             // The shadow ray is traced after BSDF sampling, together with the

@@ -362,9 +362,9 @@ impl<'a> Renderer<'a> {
         let total: u64 = counts.iter().map(|&c| c as u64).sum();
         let done = AtomicU64::new(0);
         let existing: &RenderBuffers = buffers;
-        let tiles: Vec<TileSums> = (0..tx * ty)
+        let tiles: Vec<Option<TileSums>> = (0..tx * ty)
             .into_par_iter()
-            .filter_map(|t| {
+            .map(|t| {
                 let (x0, y0) = ((t % tx) * tile, (t / tx) * tile);
                 let (x1, y1) = ((x0 + tile).min(w), (y0 + tile).min(h));
                 let r = match (f.motion, f.depth_of_field, f.textures) {
@@ -393,20 +393,43 @@ impl<'a> Renderer<'a> {
             })
             .collect();
         let mut stats = RenderStats::default();
-        for t in tiles {
+        for t in tiles.iter().flatten() {
             stats.rays += t.rays;
             stats.samples += t.samples;
             stats.invalid_samples += t.invalid;
-            for (p, s) in t.pixels {
-                buffers.color_sum[p] = s.color;
-                buffers.color_sq_sum[p] = s.color_sq;
-                buffers.albedo_sum[p] = s.albedo;
-                buffers.normal_sum[p] = s.normal;
-                buffers.depth_sum[p] = s.depth;
-                buffers.visibility_sum[p] = s.visibility;
-                buffers.spp[p] = s.spp;
-            }
         }
+        // The sums go back into the buffers in parallel too, one band of
+        // tile rows per task (a serial copy, and the page faults of fresh
+        // buffers, left one thread idle).
+        let band = tile as usize * w as usize;
+        let b = &mut *buffers;
+        (
+            b.color_sum.par_chunks_mut(band),
+            b.color_sq_sum.par_chunks_mut(band),
+            b.albedo_sum.par_chunks_mut(band),
+            b.normal_sum.par_chunks_mut(band),
+            b.depth_sum.par_chunks_mut(band),
+            b.visibility_sum.par_chunks_mut(band),
+            b.spp.par_chunks_mut(band),
+        )
+            .into_par_iter()
+            .zip(tiles.par_chunks(tx as usize))
+            .enumerate()
+            .for_each(|(row, ((color, color_sq, albedo, normal, depth, visibility, spp), band_tiles))| {
+                let base = row * band;
+                for t in band_tiles.iter().flatten() {
+                    for &(p, ref s) in &t.pixels {
+                        let q = p - base;
+                        color[q] = s.color;
+                        color_sq[q] = s.color_sq;
+                        albedo[q] = s.albedo;
+                        normal[q] = s.normal;
+                        depth[q] = s.depth;
+                        visibility[q] = s.visibility;
+                        spp[q] = s.spp;
+                    }
+                }
+            });
         buffers.invalid_samples += stats.invalid_samples;
         if stats.invalid_samples > 0 {
             tracing::warn!(
