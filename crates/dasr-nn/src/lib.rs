@@ -86,7 +86,7 @@ pub use feature_map::{FeatureMap, GradCell, Tensor4};
 pub use loss::{denoising_loss, to_log_space};
 pub use networks::{Denoiser, SamplingMapNetwork};
 pub use preprocess::{InputNormalisation, NormalisationStatistics};
-pub use renderer_gradient::{renderer_gradient, Renderer};
+pub use renderer_gradient::{renderer_gradient, renderer_gradient_clipped, Renderer};
 pub use sampling_map::{normalise_logits, sampling_map, SamplingMap, SamplingMapConfig};
 pub use unet::{GradientFlow, UNet};
 pub use weights::{load_weights, save_weights, WeightsMetadata};
@@ -94,8 +94,9 @@ pub use weights::{load_weights, save_weights, WeightsMetadata};
 /// Everything a training or inference program needs, in one import.
 pub mod prelude {
     pub use crate::{
-        denoising_loss, normalise_logits, renderer_gradient, sampling_map, to_log_space, Architecture, CpuDenoiser,
-        CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError, NormalisationStatistics,
-        PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
+        denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
+        Architecture, CpuDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
+        NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig,
+        SamplingMapNetwork, Tensor4, UNet,
     };
 }

@@ -42,6 +42,33 @@ pub fn renderer_gradient<T: Tape<f32, Cpu>>(
     out_channels: usize,
     renderer: &mut dyn Renderer,
 ) -> Result<Tensor4<T>> {
+    renderer_gradient_clipped(additional, map, converged, out_channels, renderer, f32::INFINITY)
+}
+
+/// [`renderer_gradient`] with fireflies clipped in the backward pass: the rendered value
+/// enters Eq. 8 as `min(I_s, firefly_ratio * I_inf)`, so a pixel whose estimate is more
+/// than `firefly_ratio` times its converged value reads as converged rather than as
+/// "far too bright: add samples". The forward image is unchanged.
+///
+/// Why: Eq. 8 is exact in expectation for the image, but the loss works in log space and
+/// path-tracing noise is heavy-tailed, and there every firefly asks for more samples where
+/// more samples raise the expected log-space loss. Measured along a line of maps on the
+/// validation views (`dasr-train`'s `oracle_map` example), the paper's estimate of
+/// the loss's slope stays negative where the true loss has turned up; with
+/// `firefly_ratio = 2` it turns positive close to the true minimum and is about twice the
+/// true slope near the uniform map (the factor Stein's lemma gives for Gaussian noise,
+/// which the softmax of Eq. 1 cancels). `f32::INFINITY` is the paper's gradient.
+pub fn renderer_gradient_clipped<T: Tape<f32, Cpu>>(
+    additional: Tensor4<T>,
+    map: &SamplingMap,
+    converged: &Tensor4,
+    out_channels: usize,
+    renderer: &mut dyn Renderer,
+    firefly_ratio: f32,
+) -> Result<Tensor4<T>> {
+    if firefly_ratio.is_nan() || firefly_ratio < 1.0 {
+        return Err(NnError::invalid("firefly_ratio", format!("must be >= 1 (or infinite), got {firefly_ratio}")));
+    }
     let (n, one, h, w) = *additional.shape();
     if one != 1 || [n, h, w] != map.shape {
         return Err(NnError::shape(
@@ -83,7 +110,9 @@ pub fn renderer_gradient<T: Tape<f32, Cpu>>(
                     for ch in 0..c {
                         let o = (i * out_channels + ch) * hw + p;
                         let r = reference[(i * c + ch) * hw + p];
-                        acc += g[o] * (r - image[o]);
+                        let rendered =
+                            if firefly_ratio.is_finite() { image[o].min(firefly_ratio * r) } else { image[o] };
+                        acc += g[o] * (r - rendered);
                     }
                     ds[i * hw + p] += acc / total[i * hw + p].max(1) as f32;
                 }
@@ -168,6 +197,26 @@ mod tests {
         assert!((0.9..1.1).contains(&r_lin), "linearised: predicted {pred_all} vs Monte Carlo {linear_all}");
         let r_far = pred_far / actual_far;
         assert!((0.7..1.4).contains(&r_far), "L1 far from converged: predicted {pred_far} vs Monte Carlo {actual_far}");
+    }
+
+    #[test]
+    fn clipping_only_changes_fireflies() {
+        let dev = Cpu::default();
+        let map = SamplingMap { shape: [1, 1, 3], additional: vec![1, 1, 1] };
+        let s: Tensor4 = dev.tensor_from_vec(vec![1.0; 3], (1, 1, 1, 3));
+        let reference: Tensor4 = dev.tensor_from_vec(vec![1.0, 1.0, 1.0], (1, 1, 1, 3));
+        // below, a little above, and far above (a firefly: 10x) the converged value
+        let mut renderer = |_: &[u32]| vec![0.5f32, 1.5, 10.0];
+        let grad = |ratio: f32, r: &mut dyn Renderer| {
+            let img = renderer_gradient_clipped(s.leaky_trace(), &map, &reference, 1, r, ratio).unwrap();
+            img.sum().backward().get(&s).as_vec()
+        };
+        let paper = grad(f32::INFINITY, &mut renderer);
+        let clipped = grad(2.0, &mut renderer);
+        // (I_inf - I_s) / s with s = 2
+        assert_eq!(paper, vec![0.25, -0.25, -4.5]);
+        assert_eq!(clipped, vec![0.25, -0.25, -0.5], "the firefly reads as 2 I_inf");
+        assert!(renderer_gradient_clipped(s.clone(), &map, &reference, 1, &mut renderer, 0.5).is_err());
     }
 
     #[test]

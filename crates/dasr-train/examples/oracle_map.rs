@@ -5,6 +5,14 @@
 //! one draw of the simulator's alternatives and the losses on others, so a map that only
 //! chases one draw's noise does not score.
 //!
+//! Then the renderer gradient: its mean over draws at the uniform map, correlated with the
+//! denoiser's error; maps stepped against it; and along a line of maps x(t) = t u (u: that
+//! gradient, blurred, unit RMS), the true loss beside the slope dL/dt each estimator
+//! predicts: `paper` (Eq. 8, (I_inf - I_s) / s), `log` (Eq. 8 on the denoiser's
+//! log(1 + I) input) and `clip` (Eq. 8 with I_s above 2 I_inf clipped, as
+//! `renderer_gradient_clipped`). A good estimator's slope turns positive where the true
+//! loss turns up.
+//!
 //! ```text
 //! cargo run --release -p dasr-train --example oracle_map -- data runs/default/stage1-denoiser.safetensors [sampling-map]
 //! ```
@@ -143,23 +151,72 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(gsum)
     };
     let gsum = mean_gradient(&vec![0.0; n * m])?;
-    // Along the line x(t) = t u, u = -(blurred mean gradient at 0) / sd: the loss measured
-    // on fresh draws, and the slope dL/dt the renderer gradient estimates there.
+    // Which estimate of dL/ds tracks the true loss along a line of maps (see the header).
+    let conv = b0.reference.clone();
+    let names = ["paper", "log", "clip"];
+    // mean over draws of each estimator's dL/dx at logits x
+    let gradients = |x: &[f32]| -> Result<Vec<Vec<f32>>, Box<dyn std::error::Error>> {
+        let map = normalise_logits(x, [n, h, w], &cfg)?;
+        let add: Vec<Vec<u32>> = (0..n).map(|i| map.image(i).to_vec()).collect();
+        let mut out = vec![vec![0.0f32; n * m]; names.len()];
+        let draws = 8u64;
+        for k in 0..draws {
+            let b = batch_with_seed(0xABCD + k * 7919)?;
+            let input = compose_batch(&val, &b, &add)?;
+            let it: Tensor4 = dev.tensor_from_vec(input.clone(), (n, CHANNELS, h, w));
+            let y = d.forward_log(it.leaky_trace(), GradientFlow::INPUT)?;
+            let gi = denoising_loss(y, &target)?.backward().get(&it).as_vec();
+            for (e, out_e) in out.iter_mut().enumerate() {
+                for i in 0..n {
+                    // dL/ds per pixel
+                    let g: Vec<f64> = (0..m)
+                        .map(|p| {
+                            let s = (1 + add[i][p]) as f64;
+                            (0..3)
+                                .map(|c| {
+                                    let o = (i * CHANNELS + c) * m + p;
+                                    let (is, inf) = (input[o] as f64, conv[(i * 3 + c) * m + p] as f64);
+                                    let dl = gi[o] as f64;
+                                    match e {
+                                        0 => dl * (inf - is) / s,
+                                        1 => dl * (1.0 + is) * ((1.0 + inf).ln() - (1.0 + is.max(0.0)).ln()) / s,
+                                        _ => dl * (inf - is.min(2.0 * inf)) / s,
+                                    }
+                                })
+                                .sum::<f64>()
+                        })
+                        .collect();
+                    // through Eq. 1: dL/dx_j = B p_j (g_j - sum p g)
+                    let xi = &x[i * m..(i + 1) * m];
+                    let mx = xi.iter().fold(f32::MIN, |a, &v| a.max(v)) as f64;
+                    let ex: Vec<f64> = xi.iter().map(|&v| (v as f64 - mx).exp()).collect();
+                    let z: f64 = ex.iter().sum();
+                    let mean: f64 = (0..m).map(|j| ex[j] / z * g[j]).sum();
+                    for j in 0..m {
+                        out_e[i * m + j] += (3.0 * m as f64 * ex[j] / z * (g[j] - mean) / draws as f64) as f32;
+                    }
+                }
+            }
+        }
+        Ok(out)
+    };
+    let g0 = gradients(&vec![0.0; n * m])?;
     let u: Vec<f32> = (0..n)
         .flat_map(|i| {
-            let gi = box_blur(&gsum[i * m..(i + 1) * m], w, h, 2);
+            let gi = box_blur(&g0[0][i * m..(i + 1) * m], w, h, 2);
             let sd = (gi.iter().map(|v| v * v).sum::<f32>() / m as f32).sqrt().max(1e-30);
             gi.into_iter().map(move |v| -v / sd)
         })
         .collect();
-    for t in [0.0f32, 0.25, 0.5, 1.0] {
+    println!("    t     loss  vs uniform   slope: paper        log       clip");
+    for t in [0.0f32, 0.125, 0.25, 0.375, 0.5, 0.75, 1.0] {
         let x: Vec<f32> = u.iter().map(|v| t * v).collect();
         let map = normalise_logits(&x, [n, h, w], &cfg)?;
         let add: Vec<Vec<u32>> = (0..n).map(|i| map.image(i).to_vec()).collect();
         let l = expected(&add)?;
-        let g = mean_gradient(&x)?;
-        let slope: f64 = g.iter().zip(&u).map(|(a, b)| *a as f64 * *b as f64).sum();
-        println!("line t {t:.2}: loss {l:.5} ({:+.5} vs uniform), estimated slope {slope:+.4e}", l - lu);
+        let g = gradients(&x)?;
+        let slopes: Vec<f64> = g.iter().map(|ge| ge.iter().zip(&u).map(|(a, b)| *a as f64 * *b as f64).sum()).collect();
+        println!("{t:5.3} {l:8.5} {:+10.5}   {:+10.3e} {:+10.3e} {:+10.3e}", l - lu, slopes[0], slopes[1], slopes[2]);
     }
     for i in 0..n {
         let gi = &gsum[i * m..(i + 1) * m];

@@ -33,6 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let batch_size: usize = std::env::var("BATCH").ok().map(|s| s.parse()).transpose()?.unwrap_or(6);
     let sigma: f32 =
         std::env::var("SIGMA").ok().map(|s| s.parse()).transpose()?.unwrap_or(dasr_nn::networks::LOGIT_SMOOTHING);
+    let clip: f32 = std::env::var("CLIP").ok().map(|s| s.parse()).transpose()?.unwrap_or(f32::INFINITY);
     let lambda: f32 = std::env::var("LAMBDA").ok().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     let init_scale: f32 = std::env::var("INIT_SCALE").ok().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     dasr_nn::allocator::keep_freed_memory();
@@ -126,7 +127,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .collect();
             compose_batch(&train, &batch, &add).expect("compose")
         };
-        let img = renderer_gradient(samples, &map, &conv, CHANNELS, &mut r)?;
+        let img = renderer_gradient_clipped(samples, &map, &conv, CHANNELS, &mut r, clip)?;
         let y = d.forward_log(img, GradientFlow::INPUT)?;
         let loss = denoising_loss(y, &target)? + penalty;
         let v = loss.array() as f64;
