@@ -476,6 +476,7 @@ mod soup_simd {
         fn sub(self, b: Self) -> Self;
         fn mul(self, b: Self) -> Self;
         fn div(self, b: Self) -> Self;
+        fn min(self, b: Self) -> Self;
         fn and(self, b: Self) -> Self;
         fn or(self, b: Self) -> Self;
         fn xor(self, b: Self) -> Self;
@@ -490,7 +491,7 @@ mod soup_simd {
     }
 
     macro_rules! lanes_impl {
-        ($t:ty, $load:ident, $set1:ident, $zero:ident, $add:ident, $sub:ident, $mul:ident, $div:ident,
+        ($t:ty, $load:ident, $set1:ident, $zero:ident, $add:ident, $sub:ident, $mul:ident, $div:ident, $min:ident,
          $and:ident, $or:ident, $xor:ident, $cmp:ident, |$w:ident| $widen:expr, |$n:ident| $narrow:expr) => {
             // SAFETY (every method): AVX2 is enabled at compile time (the
             // module's cfg); `load` reads the first lanes of a [f32; 8] row
@@ -523,6 +524,10 @@ mod soup_simd {
                 #[inline(always)]
                 fn div(self, b: Self) -> Self {
                     unsafe { $div(self, b) }
+                }
+                #[inline(always)]
+                fn min(self, b: Self) -> Self {
+                    unsafe { $min(self, b) }
                 }
                 #[inline(always)]
                 fn and(self, b: Self) -> Self {
@@ -575,6 +580,7 @@ mod soup_simd {
         _mm256_sub_ps,
         _mm256_mul_ps,
         _mm256_div_ps,
+        _mm256_min_ps,
         _mm256_and_ps,
         _mm256_or_ps,
         _mm256_xor_ps,
@@ -591,6 +597,7 @@ mod soup_simd {
         _mm_sub_ps,
         _mm_mul_ps,
         _mm_div_ps,
+        _mm_min_ps,
         _mm_and_ps,
         _mm_or_ps,
         _mm_xor_ps,
@@ -659,7 +666,9 @@ mod soup_simd {
         // is implied. |det| is +0, positive or NaN; at +0 (a ray parallel to
         // the plane) `|det| · tmax` is ±0 or NaN, and at NaN it is NaN, so
         // `0 < t < |det| · tmax` fails, for tmax = +inf too (0 · inf = NaN).
-        let m = u.ge(zero).and(v.ge(zero)).and(u.add(v).le(adet)).and(t.gt(zero)).and(t.lt(adet.mul(tmax)));
+        // And `min(u, v) >= 0` for `u >= 0 && v >= 0`: the same for non-NaN
+        // values (±0 alike), and a NaN in u or v fails `u + v <= |det|`.
+        let m = u.min(v).ge(zero).and(u.add(v).le(adet)).and(t.gt(zero)).and(t.lt(adet.mul(tmax)));
         (m, t, u, v, adet)
     }
 
@@ -721,12 +730,17 @@ mod soup_simd {
                 if _mm256_movemask_ps(self.hit) == 0 {
                     return (self.tmax, u32::MAX, 0.0, 0.0);
                 }
-                // Horizontal minimum over the lanes that hit, in every lane.
-                let x = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), self.t, self.hit);
-                let x = _mm256_min_ps(x, _mm256_permute2f128_ps::<1>(x, x));
-                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b01_00_11_10>(x, x));
-                let x = _mm256_min_ps(x, _mm256_shuffle_ps::<0b10_11_00_01>(x, x));
-                let at_min = _mm256_movemask_ps(_mm256_and_ps(self.hit, _mm256_cmp_ps::<_CMP_EQ_OQ>(self.t, x)));
+                // Horizontal minimum over the lanes that hit, in every lane,
+                // on the bit patterns (shorter latency than float minima):
+                // hits have 0 <= t < tmax, never -0 or NaN (t·|det| > 0 times
+                // 1 / |det| > 0), the others become +inf, and non-negative
+                // floats order (and compare equal) exactly as their bits.
+                let x = _mm256_castps_si256(_mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), self.t, self.hit));
+                let x = _mm256_min_epu32(x, _mm256_permute2x128_si256::<1>(x, x));
+                let x = _mm256_min_epu32(x, _mm256_shuffle_epi32::<0b01_00_11_10>(x));
+                let x = _mm256_min_epu32(x, _mm256_shuffle_epi32::<0b10_11_00_01>(x));
+                let eq = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_castps_si256(self.t), x));
+                let at_min = _mm256_movemask_ps(_mm256_and_ps(self.hit, eq));
                 // Of equally near hits the lowest lane wins (each lane keeps its
                 // earliest pack): a pure function of the ray, like the rest.
                 let lane = at_min.trailing_zeros() as usize;
