@@ -33,7 +33,7 @@ use std::time::Duration;
 use glam::{Affine3A, Mat3, Vec2, Vec3, Vec3A};
 use obvhs::{aabb::Aabb, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle, BvhBuildParams};
 
-use crate::bvh8::{Bvh8, IsectTri, TriSoup};
+use crate::bvh8::{Bvh8, IsectTri, SoupOrigin, TriSoup};
 
 use crate::error::{RenderError, Result};
 use crate::integrator::Frame;
@@ -341,10 +341,48 @@ impl SceneAccel {
     /// renderer only does that for scenes that have none).
     #[inline(always)]
     pub fn intersect<const MOTION: bool>(&self, origin: Vec3, dir: Vec3, tmax: f32, time: f32) -> Option<Hit> {
+        self.intersect_with::<MOTION>(origin, dir, tmax, time, |g, o, d, tmax| g.closest(o, d, tmax))
+    }
+
+    /// The origin terms of the static group's triangles for rays from
+    /// `origin` (a pinhole camera's), when it is a small group tested by
+    /// brute force; `None` otherwise.
+    pub(crate) fn origin_terms(&self, origin: Vec3) -> Option<SoupOrigin> {
+        Some(self.static_group.as_ref()?.soup.as_ref()?.origin_terms(origin.into()))
+    }
+
+    /// `self.intersect(origin, dir, inf, time)`, bit for bit, for a ray from
+    /// the origin of `terms` (from [`SceneAccel::origin_terms`]), whose
+    /// per-triangle terms it looks up instead of computing.
+    #[inline(always)]
+    pub(crate) fn intersect_from<const MOTION: bool>(
+        &self,
+        terms: &SoupOrigin,
+        origin: Vec3,
+        dir: Vec3,
+        time: f32,
+    ) -> Option<Hit> {
+        debug_assert_eq!(terms.origin(), Vec3A::from(origin));
+        self.intersect_with::<MOTION>(origin, dir, f32::INFINITY, time, |g, o, d, tmax| match &g.soup {
+            Some(s) => s.closest_from(terms, d),
+            None => g.closest(o, d, tmax),
+        })
+    }
+
+    /// [`SceneAccel::intersect`] with the static group's closest hit from `static_closest`.
+    #[inline(always)]
+    fn intersect_with<const MOTION: bool>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmax: f32,
+        time: f32,
+        static_closest: impl FnOnce(&TriangleBvh, Vec3A, Vec3A, f32) -> (f32, u32, f32, f32),
+    ) -> Option<Hit> {
         let (o, d) = (Vec3A::from(origin), Vec3A::from(dir));
         let mut best = Hit { t: tmax, group: u32::MAX, prim: 0, u: 0.0, v: 0.0 };
         if let Some(g) = &self.static_group {
-            let (t, prim, u, v) = g.closest(o, d, tmax);
+            let (t, prim, u, v) = static_closest(g, o, d, tmax);
             if prim != u32::MAX {
                 best = Hit { t, group: 0, prim, u, v };
             }

@@ -430,6 +430,32 @@ pub(crate) struct TriSoup {
     wide: usize,
 }
 
+/// A soup's origin terms (`v0 - o` and `ng · (v0 - o)` of every pack) for
+/// one ray origin, computed once for all the rays that leave from it (a
+/// pinhole camera's): the same values [`TriSoup::closest`] computes per ray.
+#[derive(Clone, Debug)]
+pub(crate) struct SoupOrigin {
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    o: Vec3A,
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    terms: Vec<OriginPack>,
+}
+
+/// One pack's origin terms: `c = v0 - o` per axis, then `ng · c`.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct OriginPack {
+    rows: [[f32; 8]; 4],
+}
+
+impl SoupOrigin {
+    /// The origin the terms are for.
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    pub(crate) fn origin(&self) -> Vec3A {
+        self.o
+    }
+}
+
 impl TriSoup {
     /// A soup of `tris`, or `None` when brute force is not available (no
     /// AVX2 in this build) or the group is too large to pay off.
@@ -461,7 +487,7 @@ mod soup_simd {
 
     use glam::Vec3A;
 
-    use super::{Pack8, TriSoup};
+    use super::{OriginPack, Pack8, SoupOrigin, TriSoup};
 
     /// A float vector of 8 lanes (AVX) or 4 (SSE: a soup's last pack when
     /// it holds at most 4 triangles, whose other lanes would be padding).
@@ -766,6 +792,51 @@ mod soup_simd {
             (wide, narrow.first())
         }
 
+        /// The origin terms of every pack for rays from `o`.
+        pub(crate) fn origin_terms(&self, o: Vec3A) -> SoupOrigin {
+            let r = Ray::<__m256>::new(o, o);
+            let terms = self
+                .packs
+                .iter()
+                .map(|p| {
+                    let ([cx, cy, cz], ng_c) = origin_terms(p, &r.o);
+                    let mut q = OriginPack { rows: [[0.0; 8]; 4] };
+                    for (row, x) in q.rows.iter_mut().zip([cx, cy, cz, ng_c]) {
+                        // SAFETY: AVX is enabled at compile time (the module's
+                        // cfg); the store writes a whole [f32; 8].
+                        unsafe { _mm256_storeu_ps(row.as_mut_ptr(), x) };
+                    }
+                    q
+                })
+                .collect();
+            SoupOrigin { o, terms }
+        }
+
+        /// [`TriSoup::closest`]`(origin.origin(), d, inf)`, bit for bit, with
+        /// the origin terms looked up: the 4-wide last pack takes the first
+        /// 4 lanes of terms computed 8 wide, the same per-lane operations.
+        #[inline(always)]
+        pub(crate) fn closest_from(&self, origin: &SoupOrigin, d: Vec3A) -> (f32, u32, f32, f32) {
+            #[inline(always)]
+            fn terms<V: Lanes>(q: &OriginPack) -> ([V; 3], V) {
+                ([V::load(&q.rows[0]), V::load(&q.rows[1]), V::load(&q.rows[2])], V::load(&q.rows[3]))
+            }
+            let (wide, narrow) = self.split();
+            let r = Ray::<__m256>::new(origin.o, d);
+            let vtmax = <__m256 as Lanes>::splat(f32::INFINITY);
+            let mut near = Nearest::new(f32::INFINITY);
+            for (pi, (p, q)) in wide.iter().zip(&origin.terms).enumerate() {
+                let (c, ng_c) = terms(q);
+                near.update(pi, lanes_from(p, c, ng_c, &r.d, vtmax));
+            }
+            if let (Some(p), Some(q)) = (narrow, origin.terms.get(wide.len())) {
+                let r = Ray::<__m128>::new(origin.o, d);
+                let (c, ng_c) = terms(q);
+                near.update(wide.len(), lanes_from(p, c, ng_c, &r.d, <__m128 as Lanes>::splat(f32::INFINITY)));
+            }
+            near.finish()
+        }
+
         /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX`
         /// for a miss.
         #[inline(always)]
@@ -851,6 +922,15 @@ impl TriSoup {
     #[inline(always)]
     pub(crate) fn closest(&self, _o: Vec3A, _d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
         (tmax, u32::MAX, 0.0, 0.0)
+    }
+
+    pub(crate) fn origin_terms(&self, o: Vec3A) -> SoupOrigin {
+        SoupOrigin { o, terms: Vec::new() }
+    }
+
+    #[inline(always)]
+    pub(crate) fn closest_from(&self, origin: &SoupOrigin, d: Vec3A) -> (f32, u32, f32, f32) {
+        self.closest(origin.o, d, f32::INFINITY)
     }
 
     #[inline(always)]

@@ -20,6 +20,7 @@ use glam::{BVec3A, Vec2, Vec3, Vec3A};
 
 use crate::accel::{offset_origin, origin_offset, Hit, NO_LIGHT};
 use crate::buffers::AuxSample;
+use crate::bvh8::SoupOrigin;
 use crate::camera::PreparedCamera;
 use crate::materials::SurfaceBsdf;
 use crate::render::{LightStrategy, PreparedScene};
@@ -149,6 +150,9 @@ pub(crate) struct PathTracer<'a> {
     pub max_depth: u32,
     pub rr_depth: u32,
     pub strategy: LightStrategy,
+    /// The static triangles' origin terms for pinhole camera rays (see
+    /// [`crate::accel::SceneAccel::origin_terms`]).
+    pub camera_terms: Option<SoupOrigin>,
 }
 
 impl PathTracer<'_> {
@@ -190,9 +194,11 @@ impl PathTracer<'_> {
         let mut next_hit: Option<Option<Hit>> = None;
         loop {
             out.rays += 1;
-            let hit = match next_hit.take() {
-                Some(h) => h,
-                None => accel.intersect::<MOTION>(o, d, f32::INFINITY, time),
+            let hit = match (next_hit.take(), &self.camera_terms) {
+                (Some(h), _) => h,
+                // A pinhole camera ray: every one leaves from the same point.
+                (None, Some(terms)) if !DOF && depth == 1 => accel.intersect_from::<MOTION>(terms, o, d, time),
+                (None, _) => accel.intersect::<MOTION>(o, d, f32::INFINITY, time),
             };
             let Some(hit) = hit else {
                 if let Some(env) = &scene.environment {

@@ -346,6 +346,7 @@ impl<'a> Renderer<'a> {
         let camera = self.scene.camera.prepare(w, h)?;
         let tracer = PathTracer {
             scene: self.scene,
+            camera_terms: self.scene.accel.origin_terms(camera.origin()),
             camera,
             seed_key: crate::sampler::SampleStream::seed_key(s.seed),
             width: w,
