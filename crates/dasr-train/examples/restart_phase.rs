@@ -3,6 +3,10 @@
 //! finished phase is kept (its weights stay in the run directory). For when a phase's
 //! set-up changed after it ran.
 //!
+//! With `ADOPT_PROFILE=<name>` the run also takes that profile's current settings (for
+//! when a setting of the restarted phases changed; the kept phases' results stay as they
+//! were trained).
+//!
 //! ```text
 //! cargo run --release -p dasr-train --example restart_phase -- runs/default [PHASE ...]
 //! ```
@@ -45,6 +49,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state.last_validation = None;
         state.best = None;
         state.adam_steps.clear();
+    }
+    if let Ok(name) = std::env::var("ADOPT_PROFILE") {
+        state.profile = dasr_train::TrainProfile::by_name(&name).ok_or(format!("no profile `{name}`"))?;
+        println!("{}: now under the current `{name}` profile", dir.display());
     }
     checkpoint::save(&path, &state, if keep_current { &nets } else { &[] })?;
     println!("{}: {} restart", dir.display(), drop.join(", "));

@@ -62,6 +62,10 @@ pub struct TrainProfile {
     /// (measured on the validation views with `examples/oracle_map.rs`: it predicts a
     /// slope 9x too steep at the uniform map and stays negative where the true loss has
     /// turned up), so without a restoring force the map keeps spreading past the optimum.
+    /// With [`TrainProfile::firefly_clip`] the estimate is about 3x smaller and corrects
+    /// itself past the optimum, so the penalty is lighter: 0.01 held the logits' spread at
+    /// 0.05 (a uniform map), 0.003 let it reach 0.2 without running away in 600 steps
+    /// (`examples/sampler_probe.rs`; without a penalty it ran away after 450).
     #[serde(default = "defaults::logit_penalty")]
     pub logit_penalty: f64,
     /// Every phase after stage 1 (stages 2 and 3 and the baseline denoisers) validates
@@ -69,6 +73,14 @@ pub struct TrainProfile {
     /// (the start of the phase included), not the last.
     #[serde(default = "defaults::selection_every")]
     pub selection_every: u64,
+    /// In stages 2 and 3, Eq. 8's backward pass reads a rendered value above this many
+    /// times the converged one as converged (`dasr_nn::renderer_gradient_clipped`); `None`
+    /// is the paper's gradient. Along a line of maps on the validation views, the paper's
+    /// estimate of the loss's slope stayed negative where the true loss had turned up, and
+    /// with 2 it turned positive near the true minimum (`examples/oracle_map.rs`;
+    /// `docs/sampling-map-study.md`).
+    #[serde(default = "defaults::firefly_clip")]
+    pub firefly_clip: Option<f32>,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -77,10 +89,14 @@ mod defaults {
         super::TrainProfile::default_profile().sampler_learning_rate
     }
     pub fn logit_penalty() -> f64 {
-        super::TrainProfile::default_profile().logit_penalty
+        0.01 // the first runs' value
     }
     pub fn selection_every() -> u64 {
         super::TrainProfile::default_profile().selection_every
+    }
+    /// Runs recorded before the field existed used the paper's gradient.
+    pub fn firefly_clip() -> Option<f32> {
+        None
     }
 }
 
@@ -117,8 +133,9 @@ impl TrainProfile {
             checkpoint_every: 250,
             seed: 2018,
             sampler_learning_rate: 3e-5,
-            logit_penalty: 0.01,
+            logit_penalty: 0.003,
             selection_every: 50,
+            firefly_clip: Some(2.0),
         }
     }
 
@@ -199,6 +216,9 @@ impl TrainProfile {
                 return bad(format!("{what} {lr} must be finite and positive"));
             }
         }
+        if self.firefly_clip.is_some_and(|k| !(k.is_finite() && k >= 1.0)) {
+            return bad(format!("firefly clip {:?} must be finite and >= 1", self.firefly_clip));
+        }
         if !(self.logit_penalty.is_finite() && self.logit_penalty >= 0.0) {
             return bad(format!("logit penalty {} must be finite and >= 0", self.logit_penalty));
         }
@@ -231,6 +251,7 @@ mod tests {
             TrainProfile { learning_rate: 1e-4, ..p.clone() },
             TrainProfile { sampler_learning_rate: 1e-4, ..p.clone() },
             TrainProfile { logit_penalty: 0.0, ..p.clone() },
+            TrainProfile { firefly_clip: None, ..p.clone() },
             TrainProfile { patch: 32, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),

@@ -692,7 +692,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 }
             }
         };
-        let image = renderer_gradient(samples, &map, &converged, CHANNELS, &mut renderer)?;
+        let clip = self.profile.firefly_clip.unwrap_or(f32::INFINITY);
+        let image = renderer_gradient_clipped(samples, &map, &converged, CHANNELS, &mut renderer, clip)?;
         if let Some(e) = failure {
             return Err(e);
         }
