@@ -81,6 +81,13 @@ pub struct TrainProfile {
     /// `docs/sampling-map-study.md`).
     #[serde(default = "defaults::firefly_clip")]
     pub firefly_clip: Option<f32>,
+    /// Adam learning rate of the denoisers fine-tuned from stage 1 (the stage-3 denoiser and
+    /// each baseline's). At stage 1's 1e-3 their validation loss jumped by up to 10 %
+    /// between checks 50 iterations apart (0.0656 to 0.0737 in stage 3), and two stage-3
+    /// runs that differed only in the sampler's settings ended 8 % apart in test rMSE,
+    /// more than the methods differ from each other.
+    #[serde(default = "defaults::finetune_learning_rate")]
+    pub finetune_learning_rate: f64,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -93,6 +100,10 @@ mod defaults {
     }
     pub fn selection_every() -> u64 {
         super::TrainProfile::default_profile().selection_every
+    }
+    /// Runs recorded before the field existed fine-tuned at stage 1's rate.
+    pub fn finetune_learning_rate() -> f64 {
+        1e-3
     }
     /// Runs recorded before the field existed used the paper's gradient.
     pub fn firefly_clip() -> Option<f32> {
@@ -136,6 +147,7 @@ impl TrainProfile {
             logit_penalty: 0.003,
             selection_every: 50,
             firefly_clip: Some(2.0),
+            finetune_learning_rate: 1e-4,
         }
     }
 
@@ -210,8 +222,11 @@ impl TrainProfile {
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
         }
-        for (what, lr) in [("learning rate", self.learning_rate), ("sampler learning rate", self.sampler_learning_rate)]
-        {
+        for (what, lr) in [
+            ("learning rate", self.learning_rate),
+            ("sampler learning rate", self.sampler_learning_rate),
+            ("fine-tuning learning rate", self.finetune_learning_rate),
+        ] {
             if !(lr.is_finite() && lr > 0.0) {
                 return bad(format!("{what} {lr} must be finite and positive"));
             }
@@ -250,6 +265,7 @@ mod tests {
         for other in [
             TrainProfile { learning_rate: 1e-4, ..p.clone() },
             TrainProfile { sampler_learning_rate: 1e-4, ..p.clone() },
+            TrainProfile { finetune_learning_rate: 1e-3, ..p.clone() },
             TrainProfile { logit_penalty: 0.0, ..p.clone() },
             TrainProfile { firefly_clip: None, ..p.clone() },
             TrainProfile { patch: 32, ..p.clone() },

@@ -292,6 +292,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Adam::new(n, AdamConfig::with_lr(self.profile.learning_rate))
     }
 
+    /// The denoiser's optimiser after stage 1 (stage 3 and the baseline denoisers).
+    fn finetune_adam(&self, n: usize) -> Adam {
+        Adam::new(n, AdamConfig::with_lr(self.profile.finetune_learning_rate))
+    }
+
     fn sampler_adam(&self, n: usize) -> Adam {
         Adam::new(n, AdamConfig::with_lr(self.profile.sampler_learning_rate))
     }
@@ -367,10 +372,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 live("sampling-map", fresh_s()?, Some(self.sampler_adam(ns))),
             ],
             "stage3-joint" => vec![
-                live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd))),
+                live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.finetune_adam(nd))),
                 live("sampling-map", self.load_sampler("stage2-sampling-map")?, Some(self.sampler_adam(ns))),
             ],
-            _ => vec![live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.adam(nd)))],
+            _ => vec![live("denoiser", self.load_denoiser("stage1-denoiser")?, Some(self.finetune_adam(nd)))],
         };
         self.state.phase = Some(phase.to_string());
         self.state.iteration = 0;
