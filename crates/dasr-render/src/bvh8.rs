@@ -649,10 +649,16 @@ mod soup_simd {
     /// One pack's Möller–Trumbore terms, sign-corrected, not divided:
     /// (hit mask, t·|det|, u·|det|, v·|det|, |det|) — `TriPack::lanes` 8-wide.
     /// The mask is all-ones in lanes that hit.
+    ///
+    /// With `UNBOUNDED` (a closest-hit query with tmax = +inf, whose lanes
+    /// go to [`Nearest::update`]) the mask leaves out `t < |det| · tmax`:
+    /// update's `t / |det| < nearest <= +inf` rejects the same lanes. Where
+    /// the mask holds t > 0, and the test fails only for |det| = +0 or NaN
+    /// (then t / |det| is +inf or NaN) or t = +inf (then t / |det| = +inf).
     #[inline(always)]
-    fn lanes<V: Lanes>(p: &Pack8, r: &Ray<V>, tmax: V) -> (V, V, V, V, V) {
+    fn lanes<V: Lanes, const UNBOUNDED: bool>(p: &Pack8, r: &Ray<V>, tmax: V) -> (V, V, V, V, V) {
         let (c, t) = origin_terms(p, &r.o);
-        lanes_from::<V>(p, c, t, &r.d, tmax)
+        lanes_from::<V, UNBOUNDED>(p, c, t, &r.d, tmax)
     }
 
     /// The direction-independent terms of [`lanes`] for one origin:
@@ -668,7 +674,7 @@ mod soup_simd {
 
     /// The rest of [`lanes`] from [`origin_terms`]' `c` and `ng · c`.
     #[inline(always)]
-    fn lanes_from<V: Lanes>(
+    fn lanes_from<V: Lanes, const UNBOUNDED: bool>(
         p: &Pack8,
         [cx, cy, cz]: [V; 3],
         ng_c: V,
@@ -694,7 +700,8 @@ mod soup_simd {
         // `0 < t < |det| · tmax` fails, for tmax = +inf too (0 · inf = NaN).
         // And `min(u, v) >= 0` for `u >= 0 && v >= 0`: the same for non-NaN
         // values (±0 alike), and a NaN in u or v fails `u + v <= |det|`.
-        let m = u.min(v).ge(zero).and(u.add(v).le(adet)).and(t.gt(zero)).and(t.lt(adet.mul(tmax)));
+        let m = u.min(v).ge(zero).and(u.add(v).le(adet)).and(t.gt(zero));
+        let m = if UNBOUNDED { m } else { m.and(t.lt(adet.mul(tmax))) };
         (m, t, u, v, adet)
     }
 
@@ -827,12 +834,15 @@ mod soup_simd {
             let mut near = Nearest::new(f32::INFINITY);
             for (pi, (p, q)) in wide.iter().zip(&origin.terms).enumerate() {
                 let (c, ng_c) = terms(q);
-                near.update(pi, lanes_from(p, c, ng_c, &r.d, vtmax));
+                near.update(pi, lanes_from::<_, true>(p, c, ng_c, &r.d, vtmax));
             }
             if let (Some(p), Some(q)) = (narrow, origin.terms.get(wide.len())) {
                 let r = Ray::<__m128>::new(origin.o, d);
                 let (c, ng_c) = terms(q);
-                near.update(wide.len(), lanes_from(p, c, ng_c, &r.d, <__m128 as Lanes>::splat(f32::INFINITY)));
+                near.update(
+                    wide.len(),
+                    lanes_from::<_, true>(p, c, ng_c, &r.d, <__m128 as Lanes>::splat(f32::INFINITY)),
+                );
             }
             near.finish()
         }
@@ -841,16 +851,26 @@ mod soup_simd {
         /// for a miss.
         #[inline(always)]
         pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
+            // Camera and bounce rays are unbounded.
+            if tmax == f32::INFINITY {
+                self.closest_impl::<true>(o, d, tmax)
+            } else {
+                self.closest_impl::<false>(o, d, tmax)
+            }
+        }
+
+        #[inline(always)]
+        fn closest_impl<const UNBOUNDED: bool>(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
             let (wide, narrow) = self.split();
             let r = Ray::<__m256>::new(o, d);
             let vtmax = <__m256 as Lanes>::splat(tmax);
             let mut near = Nearest::new(tmax);
             for (pi, p) in wide.iter().enumerate() {
-                near.update(pi, lanes(p, &r, vtmax));
+                near.update(pi, lanes::<_, UNBOUNDED>(p, &r, vtmax));
             }
             if let Some(p) = narrow {
                 let r = Ray::<__m128>::new(o, d);
-                near.update(wide.len(), lanes(p, &r, <__m128 as Lanes>::splat(tmax)));
+                near.update(wide.len(), lanes::<_, UNBOUNDED>(p, &r, <__m128 as Lanes>::splat(tmax)));
             }
             near.finish()
         }
@@ -878,8 +898,8 @@ mod soup_simd {
                 blocked: V,
             ) -> V {
                 let (c, ng_c) = origin_terms(p, &r.o);
-                near.update(pi, lanes_from::<V>(p, c, ng_c, &r.d, V::splat(f32::INFINITY)));
-                blocked.or(lanes_from::<V>(p, c, ng_c, &rs.d, vtmax_s).0)
+                near.update(pi, lanes_from::<V, true>(p, c, ng_c, &r.d, V::splat(f32::INFINITY)));
+                blocked.or(lanes_from::<V, false>(p, c, ng_c, &rs.d, vtmax_s).0)
             }
             let (wide, narrow) = self.split();
             let (r, rs) = (Ray::<__m256>::new(o, d), Ray::<__m256>::new(o, ds));
@@ -905,10 +925,10 @@ mod soup_simd {
             let r = Ray::<__m256>::new(o, d);
             let vtmax = <__m256 as Lanes>::splat(tmax);
             // One branch at the end rather than an unpredictable one per pack.
-            let mut m = wide.iter().fold(<__m256 as Lanes>::zero(), |m, p| m.or(lanes(p, &r, vtmax).0));
+            let mut m = wide.iter().fold(<__m256 as Lanes>::zero(), |m, p| m.or(lanes::<_, false>(p, &r, vtmax).0));
             if let Some(p) = narrow {
                 let r = Ray::<__m128>::new(o, d);
-                m = m.or(lanes(p, &r, <__m128 as Lanes>::splat(tmax)).0.widen());
+                m = m.or(lanes::<_, false>(p, &r, <__m128 as Lanes>::splat(tmax)).0.widen());
             }
             // SAFETY: AVX is enabled at compile time (the module's cfg).
             unsafe { _mm256_movemask_ps(m) != 0 }
