@@ -11,7 +11,7 @@ use dasr_baselines::{BilateralParams, SamplingStrategy, SureConfig, VarianceConf
 use dasr_nn::prelude::*;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::CHANNELS;
-use dasr_train::data::{compose_batch, initial_render, whole_views, Batch, PatchDraw};
+use dasr_train::data::{compose_batch, initial_render, redraw, whole_views, Batch};
 use dfdx::prelude::*;
 
 type DA = dasr_nn::architecture::CpuDenoiser;
@@ -23,9 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let val = dataset.load_split(Split::Validation)?;
     let dev = Cpu::default();
     let (d, _) = Denoiser::<DA>::load(std::path::Path::new(&args[2]), &dev)?;
-    let base = whole_views(&val, 91);
     let batches: Vec<Batch> = (1..=4u64)
-        .map(|k| Batch::new(&val, base.iter().map(|d| PatchDraw { seed: d.seed ^ (k * 0x9E37_79B9), ..*d }).collect()))
+        .map(|k| Batch::new(&val, redraw(&whole_views(&val, 91), k * 0x9E37_79B9)))
         .collect::<Result<_, _>>()?;
     let (n, h, w) = (batches[0].len(), batches[0].height, batches[0].width);
     let target: Tensor4 = dev.tensor_from_vec(batches[0].target_log(), (n, 3, h, w));

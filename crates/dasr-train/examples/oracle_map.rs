@@ -21,7 +21,7 @@ use dasr_baselines::distribute;
 use dasr_nn::prelude::*;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::CHANNELS;
-use dasr_train::data::{compose_batch, whole_views, Batch};
+use dasr_train::data::{compose_batch, redraw, whole_views, Batch};
 use dfdx::prelude::*;
 
 type DA = dasr_nn::architecture::CpuDenoiser;
@@ -52,10 +52,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dev = Cpu::default();
     let (d, _) = Denoiser::<DA>::load(std::path::Path::new(&args[2]), &dev)?;
     let base = whole_views(&val, 77);
-    let batch_with_seed = |s: u64| -> Result<Batch, Box<dyn std::error::Error>> {
-        let draws = base.iter().map(|d| dasr_train::data::PatchDraw { seed: d.seed ^ s, ..*d }).collect();
-        Ok(Batch::new(&val, draws)?)
-    };
+    let batch_with_seed =
+        |s: u64| -> Result<Batch, Box<dyn std::error::Error>> { Ok(Batch::new(&val, redraw(&base, s))?) };
     let b0 = batch_with_seed(0)?;
     let (n, h, w) = (b0.len(), b0.height, b0.width);
     let m = h * w;

@@ -91,6 +91,13 @@ pub fn whole_views(views: &[PowerOfTwoRenders], seed: u64) -> Vec<PatchDraw> {
         .collect()
 }
 
+/// The same patches with another draw of the simulator's alternatives for their additional
+/// samples (`salt` mixed into each seed): for averaging a loss over the noise of the added
+/// samples while the initial render stays fixed.
+pub fn redraw(draws: &[PatchDraw], salt: u64) -> Vec<PatchDraw> {
+    draws.iter().map(|d| PatchDraw { seed: d.seed ^ salt, ..*d }).collect()
+}
+
 /// A batch of patches of one size, in the networks' layout (NCHW, transformed).
 #[derive(Clone, Debug)]
 pub struct Batch {
