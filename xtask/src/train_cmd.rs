@@ -27,6 +27,10 @@ pub struct TrainArgs {
     /// Only export a finished run's networks.
     #[arg(long)]
     pub export_only: bool,
+    /// Seed of every random choice of the run instead of the profile's (for repeat runs;
+    /// a run directory keeps the seed it started with).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 fn git_commit() -> Option<String> {
@@ -35,8 +39,11 @@ fn git_commit() -> Option<String> {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let profile = TrainProfile::by_name(&args.profile)
+    let mut profile = TrainProfile::by_name(&args.profile)
         .with_context(|| format!("unknown training profile '{}' (known: default, paper, tiny)", args.profile))?;
+    if let Some(seed) = args.seed {
+        profile.seed = seed;
+    }
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
     if !args.export_only {

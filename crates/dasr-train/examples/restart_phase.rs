@@ -5,7 +5,8 @@
 //!
 //! With `ADOPT_PROFILE=<name>` the run also takes that profile's current settings (for
 //! when a setting of the restarted phases changed; the kept phases' results stay as they
-//! were trained).
+//! were trained), and with `SEED=<n>` that seed (a repeat of the restarted phases from the
+//! same stage 1: copy the run directory first, then `cargo xtask train --seed <n>`).
 //!
 //! ```text
 //! cargo run --release -p dasr-train --example restart_phase -- runs/default [PHASE ...]
@@ -53,6 +54,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(name) = std::env::var("ADOPT_PROFILE") {
         state.profile = dasr_train::TrainProfile::by_name(&name).ok_or(format!("no profile `{name}`"))?;
         println!("{}: now under the current `{name}` profile", dir.display());
+    }
+    if let Ok(seed) = std::env::var("SEED") {
+        state.profile.seed = seed.parse()?;
+        println!("{}: seed {}", dir.display(), state.profile.seed);
     }
     checkpoint::save(&path, &state, if keep_current { &nets } else { &[] })?;
     println!("{}: {} restart", dir.display(), drop.join(", "));
