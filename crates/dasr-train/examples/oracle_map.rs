@@ -123,33 +123,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     }
-    // The renderer gradient's direction at the uniform map (free per-pixel logits),
-    // averaged over draws other than the ones the losses are measured on.
-    let conv: Tensor4 = dev.tensor_from_vec(b0.reference.clone(), (n, 3, h, w));
+    // The renderer gradient at free per-pixel logits, averaged over draws other than the
+    // ones the losses are measured on; each estimator computed by hand from dL/dI through
+    // Eq. 1's softmax (`paper` is what `renderer_gradient` and `sampling_map` compute).
     let cfg = SamplingMapConfig::default();
-    let draws = 8u64;
-    let mean_gradient = |x: &[f32]| -> Result<Vec<f32>, Box<dyn std::error::Error>> {
-        let mut gsum = vec![0.0f32; n * m];
-        for k in 0..draws {
-            let b = batch_with_seed(0xABCD + k * 7919)?;
-            let xt: Tensor4 = dev.tensor_from_vec(x.to_vec(), (n, 1, h, w));
-            let (map, samples) = sampling_map(xt.leaky_trace(), &cfg)?;
-            let mut r = |total: &[u32]| -> Vec<f32> {
-                let add: Vec<Vec<u32>> =
-                    (0..n).map(|i| total[i * m..(i + 1) * m].iter().map(|&t| t - 1).collect()).collect();
-                compose_batch(&val, &b, &add).expect("compose")
-            };
-            let img = renderer_gradient(samples, &map, &conv, CHANNELS, &mut r)?;
-            let y = d.forward_log(img, GradientFlow::INPUT)?;
-            let g = denoising_loss(y, &target)?.backward().get(&xt).as_vec();
-            for (a, b) in gsum.iter_mut().zip(&g) {
-                *a += b / draws as f32;
-            }
-        }
-        Ok(gsum)
-    };
-    let gsum = mean_gradient(&vec![0.0; n * m])?;
-    // Which estimate of dL/ds tracks the true loss along a line of maps (see the header).
     let conv = b0.reference.clone();
     let names = ["paper", "log", "clip"];
     // mean over draws of each estimator's dL/dx at logits x
@@ -199,6 +176,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(out)
     };
     let g0 = gradients(&vec![0.0; n * m])?;
+    let gsum = &g0[0];
     let u: Vec<f32> = (0..n)
         .flat_map(|i| {
             let gi = box_blur(&g0[0][i * m..(i + 1) * m], w, h, 2);

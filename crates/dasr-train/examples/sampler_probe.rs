@@ -9,7 +9,9 @@
 //! ```
 //!
 //! Environment: `BATCH` (default 6), `INIT_SCALE` (the output layer's initial weights,
-//! as a multiple of its He initialisation; default 0 = the uniform sampler).
+//! as a multiple of its He initialisation; default 0 = the uniform sampler), `SIGMA` (the
+//! logits' blur, default `LOGIT_SMOOTHING`), `LAMBDA` (the logit penalty, default 0) and
+//! `CLIP` (the firefly ratio of `renderer_gradient_clipped`, default none: the paper's).
 
 use dasr_nn::prelude::*;
 use dasr_nn::unet::UNet;
