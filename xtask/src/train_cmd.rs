@@ -31,6 +31,16 @@ pub struct TrainArgs {
     /// a run directory keeps the seed it started with).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Stage-2 iterations instead of the profile's (a run may be extended: a finished
+    /// phase is not rerun, but one in progress or not yet started takes the new count).
+    #[arg(long)]
+    pub stage2_iterations: Option<u64>,
+    /// Stage-3 iterations instead of the profile's.
+    #[arg(long)]
+    pub stage3_iterations: Option<u64>,
+    /// Iterations of each baseline denoiser's fine-tuning instead of the profile's.
+    #[arg(long)]
+    pub baseline_iterations: Option<u64>,
 }
 
 fn git_commit() -> Option<String> {
@@ -44,6 +54,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(seed) = args.seed {
         profile.seed = seed;
     }
+    profile.stage2_iterations = args.stage2_iterations.unwrap_or(profile.stage2_iterations);
+    profile.stage3_iterations = args.stage3_iterations.unwrap_or(profile.stage3_iterations);
+    profile.baseline_iterations = args.baseline_iterations.unwrap_or(profile.baseline_iterations);
+    profile.validate()?;
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
     if !args.export_only {
