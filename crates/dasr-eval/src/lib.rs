@@ -30,6 +30,7 @@ pub mod figures;
 pub mod method;
 pub mod metrics;
 pub mod models;
+pub mod paired;
 pub mod report;
 pub mod rgb;
 pub mod table;
@@ -42,6 +43,7 @@ pub use method::{
 };
 pub use metrics::Metrics;
 pub use models::{AnyDenoiser, AnySamplingMap, ModelManifest, Models};
+pub use paired::PairedComparison;
 pub use rgb::RgbImage;
 pub use table::{Table1, PAPER_TABLE1};
 pub use view::{evaluate_view, ViewImages, ViewResult};

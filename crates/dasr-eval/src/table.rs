@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::method::Method;
 use crate::metrics::Metrics;
+use crate::paired::PairedComparison;
 use crate::view::ViewResult;
 
 /// The paper's Table 1 (rMSE × 1e-3, mean of 60 test scenes), in [`Method::ALL`] order.
@@ -48,6 +49,10 @@ pub struct Table1 {
     pub eq_max_spp: u32,
     /// How many views ours beats each baseline on (by rMSE), in [`Method::ALL`] order.
     pub ours_wins: Vec<(Method, usize)>,
+    /// Ours' rMSE against each baseline's on the same views, with a bootstrap interval, in
+    /// [`Method::ALL`] order (absent in tables written before it existed).
+    #[serde(default)]
+    pub ours_relative: Vec<(Method, PairedComparison)>,
 }
 
 impl Table1 {
@@ -95,12 +100,24 @@ impl Table1 {
                 (m, wins)
             })
             .collect();
+        let ours_relative = Method::ALL
+            .iter()
+            .filter(|&&m| m != Method::Ours)
+            .filter_map(|&m| {
+                let (ours, base): (Vec<f64>, Vec<f64>) = results
+                    .iter()
+                    .filter_map(|r| Some((r.method(Method::Ours)?.metrics.rmse, r.method(m)?.metrics.rmse)))
+                    .unzip();
+                Some((m, PairedComparison::new(&ours, &base)?))
+            })
+            .collect();
         Table1 {
             views: results.len(),
             rows,
             eq_capped: results.iter().filter(|r| r.eq.spp.is_none()).count(),
             eq_max_spp,
             ours_wins,
+            ours_relative,
         }
     }
 
@@ -143,6 +160,31 @@ impl Table1 {
             let wins: Vec<String> =
                 self.ours_wins.iter().map(|(m, w)| format!("{} on {w}/{}", m.label(), self.views)).collect();
             let _ = writeln!(s, "\nOurs has a lower rMSE than {}.", wins.join(", "));
+            if !self.ours_relative.is_empty() {
+                let _ = writeln!(
+                    s,
+                    "\nOurs' rMSE relative to each method on the same views: the ratio of the means with a 95 % \
+                     interval from a paired bootstrap over views ({} resamples, seed {}), and the geometric mean of \
+                     the per-view ratios. Below 1 is better for Ours; an interval that contains 1 is not a \
+                     difference these views can resolve.\n",
+                    crate::paired::RESAMPLES,
+                    crate::paired::SEED
+                );
+                let _ = writeln!(s, "| Ours against | ratio of means | 95 % interval | geometric mean of ratios |");
+                let _ = writeln!(s, "|---|---:|---:|---:|");
+                for (m, c) in &self.ours_relative {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {:.3} | {:.3} – {:.3} | {:.3} |",
+                        m.label(),
+                        c.ratio_of_means,
+                        c.ci_low,
+                        c.ci_high,
+                        c.geometric_mean_ratio
+                    );
+                }
+                let _ = writeln!(s);
+            }
             let _ = writeln!(
                 s,
                 "EQ uniform: the smallest uniform spp whose denoised rMSE (uniform denoiser) is at most ours, \
@@ -270,9 +312,14 @@ mod tests {
         assert_eq!(t.eq_capped, 1);
         // Ours beats variance on both, SURE on one, uniform on one.
         assert_eq!(t.ours_wins, vec![(Method::Variance, 2), (Method::Sure, 1), (Method::Uniform, 1)]);
+        // Ours' mean 0.008 against variance's 0.015, uniform's 0.008.
+        let rel: Vec<(Method, f64)> = t.ours_relative.iter().map(|(m, c)| (*m, c.ratio_of_means)).collect();
+        assert_eq!(rel.len(), 3);
+        assert!((rel[0].1 - 0.008 / 0.015).abs() < 1e-12 && (rel[2].1 - 1.0).abs() < 1e-12, "{rel:?}");
         let md = t.to_markdown();
         assert!(md.contains("| Ours | 4.00 | 8.00 | 6.26 |"), "{md}");
         assert!(md.contains("5.92 at 6.12 spp"));
+        assert!(md.contains("| Uniform | 1.000 |"), "{md}");
         let csv = t.to_csv();
         assert_eq!(csv.lines().count(), 6);
         assert!(csv.lines().nth(4).unwrap().starts_with("Ours,4,0.008,0.004,"));
