@@ -1,6 +1,7 @@
 //! `cargo xtask dataset`: renders the training, validation and test views of
 //! a dataset profile as power-of-two stores, resumably and shardably, with a
-//! progress bar and an ETA.
+//! progress bar and an ETA. [`render_views`] is also how the evaluation commands render the
+//! test views they need on a fresh clone.
 
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -8,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use dasr_simulator::dataset::{BuildEvent, Dataset, DatasetProfile, Shard};
+use dasr_simulator::dataset::{BuildEvent, BuildReport, Dataset, DatasetProfile, Shard, Split, ViewPlan};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Args)]
@@ -22,9 +23,19 @@ pub struct DatasetArgs {
     /// Render only every n-th view starting at i (`i/n`), to split a dataset over jobs.
     #[arg(long, default_value = "0/1")]
     pub shard: String,
+    /// Only this split: `train`, `validation` or `test` (the evaluation needs only `test`).
+    #[arg(long, value_parser = parse_split)]
+    pub split: Option<Split>,
     /// Print the plan (views, samples, directory) and exit.
     #[arg(long)]
     pub dry_run: bool,
+}
+
+fn parse_split(s: &str) -> Result<Split, String> {
+    [Split::Train, Split::Validation, Split::Test]
+        .into_iter()
+        .find(|x| x.name() == s)
+        .ok_or_else(|| format!("unknown split '{s}' (known: train, validation, test)"))
 }
 
 pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
@@ -32,22 +43,48 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
         .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
     let shard = Shard::parse(&args.shard).with_context(|| format!("--shard '{}' is not i/n with i < n", args.shard))?;
     let dataset = Dataset::new(&args.root, profile)?;
-    let plan = dataset.profile.plan();
+    let plan: Vec<ViewPlan> = dataset
+        .profile
+        .plan()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, v)| *i as u32 % shard.count == shard.index && args.split.is_none_or(|s| v.split == s))
+        .map(|(_, v)| v)
+        .collect();
     let per_view = dataset.profile.layout.samples_per_view() * (dataset.profile.width * dataset.profile.height) as u64;
     println!(
-        "dataset {} -> {}\n  {} views ({} in shard {}/{}), {:.2} G samples per view, {:.1} G in all",
+        "dataset {} -> {}\n  {} views ({} in shard {}/{}{}), {:.2} G samples per view, {:.1} G in all",
         dataset.profile.name,
         dataset.dir().display(),
+        dataset.profile.plan().len(),
         plan.len(),
-        plan.iter().enumerate().filter(|(i, _)| *i as u32 % shard.count == shard.index).count(),
         shard.index,
         shard.count,
+        args.split.map(|s| format!(", split {}", s.name())).unwrap_or_default(),
         per_view as f64 / 1e9,
         dataset.profile.total_samples() as f64 / 1e9
     );
     if args.dry_run {
         return Ok(());
     }
+    let start = Instant::now();
+    let (report, rendered_samples) = render_views(&dataset, &plan)?;
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "rendered {} views, skipped {} complete, replaced {} damaged/stale, in {secs:.0}s ({:.2} M samples/s); {:.2} GB on disk for this shard",
+        report.rendered,
+        report.skipped,
+        report.replaced,
+        rendered_samples as f64 / secs.max(1e-9) / 1e6,
+        report.bytes as f64 / 1e9
+    );
+    Ok(())
+}
+
+/// Renders the views of `plan` that are not complete, with a progress bar; returns the
+/// build report and the number of samples rendered.
+pub fn render_views(dataset: &Dataset, plan: &[ViewPlan]) -> anyhow::Result<(BuildReport, u64)> {
+    let per_view = dataset.profile.layout.samples_per_view() * (dataset.profile.width * dataset.profile.height) as u64;
     let multi = MultiProgress::new();
     let views_bar = multi.add(ProgressBar::new(0));
     views_bar.set_style(
@@ -55,9 +92,8 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
     );
     let view_bar = multi.add(ProgressBar::new(0));
     view_bar.set_style(ProgressStyle::with_template("  {msg} {wide_bar} {percent}%").expect("template"));
-    let start = Instant::now();
     let rendered_samples = Mutex::new(0u64);
-    let report = dataset.build(shard, &|event| match event {
+    let report = dataset.build_views(plan, &|event| match event {
         BuildEvent::ViewStarted { view, index, of } => {
             views_bar.set_length(of as u64);
             views_bar.set_position(index as u64);
@@ -77,15 +113,6 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
     })?;
     views_bar.finish_and_clear();
     view_bar.finish_and_clear();
-    let secs = start.elapsed().as_secs_f64();
     let samples = *rendered_samples.lock().expect("not poisoned");
-    println!(
-        "rendered {} views, skipped {} complete, replaced {} damaged/stale, in {secs:.0}s ({:.2} M samples/s); {:.2} GB on disk for this shard",
-        report.rendered,
-        report.skipped,
-        report.replaced,
-        samples as f64 / secs.max(1e-9) / 1e6,
-        report.bytes as f64 / 1e9
-    );
-    Ok(())
+    Ok((report, samples))
 }

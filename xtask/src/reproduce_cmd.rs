@@ -2,7 +2,8 @@
 //! `convergence`): the paper's evaluation on the dataset's test split with the trained
 //! networks, every method run with the real renderer. Each view's result is cached under
 //! the output directory (atomic JSON, keyed by the weights, the dataset and the settings),
-//! so an interrupted run resumes where it stopped and a finished one only redraws.
+//! so an interrupted run resumes where it stopped and a finished one only redraws. Test views
+//! missing from the dataset are rendered first (resumably, as `cargo xtask dataset` does).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -86,7 +87,34 @@ impl EvalContext {
         let models =
             Models::load(&weights).with_context(|| format!("loading the networks of {}", weights.display()))?;
         let dataset = Dataset::new(&args.data, profile.clone())?;
-        Ok(EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() })
+        let ctx = EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() };
+        ctx.render_missing_views()?;
+        Ok(ctx)
+    }
+
+    /// Renders the test views this evaluation reads (its stores and 1024-spp references) that
+    /// are not on disk yet, as `cargo xtask dataset --split test` would: on a fresh clone the
+    /// evaluation needs nothing else. Complete views are only checked.
+    fn render_missing_views(&self) -> anyhow::Result<()> {
+        let mut views = self.test_views();
+        for v in self.showcase_views() {
+            if !views.iter().any(|w| w.name == v.name) {
+                views.push(v);
+            }
+        }
+        let start = Instant::now();
+        let (report, _) = crate::dataset_cmd::render_views(&self.dataset, &views)
+            .with_context(|| format!("rendering the test views into {}", self.dataset.dir().display()))?;
+        if report.rendered > 0 {
+            println!(
+                "rendered {} test views ({} were complete) into {} in {:.0} s",
+                report.rendered,
+                report.skipped,
+                self.dataset.dir().display(),
+                start.elapsed().as_secs_f64()
+            );
+        }
+        Ok(())
     }
 
     /// The test views (optionally the first `--limit`).

@@ -349,6 +349,13 @@ impl Dataset {
             .filter(|(i, _)| *i as u32 % shard.count == shard.index)
             .map(|(_, v)| v)
             .collect();
+        self.build_views(&plan, progress)
+    }
+
+    /// Renders every view of `plan` (views of this dataset's plan, e.g. one split) that is
+    /// not complete, exactly as [`Dataset::build`] does: a view rendered here is the same
+    /// file whichever subset asked for it.
+    pub fn build_views(&self, plan: &[ViewPlan], progress: &dyn Fn(BuildEvent)) -> Result<BuildReport> {
         std::fs::create_dir_all(self.dir()).map_err(|e| SimulatorError::io(self.dir(), e))?;
         let profile_json = serde_json::to_vec_pretty(&self.profile).expect("profile serialises");
         crate::store::write_atomically(&self.dir().join("profile.json"), &profile_json)?;

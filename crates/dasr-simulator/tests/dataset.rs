@@ -87,3 +87,23 @@ fn a_build_resumes_skips_finished_views_and_replaces_damaged_ones() {
     assert!(other.load_split(Split::Train).is_err());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn the_test_split_alone_is_the_same_files_a_full_build_makes() {
+    let root = std::env::temp_dir().join(format!("dasr-dataset-split-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let dataset = Dataset::new(&root, DatasetProfile::tiny()).unwrap();
+    let plan = dataset.profile.plan();
+    let test: Vec<_> = plan.iter().filter(|v| v.split == Split::Test).cloned().collect();
+
+    // Only the test views are rendered, and they load; the training split is still missing.
+    let r = dataset.build_views(&test, &|_| {}).unwrap();
+    assert_eq!((r.rendered, r.skipped), (test.len(), 0));
+    assert_eq!(dataset.load_split(Split::Test).unwrap().len(), test.len());
+    assert!(dataset.load_split(Split::Train).is_err());
+
+    // A full build then skips them and renders the rest.
+    let full = dataset.build(Shard::ALL, &|_| {}).unwrap();
+    assert_eq!((full.rendered, full.skipped), (plan.len() - test.len(), test.len()));
+    let _ = std::fs::remove_dir_all(&root);
+}
