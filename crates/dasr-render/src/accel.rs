@@ -33,7 +33,7 @@ use std::time::Duration;
 use glam::{Affine3A, Mat3, Vec2, Vec3, Vec3A};
 use obvhs::{aabb::Aabb, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle, BvhBuildParams};
 
-use crate::bvh8::{Bvh8, IsectTri, SoupOrigin, TriSoup};
+use crate::bvh8::{Bvh8, IsectTri, SoupOrigin, TileOrigin, TriSoup};
 
 use crate::error::{RenderError, Result};
 use crate::integrator::Frame;
@@ -346,25 +346,35 @@ impl SceneAccel {
 
     /// The origin terms of the static group's triangles for rays from
     /// `origin` (a pinhole camera's), when it is a small group tested by
-    /// brute force; `None` otherwise.
+    /// brute force; `None` otherwise. [`SceneAccel::tile_terms`] narrows
+    /// them to one tile of the film.
     pub(crate) fn origin_terms(&self, origin: Vec3) -> Option<SoupOrigin> {
         Some(self.static_group.as_ref()?.soup.as_ref()?.origin_terms(origin.into()))
     }
 
+    /// The static triangles that rays from the origin of `terms` with unit
+    /// directions in the cone spanned by `corners` can hit (all others
+    /// provably cannot), for [`SceneAccel::intersect_from_tile`].
+    pub(crate) fn tile_terms(&self, terms: &SoupOrigin, corners: &[[f64; 3]; 4]) -> Option<TileOrigin> {
+        Some(terms.tile(self.static_group.as_ref()?.soup.as_ref()?, corners))
+    }
+
     /// `self.intersect(origin, dir, inf, time)`, bit for bit, for a ray from
-    /// the origin of `terms` (from [`SceneAccel::origin_terms`]), whose
-    /// per-triangle terms it looks up instead of computing.
+    /// the origin of the terms `tile` was made from (a pinhole camera's)
+    /// with a unit direction in its cone (see [`SceneAccel::tile_terms`]):
+    /// only the tile's triangles are tested, with their origin terms looked
+    /// up instead of computed.
     #[inline(always)]
-    pub(crate) fn intersect_from<const MOTION: bool>(
+    pub(crate) fn intersect_from_tile<const MOTION: bool>(
         &self,
-        terms: &SoupOrigin,
+        tile: &TileOrigin,
         origin: Vec3,
         dir: Vec3,
         time: f32,
     ) -> Option<Hit> {
-        debug_assert_eq!(terms.origin(), Vec3A::from(origin));
+        debug_assert_eq!(tile.origin(), Vec3A::from(origin));
         self.intersect_with::<MOTION>(origin, dir, f32::INFINITY, time, |g, o, d, tmax| match &g.soup {
-            Some(s) => s.closest_from(terms, d),
+            Some(s) => s.closest_from_tile(tile, o, d),
             None => g.closest(o, d, tmax),
         })
     }

@@ -424,6 +424,8 @@ pub(crate) const SOUP_MAX_TRIANGLES: usize = 64;
 #[derive(Clone, Debug)]
 pub(crate) struct TriSoup {
     packs: Vec<Pack8>,
+    /// Number of triangles.
+    len: usize,
     /// Packs tested 8 lanes wide: all, or all but a last one of at most 4
     /// triangles, tested 4 wide (the same arithmetic on half the lanes).
     #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
@@ -435,7 +437,6 @@ pub(crate) struct TriSoup {
 /// pinhole camera's): the same values [`TriSoup::closest`] computes per ray.
 #[derive(Clone, Debug)]
 pub(crate) struct SoupOrigin {
-    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
     o: Vec3A,
     #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
     terms: Vec<OriginPack>,
@@ -448,11 +449,165 @@ struct OriginPack {
     rows: [[f32; 8]; 4],
 }
 
-impl SoupOrigin {
-    /// The origin the terms are for.
+/// The triangles of a soup that pinhole camera rays through one tile of the
+/// film can hit, with their [`SoupOrigin`] terms: the rest are culled for
+/// the tile by an exact argument (see [`SoupOrigin::tile`]), so
+/// [`TriSoup::closest_from_tile`] returns bit for bit what
+/// [`TriSoup::closest_from`] does for every ray of the tile.
+///
+/// The kept triangles are stored in packs of 8 lanes like a soup's, but in
+/// tie-break order: the soup resolves equally near hits by the lowest
+/// (lane, pack) of triangle `i` = (`i % 8`, `i / 8`), and the kept ones,
+/// sorted by that key, fill this layout's (lane, pack) positions in the
+/// same lexicographic order, so the same rule picks the same triangle.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct TileOrigin {
+    /// The rays' origin.
+    o: Vec3A,
+    packs: Vec<Pack8>,
+    terms: Vec<OriginPack>,
+    /// The soup's triangle index of each lane (unused lanes: never hit).
     #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    ids: Vec<[u32; 8]>,
+    /// Packs tested 8 wide (the last one may be 4 wide, as in a soup).
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    wide: usize,
+}
+
+impl TileOrigin {
+    /// The origin the terms are for.
     pub(crate) fn origin(&self) -> Vec3A {
         self.o
+    }
+
+    /// Number of triangles kept.
+    #[cfg(test)]
+    pub(crate) fn len(&self) -> usize {
+        self.ids.iter().flatten().filter(|&&i| i != u32::MAX).count()
+    }
+}
+
+/// Whether the Möller–Trumbore test of a triangle (`ng`, `e1`, `e2`, with
+/// origin terms `c = v0 - o` and `ng · c` as computed) can report a hit for
+/// some unit direction in the cone spanned by `corners` (the unnormalised
+/// directions through the corners of a film rectangle).
+///
+/// Exact in this sense: `false` only when every condition below holds for
+/// the *computed* values of every such direction. The test's det, u·|det|
+/// and v·|det| are `d · n` for fixed vectors n (`ng`, `c × e2`, `c × e1`),
+/// linear in d, and the f32 rounding of each is bounded (for |d_i| <= 1)
+/// by a few units in the last place of `|c|_1 |e|_1` or `|ng|_1` (the
+/// bounds below are about three times the textbook dot-product bounds). A
+/// linear function is smallest over the cone at a corner, so when the
+/// corners' values clear the bound, the computed sign is certain:
+/// - det has one sign s everywhere (else the triangle is kept), and
+/// - `t = ng·c · s <= 0` (the `t > 0` test fails), or
+/// - `u·s < 0` or `v·s < 0` everywhere (`min(u, v) >= 0` fails), or
+/// - `(u + v - det)·s > 0` everywhere, with the rounding of the sum (`u + v
+///   <= |det|` fails).
+fn can_hit(ng: [f32; 3], e1: [f32; 3], e2: [f32; 3], c: [f32; 3], ng_c: f32, corners: &[[f64; 3]; 4]) -> bool {
+    // Unit roundoff of f32.
+    const U: f64 = (f32::EPSILON / 2.0) as f64;
+    let wide = |v: [f32; 3]| v.map(f64::from);
+    let (ng, e1, e2, c) = (wide(ng), wide(e1), wide(e2), wide(c));
+    let l1 = |v: [f64; 3]| v[0].abs() + v[1].abs() + v[2].abs();
+    let cross =
+        |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let longest = corners.iter().map(|&d| dot(d, d).sqrt()).fold(0.0, f64::max);
+    // +1 (-1) when `d · n` exceeds `bound` (is below -bound) for every unit
+    // d in the cone, else 0. (A margin covers the f64 arithmetic and
+    // directions a few ulps off unit length.)
+    let sign = |n: [f64; 3], bound: f64| {
+        let b = bound * longest * 1.001;
+        let (lo, hi) = corners
+            .iter()
+            .map(|&d| dot(d, n))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+        if lo > b {
+            1.0
+        } else if hi < -b {
+            -1.0
+        } else {
+            0.0
+        }
+    };
+    let b_det = 8.0 * U * l1(ng);
+    let s = sign(ng, b_det);
+    if s == 0.0 || !ng_c.is_finite() {
+        return true;
+    }
+    // `t > 0` needs ng·c non-zero with the sign of det.
+    if ng_c == 0.0 || (ng_c > 0.0) != (s > 0.0) {
+        return false;
+    }
+    let (n_u, n_v) = (cross(c, e2), cross(c, e1));
+    let b_u = 16.0 * U * l1(c) * l1(e2);
+    let b_v = 16.0 * U * l1(c) * l1(e1);
+    if sign(n_u, b_u) == -s || sign(n_v, b_v) == -s {
+        return false;
+    }
+    let n_w = [n_u[0] + n_v[0] - ng[0], n_u[1] + n_v[1] - ng[1], n_u[2] + n_v[2] - ng[2]];
+    let b_w = b_u + b_v + b_det + 4.0 * U * l1(c) * (l1(e1) + l1(e2));
+    sign(n_w, b_w) != s
+}
+
+impl SoupOrigin {
+    /// The triangles of `soup` (whose terms these are) that rays from this
+    /// origin with unit directions in the cone spanned by `corners` can hit
+    /// (see [`can_hit`]), laid out for [`TriSoup::closest_from_tile`].
+    pub(crate) fn tile(&self, soup: &TriSoup, corners: &[[f64; 3]; 4]) -> TileOrigin {
+        let row = |a: &[[f32; 8]; 3], lane: usize| [a[0][lane], a[1][lane], a[2][lane]];
+        let mut kept: Vec<(u32, usize, usize)> = Vec::new();
+        for (pi, (p, q)) in soup.packs.iter().zip(&self.terms).enumerate() {
+            for lane in 0..8 {
+                let i = pi * 8 + lane;
+                if i >= soup.len {
+                    break;
+                }
+                let c = [q.rows[0][lane], q.rows[1][lane], q.rows[2][lane]];
+                if can_hit(row(&p.ng, lane), row(&p.e1, lane), row(&p.e2, lane), c, q.rows[3][lane], corners) {
+                    // The soup's tie-break key: (lane, pack).
+                    kept.push((((lane as u32) << 16) | pi as u32, pi, lane));
+                }
+            }
+        }
+        kept.sort_unstable_by_key(|k| k.0);
+        let n = kept.len();
+        let packs_n = n.div_ceil(8);
+        let zero = Pack8 { v0: [[0.0; 8]; 3], e1: [[0.0; 8]; 3], e2: [[0.0; 8]; 3], ng: [[0.0; 8]; 3] };
+        let mut out = TileOrigin {
+            o: self.o,
+            packs: vec![zero; packs_n],
+            terms: vec![OriginPack { rows: [[0.0; 8]; 4] }; packs_n],
+            ids: vec![[u32::MAX; 8]; packs_n],
+            wide: packs_n,
+        };
+        if n == 0 {
+            return out;
+        }
+        // Lanes below `full` have a triangle in every pack, the others in
+        // all but the last.
+        let full = n - 8 * (packs_n - 1);
+        let mut slots = (0..8).flat_map(|lane| (0..packs_n).map(move |pack| (lane, pack)));
+        for &(_, pi, lane) in &kept {
+            let (nl, np) = slots.by_ref().find(|&(l, p)| p + 1 < packs_n || l < full).expect("a free slot");
+            let (src, dst) = (&soup.packs[pi], &mut out.packs[np]);
+            for a in 0..3 {
+                dst.v0[a][nl] = src.v0[a][lane];
+                dst.e1[a][nl] = src.e1[a][lane];
+                dst.e2[a][nl] = src.e2[a][lane];
+                dst.ng[a][nl] = src.ng[a][lane];
+            }
+            for r in 0..4 {
+                out.terms[np].rows[r][nl] = self.terms[pi].rows[r][lane];
+            }
+            out.ids[np][nl] = (pi * 8 + lane) as u32;
+        }
+        if full <= 4 {
+            out.wide = packs_n - 1;
+        }
+        out
     }
 }
 
@@ -477,7 +632,7 @@ impl TriSoup {
             packs.push(p);
         }
         let wide = if tris.len() % 8 != 0 && tris.len() % 8 <= 4 { packs.len() - 1 } else { packs.len() };
-        Some(TriSoup { packs, wide })
+        Some(TriSoup { packs, len: tris.len(), wide })
     }
 }
 
@@ -487,7 +642,7 @@ mod soup_simd {
 
     use glam::Vec3A;
 
-    use super::{OriginPack, Pack8, SoupOrigin, TriSoup};
+    use super::{OriginPack, Pack8, SoupOrigin, TileOrigin, TriSoup};
 
     /// A float vector of 8 lanes (AVX) or 4 (SSE: a soup's last pack when
     /// it holds at most 4 triangles, whose other lanes would be padding).
@@ -733,7 +888,17 @@ mod soup_simd {
 
         /// Takes pack `pi`'s lanes (from [`lanes`]) that are strictly nearer.
         #[inline(always)]
-        fn update<V: Lanes>(&mut self, pi: usize, (m, t, u, v, adet): (V, V, V, V, V)) {
+        fn update<V: Lanes>(&mut self, pi: usize, lanes: (V, V, V, V, V)) {
+            // SAFETY: AVX2 is enabled at compile time (the module's cfg).
+            let ids = unsafe {
+                _mm256_add_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(8 * pi as i32))
+            };
+            self.update_ids(ids, lanes);
+        }
+
+        /// [`Nearest::update`] for lanes whose triangle indices are `ids`.
+        #[inline(always)]
+        fn update_ids<V: Lanes>(&mut self, ids: __m256i, (m, t, u, v, adet): (V, V, V, V, V)) {
             // No early-out for a pack without hits: that branch is
             // unpredictable, the division is not on the critical path.
             let inv = V::splat(1.0).div(adet);
@@ -748,7 +913,6 @@ mod soup_simd {
                 self.t = _mm256_blendv_ps(self.t, t, m);
                 self.u = _mm256_blendv_ps(self.u, u, m);
                 self.v = _mm256_blendv_ps(self.v, v, m);
-                let ids = _mm256_add_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(8 * pi as i32));
                 self.i =
                     _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(self.i), _mm256_castsi256_ps(ids), m));
             }
@@ -819,9 +983,12 @@ mod soup_simd {
             SoupOrigin { o, terms }
         }
 
-        /// [`TriSoup::closest`]`(origin.origin(), d, inf)`, bit for bit, with
-        /// the origin terms looked up: the 4-wide last pack takes the first
-        /// 4 lanes of terms computed 8 wide, the same per-lane operations.
+        /// [`TriSoup::closest`]`(origin.o, d, inf)`, bit for bit, with the
+        /// origin terms looked up: the 4-wide last pack takes the first 4
+        /// lanes of terms computed 8 wide, the same per-lane operations. (The
+        /// reference for [`TriSoup::closest_from_tile`], which the renderer
+        /// uses.)
+        #[cfg(test)]
         #[inline(always)]
         pub(crate) fn closest_from(&self, origin: &SoupOrigin, d: Vec3A) -> (f32, u32, f32, f32) {
             #[inline(always)]
@@ -841,6 +1008,42 @@ mod soup_simd {
                 let (c, ng_c) = terms(q);
                 near.update(
                     wide.len(),
+                    lanes_from::<_, true>(p, c, ng_c, &r.d, <__m128 as Lanes>::splat(f32::INFINITY)),
+                );
+            }
+            near.finish()
+        }
+
+        /// `closest_from(terms, d)` (the [`SoupOrigin`] `tile` was made from),
+        /// so [`TriSoup::closest`]`(origin, d, inf)`, bit for bit, for a unit
+        /// `d` in the cone `tile` was made for (from [`SoupOrigin::tile`]):
+        /// the culled triangles cannot hit, the kept ones are tested with the
+        /// same per-lane arithmetic, and ties go to the same triangle.
+        #[inline(always)]
+        pub(crate) fn closest_from_tile(&self, tile: &TileOrigin, origin: Vec3A, d: Vec3A) -> (f32, u32, f32, f32) {
+            #[inline(always)]
+            fn terms<V: Lanes>(q: &OriginPack) -> ([V; 3], V) {
+                ([V::load(&q.rows[0]), V::load(&q.rows[1]), V::load(&q.rows[2])], V::load(&q.rows[3]))
+            }
+            #[inline(always)]
+            fn ids(a: &[u32; 8]) -> __m256i {
+                // SAFETY: AVX is enabled at compile time (the module's cfg);
+                // an unaligned load of a whole [u32; 8].
+                unsafe { _mm256_loadu_si256(a.as_ptr().cast()) }
+            }
+            let (wide, narrow) = tile.packs.split_at(tile.wide);
+            let r = Ray::<__m256>::new(origin, d);
+            let vtmax = <__m256 as Lanes>::splat(f32::INFINITY);
+            let mut near = Nearest::new(f32::INFINITY);
+            for ((p, q), i) in wide.iter().zip(&tile.terms).zip(&tile.ids) {
+                let (c, ng_c) = terms(q);
+                near.update_ids(ids(i), lanes_from::<_, true>(p, c, ng_c, &r.d, vtmax));
+            }
+            if let (Some(p), Some(q), Some(i)) = (narrow.first(), tile.terms.get(tile.wide), tile.ids.get(tile.wide)) {
+                let r = Ray::<__m128>::new(origin, d);
+                let (c, ng_c) = terms(q);
+                near.update_ids(
+                    ids(i),
                     lanes_from::<_, true>(p, c, ng_c, &r.d, <__m128 as Lanes>::splat(f32::INFINITY)),
                 );
             }
@@ -949,8 +1152,8 @@ impl TriSoup {
     }
 
     #[inline(always)]
-    pub(crate) fn closest_from(&self, origin: &SoupOrigin, d: Vec3A) -> (f32, u32, f32, f32) {
-        self.closest(origin.o, d, f32::INFINITY)
+    pub(crate) fn closest_from_tile(&self, _tile: &TileOrigin, origin: Vec3A, d: Vec3A) -> (f32, u32, f32, f32) {
+        self.closest(origin, d, f32::INFINITY)
     }
 
     #[inline(always)]
@@ -1037,6 +1240,53 @@ mod tests {
             }
         }
     }
+    #[test]
+    fn tile_culling_keeps_every_hit_bit_for_bit() {
+        let mut rng = crate::sampler::SampleStream::new(14, 0, 0);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        let (mut kept, mut total, mut hits) = (0, 0, 0);
+        for round in 0..300 {
+            let count = 1 + round % SOUP_MAX_TRIANGLES;
+            let mut tris: Vec<IsectTri> = (0..count)
+                .map(|_| {
+                    let c = glam::Vec3::new(r(), r(), r());
+                    let mut e = |s: f32| glam::Vec3::new(r(), r(), r()) * s;
+                    IsectTri::new(c, c + e(0.7), c + e(0.7))
+                })
+                .collect();
+            // A duplicate: an exact tie, which must go to the same copy.
+            if count > 3 {
+                tris[count - 1] = tris[1];
+            }
+            let Some(soup) = TriSoup::new(&tris) else { return };
+            let o = Vec3A::new(r(), r(), r()) * 3.0;
+            let terms = soup.origin_terms(o);
+            // A cone of half-width w around an axis towards the triangles.
+            let axis = (Vec3A::new(r(), r(), r()) * 0.5 - o).normalize();
+            let frame = crate::integrator::Frame::from_normal(axis.into());
+            let (a, b) = (Vec3A::from(frame.to_world(glam::Vec3::X)), Vec3A::from(frame.to_world(glam::Vec3::Y)));
+            let w = 0.005 + 0.05 * r().abs();
+            let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .map(|(i, j): (f32, f32)| (axis + a * (i * w) + b * (j * w)).to_array().map(f64::from));
+            let tile = terms.tile(&soup, &corners);
+            kept += tile.len();
+            total += count;
+            for _ in 0..60 {
+                // Strictly inside the cone (the renderer pads its tiles).
+                let (x, y) = (r() * 0.999, r() * 0.999);
+                let d = (axis + a * (x * w) + b * (y * w)).normalize();
+                let full = soup.closest_from(&terms, d);
+                let got = soup.closest_from_tile(&tile, o, d);
+                let bits = |h: (f32, u32, f32, f32)| (h.0.to_bits(), h.1, h.2.to_bits(), h.3.to_bits());
+                assert_eq!(bits(full), bits(got), "round {round}: {full:?} vs {got:?}");
+                hits += usize::from(full.1 != u32::MAX);
+            }
+        }
+        assert!(hits > 2000, "{hits}");
+        // Most triangles are culled for a narrow cone.
+        assert!(kept * 2 < total, "{kept} of {total} kept");
+    }
+
     #[test]
     fn triangle_soup_matches_the_scalar_test() {
         let mut rng = crate::sampler::SampleStream::new(13, 0, 0);

@@ -20,7 +20,7 @@ use glam::{BVec3A, Vec2, Vec3, Vec3A};
 
 use crate::accel::{offset_origin, origin_offset, Hit, NO_LIGHT};
 use crate::buffers::AuxSample;
-use crate::bvh8::SoupOrigin;
+use crate::bvh8::{SoupOrigin, TileOrigin};
 use crate::camera::PreparedCamera;
 use crate::materials::SurfaceBsdf;
 use crate::render::{LightStrategy, PreparedScene};
@@ -156,13 +156,22 @@ pub(crate) struct PathTracer<'a> {
 }
 
 impl PathTracer<'_> {
-    /// Sample `k` of pixel (`px`, `py`).
+    /// The triangles pinhole camera rays through pixels `x0..x1` × `y0..y1`
+    /// can hit (from [`PathTracer::camera_terms`]), for [`PathTracer::sample`].
+    pub(crate) fn camera_tile(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<TileOrigin> {
+        let terms = self.camera_terms.as_ref()?;
+        self.scene.accel.tile_terms(terms, &self.camera.tile_corners(x0, y0, x1, y1))
+    }
+
+    /// Sample `k` of pixel (`px`, `py`); `camera_tile` is
+    /// [`PathTracer::camera_tile`] of a tile holding the pixel.
     #[inline(always)]
     pub fn sample<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
         &self,
         px: u32,
         py: u32,
         k: u32,
+        camera_tile: Option<&TileOrigin>,
     ) -> PathSample {
         let scene = self.scene;
         let accel = &scene.accel;
@@ -194,10 +203,11 @@ impl PathTracer<'_> {
         let mut next_hit: Option<Option<Hit>> = None;
         loop {
             out.rays += 1;
-            let hit = match (next_hit.take(), &self.camera_terms) {
+            let hit = match (next_hit.take(), camera_tile) {
                 (Some(h), _) => h,
-                // A pinhole camera ray: every one leaves from the same point.
-                (None, Some(terms)) if !DOF && depth == 1 => accel.intersect_from::<MOTION>(terms, o, d, time),
+                // A pinhole camera ray: every one leaves from the same point,
+                // through the tile.
+                (None, Some(tile)) if !DOF && depth == 1 => accel.intersect_from_tile::<MOTION>(tile, o, d, time),
                 (None, _) => accel.intersect::<MOTION>(o, d, f32::INFINITY, time),
             };
             let Some(hit) = hit else {

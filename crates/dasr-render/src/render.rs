@@ -457,6 +457,8 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
     let w = existing.width as usize;
     let mut out =
         TileSums { pixels: Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize), rays: 0, samples: 0, invalid: 0 };
+    // The triangles this tile's pinhole camera rays can hit.
+    let camera_tile = if DOF { None } else { tracer.camera_tile(x0, y0, x1, y1) };
     for y in y0..y1 {
         for x in x0..x1 {
             let p = y as usize * w + x as usize;
@@ -475,7 +477,8 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
             };
             let start = s.spp;
             for k in start..start + c {
-                let PathSample { color, aux, rays } = tracer.sample::<MOTION, DOF, TEXTURES>(x, y, k);
+                let PathSample { color, aux, rays } =
+                    tracer.sample::<MOTION, DOF, TEXTURES>(x, y, k, camera_tile.as_ref());
                 out.rays += rays as u64;
                 if color.is_finite() && (color * color).is_finite() {
                     s.color += color;
