@@ -867,7 +867,6 @@ mod soup_simd {
         u: __m256,
         v: __m256,
         i: __m256i,
-        hit: __m256,
     }
 
     impl Nearest {
@@ -881,7 +880,6 @@ mod soup_simd {
                     u: _mm256_setzero_ps(),
                     v: _mm256_setzero_ps(),
                     i: _mm256_setzero_si256(),
-                    hit: _mm256_setzero_ps(),
                 }
             }
         }
@@ -909,7 +907,6 @@ mod soup_simd {
             let (t, u, v) = (t.widen(), u.mul(inv).widen(), v.mul(inv).widen());
             // SAFETY: AVX2 is enabled at compile time (the module's cfg).
             unsafe {
-                self.hit = _mm256_or_ps(self.hit, m);
                 self.t = _mm256_blendv_ps(self.t, t, m);
                 self.u = _mm256_blendv_ps(self.u, u, m);
                 self.v = _mm256_blendv_ps(self.v, v, m);
@@ -924,20 +921,23 @@ mod soup_simd {
             // SAFETY: AVX is enabled at compile time (the module's cfg); the
             // stores write whole [f32; 8] / [u32; 8] arrays.
             unsafe {
-                if _mm256_movemask_ps(self.hit) == 0 {
+                // The lanes that hit are those below tmax: an update only ever
+                // lowers a lane's t, strictly, from tmax (and never to NaN).
+                if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(self.t, _mm256_set1_ps(self.tmax))) == 0 {
                     return (self.tmax, u32::MAX, 0.0, 0.0);
                 }
-                // Horizontal minimum over the lanes that hit, in every lane,
-                // on the bit patterns (shorter latency than float minima):
-                // hits have 0 <= t < tmax, never -0 or NaN (t·|det| > 0 times
-                // 1 / |det| > 0), the others become +inf, and non-negative
-                // floats order (and compare equal) exactly as their bits.
-                let x = _mm256_castps_si256(_mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), self.t, self.hit));
+                // Horizontal minimum in every lane, on the bit patterns
+                // (shorter latency than float minima): hits have 0 <= t <
+                // tmax, never -0 or NaN (t·|det| > 0 times 1 / |det| > 0),
+                // the other lanes hold tmax, so the minimum is a hit's (and
+                // only hits equal it), and non-negative floats order (and
+                // compare equal) exactly as their bits.
+                let x = _mm256_castps_si256(self.t);
                 let x = _mm256_min_epu32(x, _mm256_permute2x128_si256::<1>(x, x));
                 let x = _mm256_min_epu32(x, _mm256_shuffle_epi32::<0b01_00_11_10>(x));
                 let x = _mm256_min_epu32(x, _mm256_shuffle_epi32::<0b10_11_00_01>(x));
                 let eq = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_castps_si256(self.t), x));
-                let at_min = _mm256_movemask_ps(_mm256_and_ps(self.hit, eq));
+                let at_min = _mm256_movemask_ps(eq);
                 // Of equally near hits the lowest lane wins (each lane keeps its
                 // earliest pack): a pure function of the ray, like the rest.
                 let lane = at_min.trailing_zeros() as usize;
