@@ -113,13 +113,17 @@ mod defaults {
 
 impl TrainProfile {
     /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6, about an
-    /// hour in all. Step times measured on it (`cargo run --release -p dasr-train
-    /// --example step_times`, 2 cores, another build running): 0.087 s per stage-1
-    /// iteration, 0.149 s stage 2, 0.121 s stage 3, 0.075 s per baseline-denoiser
-    /// iteration; the shipped run, sharing the machine with evaluation jobs, took about
-    /// twice as long per step. Stage 1 gets the most iterations (the denoiser has the
-    /// most to learn); each baseline denoiser gets as many updates after stage 1 as the
-    /// stage-3 denoiser gets 500 (stage 3 alternates over 1000), the baseline denoisers 1000.
+    /// hour and a half in all (measured, 2 cores shared with a build: stage 1 28 minutes,
+    /// stage 2 18, stage 3 14, each baseline denoiser 7). Stage 1 gets the most iterations
+    /// (the denoiser has the most to learn). Stage 2 runs the paper's 5 000. Stage 3
+    /// alternates the two networks, so its denoiser gets 2 500 updates; each baseline
+    /// denoiser gets 5 000, twice as many, which can only favour the baselines.
+    ///
+    /// 5 000 rather than 1 000 iterations for stages 2 and 3 and the baseline denoisers
+    /// lowered every method's best validation loss: stage 3 0.06300 -> 0.06237, uniform
+    /// 0.06303 -> 0.06216, SURE 0.06431 -> 0.06353, variance 0.07000 -> 0.06873. Stage 2's
+    /// best is at iteration 2 300; after about 2 800 the map spreads and its loss rises, and
+    /// the selection keeps the earlier networks.
     ///
     /// Learning rate 1e-3, not the paper's 1e-4: the paper's rate suits its 512-pixel
     /// patches and 70 000 iterations; with 64-pixel patches and 10 000 stage-1
@@ -135,9 +139,9 @@ impl TrainProfile {
             batch: 6,
             learning_rate: 1e-3,
             stage1_iterations: 10_000,
-            stage2_iterations: 1_000,
-            stage3_iterations: 1_000,
-            baseline_iterations: 1_000,
+            stage2_iterations: 5_000,
+            stage3_iterations: 5_000,
+            baseline_iterations: 5_000,
             average_additional: 3.0,
             random_map_downscale: 8,
             validation_every: 500,
