@@ -319,7 +319,11 @@ impl Bvh8 {
     }
 
     /// Closest hit in (0, tmax): `(t, triangle, u, v)`, triangle `u32::MAX` for a miss.
-    #[inline(always)]
+    ///
+    /// Out of line (as is [`Bvh8::occluded`]): a traversal costs far more
+    /// than a call, and inlined into the path kernel, whose small scenes
+    /// take the soup instead, it made the kernel four times the code.
+    #[inline(never)]
     pub(crate) fn closest(&self, o: Vec3A, d: Vec3A, tmax: f32) -> (f32, u32, f32, f32) {
         let mut best = (tmax, u32::MAX, 0.0f32, 0.0f32);
         if self.nodes.is_empty() {
@@ -367,7 +371,7 @@ impl Bvh8 {
     }
 
     /// True when some triangle is hit in (0, tmax).
-    #[inline(always)]
+    #[inline(never)]
     pub(crate) fn occluded(&self, o: Vec3A, d: Vec3A, tmax: f32) -> bool {
         if self.nodes.is_empty() {
             return false;
