@@ -434,6 +434,10 @@ pub(crate) struct TriSoup {
     /// triangles, tested 4 wide (the same arithmetic on half the lanes).
     #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
     wide: usize,
+    /// That 4-wide last pack twice, in lanes 0-3 and 4-7: a ray pair from
+    /// one origin tests it in one 8-lane block, one ray per half.
+    #[cfg_attr(not(all(target_arch = "x86_64", target_feature = "avx2")), allow(dead_code))]
+    doubled_tail: Option<Pack8>,
 }
 
 /// A soup's origin terms (`v0 - o` and `ng · (v0 - o)` of every pack) for
@@ -636,7 +640,16 @@ impl TriSoup {
             packs.push(p);
         }
         let wide = if tris.len() % 8 != 0 && tris.len() % 8 <= 4 { packs.len() - 1 } else { packs.len() };
-        Some(TriSoup { packs, len: tris.len(), wide })
+        let doubled_tail = packs.get(wide).map(|p| {
+            let mut q = *p;
+            for rows in [&mut q.v0, &mut q.e1, &mut q.e2, &mut q.ng] {
+                for row in rows.iter_mut() {
+                    row.copy_within(0..4, 4);
+                }
+            }
+            q
+        });
+        Some(TriSoup { packs, len: tris.len(), wide, doubled_tail })
     }
 }
 
@@ -1116,10 +1129,24 @@ mod soup_simd {
             for (pi, p) in wide.iter().enumerate() {
                 blocked = both(p, pi, &r, &rs, vtmax_s, &mut near, blocked);
             }
-            if let Some(p) = narrow {
-                let (r, rs) = (Ray::<__m128>::new(o, d), Ray::<__m128>::new(o, ds));
-                let b = both(p, wide.len(), &r, &rs, <__m128 as Lanes>::splat(tmax_s), &mut near, Lanes::zero());
-                blocked = blocked.or(b.widen());
+            if let (Some(_), Some(p)) = (narrow, &self.doubled_tail) {
+                // The 4-wide last pack for both rays in one 8-lane block:
+                // lanes 0-3 the ray, 4-7 the shadow ray, each lane the same
+                // operations on the same values as a 4-wide test of its ray.
+                // The ray's lanes get the bounded mask with tmax = +inf,
+                // which leaves out only lanes the update rejects anyway
+                // (see `lanes`); the update sees them alone.
+                // SAFETY: AVX is enabled at compile time (the module's cfg).
+                let (dirs, tmax, low) = unsafe {
+                    let half = |a: f32, b: f32| _mm256_set_m128(_mm_set1_ps(b), _mm_set1_ps(a));
+                    let low = _mm256_castsi256_ps(_mm256_setr_epi32(-1, -1, -1, -1, 0, 0, 0, 0));
+                    ([half(d.x, ds.x), half(d.y, ds.y), half(d.z, ds.z)], half(f32::INFINITY, tmax_s), low)
+                };
+                let (c, ng_c) = origin_terms(p, &r.o);
+                let (m, t, u, v, adet) = lanes_from::<__m256, false>(p, c, ng_c, &dirs, tmax);
+                near.update(wide.len(), (m.and(low), t, u, v, adet));
+                // SAFETY: as above.
+                blocked = blocked.or(unsafe { _mm256_andnot_ps(low, m) });
             }
             // SAFETY: AVX is enabled at compile time (the module's cfg).
             (near.finish(), unsafe { _mm256_movemask_ps(blocked) } != 0)
@@ -1244,6 +1271,41 @@ mod tests {
             }
         }
     }
+    #[test]
+    fn fused_ray_pair_equals_the_two_queries_bit_for_bit() {
+        let mut rng = crate::sampler::SampleStream::new(15, 0, 0);
+        let mut r = || rng.next_f32() * 2.0 - 1.0;
+        let (mut hits, mut blocked) = (0, 0);
+        for round in 0..400 {
+            // Every tail size: 4-wide last packs of 1-4 triangles included.
+            let count = 1 + round % SOUP_MAX_TRIANGLES;
+            let mut tris: Vec<IsectTri> = (0..count)
+                .map(|_| {
+                    let c = glam::Vec3::new(r(), r(), r());
+                    let mut e = || glam::Vec3::new(r(), r(), r()) * 0.8;
+                    IsectTri::new(c, c + e(), c + e())
+                })
+                .collect();
+            if count > 3 {
+                tris[count - 1] = tris[1];
+            }
+            let Some(soup) = TriSoup::new(&tris) else { return };
+            for _ in 0..30 {
+                let o = Vec3A::new(r(), r(), r()) * 2.0;
+                let d = Vec3A::new(r(), r(), r()).normalize_or(Vec3A::X);
+                let ds = Vec3A::new(r(), r(), r()).normalize_or(Vec3A::Y);
+                let tmax_s = 0.2 + 3.0 * r().abs();
+                let (h, b) = soup.closest_and_occluded(o, d, ds, tmax_s);
+                let (h2, b2) = (soup.closest(o, d, f32::INFINITY), soup.occluded(o, ds, tmax_s));
+                let bits = |h: (f32, u32, f32, f32)| (h.0.to_bits(), h.1, h.2.to_bits(), h.3.to_bits());
+                assert_eq!((bits(h), b), (bits(h2), b2), "round {round}");
+                hits += usize::from(h.1 != u32::MAX);
+                blocked += usize::from(b);
+            }
+        }
+        assert!(hits > 500 && blocked > 500, "{hits} hits, {blocked} blocked");
+    }
+
     #[test]
     fn tile_culling_keeps_every_hit_bit_for_bit() {
         let mut rng = crate::sampler::SampleStream::new(14, 0, 0);
