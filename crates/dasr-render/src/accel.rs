@@ -23,7 +23,8 @@
 //! Cornell box's whole static world) skips its tree: every triangle is tested
 //! 8 at a time with SIMD, which measured 13% faster per sample on that box
 //! than traversing (branch-free; the tree's node visits and leaf tests cost
-//! mispredictions).
+//! mispredictions). Pinhole camera rays test only the triangles their film
+//! tile can hit (`SceneAccel::tile_terms`), with the same results.
 //!
 //! Self-intersection is avoided by the caller offsetting ray origins along
 //! the geometric normal with [`offset_origin`], a scale-aware offset.

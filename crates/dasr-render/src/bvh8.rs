@@ -10,6 +10,14 @@
 //! and visit children (inner nodes and leaves alike) nearest first; a leaf's
 //! (at most three) triangles are tested together, 4-wide. The boxes are the CWBVH's own
 //! (conservatively rounded) child boxes, so the tree is the same.
+//!
+//! Small groups skip the tree: a [`TriSoup`] tests all its triangles 8 at a
+//! time. Rays from one origin share its per-triangle terms ([`SoupOrigin`]:
+//! a pinhole camera's, computed once per render), and a pinhole camera's
+//! rays through one film tile test only the triangles they can hit
+//! ([`TileOrigin`]: the others are culled by an exact argument on the
+//! computed values, see `can_hit`). Every path returns bit for bit the
+//! closest hit of the full soup, ties included.
 
 use std::mem::MaybeUninit;
 
