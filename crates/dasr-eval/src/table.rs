@@ -47,6 +47,10 @@ pub struct Table1 {
     pub eq_capped: usize,
     /// The cap of the EQ search.
     pub eq_max_spp: u32,
+    /// Median over views of EQ uniform's spp (capped views at the cap): unlike the mean,
+    /// not moved by a view where uniform never reaches ours.
+    #[serde(default)]
+    pub eq_median_spp: f64,
     /// How many views ours beats each baseline on (by rMSE), in [`Method::ALL`] order.
     pub ours_wins: Vec<(Method, usize)>,
     /// Ours' rMSE against each baseline's on the same views, with a bootstrap interval, in
@@ -116,6 +120,7 @@ impl Table1 {
             rows,
             eq_capped: results.iter().filter(|r| r.eq.spp.is_none()).count(),
             eq_max_spp,
+            eq_median_spp: median(results.iter().map(|r| r.eq.stopped_at as f64).collect()),
             ours_wins,
             ours_relative,
         }
@@ -188,8 +193,9 @@ impl Table1 {
             let _ = writeln!(
                 s,
                 "EQ uniform: the smallest uniform spp whose denoised rMSE (uniform denoiser) is at most ours, \
-                 searched up to {} spp; {} of {} views did not reach it and count as {} spp.",
-                self.eq_max_spp, self.eq_capped, self.views, self.eq_max_spp
+                 searched up to {} spp; {} of {} views did not reach it and count as {} spp. \
+                 Median over views: {} spp.",
+                self.eq_max_spp, self.eq_capped, self.views, self.eq_max_spp, self.eq_median_spp
             );
         }
         s
@@ -218,6 +224,16 @@ impl Table1 {
             );
         }
         s
+    }
+}
+
+/// The median of `v` (the mean of the middle two for an even count; 0 for none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
     }
 }
 
@@ -310,6 +326,8 @@ mod tests {
         assert_eq!(t.rows[0].seconds, 4.0);
         assert_eq!(t.rows[4].mean_spp, 35.0); // (6 + 64) / 2, capped views at the cap
         assert_eq!(t.eq_capped, 1);
+        assert_eq!(t.eq_median_spp, 35.0);
+        assert_eq!((median(vec![3.0, 1.0, 2.0]), median(vec![]), median(vec![4.0, 2.0, 64.0, 3.0])), (2.0, 0.0, 3.5));
         // Ours beats variance on both, SURE on one, uniform on one.
         assert_eq!(t.ours_wins, vec![(Method::Variance, 2), (Method::Sure, 1), (Method::Uniform, 1)]);
         // Ours' mean 0.008 against variance's 0.015, uniform's 0.008.
