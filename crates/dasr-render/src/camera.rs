@@ -142,10 +142,12 @@ impl PreparedCamera {
     }
 
     /// Unnormalised directions (f64) through the corners of the film
-    /// rectangle of pixels `x0..x1` × `y0..y1`, widened by half a pixel on
-    /// every side: every [`PreparedCamera::pinhole_ray`] of those pixels
-    /// points into the cone they span (the f32 rounding of a ray's film
-    /// position and direction is far below half a pixel).
+    /// rectangle of pixels `x0..x1` × `y0..y1`, widened on every side by
+    /// half a pixel plus 1e-4 of the image's larger side: every
+    /// [`PreparedCamera::pinhole_ray`] of those pixels points into the cone
+    /// they span (the f32 rounding of a ray's film position, below 2^-24 of
+    /// the image size, and of its direction, a few 2^-24 of a unit vector,
+    /// is far below that margin).
     pub(crate) fn tile_corners(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> [[f64; 3]; 4] {
         let corner = |x: f64, y: f64| {
             let sx = (x * f64::from(self.inv_size.x) * 2.0 - 1.0) * f64::from(self.half_extent.x);
@@ -153,8 +155,10 @@ impl PreparedCamera {
             let (r, u, f) = (self.right.as_dvec3(), self.up.as_dvec3(), self.forward.as_dvec3());
             (r * sx + u * sy + f).to_array()
         };
-        let (xa, xb) = (f64::from(x0) - 0.5, f64::from(x1) + 0.5);
-        let (ya, yb) = (f64::from(y0) - 0.5, f64::from(y1) + 0.5);
+        let (w, h) = (1.0 / f64::from(self.inv_size.x), 1.0 / f64::from(self.inv_size.y));
+        let pad = 0.5 + 1e-4 * w.max(h);
+        let (xa, xb) = (f64::from(x0) - pad, f64::from(x1) + pad);
+        let (ya, yb) = (f64::from(y0) - pad, f64::from(y1) + pad);
         [corner(xa, ya), corner(xb, ya), corner(xb, yb), corner(xa, yb)]
     }
 

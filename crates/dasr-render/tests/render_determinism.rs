@@ -33,6 +33,10 @@ fn bit_identical_on_one_and_two_threads_and_any_tiling() {
     let c = run(2, 5);
     assert_eq!(a, b);
     assert_eq!(a, c);
+    // Single-pixel and whole-image tiles: camera rays test only the
+    // triangles their tile can hit, whatever the tile.
+    assert_eq!(a, run(2, 1));
+    assert_eq!(a, run(1, 64));
     assert!(a.color_sum.iter().any(|c| c.max_element() > 0.0));
 }
 
