@@ -39,16 +39,13 @@ impl PairedComparison {
         if n == 0 || b.len() != n || a.iter().chain(b).any(|&x| !(x.is_finite() && x > 0.0)) {
             return None;
         }
-        let ratio = |idx: &mut dyn Iterator<Item = usize>| {
-            let (sa, sb) = idx.fold((0.0, 0.0), |(sa, sb), i| (sa + a[i], sb + b[i]));
-            sa / sb
-        };
-        let ratio_of_means = ratio(&mut (0..n));
+        let ratio_of_means = a.iter().sum::<f64>() / b.iter().sum::<f64>();
         let mut rng = Pcg64::seed_from_u64(SEED);
         let mut samples: Vec<f64> = (0..RESAMPLES)
             .map(|_| {
-                let mut draws = (0..n).map(|_| rng.gen_range(0..n)).collect::<Vec<_>>().into_iter();
-                ratio(&mut draws)
+                let (sa, sb) =
+                    (0..n).map(|_| rng.gen_range(0..n)).fold((0.0, 0.0), |(sa, sb), i| (sa + a[i], sb + b[i]));
+                sa / sb
             })
             .collect();
         samples.sort_by(f64::total_cmp);
