@@ -192,12 +192,13 @@ fn bench_cornell(c: &mut Criterion) {
 criterion_group!(benches, bench_cornell);
 
 fn main() {
+    // The headline: best of 4 renders of 16 spp (about 0.2 s each at the target). Three
+    // renders of 8 spp, as before, spread over 3.7-5.3 M samples/s on a quiet machine.
+    throughput("cornell-box (Mitsuba's)", &cornell_box(), 16, 4);
     if std::env::var_os("DASR_BENCH_PROFILE").is_some() {
-        // A longer Cornell-box run alone, for `perf record`.
-        throughput("cornell-box (Mitsuba's)", &cornell_box(), 16, 4);
+        // The Cornell box alone, for `perf record`.
         return;
     }
-    throughput("cornell-box (Mitsuba's)", &cornell_box(), 8, 3);
     for name in showcase_names().iter().filter(|n| **n != "cornell-box") {
         throughput(name, &showcase(name).expect("showcase scene"), 1, 2);
     }
