@@ -172,9 +172,8 @@ impl PathTracer<'_> {
     }
 
     /// The start of sample `k` of pixel (`px`, `py`): its random stream and
-    /// camera ray, a pure function of the sample that a caller can compute
-    /// ahead of the previous sample's path (whose work then hides this
-    /// one's square root and division).
+    /// camera ray, a pure function of the sample, continued by
+    /// [`PathTracer::trace_path`].
     #[inline(always)]
     pub(crate) fn camera_ray<const MOTION: bool, const DOF: bool>(&self, px: u32, py: u32, k: u32) -> CameraRay {
         let mut rng = SampleStream::from_seed_key(self.seed_key, py * self.width + px, k);

@@ -460,58 +460,43 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
     // The triangles this tile's pinhole camera rays can hit.
     let camera_tile = if DOF { None } else { tracer.camera_tile(x0, y0, x1, y1) };
     let camera_tile = camera_tile.as_ref();
-    // (x, y, k) of every sample to take, in accumulation order: pixel by
-    // pixel (row-major), in sample order within a pixel.
-    let mut todo = (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).flat_map(|(x, y)| {
-        let p = y as usize * w + x as usize;
-        let start = existing.spp[p];
-        (start..start + counts[p]).map(move |k| (x, y, k))
-    });
-    // The pixel being summed: its index and sums.
-    let mut cur: Option<(usize, PixelSums)> = None;
-    // Each sample's camera ray is drawn before the previous sample's path
-    // is traced (see `PathTracer::camera_ray`).
-    let ray = |(x, y, k): (u32, u32, u32)| ((x, y), tracer.camera_ray::<MOTION, DOF>(x, y, k));
-    let mut next = todo.next().map(ray);
-    while let Some(((x, y), camera_ray)) = next.take() {
-        next = todo.next().map(ray);
-        let PathSample { color, aux, rays } = tracer.trace_path::<MOTION, DOF, TEXTURES>(camera_ray, camera_tile);
-        let p = y as usize * w + x as usize;
-        if cur.as_ref().is_none_or(|c| c.0 != p) {
-            if let Some(done) = cur.take() {
-                out.pixels.push(done);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = y as usize * w + x as usize;
+            let c = counts[p];
+            if c == 0 {
+                continue;
             }
-            cur = Some((
-                p,
-                PixelSums {
-                    color: existing.color_sum[p],
-                    color_sq: existing.color_sq_sum[p],
-                    albedo: existing.albedo_sum[p],
-                    normal: existing.normal_sum[p],
-                    depth: existing.depth_sum[p],
-                    visibility: existing.visibility_sum[p],
-                    spp: existing.spp[p],
-                },
-            ));
+            let mut s = PixelSums {
+                color: existing.color_sum[p],
+                color_sq: existing.color_sq_sum[p],
+                albedo: existing.albedo_sum[p],
+                normal: existing.normal_sum[p],
+                depth: existing.depth_sum[p],
+                visibility: existing.visibility_sum[p],
+                spp: existing.spp[p],
+            };
+            let start = s.spp;
+            for k in start..start + c {
+                let ray = tracer.camera_ray::<MOTION, DOF>(x, y, k);
+                let PathSample { color, aux, rays } = tracer.trace_path::<MOTION, DOF, TEXTURES>(ray, camera_tile);
+                out.rays += rays as u64;
+                if color.is_finite() && (color * color).is_finite() {
+                    s.color += color;
+                    s.color_sq += color * color;
+                } else {
+                    out.invalid += 1;
+                }
+                let aux = sanitize(aux);
+                s.albedo += aux.albedo;
+                s.normal += aux.normal;
+                s.depth += aux.depth;
+                s.visibility += aux.visibility;
+            }
+            s.spp = start + c;
+            out.samples += c as u64;
+            out.pixels.push((p, s));
         }
-        let Some((_, s)) = cur.as_mut() else { unreachable!("a pixel is being summed") };
-        out.rays += rays as u64;
-        if color.is_finite() && (color * color).is_finite() {
-            s.color += color;
-            s.color_sq += color * color;
-        } else {
-            out.invalid += 1;
-        }
-        let aux = sanitize(aux);
-        s.albedo += aux.albedo;
-        s.normal += aux.normal;
-        s.depth += aux.depth;
-        s.visibility += aux.visibility;
-        s.spp += 1;
-        out.samples += 1;
-    }
-    if let Some(done) = cur {
-        out.pixels.push(done);
     }
     (!out.pixels.is_empty()).then_some(out)
 }
