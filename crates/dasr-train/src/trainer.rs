@@ -167,6 +167,8 @@ struct Run<'a, SA: Architecture, DA: Architecture> {
     opts: &'a TrainOptions<'a>,
     cap: u32,
     steps_this_call: u64,
+    /// The checkpoint was made under other iteration counts or cadence than `profile`.
+    profile_adopted: bool,
     _arch: std::marker::PhantomData<(SA, DA)>,
 }
 
@@ -209,6 +211,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             )));
         }
         let path = opts.run_dir.join(CHECKPOINT);
+        let mut adopted = false;
         let (state, nets) = if path.exists() {
             let (mut state, nets) = checkpoint::load(&path)?;
             if !state.profile.same_run(profile) {
@@ -232,6 +235,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             if state.profile != *profile {
                 tracing::info!("resuming with new iteration counts or cadence: {profile:?}");
                 state.profile = profile.clone();
+                adopted = true;
             }
             tracing::info!(
                 "resuming {} at {} iteration {}",
@@ -272,6 +276,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             opts,
             cap,
             steps_this_call: 0,
+            profile_adopted: adopted,
             _arch: std::marker::PhantomData,
         })
     }
@@ -312,6 +317,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 
     fn run(mut self) -> Result<RunOutcome> {
         std::fs::create_dir_all(&self.opts.run_dir).map_err(crate::error::io(&self.opts.run_dir))?;
+        if self.profile_adopted {
+            // recorded now, so that an export of a run with nothing left to do names the
+            // counts it was last run with
+            self.save_checkpoint()?;
+        }
         for (k, phase) in PHASES.iter().enumerate() {
             if self.state.finished.iter().any(|r| r.phase == *phase) {
                 continue;

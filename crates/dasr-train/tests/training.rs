@@ -8,6 +8,7 @@ use std::sync::OnceLock;
 use dasr_nn::{CpuDenoiser, CpuSamplingMap, Denoiser, SamplingMapNetwork};
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::PowerOfTwoRenders;
+use dasr_train::trainer::run_state;
 use dasr_train::{export_models, train, RunOutcome, TrainOptions, TrainProfile, MODEL_FILES, PHASES};
 
 struct Data {
@@ -119,6 +120,15 @@ fn a_killed_run_resumes_bit_identically() {
 
     // A finished run does nothing more; another profile in the same directory is refused.
     assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
+    // New iteration counts on a finished run rerun nothing, but the run records them, so
+    // that the export's manifests name the counts it was last run with.
+    let before = weights(&a);
+    let longer = TrainProfile { stage3_iterations: p.stage3_iterations + 2, ..p.clone() };
+    assert!(matches!(run(&longer, &d.train, &a, None), RunOutcome::Finished(_)));
+    assert_eq!(weights(&a), before);
+    assert_eq!(run_state(&a).unwrap().unwrap().profile, longer);
+    assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
+    assert_eq!(run_state(&a).unwrap().unwrap().profile, p);
     let other = TrainProfile { seed: 1, ..p.clone() };
     let opts = TrainOptions { run_dir: a.clone(), stop_after: None, progress: None };
     let e = train(&other, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
