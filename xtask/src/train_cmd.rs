@@ -58,6 +58,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     profile.stage3_iterations = args.stage3_iterations.unwrap_or(profile.stage3_iterations);
     profile.baseline_iterations = args.baseline_iterations.unwrap_or(profile.baseline_iterations);
     profile.validate()?;
+    let (ours, baseline) = profile.denoiser_updates();
+    if ours != baseline {
+        eprintln!(
+            "warning: stage 3 updates its denoiser {ours} times and each baseline denoiser is updated {baseline} \
+             times; Table 1 then compares unequally trained denoisers as well as sampling maps \
+             (equal: --stage3-iterations {})",
+            2 * baseline
+        );
+    }
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
     if !args.export_only {

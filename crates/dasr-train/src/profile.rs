@@ -113,11 +113,18 @@ mod defaults {
 
 impl TrainProfile {
     /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6, about an
-    /// hour and a half in all (measured, 2 cores shared with a build: stage 1 28 minutes,
-    /// stage 2 18, stage 3 14, each baseline denoiser 7). Stage 1 gets the most iterations
-    /// (the denoiser has the most to learn). Stage 2 runs the paper's 5 000. Stage 3
-    /// alternates the two networks, so its denoiser gets 2 500 updates; each baseline
-    /// denoiser gets 5 000, twice as many, which can only favour the baselines.
+    /// hour and three quarters in all (measured, 2 cores shared with a build: stage 1 28
+    /// minutes, stage 2 18, stage 3 28, each baseline denoiser 7). Stage 1 gets the most
+    /// iterations (the denoiser has the most to learn). Stage 2 runs the paper's 5 000.
+    /// Stage 3 alternates the two networks, so it runs twice the baselines' iterations:
+    /// every method's denoiser is fine-tuned from stage 1 with the same 5 000 updates
+    /// ([`TrainProfile::denoiser_updates`]), as in the paper's 40 000 / 20 000.
+    ///
+    /// With 5 000 stage-3 iterations (2 500 denoiser updates against the baselines' 5 000)
+    /// the stage-3 denoiser was the weaker one whatever map it was given: on the 40 test
+    /// views, with the uniform map, rMSE 14.23e-3 against the uniform denoiser's 13.59e-3,
+    /// and with the stage-3 map 14.36e-3 against 13.68e-3 (the networks swapped in
+    /// `models/`; `docs/sampling-map-study.md` §5).
     ///
     /// 5 000 rather than 1 000 iterations for stages 2 and 3 and the baseline denoisers
     /// lowered every method's best validation loss: stage 3 0.06300 -> 0.06237, uniform
@@ -140,7 +147,7 @@ impl TrainProfile {
             learning_rate: 1e-3,
             stage1_iterations: 10_000,
             stage2_iterations: 5_000,
-            stage3_iterations: 5_000,
+            stage3_iterations: 10_000,
             baseline_iterations: 5_000,
             average_additional: 3.0,
             random_map_downscale: 8,
@@ -220,6 +227,13 @@ impl TrainProfile {
         strip(self) == strip(other)
     }
 
+    /// How many updates each denoiser fine-tuned from stage 1 gets: `(stage 3's, each
+    /// baseline's)`. Stage 3 updates its denoiser on every other iteration. Equal numbers
+    /// make the methods' denoisers equally trained, so that Table 1 compares sampling maps.
+    pub fn denoiser_updates(&self) -> (u64, u64) {
+        (self.stage3_iterations / 2, self.baseline_iterations)
+    }
+
     /// Checks the numbers make a run.
     pub fn validate(&self) -> crate::Result<()> {
         let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
@@ -282,5 +296,19 @@ mod tests {
             q.validate().unwrap();
             assert_eq!(TrainProfile::by_name(&q.name), Some(q));
         }
+    }
+
+    #[test]
+    fn every_named_profile_trains_each_method_s_denoiser_equally() {
+        for p in [TrainProfile::default_profile(), TrainProfile::paper(), TrainProfile::tiny()] {
+            let (ours, baseline) = p.denoiser_updates();
+            assert_eq!(
+                ours, baseline,
+                "profile {}: stage 3 gives its denoiser {ours} updates, each baseline {baseline}",
+                p.name
+            );
+        }
+        let unequal = TrainProfile { stage3_iterations: 5_000, ..TrainProfile::default_profile() };
+        assert_eq!(unequal.denoiser_updates(), (2_500, 5_000));
     }
 }
