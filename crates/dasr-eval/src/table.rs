@@ -168,24 +168,30 @@ impl Table1 {
             if !self.ours_relative.is_empty() {
                 let _ = writeln!(
                     s,
-                    "\nOurs' rMSE relative to each method on the same views: the ratio of the means with a 95 % \
-                     interval from a paired bootstrap over views ({} resamples, seed {}), and the geometric mean of \
-                     the per-view ratios. Below 1 is better for Ours; an interval that contains 1 is not a \
-                     difference these views can resolve.\n",
+                    "\nOurs' rMSE relative to each method on the same views: the ratio of the means and the \
+                     geometric mean of the per-view ratios, each with a 95 % interval from a paired bootstrap over \
+                     views ({} resamples, seed {}). The mean is dominated by the views of largest error; the \
+                     geometric mean is the ratio on a typical view. Below 1 is better for Ours; an interval that \
+                     contains 1 is not a difference these views can resolve.\n",
                     crate::paired::RESAMPLES,
                     crate::paired::SEED
                 );
-                let _ = writeln!(s, "| Ours against | ratio of means | 95 % interval | geometric mean of ratios |");
-                let _ = writeln!(s, "|---|---:|---:|---:|");
+                let _ = writeln!(
+                    s,
+                    "| Ours against | ratio of means | 95 % interval | geometric mean of ratios | 95 % interval |"
+                );
+                let _ = writeln!(s, "|---|---:|---:|---:|---:|");
                 for (m, c) in &self.ours_relative {
                     let _ = writeln!(
                         s,
-                        "| {} | {:.3} | {:.3} – {:.3} | {:.3} |",
+                        "| {} | {:.3} | {:.3} – {:.3} | {:.3} | {:.3} – {:.3} |",
                         m.label(),
                         c.ratio_of_means,
                         c.ci_low,
                         c.ci_high,
-                        c.geometric_mean_ratio
+                        c.geometric_mean_ratio,
+                        c.geometric_ci_low,
+                        c.geometric_ci_high
                     );
                 }
                 let _ = writeln!(s);
