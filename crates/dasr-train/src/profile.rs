@@ -113,8 +113,9 @@ mod defaults {
 
 impl TrainProfile {
     /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6, about an
-    /// hour and a half in all (measured, 2 cores shared with other jobs: stage 1 28
-    /// minutes, stage 2 18, stage 3 25, each baseline denoiser 7). Stage 1 gets the most
+    /// hour in all when nothing else runs (measured in a fresh clone's `--retrain`: stage 1
+    /// 16 minutes, stage 2 11, stage 3 18, each baseline denoiser 5–6; about 95 minutes
+    /// beside other jobs). Stage 1 gets the most
     /// iterations (the denoiser has the most to learn). Stage 2 runs the paper's 5 000.
     /// Stage 3 alternates the two networks, so it runs twice the baselines' iterations:
     /// every method's denoiser is fine-tuned from stage 1 with the same 5 000 updates
