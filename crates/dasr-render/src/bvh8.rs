@@ -1279,6 +1279,24 @@ mod tests {
             }
         }
     }
+    /// `count` random triangles, each with a corner `c` in [-1, 1]^3 (`r` draws in [-1, 1])
+    /// and the other two at `c` plus up to `edge` per axis; with more than 3, the last
+    /// repeats the second, an exact tie.
+    fn random_soup(r: &mut impl FnMut() -> f32, count: usize, edge: f32) -> Vec<IsectTri> {
+        let mut tris: Vec<IsectTri> = (0..count)
+            .map(|_| {
+                let c = glam::Vec3::new(r(), r(), r());
+                let e1 = glam::Vec3::new(r(), r(), r()) * edge;
+                let e2 = glam::Vec3::new(r(), r(), r()) * edge;
+                IsectTri::new(c, c + e1, c + e2)
+            })
+            .collect();
+        if count > 3 {
+            tris[count - 1] = tris[1];
+        }
+        tris
+    }
+
     #[test]
     fn fused_ray_pair_equals_the_two_queries_bit_for_bit() {
         let mut rng = crate::sampler::SampleStream::new(15, 0, 0);
@@ -1287,16 +1305,7 @@ mod tests {
         for round in 0..400 {
             // Every tail size: 4-wide last packs of 1-4 triangles included.
             let count = 1 + round % SOUP_MAX_TRIANGLES;
-            let mut tris: Vec<IsectTri> = (0..count)
-                .map(|_| {
-                    let c = glam::Vec3::new(r(), r(), r());
-                    let mut e = || glam::Vec3::new(r(), r(), r()) * 0.8;
-                    IsectTri::new(c, c + e(), c + e())
-                })
-                .collect();
-            if count > 3 {
-                tris[count - 1] = tris[1];
-            }
+            let tris = random_soup(&mut r, count, 0.8);
             let Some(soup) = TriSoup::new(&tris) else { return };
             for _ in 0..30 {
                 let o = Vec3A::new(r(), r(), r()) * 2.0;
@@ -1321,17 +1330,8 @@ mod tests {
         let (mut kept, mut total, mut hits) = (0, 0, 0);
         for round in 0..300 {
             let count = 1 + round % SOUP_MAX_TRIANGLES;
-            let mut tris: Vec<IsectTri> = (0..count)
-                .map(|_| {
-                    let c = glam::Vec3::new(r(), r(), r());
-                    let mut e = |s: f32| glam::Vec3::new(r(), r(), r()) * s;
-                    IsectTri::new(c, c + e(0.7), c + e(0.7))
-                })
-                .collect();
-            // A duplicate: an exact tie, which must go to the same copy.
-            if count > 3 {
-                tris[count - 1] = tris[1];
-            }
+            // With a duplicate: an exact tie, which must go to the same copy.
+            let tris = random_soup(&mut r, count, 0.7);
             let Some(soup) = TriSoup::new(&tris) else { return };
             let o = Vec3A::new(r(), r(), r()) * 3.0;
             let terms = soup.origin_terms(o);
@@ -1368,16 +1368,8 @@ mod tests {
         let mut hits = 0;
         for round in 0..400 {
             let count = 1 + round % SOUP_MAX_TRIANGLES;
-            let mut tris: Vec<IsectTri> = (0..count)
-                .map(|_| {
-                    let c = glam::Vec3::new(r(), r(), r());
-                    IsectTri::new(c, c + glam::Vec3::new(r(), r(), r()), c + glam::Vec3::new(r(), r(), r()))
-                })
-                .collect();
-            // A duplicate: an exact tie, which either copy may win.
-            if count > 3 {
-                tris[count - 1] = tris[1];
-            }
+            // With a duplicate: an exact tie, which either copy may win.
+            let tris = random_soup(&mut r, count, 1.0);
             let Some(soup) = TriSoup::new(&tris) else { return };
             for _ in 0..20 {
                 let o = Vec3A::new(r(), r(), r()) * 3.0;
