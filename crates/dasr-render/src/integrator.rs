@@ -155,52 +155,37 @@ pub(crate) struct PathTracer<'a> {
     pub camera_terms: Option<SoupOrigin>,
 }
 
-/// A sample's random stream after its camera ray was drawn, and the ray.
-pub(crate) struct CameraRay {
-    rng: SampleStream,
-    o: Vec3,
-    d: Vec3,
-    time: f32,
-}
-
 impl PathTracer<'_> {
     /// The triangles pinhole camera rays through pixels `x0..x1` × `y0..y1`
-    /// can hit (from [`PathTracer::camera_terms`]), for [`PathTracer::trace_path`].
+    /// can hit (from [`PathTracer::camera_terms`]), for [`PathTracer::sample`].
     pub(crate) fn camera_tile(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<TileOrigin> {
         let terms = self.camera_terms.as_ref()?;
         self.scene.accel.tile_terms(terms, &self.camera.tile_corners(x0, y0, x1, y1))
     }
 
-    /// The start of sample `k` of pixel (`px`, `py`): its random stream and
-    /// camera ray, a pure function of the sample, continued by
-    /// [`PathTracer::trace_path`].
+    /// Sample `k` of pixel (`px`, `py`): its radiance and features.
+    /// `camera_tile` is [`PathTracer::camera_tile`] of a tile holding the
+    /// pixel (or `None`: every camera ray is tested against the whole scene).
     #[inline(always)]
-    pub(crate) fn camera_ray<const MOTION: bool, const DOF: bool>(&self, px: u32, py: u32, k: u32) -> CameraRay {
+    pub(crate) fn sample<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
+        &self,
+        px: u32,
+        py: u32,
+        k: u32,
+        camera_tile: Option<&TileOrigin>,
+    ) -> PathSample {
+        let scene = self.scene;
+        let accel = &scene.accel;
+        let lights = &scene.lights;
         let mut rng = SampleStream::from_seed_key(self.seed_key, py * self.width + px, k);
         let u_film = rng.next_2d();
-        let (o, d) = if DOF {
+        let (mut o, mut d) = if DOF {
             let u_lens = rng.next_2d();
             self.camera.thin_lens_ray(px, py, u_film, u_lens)
         } else {
             self.camera.pinhole_ray(px, py, u_film)
         };
         let time = if MOTION { self.camera.time(rng.next_f32()) } else { 0.0 };
-        CameraRay { rng, o, d, time }
-    }
-
-    /// The sample whose [`PathTracer::camera_ray`] is `ray`: its radiance
-    /// and features. `camera_tile` is [`PathTracer::camera_tile`] of a tile
-    /// holding its pixel.
-    #[inline(always)]
-    pub(crate) fn trace_path<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
-        &self,
-        ray: CameraRay,
-        camera_tile: Option<&TileOrigin>,
-    ) -> PathSample {
-        let scene = self.scene;
-        let accel = &scene.accel;
-        let lights = &scene.lights;
-        let CameraRay { mut rng, mut o, mut d, time } = ray;
 
         let mut out = PathSample::default();
         if self.max_depth == 0 {

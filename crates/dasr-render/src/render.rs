@@ -478,8 +478,7 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
             };
             let start = s.spp;
             for k in start..start + c {
-                let ray = tracer.camera_ray::<MOTION, DOF>(x, y, k);
-                let PathSample { color, aux, rays } = tracer.trace_path::<MOTION, DOF, TEXTURES>(ray, camera_tile);
+                let PathSample { color, aux, rays } = tracer.sample::<MOTION, DOF, TEXTURES>(x, y, k, camera_tile);
                 out.rays += rays as u64;
                 if color.is_finite() && (color * color).is_finite() {
                     s.color += color;
