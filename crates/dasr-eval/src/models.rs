@@ -11,7 +11,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use dasr_nn::{
-    Architecture, CpuDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig,
+    Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig,
     SamplingMapNetwork, Tensor4,
 };
 use dasr_simulator::PlanarImage;
@@ -121,8 +121,8 @@ fn tensor_of(dev: &Cpu, input: &PlanarImage) -> Result<Tensor4> {
     Ok(dev.tensor_from_vec(input.data.clone(), (1, dasr_simulator::CHANNELS, h, w)))
 }
 
-fn unknown(path: &Path, found: String, a: &'static str, b: &'static str) -> EvalError {
-    EvalError::UnknownArchitecture { path: path.into(), found, expected: vec![a, b] }
+fn unknown(path: &Path, found: String, expected: &[&'static str]) -> EvalError {
+    EvalError::UnknownArchitecture { path: path.into(), found, expected: expected.to_vec() }
 }
 
 /// A denoiser of either architecture.
@@ -132,6 +132,8 @@ pub enum AnyDenoiser {
     Cpu(Denoiser<CpuDenoiser>),
     /// The paper's widths.
     Paper(Denoiser<PaperDenoiser>),
+    /// The kernel-predicting CPU-sized network (default profile).
+    CpuKernel(Denoiser<CpuKernelDenoiser>),
 }
 
 impl AnyDenoiser {
@@ -142,8 +144,10 @@ impl AnyDenoiser {
             AnyDenoiser::Cpu(Denoiser::load(path, dev)?.0)
         } else if arch == PaperDenoiser::NAME {
             AnyDenoiser::Paper(Denoiser::load(path, dev)?.0)
+        } else if arch == CpuKernelDenoiser::NAME {
+            AnyDenoiser::CpuKernel(Denoiser::load(path, dev)?.0)
         } else {
-            return Err(unknown(path, arch, CpuDenoiser::NAME, PaperDenoiser::NAME));
+            return Err(unknown(path, arch, &[CpuDenoiser::NAME, PaperDenoiser::NAME, CpuKernelDenoiser::NAME]));
         })
     }
 
@@ -152,6 +156,7 @@ impl AnyDenoiser {
         match self {
             AnyDenoiser::Cpu(_) => CpuDenoiser::NAME,
             AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
+            AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
         }
     }
 
@@ -162,6 +167,7 @@ impl AnyDenoiser {
         let y = match self {
             AnyDenoiser::Cpu(d) => d.denoise(&x)?,
             AnyDenoiser::Paper(d) => d.denoise(&x)?,
+            AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,
         };
         let out = RgbImage::new(input.width, input.height, y.as_vec())?;
         out.check_finite("denoiser output")?;
@@ -187,7 +193,7 @@ impl AnySamplingMap {
         } else if arch == PaperSamplingMap::NAME {
             AnySamplingMap::Paper(SamplingMapNetwork::load(path, dev)?.0)
         } else {
-            return Err(unknown(path, arch, CpuSamplingMap::NAME, PaperSamplingMap::NAME));
+            return Err(unknown(path, arch, &[CpuSamplingMap::NAME, PaperSamplingMap::NAME]));
         })
     }
 

@@ -7,6 +7,7 @@
 use dfdx::shapes::{Const, ConstDim};
 
 use crate::conv::Nonlinearity;
+use crate::kernel_prediction::KernelOutput;
 use crate::params::ConvLayer;
 
 /// Number of encoder (and decoder) units.
@@ -29,6 +30,10 @@ pub trait Architecture: 'static + Send + Sync + Copy + Default + std::fmt::Debug
     const WIDTHS: [usize; LEVELS + 1];
     /// The nonlinearity after every conv but the last.
     const ACTIVATION: Nonlinearity;
+    /// `None`: a final conv predicts the `OUT` channels directly (the paper's networks).
+    /// `Some`: a kernel-predicting denoiser, one head per scale on decoder levels
+    /// 0..scales ([`crate::kernel_prediction`]); `OUT` is then the colour's 3.
+    const KERNELS: Option<KernelOutput> = None;
     /// Total parameter count as a dfdx dimension (`Const<{ param_count(..) }>`).
     type NumParams: ConstDim;
 }
@@ -56,6 +61,52 @@ pub const fn param_count(inp: usize, out: usize, widths: [usize; LEVELS + 1]) ->
         c = widths[j];
     }
     n + conv_params(c, out)
+}
+
+/// Parameters of the encoder, bottleneck and decoder (everything but the output conv).
+const fn trunk_params(inp: usize, widths: [usize; LEVELS + 1]) -> usize {
+    param_count(inp, 0, widths) - conv_params(widths[0], 0)
+}
+
+/// Total number of parameters of a kernel-predicting U-Net: the trunk and one head per scale.
+pub const fn kernel_param_count(inp: usize, widths: [usize; LEVELS + 1], k: KernelOutput) -> usize {
+    let mut n = trunk_params(inp, widths);
+    let mut j = 0;
+    while j < k.scales {
+        n += conv_params(widths[j], k.head_channels(j));
+        j += 1;
+    }
+    n
+}
+
+/// The conv layers of a kernel-predicting U-Net: the trunk of [`layers`] in execution order,
+/// then `head0..head{scales-1}` (decoder level j's head, `widths[j]` -> its kernel logits
+/// and blend logit).
+pub fn kernel_layers(inp: usize, widths: [usize; LEVELS + 1], k: KernelOutput) -> Vec<ConvLayer> {
+    let mut v = layers(inp, 0, widths);
+    v.pop();
+    let mut off = v.last().map(|l| l.bias_offset + l.cout).unwrap_or(0);
+    for j in 0..k.scales {
+        let cout = k.head_channels(j);
+        let l = ConvLayer {
+            name: format!("head{j}"),
+            cin: widths[j],
+            cout,
+            weight_offset: off,
+            bias_offset: off + cout * widths[j] * 9,
+        };
+        off += conv_params(widths[j], cout);
+        v.push(l);
+    }
+    v
+}
+
+/// The conv layers of architecture `A`, in the order of its parameter vector.
+pub fn layers_of<A: Architecture>() -> Vec<ConvLayer> {
+    match A::KERNELS {
+        Some(k) => kernel_layers(A::IN, A::WIDTHS, k),
+        None => layers(A::IN, A::OUT, A::WIDTHS),
+    }
 }
 
 /// The conv layers of a U-Net in execution order, with their names and parameter offsets.
@@ -107,6 +158,10 @@ macro_rules! architecture {
     };
 }
 
+/// The default denoiser's output: 5x5 kernels at four scales (full, 1/2, 1/4 and 1/8
+/// resolution), so the widest kernel reaches 40 pixels.
+pub const DEFAULT_KERNELS: KernelOutput = KernelOutput { scales: 4, size: 5 };
+
 /// Widths of the paper's source network (Chaitanya et al. 2017; the public copy of this
 /// paper's code): 32, 43, 57, 76, 101, bottleneck 101.
 pub const PAPER_WIDTHS: [usize; LEVELS + 1] = [32, 43, 57, 76, 101, 101];
@@ -134,6 +189,20 @@ architecture!(
     CpuDenoiser, "cpu-denoiser", 11 -> 3, CPU_WIDTHS
 );
 
+/// Kernel-predicting denoiser, CPU widths: the same 11 buffers -> RGB as a filtered
+/// combination of the noisy demodulated radiance ([`crate::kernel_prediction`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CpuKernelDenoiser;
+impl Architecture for CpuKernelDenoiser {
+    const NAME: &'static str = "cpu-kernel-denoiser";
+    const IN: usize = 11;
+    const OUT: usize = 3;
+    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
+    const ACTIVATION: Nonlinearity = ACTIVATION;
+    const KERNELS: Option<KernelOutput> = Some(DEFAULT_KERNELS);
+    type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, DEFAULT_KERNELS) }>;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,5 +216,21 @@ mod tests {
         assert_eq!(last.bias_offset + last.cout, n);
         assert_eq!(l.len(), 23);
         assert_eq!(l[0].name, "enc0.conv0");
+    }
+
+    #[test]
+    fn kernel_layers_tile_the_parameter_vector() {
+        let l = layers_of::<CpuKernelDenoiser>();
+        let n = kernel_param_count(11, CPU_WIDTHS, DEFAULT_KERNELS);
+        let mut off = 0;
+        for layer in &l {
+            assert_eq!(layer.weight_offset, off, "{}", layer.name);
+            off = layer.bias_offset + layer.cout;
+        }
+        assert_eq!(off, n);
+        assert_eq!(l.len(), 22 + DEFAULT_KERNELS.scales);
+        assert_eq!(l[22].name, "head0");
+        assert_eq!(l[22].cout, 26);
+        assert_eq!(l.last().unwrap().cout, 25);
     }
 }

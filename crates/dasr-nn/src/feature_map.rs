@@ -120,6 +120,15 @@ impl<T: Tape<f32, Cpu>> FeatureMap<T> {
         FeatureMap { data: self.data.clone(), shape: self.shape, grad: self.grad.clone(), tape: NoneTape }
     }
 
+    /// A second handle on the same data and gradient cell with an empty tape of its own, for
+    /// an activation with several taped consumers (the kernel heads of the denoiser). dfdx
+    /// orders backward ops by creation across merged tapes, so every consumer's tape must be
+    /// merged into the loss's; each consumer accumulates into the shared cell before the
+    /// producer drains it.
+    pub fn fork(&self) -> FeatureMap<T> {
+        FeatureMap { data: self.data.clone(), shape: self.shape, grad: self.grad.clone(), tape: T::default() }
+    }
+
     /// Number of values.
     pub fn len(&self) -> usize {
         self.data.len()

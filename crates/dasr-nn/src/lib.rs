@@ -65,6 +65,7 @@ mod conv_direct;
 mod conv_gemm;
 pub mod error;
 pub mod feature_map;
+pub mod kernel_prediction;
 pub mod loss;
 pub mod map_smoothing;
 pub mod networks;
@@ -79,7 +80,7 @@ pub mod unet;
 pub mod upsample;
 pub mod weights;
 
-pub use architecture::{Architecture, CpuDenoiser, CpuSamplingMap, PaperDenoiser, PaperSamplingMap};
+pub use architecture::{Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, PaperDenoiser, PaperSamplingMap};
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};
 pub use feature_map::{FeatureMap, GradCell, Tensor4};
@@ -95,7 +96,7 @@ pub use weights::{load_weights, save_weights, WeightsMetadata};
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        Architecture, CpuDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
+        Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
         NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig,
         SamplingMapNetwork, Tensor4, UNet,
     };

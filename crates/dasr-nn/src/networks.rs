@@ -7,6 +7,8 @@ use dfdx::prelude::*;
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
+use crate::kernel_prediction::{avg_pool2x2, colour_channels, demodulate, reconstruct_scale, remodulate_log};
+use crate::padding::{crop_to, pad_to};
 use crate::map_smoothing::gaussian_smooth;
 use crate::preprocess::{InputNormalisation, CHANNELS};
 use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
@@ -115,9 +117,32 @@ impl<A: Architecture> Denoiser<A> {
     }
 
     /// Training forward: raw buffers `N x 11 x H x W` -> log(1 + RGB) `N x 3 x H x W`
-    /// (compare with [`crate::loss::denoising_loss`]).
+    /// (compare with [`crate::loss::denoising_loss`]). A direct architecture predicts the
+    /// log colour; a kernel-predicting one ([`Architecture::KERNELS`]) filters the noisy
+    /// demodulated radiance with the kernels it predicts ([`crate::kernel_prediction`]).
     pub fn forward_log<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
-        run(&self.unet, &self.normalisation, buffers, grads)
+        let Some(k) = A::KERNELS else {
+            return run(&self.unet, &self.normalisation, buffers, grads);
+        };
+        let dev = buffers.device().clone();
+        let f = FeatureMap::from_tensor(buffers, grads.input);
+        let [_, _, h, w] = f.shape();
+        let (demodulated, factor) = demodulate(f)?;
+        let radiance = colour_channels(demodulated.fork())?;
+        let heads = self.unet.forward_heads(self.normalisation.apply(demodulated)?, grads)?;
+        let [_, _, ph, pw] = heads[0].shape();
+        // the radiance pyramid r_0 .. r_{S-1}, on the padded image
+        let mut pyramid = vec![pad_to(radiance, ph, pw)?];
+        for _ in 1..k.scales {
+            let next = avg_pool2x2(pyramid.last().expect("non-empty").fork())?;
+            pyramid.push(next);
+        }
+        let mut out: Option<FeatureMap<T>> = None;
+        for (head, r) in heads.into_iter().zip(pyramid).rev() {
+            out = Some(reconstruct_scale(head, r, out, k.size)?);
+        }
+        let out = crop_to(out.expect("at least one scale"), h, w)?;
+        remodulate_log(out, factor)?.into_tensor(&dev)
     }
 
     /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`.

@@ -7,7 +7,7 @@ use dfdx::prelude::*;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
-use crate::architecture::{layers, Architecture, LEVELS, SIZE_MULTIPLE};
+use crate::architecture::{layers_of, Architecture, LEVELS, SIZE_MULTIPLE};
 use crate::concat::concat_channels;
 use crate::conv::{conv3x3, Nonlinearity};
 use crate::error::{NnError, Result};
@@ -58,7 +58,7 @@ impl<A: Architecture, E: Dtype, D: Device<E>> std::fmt::Debug for UNet<A, E, D> 
 
 fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let ls = layers(A::IN, A::OUT, A::WIDTHS);
+    let ls = layers_of::<A>();
     let mut v = vec![0.0f32; <A::NumParams as ConstDim>::SIZE];
     for (i, l) in ls.iter().enumerate() {
         // He et al. 2015: gain 2 / (1 + a^2) for a leaky rectifier of slope a
@@ -66,7 +66,9 @@ fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
             Nonlinearity::LeakyRelu(a) => a as f64,
             _ => 0.0,
         };
-        let gain = if i + 1 == ls.len() { 1.0 } else { 2.0 / (1.0 + slope * slope) };
+        // the output conv and the kernel heads have no nonlinearity
+        let linear = i + 1 == ls.len() || l.name.starts_with("head");
+        let gain = if linear { 1.0 } else { 2.0 / (1.0 + slope * slope) };
         let std = (gain / (9 * l.cin).max(1) as f64).sqrt();
         let d = Normal::new(0.0, std).expect("finite std");
         for w in &mut v[l.weight_offset..l.weight_offset + l.weight_len()] {
@@ -112,7 +114,7 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
 
     /// The conv layers in execution order (the last is the output conv).
     pub fn layers() -> Vec<ConvLayer> {
-        layers(A::IN, A::OUT, A::WIDTHS)
+        layers_of::<A>()
     }
 
     /// Number of parameters.
@@ -124,6 +126,28 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
     /// 32 internally, cropped back). With an owned tape, `grads` selects which gradients
     /// the backward pass computes; parameter gradients go to `self.params`.
     pub fn forward_features<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: GradientFlow) -> Result<FeatureMap<T>> {
+        if A::KERNELS.is_some() {
+            return Err(NnError::invalid(A::NAME, "a kernel-predicting U-Net has heads, not one output"));
+        }
+        let [_, _, h, w] = x.shape();
+        let mut out = self.forward_padded(x, grads)?;
+        crop_to(out.pop().expect("one output"), h, w)
+    }
+
+    /// The kernel heads of a kernel-predicting architecture, index j at decoder level j,
+    /// on the input padded to a multiple of 32 (head j is `N x head_channels(j) x ph/2^j x
+    /// pw/2^j`); each head carries its own part of the tape, so the caller must merge them
+    /// all into what it differentiates.
+    pub fn forward_heads<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: GradientFlow) -> Result<Vec<FeatureMap<T>>> {
+        if A::KERNELS.is_none() {
+            return Err(NnError::invalid(A::NAME, "a direct-prediction U-Net has no kernel heads"));
+        }
+        self.forward_padded(x, grads)
+    }
+
+    /// The network on the padded input: `[output]` for direct prediction, the heads
+    /// (level 0 first) for kernel prediction.
+    fn forward_padded<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: GradientFlow) -> Result<Vec<FeatureMap<T>>> {
         let [_, c, h, w] = x.shape();
         if c != A::IN {
             return Err(NnError::shape(&format!("{} input", A::NAME), format!("N x {} x H x W", A::IN), &x.shape()));
@@ -167,14 +191,24 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
         }
         f = next(f, act)?;
         f = next(f, act)?;
-        for skip in skips.iter().rev() {
+        let trunk = 4 * LEVELS + 2;
+        let mut heads = Vec::new();
+        for (j, skip) in skips.iter().enumerate().rev() {
             f = upsample2x(f)?;
             f = concat_channels(f, skip)?;
             f = next(f, act)?;
             f = next(f, act)?;
+            if let Some(k) = A::KERNELS {
+                if j == 0 {
+                    heads.push(conv3x3(f, &snap, &ls[trunk], Nonlinearity::Identity)?);
+                    heads.reverse();
+                    return Ok(heads);
+                } else if j < k.scales {
+                    heads.push(conv3x3(f.fork(), &snap, &ls[trunk + j], Nonlinearity::Identity)?);
+                }
+            }
         }
-        f = next(f, Nonlinearity::Identity)?;
-        crop_to(f, h, w)
+        Ok(vec![next(f, Nonlinearity::Identity)?])
     }
 
     /// Runs the network on a dfdx tensor `N x IN x H x W`. With `OwnedTape`, this is the

@@ -30,6 +30,7 @@
 pub mod combine;
 pub mod dataset;
 pub mod error;
+pub mod ground_truth;
 pub mod planar;
 pub mod render_store;
 pub mod simulator;

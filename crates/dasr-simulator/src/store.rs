@@ -125,7 +125,8 @@ fn plane_name(level: Option<u32>, alternative: u32) -> String {
     }
 }
 
-fn encode(img: &PlanarImage, spp: u32) -> Vec<u8> {
+/// A `.plane` file's bytes: header, the image's values, CRC-32 of everything before it.
+pub(crate) fn encode_plane(img: &PlanarImage, spp: u32) -> Vec<u8> {
     let mut bytes = Vec::with_capacity(HEADER + img.data.len() * 4 + 4);
     bytes.extend_from_slice(MAGIC);
     for v in [img.width, img.height, CHANNELS as u32, spp] {
@@ -143,7 +144,14 @@ fn corrupt(path: &Path, message: impl Into<String>) -> SimulatorError {
     SimulatorError::Corrupt { path: path.to_path_buf(), message: message.into() }
 }
 
-fn decode(path: &Path, bytes: &[u8], entry: &FileEntry, width: u32, height: u32) -> Result<PlanarImage> {
+/// Decodes and verifies a `.plane` file against its manifest entry.
+pub(crate) fn decode_plane(
+    path: &Path,
+    bytes: &[u8],
+    entry: &FileEntry,
+    width: u32,
+    height: u32,
+) -> Result<PlanarImage> {
     if bytes.len() as u64 != entry.bytes {
         return Err(corrupt(path, format!("{} bytes, the manifest says {}", bytes.len(), entry.bytes)));
     }
@@ -225,7 +233,7 @@ impl PowerOfTwoRenders {
         let mut files = Vec::new();
         let mut put = |img: &PlanarImage, level: Option<u32>, alternative: u32, spp: u32| -> Result<()> {
             let name = plane_name(level, alternative);
-            let bytes = encode(img, spp);
+            let bytes = encode_plane(img, spp);
             write_atomically(&dir.join(&name), &bytes)?;
             let crc32 = u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().expect("4 bytes"));
             let seed = seeds.get(files.len()).copied().unwrap_or(0);
@@ -275,7 +283,7 @@ impl PowerOfTwoRenders {
         for entry in &manifest.files {
             let path = dir.join(&entry.name);
             let bytes = fs::read(&path).map_err(|e| SimulatorError::io(&path, e))?;
-            let img = decode(&path, &bytes, entry, manifest.width, manifest.height)?;
+            let img = decode_plane(&path, &bytes, entry, manifest.width, manifest.height)?;
             match entry.level {
                 Some(l) if (l as usize) < levels.len() && entry.spp == Self::level_spp(l) => {
                     levels[l as usize].push(img)

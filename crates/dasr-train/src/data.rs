@@ -227,6 +227,15 @@ pub fn random_map(
     Ok(distribute(&weights, total, Some(cap))?)
 }
 
+/// Stage 1's average additional samples per pixel for one patch: the total spp (the
+/// initial sample included) drawn log-uniformly from `[lo, hi]`, minus the initial one,
+/// and at most the store's `cap`.
+pub fn stage1_average(rng: &mut TrainRng, lo: f64, hi: f64, cap: u32) -> f64 {
+    let (a, b) = (lo.max(1.0).ln(), hi.max(lo.max(1.0)).ln());
+    let total = if b > a { rng.gen_range(a..b).exp() } else { a.exp() };
+    (total - 1.0).clamp(0.0, cap as f64)
+}
+
 /// The initial render of a stored view as the baselines see it (1 spp, no per-pixel
 /// variance).
 pub fn initial_render(view: &PowerOfTwoRenders, alternative: u32) -> Result<InitialRender> {
@@ -306,6 +315,19 @@ mod tests {
         let range = (*m.iter().max().unwrap() - *m.iter().min().unwrap()) as f64;
         let mean_step: f64 = (0..64 * 63).map(|i| (m[i] as f64 - m[i + 1] as f64).abs()).sum::<f64>() / (64.0 * 63.0);
         assert!(mean_step < 0.2 * range.max(1.0), "mean step {mean_step}, range {range}");
+    }
+
+    #[test]
+    fn stage1_averages_span_the_range_log_uniformly() {
+        let mut rng = step_rng(3, 0, 0);
+        let v: Vec<f64> = (0..4000).map(|_| stage1_average(&mut rng, 1.0, 32.0, 63)).collect();
+        assert!(v.iter().all(|&a| (0.0..=31.0).contains(&a)));
+        // log-uniform total spp on [1, 32]: half of the draws below sqrt(32) ≈ 5.66 spp
+        let below = v.iter().filter(|&&a| a + 1.0 < 32f64.sqrt()).count() as f64 / v.len() as f64;
+        assert!((below - 0.5).abs() < 0.03, "{below}");
+        assert!(v.iter().any(|&a| a > 20.0) && v.iter().any(|&a| a < 0.2));
+        assert_eq!(stage1_average(&mut rng, 4.0, 4.0, 63), 3.0);
+        assert_eq!(stage1_average(&mut rng, 64.0, 128.0, 15), 15.0);
     }
 
     #[test]

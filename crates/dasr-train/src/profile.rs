@@ -13,6 +13,10 @@ pub enum ArchitectureChoice {
     Cpu,
     /// `PaperSamplingMap` / `PaperDenoiser`: widths 32..101 (Chaitanya et al.).
     Paper,
+    /// `CpuSamplingMap` / `CpuKernelDenoiser`: CPU widths, and a denoiser that predicts
+    /// per-pixel kernels at four scales for the albedo-demodulated radiance
+    /// (`dasr_nn::kernel_prediction`).
+    CpuKernel,
 }
 
 /// Everything that sizes a training run. Part of every checkpoint: a run only resumes
@@ -88,6 +92,12 @@ pub struct TrainProfile {
     /// more than the methods differ from each other.
     #[serde(default = "defaults::finetune_learning_rate")]
     pub finetune_learning_rate: f64,
+    /// Stage 1 draws each patch's average samples per pixel (the initial one included)
+    /// log-uniformly from this range, so the denoiser learns how its error should fall
+    /// with more samples; `None`: every map averages 1 + `average_additional` (the paper).
+    /// Validation stays at 1 + `average_additional`.
+    #[serde(default)]
+    pub stage1_spp: Option<[f64; 2]>,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -142,7 +152,7 @@ impl TrainProfile {
         TrainProfile {
             name: "default".into(),
             dataset: "default".into(),
-            architecture: ArchitectureChoice::Cpu,
+            architecture: ArchitectureChoice::CpuKernel,
             patch: 64,
             batch: 6,
             learning_rate: 1e-3,
@@ -160,6 +170,7 @@ impl TrainProfile {
             selection_every: 50,
             firefly_clip: Some(2.0),
             finetune_learning_rate: 1e-4,
+            stage1_spp: Some([1.0, 32.0]),
         }
     }
 
@@ -178,6 +189,7 @@ impl TrainProfile {
             baseline_iterations: 20_000,
             validation_every: 1000,
             checkpoint_every: 500,
+            stage1_spp: None,
             ..Self::default_profile()
         }
     }
@@ -259,6 +271,11 @@ impl TrainProfile {
         if !(self.average_additional.is_finite() && self.average_additional >= 0.0) {
             return bad(format!("average additional samples {} must be finite and >= 0", self.average_additional));
         }
+        if let Some([lo, hi]) = self.stage1_spp {
+            if !(lo.is_finite() && hi.is_finite() && lo >= 1.0 && hi >= lo) {
+                return bad(format!("stage-1 spp range [{lo}, {hi}] must be finite with 1 <= low <= high"));
+            }
+        }
         if self.random_map_downscale == 0
             || self.validation_every == 0
             || self.checkpoint_every == 0
@@ -288,6 +305,8 @@ mod tests {
             TrainProfile { logit_penalty: 0.0, ..p.clone() },
             TrainProfile { firefly_clip: None, ..p.clone() },
             TrainProfile { patch: 32, ..p.clone() },
+            TrainProfile { stage1_spp: None, ..p.clone() },
+            TrainProfile { architecture: ArchitectureChoice::Cpu, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),
         ] {

@@ -34,7 +34,9 @@ use dfdx::prelude::*;
 use crate::adam::{Adam, AdamConfig};
 use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, Selection};
 use crate::curves;
-use crate::data::{compose_batch, draw_patches, random_map, step_rng, whole_views, Batch, StrategyMaps, TrainRng};
+use crate::data::{
+    compose_batch, draw_patches, random_map, stage1_average, step_rng, whole_views, Batch, StrategyMaps, TrainRng,
+};
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, TrainProfile};
 
@@ -140,6 +142,10 @@ pub fn train(
     match profile.architecture {
         ArchitectureChoice::Cpu => {
             Run::<CpuSamplingMap, CpuDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?.run()
+        }
+        ArchitectureChoice::CpuKernel => {
+            Run::<CpuSamplingMap, CpuKernelDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
+                .run()
         }
         ArchitectureChoice::Paper => {
             Run::<PaperSamplingMap, PaperDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
@@ -450,12 +456,16 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     let batch = self.draw(&mut rng)?;
                     let add = (0..batch.len())
                         .map(|_| {
+                            let average = match self.profile.stage1_spp {
+                                Some([lo, hi]) => stage1_average(&mut rng, lo, hi, self.cap),
+                                None => self.profile.average_additional,
+                            };
                             random_map(
                                 &mut rng,
                                 batch.width,
                                 batch.height,
                                 self.profile.random_map_downscale,
-                                self.profile.average_additional,
+                                average,
                                 self.cap,
                             )
                         })

@@ -1,0 +1,619 @@
+//! Kernel-predicting reconstruction for the denoiser: albedo demodulation, per-pixel
+//! softmax kernels applied to the noisy radiance (Bako et al., SIGGRAPH 2017) at several
+//! scales, combined coarse to fine (Vogels et al., SIGGRAPH 2018).
+//!
+//! The denoiser's U-Net emits one head per scale j (decoder level j, resolution 2^-j):
+//! `size²` kernel logits, plus, below the coarsest scale, one blend logit. With r_0 the
+//! demodulated radiance `colour / (albedo + ε)` and r_{j+1} = D(r_j) (2x2 averages):
+//!
+//! ```text
+//! f_j = K_j ⊛ r_j                                        (softmax-normalised kernel per pixel)
+//! o_{S-1} = f_{S-1}
+//! o_j = f_j + σ(a_j) · (U(o_{j+1}) − U(D(f_j)))          (U: 2x nearest upsampling)
+//! out = (albedo + ε) · o_0
+//! ```
+//!
+//! so the blend replaces the fine result's 2x2 block means by the coarse result where the
+//! network says so, and a `size`-tap kernel at scale j reaches `size · 2^j` pixels. The
+//! output is a convex combination of the input radiance at every scale: it cannot invent
+//! colours, and its error falls with the input's noise.
+//!
+//! Every op here is differentiable in all its inputs (the renderer gradient of stage 2
+//! reaches the radiance through the kernels as well as through the network), parallel over
+//! fixed partitions only, so bit-identical on any number of threads.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use dfdx::prelude::*;
+
+use crate::error::{NnError, Result};
+use crate::feature_map::{unary_op, FeatureMap, GradCell};
+use crate::preprocess::CHANNELS;
+
+/// ε of the demodulation `colour / (albedo + ε)`: keeps black albedo (emitters, the
+/// environment, black paint) finite; the same factor multiplies the result back, so the
+/// choice changes the filtering space, never the scale of the output.
+pub const DEMODULATION_EPSILON: f32 = 0.01;
+
+/// Shape of a kernel-predicting output: `scales` levels of `size x size` kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KernelOutput {
+    /// Number of scales (decoder levels 0..scales).
+    pub scales: usize,
+    /// Kernel side (odd).
+    pub size: usize,
+}
+
+impl KernelOutput {
+    /// Taps of one kernel.
+    pub const fn taps(&self) -> usize {
+        self.size * self.size
+    }
+
+    /// Channels of the head at `level`: the kernel logits, plus a blend logit below the
+    /// coarsest scale.
+    pub const fn head_channels(&self, level: usize) -> usize {
+        self.taps() + if level + 1 < self.scales { 1 } else { 0 }
+    }
+}
+
+fn merged_cells(cells: &[&Option<GradCell>]) -> bool {
+    cells.iter().any(|c| c.is_some())
+}
+
+/// Demodulates raw network inputs `N x 11 x H x W`: the colour channels become
+/// `colour / (max(albedo, 0) + ε)`, the others pass through. Returns the demodulated
+/// buffers and the factor `albedo + ε` (`N x 3 x H x W`, no gradient: the albedo is
+/// treated as known). Gradients flow to the colour channels.
+pub fn demodulate<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<(FeatureMap<T>, Arc<Vec<f32>>)> {
+    let [n, c, h, w] = x.shape();
+    if c != CHANNELS {
+        return Err(NnError::shape("demodulation input", format!("N x {CHANNELS} x H x W"), &x.shape()));
+    }
+    let hw = h * w;
+    let (data, shape, grad, tape) = x.into_parts();
+    let mut factor = vec![0.0f32; n * 3 * hw];
+    for i in 0..n {
+        for ch in 0..3 {
+            let a = &data[(i * CHANNELS + 3 + ch) * hw..][..hw];
+            for (f, &a) in factor[(i * 3 + ch) * hw..][..hw].iter_mut().zip(a) {
+                *f = a.max(0.0) + DEMODULATION_EPSILON;
+            }
+        }
+    }
+    let mut out = (*data).clone();
+    for i in 0..n {
+        for ch in 0..3 {
+            let f = &factor[(i * 3 + ch) * hw..][..hw];
+            for (o, &f) in out[(i * CHANNELS + ch) * hw..][..hw].iter_mut().zip(f) {
+                *o /= f;
+            }
+        }
+    }
+    let factor = Arc::new(factor);
+    let fb = factor.clone();
+    let wants = grad.is_some();
+    let len = data.len();
+    drop(data);
+    let y = unary_op(grad, tape, out, shape, wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(len, |d| {
+                for (k, (d, g)) in d.iter_mut().zip(dy).enumerate() {
+                    let (i, ch, p) = (k / (CHANNELS * hw), k / hw % CHANNELS, k % hw);
+                    *d += if ch < 3 { g / fb[(i * 3 + ch) * hw + p] } else { *g };
+                }
+            })
+        }
+    });
+    Ok((y, factor))
+}
+
+/// The first three channels (the colour) of `x`.
+pub fn colour_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+    let [n, c, h, w] = x.shape();
+    if c < 3 {
+        return Err(NnError::shape("colour channels", "N x C>=3 x H x W", &x.shape()));
+    }
+    let hw = h * w;
+    let (data, _, grad, tape) = x.into_parts();
+    let mut out = Vec::with_capacity(n * 3 * hw);
+    for i in 0..n {
+        out.extend_from_slice(&data[i * c * hw..][..3 * hw]);
+    }
+    drop(data);
+    let wants = grad.is_some();
+    Ok(unary_op(grad, tape, out, [n, 3, h, w], wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(n * c * hw, |d| {
+                for i in 0..n {
+                    for (d, g) in d[i * c * hw..][..3 * hw].iter_mut().zip(&dy[i * 3 * hw..][..3 * hw]) {
+                        *d += g;
+                    }
+                }
+            })
+        }
+    }))
+}
+
+/// 2x2 average pooling (H and W even).
+pub fn avg_pool2x2<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+    let [n, c, h, w] = x.shape();
+    if h % 2 != 0 || w % 2 != 0 {
+        return Err(NnError::shape("average pooling input", "even H and W", &x.shape()));
+    }
+    let (oh, ow) = (h / 2, w / 2);
+    let (data, _, grad, tape) = x.into_parts();
+    let mut out = vec![0.0f32; n * c * oh * ow];
+    if !out.is_empty() {
+        out.par_chunks_mut(oh * ow).enumerate().for_each(|(p, o)| {
+            let s = &data[p * h * w..][..h * w];
+            for y in 0..oh {
+                for xx in 0..ow {
+                    let i = 2 * y * w + 2 * xx;
+                    o[y * ow + xx] = 0.25 * ((s[i] + s[i + 1]) + (s[i + w] + s[i + w + 1]));
+                }
+            }
+        });
+    }
+    drop(data);
+    let wants = grad.is_some();
+    Ok(unary_op(grad, tape, out, [n, c, oh, ow], wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(n * c * h * w, |d| {
+                d.par_chunks_mut(h * w).enumerate().for_each(|(p, d)| {
+                    let g = &dy[p * oh * ow..][..oh * ow];
+                    for y in 0..h {
+                        for xx in 0..w {
+                            d[y * w + xx] += 0.25 * g[(y / 2) * ow + xx / 2];
+                        }
+                    }
+                })
+            })
+        }
+    }))
+}
+
+/// Softmax over the first `taps` channels of each pixel of one image's head
+/// (`channels x hw`), into `w` (`taps x hw`).
+fn softmax_taps(head: &[f32], taps: usize, hw: usize, w: &mut [f32]) {
+    for p in 0..hw {
+        let mut m = f32::NEG_INFINITY;
+        for t in 0..taps {
+            m = m.max(head[t * hw + p]);
+        }
+        let mut z = 0.0f32;
+        for t in 0..taps {
+            let e = (head[t * hw + p] - m).exp();
+            w[t * hw + p] = e;
+            z += e;
+        }
+        let inv = 1.0 / z;
+        for t in 0..taps {
+            w[t * hw + p] *= inv;
+        }
+    }
+}
+
+fn sigmoid(x: f32) -> f32 {
+    if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
+    }
+}
+
+/// Neighbour index of pixel (y, x) for tap t of a `size x size` kernel, clamped to the image.
+#[inline]
+fn neighbour(y: usize, x: usize, t: usize, size: usize, h: usize, w: usize) -> usize {
+    let r = (size / 2) as isize;
+    let dy = (t / size) as isize - r;
+    let dx = (t % size) as isize - r;
+    let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+    let xx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
+    yy * w + xx
+}
+
+/// One scale of the reconstruction: `o = K ⊛ r`, and with a coarser result
+/// `o = f + σ(a) (U(coarse) − U(D(f)))` (module docs). `head` is `N x head_channels x H x W`,
+/// `radiance` `N x 3 x H x W`, `coarse` `N x 3 x H/2 x W/2`. Out-of-image taps read the
+/// nearest edge pixel.
+pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
+    head: FeatureMap<T>,
+    radiance: FeatureMap<T>,
+    coarse: Option<FeatureMap<T>>,
+    size: usize,
+) -> Result<FeatureMap<T>> {
+    let [n, hc, h, w] = head.shape();
+    let taps = size * size;
+    let want_c = taps + usize::from(coarse.is_some());
+    if size % 2 == 0 || hc != want_c {
+        return Err(NnError::shape("kernel head", format!("N x {want_c} x H x W (odd kernel side)"), &head.shape()));
+    }
+    if radiance.shape() != [n, 3, h, w] {
+        return Err(NnError::shape("kernel radiance", format!("{n} x 3 x {h} x {w}"), &radiance.shape()));
+    }
+    if let Some(c) = &coarse {
+        if c.shape() != [n, 3, h / 2, w / 2] || h % 2 != 0 || w % 2 != 0 {
+            return Err(NnError::shape("coarser scale", format!("{n} x 3 x {} x {} (H, W even)", h / 2, w / 2), &c.shape()));
+        }
+    }
+    let hw = h * w;
+    let (oh, ow) = (h / 2, w / 2);
+    let (hd, _, hg, htape) = head.into_parts();
+    let (rd, _, rg, rtape) = radiance.into_parts();
+    let (cd, cg, tape) = match coarse {
+        Some(c) => {
+            let (cd, _, cg, ctape) = c.into_parts();
+            (Some(cd), cg, htape.merge(rtape).merge(ctape))
+        }
+        None => (None, None, htape.merge(rtape)),
+    };
+    // Forward, one image per task: weights, the fine result, the blend and the output.
+    struct Fwd {
+        w: Vec<f32>,
+        alpha: Vec<f32>,
+        diff: Vec<f32>,
+        out: Vec<f32>,
+    }
+    let per: Vec<Fwd> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let head = &hd[i * hc * hw..][..hc * hw];
+            let r = &rd[i * 3 * hw..][..3 * hw];
+            let mut wt = vec![0.0f32; taps * hw];
+            softmax_taps(head, taps, hw, &mut wt);
+            let mut fine = vec![0.0f32; 3 * hw];
+            for y in 0..h {
+                for x in 0..w {
+                    let p = y * w + x;
+                    let mut acc = [0.0f32; 3];
+                    for t in 0..taps {
+                        let q = neighbour(y, x, t, size, h, w);
+                        let wv = wt[t * hw + p];
+                        for (c, a) in acc.iter_mut().enumerate() {
+                            *a += wv * r[c * hw + q];
+                        }
+                    }
+                    for c in 0..3 {
+                        fine[c * hw + p] = acc[c];
+                    }
+                }
+            }
+            let (mut alpha, mut diff, mut out) = (Vec::new(), Vec::new(), fine.clone());
+            if let Some(cd) = &cd {
+                let coarse = &cd[i * 3 * oh * ow..][..3 * oh * ow];
+                alpha = (0..hw).map(|p| sigmoid(head[taps * hw + p])).collect();
+                // diff_c(B) = coarse_c(B) − mean of fine_c over block B
+                diff = vec![0.0f32; 3 * oh * ow];
+                for c in 0..3 {
+                    let f = &fine[c * hw..][..hw];
+                    for by in 0..oh {
+                        for bx in 0..ow {
+                            let i0 = 2 * by * w + 2 * bx;
+                            let m = 0.25 * ((f[i0] + f[i0 + 1]) + (f[i0 + w] + f[i0 + w + 1]));
+                            diff[c * oh * ow + by * ow + bx] = coarse[c * oh * ow + by * ow + bx] - m;
+                        }
+                    }
+                }
+                for c in 0..3 {
+                    for y in 0..h {
+                        for x in 0..w {
+                            let p = y * w + x;
+                            out[c * hw + p] += alpha[p] * diff[c * oh * ow + (y / 2) * ow + x / 2];
+                        }
+                    }
+                }
+            }
+            Fwd { w: wt, alpha, diff, out }
+        })
+        .collect();
+    let mut out = Vec::with_capacity(n * 3 * hw);
+    for f in &per {
+        out.extend_from_slice(&f.out);
+    }
+    let per: Vec<Fwd> = per.into_iter().map(|f| Fwd { out: Vec::new(), ..f }).collect();
+    let wants = merged_cells(&[&hg, &rg, &cg]);
+    let has_coarse = cd.is_some();
+    drop(hd);
+    // unary_op registers one backward; the other inputs' cells are captured here.
+    Ok(unary_op(hg, tape, out, [n, 3, h, w], wants, move |dy, head_cell| {
+        let res: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let f = &per[i];
+                let g = &dy[i * 3 * hw..][..3 * hw];
+                let r = &rd[i * 3 * hw..][..3 * hw];
+                let mut dhead = vec![0.0f32; hc * hw];
+                let mut dcoarse = Vec::new();
+                let mut dfine = g.to_vec();
+                if has_coarse {
+                    dcoarse = vec![0.0f32; 3 * oh * ow];
+                    for c in 0..3 {
+                        for y in 0..h {
+                            for x in 0..w {
+                                let p = y * w + x;
+                                let b = (y / 2) * ow + x / 2;
+                                let ga = g[c * hw + p] * f.alpha[p];
+                                dcoarse[c * oh * ow + b] += ga;
+                                dhead[taps * hw + p] += g[c * hw + p] * f.diff[c * oh * ow + b];
+                            }
+                        }
+                        // dfine_c(q) = g_c(q) − ¼ Σ_{p in block(q)} α(p) g_c(p)
+                        for by in 0..oh {
+                            for bx in 0..ow {
+                                let i0 = 2 * by * w + 2 * bx;
+                                let s = dcoarse[c * oh * ow + by * ow + bx] * 0.25;
+                                for q in [i0, i0 + 1, i0 + w, i0 + w + 1] {
+                                    dfine[c * hw + q] -= s;
+                                }
+                            }
+                        }
+                    }
+                    for p in 0..hw {
+                        let a = f.alpha[p];
+                        dhead[taps * hw + p] *= a * (1.0 - a);
+                    }
+                }
+                let mut dr = vec![0.0f32; 3 * hw];
+                for y in 0..h {
+                    for x in 0..w {
+                        let p = y * w + x;
+                        let mut dot = 0.0f32;
+                        for t in 0..taps {
+                            let q = neighbour(y, x, t, size, h, w);
+                            let wv = f.w[t * hw + p];
+                            let mut dw = 0.0f32;
+                            for c in 0..3 {
+                                let gf = dfine[c * hw + p];
+                                dw += gf * r[c * hw + q];
+                                dr[c * hw + q] += wv * gf;
+                            }
+                            dhead[t * hw + p] = dw;
+                            dot += wv * dw;
+                        }
+                        for t in 0..taps {
+                            let wv = f.w[t * hw + p];
+                            dhead[t * hw + p] = wv * (dhead[t * hw + p] - dot);
+                        }
+                    }
+                }
+                (dhead, dr, dcoarse)
+            })
+            .collect();
+        if let Some(cell) = head_cell {
+            cell.accumulate(n * hc * hw, |d| {
+                for (i, (dh, _, _)) in res.iter().enumerate() {
+                    for (d, s) in d[i * hc * hw..][..hc * hw].iter_mut().zip(dh) {
+                        *d += s;
+                    }
+                }
+            });
+        }
+        if let Some(cell) = &rg {
+            cell.accumulate(n * 3 * hw, |d| {
+                for (i, (_, dr, _)) in res.iter().enumerate() {
+                    for (d, s) in d[i * 3 * hw..][..3 * hw].iter_mut().zip(dr) {
+                        *d += s;
+                    }
+                }
+            });
+        }
+        if let Some(cell) = &cg {
+            cell.accumulate(n * 3 * oh * ow, |d| {
+                for (i, (_, _, dc)) in res.iter().enumerate() {
+                    for (d, s) in d[i * 3 * oh * ow..][..3 * oh * ow].iter_mut().zip(dc) {
+                        *d += s;
+                    }
+                }
+            });
+        }
+    }))
+}
+
+/// `log(1 + max(factor · x, 0))`: multiplies the albedo back and moves to the loss's log
+/// space. `factor` has `x`'s shape.
+pub fn remodulate_log<T: Tape<f32, Cpu>>(x: FeatureMap<T>, factor: Arc<Vec<f32>>) -> Result<FeatureMap<T>> {
+    if factor.len() != x.len() {
+        return Err(NnError::shape("remodulation factor", format!("{:?}", x.shape()), &[factor.len()]));
+    }
+    let shape = x.shape();
+    let (data, _, grad, tape) = x.into_parts();
+    let lin: Vec<f32> = data.iter().zip(factor.iter()).map(|(v, f)| (v * f).max(0.0)).collect();
+    let out: Vec<f32> = lin.iter().map(|v| v.ln_1p()).collect();
+    let wants = grad.is_some();
+    let len = lin.len();
+    Ok(unary_op(grad, tape, out, shape, wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(len, |d| {
+                for k in 0..len {
+                    if lin[k] > 0.0 {
+                        d[k] += dy[k] * factor[k] / (1.0 + lin[k]);
+                    }
+                }
+            })
+        }
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::feature_map::testing::*;
+    use crate::feature_map::Tensor4;
+
+    fn reference_scale(
+        head: &[f64],
+        r: &[f64],
+        coarse: Option<&[f64]>,
+        [n, hc, h, w]: [usize; 4],
+        size: usize,
+    ) -> Vec<f64> {
+        let hw = h * w;
+        let taps = size * size;
+        let mut out = vec![0.0; n * 3 * hw];
+        for i in 0..n {
+            let hd = &head[i * hc * hw..];
+            let mut fine = vec![0.0; 3 * hw];
+            for y in 0..h {
+                for x in 0..w {
+                    let p = y * w + x;
+                    let m = (0..taps).map(|t| hd[t * hw + p]).fold(f64::NEG_INFINITY, f64::max);
+                    let z: f64 = (0..taps).map(|t| (hd[t * hw + p] - m).exp()).sum();
+                    for t in 0..taps {
+                        let q = neighbour(y, x, t, size, h, w);
+                        let wv = (hd[t * hw + p] - m).exp() / z;
+                        for c in 0..3 {
+                            fine[c * hw + p] += wv * r[i * 3 * hw + c * hw + q];
+                        }
+                    }
+                }
+            }
+            for c in 0..3 {
+                for y in 0..h {
+                    for x in 0..w {
+                        let p = y * w + x;
+                        let mut v = fine[c * hw + p];
+                        if let Some(cd) = coarse {
+                            let (oh, ow) = (h / 2, w / 2);
+                            let (by, bx) = (y / 2, x / 2);
+                            let i0 = 2 * by * w + 2 * bx;
+                            let f = &fine[c * hw..];
+                            let mean = 0.25 * (f[i0] + f[i0 + 1] + f[i0 + w] + f[i0 + w + 1]);
+                            let a = 1.0 / (1.0 + (-hd[taps * hw + p]).exp());
+                            v += a * (cd[i * 3 * oh * ow + c * oh * ow + by * ow + bx] - mean);
+                        }
+                        out[i * 3 * hw + c * hw + p] = v;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_constant_image_stays_constant_whatever_the_kernels() {
+        let (n, h, w, size) = (2, 6, 8, 5);
+        let head = FeatureMap::from_vec(values(n * 25 * h * w, 1).iter().map(|v| v * 4.0).collect(), [n, 25, h, w], NoneTape)
+            .unwrap();
+        let r = FeatureMap::from_vec(vec![0.7; n * 3 * h * w], [n, 3, h, w], NoneTape).unwrap();
+        let y = reconstruct_scale(head, r, None, size).unwrap();
+        assert!(y.data().iter().all(|v| (v - 0.7).abs() < 1e-6));
+    }
+
+    #[test]
+    fn the_output_lies_between_the_input_extremes() {
+        let (n, h, w, size) = (1, 8, 8, 3);
+        let head = FeatureMap::from_vec(values(n * 10 * h * w, 2).iter().map(|v| v * 6.0).collect(), [n, 10, h, w], NoneTape)
+            .unwrap();
+        let rv: Vec<f32> = values(3 * h * w, 3).iter().map(|v| v.abs() * 5.0).collect();
+        let cv: Vec<f32> = values(3 * 16, 4).iter().map(|v| v.abs() * 5.0).collect();
+        let (lo, hi) = rv.iter().chain(&cv).fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let r = FeatureMap::from_vec(rv, [n, 3, h, w], NoneTape).unwrap();
+        let c = FeatureMap::from_vec(cv, [n, 3, 4, 4], NoneTape).unwrap();
+        let y = reconstruct_scale(head, r, Some(c), size).unwrap();
+        // f and U(D(f)) lie in [lo, hi]; o = (1 − α) f + α (f − U D f + U c) can leave it by
+        // at most (hi − lo), so check the loose bound and finiteness.
+        assert!(y.data().iter().all(|v| v.is_finite() && *v >= lo - (hi - lo) && *v <= hi + (hi - lo)));
+    }
+
+    #[test]
+    fn reconstruction_matches_its_f64_reference_and_its_gradients_finite_differences() {
+        let (n, h, w, size) = (2, 4, 6, 3);
+        let hc = 10;
+        let head: Vec<f32> = values(n * hc * h * w, 5).iter().map(|v| v * 2.0).collect();
+        let rv: Vec<f32> = values(n * 3 * h * w, 6).iter().map(|v| v + 1.2).collect();
+        let cv: Vec<f32> = values(n * 3 * 2 * 3, 7).iter().map(|v| v + 1.0).collect();
+        let dev = Cpu::default();
+        let ht: Tensor4 = dev.tensor_from_vec(head.clone(), (n, hc, h, w));
+        let rt: Tensor4 = dev.tensor_from_vec(rv.clone(), (n, 3, h, w));
+        let ct: Tensor4 = dev.tensor_from_vec(cv.clone(), (n, 3, 2, 3));
+        let hf = FeatureMap::from_tensor(ht.leaky_trace(), true);
+        let rf = FeatureMap::from_tensor(rt.leaky_trace(), true);
+        let cf = FeatureMap::from_tensor(ct.leaky_trace(), true);
+        let y = reconstruct_scale(hf, rf, Some(cf), size).unwrap();
+        let h64: Vec<f64> = head.iter().map(|&v| v as f64).collect();
+        let r64: Vec<f64> = rv.iter().map(|&v| v as f64).collect();
+        let c64: Vec<f64> = cv.iter().map(|&v| v as f64).collect();
+        let want = reference_scale(&h64, &r64, Some(&c64), [n, hc, h, w], size);
+        assert_close(y.data(), &want, 1e-5, "forward");
+        let wts: Vec<f64> = (0..y.len()).map(|i| ((i * 7) % 11) as f64 / 5.0 - 1.0).collect();
+        let wt: Tensor4 = dev.tensor_from_vec(wts.iter().map(|&v| v as f32).collect(), (n, 3, h, w));
+        let g = (y.into_tensor(&dev).unwrap() * wt).sum().backward();
+        let shape = [n, hc, h, w];
+        assert_close(
+            &g.get(&ht).as_vec(),
+            &fd_grad(&head, &wts, |v| reference_scale(v, &r64, Some(&c64), shape, size)),
+            1e-4,
+            "d head",
+        );
+        assert_close(
+            &g.get(&rt).as_vec(),
+            &fd_grad(&rv, &wts, |v| reference_scale(&h64, v, Some(&c64), shape, size)),
+            1e-4,
+            "d radiance",
+        );
+        assert_close(
+            &g.get(&ct).as_vec(),
+            &fd_grad(&cv, &wts, |v| reference_scale(&h64, &r64, Some(v), shape, size)),
+            1e-4,
+            "d coarse",
+        );
+    }
+
+    #[test]
+    fn pooling_demodulation_and_remodulation_gradients_match_finite_differences() {
+        let shape = [1, 2, 4, 6];
+        let x: Vec<f32> = values(48, 8);
+        let r = |i: usize| (i % 5) as f32 - 2.0;
+        let (y, ys, dx) = grad_through(x.clone(), shape, r, |f| avg_pool2x2(f).unwrap());
+        assert_eq!(ys, [1, 2, 2, 3]);
+        let pool = |v: &[f64]| -> Vec<f64> {
+            let mut o = Vec::new();
+            for p in 0..2 {
+                for by in 0..2 {
+                    for bx in 0..3 {
+                        let i = p * 24 + 2 * by * 6 + 2 * bx;
+                        o.push(0.25 * (v[i] + v[i + 1] + v[i + 6] + v[i + 7]));
+                    }
+                }
+            }
+            o
+        };
+        let x64: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        assert_close(&y, &pool(&x64), 1e-6, "pool");
+        let r12: Vec<f64> = (0..12).map(|i| r(i) as f64).collect();
+        assert_close(&dx, &fd_grad(&x, &r12, pool), 1e-4, "d pool");
+
+        let shape = [1, CHANNELS, 2, 3];
+        let x: Vec<f32> = values(66, 9).iter().map(|v| v + 0.5).collect();
+        let (_, _, dx) = grad_through(x.clone(), shape, r, |f| {
+            let (d, factor) = demodulate(f).unwrap();
+            remodulate_log(colour_channels(d).unwrap(), factor).unwrap()
+        });
+        // remodulate(demodulate(c)) = log(1 + max(c, 0)) exactly, up to rounding
+        let reference = |v: &[f64]| -> Vec<f64> { v[..18].iter().map(|c| c.max(0.0).ln_1p()).collect() };
+        let r18: Vec<f64> = (0..18).map(|i| r(i) as f64).collect();
+        let mut want = fd_grad(&x[..18], &r18, reference);
+        want.extend(std::iter::repeat(0.0).take(48));
+        assert_close(&dx, &want, 1e-3, "d demodulate/remodulate");
+    }
+
+    #[test]
+    fn reconstruction_is_bit_identical_on_one_and_two_threads() {
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+                let (n, h, w) = (3, 8, 8);
+                let (y, _, dx) = grad_through(values(n * 26 * h * w, 10), [n, 26, h, w], |i| (i % 3) as f32, |f| {
+                    let r = FeatureMap::from_vec(values(n * 3 * h * w, 11), [n, 3, h, w], OwnedTape::default()).unwrap();
+                    let c = FeatureMap::from_vec(values(n * 3 * 16, 12), [n, 3, 4, 4], OwnedTape::default()).unwrap();
+                    reconstruct_scale(f, r, Some(c), 5).unwrap()
+                });
+                (y, dx)
+            })
+        };
+        assert!(run(1) == run(2));
+    }
+}

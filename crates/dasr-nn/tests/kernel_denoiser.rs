@@ -1,0 +1,126 @@
+//! The kernel-predicting denoiser end to end: any size in, same size out; its parameter and
+//! input gradients against finite differences; textures survive through demodulation.
+
+use dasr_nn::prelude::*;
+use dfdx::prelude::*;
+
+fn values(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (0..n)
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+/// Buffers with positive colour and albedo in [0, 1].
+fn buffers(n: usize, h: usize, w: usize, seed: u64) -> Vec<f32> {
+    let v = values(n * 11 * h * w, seed);
+    let hw = h * w;
+    v.iter()
+        .enumerate()
+        .map(|(i, &x)| match i / hw % 11 {
+            0..=2 => (x + 1.0) * 2.0,
+            3..=5 => (x + 1.0) * 0.5,
+            _ => x,
+        })
+        .collect()
+}
+
+#[test]
+fn any_size_in_same_size_out_and_finite() {
+    let dev = Cpu::default();
+    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
+    let x: Tensor4 = dev.tensor_from_vec(buffers(2, 13, 37, 1), (2, 11, 13, 37));
+    let y = d.denoise(&x).unwrap();
+    assert_eq!(*y.shape(), (2, 3, 13, 37));
+    assert!(y.as_vec().iter().all(|v| v.is_finite() && *v >= 0.0));
+}
+
+#[test]
+fn a_constant_radiance_is_returned_exactly_whatever_the_weights() {
+    // colour = albedo * L with constant L: every kernel of every scale returns L.
+    let dev = Cpu::default();
+    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 2, InputNormalisation::default()).unwrap();
+    let (h, w) = (32, 32);
+    let mut x = buffers(1, h, w, 2);
+    let hw = h * w;
+    for c in 0..3 {
+        for p in 0..hw {
+            x[c * hw + p] = 1.7 * (x[(3 + c) * hw + p].max(0.0) + dasr_nn::kernel_prediction::DEMODULATION_EPSILON);
+        }
+    }
+    let y = d.denoise(&dev.tensor_from_vec(x.clone(), (1, 11, h, w))).unwrap().as_vec();
+    for (i, v) in y.iter().enumerate() {
+        assert!((v - x[i]).abs() <= 1e-4 * (1.0 + x[i]), "pixel {i}: {v} vs {}", x[i]);
+    }
+}
+
+#[test]
+fn parameter_and_input_gradients_match_finite_differences() {
+    let dev = Cpu::default();
+    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 3, InputNormalisation::default()).unwrap();
+    let (h, w) = (16, 16);
+    let xv = buffers(1, h, w, 4);
+    let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (1, 11, h, w));
+    let r: Tensor4 = dev.tensor_from_vec(values(3 * h * w, 5), (1, 3, h, w));
+    let loss_of = |d: &Denoiser<CpuKernelDenoiser>, x: Tensor4| -> f64 {
+        let y = d.forward_log(x, GradientFlow::PARAMS).unwrap();
+        y.as_vec().iter().zip(r.as_vec()).map(|(a, b)| *a as f64 * b as f64).sum()
+    };
+    let y = d.forward_log(x.leaky_trace(), GradientFlow::ALL).unwrap();
+    let g = (y * r.clone()).sum().backward();
+    let gp = g.get(&d.unet.params).as_vec();
+    let gx = g.get(&x).as_vec();
+    let ls = UNet::<CpuKernelDenoiser>::layers();
+    let p0 = d.unet.params.as_vec();
+    // a bias of each head (kernel logits and blend logits), a trunk weight, a head weight
+    let probes = [
+        ls[22].bias_offset + 3,
+        ls[22].bias_offset + 25,
+        ls[23].bias_offset + 7,
+        ls[25].bias_offset + 1,
+        ls[0].weight_offset + 5,
+        ls[24].weight_offset + 11,
+    ];
+    for &i in &probes {
+        let hstep = 1e-3f32;
+        let mut p = p0.clone();
+        p[i] += hstep;
+        let mut dp = d.clone();
+        dp.unet = UNet::from_params(&dev, p.clone()).unwrap();
+        let lp = loss_of(&dp, x.clone());
+        p[i] -= 2.0 * hstep;
+        dp.unet = UNet::from_params(&dev, p).unwrap();
+        let lm = loss_of(&dp, x.clone());
+        let fd = (lp - lm) / (2.0 * hstep as f64);
+        assert!((gp[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "param {i}: {} vs {fd}", gp[i]);
+    }
+    // colour inputs reach the output through the kernels and through the network
+    for i in [0usize, 100, 300, 700] {
+        let hstep = 1e-2f32;
+        let mut v = xv.clone();
+        v[i] += hstep;
+        let lp = loss_of(&d, dev.tensor_from_vec(v.clone(), (1, 11, h, w)));
+        v[i] -= 2.0 * hstep;
+        let lm = loss_of(&d, dev.tensor_from_vec(v, (1, 11, h, w)));
+        let fd = (lp - lm) / (2.0 * hstep as f64);
+        assert!((gx[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "input {i}: {} vs {fd}", gx[i]);
+    }
+}
+
+#[test]
+fn a_training_step_is_bit_identical_on_one_and_two_threads() {
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+            let dev = Cpu::default();
+            let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 4, InputNormalisation::default()).unwrap();
+            let x: Tensor4 = dev.tensor_from_vec(buffers(2, 32, 32, 6), (2, 11, 32, 32));
+            let y = d.forward_log(x.leaky_trace(), GradientFlow::ALL).unwrap();
+            let g = y.square().sum().backward();
+            (g.get(&d.unet.params).as_vec(), g.get(&x).as_vec())
+        })
+    };
+    assert!(run(1) == run(2));
+}
