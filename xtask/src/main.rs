@@ -7,6 +7,8 @@
 mod adaptive_cmd;
 mod bench_cmd;
 mod dataset_cmd;
+mod ground_truth_cmd;
+mod headroom_cmd;
 mod render_cmd;
 mod reproduce_cmd;
 mod scene_arg;
@@ -41,6 +43,13 @@ enum Command {
     ReproduceTable3(reproduce_cmd::EvalArgs),
     /// Fig. 10: batches of (1 spp + map + 3 adaptive), combined and denoised, against spp.
     Convergence(reproduce_cmd::ConvergenceArgs),
+    /// Refine the test views' references until their own error is a tenth of the denoised
+    /// 4-spp error (two independent halves; resumable).
+    #[command(name = "ground-truth")]
+    GroundTruth(ground_truth_cmd::GroundTruthArgs),
+    /// Each denoiser's rMSE against uniform spp 1..32 on the test views (table, CSV, log-log
+    /// plot), with an export of the exact inputs for outside denoisers (tools/score_oidn.py).
+    Headroom(headroom_cmd::HeadroomArgs),
     /// Wall time (rendering + network or filter) against rMSE at 4, 8 and 16 spp per method on
     /// the showcase scenes, and the per-spp cost at which adaptive sampling breaks even.
     Bench(bench_cmd::BenchArgs),
@@ -60,5 +69,7 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceTable3(args) => reproduce_cmd::table3(args),
         Command::Convergence(args) => reproduce_cmd::convergence(args),
         Command::Bench(args) => bench_cmd::run(args),
+        Command::GroundTruth(args) => ground_truth_cmd::run(args),
+        Command::Headroom(args) => headroom_cmd::run(args),
     }
 }

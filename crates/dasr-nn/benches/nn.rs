@@ -68,30 +68,38 @@ fn ops(c: &mut Criterion) {
     g.finish();
 }
 
-fn train_step(c: &mut Criterion) {
+fn bench_step<A: Architecture>(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: &str, size: usize) {
     let dev = Cpu::default();
-    let mut g = c.benchmark_group("train_step_paper_unet_batch6");
+    let mut net = Denoiser::<A>::new(&dev, 1, InputNormalisation::default()).unwrap();
+    let mut opt = dfdx::optim::Adam::new(&net.unet, AdamConfig { lr: 1e-4, ..Default::default() });
+    let x: Tensor4 =
+        dev.tensor_from_vec(data(6 * 11 * size * size, 5).iter().map(|v| v + 0.5).collect(), (6, 11, size, size));
+    let t: Tensor4 =
+        dev.tensor_from_vec(data(6 * 3 * size * size, 6).iter().map(|v| v + 0.5).collect(), (6, 3, size, size));
+    let mut grads = Some(net.unet.alloc_grads());
+    g.bench_function(BenchmarkId::new(name, format!("{size}x{size}")), |bch| {
+        bch.iter(|| {
+            let gr = grads.take().unwrap();
+            let y = net.forward_log(x.clone().traced(gr), GradientFlow::PARAMS).unwrap();
+            let loss = denoising_loss(y, &t).unwrap();
+            let mut gr = loss.backward();
+            opt.update(&mut net.unet, &gr).unwrap();
+            net.unet.zero_grads(&mut gr);
+            grads = Some(gr);
+        })
+    });
+}
+
+/// One Adam step of a denoiser on a batch of 6: the paper's U-Net at 64² and 128², and the
+/// default profile's networks (CPU widths, direct and kernel-predicting) at its 64² patches.
+fn train_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("train_step_batch6");
     g.sample_size(10).warm_up_time(Duration::from_secs(2)).measurement_time(Duration::from_secs(8));
     for size in [64usize, 128] {
-        let mut net = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
-        let mut opt = dfdx::optim::Adam::new(&net.unet, AdamConfig { lr: 1e-4, ..Default::default() });
-        let x: Tensor4 =
-            dev.tensor_from_vec(data(6 * 11 * size * size, 5).iter().map(|v| v + 0.5).collect(), (6, 11, size, size));
-        let t: Tensor4 =
-            dev.tensor_from_vec(data(6 * 3 * size * size, 6).iter().map(|v| v + 0.5).collect(), (6, 3, size, size));
-        let mut grads = Some(net.unet.alloc_grads());
-        g.bench_function(BenchmarkId::from_parameter(format!("{size}x{size}")), |bch| {
-            bch.iter(|| {
-                let gr = grads.take().unwrap();
-                let y = net.forward_log(x.clone().traced(gr), GradientFlow::PARAMS).unwrap();
-                let loss = denoising_loss(y, &t).unwrap();
-                let mut gr = loss.backward();
-                opt.update(&mut net.unet, &gr).unwrap();
-                net.unet.zero_grads(&mut gr);
-                grads = Some(gr);
-            })
-        });
+        bench_step::<PaperDenoiser>(&mut g, "paper denoiser", size);
     }
+    bench_step::<CpuDenoiser>(&mut g, "cpu denoiser", 64);
+    bench_step::<CpuKernelDenoiser>(&mut g, "cpu kernel denoiser", 64);
     g.finish();
 }
 
@@ -104,11 +112,13 @@ fn inference(c: &mut Criterion) {
     let ps = SamplingMapNetwork::<PaperSamplingMap>::new(&dev, 1, norm.clone()).unwrap();
     let pd = Denoiser::<PaperDenoiser>::new(&dev, 2, norm.clone()).unwrap();
     let cs = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm.clone()).unwrap();
-    let cd = Denoiser::<CpuDenoiser>::new(&dev, 4, norm).unwrap();
+    let cd = Denoiser::<CpuDenoiser>::new(&dev, 4, norm.clone()).unwrap();
+    let kd = Denoiser::<CpuKernelDenoiser>::new(&dev, 5, norm).unwrap();
     g.bench_function("paper sampling-map network", |b| b.iter(|| ps.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("paper denoiser", |b| b.iter(|| pd.denoise(&x).unwrap()));
     g.bench_function("cpu sampling-map network", |b| b.iter(|| cs.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("cpu denoiser", |b| b.iter(|| cd.denoise(&x).unwrap()));
+    g.bench_function("cpu kernel denoiser", |b| b.iter(|| kd.denoise(&x).unwrap()));
     g.finish();
 }
 

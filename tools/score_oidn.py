@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Score Intel Open Image Denoise (OIDN 2.x, `pip install pyoidn openexr numpy`) on the
+inputs `cargo xtask headroom --export DIR` wrote, with dasr's own rMSE, so that every
+table can show OIDN beside dasr on identical data.
+
+    python3 tools/score_oidn.py DIR [--out docs/results/headroom-oidn.csv] [--quality high]
+
+DIR holds one folder per test view: spp01.exr ... spp32.exr (colour `R,G,B`, `albedo.*`,
+`normal.*` and the other buffers, per-pixel means), reference.exr and view.json. OIDN gets
+colour, albedo and normal with hdr=True, as its documentation asks for path-traced HDR
+images. rMSE is dasr's (crates/dasr-eval/src/metrics.rs): the mean over pixels and channels
+of (x - y)^2 / (y^2 + 0.01), in float64. The output CSV (`view,denoiser,spp,rmse`) is what
+`cargo xtask headroom` reads back; a view whose reference is missing is an error naming it.
+"""
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+RMSE_EPSILON = 0.01
+
+
+def read_exr(path, names):
+    import OpenEXR
+
+    with OpenEXR.File(path) as f:
+        ch = f.channels()
+        out = []
+        for n in names:
+            if n in ch:
+                out.append(np.asarray(ch[n].pixels, dtype=np.float32))
+                continue
+            # the OpenEXR module groups R,G,B into "RGB" and albedo.R/G/B into "albedo"
+            base, _, comp = n.rpartition(".")
+            group = base if base else "RGB"
+            if group in ch:
+                arr = np.asarray(ch[group].pixels, dtype=np.float32)
+                idx = "RGB".index(comp if base else n)
+                out.append(arr[..., idx])
+                continue
+            raise ValueError(f"{path}: no channel '{n}' (has {sorted(ch)})")
+        return np.stack(out, axis=-1)
+
+
+def rmse(x, y):
+    x = x.astype(np.float64)
+    y = y.astype(np.float64)
+    return float(np.mean((x - y) ** 2 / (y * y + RMSE_EPSILON)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir")
+    ap.add_argument("--out", default="docs/results/headroom-oidn.csv")
+    ap.add_argument("--quality", default="high")
+    args = ap.parse_args()
+    import pyoidn
+
+    rows = []
+    views = sorted(d for d in os.listdir(args.dir) if os.path.isdir(os.path.join(args.dir, d)))
+    if not views:
+        sys.exit(f"{args.dir}: no exported views (run `cargo xtask headroom --export {args.dir}`)")
+    for v in views:
+        vd = os.path.join(args.dir, v)
+        ref_path = os.path.join(vd, "reference.exr")
+        if not os.path.exists(ref_path):
+            sys.exit(f"{vd}: no reference.exr; the export of view {v} is incomplete")
+        with open(os.path.join(vd, "view.json")) as f:
+            meta = json.load(f)
+        ref = read_exr(ref_path, ["R", "G", "B"])
+        line = []
+        for spp in [1, 2, 4, 8, 16, 32]:
+            p = os.path.join(vd, f"spp{spp:02d}.exr")
+            buf = read_exr(p, ["R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z"])
+            colour = np.ascontiguousarray(np.maximum(buf[..., 0:3], 0.0))
+            albedo = np.ascontiguousarray(np.clip(buf[..., 3:6], 0.0, 1.0))
+            normal = np.ascontiguousarray(np.clip(buf[..., 6:9], -1.0, 1.0))
+            if not (np.isfinite(colour).all() and np.isfinite(albedo).all() and np.isfinite(normal).all()):
+                sys.exit(f"{p}: non-finite input values")
+            out = pyoidn.denoise(colour, albedo=albedo, normal=normal, hdr=True, quality=args.quality)
+            e = rmse(out, ref)
+            rows.append((v, "OIDN", spp, e))
+            line.append(f"{e:.5f}")
+        print(f"{v} OIDN: {' / '.join(line)} (reference error {meta.get('reference_error')})")
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(args.out)), suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write("view,denoiser,spp,rmse\n")
+        for r in rows:
+            f.write(f"{r[0]},{r[1]},{r[2]},{r[3]!r}\n")
+    os.replace(tmp, args.out)
+    print(f"wrote {args.out} ({len(rows)} scores)")
+
+
+if __name__ == "__main__":
+    main()

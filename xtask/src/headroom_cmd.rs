@@ -1,0 +1,254 @@
+//! `cargo xtask headroom`: how each denoiser's error falls with uniform samples per pixel
+//! (1, 2, 4, 8, 16, 32) on the test views — what a sampling map can exploit — as a table,
+//! a per-view CSV and a log-log plot. It can export the exact inputs (EXR, every buffer)
+//! and references, so an outside denoiser is scored on identical data
+//! (`tools/score_oidn.py` scores Intel Open Image Denoise on them); a CSV of such scores
+//! (`view,denoiser,spp,rmse`) is read back and shown beside dasr's rows.
+//!
+//! Inputs are the store's own renders at those counts (alternative 0): real renders, no
+//! composition. The reference is the view's ground truth (`cargo xtask ground-truth`) when
+//! it has one. A view whose reference has no error estimate, or one above a tenth of a
+//! denoiser's 4-spp error, is named and left out of that denoiser's means.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use dasr_eval::figures::{line_plot, Series};
+use dasr_eval::metrics::rmse;
+use dasr_eval::models::AnyDenoiser;
+use dasr_eval::report::write_text;
+use dasr_eval::RgbImage;
+use dasr_render::output::write_exr_channels;
+use dasr_simulator::dataset::{Dataset, DatasetProfile};
+use dasr_simulator::ground_truth::GroundTruth;
+use dasr_simulator::PlanarImage;
+use dfdx::prelude::Cpu;
+use plotters::style::RGBColor;
+
+use crate::ground_truth_cmd::{test_views, uniform_input};
+
+/// The sample counts of the report.
+pub const SPPS: [u32; 6] = [1, 2, 4, 8, 16, 32];
+
+/// A reference is good enough for a denoiser's numbers when its own error is at most this
+/// fraction of the denoiser's 4-spp error.
+pub const REFERENCE_FRACTION: f64 = 0.1;
+
+/// EXR channel names of an exported input, in `PlanarImage` channel order (OIDN's readers
+/// group `R,G,B` and `albedo.R/G/B`).
+pub const EXPORT_CHANNELS: [&str; 11] = [
+    "R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z", "depth.Z", "visibility.Y",
+];
+
+#[derive(Args, Clone)]
+pub struct HeadroomArgs {
+    /// Dataset profile.
+    #[arg(long, default_value = "default")]
+    pub profile: String,
+    /// Root directory of datasets.
+    #[arg(long, default_value = "data")]
+    pub data: PathBuf,
+    /// A denoiser to score, as `label=weights.safetensors` (repeatable).
+    #[arg(long = "denoiser", default_value = "dasr uniform=models/default/denoiser-uniform.safetensors")]
+    pub denoisers: Vec<String>,
+    /// Scores of outside denoisers on the exported inputs (`view,denoiser,spp,rmse`), e.g.
+    /// from `tools/score_oidn.py`; read when the file exists.
+    #[arg(long, default_value = "docs/results/headroom-oidn.csv")]
+    pub outside: PathBuf,
+    /// Write every view's inputs and reference as EXR into this directory.
+    #[arg(long)]
+    pub export: Option<PathBuf>,
+    /// Where the table, CSV and plot go.
+    #[arg(long, default_value = "docs/results")]
+    pub out: PathBuf,
+    /// Only the first N test views.
+    #[arg(long)]
+    pub limit: Option<usize>,
+}
+
+fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
+    names.iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
+}
+
+fn colour() -> [RGBColor; 6] {
+    [
+        RGBColor(214, 39, 40),
+        RGBColor(31, 119, 180),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(127, 127, 127),
+    ]
+}
+
+/// One view's reference and what is known of its error.
+struct ViewReference {
+    name: String,
+    error: Option<f64>,
+    spp: u64,
+}
+
+pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
+    let profile = DatasetProfile::by_name(&args.profile)
+        .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
+    let dataset = Dataset::new(&args.data, profile.clone())?;
+    let views = test_views(&profile, args.limit);
+    crate::dataset_cmd::render_views(&dataset, &views)?;
+    let dev = Cpu::default();
+    let mut denoisers = Vec::new();
+    for d in &args.denoisers {
+        let (label, path) = d.split_once('=').with_context(|| format!("--denoiser '{d}' is not label=path"))?;
+        let net = AnyDenoiser::load(Path::new(path), &dev).with_context(|| format!("loading the denoiser {path}"))?;
+        denoisers.push((label.to_string(), net));
+    }
+    // rmse[denoiser label][view][spp index]
+    let mut scores: BTreeMap<String, BTreeMap<String, [f64; 6]>> = BTreeMap::new();
+    let mut refs = Vec::new();
+    for view in &views {
+        let store = dataset.load_view(view)?;
+        let dir = dataset.view_dir(view);
+        let (reference, error, spp) = match GroundTruth::load(&dir, &store)? {
+            Some(g) => (g.reference(&store), Some(g.manifest.reference_error), g.total_spp()),
+            None => (store.reference.clone(), None, store.manifest.layout.reference_spp as u64),
+        };
+        let rgb_ref = RgbImage::from_planar(&reference);
+        if let Some(root) = &args.export {
+            let vd = root.join(&view.name);
+            std::fs::create_dir_all(&vd).with_context(|| format!("creating {}", vd.display()))?;
+            let (w, h) = (reference.width, reference.height);
+            write_exr_channels(&vd.join("reference.exr"), w, h, planar_channels(&reference, &EXPORT_CHANNELS[..3]))?;
+            for s in SPPS {
+                let input = uniform_input(&store, s)?;
+                write_exr_channels(&vd.join(format!("spp{s:02}.exr")), w, h, planar_channels(input, &EXPORT_CHANNELS))?;
+            }
+            let meta = serde_json::json!({ "view": view.name, "reference_spp": spp, "reference_error": error });
+            write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
+        }
+        for (label, net) in &denoisers {
+            let mut row = [f64::NAN; 6];
+            for (k, s) in SPPS.iter().enumerate() {
+                row[k] = rmse(&net.denoise(uniform_input(&store, *s)?)?, &rgb_ref)?;
+            }
+            println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
+            scores.entry(label.clone()).or_default().insert(view.name.clone(), row);
+        }
+        refs.push(ViewReference { name: view.name.clone(), error, spp });
+    }
+    if args.outside.exists() {
+        let text = std::fs::read_to_string(&args.outside).with_context(|| format!("reading {}", args.outside.display()))?;
+        for (i, line) in text.lines().enumerate().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", args.outside.display(), i + 1);
+            anyhow::ensure!(f.len() == 4, bad());
+            let spp: u32 = f[2].parse().with_context(bad)?;
+            let value: f64 = f[3].parse().with_context(bad)?;
+            anyhow::ensure!(value.is_finite(), "{}: non-finite rMSE", bad());
+            let Some(k) = SPPS.iter().position(|&s| s == spp) else { continue };
+            if !refs.iter().any(|r| r.name == f[0]) {
+                continue; // a view outside this run (e.g. --limit)
+            }
+            scores.entry(f[1].to_string()).or_default().entry(f[0].to_string()).or_insert([f64::NAN; 6])[k] = value;
+        }
+    }
+    report(&args, &refs, &scores)
+}
+
+fn report(
+    args: &HeadroomArgs,
+    refs: &[ViewReference],
+    scores: &BTreeMap<String, BTreeMap<String, [f64; 6]>>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut csv = String::from("view,denoiser,spp,rmse,reference_spp,reference_error\n");
+    let mut md = String::new();
+    writeln!(md, "# Headroom: denoised rMSE against uniform spp\n")?;
+    writeln!(
+        md,
+        "`cargo xtask headroom` on {} test views; inputs are the stores' uniform renders (alternative 0), \
+         the reference each view's ground truth. Mean rMSE over the views whose reference error is at most \
+         {REFERENCE_FRACTION} of that denoiser's 4-spp error (the count is in the last column).\n",
+        refs.len()
+    )?;
+    let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp")).collect();
+    writeln!(md, "| denoiser | {} | err(8)/err(4) | err(16)/err(4) | doublings that raise the error | views |", head.join(" | "))?;
+    writeln!(md, "|---|{}---:|---:|---:|---:|", "---:|".repeat(SPPS.len()))?;
+    let mut series = Vec::new();
+    let mut excluded_notes = Vec::new();
+    for (k, (label, per_view)) in scores.iter().enumerate() {
+        let mut sums = [0.0f64; 6];
+        let mut n = 0usize;
+        let mut rises = Vec::new();
+        let mut excluded = Vec::new();
+        for r in refs {
+            let Some(row) = per_view.get(&r.name) else { continue };
+            for (j, s) in SPPS.iter().enumerate() {
+                writeln!(
+                    csv,
+                    "{},{label},{s},{},{},{}",
+                    r.name,
+                    row[j],
+                    r.spp,
+                    r.error.map_or(String::new(), |e| format!("{e}"))
+                )?;
+            }
+            let ok = matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
+            if !ok || row.iter().any(|v| !v.is_finite()) {
+                excluded.push(match r.error {
+                    Some(e) => format!("{} (reference error {e:.2e} against {:.2e} at 4 spp)", r.name, row[2]),
+                    None => format!("{} (no ground truth: run `cargo xtask ground-truth`)", r.name),
+                });
+                continue;
+            }
+            n += 1;
+            for j in 0..6 {
+                sums[j] += row[j];
+            }
+            for j in 1..6 {
+                if row[j] > row[j - 1] {
+                    rises.push(format!("{} {}->{}", r.name, SPPS[j - 1], SPPS[j]));
+                }
+            }
+        }
+        let means: Vec<f64> = sums.iter().map(|s| s / n.max(1) as f64).collect();
+        writeln!(
+            md,
+            "| {label} | {} | {:.3} | {:.3} | {} | {n} |",
+            means.iter().map(|m| format!("{:.3e}", m)).collect::<Vec<_>>().join(" | "),
+            means[3] / means[2],
+            means[4] / means[2],
+            rises.len()
+        )?;
+        if !rises.is_empty() {
+            excluded_notes.push(format!("- {label}: the error rises at {}", rises.join(", ")));
+        }
+        if !excluded.is_empty() {
+            excluded_notes.push(format!("- {label}: left out: {}", excluded.join("; ")));
+        }
+        series.push(Series {
+            label: label.clone(),
+            colour: colour()[k % 6],
+            points: SPPS.iter().zip(&means).map(|(&s, &m)| (s as f64, m)).collect(),
+        });
+    }
+    if !excluded_notes.is_empty() {
+        writeln!(md, "\n{}", excluded_notes.join("\n"))?;
+    }
+    writeln!(md, "\nReferences: {} of {} views have a ground truth with an error estimate.", refs.iter().filter(|r| r.error.is_some()).count(), refs.len())?;
+    write_text(&args.out.join("headroom.md"), &md)?;
+    write_text(&args.out.join("headroom.csv"), &csv)?;
+    line_plot(
+        &args.out.join("headroom.png"),
+        "Denoised rMSE against uniform spp (test views)",
+        "samples per pixel",
+        "mean rMSE",
+        &series,
+        true,
+        true,
+    )?;
+    println!("{md}");
+    println!("wrote {}", args.out.join("headroom.md").display());
+    Ok(())
+}
