@@ -175,27 +175,6 @@ pub fn avg_pool2x2<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>>
     }))
 }
 
-/// Softmax over the first `taps` channels of each pixel of one image's head
-/// (`channels x hw`), into `w` (`taps x hw`).
-fn softmax_taps(head: &[f32], taps: usize, hw: usize, w: &mut [f32]) {
-    for p in 0..hw {
-        let mut m = f32::NEG_INFINITY;
-        for t in 0..taps {
-            m = m.max(head[t * hw + p]);
-        }
-        let mut z = 0.0f32;
-        for t in 0..taps {
-            let e = (head[t * hw + p] - m).exp();
-            w[t * hw + p] = e;
-            z += e;
-        }
-        let inv = 1.0 / z;
-        for t in 0..taps {
-            w[t * hw + p] *= inv;
-        }
-    }
-}
-
 fn sigmoid(x: f32) -> f32 {
     if x >= 0.0 {
         1.0 / (1.0 + (-x).exp())
@@ -263,22 +242,51 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
         .map(|i| {
             let head = &hd[i * hc * hw..][..hc * hw];
             let r = &rd[i * 3 * hw..][..3 * hw];
-            let mut wt = vec![0.0f32; taps * hw];
-            softmax_taps(head, taps, hw, &mut wt);
-            let mut fine = vec![0.0f32; 3 * hw];
-            for y in 0..h {
-                for x in 0..w {
-                    let p = y * w + x;
-                    let mut acc = [0.0f32; 3];
-                    for t in 0..taps {
-                        let q = neighbour(y, x, t, size, h, w);
-                        let wv = wt[t * hw + p];
-                        for (c, a) in acc.iter_mut().enumerate() {
-                            *a += wv * r[c * hw + q];
+            // rows in parallel (a fixed partition): each row's softmax weights and its
+            // interleaved RGB result, then gathered into planar layout
+            let rows: Vec<(Vec<f32>, Vec<f32>)> = (0..h)
+                .into_par_iter()
+                .map(|y| {
+                    let mut row = vec![0.0f32; 3 * w];
+                    let mut wrow = vec![0.0f32; taps * w];
+                    let mut e = vec![0.0f32; taps];
+                    for x in 0..w {
+                        let p = y * w + x;
+                        let mut m = f32::NEG_INFINITY;
+                        for t in 0..taps {
+                            m = m.max(head[t * hw + p]);
                         }
+                        let mut z = 0.0f32;
+                        for (t, e) in e.iter_mut().enumerate() {
+                            *e = (head[t * hw + p] - m).exp();
+                            z += *e;
+                        }
+                        let inv = 1.0 / z;
+                        let mut acc = [0.0f32; 3];
+                        for (t, e) in e.iter().enumerate() {
+                            let q = neighbour(y, x, t, size, h, w);
+                            let wv = e * inv;
+                            wrow[t * w + x] = wv;
+                            for (c, a) in acc.iter_mut().enumerate() {
+                                *a += wv * r[c * hw + q];
+                            }
+                        }
+                        row[3 * x..3 * x + 3].copy_from_slice(&acc);
                     }
+                    (row, wrow)
+                })
+                .collect();
+            let mut wt = vec![0.0f32; taps * hw];
+            for (y, (_, wrow)) in rows.iter().enumerate() {
+                for t in 0..taps {
+                    wt[t * hw + y * w..][..w].copy_from_slice(&wrow[t * w..][..w]);
+                }
+            }
+            let mut fine = vec![0.0f32; 3 * hw];
+            for (y, (row, _)) in rows.iter().enumerate() {
+                for x in 0..w {
                     for c in 0..3 {
-                        fine[c * hw + p] = acc[c];
+                        fine[c * hw + y * w + x] = row[3 * x + c];
                     }
                 }
             }
