@@ -1,8 +1,9 @@
 //! Weight files: safetensors with one tensor per conv weight (`enc0.conv0.weight`, OIHW f32)
 //! and bias (`enc0.conv0.bias`), loadable in PyTorch with the safetensors package, plus
 //! string metadata: format, architecture, channels, widths, activation, normalisation
-//! statistics and the training configuration (JSON). Writes go to a temporary file that is
-//! then renamed, so a reader never sees half a file.
+//! statistics, the training configuration (JSON) and a checksum of the tensor data
+//! ([`CHECKSUM_KEY`], see [`tensor_checksum`]) that every load verifies. Writes go to a
+//! temporary file that is then renamed, so a reader never sees half a file.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -17,6 +18,52 @@ use crate::unet::UNet;
 
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "dasr-nn/1";
+
+/// Metadata key of the tensor-data checksum, a value like `crc32:1a2b3c4d` (see
+/// [`tensor_checksum`]). Files written before it existed have no such key; they still load,
+/// with a warning.
+pub const CHECKSUM_KEY: &str = "checksum";
+
+/// The checksum of a safetensors file's tensor data: CRC-32 of every tensor's raw bytes,
+/// concatenated in the order of the tensor names (independent of their order in the file),
+/// written `crc32:` and eight lower-case hex digits. In Python:
+/// `"crc32:%08x" % zlib.crc32(b"".join(t[n].tobytes() for n in sorted(t)))`.
+pub fn tensor_checksum<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [u8])>) -> String {
+    let mut tensors: Vec<(&str, &[u8])> = tensors.into_iter().collect();
+    tensors.sort_by_key(|(name, _)| *name);
+    let mut h = crc32fast::Hasher::new();
+    for (_, data) in tensors {
+        h.update(data);
+    }
+    format!("crc32:{:08x}", h.finalize())
+}
+
+/// What a file's [`CHECKSUM_KEY`] says about its tensor data.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ChecksumCheck {
+    /// The stored checksum matches the data.
+    Verified,
+    /// The file has no checksum (written before checksums existed).
+    Missing,
+    /// The data does not match the stored checksum: the file is damaged.
+    Mismatch {
+        /// The checksum stored in the metadata.
+        expected: String,
+        /// The checksum of the data as read.
+        found: String,
+    },
+}
+
+/// Checks the tensors of `st` against the checksum stored in its string metadata `meta`.
+pub fn verify_tensor_checksum(meta: &HashMap<String, String>, st: &::safetensors::SafeTensors<'_>) -> ChecksumCheck {
+    let Some(expected) = meta.get(CHECKSUM_KEY) else { return ChecksumCheck::Missing };
+    let found = tensor_checksum(st.iter().map(|(name, view)| (name, view.data())));
+    if *expected == found {
+        ChecksumCheck::Verified
+    } else {
+        ChecksumCheck::Mismatch { expected: expected.clone(), found }
+    }
+}
 
 /// Everything in a weight file besides the tensors.
 #[derive(Clone, Debug, PartialEq)]
@@ -60,6 +107,7 @@ pub fn save_weights<A: Architecture>(
     let json = |v: &dyn erased::Json| v.to_json();
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT.to_string());
+    meta.insert(CHECKSUM_KEY.to_string(), tensor_checksum(bufs.iter().map(|(n, _, d)| (n.as_str(), d.as_slice()))));
     meta.insert("architecture".to_string(), A::NAME.to_string());
     meta.insert("in_channels".to_string(), A::IN.to_string());
     meta.insert("out_channels".to_string(), A::OUT.to_string());
@@ -94,7 +142,8 @@ mod erased {
 }
 
 /// Reads a weight file written by [`save_weights`] for architecture `A`, checking the
-/// architecture, every tensor's name, dtype and shape, and that all values are finite.
+/// tensor-data checksum (a file without one loads with a warning), the architecture, every
+/// tensor's name, dtype and shape, and that all values are finite.
 pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
     let st = ::safetensors::SafeTensors::deserialize(&bytes)
@@ -106,6 +155,16 @@ pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>,
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
     if get("format")? != FORMAT {
         return Err(mismatch(format!("metadata `format` is `{}`, expected `{FORMAT}`", get("format")?)));
+    }
+    match verify_tensor_checksum(&meta, &st) {
+        ChecksumCheck::Verified => {}
+        ChecksumCheck::Missing => tracing::warn!(
+            "weights file {}: no `{CHECKSUM_KEY}` metadata (written before checksums), so damage to its tensors cannot be detected",
+            path.display()
+        ),
+        ChecksumCheck::Mismatch { expected, found } => {
+            return Err(NnError::Damaged { path: path.into(), expected, found });
+        }
     }
     if get("architecture")? != A::NAME {
         return Err(mismatch(format!("metadata `architecture` is `{}`, expected `{}`", get("architecture")?, A::NAME)));
@@ -215,8 +274,9 @@ mod tests {
         let cut = d.join("cut.safetensors");
         std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
         assert!(matches!(Denoiser::<CpuDenoiser>::load(&cut, &dev), Err(NnError::Format { .. })));
-        // a NaN in a tensor: the header is untouched, so patch the last value
-        let mut bad = bytes.clone();
+        // a NaN in a tensor of a file without checksum (with one, the checksum catches it
+        // first): the header is untouched, so patch the last value
+        let mut bad = without_checksum(&bytes);
         let n = bad.len();
         bad[n - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
         let nan = d.join("nan.safetensors");
@@ -228,5 +288,62 @@ mod tests {
         // missing file
         assert!(matches!(Denoiser::<CpuDenoiser>::load(&d.join("none"), &dev), Err(NnError::Io { .. })));
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// `bytes` (a safetensors file) rewritten with the same tensors and metadata minus
+    /// [`CHECKSUM_KEY`], as files written before checksums existed.
+    fn without_checksum(bytes: &[u8]) -> Vec<u8> {
+        let st = ::safetensors::SafeTensors::deserialize(bytes).unwrap();
+        let (_, header) = ::safetensors::SafeTensors::read_metadata(bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert!(meta.remove(CHECKSUM_KEY).is_some());
+        ::safetensors::serialize(st.tensors(), &Some(meta)).unwrap()
+    }
+
+    #[test]
+    fn one_flipped_byte_in_tensor_data_is_damage_naming_the_file() {
+        let dev = Cpu::default();
+        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7] };
+        let net = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm).unwrap();
+        let d = tmpdir("flipped");
+        let path = d.join("sampling-map.safetensors");
+        net.save(&path, &serde_json::json!({})).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let (header_len, _) = ::safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        // a low mantissa bit in the middle of the tensor data: still a finite value
+        let at = 8 + header_len + (bytes.len() - 8 - header_len) / 2;
+        bytes[at - at % 4] ^= 0x01;
+        let bad = d.join("flipped.safetensors");
+        std::fs::write(&bad, &bytes).unwrap();
+        let e = SamplingMapNetwork::<CpuSamplingMap>::load(&bad, &dev).unwrap_err();
+        assert!(matches!(e, NnError::Damaged { .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(msg.contains("flipped.safetensors") && msg.contains("damaged"), "{msg}");
+        assert!(msg.contains("expected crc32:") && msg.contains("found crc32:"), "{msg}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn file_without_checksum_still_loads() {
+        let dev = Cpu::default();
+        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7] };
+        let net = Denoiser::<CpuDenoiser>::new(&dev, 9, norm).unwrap();
+        let d = tmpdir("no-checksum");
+        let path = d.join("denoiser.safetensors");
+        net.save(&path, &serde_json::json!({"lr": 1e-4})).unwrap();
+        let old = d.join("old.safetensors");
+        std::fs::write(&old, without_checksum(&std::fs::read(&path).unwrap())).unwrap();
+        let (back, training) = Denoiser::<CpuDenoiser>::load(&old, &dev).unwrap();
+        assert_eq!(back.unet.params.as_vec(), net.unet.params.as_vec());
+        assert_eq!(training, serde_json::json!({"lr": 1e-4}));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn checksum_is_independent_of_tensor_order() {
+        let (a, b) = ([1u8, 2, 3, 4], [5u8, 6, 7, 8]);
+        let one = tensor_checksum([("a", &a[..]), ("b", &b[..])]);
+        assert_eq!(one, tensor_checksum([("b", &b[..]), ("a", &a[..])]));
+        assert_eq!(one, format!("crc32:{:08x}", crc32fast::hash(&[1, 2, 3, 4, 5, 6, 7, 8])));
     }
 }
