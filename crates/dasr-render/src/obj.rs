@@ -35,6 +35,12 @@
 //!   naming the file, the object and the vertex.
 //! - Zero-area triangles: dropped and counted in [`ObjScene::dropped_triangles`]
 //!   (and logged through `tracing`); they could never be hit anyway.
+//! - An OBJ that yields no triangles at all (not an OBJ file, only points and
+//!   lines, or only zero-area faces): [`RenderError::Obj`] naming the file;
+//!   an object that contributes nothing is more likely a wrong file than an
+//!   intent.
+//! - An MTL that defines no material (no `newmtl`, e.g. not an MTL file):
+//!   [`RenderError::Obj`] naming the MTL and the OBJ that referenced it.
 //! - Zero-length normals are replaced by smooth vertex normals; normals or
 //!   texture coordinates that do not cover every vertex are dropped.
 
@@ -266,6 +272,14 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
             out.meshes.push(mesh);
         }
     }
+    if out.meshes.is_empty() {
+        let why = if out.dropped_triangles > 0 {
+            format!("all {} of its faces have zero area", out.dropped_triangles)
+        } else {
+            format!("{} objects and no faces (is it an OBJ file?)", models.len())
+        };
+        return Err(obj_error(path, format!("yields no triangles: {why}")));
+    }
     Ok(out)
 }
 
@@ -286,6 +300,10 @@ fn load_mtl_text(mtl_path: &Path, obj_path: &Path) -> std::result::Result<tobj::
     };
     let parse = |t: &str| guarded(|| tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(t.as_bytes()))));
     match parse(&text) {
+        Ok(Ok((materials, _))) if materials.is_empty() => Err(obj_error(
+            mtl_path,
+            format!("defines no material (no `newmtl`; is it an MTL file?) (MTL referenced by {})", obj_path.display()),
+        )),
         Ok(Ok(r)) => Ok(Ok(r)),
         other => {
             let why = match other {

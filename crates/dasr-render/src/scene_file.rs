@@ -4,7 +4,9 @@
 //! field and render defaults. `scenes/README.md` documents the same format
 //! with examples; `scenes/*.toml` are working examples.
 //!
-//! Every table rejects unknown keys. Errors are [`RenderError::SceneFile`]
+//! Every table rejects unknown keys. A scene without any light (no emissive
+//! material on an object and no `[environment]` of non-zero radiance) is an
+//! error: it could only render black. Errors are [`RenderError::SceneFile`]
 //! naming the file, the line and column, and what was wrong; a referenced
 //! OBJ or texture that fails to load gives that loader's error (naming that
 //! file). Relative paths are resolved against the scene file's directory.
@@ -52,7 +54,7 @@
 //! focus_distance = 4.0        # distance of the plane in focus (default |target - position|)
 //! shutter = [0.0, 1.0]        # shutter interval in motion time (default [0, 0] = instant)
 //!
-//! [environment]               # optional; rays that escape see black without it
+//! [environment]               # optional; rays that escape see black without it (then an emitter is required)
 //! type = "constant"           # "constant" with `radiance = [r, g, b]`, or
 //! radiance = [0.1, 0.1, 0.1]  # "sky" with `zenith`, `horizon`, `ground` colours
 //!
@@ -379,7 +381,13 @@ impl Builder<'_> {
                 other => other,
             })?;
         }
-        self.scene.validate().map_err(|e| self.err(e))?;
+        let summary = self.scene.validate().map_err(|e| self.err(e))?;
+        if !summary.has_light() {
+            return Err(self.err(
+                "no light: no object has an emissive material and there is no [environment] of non-zero radiance, \
+                 so the scene would render black",
+            ));
+        }
         Ok(SceneDescription { scene: self.scene, render })
     }
 

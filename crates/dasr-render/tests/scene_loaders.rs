@@ -77,10 +77,23 @@ fn zero_area_triangles_are_dropped_and_counted() {
     let obj = load_obj(&path).unwrap();
     assert_eq!(obj.dropped_triangles, 2);
     assert_eq!(obj.triangle_count(), 1);
-    // Only degenerate triangles: nothing left, still not an error.
-    let path = dir.write("n.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
-    let obj = load_obj(&path).unwrap();
-    assert_eq!((obj.dropped_triangles, obj.meshes.len()), (1, 0));
+    // Only degenerate triangles: nothing left, an error naming the file.
+    let msg = obj_error("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", None, is_obj);
+    assert!(msg.contains("model.obj") && msg.contains("no triangles") && msg.contains("zero area"), "{msg}");
+}
+
+#[test]
+fn obj_or_mtl_without_content_is_an_error_naming_the_file() {
+    // Random text: tobj skips every line it does not know, leaving nothing.
+    let noise = "Lorem ipsum dolor sit amet,\nconsectetur adipiscing elit.\n#$%^&*()\n\u{7f}\n";
+    let msg = obj_error(noise, None, is_obj);
+    assert!(msg.contains("model.obj") && msg.contains("no triangles"), "{msg}");
+    // Vertices but no faces, or only a line: still nothing to render.
+    let msg = obj_error("v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2\n", None, is_obj);
+    assert!(msg.contains("model.obj") && msg.contains("no triangles"), "{msg}");
+    // An MTL of random text defines no material.
+    let msg = obj_error(&format!("mtllib m.mtl\n{CUBE_FACE}f 1 2 3 4\n"), Some(noise), is_obj);
+    assert!(msg.contains("m.mtl") && msg.contains("model.obj") && msg.contains("no material"), "{msg}");
 }
 
 #[test]
@@ -266,15 +279,32 @@ fn scene_file_missing_texture_and_missing_file() {
 }
 
 #[test]
-fn a_scene_without_lights_loads_and_reports_no_light() {
-    // Documented: valid, renders black; `SceneSummary::has_light` says so.
-    let dir = TempDir::new("dark");
-    let path = dir.write("scene.toml", SCENE);
-    let scene = load_scene_file(&path).unwrap();
-    assert!(!scene.validate().unwrap().has_light());
-    let path = dir.write("empty.toml", "[camera]\nposition = [0, 0, 1]\ntarget = [0, 0, 0]\n");
-    let scene = load_scene_file(&path).unwrap();
-    assert!(scene.instances.is_empty());
+fn a_scene_without_lights_is_an_error_naming_the_file() {
+    // It could only render black.
+    let (e, msg) = scene_error(SCENE);
+    assert!(matches!(e, RenderError::SceneFile { .. }), "{e:?}");
+    assert!(msg.contains("scene.toml") && msg.contains("no light"), "{msg}");
+    let (_, msg) = scene_error("[camera]\nposition = [0, 0, 1]\ntarget = [0, 0, 0]\n");
+    assert!(msg.contains("no light"), "{msg}");
+    // An environment of zero radiance is no light either.
+    let black = format!("{SCENE}\n[environment]\ntype = \"constant\"\nradiance = [0, 0, 0]\n");
+    assert!(scene_error(&black).1.contains("no light"));
+    // Either an environment or an emitter is enough.
+    let dir = TempDir::new("lit");
+    let sky = SCENE.replace("[camera]", "[environment]\ntype = \"constant\"\nradiance = [0.1, 0.1, 0.1]\n\n[camera]");
+    assert!(load_scene_file(&dir.write("sky.toml", sky)).unwrap().validate().unwrap().has_light());
+    let lamp = SCENE.replace("albedo = [0.8, 0.8, 0.8]", "albedo = [0.8, 0.8, 0.8]\nemission = [1, 1, 1]");
+    assert!(load_scene_file(&dir.write("lamp.toml", lamp)).unwrap().validate().unwrap().emissive_triangles > 0);
+}
+
+#[test]
+fn scene_naming_an_obj_of_random_text_is_an_error_naming_the_obj() {
+    let dir = TempDir::new("noise-obj");
+    dir.write("noise.obj", "this is not\na wavefront file\n");
+    let text = SCENE.replace("[[objects]]", "[[objects]]\nobj = \"noise.obj\"\n\n[[objects]]");
+    let e = load_scene_file(&dir.write("scene.toml", text)).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, RenderError::Obj { .. }) && msg.contains("noise.obj") && msg.contains("no triangles"), "{msg}");
 }
 
 /// What two tessellations of the same scene share: the sorted distinct
