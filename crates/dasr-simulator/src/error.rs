@@ -60,6 +60,21 @@ pub enum SimulatorError {
         /// What differs.
         message: String,
     },
+    /// A view's renders have more NaN or infinite samples than
+    /// [`crate::render_store::MAX_INVALID_SAMPLE_FRACTION`] allows.
+    #[error("view '{view}': {invalid} of {samples} samples ({fraction:.2e}) had NaN or infinite radiance, more than the allowed fraction {max:.0e}; the scene or the renderer is broken")]
+    InvalidSamples {
+        /// The view.
+        view: String,
+        /// Samples with non-finite radiance.
+        invalid: u64,
+        /// Samples rendered for the view.
+        samples: u64,
+        /// `invalid / samples`.
+        fraction: f64,
+        /// The allowed fraction.
+        max: f64,
+    },
     /// The renderer failed.
     #[error(transparent)]
     Render(#[from] dasr_render::RenderError),

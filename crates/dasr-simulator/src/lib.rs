@@ -39,6 +39,6 @@ pub mod store;
 pub use combine::{bit, capacity, combine_two, compose_binary, levels_of};
 pub use error::{Result, SimulatorError};
 pub use planar::{PlanarImage, Region, CHANNELS, CHANNEL_NAMES};
-pub use render_store::{image_seed, render_view, ViewSpec};
+pub use render_store::{check_invalid_samples, image_seed, render_view, ViewSpec, MAX_INVALID_SAMPLE_FRACTION};
 pub use simulator::{Overflow, RenderSimulator, SimulatedRender};
 pub use store::{PowerOfTwoRenders, StoreLayout, ViewManifest};

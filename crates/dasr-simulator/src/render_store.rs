@@ -1,12 +1,14 @@
 //! Rendering a view's [`PowerOfTwoRenders`] with `dasr-render`: every level
 //! and alternative with its own seed (so all images are independent), and
-//! the reference with another.
+//! the reference with another. A view with more than
+//! [`MAX_INVALID_SAMPLE_FRACTION`] of its samples non-finite is an error, not a
+//! stored view.
 
 use std::time::Instant;
 
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 
-use crate::error::Result;
+use crate::error::{Result, SimulatorError};
 use crate::planar::PlanarImage;
 use crate::store::{FileEntry, PowerOfTwoRenders, StoreLayout, ViewManifest, FORMAT_VERSION};
 
@@ -24,6 +26,30 @@ pub fn image_seed(base: u64, level: Option<u32>, alternative: u32) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The largest fraction of a view's samples that may have NaN or infinite radiance
+/// (the renderer counts them in `RenderBuffers::invalid_samples` and gives them zero
+/// radiance): one in ten thousand. Valid scenes have none (the shipped datasets have
+/// none); a few can come from rare numerical corner cases, but more means a broken
+/// scene (an emitter so bright that radiance overflows) or a renderer bug, and training
+/// on the zeroed samples would teach the networks an image that was never rendered.
+pub const MAX_INVALID_SAMPLE_FRACTION: f64 = 1e-4;
+
+/// Checks that `invalid` of `samples` samples rendered for view `view` is at most
+/// [`MAX_INVALID_SAMPLE_FRACTION`]; the error names the view and the fraction.
+pub fn check_invalid_samples(view: &str, invalid: u64, samples: u64) -> Result<()> {
+    let fraction = if samples == 0 { 0.0 } else { invalid as f64 / samples as f64 };
+    if fraction > MAX_INVALID_SAMPLE_FRACTION {
+        return Err(SimulatorError::InvalidSamples {
+            view: view.to_string(),
+            invalid,
+            samples,
+            fraction,
+            max: MAX_INVALID_SAMPLE_FRACTION,
+        });
+    }
+    Ok(())
+}
+
 /// What identifies a stored view besides its pixels.
 #[derive(Clone, Debug)]
 pub struct ViewSpec {
@@ -37,7 +63,9 @@ pub struct ViewSpec {
 
 /// Renders every level, alternative and the reference of one view.
 /// `settings` gives size and path depth; its seed is replaced per image.
-/// `progress(done_spp, total_spp)` is called after each image.
+/// `progress(done_spp, total_spp)` is called after each image. More than
+/// [`MAX_INVALID_SAMPLE_FRACTION`] non-finite samples over the view is an error
+/// ([`check_invalid_samples`]).
 pub fn render_view(
     scene: &PreparedScene,
     settings: RenderSettings,
@@ -68,6 +96,7 @@ pub fn render_view(
         levels.push(alts);
     }
     let reference = render(None, 0, layout.reference_spp)?;
+    check_invalid_samples(&spec.view, invalid, total * settings.width as u64 * settings.height as u64)?;
     let manifest = ViewManifest {
         format_version: FORMAT_VERSION,
         view: spec.view.clone(),
@@ -83,4 +112,26 @@ pub fn render_view(
     let renders = PowerOfTwoRenders { manifest, levels, reference };
     renders.validate()?;
     Ok(renders)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn invalid_samples_up_to_the_stated_fraction_are_accepted() {
+        let samples = 1_000_000;
+        let at = (samples as f64 * MAX_INVALID_SAMPLE_FRACTION) as u64;
+        check_invalid_samples("train/v", 0, samples).unwrap();
+        check_invalid_samples("train/v", at, samples).unwrap();
+        check_invalid_samples("train/v", 0, 0).unwrap();
+        let e = check_invalid_samples("train/v", at + 1, samples).unwrap_err().to_string();
+        assert!(
+            e.contains("'train/v'")
+                && e.contains("1.01e-4")
+                && e.contains("fraction 1e-4")
+                && e.contains(&format!("{} of {samples}", at + 1)),
+            "{e}"
+        );
+    }
 }

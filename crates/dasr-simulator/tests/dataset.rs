@@ -107,3 +107,51 @@ fn the_test_split_alone_is_the_same_files_a_full_build_makes() {
     assert_eq!((full.rendered, full.skipped), (plan.len() - test.len(), test.len()));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// A floor under an area light of radiance `emission`, seen from above.
+fn lamp_scene(emission: f32) -> dasr_render::Scene {
+    use dasr_render::shapes::quad;
+    use dasr_render::{Albedo, Bsdf, Instance, Material, Scene};
+    use glam::{Affine3A, Vec3};
+    let mut s = Scene::default();
+    let mut material = |s: &mut Scene, albedo: f32, emission: f32| {
+        s.add_material(Material {
+            name: format!("m{albedo}"),
+            bsdf: Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::splat(albedo)) },
+            emission: Vec3::splat(emission),
+        })
+    };
+    let floor = material(&mut s, 0.7, 0.0);
+    let light = material(&mut s, 0.0, emission);
+    for mesh in [
+        quad(Vec3::ZERO, Vec3::X * 2.0, -Vec3::Z * 2.0, floor),
+        quad(Vec3::new(0.0, 1.5, 0.0), Vec3::X * 0.5, Vec3::Z * 0.5, light),
+    ] {
+        let m = s.add_mesh(mesh);
+        s.add_instance(Instance::new(m, Affine3A::IDENTITY));
+    }
+    s.camera.position = Vec3::new(0.0, 1.2, 2.5);
+    s.camera.target = Vec3::new(0.0, 0.3, 0.0);
+    s
+}
+
+#[test]
+fn a_view_with_too_many_invalid_samples_is_an_error_naming_the_view() {
+    use dasr_render::render::{PreparedScene, RenderSettings};
+    use dasr_simulator::{render_view, StoreLayout, ViewSpec, MAX_INVALID_SAMPLE_FRACTION};
+    let settings = RenderSettings::new(8, 6).max_depth(3);
+    let layout = StoreLayout { levels: 2, alternatives: 1, reference_spp: 4 };
+    let spec = ViewSpec { view: "train/overflow".into(), config_key: "test".into(), seed: 5 };
+    // Radiance squared overflows f32 for an emitter of 1e38: those samples are invalid.
+    let prepared = PreparedScene::new(&lamp_scene(1e38)).unwrap();
+    let e = render_view(&prepared, settings, layout, &spec, &|_, _| {}).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, dasr_simulator::SimulatorError::InvalidSamples { .. }), "{e:?}");
+    assert!(msg.contains("'train/overflow'") && msg.contains("NaN or infinite"), "{msg}");
+    let dasr_simulator::SimulatorError::InvalidSamples { fraction, .. } = e else { unreachable!() };
+    assert!(fraction > MAX_INVALID_SAMPLE_FRACTION && fraction <= 1.0);
+    // The same view with an ordinary emitter renders with none.
+    let prepared = PreparedScene::new(&lamp_scene(8.0)).unwrap();
+    let renders = render_view(&prepared, settings, layout, &spec, &|_, _| {}).unwrap();
+    assert_eq!(renders.manifest.invalid_samples, 0);
+}
