@@ -38,30 +38,41 @@ pub fn tensor_checksum<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [u8])
     format!("crc32:{:08x}", h.finalize())
 }
 
-/// What a file's [`CHECKSUM_KEY`] says about its tensor data.
+/// The tensor data of a file does not match the checksum in its metadata: the file is damaged.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub enum ChecksumCheck {
-    /// The stored checksum matches the data.
-    Verified,
-    /// The file has no checksum (written before checksums existed).
-    Missing,
-    /// The data does not match the stored checksum: the file is damaged.
-    Mismatch {
-        /// The checksum stored in the metadata.
-        expected: String,
-        /// The checksum of the data as read.
-        found: String,
-    },
+pub struct ChecksumMismatch {
+    /// The checksum stored in the metadata.
+    pub expected: String,
+    /// The checksum of the data as read.
+    pub found: String,
 }
 
-/// Checks the tensors of `st` against the checksum stored in its string metadata `meta`.
-pub fn verify_tensor_checksum(meta: &HashMap<String, String>, st: &::safetensors::SafeTensors<'_>) -> ChecksumCheck {
-    let Some(expected) = meta.get(CHECKSUM_KEY) else { return ChecksumCheck::Missing };
+impl std::fmt::Display for ChecksumMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "damaged: tensor-data checksum expected {}, found {}", self.expected, self.found)
+    }
+}
+
+/// Checks the tensors of `st` (read from `path`) against the checksum in its string
+/// metadata `meta`. A file without one (written before checksums existed) passes, with a
+/// warning naming `path`.
+pub fn verify_tensor_checksum(
+    path: &Path,
+    meta: &HashMap<String, String>,
+    st: &::safetensors::SafeTensors<'_>,
+) -> std::result::Result<(), ChecksumMismatch> {
+    let Some(expected) = meta.get(CHECKSUM_KEY) else {
+        tracing::warn!(
+            "{}: no `{CHECKSUM_KEY}` metadata (written before checksums), so damage to its tensors cannot be detected",
+            path.display()
+        );
+        return Ok(());
+    };
     let found = tensor_checksum(st.iter().map(|(name, view)| (name, view.data())));
     if *expected == found {
-        ChecksumCheck::Verified
+        Ok(())
     } else {
-        ChecksumCheck::Mismatch { expected: expected.clone(), found }
+        Err(ChecksumMismatch { expected: expected.clone(), found })
     }
 }
 
@@ -156,16 +167,11 @@ pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>,
     if get("format")? != FORMAT {
         return Err(mismatch(format!("metadata `format` is `{}`, expected `{FORMAT}`", get("format")?)));
     }
-    match verify_tensor_checksum(&meta, &st) {
-        ChecksumCheck::Verified => {}
-        ChecksumCheck::Missing => tracing::warn!(
-            "weights file {}: no `{CHECKSUM_KEY}` metadata (written before checksums), so damage to its tensors cannot be detected",
-            path.display()
-        ),
-        ChecksumCheck::Mismatch { expected, found } => {
-            return Err(NnError::Damaged { path: path.into(), expected, found });
-        }
-    }
+    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
+        path: path.into(),
+        expected,
+        found,
+    })?;
     if get("architecture")? != A::NAME {
         return Err(mismatch(format!("metadata `architecture` is `{}`, expected `{}`", get("architecture")?, A::NAME)));
     }
@@ -300,14 +306,19 @@ mod tests {
         ::safetensors::serialize(st.tensors(), &Some(meta)).unwrap()
     }
 
+    /// A fresh denoiser saved in a new directory `tag`: (device, directory, file, network).
+    fn saved_denoiser(tag: &str) -> (Cpu, std::path::PathBuf, std::path::PathBuf, Denoiser<CpuDenoiser>) {
+        let dev = Cpu::default();
+        let net = Denoiser::<CpuDenoiser>::new(&dev, 9, InputNormalisation { mean: [0.5; 7], std: [0.25; 7] }).unwrap();
+        let d = tmpdir(tag);
+        let path = d.join("denoiser.safetensors");
+        net.save(&path, &serde_json::json!({"lr": 1e-4})).unwrap();
+        (dev, d, path, net)
+    }
+
     #[test]
     fn one_flipped_byte_in_tensor_data_is_damage_naming_the_file() {
-        let dev = Cpu::default();
-        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7] };
-        let net = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm).unwrap();
-        let d = tmpdir("flipped");
-        let path = d.join("sampling-map.safetensors");
-        net.save(&path, &serde_json::json!({})).unwrap();
+        let (dev, d, path, _) = saved_denoiser("flipped");
         let mut bytes = std::fs::read(&path).unwrap();
         let (header_len, _) = ::safetensors::SafeTensors::read_metadata(&bytes).unwrap();
         // a low mantissa bit in the middle of the tensor data: still a finite value
@@ -315,7 +326,7 @@ mod tests {
         bytes[at - at % 4] ^= 0x01;
         let bad = d.join("flipped.safetensors");
         std::fs::write(&bad, &bytes).unwrap();
-        let e = SamplingMapNetwork::<CpuSamplingMap>::load(&bad, &dev).unwrap_err();
+        let e = Denoiser::<CpuDenoiser>::load(&bad, &dev).unwrap_err();
         assert!(matches!(e, NnError::Damaged { .. }), "{e:?}");
         let msg = e.to_string();
         assert!(msg.contains("flipped.safetensors") && msg.contains("damaged"), "{msg}");
@@ -325,12 +336,7 @@ mod tests {
 
     #[test]
     fn file_without_checksum_still_loads() {
-        let dev = Cpu::default();
-        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7] };
-        let net = Denoiser::<CpuDenoiser>::new(&dev, 9, norm).unwrap();
-        let d = tmpdir("no-checksum");
-        let path = d.join("denoiser.safetensors");
-        net.save(&path, &serde_json::json!({"lr": 1e-4})).unwrap();
+        let (dev, d, path, net) = saved_denoiser("no-checksum");
         let old = d.join("old.safetensors");
         std::fs::write(&old, without_checksum(&std::fs::read(&path).unwrap())).unwrap();
         let (back, training) = Denoiser::<CpuDenoiser>::load(&old, &dev).unwrap();
