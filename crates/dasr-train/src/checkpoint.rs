@@ -1,13 +1,16 @@
 //! Checkpoints: the whole state of a run in one safetensors file — every live network's
 //! parameters and Adam moments as tensors, and the rest (profile, dataset key, phase,
-//! iteration, loss history, finished phases) as JSON metadata. Written to a temporary
-//! file and renamed, so a killed run always finds either the previous checkpoint or the
-//! new one, whole.
+//! iteration, loss history, finished phases) as JSON metadata, with a checksum of the
+//! tensor data (the weight files' [`dasr_nn::weights::CHECKSUM_KEY`]) verified on load.
+//! Written to a temporary file and renamed, so a killed run always finds either the
+//! previous checkpoint or the new one, whole.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+
+use dasr_nn::weights::{tensor_checksum, verify_tensor_checksum, CHECKSUM_KEY};
 
 use crate::adam::{Adam, AdamConfig};
 use crate::error::{io, Result, TrainError};
@@ -137,6 +140,7 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
         .collect::<Result<Vec<_>>>()?;
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT.to_string());
+    meta.insert(CHECKSUM_KEY.to_string(), tensor_checksum(bufs.iter().map(|(n, b, _)| (n.as_str(), b.as_slice()))));
     meta.insert("state".to_string(), serde_json::to_string(state).map_err(|e| err(e.to_string()))?);
     let lr: HashMap<&str, AdamConfig> =
         networks.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.as_str(), a.cfg))).collect();
@@ -155,7 +159,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })
 }
 
-/// Reads a checkpoint: its state and networks (by name).
+/// Reads a checkpoint: its state and networks (by name), after verifying the checksum of
+/// its tensors (a checkpoint written before checksums loads with a warning).
 pub fn load(path: &Path) -> Result<(RunState, Vec<NetworkState>)> {
     let bytes = std::fs::read(path).map_err(io(path))?;
     let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
@@ -165,6 +170,7 @@ pub fn load(path: &Path) -> Result<(RunState, Vec<NetworkState>)> {
     if meta.get("format").map(String::as_str) != Some(FORMAT) {
         return Err(err(format!("metadata `format` is {:?}, expected `{FORMAT}`", meta.get("format"))));
     }
+    verify_tensor_checksum(path, &meta, &st).map_err(|e| err(e.to_string()))?;
     let state: RunState = serde_json::from_str(meta.get("state").ok_or_else(|| err("no `state` metadata".into()))?)
         .map_err(|e| err(format!("metadata `state`: {e}")))?;
     let adam: HashMap<String, AdamConfig> =
@@ -203,4 +209,82 @@ pub fn load(path: &Path) -> Result<(RunState, Vec<NetworkState>)> {
         nets.push(NetworkState { name, params, adam });
     }
     Ok((state, nets))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> RunState {
+        RunState {
+            profile: TrainProfile::tiny(),
+            dataset_key: "key".into(),
+            normalisation: dasr_nn::InputNormalisation { mean: [0.5; 7], std: [0.25; 7] },
+            finished: Vec::new(),
+            phase: Some("stage1-denoiser".into()),
+            iteration: 2,
+            window: (1.5, 2),
+            skipped: 0,
+            consecutive_skips: 0,
+            phase_seconds: 1.0,
+            elapsed_seconds: 1.0,
+            adam_steps: HashMap::from([("denoiser".to_string(), 2)]),
+            history: Vec::new(),
+            last_validation: None,
+            best: None,
+        }
+    }
+
+    fn networks() -> Vec<NetworkState> {
+        let mut adam = Adam::new(64, AdamConfig::with_lr(1e-3));
+        adam.t = 2;
+        adam.m.iter_mut().enumerate().for_each(|(i, m)| *m = i as f32 * 0.01);
+        adam.v.iter_mut().enumerate().for_each(|(i, v)| *v = i as f32 * 1e-4);
+        let params = (0..64).map(|i| (i as f32).sin()).collect();
+        vec![
+            NetworkState { name: "denoiser".into(), params, adam: Some(adam) },
+            NetworkState { name: "sampling-map".into(), params: vec![0.25; 16], adam: None },
+        ]
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("dasr-train-checkpoint-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn one_flipped_byte_in_a_checkpoint_is_damage_naming_the_file() {
+        let d = tmp("flipped");
+        let path = d.join("checkpoint.safetensors");
+        save(&path, &state(), &networks()).unwrap();
+        let (s, n) = load(&path).unwrap();
+        assert_eq!((s, n), (state(), networks()));
+
+        let mut bytes = std::fs::read(&path).unwrap();
+        let (header_len, _) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let at = 8 + header_len + (bytes.len() - 8 - header_len) / 2;
+        bytes[at - at % 4] ^= 0x01;
+        std::fs::write(&path, &bytes).unwrap();
+        let e = load(&path).unwrap_err().to_string();
+        assert!(e.contains("checkpoint.safetensors") && e.contains("damaged"), "{e}");
+        assert!(e.contains("expected crc32:") && e.contains("found crc32:"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn checkpoint_without_checksum_still_loads() {
+        let d = tmp("old");
+        let path = d.join("checkpoint.safetensors");
+        save(&path, &state(), &networks()).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert!(meta.remove(CHECKSUM_KEY).is_some());
+        std::fs::write(&path, safetensors::serialize(st.tensors(), &Some(meta)).unwrap()).unwrap();
+        let (s, n) = load(&path).unwrap();
+        assert_eq!((s, n), (state(), networks()));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }

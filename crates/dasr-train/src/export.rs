@@ -41,6 +41,11 @@ pub struct ModelManifest {
     /// 1 exports its best-validated networks): iteration and loss.
     #[serde(default)]
     pub selected: Option<crate::Selection>,
+    /// The tensor-data checksum stored in the weight file
+    /// ([`dasr_nn::weights::CHECKSUM_KEY`], e.g. `crc32:1a2b3c4d`); `None` in manifests
+    /// written before checksums existed.
+    #[serde(default)]
+    pub checksum: Option<String>,
     /// Wall-clock seconds of its phases.
     pub wall_seconds: f64,
     /// The commit of the code that trained it (`git rev-parse HEAD` at export).
@@ -49,15 +54,17 @@ pub struct ModelManifest {
     pub training_profile: crate::TrainProfile,
 }
 
-fn architecture_of(path: &Path) -> Result<String> {
+/// The `architecture` and checksum metadata of a weight file.
+fn architecture_and_checksum(path: &Path) -> Result<(String, Option<String>)> {
     let bytes = std::fs::read(path).map_err(io(path))?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
         .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })?;
-    header
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get("architecture").cloned())
-        .ok_or_else(|| TrainError::Checkpoint { path: path.into(), message: "no `architecture` metadata".into() })
+    let meta = header.metadata().clone().unwrap_or_default();
+    let architecture = meta
+        .get("architecture")
+        .cloned()
+        .ok_or_else(|| TrainError::Checkpoint { path: path.into(), message: "no `architecture` metadata".into() })?;
+    Ok((architecture, meta.get(dasr_nn::weights::CHECKSUM_KEY).cloned()))
 }
 
 /// Copies a finished run's networks to `models_dir` with their manifests.
@@ -77,16 +84,18 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
         let src = run_dir.join(format!("{source}.safetensors"));
         let bytes = std::fs::read(&src).map_err(io(&src))?;
         write_atomically(&models_dir.join(format!("{name}.safetensors")), &bytes)?;
+        let (architecture, checksum) = architecture_and_checksum(&src)?;
         let last = results.last().expect("at least one phase");
         let m = ModelManifest {
             network: name.into(),
             profile: state.profile.name.clone(),
-            architecture: architecture_of(&src)?,
+            architecture,
             dataset_key: state.dataset_key.clone(),
             iterations: results.iter().map(|r| r.iterations).sum(),
             final_train_loss: last.final_train_loss,
             final_validation_loss: last.final_validation_loss,
             selected: last.selected,
+            checksum,
             wall_seconds: results.iter().map(|r| r.wall_seconds).sum(),
             phases: results,
             commit: commit.clone(),

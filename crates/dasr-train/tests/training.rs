@@ -149,6 +149,11 @@ fn a_killed_run_resumes_bit_identically() {
         assert_eq!(m["commit"], "abc");
         assert!(m["final_validation_loss"].as_f64().unwrap().is_finite());
         assert!(m["selected"]["validation_loss"].as_f64().unwrap().is_finite());
+        // the manifest records the checksum the weight file carries
+        let bytes = std::fs::read(models.join(format!("denoiser-{name}.safetensors"))).unwrap();
+        let (_, meta) = contents(&bytes);
+        assert!(m["checksum"].as_str().unwrap().starts_with("crc32:"), "{m}");
+        assert_eq!(m["checksum"].as_str(), meta.get(dasr_nn::weights::CHECKSUM_KEY).map(String::as_str));
     }
     for x in [a, b, models] {
         let _ = std::fs::remove_dir_all(x);
