@@ -120,7 +120,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             std::fs::create_dir_all(&vd).with_context(|| format!("creating {}", vd.display()))?;
             let (w, h) = (reference.width, reference.height);
             write_exr_channels(&vd.join("reference.exr"), w, h, planar_channels(&reference, &EXPORT_CHANNELS[..3]))?;
-            for s in SPPS {
+            for s in SPPS.into_iter().filter(|&s| uniform_input(&store, s).is_ok()) {
                 let input = uniform_input(&store, s)?;
                 write_exr_channels(&vd.join(format!("spp{s:02}.exr")), w, h, planar_channels(input, &EXPORT_CHANNELS))?;
             }
@@ -129,8 +129,11 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         }
         for (label, net) in &denoisers {
             let mut row = [f64::NAN; 6];
+            // counts above the store's largest level stay NaN (shown as –)
             for (k, s) in SPPS.iter().enumerate() {
-                row[k] = rmse(&net.denoise(uniform_input(&store, *s)?)?, &rgb_ref)?;
+                if let Ok(input) = uniform_input(&store, *s) {
+                    row[k] = rmse(&net.denoise(input)?, &rgb_ref)?;
+                }
             }
             println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
             scores.entry(label.clone()).or_default().insert(view.name.clone(), row);
@@ -179,12 +182,13 @@ fn report(
     let mut excluded_notes = Vec::new();
     for (k, (label, per_view)) in scores.iter().enumerate() {
         let mut sums = [0.0f64; 6];
+        let mut counts = [0usize; 6];
         let mut n = 0usize;
         let mut rises = Vec::new();
         let mut excluded = Vec::new();
         for r in refs {
             let Some(row) = per_view.get(&r.name) else { continue };
-            for (j, s) in SPPS.iter().enumerate() {
+            for (j, s) in SPPS.iter().enumerate().filter(|(j, _)| row[*j].is_finite()) {
                 writeln!(
                     csv,
                     "{},{label},{s},{},{},{}",
@@ -195,7 +199,7 @@ fn report(
                 )?;
             }
             let ok = matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
-            if !ok || row.iter().any(|v| !v.is_finite()) {
+            if !ok {
                 excluded.push(match r.error {
                     Some(e) => format!("{} (reference error {e:.2e} against {:.2e} at 4 spp)", r.name, row[2]),
                     None => format!("{} (no ground truth: run `cargo xtask ground-truth`)", r.name),
@@ -203,22 +207,26 @@ fn report(
                 continue;
             }
             n += 1;
-            for j in 0..6 {
+            for j in (0..6).filter(|&j| row[j].is_finite()) {
                 sums[j] += row[j];
+                counts[j] += 1;
             }
             for j in 1..6 {
-                if row[j] > row[j - 1] {
+                if row[j].is_finite() && row[j - 1].is_finite() && row[j] > row[j - 1] {
                     rises.push(format!("{} {}->{}", r.name, SPPS[j - 1], SPPS[j]));
                 }
             }
         }
-        let means: Vec<f64> = sums.iter().map(|s| s / n.max(1) as f64).collect();
+        let means: Vec<f64> =
+            sums.iter().zip(&counts).map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN }).collect();
+        let cell = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$e}") } else { "–".into() };
+        let ratio = |v: f64| if v.is_finite() { format!("{v:.3}") } else { "–".into() };
         writeln!(
             md,
-            "| {label} | {} | {:.3} | {:.3} | {} | {n} |",
-            means.iter().map(|m| format!("{:.3e}", m)).collect::<Vec<_>>().join(" | "),
-            means[3] / means[2],
-            means[4] / means[2],
+            "| {label} | {} | {} | {} | {} | {n} |",
+            means.iter().map(|&m| cell(m, 3)).collect::<Vec<_>>().join(" | "),
+            ratio(means[3] / means[2]),
+            ratio(means[4] / means[2]),
             rises.len()
         )?;
         if !rises.is_empty() {
@@ -230,7 +238,7 @@ fn report(
         series.push(Series {
             label: label.clone(),
             colour: colour()[k % 6],
-            points: SPPS.iter().zip(&means).map(|(&s, &m)| (s as f64, m)).collect(),
+            points: SPPS.iter().zip(&means).filter(|(_, m)| m.is_finite()).map(|(&s, &m)| (s as f64, m)).collect(),
         });
     }
     if !excluded_notes.is_empty() {

@@ -134,3 +134,53 @@ fn render_adaptive_writes_the_denoised_image_the_noisy_render_and_the_map() {
     assert_eq!(map.iter().sum::<f32>(), 3.0 * 24.0 * 16.0);
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
+    let root = tmpdir("headroom");
+    let (data, models, out, export) = (root.join("data"), root.join("models"), root.join("out"), root.join("export"));
+    Dataset::new(&data, DatasetProfile::tiny()).unwrap().build(Shard::ALL, &|_| {}).unwrap();
+    Models::write_untrained(&models, 1).unwrap();
+    let denoiser = models.join("denoiser-uniform.safetensors");
+    let headroom = |extra: &[&str]| {
+        let spec = format!("untrained={}", s(&denoiser));
+        let mut a = vec!["headroom", "--profile", "tiny", "--data", s(&data), "--out", s(&out), "--denoiser", &spec];
+        a.extend_from_slice(&["--outside", s(&root.join("none.csv"))]);
+        a.extend_from_slice(extra);
+        xtask(&a)
+    };
+    // Without ground truth, every view is named and left out of the means.
+    let o = headroom(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("headroom.md")).unwrap();
+    assert!(md.contains("no ground truth") && md.contains("| untrained |"), "{md}");
+
+    let gt = ["ground-truth", "--profile", "tiny", "--data", s(&data), "--half-spp", "16", "--max-half-spp", "32"];
+    let mut a = gt.to_vec();
+    a.extend_from_slice(&["--denoiser", s(&denoiser)]);
+    let o = xtask(&a);
+    assert!(o.status.success(), "{}", text(&o));
+    let first = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(first.contains("| proc-"), "{first}");
+    // A rerun renders nothing more: same table.
+    let again = xtask(&a);
+    assert!(again.status.success(), "{}", text(&again));
+    let table = |t: &str| t.lines().filter(|l| l.starts_with("| proc-")).map(String::from).collect::<Vec<_>>();
+    assert_eq!(table(&first), table(&String::from_utf8_lossy(&again.stdout)));
+
+    let o = headroom(&["--export", s(&export)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let csv = std::fs::read_to_string(out.join("headroom.csv")).unwrap();
+    // tiny stores hold 1..8 spp: four counts for each of two views
+    assert_eq!(csv.lines().count(), 1 + 2 * 4, "{csv}");
+    assert!(out.join("headroom.png").is_file());
+    let views: Vec<_> = std::fs::read_dir(&export).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(views.len(), 2);
+    for v in &views {
+        for f in ["reference.exr", "spp01.exr", "spp08.exr", "view.json"] {
+            assert!(v.join(f).is_file(), "{} has no {f}", v.display());
+        }
+        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(v.join("view.json")).unwrap()).unwrap();
+        assert!(meta["reference_error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{meta}");
+    }
+}
