@@ -230,6 +230,9 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
         }
         None => (None, None, htape.merge(rtape)),
     };
+    let rad = size / 2;
+    let offsets: Vec<isize> =
+        (0..taps).map(|t| ((t / size) as isize - rad as isize) * w as isize + (t % size) as isize - rad as isize).collect();
     // Forward, one image per task: weights, the fine result, the blend and the output.
     struct Fwd {
         w: Vec<f32>,
@@ -263,8 +266,14 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                         }
                         let inv = 1.0 / z;
                         let mut acc = [0.0f32; 3];
+                        let interior = y >= rad && y + rad < h && x >= rad && x + rad < w;
                         for (t, e) in e.iter().enumerate() {
-                            let q = neighbour(y, x, t, size, h, w);
+                            // inside, the neighbour is a fixed offset; at the border, clamped
+                            let q = if interior {
+                                (p as isize + offsets[t]) as usize
+                            } else {
+                                neighbour(y, x, t, size, h, w)
+                            };
                             let wv = e * inv;
                             wrow[t * w + x] = wv;
                             for (c, a) in acc.iter_mut().enumerate() {

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SimulatorError};
 use crate::planar::{PlanarImage, CHANNELS};
-use crate::render_store::image_seed;
+use crate::render_store::{check_invalid_samples, image_seed};
 use crate::store::{decode_plane, encode_plane, write_atomically, FileEntry, PowerOfTwoRenders};
 
 /// Directory of a view's ground truth, inside the view's directory.
@@ -239,6 +239,12 @@ impl GroundTruth {
         let b = halves.pop().expect("two");
         let a = halves.pop().expect("two");
         let half_spp = from + more_spp;
+        // a ground truth with too many dropped (NaN/Inf) samples would be biased dark
+        check_invalid_samples(
+            &format!("{} (ground truth)", m.view),
+            invalid,
+            2 * half_spp as u64 * (m.width as u64 * m.height as u64),
+        )?;
         let mut gt = GroundTruth {
             manifest: GroundTruthManifest {
                 format_version: GROUND_TRUTH_FORMAT,

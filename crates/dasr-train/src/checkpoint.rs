@@ -53,7 +53,7 @@ pub struct PhaseResult {
     pub skipped_steps: u64,
     /// Weight files written, relative to the run directory.
     pub files: Vec<String>,
-    /// Every phase after stage 1: the validation the exported networks were selected by.
+    /// The validation the exported networks were selected by.
     #[serde(default)]
     pub selected: Option<Selection>,
 }
@@ -98,7 +98,7 @@ pub struct RunState {
     pub history: Vec<LossRecord>,
     /// The last validation loss of the current phase.
     pub last_validation: Option<f64>,
-    /// Every phase after stage 1: the best validation so far in the phase; its networks are kept in
+    /// The best validation so far in the phase; its networks are kept in
     /// the checkpoint as `best-<network>`.
     #[serde(default)]
     pub best: Option<Selection>,

@@ -181,13 +181,22 @@ struct Run<'a, SA: Architecture, DA: Architecture> {
 /// Prefix of the checkpoint's copies of a phase's best networks.
 const BEST: &str = "best-";
 
-/// Every phase after stage 1 ends with the networks of its best validation loss: the
-/// renderer gradient can lead the sampler past the optimum (see
-/// `TrainProfile::logit_penalty`), and the fine-tuned denoisers' validation loss moves by
-/// several per cent between checks. The baseline denoisers are selected the same way as
-/// the stage-3 pair, so no method gets a selection the others do not.
-fn selects_by_validation(phase: &str) -> bool {
-    phase != "stage1-denoiser"
+/// Every phase ends with the networks of its best validation loss: the renderer gradient
+/// can lead the sampler past the optimum (see `TrainProfile::logit_penalty`), and the
+/// fine-tuned denoisers' validation loss moves by several per cent between checks. The
+/// baseline denoisers are selected the same way as the stage-3 pair, so no method gets a
+/// selection the others do not. Stage 1 selects too, at its validation checks: the first
+/// kernel-predicting run's validation loss went from 0.0576 at iteration 9 000 to 0.248 at
+/// 9 500 after a loss spike and ended at 0.119, and it exported the damaged last weights.
+/// This is how often a phase validates for its selection: stage 1 at its validation checks (its
+/// loss moves slowly, and a check costs about as much as ten steps), the others every
+/// `selection_every` iterations.
+fn selection_cadence(profile: &TrainProfile, phase: &str) -> u64 {
+    if phase == "stage1-denoiser" {
+        profile.validation_every
+    } else {
+        profile.selection_every
+    }
 }
 
 fn finite(v: &[f32]) -> bool {
@@ -428,8 +437,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             None => None,
         };
         let record_every = (self.profile.validation_every / 10).max(1);
-        let selects = selects_by_validation(phase);
-        if selects && self.state.best.is_none() {
+        if self.state.best.is_none() {
             // the phase's starting point is a candidate: selection never ends worse than it
             let t1 = Instant::now();
             let v = self.validate(phase, val_maps.as_ref())?;
@@ -526,13 +534,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             }
             if done % self.profile.validation_every == 0
                 || done == iterations
-                || (selects && done % self.profile.selection_every == 0)
+                || done % selection_cadence(&self.profile, phase) == 0
             {
                 let t1 = Instant::now();
                 let v = self.validate(phase, val_maps.as_ref())?;
                 self.account(t1.elapsed().as_secs_f64());
                 tracing::info!("{phase} iteration {done}: validation loss {v:.5}");
-                if selects && self.state.best.is_none_or(|b| v < b.validation_loss) {
+                if self.state.best.is_none_or(|b| v < b.validation_loss) {
                     self.keep_best(done, v);
                 }
                 if let Some(last) = self.state.history.last_mut().filter(|r| r.iteration == done && r.phase == phase) {
@@ -584,7 +592,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             "iterations": self.state.iteration,
         });
         let mut files = Vec::new();
-        let selected = self.state.best.filter(|_| selects_by_validation(phase));
+        let selected = self.state.best;
         if let Some(b) = selected {
             tracing::info!(
                 "{phase}: exporting the networks of iteration {} (validation {:.5})",

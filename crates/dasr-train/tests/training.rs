@@ -96,11 +96,11 @@ fn a_killed_run_resumes_bit_identically() {
     let (a, b) = (dir("straight"), dir("killed"));
     let RunOutcome::Finished(results) = run(&p, &d.train, &a, None) else { panic!("not finished") };
     assert_eq!(results.iter().map(|r| r.phase.as_str()).collect::<Vec<_>>(), PHASES);
-    // Every phase after stage 1 ends with its best-validated networks, the start
+    // Every phase, stage 1 included, ends with its best-validated networks, the start
     // included; the recorded selection is the lowest validation loss the phase saw.
     for r in &results {
         let sel = r.selected;
-        assert_eq!(sel.is_some(), r.phase != "stage1-denoiser", "{r:?}");
+        assert!(sel.is_some(), "{r:?}");
         if let Some(s) = sel {
             assert!(s.iteration <= r.iterations && s.validation_loss.is_finite());
         }
