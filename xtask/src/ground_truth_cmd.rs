@@ -55,20 +55,22 @@ pub fn uniform_input(store: &PowerOfTwoRenders, spp: u32) -> anyhow::Result<&das
         .with_context(|| format!("view {} has no {spp}-spp render", store.manifest.view))
 }
 
-pub fn test_views(profile: &DatasetProfile, limit: Option<usize>) -> Vec<ViewPlan> {
-    let mut v: Vec<ViewPlan> = profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
+/// The dataset of profile `name` under `data` and its test views (the first `limit`),
+/// rendered first where they are missing.
+pub fn test_split(name: &str, data: &std::path::Path, limit: Option<usize>) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
+    let profile = DatasetProfile::by_name(name)
+        .with_context(|| format!("unknown profile '{name}' (known: default, paper, tiny)"))?;
+    let dataset = Dataset::new(data, profile.clone())?;
+    let mut views: Vec<ViewPlan> = profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
     if let Some(n) = limit {
-        v.truncate(n);
+        views.truncate(n);
     }
-    v
+    crate::dataset_cmd::render_views(&dataset, &views)?;
+    Ok((profile, dataset, views))
 }
 
 pub fn run(args: GroundTruthArgs) -> anyhow::Result<()> {
-    let profile = DatasetProfile::by_name(&args.profile)
-        .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
-    let dataset = Dataset::new(&args.data, profile.clone())?;
-    let views = test_views(&profile, args.limit);
-    crate::dataset_cmd::render_views(&dataset, &views)?;
+    let (profile, dataset, views) = test_split(&args.profile, &args.data, args.limit)?;
     let dev = Cpu::default();
     let denoiser = AnyDenoiser::load(&args.denoiser, &dev)
         .with_context(|| format!("loading the denoiser {}", args.denoiser.display()))?;

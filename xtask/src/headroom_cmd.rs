@@ -22,13 +22,12 @@ use dasr_eval::models::AnyDenoiser;
 use dasr_eval::report::write_text;
 use dasr_eval::RgbImage;
 use dasr_render::output::write_exr_channels;
-use dasr_simulator::dataset::{Dataset, DatasetProfile};
 use dasr_simulator::ground_truth::GroundTruth;
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::Cpu;
 use plotters::style::RGBColor;
 
-use crate::ground_truth_cmd::{test_views, uniform_input};
+use crate::ground_truth_cmd::{test_split, uniform_input};
 
 /// The sample counts of the report.
 pub const SPPS: [u32; 6] = [1, 2, 4, 8, 16, 32];
@@ -92,11 +91,7 @@ struct ViewReference {
 }
 
 pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
-    let profile = DatasetProfile::by_name(&args.profile)
-        .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
-    let dataset = Dataset::new(&args.data, profile.clone())?;
-    let views = test_views(&profile, args.limit);
-    crate::dataset_cmd::render_views(&dataset, &views)?;
+    let (_, dataset, views) = test_split(&args.profile, &args.data, args.limit)?;
     let dev = Cpu::default();
     let mut denoisers = Vec::new();
     for d in &args.denoisers {
