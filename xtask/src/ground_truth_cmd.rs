@@ -57,7 +57,11 @@ pub fn uniform_input(store: &PowerOfTwoRenders, spp: u32) -> anyhow::Result<&das
 
 /// The dataset of profile `name` under `data` and its test views (the first `limit`),
 /// rendered first where they are missing.
-pub fn test_split(name: &str, data: &std::path::Path, limit: Option<usize>) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
+pub fn test_split(
+    name: &str,
+    data: &std::path::Path,
+    limit: Option<usize>,
+) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
     let profile = DatasetProfile::by_name(name)
         .with_context(|| format!("unknown profile '{name}' (known: default, paper, tiny)"))?;
     let dataset = Dataset::new(data, profile.clone())?;

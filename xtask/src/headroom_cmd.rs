@@ -38,9 +38,8 @@ pub const REFERENCE_FRACTION: f64 = 0.1;
 
 /// EXR channel names of an exported input, in `PlanarImage` channel order (OIDN's readers
 /// group `R,G,B` and `albedo.R/G/B`).
-pub const EXPORT_CHANNELS: [&str; 11] = [
-    "R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z", "depth.Z", "visibility.Y",
-];
+pub const EXPORT_CHANNELS: [&str; 11] =
+    ["R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z", "depth.Z", "visibility.Y"];
 
 #[derive(Args, Clone)]
 pub struct HeadroomArgs {
@@ -136,7 +135,8 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         refs.push(ViewReference { name: view.name.clone(), error, spp });
     }
     if args.outside.exists() {
-        let text = std::fs::read_to_string(&args.outside).with_context(|| format!("reading {}", args.outside.display()))?;
+        let text =
+            std::fs::read_to_string(&args.outside).with_context(|| format!("reading {}", args.outside.display()))?;
         for (i, line) in text.lines().enumerate().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
             let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", args.outside.display(), i + 1);
@@ -171,7 +171,11 @@ fn report(
         refs.len()
     )?;
     let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp")).collect();
-    writeln!(md, "| denoiser | {} | err(8)/err(4) | err(16)/err(4) | doublings that raise the error | views |", head.join(" | "))?;
+    writeln!(
+        md,
+        "| denoiser | {} | err(8)/err(4) | err(16)/err(4) | doublings that raise the error | views |",
+        head.join(" | ")
+    )?;
     writeln!(md, "|---|{}---:|---:|---:|---:|", "---:|".repeat(SPPS.len()))?;
     let mut series = Vec::new();
     let mut excluded_notes = Vec::new();
@@ -239,7 +243,12 @@ fn report(
     if !excluded_notes.is_empty() {
         writeln!(md, "\n{}", excluded_notes.join("\n"))?;
     }
-    writeln!(md, "\nReferences: {} of {} views have a ground truth with an error estimate.", refs.iter().filter(|r| r.error.is_some()).count(), refs.len())?;
+    writeln!(
+        md,
+        "\nReferences: {} of {} views have a ground truth with an error estimate.",
+        refs.iter().filter(|r| r.error.is_some()).count(),
+        refs.len()
+    )?;
     write_text(&args.out.join("headroom.md"), &md)?;
     write_text(&args.out.join("headroom.csv"), &csv)?;
     line_plot(

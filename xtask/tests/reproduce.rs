@@ -180,7 +180,8 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
         for f in ["reference.exr", "spp01.exr", "spp08.exr", "view.json"] {
             assert!(v.join(f).is_file(), "{} has no {f}", v.display());
         }
-        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(v.join("view.json")).unwrap()).unwrap();
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(v.join("view.json")).unwrap()).unwrap();
         assert!(meta["reference_error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{meta}");
     }
 }

@@ -11,8 +11,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use dasr_nn::{
-    Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig,
-    SamplingMapNetwork, Tensor4,
+    Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap,
+    SamplingMapConfig, SamplingMapNetwork, Tensor4,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;

@@ -68,7 +68,11 @@ fn ops(c: &mut Criterion) {
     g.finish();
 }
 
-fn bench_step<A: Architecture>(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: &str, size: usize) {
+fn bench_step<A: Architecture>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    size: usize,
+) {
     let dev = Cpu::default();
     let mut net = Denoiser::<A>::new(&dev, 1, InputNormalisation::default()).unwrap();
     let mut opt = dfdx::optim::Adam::new(&net.unet, AdamConfig { lr: 1e-4, ..Default::default() });

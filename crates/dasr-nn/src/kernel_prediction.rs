@@ -216,7 +216,11 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
     }
     if let Some(c) = &coarse {
         if c.shape() != [n, 3, h / 2, w / 2] || h % 2 != 0 || w % 2 != 0 {
-            return Err(NnError::shape("coarser scale", format!("{n} x 3 x {} x {} (H, W even)", h / 2, w / 2), &c.shape()));
+            return Err(NnError::shape(
+                "coarser scale",
+                format!("{n} x 3 x {} x {} (H, W even)", h / 2, w / 2),
+                &c.shape(),
+            ));
         }
     }
     let hw = h * w;
@@ -231,8 +235,9 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
         None => (None, None, htape.merge(rtape)),
     };
     let rad = size / 2;
-    let offsets: Vec<isize> =
-        (0..taps).map(|t| ((t / size) as isize - rad as isize) * w as isize + (t % size) as isize - rad as isize).collect();
+    let offsets: Vec<isize> = (0..taps)
+        .map(|t| ((t / size) as isize - rad as isize) * w as isize + (t % size) as isize - rad as isize)
+        .collect();
     // Forward, one image per task: weights, the fine result, the blend and the output.
     struct Fwd {
         w: Vec<f32>,
@@ -513,8 +518,9 @@ mod tests {
     #[test]
     fn a_constant_image_stays_constant_whatever_the_kernels() {
         let (n, h, w, size) = (2, 6, 8, 5);
-        let head = FeatureMap::from_vec(values(n * 25 * h * w, 1).iter().map(|v| v * 4.0).collect(), [n, 25, h, w], NoneTape)
-            .unwrap();
+        let head =
+            FeatureMap::from_vec(values(n * 25 * h * w, 1).iter().map(|v| v * 4.0).collect(), [n, 25, h, w], NoneTape)
+                .unwrap();
         let r = FeatureMap::from_vec(vec![0.7; n * 3 * h * w], [n, 3, h, w], NoneTape).unwrap();
         let y = reconstruct_scale(head, r, None, size).unwrap();
         assert!(y.data().iter().all(|v| (v - 0.7).abs() < 1e-6));
@@ -523,8 +529,9 @@ mod tests {
     #[test]
     fn the_output_lies_between_the_input_extremes() {
         let (n, h, w, size) = (1, 8, 8, 3);
-        let head = FeatureMap::from_vec(values(n * 10 * h * w, 2).iter().map(|v| v * 6.0).collect(), [n, 10, h, w], NoneTape)
-            .unwrap();
+        let head =
+            FeatureMap::from_vec(values(n * 10 * h * w, 2).iter().map(|v| v * 6.0).collect(), [n, 10, h, w], NoneTape)
+                .unwrap();
         let rv: Vec<f32> = values(3 * h * w, 3).iter().map(|v| v.abs() * 5.0).collect();
         let cv: Vec<f32> = values(3 * 16, 4).iter().map(|v| v.abs() * 5.0).collect();
         let (lo, hi) = rv.iter().chain(&cv).fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
@@ -623,11 +630,18 @@ mod tests {
         let run = |threads: usize| {
             rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
                 let (n, h, w) = (3, 8, 8);
-                let (y, _, dx) = grad_through(values(n * 26 * h * w, 10), [n, 26, h, w], |i| (i % 3) as f32, |f| {
-                    let r = FeatureMap::from_vec(values(n * 3 * h * w, 11), [n, 3, h, w], OwnedTape::default()).unwrap();
-                    let c = FeatureMap::from_vec(values(n * 3 * 16, 12), [n, 3, 4, 4], OwnedTape::default()).unwrap();
-                    reconstruct_scale(f, r, Some(c), 5).unwrap()
-                });
+                let (y, _, dx) = grad_through(
+                    values(n * 26 * h * w, 10),
+                    [n, 26, h, w],
+                    |i| (i % 3) as f32,
+                    |f| {
+                        let r = FeatureMap::from_vec(values(n * 3 * h * w, 11), [n, 3, h, w], OwnedTape::default())
+                            .unwrap();
+                        let c =
+                            FeatureMap::from_vec(values(n * 3 * 16, 12), [n, 3, 4, 4], OwnedTape::default()).unwrap();
+                        reconstruct_scale(f, r, Some(c), 5).unwrap()
+                    },
+                );
                 (y, dx)
             })
         };

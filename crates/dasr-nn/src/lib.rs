@@ -96,8 +96,8 @@ pub use weights::{load_weights, save_weights, WeightsMetadata};
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
-        NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig,
-        SamplingMapNetwork, Tensor4, UNet,
+        Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow,
+        InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap,
+        SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
     };
 }

@@ -138,7 +138,11 @@ impl<A: Architecture> UNet<A, f32, Cpu> {
     /// on the input padded to a multiple of 32 (head j is `N x head_channels(j) x ph/2^j x
     /// pw/2^j`); each head carries its own part of the tape, so the caller must merge them
     /// all into what it differentiates.
-    pub fn forward_heads<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>, grads: GradientFlow) -> Result<Vec<FeatureMap<T>>> {
+    pub fn forward_heads<T: Tape<f32, Cpu>>(
+        &self,
+        x: FeatureMap<T>,
+        grads: GradientFlow,
+    ) -> Result<Vec<FeatureMap<T>>> {
         if A::KERNELS.is_none() {
             return Err(NnError::invalid(A::NAME, "a direct-prediction U-Net has no kernel heads"));
         }

@@ -2,8 +2,8 @@
 //! input gradients against finite differences; textures survive through demodulation.
 
 use dasr_nn::prelude::*;
-use rand::RngCore;
 use dfdx::prelude::*;
+use rand::RngCore;
 
 /// Deterministic values in [-1, 1).
 fn values(n: usize, seed: u64) -> Vec<f32> {

@@ -89,7 +89,8 @@ fn half_seed(base: u64, half: u32, from_spp: u32) -> u64 {
 
 /// Weighted mean of two per-pixel-mean images of `na` and `nb` samples.
 fn weighted(a: &PlanarImage, na: f64, b: &PlanarImage, nb: f64) -> PlanarImage {
-    let data = a.data.iter().zip(&b.data).map(|(&x, &y)| ((x as f64 * na + y as f64 * nb) / (na + nb)) as f32).collect();
+    let data =
+        a.data.iter().zip(&b.data).map(|(&x, &y)| ((x as f64 * na + y as f64 * nb) / (na + nb)) as f32).collect();
     PlanarImage { width: a.width, height: a.height, data }
 }
 
@@ -146,7 +147,10 @@ impl GroundTruth {
         let manifest: GroundTruthManifest = serde_json::from_slice(&bytes)
             .map_err(|e| corrupt(&path, format!("ground-truth manifest does not parse: {e}")))?;
         if manifest.format_version != GROUND_TRUTH_FORMAT {
-            return Err(corrupt(&path, format!("format version {}, expected {GROUND_TRUTH_FORMAT}", manifest.format_version)));
+            return Err(corrupt(
+                &path,
+                format!("format version {}, expected {GROUND_TRUTH_FORMAT}", manifest.format_version),
+            ));
         }
         if manifest.config_key != store.manifest.config_key
             || manifest.reference_spp != store.manifest.layout.reference_spp
@@ -164,7 +168,10 @@ impl GroundTruth {
             });
         }
         if manifest.files.len() != 2 || manifest.files.iter().any(|f| f.spp != manifest.half_spp) {
-            return Err(corrupt(&path, format!("expected two halves of {} spp, found {:?}", manifest.half_spp, manifest.files)));
+            return Err(corrupt(
+                &path,
+                format!("expected two halves of {} spp, found {:?}", manifest.half_spp, manifest.files),
+            ));
         }
         let (w, h) = (store.manifest.width, store.manifest.height);
         let mut halves = Vec::with_capacity(2);
@@ -229,7 +236,10 @@ impl GroundTruth {
             invalid += buffers.invalid_samples;
             let new = PlanarImage::from_buffers(&buffers);
             if (new.width, new.height) != (m.width, m.height) || new.data.len() != CHANNELS * new.pixels() {
-                return Err(SimulatorError::Shape(format!("view '{}': ground-truth render has the wrong size", m.view)));
+                return Err(SimulatorError::Shape(format!(
+                    "view '{}': ground-truth render has the wrong size",
+                    m.view
+                )));
             }
             halves.push(match &previous {
                 Some(g) => weighted(&g.halves[half as usize], from as f64, &new, more_spp as f64),
