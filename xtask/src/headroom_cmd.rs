@@ -166,8 +166,9 @@ fn report(
     writeln!(
         md,
         "`cargo xtask headroom` on {} test views; inputs are the stores' uniform renders (alternative 0), \
-         the reference each view's ground truth. Mean rMSE over the views whose reference error is at most \
-         {REFERENCE_FRACTION} of that denoiser's 4-spp error (the count is in the last column).\n",
+         the reference each view's ground truth. Every row is a mean rMSE over the same views: those whose \
+         reference error is at most {REFERENCE_FRACTION} of every denoiser's 4-spp error (the count is in \
+         the last column). A doubling that raises a view's error is counted as measured, without an interval.\n",
         refs.len()
     )?;
     let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp")).collect();
@@ -179,13 +180,20 @@ fn report(
     writeln!(md, "|---|{}---:|---:|---:|---:|", "---:|".repeat(SPPS.len()))?;
     let mut series = Vec::new();
     let mut excluded_notes = Vec::new();
+    // A view is scored only where its reference is good enough for every denoiser's 4-spp
+    // error, so that every row is a mean over the same views.
+    let good_for = |r: &ViewReference, row: &[f64; 6]| matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
+    let common: Vec<bool> = refs
+        .iter()
+        .map(|r| scores.values().all(|per_view| per_view.get(&r.name).is_some_and(|row| good_for(r, row))))
+        .collect();
     for (k, (label, per_view)) in scores.iter().enumerate() {
         let mut sums = [0.0f64; 6];
         let mut counts = [0usize; 6];
         let mut n = 0usize;
         let mut rises = Vec::new();
         let mut excluded = Vec::new();
-        for r in refs {
+        for (r, &in_common) in refs.iter().zip(&common) {
             let Some(row) = per_view.get(&r.name) else { continue };
             for (j, s) in SPPS.iter().enumerate().filter(|(j, _)| row[*j].is_finite()) {
                 writeln!(
@@ -197,13 +205,15 @@ fn report(
                     r.error.map_or(String::new(), |e| format!("{e}"))
                 )?;
             }
-            let ok = matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
-            if !ok {
+            if !good_for(r, row) {
                 excluded.push(match r.error {
                     Some(e) => format!("{} (reference error {e:.2e} against {:.2e} at 4 spp)", r.name, row[2]),
                     None => format!("{} (no ground truth: run `cargo xtask ground-truth`)", r.name),
                 });
                 continue;
+            }
+            if !in_common {
+                continue; // too noisy a reference for another row
             }
             n += 1;
             for j in (0..6).filter(|&j| row[j].is_finite()) {

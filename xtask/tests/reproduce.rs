@@ -142,10 +142,11 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     Dataset::new(&data, DatasetProfile::tiny()).unwrap().build(Shard::ALL, &|_| {}).unwrap();
     Models::write_untrained(&models, 1).unwrap();
     let denoiser = models.join("denoiser-uniform.safetensors");
+    let none = root.join("none.csv");
     let headroom = |extra: &[&str]| {
         let spec = format!("untrained={}", s(&denoiser));
         let mut a = vec!["headroom", "--profile", "tiny", "--data", s(&data), "--out", s(&out), "--denoiser", &spec];
-        a.extend_from_slice(&["--outside", s(&root.join("none.csv"))]);
+        a.extend_from_slice(&["--outside", s(&none)]);
         a.extend_from_slice(extra);
         xtask(&a)
     };
