@@ -87,7 +87,16 @@ pub fn run(args: GroundTruthArgs) -> anyhow::Result<()> {
         let store = dataset.load_view(view)?;
         let dir = dataset.view_dir(view);
         let input = denoiser.denoise(uniform_input(&store, 4)?)?;
-        let mut gt = GroundTruth::load(&dir, &store)?;
+        let mut gt = match GroundTruth::load(&dir, &store) {
+            Err(dasr_simulator::SimulatorError::Mismatch { path, message }) => {
+                // made for an older store of this view: start again from this store
+                tracing::warn!("{}: {message}; refining it again from this store", path.display());
+                let stale = GroundTruth::dir(&dir);
+                std::fs::remove_dir_all(&stale).with_context(|| format!("removing {}", stale.display()))?;
+                None
+            }
+            other => other?,
+        };
         let mut prepared: Option<PreparedScene> = None;
         loop {
             let status = gt.as_ref().map(|g| {

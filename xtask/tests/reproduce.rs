@@ -169,6 +169,26 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     let table = |t: &str| t.lines().filter(|l| l.starts_with("| proc-")).map(String::from).collect::<Vec<_>>();
     assert_eq!(table(&first), table(&String::from_utf8_lossy(&again.stdout)));
 
+    // A ground truth made for another store of the view is replaced, not used.
+    let gt_dir = std::fs::read_dir(
+        data.join(std::fs::read_dir(&data).unwrap().next().unwrap().unwrap().file_name()).join("test"),
+    )
+    .unwrap()
+    .next()
+    .unwrap()
+    .unwrap()
+    .path()
+    .join("ground-truth");
+    let manifest = gt_dir.join("manifest.json");
+    let json = std::fs::read_to_string(&manifest).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&json).unwrap();
+    m["config_key"] = "another-store".into();
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    let o = xtask(&a);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("refining it again"), "{}", text(&o));
+    assert_eq!(table(&first), table(&String::from_utf8_lossy(&o.stdout)), "the same ground truth again");
+
     let o = headroom(&["--export", s(&export)]);
     assert!(o.status.success(), "{}", text(&o));
     let csv = std::fs::read_to_string(out.join("headroom.csv")).unwrap();

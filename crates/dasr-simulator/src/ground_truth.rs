@@ -159,7 +159,7 @@ impl GroundTruth {
                 path,
                 message: format!(
                     "ground truth made for store key {} ({} reference spp), the view's store is {} ({}); \
-                     run `cargo xtask ground-truth` again",
+                     `cargo xtask ground-truth` replaces it",
                     manifest.config_key,
                     manifest.reference_spp,
                     store.manifest.config_key,
