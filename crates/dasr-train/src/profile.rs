@@ -122,8 +122,11 @@ mod defaults {
 }
 
 impl TrainProfile {
-    /// Sized for the 2-core machine: CPU widths, 64-pixel patches, batch 6, about an
-    /// hour in all when nothing else runs (measured in a fresh clone's `--retrain`: stage 1
+    /// Sized for the 2-core machine: CPU widths with the kernel-predicting denoiser
+    /// (`ArchitectureChoice::CpuKernel`; its stage 1 on maps of 1–32 spp took 1 947 s beside
+    /// a ground-truth render, and at iteration 500 validated at 0.0779, where the direct
+    /// network of earlier runs needed all 10 000 for 0.0721), 64-pixel patches, batch 6.
+    /// The earlier direct-prediction default took about an hour in all when nothing else ran (measured in a fresh clone's `--retrain`: stage 1
     /// 16 minutes, stage 2 11, stage 3 18, each baseline denoiser 5–6; about 95 minutes
     /// beside other jobs). Stage 1 gets the most
     /// iterations (the denoiser has the most to learn). Stage 2 runs the paper's 5 000.
