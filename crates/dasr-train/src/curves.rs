@@ -1,5 +1,6 @@
 //! Loss curves: the run's history as CSV (one row per record) and as a PNG with one panel
-//! per phase, training and validation loss on a log scale.
+//! per phase, training and validation loss on a linear scale with labelled ticks (plotters
+//! labels a log axis only at powers of ten, and a phase's losses span far less than a decade).
 
 use std::path::Path;
 
@@ -79,7 +80,7 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
                 .margin(8)
                 .x_label_area_size(32)
                 .y_label_area_size(60)
-                .build_cartesian_2d(0u64..xmax, (lo..hi).log_scale())
+                .build_cartesian_2d(0u64..xmax, lo..hi)
                 .map_err(|e| fail(e.to_string()))?;
             chart
                 .configure_mesh()
