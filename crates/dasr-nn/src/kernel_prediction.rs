@@ -333,10 +333,10 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
         })
         .collect();
     let mut out = Vec::with_capacity(n * 3 * hw);
-    for f in &per {
-        out.extend_from_slice(&f.out);
+    let mut per = per;
+    for f in &mut per {
+        out.extend_from_slice(&std::mem::take(&mut f.out)); // the backward keeps the rest
     }
-    let per: Vec<Fwd> = per.into_iter().map(|f| Fwd { out: Vec::new(), ..f }).collect();
     let wants = merged_cells(&[&hg, &rg, &cg]);
     let has_coarse = cd.is_some();
     drop(hd);
@@ -384,8 +384,13 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                     for x in 0..w {
                         let p = y * w + x;
                         let mut dot = 0.0f32;
+                        let interior = y >= rad && y + rad < h && x >= rad && x + rad < w;
                         for t in 0..taps {
-                            let q = neighbour(y, x, t, size, h, w);
+                            let q = if interior {
+                                (p as isize + offsets[t]) as usize
+                            } else {
+                                neighbour(y, x, t, size, h, w)
+                            };
                             let wv = f.w[t * hw + p];
                             let mut dw = 0.0f32;
                             for c in 0..3 {
