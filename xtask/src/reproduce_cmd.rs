@@ -182,21 +182,49 @@ impl EvalContext {
     }
 }
 
+/// A cached per-view result: the key it was computed under and the CRC-32 of the
+/// result's exact JSON text, so a damaged entry is recomputed rather than trusted.
 #[derive(Serialize, Deserialize)]
-struct Cached<T> {
+struct Cached<R> {
     key: String,
-    result: T,
+    checksum: String,
+    result: R,
 }
 
+fn checksum(text: &str) -> String {
+    format!("crc32:{:08x}", crc32fast::hash(text.as_bytes()))
+}
+
+/// The cached result at `path` if it was computed under `key` and is intact; a damaged
+/// entry is reported (naming the file) and treated as absent.
 fn read_cached<T: for<'de> Deserialize<'de>>(path: &Path, key: &str) -> Option<T> {
     let text = std::fs::read_to_string(path).ok()?;
-    let c: Cached<T> = serde_json::from_str(&text).ok()?;
-    (c.key == key).then_some(c.result)
+    let damaged = |why: String| {
+        eprintln!("warning: {}: damaged cache entry ({why}); evaluating it again", path.display());
+    };
+    let c: Cached<Box<serde_json::value::RawValue>> = match serde_json::from_str(&text) {
+        Ok(c) => c,
+        Err(e) => {
+            damaged(e.to_string());
+            return None;
+        }
+    };
+    if c.key != key {
+        return None;
+    }
+    let found = checksum(c.result.get());
+    if found != c.checksum {
+        damaged(format!("result checksum {found}, recorded {}", c.checksum));
+        return None;
+    }
+    serde_json::from_str(c.result.get()).map_err(|e| damaged(e.to_string())).ok()
 }
 
 fn write_cached<T: Serialize>(path: &Path, key: &str, result: T) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(&Cached { key: key.to_string(), result })?;
-    write_text(path, &text)?;
+    let result = serde_json::to_string_pretty(&result)?;
+    let checksum = checksum(&result);
+    let result = serde_json::value::RawValue::from_string(result)?;
+    write_text(path, &serde_json::to_string_pretty(&Cached { key: key.to_string(), checksum, result })?)?;
     Ok(())
 }
 

@@ -11,13 +11,7 @@ use crate::view::ViewResult;
 
 /// Writes text to `path` through a temporary file and a rename.
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
-    }
-    dasr_render::output::write_atomically(path, |tmp| {
-        std::fs::write(tmp, text).map_err(|e| dasr_render::RenderError::Io { path: tmp.into(), source: e })
-    })?;
-    Ok(())
+    dasr_io::write_atomically(path, text.as_bytes()).map_err(|e| EvalError::io(e.path, e.source))
 }
 
 /// What the report says about how it was made.

@@ -130,15 +130,41 @@ pub fn save_weights<A: Architecture>(
         "layout".to_string(),
         "conv weights OIHW float32; NCHW activations; last conv `output` has no activation".to_string(),
     );
-    let bytes = ::safetensors::serialize(views, &Some(meta))
-        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let io = |e| NnError::Io { path: path.into(), source: e };
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, &bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
+    let bytes = serialize_canonical(views, meta).map_err(|message| NnError::Format { path: path.into(), message })?;
+    dasr_io::write_atomically(path, &bytes).map_err(|e| NnError::Io { path: e.path, source: e.source })
+}
+
+/// `safetensors::serialize` with a reproducible header: the crate writes the metadata in
+/// `HashMap` order, which changes from process to process, so the same networks would give
+/// different bytes. The header is rewritten with every key sorted (same length, so the
+/// data offsets stand; padded with spaces as the format allows if serde_json differs).
+pub fn serialize_canonical<'a>(
+    views: Vec<(String, ::safetensors::tensor::TensorView<'a>)>,
+    meta: HashMap<String, String>,
+) -> std::result::Result<Vec<u8>, String> {
+    let bytes = ::safetensors::serialize(views, &Some(meta)).map_err(|e| e.to_string())?;
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8-byte length")) as usize;
+    let header: std::collections::BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
+    let sorted: std::collections::BTreeMap<&String, serde_json::Value> = header
+        .iter()
+        .map(|(k, v)| {
+            let v = match v.as_object() {
+                Some(o) => serde_json::to_value(o.iter().collect::<std::collections::BTreeMap<_, _>>())
+                    .expect("a JSON object re-serialises"),
+                None => v.clone(),
+            };
+            (k, v)
+        })
+        .collect();
+    let mut text = serde_json::to_vec(&sorted).map_err(|e| e.to_string())?;
+    if text.len() > n {
+        return Err(format!("canonical header is {} bytes, the crate's {n}", text.len()));
+    }
+    text.resize(n, b' ');
+    let mut out = bytes;
+    out[8..8 + n].copy_from_slice(&text);
+    Ok(out)
 }
 
 mod erased {

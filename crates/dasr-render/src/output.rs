@@ -20,7 +20,7 @@
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use exr::prelude::*;
 use glam::Vec3;
@@ -74,23 +74,10 @@ impl ExrImage {
     }
 }
 
-/// A temporary path beside `path`, unique to this process.
-pub(crate) fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
-/// Writes with `write` into a temporary file, then renames it over `path`.
+/// Writes with `write` into a temporary file beside `path`, then renames it over `path`
+/// ([`dasr_io::write_atomically_with`]).
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| RenderError::io(dir, e))?;
-    }
-    let tmp = temp_path(path);
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| RenderError::io(path, e)));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    dasr_io::write_atomically_with(path, write, |e| RenderError::io(e.path, e.source))
 }
 
 /// Writes named f32 channels of a `width` x `height` image as one-part EXR.

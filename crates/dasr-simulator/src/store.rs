@@ -180,14 +180,10 @@ pub(crate) fn decode_plane(
     Ok(PlanarImage { width: w, height: h, data })
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename.
+/// Writes `bytes` to `path` atomically ([`dasr_io::write_atomically`]: a temporary file,
+/// flushed, renamed over `path`).
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    fs::write(&tmp, bytes).map_err(|e| SimulatorError::io(&tmp, e))?;
-    fs::rename(&tmp, path).map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        SimulatorError::io(path, e)
-    })
+    dasr_io::write_atomically(path, bytes).map_err(|e| SimulatorError::io(e.path, e.source))
 }
 
 impl PowerOfTwoRenders {

@@ -145,18 +145,13 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
     let lr: HashMap<&str, AdamConfig> =
         networks.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.as_str(), a.cfg))).collect();
     meta.insert("adam".to_string(), serde_json::to_string(&lr).map_err(|e| err(e.to_string()))?);
-    let bytes = safetensors::serialize(views, &Some(meta)).map_err(|e| err(e.to_string()))?;
+    let bytes = dasr_nn::weights::serialize_canonical(views, meta).map_err(err)?;
     write_atomically(path, &bytes)
 }
 
-/// Writes `bytes` through a temporary file in the same directory and a rename (the
-/// simulator's [`dasr_simulator::store::write_atomically`]), creating the directory.
+/// Writes `bytes` atomically ([`dasr_io::write_atomically`]), creating the directory.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-    }
-    dasr_simulator::store::write_atomically(path, bytes)
-        .map_err(|e| TrainError::Checkpoint { path: path.into(), message: e.to_string() })
+    dasr_io::write_atomically(path, bytes).map_err(|e| TrainError::Io { path: e.path, source: e.source })
 }
 
 /// Reads a checkpoint: its state and networks (by name), after verifying the checksum of

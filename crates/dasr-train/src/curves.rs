@@ -60,10 +60,9 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
     }
     let cols = phases.len().min(3);
     let rows = phases.len().div_ceil(cols);
-    let tmp = path.with_extension(format!("tmp{}.png", std::process::id()));
     let fail = |e: String| TrainError::Plot { path: path.into(), message: e };
-    {
-        let root = BitMapBackend::new(&tmp, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+    let draw = |tmp: &Path| {
+        let root = BitMapBackend::new(tmp, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
         let panels = root.split_evenly((rows, cols));
         for (panel, phase) in panels.iter().zip(&phases) {
@@ -134,7 +133,7 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
                 .draw()
                 .map_err(|e| fail(e.to_string()))?;
         }
-        root.present().map_err(|e| fail(e.to_string()))?;
-    }
-    std::fs::rename(&tmp, path).map_err(crate::error::io(path))
+        root.present().map_err(|e| fail(e.to_string()))
+    };
+    dasr_io::write_atomically_with(path, draw, |e| TrainError::Io { path: e.path, source: e.source })
 }
