@@ -25,6 +25,9 @@ impl AdamConfig {
     }
 }
 
+/// Steps before [`Adam::step_scaled`] clips: the running norm needs some history.
+pub const CLIP_WARMUP: u64 = 100;
+
 /// The optimiser state of one network.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
@@ -47,22 +50,43 @@ impl Adam {
     /// One update of `params` with gradient `grad` (same length; the caller has checked
     /// that every value is finite).
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        self.step_scaled(params, grad, 1.0, None);
+    }
+
+    /// [`Adam::step`] at `lr_scale` times the learning rate, with the gradient first scaled
+    /// down, if `clip` is given, to at most `clip` times the running RMS gradient norm
+    /// (the root of the sum of the bias-corrected second moment), once [`CLIP_WARMUP`]
+    /// steps have made that estimate meaningful. A single outlier batch (a firefly
+    /// patch) then moves the weights no further than an ordinary one: without it, one
+    /// such step in stage 1 raised the validation loss from 0.058 to 0.248. Returns true
+    /// when the gradient was clipped.
+    pub fn step_scaled(&mut self, params: &mut [f32], grad: &[f32], lr_scale: f64, clip: Option<f64>) -> bool {
         assert_eq!(params.len(), grad.len(), "Adam: gradient length");
         assert_eq!(params.len(), self.m.len(), "Adam: parameter count");
-        self.t += 1;
         let c = self.cfg;
+        let mut scale = 1.0f32;
+        if let Some(k) = clip.filter(|_| self.t >= CLIP_WARMUP) {
+            let bc2 = 1.0 - c.beta2.powi(self.t as i32);
+            let running: f64 = self.v.iter().map(|&v| v as f64).sum::<f64>() / bc2;
+            let norm: f64 = grad.iter().map(|&g| (g as f64) * (g as f64)).sum();
+            if norm > k * k * running && norm > 0.0 {
+                scale = (k * (running / norm).sqrt()) as f32;
+            }
+        }
+        self.t += 1;
         let (b1, b2) = (c.beta1 as f32, c.beta2 as f32);
         let bc1 = 1.0 - c.beta1.powi(self.t as i32) as f32;
         let bc2 = 1.0 - c.beta2.powi(self.t as i32) as f32;
-        let (lr, eps) = (c.lr as f32, c.eps as f32);
+        let (lr, eps) = ((c.lr * lr_scale) as f32, c.eps as f32);
         for i in 0..params.len() {
-            let g = grad[i];
+            let g = grad[i] * scale;
             self.m[i] = self.m[i] * b1 + g * (1.0 - b1);
             self.v[i] = self.v[i] * b2 + g * g * (1.0 - b2);
             let mh = self.m[i] / bc1;
             let vh = self.v[i] / bc2;
             params[i] -= lr * mh / (vh.sqrt() + eps);
         }
+        scale < 1.0
     }
 }
 
@@ -92,5 +116,35 @@ mod tests {
         let q = a.params.as_vec();
         let worst = p.iter().zip(&q).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         assert!(worst < 1e-6, "largest difference {worst}");
+    }
+
+    /// After the warm-up, a gradient 100x the usual size moves the weights as far as
+    /// one `clip` times the usual size would; ordinary gradients are untouched, and
+    /// `lr_scale` scales the step.
+    #[test]
+    fn clipping_bounds_an_outlier_step_to_the_running_norm() {
+        let n = 8;
+        let usual: Vec<f32> = (0..n).map(|i| if i % 2 == 0 { 0.1 } else { -0.1 }).collect();
+        let mut a = Adam::new(n, super::AdamConfig::with_lr(1e-2));
+        let mut p = vec![0.0f32; n];
+        for _ in 0..CLIP_WARMUP {
+            assert!(!a.step_scaled(&mut p, &usual, 1.0, Some(3.0)));
+        }
+        let (mut clipped, mut reference) = (a.clone(), a.clone());
+        let (mut pc, mut pr) = (p.clone(), p.clone());
+        let outlier: Vec<f32> = usual.iter().map(|g| g * 100.0).collect();
+        assert!(clipped.step_scaled(&mut pc, &outlier, 1.0, Some(3.0)));
+        let three: Vec<f32> = usual.iter().map(|g| g * 3.0).collect();
+        reference.step_scaled(&mut pr, &three, 1.0, None);
+        let worst = pc.iter().zip(&pr).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "clipped step differs from a 3x step by {worst}");
+        // an ordinary gradient is not clipped; half the learning rate, half the step
+        let (mut h, mut f) = (a.clone(), a.clone());
+        let (mut ph, mut pf) = (p.clone(), p.clone());
+        assert!(!h.step_scaled(&mut ph, &usual, 0.5, Some(3.0)));
+        f.step_scaled(&mut pf, &usual, 1.0, Some(3.0));
+        for i in 0..n {
+            assert!(((ph[i] - p[i]) * 2.0 - (pf[i] - p[i])).abs() < 1e-6, "{} {}", ph[i] - p[i], pf[i] - p[i]);
+        }
     }
 }

@@ -98,6 +98,14 @@ pub struct TrainProfile {
     /// Validation stays at 1 + `average_additional`.
     #[serde(default)]
     pub stage1_spp: Option<[f64; 2]>,
+    /// Stage 1's learning rate falls along a cosine from `learning_rate` at the start to
+    /// this fraction of it at the last iteration; `None`: constant (the paper).
+    #[serde(default)]
+    pub stage1_lr_floor: Option<f64>,
+    /// Every network's gradient is scaled down to at most this many times its running
+    /// RMS norm before the update (`Adam::step_scaled`); `None`: no clipping.
+    #[serde(default)]
+    pub gradient_clip: Option<f64>,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -126,6 +134,14 @@ impl TrainProfile {
     /// (`ArchitectureChoice::CpuKernel`; its stage 1 on maps of 1–32 spp took 1 947 s beside
     /// a ground-truth render, and at iteration 500 validated at 0.0779, where the direct
     /// network of earlier runs needed all 10 000 for 0.0721), 64-pixel patches, batch 6.
+    ///
+    /// Stage 1 runs 40 000 iterations with a cosine learning rate (1e-3 down to 5e-5) and
+    /// gradients clipped at 4x their running norm. The previous kernel run (10 000 at a
+    /// constant 1e-3, no clipping) was still improving (validation 0.0597 at 5 000, 0.0576
+    /// at 9 000) when one step at 9 450 threw it to 0.248; it ended at 0.119 and the
+    /// selection kept iteration 9 000. About 2.5 hours of 2-core training: resumable
+    /// across sessions like every phase.
+    ///
     /// The earlier direct-prediction default took about an hour in all when nothing else ran (measured in a fresh clone's `--retrain`: stage 1
     /// 16 minutes, stage 2 11, stage 3 18, each baseline denoiser 5–6; about 95 minutes
     /// beside other jobs). Stage 1 gets the most
@@ -159,7 +175,7 @@ impl TrainProfile {
             patch: 64,
             batch: 6,
             learning_rate: 1e-3,
-            stage1_iterations: 10_000,
+            stage1_iterations: 40_000,
             stage2_iterations: 5_000,
             stage3_iterations: 10_000,
             baseline_iterations: 5_000,
@@ -174,6 +190,8 @@ impl TrainProfile {
             firefly_clip: Some(2.0),
             finetune_learning_rate: 1e-4,
             stage1_spp: Some([1.0, 32.0]),
+            stage1_lr_floor: Some(0.05),
+            gradient_clip: Some(4.0),
         }
     }
 
@@ -274,6 +292,12 @@ impl TrainProfile {
         if !(self.average_additional.is_finite() && self.average_additional >= 0.0) {
             return bad(format!("average additional samples {} must be finite and >= 0", self.average_additional));
         }
+        if self.stage1_lr_floor.is_some_and(|f| !(f.is_finite() && f > 0.0 && f <= 1.0)) {
+            return bad(format!("stage-1 learning-rate floor {:?} must be in (0, 1]", self.stage1_lr_floor));
+        }
+        if self.gradient_clip.is_some_and(|k| !(k.is_finite() && k >= 1.0)) {
+            return bad(format!("gradient clip {:?} must be finite and >= 1", self.gradient_clip));
+        }
         if let Some([lo, hi]) = self.stage1_spp {
             if !(lo.is_finite() && hi.is_finite() && lo >= 1.0 && hi >= lo) {
                 return bad(format!("stage-1 spp range [{lo}, {hi}] must be finite with 1 <= low <= high"));
@@ -309,6 +333,8 @@ mod tests {
             TrainProfile { firefly_clip: None, ..p.clone() },
             TrainProfile { patch: 32, ..p.clone() },
             TrainProfile { stage1_spp: None, ..p.clone() },
+            TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
+            TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { architecture: ArchitectureChoice::Cpu, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),

@@ -679,14 +679,30 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Ok(self.apply(k, value, &g))
     }
 
+    /// The learning rate's factor at the current iteration: stage 1's cosine from 1 down
+    /// to [`TrainProfile::stage1_lr_floor`] over the phase's iterations, 1 elsewhere.
+    fn lr_scale(&self) -> f64 {
+        match (self.state.phase.as_deref(), self.profile.stage1_lr_floor) {
+            (Some("stage1-denoiser"), Some(floor)) => {
+                let n = self.profile.stage1_iterations.max(1) as f64;
+                let x = (self.state.iteration as f64 / n).min(1.0);
+                floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+            _ => 1.0,
+        }
+    }
+
     /// Applies a step to live network `k` when loss and gradient are finite.
     fn apply(&mut self, k: usize, value: f64, grad: &[f32]) -> Option<f64> {
         if !value.is_finite() || !finite(grad) {
             return None;
         }
+        let (lr_scale, clip) = (self.lr_scale(), self.profile.gradient_clip);
         let net = &mut self.nets[k];
         let mut p = net.params.clone();
-        net.adam.as_mut().expect("live network").step(&mut p, grad);
+        if net.adam.as_mut().expect("live network").step_scaled(&mut p, grad, lr_scale, clip) {
+            tracing::debug!("{} step {}: gradient clipped", net.name, self.state.iteration);
+        }
         if !finite(&p) {
             return None; // an update that would poison the weights is rolled back
         }
