@@ -1,11 +1,13 @@
 //! Property tests: random and mutated OBJ, MTL and scene-TOML text never
-//! makes the loaders panic, and whatever they accept is a valid scene.
+//! makes the loaders panic, and whatever they accept is a valid scene (and a scene file
+//! that prepares renders finite buffers).
 //! Inputs are written to temporary files, as users would give them.
 
 mod scene_support;
 
 use dasr_render::obj::load_obj;
 use dasr_render::scene_file::load_scene_file;
+use dasr_render::{PreparedScene, RenderSettings, Renderer};
 use proptest::prelude::*;
 use scene_support::{png_bytes, scenes_dir, TempDir};
 
@@ -145,13 +147,23 @@ fn check_obj(obj: &[u8], mtl: &[u8]) {
     }
 }
 
+/// An accepted scene either fails to prepare with an error or renders finite buffers (a
+/// tiny image, 1 spp: non-finite samples are counted, never summed).
+fn renders_finite(scene: &dasr_render::Scene) {
+    let Ok(prepared) = PreparedScene::new(scene) else { return };
+    let r = Renderer::new(&prepared, RenderSettings::new(6, 4).max_depth(3)).render_uniform(1).unwrap();
+    let finite3 = |v: &[glam::Vec3]| v.iter().all(|c| c.is_finite());
+    assert!(finite3(&r.color_sum) && finite3(&r.color_sq_sum) && finite3(&r.albedo_sum) && finite3(&r.normal_sum));
+    assert!(r.depth_sum.iter().chain(&r.visibility_sum).all(|v| v.is_finite()));
+}
+
 fn cornell_text() -> String {
     std::fs::read_to_string(scenes_dir().join("cornell_box.toml")).unwrap()
 }
 
-/// 96 cases per property, or `DASR_PROPTEST_CASES` for a longer soak.
+/// 1 000 cases per property (about 13 s for all four), or `DASR_PROPTEST_CASES`.
 fn cases() -> u32 {
-    std::env::var("DASR_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(96)
+    std::env::var("DASR_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(1000)
 }
 
 proptest! {
@@ -173,6 +185,7 @@ proptest! {
         let path = dir.write("scene.toml", mutate(&cornell_text(), &muts));
         if let Ok(scene) = load_scene_file(&path) {
             scene.validate().unwrap();
+            renders_finite(&scene);
         }
     }
 
@@ -194,6 +207,7 @@ proptest! {
         let path = dir.write("scene.toml", text);
         if let Ok(scene) = load_scene_file(&path) {
             scene.validate().unwrap();
+            renders_finite(&scene);
         }
     }
 }
