@@ -17,8 +17,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 use dasr_eval::figures::{line_plot, Series};
-use dasr_eval::metrics::rmse;
+use dasr_eval::metrics::{rmse, rmse_map};
 use dasr_eval::models::AnyDenoiser;
+use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
 use dasr_eval::RgbImage;
 use dasr_render::output::write_exr_channels;
@@ -98,8 +99,8 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         let net = AnyDenoiser::load(Path::new(path), &dev).with_context(|| format!("loading the denoiser {path}"))?;
         denoisers.push((label.to_string(), net));
     }
-    // rmse[denoiser label][view][spp index]
-    let mut scores: BTreeMap<String, BTreeMap<String, [f64; 6]>> = BTreeMap::new();
+    // rmse[denoiser label][view] = (per spp, per spp the tiles' mean errors)
+    let mut scores: Scores = BTreeMap::new();
     let mut refs = Vec::new();
     for view in &views {
         let store = dataset.load_view(view)?;
@@ -123,14 +124,17 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         }
         for (label, net) in &denoisers {
             let mut row = [f64::NAN; 6];
+            let mut tiles = vec![Vec::new(); 6];
             // counts above the store's largest level stay NaN (shown as –)
             for (k, s) in SPPS.iter().enumerate() {
                 if let Ok(input) = uniform_input(&store, *s) {
-                    row[k] = rmse(&net.denoise(input)?, &rgb_ref)?;
+                    let denoised = net.denoise(input)?;
+                    row[k] = rmse(&denoised, &rgb_ref)?;
+                    tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
                 }
             }
             println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
-            scores.entry(label.clone()).or_default().insert(view.name.clone(), row);
+            scores.entry(label.clone()).or_default().insert(view.name.clone(), (row, tiles));
         }
         refs.push(ViewReference { name: view.name.clone(), error, spp });
     }
@@ -148,17 +152,47 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             if !refs.iter().any(|r| r.name == f[0]) {
                 continue; // a view outside this run (e.g. --limit)
             }
-            scores.entry(f[1].to_string()).or_default().entry(f[0].to_string()).or_insert([f64::NAN; 6])[k] = value;
+            let entry = scores.entry(f[1].to_string()).or_default().entry(f[0].to_string());
+            entry.or_insert_with(|| ([f64::NAN; 6], vec![Vec::new(); 6])).0[k] = value;
         }
     }
     report(&args, &refs, &scores)
 }
 
-fn report(
-    args: &HeadroomArgs,
-    refs: &[ViewReference],
-    scores: &BTreeMap<String, BTreeMap<String, [f64; 6]>>,
-) -> anyhow::Result<()> {
+/// Per denoiser label, per view: the rMSE at each of [`SPPS`], and at each the mean
+/// error of every tile (empty for outside scores, which come without images).
+type Scores = BTreeMap<String, BTreeMap<String, ([f64; 6], Vec<Vec<f64>>)>>;
+
+/// The mean of a per-pixel error map over square tiles of the largest side of 16, 8, 4, 2
+/// or 1 that divides both dimensions (equal tiles, so the tiles' mean is the image's).
+fn tile_means(map: &[f32], width: u32, height: u32) -> Vec<f64> {
+    let (w, h) = (width as usize, height as usize);
+    let t = [16, 8, 4, 2, 1].into_iter().find(|t| w % t == 0 && h % t == 0).expect("1 divides");
+    let mut out = Vec::with_capacity((w / t) * (h / t));
+    for ty in 0..h / t {
+        for tx in 0..w / t {
+            let s: f64 = (0..t)
+                .flat_map(|y| (0..t).map(move |x| (y, x)))
+                .map(|(y, x)| map[(ty * t + y) * w + tx * t + x] as f64)
+                .sum();
+            out.push(s / (t * t) as f64);
+        }
+    }
+    out
+}
+
+/// Whether doubling from index `j - 1` to `j` raised the error: `Some(true)` when the
+/// rise is beyond the 95 % interval of a paired bootstrap over the tiles, `Some(false)`
+/// when it is within it or there is no rise, `None` without tiles (outside scores).
+fn doubling_rises(row: &[f64; 6], tiles: &[Vec<f64>], j: usize) -> Option<bool> {
+    let (a, b) = (&tiles[j], &tiles[j - 1]);
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    Some(row[j] > row[j - 1] && PairedComparison::new(a, b).is_some_and(|c| c.ci_low > 1.0))
+}
+
+fn report(args: &HeadroomArgs, refs: &[ViewReference], scores: &Scores) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut csv = String::from("view,denoiser,spp,rmse,reference_spp,reference_error\n");
     let mut md = String::new();
@@ -168,7 +202,9 @@ fn report(
         "`cargo xtask headroom` on {} test views; inputs are the stores' uniform renders (alternative 0), \
          the reference each view's ground truth. Every row is a mean rMSE over the same views: those whose \
          reference error is at most {REFERENCE_FRACTION} of every denoiser's 4-spp error (the count is in \
-         the last column). A doubling that raises a view's error is counted as measured, without an interval.\n",
+         the last column). A doubling counts as raising a view's error when the rise is beyond the 95 % \
+         interval of a paired bootstrap over the view's 16x16-pixel tiles (for outside denoisers, scored \
+         without images, every measured rise counts).\n",
         refs.len()
     )?;
     let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp")).collect();
@@ -185,16 +221,17 @@ fn report(
     let good_for = |r: &ViewReference, row: &[f64; 6]| matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
     let common: Vec<bool> = refs
         .iter()
-        .map(|r| scores.values().all(|per_view| per_view.get(&r.name).is_some_and(|row| good_for(r, row))))
+        .map(|r| scores.values().all(|per_view| per_view.get(&r.name).is_some_and(|(row, _)| good_for(r, row))))
         .collect();
     for (k, (label, per_view)) in scores.iter().enumerate() {
         let mut sums = [0.0f64; 6];
         let mut counts = [0usize; 6];
         let mut n = 0usize;
         let mut rises = Vec::new();
+        let mut within = 0usize;
         let mut excluded = Vec::new();
         for (r, &in_common) in refs.iter().zip(&common) {
-            let Some(row) = per_view.get(&r.name) else { continue };
+            let Some((row, tiles)) = per_view.get(&r.name) else { continue };
             for (j, s) in SPPS.iter().enumerate().filter(|(j, _)| row[*j].is_finite()) {
                 writeln!(
                     csv,
@@ -221,8 +258,14 @@ fn report(
                 counts[j] += 1;
             }
             for j in 1..6 {
-                if row[j].is_finite() && row[j - 1].is_finite() && row[j] > row[j - 1] {
+                if !(row[j].is_finite() && row[j - 1].is_finite()) {
+                    continue;
+                }
+                let rises_here = doubling_rises(row, tiles, j).unwrap_or(row[j] > row[j - 1]);
+                if rises_here {
                     rises.push(format!("{} {}->{}", r.name, SPPS[j - 1], SPPS[j]));
+                } else if row[j] > row[j - 1] {
+                    within += 1;
                 }
             }
         }
@@ -240,6 +283,9 @@ fn report(
         )?;
         if !rises.is_empty() {
             excluded_notes.push(format!("- {label}: the error rises at {}", rises.join(", ")));
+        }
+        if within > 0 {
+            excluded_notes.push(format!("- {label}: {within} more measured rises are within their interval"));
         }
         if !excluded.is_empty() {
             excluded_notes.push(format!("- {label}: left out: {}", excluded.join("; ")));
@@ -273,4 +319,48 @@ fn report(
     println!("{md}");
     println!("wrote {}", args.out.join("headroom.md").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_average_to_the_image_mean_and_follow_its_layout() {
+        // 32 x 16: two 16-pixel tiles, left 1.0, right 3.0
+        let map: Vec<f32> = (0..32 * 16).map(|i| if i % 32 < 16 { 1.0 } else { 3.0 }).collect();
+        assert_eq!(tile_means(&map, 32, 16), vec![1.0, 3.0]);
+        // 12 x 8 has no 16- or 8-pixel tiles: 4-pixel ones
+        assert_eq!(tile_means(&vec![2.0; 96], 12, 8).len(), 6);
+    }
+
+    #[test]
+    fn a_rise_counts_only_beyond_its_bootstrap_interval() {
+        // independent tile errors spread +-25 % around `level` (a fixed LCG per seed)
+        let noisy = |seed: u64, level: f64| -> Vec<f64> {
+            let mut x = seed;
+            (0..64)
+                .map(|_| {
+                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    level * (1.0 + 0.5 * ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5))
+                })
+                .collect()
+        };
+        let mean = |v: &Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+        let mut tiles = vec![Vec::new(); 6];
+        tiles[0] = noisy(1, 1.0);
+        // a 1 % rise of the mean, with independent tiles: within the tiles' spread
+        let other = noisy(2, 1.0);
+        let scale = 1.01 * mean(&tiles[0]) / mean(&other);
+        tiles[1] = other.iter().map(|v| v * scale).collect();
+        tiles[2] = noisy(3, 2.0); // doubled: beyond it
+        let mut row = [f64::NAN; 6];
+        for j in 0..3 {
+            row[j] = mean(&tiles[j]);
+        }
+        assert!(row[1] > row[0]);
+        assert_eq!(doubling_rises(&row, &tiles, 1), Some(false));
+        assert_eq!(doubling_rises(&row, &tiles, 2), Some(true));
+        assert_eq!(doubling_rises(&row, &tiles, 3), None, "no tiles: outside scores");
+    }
 }
