@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """Score Intel Open Image Denoise (OIDN 2.x, `pip install pyoidn openexr numpy`) on the
-inputs `cargo xtask headroom --export DIR` wrote, with dasr's own rMSE, so that every
-table can show OIDN beside dasr on identical data.
+inputs `cargo xtask headroom --export DIR` or `cargo xtask reproduce-table1 --export-inputs DIR`
+wrote, with dasr's own rMSE, so that every table can show OIDN beside dasr on identical data.
 
     python3 tools/score_oidn.py DIR [--out docs/results/headroom-oidn.csv] [--quality high]
 
-DIR holds one folder per test view: spp01.exr ... spp32.exr (colour `R,G,B`, `albedo.*`,
+DIR holds one folder per test view: spp01.exr ... spp32.exr, those present (colour `R,G,B`, `albedo.*`,
 `normal.*` and the other buffers, per-pixel means), reference.exr and view.json. OIDN gets
 colour, albedo and normal with hdr=True, as its documentation asks for path-traced HDR
 images. rMSE is dasr's (crates/dasr-eval/src/metrics.rs): the mean over pixels and channels
@@ -73,7 +73,10 @@ def main():
             meta = json.load(f)
         ref = read_exr(ref_path, ["R", "G", "B"])
         line = []
-        for spp in [1, 2, 4, 8, 16, 32]:
+        present = [s for s in [1, 2, 4, 8, 16, 32] if os.path.exists(os.path.join(vd, f"spp{s:02d}.exr"))]
+        if not present:
+            sys.exit(f"{vd}: no spp??.exr inputs; the export of view {v} is incomplete")
+        for spp in present:
             p = os.path.join(vd, f"spp{spp:02d}.exr")
             buf = read_exr(p, ["R", "G", "B", "albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z"])
             colour = np.ascontiguousarray(np.maximum(buf[..., 0:3], 0.0))

@@ -68,7 +68,7 @@ pub struct HeadroomArgs {
     pub limit: Option<usize>,
 }
 
-fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
+pub(crate) fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
     names.iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
 }
 

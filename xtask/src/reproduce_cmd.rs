@@ -5,6 +5,7 @@
 //! so an interrupted run resumes where it stopped and a finished one only redraws. Test views
 //! missing from the dataset are rendered first (resumably, as `cargo xtask dataset` does).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -19,6 +20,7 @@ use dasr_eval::view::{eval_seed, evaluate_view, ViewImages, ViewResult};
 use dasr_eval::{Method, MethodConfig, Models, RgbImage, Table1};
 use dasr_render::{PreparedScene, RenderSettings, Renderer};
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split, ViewPlan};
+use dasr_simulator::PlanarImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -58,6 +60,48 @@ pub struct Table1Args {
     /// `cargo xtask train` for the profile), for a reproduction from nothing.
     #[arg(long)]
     pub retrain: bool,
+    /// Also write the Uniform method's exact 4-spp denoiser inputs of every test view (EXR,
+    /// every buffer, with the reference) under this directory, for an outside denoiser:
+    /// `python3 tools/score_oidn.py DIR --out <out>/table1-oidn.csv` scores OIDN on them.
+    #[arg(long)]
+    pub export_inputs: Option<PathBuf>,
+    /// Scores of outside denoisers on those inputs (`view,denoiser,spp,rmse`; the rows at
+    /// 4 spp are used), shown as rows of Table 1; default `<out>/table1-oidn.csv` if it exists.
+    #[arg(long)]
+    pub outside: Option<PathBuf>,
+}
+
+/// Writes a view's Uniform 4-spp input and its reference where `tools/score_oidn.py` reads
+/// them (`<dir>/<view>/spp04.exr`, `reference.exr`, `view.json`).
+fn export_inputs(dir: &Path, view: &str, seed: u64, reference: &RgbImage, uniform: &PlanarImage) -> anyhow::Result<()> {
+    use crate::headroom_cmd::{planar_channels, EXPORT_CHANNELS};
+    let vd = dir.join(view);
+    let (w, h) = (uniform.width, uniform.height);
+    let rgb = ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), reference.plane(c).to_vec())).collect();
+    dasr_render::output::write_exr_channels(&vd.join("reference.exr"), w, h, rgb)?;
+    dasr_render::output::write_exr_channels(&vd.join("spp04.exr"), w, h, planar_channels(uniform, &EXPORT_CHANNELS))?;
+    let meta =
+        serde_json::json!({ "view": view, "method": "Uniform", "evaluation_seed": seed, "reference_error": null });
+    write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
+    Ok(())
+}
+
+/// Outside scores at 4 spp by denoiser label, then view.
+fn read_outside(path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", path.display(), i + 1);
+        anyhow::ensure!(f.len() == 4, bad());
+        let spp: u32 = f[2].parse().with_context(bad)?;
+        let value: f64 = f[3].parse().with_context(bad)?;
+        anyhow::ensure!(value.is_finite() && value >= 0.0, "{}: rMSE must be finite and non-negative", bad());
+        if spp == 4 {
+            out.entry(f[1].to_string()).or_default().insert(f[0].to_string(), value);
+        }
+    }
+    Ok(out)
 }
 
 #[derive(Args)]
@@ -241,7 +285,7 @@ fn bar(n: usize, what: &str) -> ProgressBar {
 
 /// Evaluates (or reads from the cache) every view of `views`; the showcase views also keep
 /// their images for the figures.
-pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<Vec<ViewResult>> {
+pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Path>) -> anyhow::Result<Vec<ViewResult>> {
     let key = ctx.cache_key("table1")?;
     let dir = ctx.args.out.join("views");
     let pb = bar(views.len(), "views");
@@ -252,7 +296,8 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<V
         let path = dir.join(format!("{}.json", view.name));
         let images_dir = ctx.args.out.join("images").join(&view.name);
         let showcase = figure_views.contains(&view.name);
-        if let Some(r) = read_cached::<ViewResult>(&path, &key) {
+        let exported = export.is_none_or(|d| d.join(&view.name).join("view.json").is_file());
+        if let Some(r) = read_cached::<ViewResult>(&path, &key).filter(|_| exported) {
             if !showcase || ViewImages::load(&images_dir).is_ok() {
                 results.push(r);
                 pb.inc(1);
@@ -261,8 +306,13 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan]) -> anyhow::Result<V
         }
         let (reference, prepared, settings) = ctx.view_setup(view)?;
         let renderer = Renderer::new(&prepared, settings);
-        let (r, images) = evaluate_view(&view.name, &renderer, &ctx.models, &reference, &ctx.cfg, ctx.args.eq_max_spp)
-            .with_context(|| format!("evaluating {}", view.name))?;
+        let (r, images, inputs) =
+            evaluate_view(&view.name, &renderer, &ctx.models, &reference, &ctx.cfg, ctx.args.eq_max_spp)
+                .with_context(|| format!("evaluating {}", view.name))?;
+        if let Some(dir) = export {
+            let (_, uniform) = inputs.iter().find(|(m, _)| *m == Method::Uniform).expect("uniform is in ALL");
+            export_inputs(dir, &view.name, r.seed, &reference, uniform)?;
+        }
         if showcase {
             images.save(&images_dir)?;
         }
@@ -337,9 +387,27 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args.eval)?;
     let views = ctx.test_views();
     println!("Table 1: {} test views of {} with {}", views.len(), ctx.dataset.dir().display(), ctx.models_label());
-    let results = evaluate_views(&ctx, &views)?;
-    let table = Table1::from_results(&results, ctx.args.eq_max_spp);
+    let results = evaluate_views(&ctx, &views, args.export_inputs.as_deref())?;
+    let mut table = Table1::from_results(&results, ctx.args.eq_max_spp);
     let out = &ctx.args.out;
+    let outside = args.outside.clone().unwrap_or_else(|| out.join("table1-oidn.csv"));
+    if outside.exists() {
+        for (label, scores) in read_outside(&outside)? {
+            if let Err(missing) = table.add_outside(&label, &results, &scores) {
+                println!(
+                    "warning: {}: no {label} score for {} of the {} views ({}); its row is left out. Rescore with \
+                     `cargo xtask reproduce-table1 --export-inputs DIR` and `python3 tools/score_oidn.py DIR --out {}`",
+                    outside.display(),
+                    missing.len(),
+                    results.len(),
+                    missing.join(", "),
+                    outside.display()
+                );
+            }
+        }
+    } else if args.outside.is_some() {
+        bail!("{}: no such file of outside scores", outside.display());
+    }
     println!("\n{}", table.to_markdown());
     write_text(&out.join("table1.md"), &table.to_markdown())?;
     write_text(&out.join("table1.csv"), &table.to_csv())?;
@@ -379,7 +447,7 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
 pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args)?;
     let views = ctx.showcase_views();
-    let results = evaluate_views(&ctx, &views)?;
+    let results = evaluate_views(&ctx, &views, None)?;
     let mut s = String::from(
         "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n\n",
     );

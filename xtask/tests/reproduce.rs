@@ -65,6 +65,44 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     assert_eq!(String::from_utf8_lossy(&second.stdout).matches("rMSE x1e-3 variance").count(), 0);
     assert_eq!(std::fs::read_to_string(out.join("table1.csv")).unwrap(), csv);
 
+    // Exporting the Uniform inputs re-evaluates the views without an export; outside
+    // scores of every view make a row of Table 1, of some views a warning naming the rest.
+    let inputs = root.join("inputs");
+    let mut with_export = args.to_vec();
+    with_export.extend(["--export-inputs", s(&inputs)]);
+    let third = xtask(&with_export);
+    assert!(third.status.success(), "{}", text(&third));
+    let names: Vec<String> =
+        std::fs::read_dir(&inputs).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert_eq!(names.len(), 2);
+    for n in &names {
+        for f in ["spp04.exr", "reference.exr", "view.json"] {
+            assert!(inputs.join(n).join(f).is_file(), "{n}/{f} missing");
+        }
+    }
+    let untimed = |t: &str| -> Vec<String> {
+        t.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
+    };
+    let again = std::fs::read_to_string(out.join("table1.csv")).unwrap();
+    assert_eq!(untimed(&again), untimed(&csv), "the same inputs, the same table (timings aside)");
+    std::fs::write(out.join("table1-oidn.csv"), format!("view,denoiser,spp,rmse\n{},OIDN,4,0.001\n", names[0]))
+        .unwrap();
+    let partial = xtask(&args);
+    assert!(text(&partial).contains("no OIDN score for 1 of the 2 views"), "{}", text(&partial));
+    std::fs::write(
+        out.join("table1-oidn.csv"),
+        format!(
+            "view,denoiser,spp,rmse\n{},OIDN,4,0.001\n{},OIDN,4,0.003\n{},OIDN,8,9\n",
+            names[0], names[1], names[1]
+        ),
+    )
+    .unwrap();
+    let full = xtask(&args);
+    assert!(full.status.success(), "{}", text(&full));
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(md.contains("| OIDN on Uniform's 4-spp inputs | 4.00 | 2.00 |"), "{md}");
+    std::fs::remove_file(out.join("table1-oidn.csv")).unwrap();
+
     // The other tables and plots run on the same data (tiny has no showcase scenes: they use
     // its first test views).
     let common = ["--profile", "tiny", "--weights", s(&models), "--data", s(&data), "--out", s(&out)];

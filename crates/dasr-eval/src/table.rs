@@ -36,6 +36,18 @@ pub struct Row {
     pub paper_spp: Option<f64>,
 }
 
+/// An outside denoiser (the anchor: OIDN) scored on the Uniform method's exact 4-spp
+/// inputs of every view, beside dasr's rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OutsideRow {
+    /// Row label (e.g. "OIDN").
+    pub label: String,
+    /// Mean rMSE over the views.
+    pub rmse: f64,
+    /// Ours' rMSE against this row's, paired over the views.
+    pub ours_relative: Option<PairedComparison>,
+}
+
 /// Table 1 over a set of views.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Table1 {
@@ -57,6 +69,9 @@ pub struct Table1 {
     /// [`Method::ALL`] order (absent in tables written before it existed).
     #[serde(default)]
     pub ours_relative: Vec<(Method, PairedComparison)>,
+    /// Outside denoisers on the Uniform method's inputs ([`Table1::add_outside`]).
+    #[serde(default)]
+    pub outside: Vec<OutsideRow>,
 }
 
 impl Table1 {
@@ -123,7 +138,31 @@ impl Table1 {
             eq_median_spp: median(results.iter().map(|r| r.eq.stopped_at as f64).collect()),
             ours_wins,
             ours_relative,
+            outside: Vec::new(),
         }
+    }
+
+    /// Adds an outside denoiser's row from its rMSE per view (`scores`, by view name), which
+    /// must cover every view of `results`; otherwise the views missing are the error.
+    pub fn add_outside(
+        &mut self,
+        label: &str,
+        results: &[ViewResult],
+        scores: &std::collections::BTreeMap<String, f64>,
+    ) -> std::result::Result<(), Vec<String>> {
+        let missing: Vec<String> =
+            results.iter().filter(|r| !scores.contains_key(&r.view)).map(|r| r.view.clone()).collect();
+        if !missing.is_empty() || results.is_empty() {
+            return Err(missing);
+        }
+        let theirs: Vec<f64> = results.iter().map(|r| scores[&r.view]).collect();
+        let ours: Vec<f64> = results.iter().filter_map(|r| r.method(Method::Ours).map(|m| m.metrics.rmse)).collect();
+        self.outside.push(OutsideRow {
+            label: label.to_string(),
+            rmse: theirs.iter().sum::<f64>() / theirs.len() as f64,
+            ours_relative: PairedComparison::new(&ours, &theirs),
+        });
+        Ok(())
     }
 
     /// The table as Markdown, with a note on which rMSE it shows.
@@ -161,6 +200,14 @@ impl Table1 {
                 secs
             );
         }
+        for o in &self.outside {
+            let _ = writeln!(
+                s,
+                "| {} on Uniform's 4-spp inputs | 4.00 | {:.2} | – | – | – | – | – | – |",
+                o.label,
+                o.rmse * 1e3
+            );
+        }
         if self.views > 0 {
             let wins: Vec<String> =
                 self.ours_wins.iter().map(|(m, w)| format!("{} on {w}/{}", m.label(), self.views)).collect();
@@ -181,11 +228,13 @@ impl Table1 {
                     "| Ours against | ratio of means | 95 % interval | geometric mean of ratios | 95 % interval |"
                 );
                 let _ = writeln!(s, "|---|---:|---:|---:|---:|");
-                for (m, c) in &self.ours_relative {
+                let outside = self.outside.iter().filter_map(|o| o.ours_relative.map(|c| (o.label.clone(), c)));
+                let rows = self.ours_relative.iter().map(|(m, c)| (m.label().to_string(), *c)).chain(outside);
+                for (label, c) in rows {
                     let _ = writeln!(
                         s,
                         "| {} | {:.3} | {:.3} – {:.3} | {:.3} | {:.3} – {:.3} |",
-                        m.label(),
+                        label,
                         c.ratio_of_means,
                         c.ci_low,
                         c.ci_high,
@@ -361,5 +410,22 @@ mod tests {
         let csv = per_view_csv(&[view("a", [0.01, 0.01, 0.01, 0.01], Some(3))]);
         assert_eq!(csv.lines().count(), 1 + 5);
         assert!(csv.lines().last().unwrap().starts_with("a,eq-uniform,3,"));
+    }
+
+    #[test]
+    fn an_outside_row_needs_every_view_and_is_compared_with_ours() {
+        let results = vec![view("a", [4.0, 3.0, 2.0, 1.0], Some(6)), view("b", [4.0, 3.0, 2.0, 3.0], Some(6))];
+        let mut t = Table1::from_results(&results, 64);
+        let partial: std::collections::BTreeMap<String, f64> = [("a".to_string(), 2.0)].into();
+        assert_eq!(t.add_outside("OIDN", &results, &partial), Err(vec!["b".to_string()]));
+        assert!(t.outside.is_empty());
+        let all: std::collections::BTreeMap<String, f64> = [("a".to_string(), 2.0), ("b".to_string(), 2.0)].into();
+        t.add_outside("OIDN", &results, &all).unwrap();
+        let o = &t.outside[0];
+        assert_eq!(o.rmse, 2.0);
+        assert_eq!(o.ours_relative.unwrap().ratio_of_means, 1.0); // ours: mean of 1 and 3
+        let md = t.to_markdown();
+        assert!(md.contains("| OIDN on Uniform's 4-spp inputs | 4.00 | 2000.00 |"), "{md}");
+        assert!(md.contains("| OIDN | 1.000 |"), "{md}");
     }
 }

@@ -70,6 +70,11 @@ pub struct ViewImages {
     pub methods: Vec<(Method, Vec<u32>, RgbImage, RgbImage)>,
 }
 
+/// Each method's denoiser input on one view (the combined buffers' means, every channel),
+/// in [`Method::ALL`] order: what an outside denoiser is given to be compared on the same
+/// data.
+pub type MethodInputs = Vec<(Method, dasr_simulator::PlanarImage)>;
+
 /// Evaluates one view: the initial render at `settings` (whose seed must be the
 /// evaluation's), every method, the EQ search up to `eq_max_spp`.
 pub fn evaluate_view(
@@ -79,7 +84,7 @@ pub fn evaluate_view(
     reference: &RgbImage,
     cfg: &MethodConfig,
     eq_max_spp: u32,
-) -> Result<(ViewResult, ViewImages)> {
+) -> Result<(ViewResult, ViewImages, MethodInputs)> {
     let start = Instant::now();
     let s = *renderer.settings();
     if (s.width, s.height) != (reference.width, reference.height) {
@@ -93,6 +98,7 @@ pub fn evaluate_view(
     let initial_rgb = RgbImage::from_pixels(s.width, s.height, &initial.buffers.mean_color())?;
     let mut methods = Vec::new();
     let mut images = Vec::new();
+    let mut inputs = Vec::new();
     for &m in Method::ALL {
         let out = run_method(renderer, models, m, &initial, cfg)?;
         methods.push(MethodResult {
@@ -103,6 +109,7 @@ pub fn evaluate_view(
             times: out.times,
         });
         images.push((m, out.additional, out.noisy, out.denoised));
+        inputs.push((m, out.input));
     }
     let ours = methods.iter().find(|r| r.method == Method::Ours).expect("ours is in ALL").metrics.rmse;
     let (eq, eq_image) = eq_uniform(renderer, models, reference, ours, eq_max_spp)?;
@@ -117,7 +124,7 @@ pub fn evaluate_view(
         eq_metrics,
         seconds: start.elapsed().as_secs_f64(),
     };
-    Ok((result, ViewImages { reference: reference.clone(), initial: initial_rgb, methods: images }))
+    Ok((result, ViewImages { reference: reference.clone(), initial: initial_rgb, methods: images }, inputs))
 }
 
 /// A seed for the evaluation renders of a view: a hash of the view's base seed with a tag
@@ -209,9 +216,13 @@ mod tests {
         )
         .unwrap();
         let renderer = Renderer::new(&prepared, settings.seed(eval_seed(99, &[])));
-        let (r, images) = evaluate_view("cb", &renderer, &models, &reference, &MethodConfig::default(), 4).unwrap();
+        let (r, images, inputs) =
+            evaluate_view("cb", &renderer, &models, &reference, &MethodConfig::default(), 4).unwrap();
         assert_eq!(r.methods.iter().map(|m| m.method).collect::<Vec<_>>(), Method::ALL);
         assert!(r.methods.iter().all(|m| m.mean_spp == 4.0 && m.metrics.rmse.is_finite()));
+        // Each method's exact denoiser input comes back, all channels.
+        assert_eq!(inputs.iter().map(|(m, _)| *m).collect::<Vec<_>>(), Method::ALL);
+        assert!(inputs.iter().all(|(_, p)| p.data.len() == dasr_simulator::CHANNELS * 16 * 16));
         // The EQ search targets ours' error.
         assert_eq!(r.eq.target, r.method(Method::Ours).unwrap().metrics.rmse);
         // JSON round trip of the cached result.
