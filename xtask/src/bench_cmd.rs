@@ -78,7 +78,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut points = Vec::new();
     let mut spp_cost = Vec::new(); // (view, seconds per spp of the whole image)
     for view in &views {
-        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let (reference, _, prepared, settings) = ctx.view_setup(view)?;
         let renderer = Renderer::new(&prepared, settings);
         for &b in &args.budgets {
             let cfg = MethodConfig { initial_spp: 1, additional_spp: b - 1, ..ctx.cfg.clone() };

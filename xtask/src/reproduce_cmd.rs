@@ -16,10 +16,11 @@ use dasr_eval::method::{render_initial, run_batches, run_method};
 use dasr_eval::metrics::Metrics;
 use dasr_eval::report::{write_index, write_text, RunInfo};
 use dasr_eval::table::{per_view_csv, PAPER_TABLE2};
-use dasr_eval::view::{eval_seed, evaluate_view, ViewImages, ViewResult};
+use dasr_eval::view::{eval_seed, evaluate_view, ReferenceInfo, ViewImages, ViewResult};
 use dasr_eval::{Method, MethodConfig, Models, RgbImage, Table1};
 use dasr_render::{PreparedScene, RenderSettings, Renderer};
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split, ViewPlan};
+use dasr_simulator::ground_truth::GroundTruth;
 use dasr_simulator::PlanarImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -195,8 +196,22 @@ impl EvalContext {
         )
     }
 
-    /// Loads a view's reference and makes its evaluation renderer settings.
-    pub fn view_setup(&self, view: &ViewPlan) -> anyhow::Result<(RgbImage, PreparedScene, RenderSettings)> {
+    /// The per-view cache key: `key` and what the view's reference is (its ground truth's
+    /// manifest, or the store's reference), so a refined ground truth re-evaluates the view.
+    pub fn view_key(&self, key: &str, view: &ViewPlan) -> String {
+        let manifest = GroundTruth::dir(&self.dataset.view_dir(view)).join("manifest.json");
+        match std::fs::read(&manifest) {
+            Ok(bytes) => format!("{key}-gt{:08x}", crc32fast::hash(&bytes)),
+            Err(_) => format!("{key}-store"),
+        }
+    }
+
+    /// Loads a view's reference (its ground truth where `cargo xtask ground-truth` made
+    /// one, else the store's reference) and makes its evaluation renderer settings.
+    pub fn view_setup(
+        &self,
+        view: &ViewPlan,
+    ) -> anyhow::Result<(RgbImage, ReferenceInfo, PreparedScene, RenderSettings)> {
         let renders = self.dataset.load_view(view).with_context(|| {
             format!(
                 "loading test view {} of {} (build it with `cargo xtask dataset --profile {} --root {}`)",
@@ -206,13 +221,26 @@ impl EvalContext {
                 self.args.data.display()
             )
         })?;
-        let reference = RgbImage::from_planar(&renders.reference);
-        let used: Vec<u64> = renders.manifest.files.iter().map(|f| f.seed).collect();
+        let dir = self.dataset.view_dir(view);
+        let truth =
+            GroundTruth::load(&dir, &renders).with_context(|| format!("loading the ground truth of {}", view.name))?;
+        let mut used: Vec<u64> = renders.manifest.files.iter().map(|f| f.seed).collect();
+        let (reference, info) = match &truth {
+            Some(g) => {
+                used.extend(g.manifest.files.iter().map(|f| f.seed));
+                let info = ReferenceInfo { spp: g.total_spp(), error: Some(g.manifest.reference_error) };
+                (RgbImage::from_planar(&g.reference(&renders)), info)
+            }
+            None => {
+                let info = ReferenceInfo { spp: renders.manifest.layout.reference_spp as u64, error: None };
+                (RgbImage::from_planar(&renders.reference), info)
+            }
+        };
         let scene = view.source.scene()?;
         let prepared = PreparedScene::new(&scene).with_context(|| format!("preparing the scene of {}", view.name))?;
         let p = &self.profile;
         let settings = RenderSettings::new(p.width, p.height).max_depth(p.max_depth).seed(eval_seed(view.seed, &used));
-        Ok((reference, prepared, settings))
+        Ok((reference, info, prepared, settings))
     }
 
     /// Cache key of a per-view result: weights, dataset, settings.
@@ -297,16 +325,17 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Pat
         let images_dir = ctx.args.out.join("images").join(&view.name);
         let showcase = figure_views.contains(&view.name);
         let exported = export.is_none_or(|d| d.join(&view.name).join("view.json").is_file());
-        if let Some(r) = read_cached::<ViewResult>(&path, &key).filter(|_| exported) {
+        let view_key = ctx.view_key(&key, view);
+        if let Some(r) = read_cached::<ViewResult>(&path, &view_key).filter(|_| exported) {
             if !showcase || ViewImages::load(&images_dir).is_ok() {
                 results.push(r);
                 pb.inc(1);
                 continue;
             }
         }
-        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let (reference, info, prepared, settings) = ctx.view_setup(view)?;
         let renderer = Renderer::new(&prepared, settings);
-        let (r, images, inputs) =
+        let (mut r, images, inputs) =
             evaluate_view(&view.name, &renderer, &ctx.models, &reference, &ctx.cfg, ctx.args.eq_max_spp)
                 .with_context(|| format!("evaluating {}", view.name))?;
         if let Some(dir) = export {
@@ -316,7 +345,8 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Pat
         if showcase {
             images.save(&images_dir)?;
         }
-        write_cached(&path, &key, &r)?;
+        r.reference = Some(info);
+        write_cached(&path, &view_key, &r)?;
         let line = format!(
             "{}: rMSE x1e-3 variance {:.2}, SURE {:.2}, uniform {:.2}, ours {:.2}; EQ {} spp ({:.1}s)",
             view.name,
@@ -333,6 +363,34 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Pat
     }
     pb.finish_and_clear();
     Ok(results)
+}
+
+/// What the references of `results` are: how many are ground truths (and of how many spp)
+/// and the largest estimated reference error relative to the Uniform method's rMSE.
+fn reference_note(results: &[ViewResult]) -> String {
+    let truths: Vec<(&str, u64, f64, f64)> = results
+        .iter()
+        .filter_map(|r| {
+            let info = r.reference?;
+            Some((r.view.as_str(), info.spp, info.error?, r.method(Method::Uniform)?.metrics.rmse))
+        })
+        .collect();
+    if truths.is_empty() {
+        return "References: each view's store reference (one render; its error is not estimated: run \
+                `cargo xtask ground-truth`)."
+            .into();
+    }
+    let (lo, hi) = truths.iter().fold((u64::MAX, 0), |(lo, hi), t| (lo.min(t.1), hi.max(t.1)));
+    let worst = truths.iter().max_by(|a, b| (a.2 / a.3).total_cmp(&(b.2 / b.3))).expect("non-empty");
+    format!(
+        "References: {} of {} views use their ground truth ({lo}–{hi} spp, two independent halves); the largest \
+         estimated reference error is {:.1} % of the Uniform method's rMSE ({}); the other views use the store's \
+         reference.",
+        truths.len(),
+        results.len(),
+        100.0 * worst.2 / worst.3,
+        worst.0
+    )
 }
 
 fn showcase_images(ctx: &EvalContext, results: &[ViewResult]) -> Vec<(String, ViewImages)> {
@@ -408,8 +466,9 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     } else if args.outside.is_some() {
         bail!("{}: no such file of outside scores", outside.display());
     }
-    println!("\n{}", table.to_markdown());
-    write_text(&out.join("table1.md"), &table.to_markdown())?;
+    let md = format!("{}\n{}\n", table.to_markdown(), reference_note(&results));
+    println!("\n{md}");
+    write_text(&out.join("table1.md"), &md)?;
     write_text(&out.join("table1.csv"), &table.to_csv())?;
     write_text(&out.join("per-view.csv"), &per_view_csv(&results))?;
     figures::fig5_relative_rmse(&results, &out.join("fig5-relative-rmse.png"))?;
@@ -485,12 +544,13 @@ pub fn table2(args: EvalArgs) -> anyhow::Result<()> {
     for view in &views {
         pb.set_message(view.name.clone());
         let path = ctx.args.out.join("table2").join(format!("{}.json", view.name));
-        if let Some(r) = read_cached::<Table2View>(&path, &key) {
+        let view_key = ctx.view_key(&key, view);
+        if let Some(r) = read_cached::<Table2View>(&path, &view_key) {
             all.push(r);
             pb.inc(1);
             continue;
         }
-        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let (reference, _, prepared, settings) = ctx.view_setup(view)?;
         let renderer = Renderer::new(&prepared, settings);
         let mut rows = Vec::new();
         for initial_spp in 1..=3u32 {
@@ -500,7 +560,7 @@ pub fn table2(args: EvalArgs) -> anyhow::Result<()> {
             rows.push((initial_spp, Metrics::compute(&out.denoised, &reference)?));
         }
         let r = Table2View { rows };
-        write_cached(&path, &key, &r)?;
+        write_cached(&path, &view_key, &r)?;
         all.push(r);
         pb.inc(1);
     }
@@ -540,7 +600,7 @@ pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
     // Mean rMSE over the views, per method and batch count.
     let mut sums = vec![vec![0.0f64; args.batches as usize]; Method::ALL.len()];
     for view in &views {
-        let (reference, prepared, settings) = ctx.view_setup(view)?;
+        let (reference, _, prepared, settings) = ctx.view_setup(view)?;
         for (k, &m) in Method::ALL.iter().enumerate() {
             pb.set_message(format!("{} {}", view.name, m.name()));
             let base = settings.seed;

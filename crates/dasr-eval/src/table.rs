@@ -365,6 +365,7 @@ mod tests {
             },
             eq_metrics: metrics(rmses[3]),
             seconds: 4.0,
+            reference: None,
         }
     }
 

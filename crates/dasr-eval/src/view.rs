@@ -50,6 +50,20 @@ pub struct ViewResult {
     pub eq_metrics: Metrics,
     /// Wall time of the whole view in seconds.
     pub seconds: f64,
+    /// What the reference is: its samples per pixel and, for a ground truth of two
+    /// independent halves, its estimated rMSE against the converged image (set by the
+    /// caller, which chose the reference; absent in results cached before it existed).
+    #[serde(default)]
+    pub reference: Option<ReferenceInfo>,
+}
+
+/// The samples behind a view's reference and its estimated error.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceInfo {
+    /// Samples per pixel.
+    pub spp: u64,
+    /// Estimated rMSE against the converged image; `None` for a single render.
+    pub error: Option<f64>,
 }
 
 impl ViewResult {
@@ -123,6 +137,7 @@ pub fn evaluate_view(
         eq,
         eq_metrics,
         seconds: start.elapsed().as_secs_f64(),
+        reference: None,
     };
     Ok((result, ViewImages { reference: reference.clone(), initial: initial_rgb, methods: images }, inputs))
 }
