@@ -115,6 +115,10 @@ pub fn evaluate_view(
     let mut inputs = Vec::new();
     for &m in Method::ALL {
         let out = run_method(renderer, models, m, &initial, cfg)?;
+        // A render with more than a stated fraction of NaN/Inf samples (counted as zero)
+        // is not the image its reference shows: an error naming the view, not a score.
+        let samples = out.buffers.spp.iter().map(|&n| n as u64).sum();
+        dasr_simulator::check_invalid_samples(&format!("{name} ({})", m.name()), out.buffers.invalid_samples, samples)?;
         methods.push(MethodResult {
             method: m,
             metrics: Metrics::compute(&out.denoised, reference)?,
@@ -266,5 +270,26 @@ mod tests {
         let t = eval_seed(7, &[s]);
         assert_ne!(t, s);
         assert_eq!(eval_seed(7, &[]), s);
+    }
+
+    #[test]
+    fn a_render_with_too_many_invalid_samples_is_an_error_naming_the_view() {
+        let dir = std::env::temp_dir().join(format!("dasr-eval-invalid-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        Models::write_untrained(&dir.join("models"), 1).unwrap();
+        let models = Models::load(&dir.join("models")).unwrap();
+        // radiance squared overflows f32 for an emitter of 1e38
+        let mut scene = showcase::cornell_box();
+        for m in scene.materials.iter_mut().filter(|m| m.emission.max_element() > 0.0) {
+            m.emission = glam::Vec3::splat(1e38);
+        }
+        let prepared = PreparedScene::new(&scene).unwrap();
+        let settings = RenderSettings::new(16, 16).max_depth(3).seed(eval_seed(99, &[]));
+        let renderer = Renderer::new(&prepared, settings);
+        let reference = RgbImage::from_pixels(16, 16, &vec![glam::Vec3::splat(0.5); 256]).unwrap();
+        let e =
+            evaluate_view("hot", &renderer, &models, &reference, &MethodConfig::default(), 4).unwrap_err().to_string();
+        assert!(e.contains("hot (variance)") && e.contains("NaN or infinite"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
