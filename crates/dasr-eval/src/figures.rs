@@ -221,42 +221,73 @@ pub fn fig7_grid(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     c.save(path)
 }
 
-/// Fig. 8: one row per view of the initial 1-spp render and the additional-sample map of
-/// Variance, SURE and Ours (one colour scale per row, up to its 99th percentile, printed).
+/// Fig. 8: one row per view of the 1-spp render (exposed so its brightest 1 % of pixels
+/// meet white, so a dark room is visible; the factor is printed under it) and the Variance,
+/// SURE and Ours sampling maps, each on its own scale (0 to its 99th percentile, so a few
+/// huge counts do not flatten the rest) with its colour bar and range under it.
 pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     let Some((_, first)) = views.first() else { return Ok(()) };
-    let (w, h) = (first.reference.width, first.reference.height);
+    let (iw, ih) = (first.reference.width, first.reference.height);
     let methods = [Method::Variance, Method::Sure, Method::Ours];
-    let ps = panel_scale(w);
-    let (w, h) = (w * ps, h * ps);
+    let ps = panel_scale(iw);
+    let (w, h) = (iw * ps, ih * ps);
     let label_w = 120;
-    let mut c = Canvas::new(label_w + 4 * (w + PAD) + PAD, HEADER + views.len() as u32 * (h + 2 * HEADER));
-    let mut labels = vec![(label_w as i32, 4, "1 spp".to_string())];
+    const BAR: u32 = 8;
+    let row = h + BAR + 2 * PAD + HEADER;
+    let mut c = Canvas::new(label_w + 4 * (w + PAD) + PAD, HEADER + views.len() as u32 * row);
+    let mut labels = vec![(label_w as i32, 4, "1 spp (exposed)".to_string())];
     for (k, m) in methods.iter().enumerate() {
-        labels.push(((label_w + (k as u32 + 1) * (w + PAD)) as i32, 4, format!("{} map", m.label())));
+        labels.push(((label_w + (k as u32 + 1) * (w + PAD)) as i32, 4, format!("{}: additional spp", m.label())));
     }
+    let bar: Vec<f32> = (0..iw).map(|x| x as f32 / (iw.max(2) - 1) as f32).collect();
+    let bar_pixels = colour_map(&bar, 1.0);
     for (r, (name, v)) in views.iter().enumerate() {
-        let y0 = HEADER + r as u32 * (h + 2 * HEADER);
+        let y0 = HEADER + r as u32 * row;
         labels.push((4, (y0 + h / 2) as i32, name.trim_start_matches("showcase-").to_string()));
-        c.blit(label_w, y0, w / ps, h / ps, &display(&v.initial), ps);
-        let maps: Vec<Vec<f32>> = methods
-            .iter()
-            .map(|&m| v.method(m).map(|x| x.0.iter().map(|&s| s as f32).collect()).unwrap_or_default())
-            .collect();
-        // One scale per row, topped at the 99th percentile so a few huge counts do not
-        // flatten the rest.
-        let mut all: Vec<f32> = maps.iter().flatten().copied().collect();
-        all.sort_by(f32::total_cmp);
-        let max = all.get(all.len() * 99 / 100).copied().unwrap_or(1.0).max(1.0);
-        for (k, map) in maps.iter().enumerate() {
-            if map.len() == (w / ps * h / ps) as usize {
-                c.blit(label_w + (k as u32 + 1) * (w + PAD), y0, w / ps, h / ps, &colour_map(map, max), ps);
+        let exposure = exposure_for(&v.reference);
+        let exposed = RgbImage::new(iw, ih, v.initial.data.iter().map(|x| x * exposure).collect())?;
+        c.blit(label_w, y0, iw, ih, &display(&exposed), ps);
+        labels.push((label_w as i32, (y0 + h + PAD) as i32, format!("exposure x{exposure:.2}")));
+        for (k, &m) in methods.iter().enumerate() {
+            let Some(map) = v.method(m).map(|x| x.0.iter().map(|&s| s as f32).collect::<Vec<f32>>()) else { continue };
+            if map.len() != (iw * ih) as usize {
+                continue;
             }
+            let mut sorted = map.clone();
+            sorted.sort_by(f32::total_cmp);
+            let max = sorted[sorted.len() * 99 / 100].max(1.0);
+            let x0 = label_w + (k as u32 + 1) * (w + PAD);
+            c.blit(x0, y0, iw, ih, &colour_map(&map, max), ps);
+            // the colour bar: BAR rows of the ramp, as wide as the panel
+            for t in 0..BAR {
+                c.blit(x0, y0 + h + PAD / 2 + t, iw, 1, &bar_pixels, ps);
+            }
+            labels.push((x0 as i32, (y0 + h + BAR + PAD) as i32, format!("0 to {max:.0}+ spp")));
         }
-        labels.push(((label_w + w + PAD) as i32, (y0 + h + 2) as i32, format!("0 to {max:.0}+ additional spp")));
     }
     c.text(path, &labels, 15)?;
     c.save(path)
+}
+
+/// The factor that brings `reference`'s 99th-percentile luminance to 1 (at least 1: a
+/// bright image is shown as it is; 1 for a black one).
+fn exposure_for(reference: &RgbImage) -> f32 {
+    let mut lum: Vec<f32> = reference
+        .to_pixels()
+        .iter()
+        .map(|p| 0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z)
+        .filter(|v| v.is_finite())
+        .collect();
+    if lum.is_empty() {
+        return 1.0;
+    }
+    lum.sort_by(f32::total_cmp);
+    let p99 = lum[lum.len() * 99 / 100];
+    if p99 > 0.0 {
+        (1.0 / p99).clamp(1.0, 1e4)
+    } else {
+        1.0
+    }
 }
 
 /// Pearson correlation of two equally long series (0 if either is constant).
@@ -514,6 +545,15 @@ pub fn fig6_eq_histogram(results: &[ViewResult], max_spp: u32, path: &Path) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dark_view_is_exposed_and_a_bright_one_left_alone() {
+        let dark = RgbImage::new(10, 10, vec![0.01; 300]).unwrap();
+        assert!((exposure_for(&dark) - 100.0).abs() < 1e-3);
+        let bright = RgbImage::new(10, 10, vec![3.0; 300]).unwrap();
+        assert_eq!(exposure_for(&bright), 1.0);
+        assert_eq!(exposure_for(&RgbImage::new(10, 10, vec![0.0; 300]).unwrap()), 1.0);
+    }
 
     #[test]
     fn the_ramp_runs_from_dark_to_bright_and_clamps() {
