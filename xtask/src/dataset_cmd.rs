@@ -38,6 +38,32 @@ fn parse_split(s: &str) -> Result<Split, String> {
         .ok_or_else(|| format!("unknown split '{s}' (known: train, validation, test)"))
 }
 
+/// How many of `views` use each effect the renderer supports (from the scenes themselves,
+/// `SceneFeatures::detect`), and how many are lit only by emitters inside a closed room.
+fn effect_mix(views: &[&ViewPlan]) -> anyhow::Result<String> {
+    let mut counts = [0usize; 8];
+    for v in views {
+        let scene = v.source.scene()?;
+        let f = dasr_render::SceneFeatures::detect(&scene);
+        let flags = [
+            f.motion,
+            f.depth_of_field,
+            f.textures,
+            f.glossy,
+            f.glass,
+            f.environment,
+            f.area_lights,
+            f.area_lights && !f.environment,
+        ];
+        for (c, on) in counts.iter_mut().zip(flags) {
+            *c += on as usize;
+        }
+    }
+    let names =
+        ["motion blur", "depth of field", "textures", "glossy", "glass", "environment", "area lights", "emitters only"];
+    Ok(names.iter().zip(counts).map(|(n, c)| format!("{n} {c}")).collect::<Vec<_>>().join(", "))
+}
+
 pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
     let profile = DatasetProfile::by_name(&args.profile)
         .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
@@ -65,6 +91,12 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
         dataset.profile.total_samples() as f64 / 1e9
     );
     if args.dry_run {
+        for split in [Split::Train, Split::Validation, Split::Test] {
+            let views: Vec<&ViewPlan> = plan.iter().filter(|v| v.split == split).collect();
+            if !views.is_empty() {
+                println!("  {} ({} views): {}", split.name(), views.len(), effect_mix(&views)?);
+            }
+        }
         return Ok(());
     }
     let start = Instant::now();

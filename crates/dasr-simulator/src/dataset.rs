@@ -114,6 +114,12 @@ impl DatasetProfile {
     /// Sized for the 2-core machine: 128 training views at 128x128 (patches
     /// are 64-128 px), 8 validation and 32 test views, the six showcase
     /// scenes; levels 1..32 spp with 2 alternatives, 1024-spp references.
+    ///
+    /// The effect mix (`cargo xtask dataset --dry-run` counts it from the scenes): of the
+    /// 128 training views, 34 have motion blur, 35 depth of field, 68 textures, 74 glossy
+    /// and 42 glass materials, 62 an environment (sky through windows or open scenes) and
+    /// 66 are closed rooms lit only by their emitters; the 40 test views 16, 15, 21, 28,
+    /// 20, 15 and 25.
     pub fn default_profile() -> Self {
         DatasetProfile {
             name: "default".into(),
