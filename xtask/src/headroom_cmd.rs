@@ -139,24 +139,41 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         refs.push(ViewReference { name: view.name.clone(), error, spp });
     }
     if args.outside.exists() {
-        let text =
-            std::fs::read_to_string(&args.outside).with_context(|| format!("reading {}", args.outside.display()))?;
-        for (i, line) in text.lines().enumerate().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", args.outside.display(), i + 1);
-            anyhow::ensure!(f.len() == 4, bad());
-            let spp: u32 = f[2].parse().with_context(bad)?;
-            let value: f64 = f[3].parse().with_context(bad)?;
-            anyhow::ensure!(value.is_finite(), "{}: non-finite rMSE", bad());
-            let Some(k) = SPPS.iter().position(|&s| s == spp) else { continue };
-            if !refs.iter().any(|r| r.name == f[0]) {
+        for s in read_outside_scores(&args.outside)? {
+            let Some(k) = SPPS.iter().position(|&x| x == s.spp) else { continue };
+            if !refs.iter().any(|r| r.name == s.view) {
                 continue; // a view outside this run (e.g. --limit)
             }
-            let entry = scores.entry(f[1].to_string()).or_default().entry(f[0].to_string());
-            entry.or_insert_with(|| ([f64::NAN; 6], vec![Vec::new(); 6])).0[k] = value;
+            let entry = scores.entry(s.denoiser).or_default().entry(s.view);
+            entry.or_insert_with(|| ([f64::NAN; 6], vec![Vec::new(); 6])).0[k] = s.rmse;
         }
     }
     report(&args, &refs, &scores)
+}
+
+/// One score of an outside denoiser (a line of `tools/score_oidn.py`'s CSV).
+pub(crate) struct OutsideScore {
+    pub view: String,
+    pub denoiser: String,
+    pub spp: u32,
+    pub rmse: f64,
+}
+
+/// Reads `view,denoiser,spp,rmse` lines; a malformed line or a non-finite or negative
+/// rMSE is an error naming the file and line.
+pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScore>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", path.display(), i + 1);
+        anyhow::ensure!(f.len() == 4, bad());
+        let spp: u32 = f[2].parse().with_context(bad)?;
+        let rmse: f64 = f[3].parse().with_context(bad)?;
+        anyhow::ensure!(rmse.is_finite() && rmse >= 0.0, "{}: rMSE must be finite and non-negative", bad());
+        out.push(OutsideScore { view: f[0].to_string(), denoiser: f[1].to_string(), spp, rmse });
+    }
+    Ok(out)
 }
 
 /// Per denoiser label, per view: the rMSE at each of [`SPPS`], and at each the mean

@@ -89,18 +89,9 @@ fn export_inputs(dir: &Path, view: &str, seed: u64, reference: &RgbImage, unifor
 
 /// Outside scores at 4 spp by denoiser label, then view.
 fn read_outside(path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", path.display(), i + 1);
-        anyhow::ensure!(f.len() == 4, bad());
-        let spp: u32 = f[2].parse().with_context(bad)?;
-        let value: f64 = f[3].parse().with_context(bad)?;
-        anyhow::ensure!(value.is_finite() && value >= 0.0, "{}: rMSE must be finite and non-negative", bad());
-        if spp == 4 {
-            out.entry(f[1].to_string()).or_default().insert(f[0].to_string(), value);
-        }
+    for s in crate::headroom_cmd::read_outside_scores(path)?.into_iter().filter(|s| s.spp == 4) {
+        out.entry(s.denoiser).or_default().insert(s.view, s.rmse);
     }
     Ok(out)
 }
