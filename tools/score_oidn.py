@@ -9,8 +9,9 @@ DIR holds one folder per test view: spp01.exr ... spp32.exr, those present (colo
 `normal.*` and the other buffers, per-pixel means), reference.exr and view.json. OIDN gets
 colour, albedo and normal with hdr=True, as its documentation asks for path-traced HDR
 images. rMSE is dasr's (crates/dasr-eval/src/metrics.rs): the mean over pixels and channels
-of (x - y)^2 / (y^2 + 0.01), in float64. The output CSV (`view,denoiser,spp,rmse`) is what
-`cargo xtask headroom` reads back; a view whose reference is missing is an error naming it.
+of (x - y)^2 / (y^2 + 0.01), in float64. The output CSV (`view,denoiser,spp,rmse,reference`) is what
+`cargo xtask headroom` and `reproduce-table1` read back (a score is used only while the view's
+reference is still the one named, the `reference` of view.json); a view whose reference is missing is an error naming it.
 """
 
 import argparse
@@ -86,15 +87,15 @@ def main():
                 sys.exit(f"{p}: non-finite input values")
             out = pyoidn.denoise(colour, albedo=albedo, normal=normal, hdr=True, quality=args.quality)
             e = rmse(out, ref)
-            rows.append((v, "OIDN", spp, e))
+            rows.append((v, "OIDN", spp, e, meta.get("reference", "")))
             line.append(f"{e:.5f}")
         print(f"{v} OIDN: {' / '.join(line)} (reference error {meta.get('reference_error')})")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(args.out)), suffix=".tmp")
     with os.fdopen(fd, "w") as f:
-        f.write("view,denoiser,spp,rmse\n")
+        f.write("view,denoiser,spp,rmse,reference\n")
         for r in rows:
-            f.write(f"{r[0]},{r[1]},{r[2]},{r[3]!r}\n")
+            f.write(f"{r[0]},{r[1]},{r[2]},{r[3]!r},{r[4]}\n")
     os.replace(tmp, args.out)
     print(f"wrote {args.out} ({len(rows)} scores)")
 

@@ -88,6 +88,8 @@ struct ViewReference {
     name: String,
     error: Option<f64>,
     spp: u64,
+    /// `reproduce_cmd::reference_tag`: outside scores must name the same.
+    tag: String,
 }
 
 pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
@@ -119,7 +121,10 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
                 let input = uniform_input(&store, s)?;
                 write_exr_channels(&vd.join(format!("spp{s:02}.exr")), w, h, planar_channels(input, &EXPORT_CHANNELS))?;
             }
-            let meta = serde_json::json!({ "view": view.name, "reference_spp": spp, "reference_error": error });
+            let tag = crate::reproduce_cmd::reference_tag(&dir);
+            let meta = serde_json::json!({
+                "view": view.name, "reference_spp": spp, "reference_error": error, "reference": tag
+            });
             write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
         }
         for (label, net) in &denoisers {
@@ -136,16 +141,35 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
             scores.entry(label.clone()).or_default().insert(view.name.clone(), (row, tiles));
         }
-        refs.push(ViewReference { name: view.name.clone(), error, spp });
+        refs.push(ViewReference {
+            name: view.name.clone(),
+            error,
+            spp,
+            tag: crate::reproduce_cmd::reference_tag(&dir),
+        });
     }
     if args.outside.exists() {
+        let mut stale = std::collections::BTreeSet::new();
         for s in read_outside_scores(&args.outside)? {
             let Some(k) = SPPS.iter().position(|&x| x == s.spp) else { continue };
-            if !refs.iter().any(|r| r.name == s.view) {
+            let Some(r) = refs.iter().find(|r| r.name == s.view) else {
                 continue; // a view outside this run (e.g. --limit)
+            };
+            if s.reference.as_ref() != Some(&r.tag) {
+                stale.insert(s.view.clone());
+                continue; // scored against another reference
             }
             let entry = scores.entry(s.denoiser).or_default().entry(s.view);
             entry.or_insert_with(|| ([f64::NAN; 6], vec![Vec::new(); 6])).0[k] = s.rmse;
+        }
+        if !stale.is_empty() {
+            println!(
+                "warning: {}: scores of {} views were made against another reference and are left out ({}); \
+                 export and score them again",
+                args.outside.display(),
+                stale.len(),
+                stale.into_iter().collect::<Vec<_>>().join(", ")
+            );
         }
     }
     report(&args, &refs, &scores)
@@ -157,9 +181,12 @@ pub(crate) struct OutsideScore {
     pub denoiser: String,
     pub spp: u32,
     pub rmse: f64,
+    /// The reference it was scored against (`reproduce_cmd::reference_tag`); `None` in
+    /// files written before the column existed.
+    pub reference: Option<String>,
 }
 
-/// Reads `view,denoiser,spp,rmse` lines; a malformed line or a non-finite or negative
+/// Reads `view,denoiser,spp,rmse[,reference]` lines; a malformed line or a non-finite or negative
 /// rMSE is an error naming the file and line.
 pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScore>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -167,11 +194,12 @@ pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScor
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", path.display(), i + 1);
-        anyhow::ensure!(f.len() == 4, bad());
+        anyhow::ensure!(f.len() == 4 || f.len() == 5, bad());
         let spp: u32 = f[2].parse().with_context(bad)?;
         let rmse: f64 = f[3].parse().with_context(bad)?;
         anyhow::ensure!(rmse.is_finite() && rmse >= 0.0, "{}: rMSE must be finite and non-negative", bad());
-        out.push(OutsideScore { view: f[0].to_string(), denoiser: f[1].to_string(), spp, rmse });
+        let reference = f.get(4).filter(|t| !t.is_empty()).map(|t| t.to_string());
+        out.push(OutsideScore { view: f[0].to_string(), denoiser: f[1].to_string(), spp, rmse, reference });
     }
     Ok(out)
 }

@@ -67,31 +67,63 @@ pub struct Table1Args {
     #[arg(long)]
     pub export_inputs: Option<PathBuf>,
     /// Scores of outside denoisers on those inputs (`view,denoiser,spp,rmse`; the rows at
-    /// 4 spp are used), shown as rows of Table 1; default `<out>/table1-oidn.csv` if it exists.
+    /// 4 spp are used), shown as rows of Table 1; default `<out>/table1-oidn.csv`, else the
+    /// committed `docs/results/table1-oidn.csv`, if it exists. Only scores made against each
+    /// view's current reference count.
     #[arg(long)]
     pub outside: Option<PathBuf>,
 }
 
+/// What a view's reference is, as a short tag: `store` for the store's own reference, or
+/// the ground truth's half spp and its halves' CRC-32s (not the manifest's bytes, which hold
+/// render times), so that scores made against one reference are never mixed with another's.
+pub fn reference_tag(view_dir: &Path) -> String {
+    let manifest = GroundTruth::dir(view_dir).join("manifest.json");
+    let parsed = std::fs::read_to_string(&manifest)
+        .ok()
+        .and_then(|t| serde_json::from_str::<dasr_simulator::ground_truth::GroundTruthManifest>(&t).ok());
+    match parsed {
+        Some(m) => {
+            let crcs: String = m.files.iter().map(|f| format!("{:08x}", f.crc32)).collect();
+            format!("gt{}-{crcs}", m.half_spp)
+        }
+        None => "store".into(),
+    }
+}
+
 /// Writes a view's Uniform 4-spp input and its reference where `tools/score_oidn.py` reads
 /// them (`<dir>/<view>/spp04.exr`, `reference.exr`, `view.json`).
-fn export_inputs(dir: &Path, view: &str, seed: u64, reference: &RgbImage, uniform: &PlanarImage) -> anyhow::Result<()> {
+fn export_inputs(
+    dir: &Path,
+    view: &str,
+    seed: u64,
+    (reference, tag): (&RgbImage, &str),
+    uniform: &PlanarImage,
+) -> anyhow::Result<()> {
     use crate::headroom_cmd::{planar_channels, EXPORT_CHANNELS};
     let vd = dir.join(view);
     let (w, h) = (uniform.width, uniform.height);
     let rgb = ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), reference.plane(c).to_vec())).collect();
     dasr_render::output::write_exr_channels(&vd.join("reference.exr"), w, h, rgb)?;
     dasr_render::output::write_exr_channels(&vd.join("spp04.exr"), w, h, planar_channels(uniform, &EXPORT_CHANNELS))?;
-    let meta =
-        serde_json::json!({ "view": view, "method": "Uniform", "evaluation_seed": seed, "reference_error": null });
+    let meta = serde_json::json!({
+        "view": view, "method": "Uniform", "evaluation_seed": seed, "reference": tag, "reference_error": null
+    });
     write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
     Ok(())
 }
 
-/// Outside scores at 4 spp by denoiser label, then view.
-fn read_outside(path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
+/// Outside scores at 4 spp by denoiser label, then view: only those made against the
+/// reference each view has now (`reference_tag`); a score without a tag or with another
+/// one is left out, so its view is reported missing.
+fn read_outside(ctx: &EvalContext, path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
+    let tags: BTreeMap<String, String> =
+        ctx.test_views().iter().map(|v| (v.name.clone(), reference_tag(&ctx.dataset.view_dir(v)))).collect();
     let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     for s in crate::headroom_cmd::read_outside_scores(path)?.into_iter().filter(|s| s.spp == 4) {
-        out.entry(s.denoiser).or_default().insert(s.view, s.rmse);
+        if s.reference.is_some() && s.reference.as_ref() == tags.get(&s.view) {
+            out.entry(s.denoiser).or_default().insert(s.view, s.rmse);
+        }
     }
     Ok(out)
 }
@@ -190,11 +222,7 @@ impl EvalContext {
     /// The per-view cache key: `key` and what the view's reference is (its ground truth's
     /// manifest, or the store's reference), so a refined ground truth re-evaluates the view.
     pub fn view_key(&self, key: &str, view: &ViewPlan) -> String {
-        let manifest = GroundTruth::dir(&self.dataset.view_dir(view)).join("manifest.json");
-        match std::fs::read(&manifest) {
-            Ok(bytes) => format!("{key}-gt{:08x}", crc32fast::hash(&bytes)),
-            Err(_) => format!("{key}-store"),
-        }
+        format!("{key}-{}", reference_tag(&self.dataset.view_dir(view)))
     }
 
     /// Loads a view's reference (its ground truth where `cargo xtask ground-truth` made
@@ -331,7 +359,8 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Pat
                 .with_context(|| format!("evaluating {}", view.name))?;
         if let Some(dir) = export {
             let (_, uniform) = inputs.iter().find(|(m, _)| *m == Method::Uniform).expect("uniform is in ALL");
-            export_inputs(dir, &view.name, r.seed, &reference, uniform)?;
+            let tag = reference_tag(&ctx.dataset.view_dir(view));
+            export_inputs(dir, &view.name, r.seed, (&reference, &tag), uniform)?;
         }
         if showcase {
             images.save(&images_dir)?;
@@ -439,12 +468,20 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     let results = evaluate_views(&ctx, &views, args.export_inputs.as_deref())?;
     let mut table = Table1::from_results(&results, ctx.args.eq_max_spp);
     let out = &ctx.args.out;
-    let outside = args.outside.clone().unwrap_or_else(|| out.join("table1-oidn.csv"));
+    // the run's own scores, else the committed ones (used only where the references match)
+    let outside = args.outside.clone().unwrap_or_else(|| {
+        let own = out.join("table1-oidn.csv");
+        if own.exists() {
+            own
+        } else {
+            PathBuf::from("docs/results/table1-oidn.csv")
+        }
+    });
     if outside.exists() {
-        for (label, scores) in read_outside(&outside)? {
+        for (label, scores) in read_outside(&ctx, &outside)? {
             if let Err(missing) = table.add_outside(&label, &results, &scores) {
                 println!(
-                    "warning: {}: no {label} score for {} of the {} views ({}); its row is left out. Rescore with \
+                    "warning: {}: no {label} score against the current reference for {} of the {} views ({}); its row is left out. Rescore with \
                      `cargo xtask reproduce-table1 --export-inputs DIR` and `python3 tools/score_oidn.py DIR --out {}`",
                     outside.display(),
                     missing.len(),

@@ -85,18 +85,22 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     };
     let again = std::fs::read_to_string(out.join("table1.csv")).unwrap();
     assert_eq!(untimed(&again), untimed(&csv), "the same inputs, the same table (timings aside)");
-    std::fs::write(out.join("table1-oidn.csv"), format!("view,denoiser,spp,rmse\n{},OIDN,4,0.001\n", names[0]))
-        .unwrap();
-    let partial = xtask(&args);
-    assert!(text(&partial).contains("no OIDN score for 1 of the 2 views"), "{}", text(&partial));
-    std::fs::write(
-        out.join("table1-oidn.csv"),
+    // (the tiny dataset has no ground truth: its references are the stores', tag `store`;
+    // a score made against another reference does not count)
+    let scores = |second: &str| {
         format!(
-            "view,denoiser,spp,rmse\n{},OIDN,4,0.001\n{},OIDN,4,0.003\n{},OIDN,8,9\n",
+            "view,denoiser,spp,rmse,reference\n{},OIDN,4,0.001,store\n{},OIDN,4,0.003,{second}\n{},OIDN,8,9,store\n",
             names[0], names[1], names[1]
-        ),
-    )
-    .unwrap();
+        )
+    };
+    std::fs::write(out.join("table1-oidn.csv"), scores("gt16-0123abcd4567ef89")).unwrap();
+    let partial = xtask(&args);
+    let t = text(&partial);
+    assert!(
+        t.contains("no OIDN score against the current reference for 1 of the 2 views") && t.contains(&names[1]),
+        "{t}"
+    );
+    std::fs::write(out.join("table1-oidn.csv"), scores("store")).unwrap();
     let full = xtask(&args);
     assert!(full.status.success(), "{}", text(&full));
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();

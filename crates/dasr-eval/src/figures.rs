@@ -221,8 +221,8 @@ pub fn fig7_grid(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     c.save(path)
 }
 
-/// Fig. 8: one row per view of the 1-spp render (exposed so its brightest 1 % of pixels
-/// meet white, so a dark room is visible; the factor is printed under it) and the Variance,
+/// Fig. 8: one row per view of the 1-spp render (exposed so the reference's log-average
+/// luminance is middle grey, so a dark room is visible; the factor is printed under it) and the Variance,
 /// SURE and Ours sampling maps, each on its own scale (0 to its 99th percentile, so a few
 /// huge counts do not flatten the rest) with its colour bar and range under it.
 pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
@@ -237,7 +237,7 @@ pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
     let mut c = Canvas::new(label_w + 4 * (w + PAD) + PAD, HEADER + views.len() as u32 * row);
     let mut labels = vec![(label_w as i32, 4, "1 spp (exposed)".to_string())];
     for (k, m) in methods.iter().enumerate() {
-        labels.push(((label_w + (k as u32 + 1) * (w + PAD)) as i32, 4, format!("{}: additional spp", m.label())));
+        labels.push(((label_w + (k as u32 + 1) * (w + PAD)) as i32, 4, format!("{} map", m.label())));
     }
     let bar: Vec<f32> = (0..iw).map(|x| x as f32 / (iw.max(2) - 1) as f32).collect();
     let bar_pixels = colour_map(&bar, 1.0);
@@ -262,32 +262,28 @@ pub fn fig8_maps(views: &[(String, ViewImages)], path: &Path) -> Result<()> {
             for t in 0..BAR {
                 c.blit(x0, y0 + h + PAD / 2 + t, iw, 1, &bar_pixels, ps);
             }
-            labels.push((x0 as i32, (y0 + h + BAR + PAD) as i32, format!("0 to {max:.0}+ spp")));
+            labels.push((x0 as i32, (y0 + h + BAR + PAD) as i32, format!("0 to {max:.0}+ more spp")));
         }
     }
     c.text(path, &labels, 15)?;
     c.save(path)
 }
 
-/// The factor that brings `reference`'s 99th-percentile luminance to 1 (at least 1: a
-/// bright image is shown as it is; 1 for a black one).
+/// The factor that brings `reference`'s log-average luminance to middle grey (0.18, as
+/// Reinhard's key value): at least 1, so a bright image is shown as it is, and at most 1e4;
+/// 1 for a black image.
 fn exposure_for(reference: &RgbImage) -> f32 {
-    let mut lum: Vec<f32> = reference
+    let lum: Vec<f64> = reference
         .to_pixels()
         .iter()
-        .map(|p| 0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z)
+        .map(|p| (0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z) as f64)
         .filter(|v| v.is_finite())
         .collect();
-    if lum.is_empty() {
-        return 1.0;
+    if !lum.iter().any(|&v| v > 0.0) {
+        return 1.0; // black (or empty): nothing to expose
     }
-    lum.sort_by(f32::total_cmp);
-    let p99 = lum[lum.len() * 99 / 100];
-    if p99 > 0.0 {
-        (1.0 / p99).clamp(1.0, 1e4)
-    } else {
-        1.0
-    }
+    let log_avg = (lum.iter().map(|&v| (v.max(0.0) + 1e-6).ln()).sum::<f64>() / lum.len() as f64).exp();
+    (0.18 / log_avg).clamp(1.0, 1e4) as f32
 }
 
 /// Pearson correlation of two equally long series (0 if either is constant).
@@ -549,7 +545,7 @@ mod tests {
     #[test]
     fn a_dark_view_is_exposed_and_a_bright_one_left_alone() {
         let dark = RgbImage::new(10, 10, vec![0.01; 300]).unwrap();
-        assert!((exposure_for(&dark) - 100.0).abs() < 1e-3);
+        assert!((exposure_for(&dark) - 18.0).abs() < 0.01, "{}", exposure_for(&dark));
         let bright = RgbImage::new(10, 10, vec![3.0; 300]).unwrap();
         assert_eq!(exposure_for(&bright), 1.0);
         assert_eq!(exposure_for(&RgbImage::new(10, 10, vec![0.0; 300]).unwrap()), 1.0);
