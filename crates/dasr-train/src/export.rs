@@ -67,7 +67,8 @@ fn architecture_and_checksum(path: &Path) -> Result<(String, Option<String>)> {
     Ok((architecture, meta.get(dasr_nn::weights::CHECKSUM_KEY).cloned()))
 }
 
-/// Copies a finished run's networks to `models_dir` with their manifests.
+/// Copies a finished run's networks to `models_dir` with their manifests, and the run's
+/// loss curves (`losses.csv`, `losses.png`) beside them.
 pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) -> Result<Vec<ModelManifest>> {
     let state = run_state(run_dir)?
         .ok_or_else(|| TrainError::Config(format!("{} has no checkpoint: nothing to export", run_dir.display())))?;
@@ -104,6 +105,14 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
         let json = serde_json::to_string_pretty(&m).expect("plain data serialises");
         write_atomically(&models_dir.join(format!("{name}.manifest.json")), json.as_bytes())?;
         out.push(m);
+    }
+    // The curves of the run that made these networks go with them.
+    for f in ["losses.csv", "losses.png"] {
+        let src = run_dir.join(f);
+        if src.is_file() {
+            let bytes = std::fs::read(&src).map_err(io(&src))?;
+            write_atomically(&models_dir.join(f), &bytes)?;
+        }
     }
     Ok(out)
 }

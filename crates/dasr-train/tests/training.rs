@@ -138,6 +138,9 @@ fn a_killed_run_resumes_bit_identically() {
     let models = dir("models");
     let manifests = export_models(&a, &models, Some("abc".into())).unwrap();
     assert_eq!(manifests.len(), MODEL_FILES.len());
+    // the run's curves travel with its networks
+    assert_eq!(std::fs::read(models.join("losses.csv")).unwrap(), std::fs::read(a.join("losses.csv")).unwrap());
+    assert!(models.join("losses.png").is_file());
     let dev = dfdx::prelude::Cpu::default();
     SamplingMapNetwork::<CpuSamplingMap>::load(&models.join("sampling-map.safetensors"), &dev).unwrap();
     for name in ["ours", "uniform", "variance", "sure"] {
