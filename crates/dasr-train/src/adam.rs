@@ -25,6 +25,13 @@ impl AdamConfig {
     }
 }
 
+/// The learning-rate factor of a cosine schedule at `iteration` of `iterations`: 1 at the
+/// start, `floor` at the end and after it.
+pub fn cosine_factor(iteration: u64, iterations: u64, floor: f64) -> f64 {
+    let x = (iteration as f64 / iterations.max(1) as f64).min(1.0);
+    floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+}
+
 /// Steps before [`Adam::step_scaled`] clips: the running norm needs some history.
 pub const CLIP_WARMUP: u64 = 100;
 
@@ -116,6 +123,15 @@ mod tests {
         let q = a.params.as_vec();
         let worst = p.iter().zip(&q).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         assert!(worst < 1e-6, "largest difference {worst}");
+    }
+
+    #[test]
+    fn the_cosine_runs_from_one_to_the_floor() {
+        assert_eq!(cosine_factor(0, 100, 0.05), 1.0);
+        assert!((cosine_factor(50, 100, 0.05) - 0.525).abs() < 1e-12);
+        assert!((cosine_factor(100, 100, 0.05) - 0.05).abs() < 1e-12);
+        assert!((cosine_factor(150, 100, 0.05) - 0.05).abs() < 1e-12);
+        assert!(cosine_factor(30, 100, 0.05) > cosine_factor(31, 100, 0.05));
     }
 
     /// After the warm-up, a gradient 100x the usual size moves the weights as far as

@@ -684,9 +684,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     fn lr_scale(&self) -> f64 {
         match (self.state.phase.as_deref(), self.profile.stage1_lr_floor) {
             (Some("stage1-denoiser"), Some(floor)) => {
-                let n = self.profile.stage1_iterations.max(1) as f64;
-                let x = (self.state.iteration as f64 / n).min(1.0);
-                floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+                crate::adam::cosine_factor(self.state.iteration, self.profile.stage1_iterations, floor)
             }
             _ => 1.0,
         }
