@@ -219,8 +219,8 @@ impl EvalContext {
         )
     }
 
-    /// The per-view cache key: `key` and what the view's reference is (its ground truth's
-    /// manifest, or the store's reference), so a refined ground truth re-evaluates the view.
+    /// The per-view cache key: `key` and what the view's reference is ([`reference_tag`]),
+    /// so a refined ground truth re-evaluates the view.
     pub fn view_key(&self, key: &str, view: &ViewPlan) -> String {
         format!("{key}-{}", reference_tag(&self.dataset.view_dir(view)))
     }
