@@ -50,7 +50,7 @@ fn finish(args: &[&str]) -> Output {
 /// Runs with `DASR_KILL_AT=kill_at`; the process must die of SIGKILL during that write.
 fn killed_during(args: &[&str], kill_at: &str) {
     let o = command(args, Some(kill_at)).output().unwrap();
-    assert_eq!(o.status.signal(), Some(libc_sigkill()), "{kill_at} was not reached: {}", text(&o));
+    assert_eq!(o.status.signal(), Some(SIGKILL), "{kill_at} was not reached: {}", text(&o));
 }
 
 /// Starts the command and kills it with SIGKILL after `delay` (if it is still running);
@@ -61,12 +61,11 @@ fn killed_after(args: &[&str], delay: Duration) -> bool {
     let killed = child.try_wait().unwrap().is_none() && child.kill().is_ok();
     let status = child.wait().unwrap();
     assert!(killed || status.success(), "{args:?} failed on its own: {status}");
-    killed && status.signal() == Some(libc_sigkill())
+    killed && status.signal() == Some(SIGKILL)
 }
 
-fn libc_sigkill() -> i32 {
-    9
-}
+/// SIGKILL's number on every Unix dasr runs on.
+const SIGKILL: i32 = 9;
 
 /// Seeded delays in [lo, hi) milliseconds (a fixed LCG: the same moments on every run).
 fn delays(seed: u64, n: usize, lo: u64, hi: u64) -> Vec<Duration> {

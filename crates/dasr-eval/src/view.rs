@@ -220,12 +220,18 @@ mod tests {
     use super::*;
     use dasr_render::{showcase, PreparedScene, RenderSettings};
 
-    #[test]
-    fn a_view_evaluates_saves_and_loads() {
-        let dir = std::env::temp_dir().join(format!("dasr-eval-view-{}", std::process::id()));
+    /// A fresh temporary directory `name` with untrained models in it, loaded.
+    fn untrained_models(name: &str) -> (std::path::PathBuf, Models) {
+        let dir = std::env::temp_dir().join(format!("dasr-eval-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         Models::write_untrained(&dir.join("models"), 1).unwrap();
         let models = Models::load(&dir.join("models")).unwrap();
+        (dir, models)
+    }
+
+    #[test]
+    fn a_view_evaluates_saves_and_loads() {
+        let (dir, models) = untrained_models("view");
         let prepared = PreparedScene::new(&showcase::cornell_box()).unwrap();
         let settings = RenderSettings::new(16, 16).max_depth(3);
         let reference = RgbImage::from_pixels(
@@ -274,10 +280,7 @@ mod tests {
 
     #[test]
     fn a_render_with_too_many_invalid_samples_is_an_error_naming_the_view() {
-        let dir = std::env::temp_dir().join(format!("dasr-eval-invalid-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        Models::write_untrained(&dir.join("models"), 1).unwrap();
-        let models = Models::load(&dir.join("models")).unwrap();
+        let (dir, models) = untrained_models("invalid");
         // radiance squared overflows f32 for an emitter of 1e38
         let mut scene = showcase::cornell_box();
         for m in scene.materials.iter_mut().filter(|m| m.emission.max_element() > 0.0) {
