@@ -11,8 +11,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use dasr_nn::{
-    Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser, PaperSamplingMap,
-    SamplingMapConfig, SamplingMapNetwork, Tensor4,
+    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser,
+    PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
@@ -134,6 +134,8 @@ pub enum AnyDenoiser {
     Paper(Denoiser<PaperDenoiser>),
     /// The kernel-predicting CPU-sized network (default profile).
     CpuKernel(Denoiser<CpuKernelDenoiser>),
+    /// The kernel-predicting CPU-sized network with a filtered pyramid.
+    CpuCascadeKernel(Denoiser<CpuCascadeKernelDenoiser>),
 }
 
 impl AnyDenoiser {
@@ -146,8 +148,12 @@ impl AnyDenoiser {
             AnyDenoiser::Paper(Denoiser::load(path, dev)?.0)
         } else if arch == CpuKernelDenoiser::NAME {
             AnyDenoiser::CpuKernel(Denoiser::load(path, dev)?.0)
+        } else if arch == CpuCascadeKernelDenoiser::NAME {
+            AnyDenoiser::CpuCascadeKernel(Denoiser::load(path, dev)?.0)
         } else {
-            return Err(unknown(path, arch, &[CpuDenoiser::NAME, PaperDenoiser::NAME, CpuKernelDenoiser::NAME]));
+            let known =
+                [CpuDenoiser::NAME, PaperDenoiser::NAME, CpuKernelDenoiser::NAME, CpuCascadeKernelDenoiser::NAME];
+            return Err(unknown(path, arch, &known));
         })
     }
 
@@ -157,6 +163,7 @@ impl AnyDenoiser {
             AnyDenoiser::Cpu(_) => CpuDenoiser::NAME,
             AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
             AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
+            AnyDenoiser::CpuCascadeKernel(_) => CpuCascadeKernelDenoiser::NAME,
         }
     }
 
@@ -168,6 +175,7 @@ impl AnyDenoiser {
             AnyDenoiser::Cpu(d) => d.denoise(&x)?,
             AnyDenoiser::Paper(d) => d.denoise(&x)?,
             AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,
+            AnyDenoiser::CpuCascadeKernel(d) => d.denoise(&x)?,
         };
         let out = RgbImage::new(input.width, input.height, y.as_vec())?;
         out.check_finite("denoiser output")?;

@@ -7,7 +7,7 @@
 use dfdx::shapes::{Const, ConstDim};
 
 use crate::conv::Nonlinearity;
-use crate::kernel_prediction::KernelOutput;
+use crate::kernel_prediction::{KernelOutput, Pyramid};
 use crate::params::ConvLayer;
 
 /// Number of encoder (and decoder) units.
@@ -160,7 +160,11 @@ macro_rules! architecture {
 
 /// The default denoiser's output: 5x5 kernels at four scales (full, 1/2, 1/4 and 1/8
 /// resolution), so the widest kernel reaches 40 pixels.
-pub const DEFAULT_KERNELS: KernelOutput = KernelOutput { scales: 4, size: 5 };
+pub const DEFAULT_KERNELS: KernelOutput = KernelOutput { scales: 4, size: 5, pyramid: Pyramid::Noisy };
+
+/// [`DEFAULT_KERNELS`] with coarser scales that filter the finer scale's result
+/// ([`Pyramid::Filtered`]): the same heads, so the same parameters.
+pub const CASCADE_KERNELS: KernelOutput = KernelOutput { pyramid: Pyramid::Filtered, ..DEFAULT_KERNELS };
 
 /// Widths of the paper's source network (Chaitanya et al. 2017; the public copy of this
 /// paper's code): 32, 43, 57, 76, 101, bottleneck 101.
@@ -201,6 +205,21 @@ impl Architecture for CpuKernelDenoiser {
     const ACTIVATION: Nonlinearity = ACTIVATION;
     const KERNELS: Option<KernelOutput> = Some(DEFAULT_KERNELS);
     type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, DEFAULT_KERNELS) }>;
+}
+
+/// [`CpuKernelDenoiser`] whose coarser scales filter the finer scale's filtered result
+/// ([`Pyramid::Filtered`]), so a firefly the finest kernels leave out reaches no coarser
+/// scale. Its parameters have [`CpuKernelDenoiser`]'s layout.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CpuCascadeKernelDenoiser;
+impl Architecture for CpuCascadeKernelDenoiser {
+    const NAME: &'static str = "cpu-kernel-denoiser-cascade";
+    const IN: usize = 11;
+    const OUT: usize = 3;
+    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
+    const ACTIVATION: Nonlinearity = ACTIVATION;
+    const KERNELS: Option<KernelOutput> = Some(CASCADE_KERNELS);
+    type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, CASCADE_KERNELS) }>;
 }
 
 #[cfg(test)]

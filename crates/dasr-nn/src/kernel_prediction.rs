@@ -44,6 +44,22 @@ pub struct KernelOutput {
     pub scales: usize,
     /// Kernel side (odd).
     pub size: usize,
+    /// What the coarser scales filter.
+    pub pyramid: Pyramid,
+}
+
+/// The radiance the coarser scales filter (r_{j+1} in the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pyramid {
+    /// `r_{j+1} = D(r_j)`: 2x2 means of the noisy radiance (Vogels et al. 2018). A firefly
+    /// enters every coarser level, where no kernel can leave it out any more: its block
+    /// mean is one input value there.
+    Noisy,
+    /// `r_{j+1} = D(f_j)`: 2x2 means of the scale's own filtered result. The finest kernels
+    /// see every pixel on its own, so a pixel they give no weight to (a firefly) reaches no
+    /// coarser level either. Each level costs one more kernel application (cheap next to
+    /// the U-Net); the heads and the parameter vector are those of [`Pyramid::Noisy`].
+    Filtered,
 }
 
 impl KernelOutput {
@@ -112,23 +128,28 @@ pub fn demodulate<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<(FeatureMap<T>,
 
 /// The first three channels (the colour) of `x`.
 pub fn colour_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+    leading_channels(x, 3)
+}
+
+/// The first `k` channels of `x` (a head's kernel logits without its blend logit).
+pub fn leading_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>, k: usize) -> Result<FeatureMap<T>> {
     let [n, c, h, w] = x.shape();
-    if c < 3 {
-        return Err(NnError::shape("colour channels", "N x C>=3 x H x W", &x.shape()));
+    if c < k {
+        return Err(NnError::shape("leading channels", format!("N x C>={k} x H x W"), &x.shape()));
     }
     let hw = h * w;
     let (data, _, grad, tape) = x.into_parts();
-    let mut out = Vec::with_capacity(n * 3 * hw);
+    let mut out = Vec::with_capacity(n * k * hw);
     for i in 0..n {
-        out.extend_from_slice(&data[i * c * hw..][..3 * hw]);
+        out.extend_from_slice(&data[i * c * hw..][..k * hw]);
     }
     drop(data);
     let wants = grad.is_some();
-    Ok(unary_op(grad, tape, out, [n, 3, h, w], wants, move |dy, dx| {
+    Ok(unary_op(grad, tape, out, [n, k, h, w], wants, move |dy, dx| {
         if let Some(dx) = dx {
             dx.accumulate(n * c * hw, |d| {
                 for i in 0..n {
-                    for (d, g) in d[i * c * hw..][..3 * hw].iter_mut().zip(&dy[i * 3 * hw..][..3 * hw]) {
+                    for (d, g) in d[i * c * hw..][..k * hw].iter_mut().zip(&dy[i * k * hw..][..k * hw]) {
                         *d += g;
                     }
                 }

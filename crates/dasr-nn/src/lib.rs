@@ -80,7 +80,10 @@ pub mod unet;
 pub mod upsample;
 pub mod weights;
 
-pub use architecture::{Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, PaperDenoiser, PaperSamplingMap};
+pub use architecture::{
+    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, PaperDenoiser,
+    PaperSamplingMap,
+};
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};
 pub use feature_map::{FeatureMap, GradCell, Tensor4};
@@ -96,8 +99,8 @@ pub use weights::{load_weights, save_weights, WeightsMetadata};
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        Architecture, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow,
-        InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap,
-        SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
+        Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap,
+        GradientFlow, InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer,
+        SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
     };
 }

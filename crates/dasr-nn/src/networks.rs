@@ -7,7 +7,9 @@ use dfdx::prelude::*;
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
-use crate::kernel_prediction::{avg_pool2x2, colour_channels, demodulate, reconstruct_scale, remodulate_log};
+use crate::kernel_prediction::{
+    avg_pool2x2, colour_channels, demodulate, leading_channels, reconstruct_scale, remodulate_log, Pyramid,
+};
 use crate::map_smoothing::gaussian_smooth;
 use crate::padding::{crop_to, pad_to};
 use crate::preprocess::{InputNormalisation, CHANNELS};
@@ -133,9 +135,16 @@ impl<A: Architecture> Denoiser<A> {
         let [_, _, ph, pw] = heads[0].shape();
         // the radiance pyramid r_0 .. r_{S-1}, on the padded image
         let mut pyramid = vec![pad_to(radiance, ph, pw)?];
-        for _ in 1..k.scales {
-            let next = avg_pool2x2(pyramid.last().expect("non-empty").fork())?;
-            pyramid.push(next);
+        for j in 1..k.scales {
+            let finer = pyramid.last().expect("non-empty").fork();
+            let source = match k.pyramid {
+                Pyramid::Noisy => finer,
+                // f_{j-1} alone; the blend below filters it again, beside its coarse result
+                Pyramid::Filtered => {
+                    reconstruct_scale(leading_channels(heads[j - 1].fork(), k.taps())?, finer, None, k.size)?
+                }
+            };
+            pyramid.push(avg_pool2x2(source)?);
         }
         let mut out: Option<FeatureMap<T>> = None;
         for (head, r) in heads.into_iter().zip(pyramid).rev() {

@@ -25,21 +25,40 @@ fn buffers(n: usize, h: usize, w: usize, seed: u64) -> Vec<f32> {
         .collect()
 }
 
-#[test]
-fn any_size_in_same_size_out_and_finite() {
+/// Runs a test body for each kernel-predicting architecture.
+macro_rules! for_each_kernel_architecture {
+    ($(fn $name:ident<$a:ident>() $body:block)*) => {
+        $(
+            mod $name {
+                use super::*;
+                fn body<$a: Architecture>() $body
+                #[test]
+                fn noisy_pyramid() {
+                    body::<CpuKernelDenoiser>()
+                }
+                #[test]
+                fn filtered_pyramid() {
+                    body::<CpuCascadeKernelDenoiser>()
+                }
+            }
+        )*
+    };
+}
+
+for_each_kernel_architecture! {
+fn any_size_in_same_size_out_and_finite<A>() {
     let dev = Cpu::default();
-    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
+    let d = Denoiser::<A>::new(&dev, 1, InputNormalisation::default()).unwrap();
     let x: Tensor4 = dev.tensor_from_vec(buffers(2, 13, 37, 1), (2, 11, 13, 37));
     let y = d.denoise(&x).unwrap();
     assert_eq!(*y.shape(), (2, 3, 13, 37));
     assert!(y.as_vec().iter().all(|v| v.is_finite() && *v >= 0.0));
 }
 
-#[test]
-fn a_constant_radiance_is_returned_exactly_whatever_the_weights() {
+fn a_constant_radiance_is_returned_exactly_whatever_the_weights<A>() {
     // colour = albedo * L with constant L: every kernel of every scale returns L.
     let dev = Cpu::default();
-    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 2, InputNormalisation::default()).unwrap();
+    let d = Denoiser::<A>::new(&dev, 2, InputNormalisation::default()).unwrap();
     let (h, w) = (32, 32);
     let mut x = buffers(1, h, w, 2);
     let hw = h * w;
@@ -54,15 +73,14 @@ fn a_constant_radiance_is_returned_exactly_whatever_the_weights() {
     }
 }
 
-#[test]
-fn parameter_and_input_gradients_match_finite_differences() {
+fn parameter_and_input_gradients_match_finite_differences<A>() {
     let dev = Cpu::default();
-    let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 3, InputNormalisation::default()).unwrap();
+    let d = Denoiser::<A>::new(&dev, 3, InputNormalisation::default()).unwrap();
     let (h, w) = (16, 16);
     let xv = buffers(1, h, w, 4);
     let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (1, 11, h, w));
     let r: Tensor4 = dev.tensor_from_vec(values(3 * h * w, 5), (1, 3, h, w));
-    let loss_of = |d: &Denoiser<CpuKernelDenoiser>, x: Tensor4| -> f64 {
+    let loss_of = |d: &Denoiser<A>, x: Tensor4| -> f64 {
         let y = d.forward_log(x, GradientFlow::PARAMS).unwrap();
         y.as_vec().iter().zip(r.as_vec()).map(|(a, b)| *a as f64 * b as f64).sum()
     };
@@ -70,7 +88,7 @@ fn parameter_and_input_gradients_match_finite_differences() {
     let g = (y * r.clone()).sum().backward();
     let gp = g.get(&d.unet.params).as_vec();
     let gx = g.get(&x).as_vec();
-    let ls = UNet::<CpuKernelDenoiser>::layers();
+    let ls = UNet::<A>::layers();
     let p0 = d.unet.params.as_vec();
     // a bias of each head (kernel logits and blend logits), a trunk weight, a head weight
     let probes = [
@@ -107,12 +125,11 @@ fn parameter_and_input_gradients_match_finite_differences() {
     }
 }
 
-#[test]
-fn a_training_step_is_bit_identical_on_one_and_two_threads() {
+fn a_training_step_is_bit_identical_on_one_and_two_threads<A>() {
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
             let dev = Cpu::default();
-            let d = Denoiser::<CpuKernelDenoiser>::new(&dev, 4, InputNormalisation::default()).unwrap();
+            let d = Denoiser::<A>::new(&dev, 4, InputNormalisation::default()).unwrap();
             let x: Tensor4 = dev.tensor_from_vec(buffers(2, 32, 32, 6), (2, 11, 32, 32));
             let y = d.forward_log(x.leaky_trace(), GradientFlow::ALL).unwrap();
             let g = y.square().sum().backward();
@@ -120,4 +137,5 @@ fn a_training_step_is_bit_identical_on_one_and_two_threads() {
         })
     };
     assert!(run(1) == run(2));
+}
 }
