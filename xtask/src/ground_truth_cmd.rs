@@ -86,7 +86,7 @@ pub fn run(args: GroundTruthArgs) -> anyhow::Result<()> {
     for view in &views {
         let store = dataset.load_view(view)?;
         let dir = dataset.view_dir(view);
-        let input = denoiser.denoise(uniform_input(&store, 4)?)?;
+        let input = denoiser.denoise_uniform(uniform_input(&store, 4)?, 4)?;
         let mut gt = match GroundTruth::load(&dir, &store) {
             Err(dasr_simulator::SimulatorError::Mismatch { path, message }) => {
                 // made for an older store of this view: start again from this store

@@ -133,7 +133,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             // counts above the store's largest level stay NaN (shown as –)
             for (k, s) in SPPS.iter().enumerate() {
                 if let Ok(input) = uniform_input(&store, *s) {
-                    let denoised = net.denoise(input)?;
+                    let denoised = net.denoise_uniform(input, *s)?;
                     row[k] = rmse(&denoised, &rgb_ref)?;
                     tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
                 }

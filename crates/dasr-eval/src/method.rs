@@ -206,7 +206,7 @@ pub fn run_method(
     times.render_adaptive = t.elapsed().as_secs_f64();
     let input = denoiser_input(&buffers, &format!("{} render", method.name()))?;
     let t = Instant::now();
-    let denoised = models.denoiser(method).denoise(&input)?;
+    let denoised = models.denoiser(method).denoise(&input, &buffers.spp)?;
     times.denoise = t.elapsed().as_secs_f64();
     Ok(MethodOutput { method, additional, noisy: RgbImage::from_planar(&input), input, buffers, denoised, times })
 }
@@ -246,7 +246,7 @@ pub fn eq_uniform(
             return f64::INFINITY;
         }
         let result = denoiser_input(buffers, "EQ uniform render")
-            .and_then(|input| denoiser.denoise(&input))
+            .and_then(|input| denoiser.denoise(&input, &buffers.spp))
             .and_then(|img| Ok((rmse(&img, reference)?, img)));
         match result {
             Ok((e, img)) => {
@@ -302,7 +302,7 @@ pub fn run_batches(
         renderer.render_more(&mut buffers, &additional)?;
         combined.accumulate(&buffers)?;
         let input = denoiser_input(&combined, "combined batches")?;
-        let denoised = models.denoiser(method).denoise(&input)?;
+        let denoised = models.denoiser(method).denoise(&input, &combined.spp)?;
         let mean_spp = combined.spp.iter().map(|&s| s as f64).sum::<f64>() / combined.len().max(1) as f64;
         steps.push(BatchStep { batches: b + 1, mean_spp, denoised });
     }

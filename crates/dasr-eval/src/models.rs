@@ -11,8 +11,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use dasr_nn::{
-    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, PaperDenoiser,
-    PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4,
+    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
+    Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
@@ -136,6 +136,8 @@ pub enum AnyDenoiser {
     CpuKernel(Denoiser<CpuKernelDenoiser>),
     /// The kernel-predicting CPU-sized network with a filtered pyramid.
     CpuCascadeKernel(Denoiser<CpuCascadeKernelDenoiser>),
+    /// The kernel-predicting CPU-sized network that takes the per-pixel sample count.
+    CpuKernelSpp(Denoiser<CpuKernelSppDenoiser>),
 }
 
 impl AnyDenoiser {
@@ -150,9 +152,16 @@ impl AnyDenoiser {
             AnyDenoiser::CpuKernel(Denoiser::load(path, dev)?.0)
         } else if arch == CpuCascadeKernelDenoiser::NAME {
             AnyDenoiser::CpuCascadeKernel(Denoiser::load(path, dev)?.0)
+        } else if arch == CpuKernelSppDenoiser::NAME {
+            AnyDenoiser::CpuKernelSpp(Denoiser::load(path, dev)?.0)
         } else {
-            let known =
-                [CpuDenoiser::NAME, PaperDenoiser::NAME, CpuKernelDenoiser::NAME, CpuCascadeKernelDenoiser::NAME];
+            let known = [
+                CpuDenoiser::NAME,
+                PaperDenoiser::NAME,
+                CpuKernelDenoiser::NAME,
+                CpuCascadeKernelDenoiser::NAME,
+                CpuKernelSppDenoiser::NAME,
+            ];
             return Err(unknown(path, arch, &known));
         })
     }
@@ -164,14 +173,24 @@ impl AnyDenoiser {
             AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
             AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
             AnyDenoiser::CpuCascadeKernel(_) => CpuCascadeKernelDenoiser::NAME,
+            AnyDenoiser::CpuKernelSpp(_) => CpuKernelSppDenoiser::NAME,
         }
     }
 
-    /// Denoises one 11-channel input (averaged colour and auxiliary buffers).
-    pub fn denoise(&self, input: &PlanarImage) -> Result<RgbImage> {
+    /// Denoises one 11-channel input (averaged colour and auxiliary buffers) whose pixels
+    /// hold `spp[p]` samples each (row-major; read by the denoisers that take the count).
+    pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
         let dev = Cpu::default();
         let x = tensor_of(&dev, input)?;
+        let (h, w) = (input.height as usize, input.width as usize);
+        if spp.len() != h * w {
+            return Err(EvalError::Shape(format!("{} sample counts for a {w}x{h} input", spp.len())));
+        }
         let y = match self {
+            AnyDenoiser::CpuKernelSpp(d) => {
+                let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
+                d.denoise(&dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))?
+            }
             AnyDenoiser::Cpu(d) => d.denoise(&x)?,
             AnyDenoiser::Paper(d) => d.denoise(&x)?,
             AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,
@@ -180,6 +199,11 @@ impl AnyDenoiser {
         let out = RgbImage::new(input.width, input.height, y.as_vec())?;
         out.check_finite("denoiser output")?;
         Ok(out)
+    }
+
+    /// [`AnyDenoiser::denoise`] of an input with `spp` samples in every pixel.
+    pub fn denoise_uniform(&self, input: &PlanarImage, spp: u32) -> Result<RgbImage> {
+        self.denoise(input, &vec![spp; input.width as usize * input.height as usize])
     }
 }
 
@@ -327,7 +351,7 @@ mod tests {
         }
         let map = models.sampling_map.sampling_map(&input, &SamplingMapConfig::default()).unwrap();
         assert_eq!(map.iter().sum::<u32>(), 3 * 240);
-        let out = models.denoiser(Method::Ours).denoise(&input).unwrap();
+        let out = models.denoiser(Method::Ours).denoise_uniform(&input, 4).unwrap();
         assert_eq!((out.width, out.height), (20, 12));
         // Different seeds give different files, so the fingerprint follows the weights.
         let f1 = models.fingerprint().unwrap();

@@ -222,6 +222,20 @@ impl Architecture for CpuCascadeKernelDenoiser {
     type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, CASCADE_KERNELS) }>;
 }
 
+/// [`CpuKernelDenoiser`] that also takes each pixel's sample count
+/// ([`crate::sample_count`]): 12 input channels, the 11 buffers and `log2(spp) / 6`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CpuKernelSppDenoiser;
+impl Architecture for CpuKernelSppDenoiser {
+    const NAME: &'static str = "cpu-kernel-denoiser-spp";
+    const IN: usize = 12;
+    const OUT: usize = 3;
+    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
+    const ACTIVATION: Nonlinearity = ACTIVATION;
+    const KERNELS: Option<KernelOutput> = Some(DEFAULT_KERNELS);
+    type NumParams = Const<{ kernel_param_count(12, CPU_WIDTHS, DEFAULT_KERNELS) }>;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -81,6 +81,32 @@ pub fn concat_channels<T: Tape<f32, Cpu>, U>(a: FeatureMap<T>, b: &FeatureMap<U>
     }))
 }
 
+/// Concatenates `a` and `b` along channels when both carry taped histories of their own
+/// (the denoiser input of stages 2 and 3: the rendered buffers and the sample-count
+/// channel): the tapes are merged and each input's gradient goes to its cell.
+pub fn concat_taped<T: Tape<f32, Cpu>>(a: FeatureMap<T>, b: FeatureMap<T>) -> Result<FeatureMap<T>> {
+    let [n, ca, h, w] = a.shape;
+    let [nb, cb, hb, wb] = b.shape;
+    if (nb, hb, wb) != (n, h, w) {
+        return Err(NnError::shape("concat_taped second input", format!("{n} x C x {h} x {w}"), &b.shape));
+    }
+    let (adata, _, agrad, atape) = a.into_parts();
+    let (bdata, _, bgrad, btape) = b.into_parts();
+    let mut out = vec![0.0; n * (ca + cb) * h * w];
+    concat_channels_forward(&adata, ca, &bdata, cb, n, h * w, &mut out);
+    drop((adata, bdata));
+    let wants = agrad.is_some() || bgrad.is_some();
+    Ok(unary_op(agrad, atape.merge(btape), out, [n, ca + cb, h, w], wants, move |dy, da| {
+        let hw = h * w;
+        if let Some(da) = da {
+            da.accumulate(n * ca * hw, |d| concat_channels_backward(dy, ca, cb, n, hw, Some(d), None));
+        }
+        if let Some(db) = bgrad {
+            db.accumulate(n * cb * hw, |d| concat_channels_backward(dy, ca, cb, n, hw, None, Some(d)));
+        }
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -133,15 +133,20 @@ pub fn colour_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap
 
 /// The first `k` channels of `x` (a head's kernel logits without its blend logit).
 pub fn leading_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>, k: usize) -> Result<FeatureMap<T>> {
+    channel_range(x, 0, k)
+}
+
+/// Channels `start..start + k` of `x`.
+pub fn channel_range<T: Tape<f32, Cpu>>(x: FeatureMap<T>, start: usize, k: usize) -> Result<FeatureMap<T>> {
     let [n, c, h, w] = x.shape();
-    if c < k {
-        return Err(NnError::shape("leading channels", format!("N x C>={k} x H x W"), &x.shape()));
+    if start + k > c {
+        return Err(NnError::shape("channel range", format!("N x C>={} x H x W", start + k), &x.shape()));
     }
     let hw = h * w;
     let (data, _, grad, tape) = x.into_parts();
     let mut out = Vec::with_capacity(n * k * hw);
     for i in 0..n {
-        out.extend_from_slice(&data[i * c * hw..][..k * hw]);
+        out.extend_from_slice(&data[(i * c + start) * hw..][..k * hw]);
     }
     drop(data);
     let wants = grad.is_some();
@@ -149,7 +154,8 @@ pub fn leading_channels<T: Tape<f32, Cpu>>(x: FeatureMap<T>, k: usize) -> Result
         if let Some(dx) = dx {
             dx.accumulate(n * c * hw, |d| {
                 for i in 0..n {
-                    for (d, g) in d[i * c * hw..][..k * hw].iter_mut().zip(&dy[i * k * hw..][..k * hw]) {
+                    let dst = &mut d[(i * c + start) * hw..][..k * hw];
+                    for (d, g) in dst.iter_mut().zip(&dy[i * k * hw..][..k * hw]) {
                         *d += g;
                     }
                 }

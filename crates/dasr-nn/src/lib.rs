@@ -75,14 +75,15 @@ pub mod params;
 pub mod pool;
 pub mod preprocess;
 pub mod renderer_gradient;
+pub mod sample_count;
 pub mod sampling_map;
 pub mod unet;
 pub mod upsample;
 pub mod weights;
 
 pub use architecture::{
-    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, PaperDenoiser,
-    PaperSamplingMap,
+    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
+    PaperDenoiser, PaperSamplingMap,
 };
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};
@@ -99,8 +100,8 @@ pub use weights::{load_weights, save_weights, WeightsMetadata};
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuSamplingMap, Denoiser, FeatureMap,
-        GradientFlow, InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer,
-        SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
+        Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
+        Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser,
+        PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
     };
 }

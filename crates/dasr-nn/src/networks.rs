@@ -5,10 +5,12 @@
 use dfdx::prelude::*;
 
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
+use crate::concat::concat_taped;
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
 use crate::kernel_prediction::{
-    avg_pool2x2, colour_channels, demodulate, leading_channels, reconstruct_scale, remodulate_log, Pyramid,
+    avg_pool2x2, channel_range, colour_channels, demodulate, leading_channels, reconstruct_scale, remodulate_log,
+    Pyramid,
 };
 use crate::map_smoothing::gaussian_smooth;
 use crate::padding::{crop_to, pad_to};
@@ -17,7 +19,9 @@ use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
 use crate::unet::{GradientFlow, UNet};
 
 fn check_io<A: Architecture>(out: usize) -> Result<()> {
-    if A::IN != CHANNELS || A::OUT != out {
+    // the sample-count channel (`IN = CHANNELS + 1`) only for kernel-predicting denoisers
+    let spp_ok = A::IN == CHANNELS + 1 && A::KERNELS.is_some() && out == 3;
+    if (A::IN != CHANNELS && !spp_ok) || A::OUT != out {
         return Err(NnError::invalid(
             A::NAME,
             format!("architecture maps {} -> {}, expected {CHANNELS} -> {out}", A::IN, A::OUT),
@@ -128,10 +132,24 @@ impl<A: Architecture> Denoiser<A> {
         };
         let dev = buffers.device().clone();
         let f = FeatureMap::from_tensor(buffers, grads.input);
-        let [_, _, h, w] = f.shape();
+        let [_, c, h, w] = f.shape();
+        if c != A::IN {
+            return Err(NnError::shape("denoiser input", format!("N x {} x H x W", A::IN), &f.shape()));
+        }
+        // with a sample-count channel: the buffers, and the channel beside them
+        let (f, spp) = if A::IN == CHANNELS {
+            (f, None)
+        } else {
+            (leading_channels(f.fork(), CHANNELS)?, Some(channel_range(f, CHANNELS, 1)?))
+        };
         let (demodulated, factor) = demodulate(f)?;
         let radiance = colour_channels(demodulated.fork())?;
-        let heads = self.unet.forward_heads(self.normalisation.apply(demodulated)?, grads)?;
+        let x = self.normalisation.apply(demodulated)?;
+        let x = match spp {
+            Some(s) => concat_taped(x, s)?,
+            None => x,
+        };
+        let heads = self.unet.forward_heads(x, grads)?;
         let [_, _, ph, pw] = heads[0].shape();
         // the radiance pyramid r_0 .. r_{S-1}, on the padded image
         let mut pyramid = vec![pad_to(radiance, ph, pw)?];

@@ -11,15 +11,16 @@ fn values(n: usize, seed: u64) -> Vec<f32> {
     (0..n).map(|_| (rng.next_u32() >> 8) as f32 / (1u32 << 23) as f32 - 1.0).collect()
 }
 
-/// Buffers with positive colour and albedo in [0, 1].
-fn buffers(n: usize, h: usize, w: usize, seed: u64) -> Vec<f32> {
-    let v = values(n * 11 * h * w, seed);
+/// Buffers with positive colour and albedo in [0, 1] (and, for a 12-channel input, a
+/// sample-count channel in [0, 1]).
+fn buffers_of(n: usize, c: usize, h: usize, w: usize, seed: u64) -> Vec<f32> {
+    let v = values(n * c * h * w, seed);
     let hw = h * w;
     v.iter()
         .enumerate()
-        .map(|(i, &x)| match i / hw % 11 {
+        .map(|(i, &x)| match i / hw % c {
             0..=2 => (x + 1.0) * 2.0,
-            3..=5 => (x + 1.0) * 0.5,
+            3..=5 | 11 => (x + 1.0) * 0.5,
             _ => x,
         })
         .collect()
@@ -40,6 +41,10 @@ macro_rules! for_each_kernel_architecture {
                 fn filtered_pyramid() {
                     body::<CpuCascadeKernelDenoiser>()
                 }
+                #[test]
+                fn with_sample_counts() {
+                    body::<CpuKernelSppDenoiser>()
+                }
             }
         )*
     };
@@ -49,7 +54,7 @@ for_each_kernel_architecture! {
 fn any_size_in_same_size_out_and_finite<A>() {
     let dev = Cpu::default();
     let d = Denoiser::<A>::new(&dev, 1, InputNormalisation::default()).unwrap();
-    let x: Tensor4 = dev.tensor_from_vec(buffers(2, 13, 37, 1), (2, 11, 13, 37));
+    let x: Tensor4 = dev.tensor_from_vec(buffers_of(2, A::IN, 13, 37, 1), (2, A::IN, 13, 37));
     let y = d.denoise(&x).unwrap();
     assert_eq!(*y.shape(), (2, 3, 13, 37));
     assert!(y.as_vec().iter().all(|v| v.is_finite() && *v >= 0.0));
@@ -60,14 +65,14 @@ fn a_constant_radiance_is_returned_exactly_whatever_the_weights<A>() {
     let dev = Cpu::default();
     let d = Denoiser::<A>::new(&dev, 2, InputNormalisation::default()).unwrap();
     let (h, w) = (32, 32);
-    let mut x = buffers(1, h, w, 2);
+    let mut x = buffers_of(1, A::IN, h, w, 2);
     let hw = h * w;
     for c in 0..3 {
         for p in 0..hw {
             x[c * hw + p] = 1.7 * (x[(3 + c) * hw + p].max(0.0) + dasr_nn::kernel_prediction::DEMODULATION_EPSILON);
         }
     }
-    let y = d.denoise(&dev.tensor_from_vec(x.clone(), (1, 11, h, w))).unwrap().as_vec();
+    let y = d.denoise(&dev.tensor_from_vec(x.clone(), (1, A::IN, h, w))).unwrap().as_vec();
     for (i, v) in y.iter().enumerate() {
         assert!((v - x[i]).abs() <= 1e-4 * (1.0 + x[i]), "pixel {i}: {v} vs {}", x[i]);
     }
@@ -77,8 +82,8 @@ fn parameter_and_input_gradients_match_finite_differences<A>() {
     let dev = Cpu::default();
     let d = Denoiser::<A>::new(&dev, 3, InputNormalisation::default()).unwrap();
     let (h, w) = (16, 16);
-    let xv = buffers(1, h, w, 4);
-    let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (1, 11, h, w));
+    let xv = buffers_of(1, A::IN, h, w, 4);
+    let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (1, A::IN, h, w));
     let r: Tensor4 = dev.tensor_from_vec(values(3 * h * w, 5), (1, 3, h, w));
     let loss_of = |d: &Denoiser<A>, x: Tensor4| -> f64 {
         let y = d.forward_log(x, GradientFlow::PARAMS).unwrap();
@@ -112,14 +117,19 @@ fn parameter_and_input_gradients_match_finite_differences<A>() {
         let fd = (lp - lm) / (2.0 * hstep as f64);
         assert!((gp[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "param {i}: {} vs {fd}", gp[i]);
     }
-    // colour inputs reach the output through the kernels and through the network
-    for i in [0usize, 100, 300, 700] {
+    // colour inputs reach the output through the kernels and through the network; the
+    // sample-count channel (where there is one) through the network
+    let mut inputs = vec![0usize, 100, 300, 700];
+    if A::IN > 11 {
+        inputs.extend([11 * h * w + 37, 11 * h * w + 200]);
+    }
+    for i in inputs {
         let hstep = 1e-2f32;
         let mut v = xv.clone();
         v[i] += hstep;
-        let lp = loss_of(&d, dev.tensor_from_vec(v.clone(), (1, 11, h, w)));
+        let lp = loss_of(&d, dev.tensor_from_vec(v.clone(), (1, A::IN, h, w)));
         v[i] -= 2.0 * hstep;
-        let lm = loss_of(&d, dev.tensor_from_vec(v, (1, 11, h, w)));
+        let lm = loss_of(&d, dev.tensor_from_vec(v, (1, A::IN, h, w)));
         let fd = (lp - lm) / (2.0 * hstep as f64);
         assert!((gx[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "input {i}: {} vs {fd}", gx[i]);
     }
@@ -130,7 +140,7 @@ fn a_training_step_is_bit_identical_on_one_and_two_threads<A>() {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
             let dev = Cpu::default();
             let d = Denoiser::<A>::new(&dev, 4, InputNormalisation::default()).unwrap();
-            let x: Tensor4 = dev.tensor_from_vec(buffers(2, 32, 32, 6), (2, 11, 32, 32));
+            let x: Tensor4 = dev.tensor_from_vec(buffers_of(2, A::IN, 32, 32, 6), (2, A::IN, 32, 32));
             let y = d.forward_log(x.leaky_trace(), GradientFlow::ALL).unwrap();
             let g = y.square().sum().backward();
             (g.get(&d.unet.params).as_vec(), g.get(&x).as_vec())

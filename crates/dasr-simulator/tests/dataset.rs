@@ -114,7 +114,7 @@ fn lamp_scene(emission: f32) -> dasr_render::Scene {
     use dasr_render::{Albedo, Bsdf, Instance, Material, Scene};
     use glam::{Affine3A, Vec3};
     let mut s = Scene::default();
-    let mut material = |s: &mut Scene, albedo: f32, emission: f32| {
+    let material = |s: &mut Scene, albedo: f32, emission: f32| {
         s.add_material(Material {
             name: format!("m{albedo}"),
             bsdf: Bsdf::Diffuse { albedo: Albedo::Constant(Vec3::splat(albedo)) },

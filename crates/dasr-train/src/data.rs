@@ -171,6 +171,18 @@ impl Batch {
 /// converged (`Overflow::BlendToReference`, as the authors' code does); below it the
 /// composition is exact.
 pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[Vec<u32>]) -> Result<Vec<f32>> {
+    compose_denoiser_input(views, batch, additional, false)
+}
+
+/// [`compose_batch`], with the sample-count channel after the 11 buffers when
+/// `spp_channel` is set (`dasr_nn::sample_count`; the denoisers whose `IN` is 12):
+/// `n x (11 + 1) x h x w`, each pixel's total count (initial sample included).
+pub fn compose_denoiser_input(
+    views: &[PowerOfTwoRenders],
+    batch: &Batch,
+    additional: &[Vec<u32>],
+    spp_channel: bool,
+) -> Result<Vec<f32>> {
     let parts: Vec<Result<Vec<f32>>> = batch
         .draws
         .par_iter()
@@ -179,10 +191,20 @@ pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[V
             let sim = RenderSimulator::new(&views[d.view]);
             let mut rng = TrainRng::seed_from_u64(d.seed);
             let r = sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::BlendToReference)?;
-            Ok(transform(d, &r.image))
+            let mut out = transform(d, &r.image);
+            if spp_channel {
+                let plane: Vec<f32> = r.counts.iter().map(|&s| dasr_nn::sample_count::spp_feature(s as f32)).collect();
+                if d.transform == Dihedral::IDENTITY {
+                    out.extend(plane);
+                } else {
+                    out.extend(d.transform.apply_planes(&plane, r.image.width as usize));
+                }
+            }
+            Ok(out)
         })
         .collect();
-    let mut out = Vec::with_capacity(batch.len() * CHANNELS * batch.width * batch.height);
+    let c = CHANNELS + usize::from(spp_channel);
+    let mut out = Vec::with_capacity(batch.len() * c * batch.width * batch.height);
     for p in parts {
         out.extend(p?);
     }

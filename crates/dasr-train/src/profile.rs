@@ -17,6 +17,12 @@ pub enum ArchitectureChoice {
     /// per-pixel kernels at four scales for the albedo-demodulated radiance
     /// (`dasr_nn::kernel_prediction`).
     CpuKernel,
+    /// `CpuKernel` whose coarser scales filter the finer scale's result
+    /// (`dasr_nn::CpuCascadeKernelDenoiser`; the same parameters).
+    CpuKernelCascade,
+    /// `CpuKernel` that also takes each pixel's sample count (`dasr_nn::CpuKernelSppDenoiser`,
+    /// `dasr_nn::sample_count`); the sampling map's gradient then also flows through it.
+    CpuKernelSpp,
 }
 
 /// Everything that sizes a training run. Part of every checkpoint: a run only resumes

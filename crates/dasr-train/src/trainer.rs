@@ -27,7 +27,8 @@ use std::time::Instant;
 
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
-use dasr_nn::NormalisationStatistics;
+use dasr_nn::sample_count::with_spp_channel;
+use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, NormalisationStatistics};
 use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
 use dfdx::prelude::*;
 
@@ -35,7 +36,8 @@ use crate::adam::{Adam, AdamConfig};
 use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, Selection};
 use crate::curves;
 use crate::data::{
-    compose_batch, draw_patches, random_map, stage1_average, step_rng, whole_views, Batch, StrategyMaps, TrainRng,
+    compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views, Batch,
+    StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, TrainProfile};
@@ -147,6 +149,22 @@ pub fn train(
             Run::<CpuSamplingMap, CpuKernelDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
                 .run()
         }
+        ArchitectureChoice::CpuKernelCascade => Run::<CpuSamplingMap, CpuCascadeKernelDenoiser>::start(
+            profile,
+            train_views,
+            validation_views,
+            dataset_key,
+            opts,
+        )?
+        .run(),
+        ArchitectureChoice::CpuKernelSpp => Run::<CpuSamplingMap, CpuKernelSppDenoiser>::start(
+            profile,
+            train_views,
+            validation_views,
+            dataset_key,
+            opts,
+        )?
+        .run(),
         ArchitectureChoice::Paper => {
             Run::<PaperSamplingMap, PaperDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
                 .run()
@@ -204,6 +222,9 @@ fn finite(v: &[f32]) -> bool {
 }
 
 impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
+    /// Whether the denoiser takes the per-pixel sample count (`dasr_nn::sample_count`).
+    const SPP: bool = DA::IN > CHANNELS;
+
     fn start(
         profile: &TrainProfile,
         train: &'a [PowerOfTwoRenders],
@@ -665,11 +686,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 
     /// One update of the live denoiser on inputs composed for `additional`.
     fn denoiser_step(&mut self, batch: &Batch, additional: &[Vec<u32>]) -> Result<Option<f64>> {
-        let input = compose_batch(self.train, batch, additional)?;
+        let input = compose_denoiser_input(self.train, batch, additional, Self::SPP)?;
         let k = self.net("denoiser");
         let d = self.denoiser_from(self.nets[k].params.clone())?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
-        let x = self.tensor(input, n, CHANNELS, h, w)?;
+        let x = self.tensor(input, n, DA::IN, h, w)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let grads = d.unet.alloc_grads();
         let y = d.forward_log(x.traced(grads), GradientFlow::PARAMS)?;
@@ -723,6 +744,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
         let penalty = logits.with_empty_tape().square().mean() * self.profile.logit_penalty as f32;
         let (map, samples) = sampling_map(logits, &self.map_config())?;
+        // a denoiser that takes the sample count sees the same samples tensor: the loss
+        // reaches the map through the count channel as well as through the renderer gradient
+        let (samples, counts) = if Self::SPP {
+            let (t, tape) = samples.split_tape();
+            let copy = t.clone().retaped();
+            (t.put_tape(tape), Some(copy))
+        } else {
+            (samples, None)
+        };
         let mut failure = None;
         let mut renderer = |total: &[u32]| -> Vec<f32> {
             let m = h * w;
@@ -744,6 +774,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         if let Some(e) = failure {
             return Err(e);
         }
+        let image = match counts {
+            Some(c) => with_spp_channel(image, c)?,
+            None => image,
+        };
         let y = d.forward_log(image, GradientFlow::INPUT)?;
         let loss = denoising_loss(y, &target)?;
         // the recorded loss is the denoiser's; the penalty only shapes the update
@@ -779,9 +813,9 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 self.network_maps(&s, &batch)?
             }
         };
-        let input = compose_batch(self.val, &batch, &add)?;
+        let input = compose_denoiser_input(self.val, &batch, &add, Self::SPP)?;
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
-        let y = d.forward_log(self.tensor(input, n, CHANNELS, h, w)?, GradientFlow::PARAMS)?;
+        let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         Ok(denoising_loss(y, &target)?.array() as f64)
     }

@@ -183,3 +183,38 @@ fn non_finite_steps_are_skipped_and_never_applied() {
     SamplingMapNetwork::<CpuSamplingMap>::load(&r.join("stage3-sampling-map.safetensors"), &dev).unwrap();
     let _ = std::fs::remove_dir_all(r);
 }
+
+#[test]
+fn every_kernel_denoiser_trains_through_every_phase() {
+    use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser};
+    use dasr_train::profile::ArchitectureChoice;
+    let d = data();
+    let dev = dfdx::prelude::Cpu::default();
+    for (arch, name) in [
+        (ArchitectureChoice::CpuKernel, "kernel"),
+        (ArchitectureChoice::CpuKernelCascade, "cascade"),
+        (ArchitectureChoice::CpuKernelSpp, "spp"),
+    ] {
+        let p = TrainProfile {
+            architecture: arch,
+            stage1_iterations: 2,
+            stage2_iterations: 2,
+            stage3_iterations: 2,
+            baseline_iterations: 1,
+            ..profile()
+        };
+        let run_dir = dir(&format!("arch-{name}"));
+        let RunOutcome::Finished(results) = run(&p, &d.train, &run_dir, None) else { panic!("{name}: not finished") };
+        for r in &results {
+            assert!(r.final_train_loss.is_finite() && r.final_validation_loss.is_finite(), "{name}: {r:?}");
+            assert_eq!(r.skipped_steps, 0, "{name}: {r:?}");
+        }
+        let f = run_dir.join("stage3-denoiser.safetensors");
+        match arch {
+            ArchitectureChoice::CpuKernel => drop(Denoiser::<CpuKernelDenoiser>::load(&f, &dev).unwrap()),
+            ArchitectureChoice::CpuKernelCascade => drop(Denoiser::<CpuCascadeKernelDenoiser>::load(&f, &dev).unwrap()),
+            _ => drop(Denoiser::<CpuKernelSppDenoiser>::load(&f, &dev).unwrap()),
+        }
+        let _ = std::fs::remove_dir_all(run_dir);
+    }
+}
