@@ -94,7 +94,7 @@ pub use preprocess::{InputNormalisation, NormalisationStatistics};
 pub use renderer_gradient::{renderer_gradient, renderer_gradient_clipped, Renderer};
 pub use sampling_map::{normalise_logits, sampling_map, SamplingMap, SamplingMapConfig};
 pub use unet::{GradientFlow, UNet};
-pub use weights::{load_weights, save_weights, WeightsMetadata};
+pub use weights::{load_weights, save_weights, warm_start_weights, WeightsMetadata};
 
 /// Everything a training or inference program needs, in one import.
 pub mod prelude {

@@ -178,6 +178,80 @@ mod erased {
     }
 }
 
+/// Starts architecture `A` from another architecture's weight file (a warm start): the
+/// file's checksum is verified and every layer of `A` is read by name. A tensor of the same
+/// shape is copied; a weight with more input channels in `A` than in the file (a new input
+/// channel, such as the sample count) takes the file's channels first and zeros for the
+/// rest, so the network computes what the file's did. Any other difference (a missing
+/// layer, other widths or outputs, fewer inputs) is an error naming the file and the tensor.
+/// Returns the network and the file's metadata (its normalisation included).
+pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
+    let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
+    let st = ::safetensors::SafeTensors::deserialize(&bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
+    let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
+    if get("format")? != FORMAT {
+        return Err(mismatch(format!("metadata `format` is `{}`, expected `{FORMAT}`", get("format")?)));
+    }
+    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
+        path: path.into(),
+        expected,
+        found,
+    })?;
+    let normalisation: InputNormalisation =
+        serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
+    normalisation.validate().map_err(|e| mismatch(e.to_string()))?;
+    let training: serde_json::Value =
+        serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
+    let architecture = get("architecture")?.clone();
+    let mut values = vec![0.0f32; UNet::<A>::num_params()];
+    for (k, l) in UNet::<A>::layers().into_iter().enumerate() {
+        let read = |name: &str| -> Result<(Vec<usize>, Vec<f32>)> {
+            let t = st.tensor(name).map_err(|_| {
+                mismatch(format!("tensor `{name}` of `{}` is missing (the file is `{architecture}`)", A::NAME))
+            })?;
+            if t.dtype() != ::safetensors::Dtype::F32 {
+                return Err(mismatch(format!("tensor `{name}` has dtype {:?}, expected F32", t.dtype())));
+            }
+            let v: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(NnError::NonFinite { path: path.into(), tensor: name.into(), index: i });
+            }
+            Ok((t.shape().to_vec(), v))
+        };
+        let wname = format!("{}.weight", l.name);
+        let (ws, w) = read(&wname)?;
+        // only the network's input layer (the first) may gain input channels
+        let fits =
+            ws.len() == 4 && ws[0] == l.cout && ws[2..] == [3, 3] && (ws[1] == l.cin || (k == 0 && ws[1] < l.cin));
+        if !fits {
+            let inputs = if k == 0 { format!("{} or fewer", l.cin) } else { l.cin.to_string() };
+            return Err(mismatch(format!(
+                "tensor `{wname}` has shape {ws:?}; `{}` needs [{}, {inputs}, 3, 3]",
+                A::NAME,
+                l.cout
+            )));
+        }
+        let cin = ws[1];
+        for o in 0..l.cout {
+            let dst = &mut values[l.weight_offset + o * l.cin * 9..][..cin * 9];
+            dst.copy_from_slice(&w[o * cin * 9..][..cin * 9]);
+        }
+        let bname = format!("{}.bias", l.name);
+        let (bs, b) = read(&bname)?;
+        if bs != [l.cout] {
+            return Err(mismatch(format!("tensor `{bname}` has shape {bs:?}, expected [{}]", l.cout)));
+        }
+        values[l.bias_offset..l.bias_offset + l.cout].copy_from_slice(&b);
+    }
+    let unet = UNet::from_params(dev, values)?;
+    Ok((unet, WeightsMetadata { architecture, normalisation, training }))
+}
+
 /// Reads a weight file written by [`save_weights`] for architecture `A`, checking the
 /// tensor-data checksum (a file without one loads with a warning), the architecture, every
 /// tensor's name, dtype and shape, and that all values are finite.
@@ -281,6 +355,39 @@ mod tests {
         let d = std::env::temp_dir().join(format!("dasr-nn-test-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn a_warm_start_with_a_new_input_channel_computes_what_the_file_did() {
+        use crate::architecture::{CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser};
+        use crate::networks::Denoiser;
+        use crate::unet::GradientFlow;
+        let dev = Cpu::default();
+        let d = tmpdir("warm-start");
+        let src = Denoiser::<CpuKernelDenoiser>::new(&dev, 7, InputNormalisation::default()).unwrap();
+        let f = d.join("kernel.safetensors");
+        src.save(&f, &serde_json::json!({})).unwrap();
+        let (unet, meta) = warm_start_weights::<CpuKernelSppDenoiser>(&f, &dev).unwrap();
+        assert_eq!(meta.architecture, "cpu-kernel-denoiser");
+        let spp = Denoiser::<CpuKernelSppDenoiser> { unet, normalisation: meta.normalisation };
+        let (h, w) = (16, 16);
+        let x: Vec<f32> = (0..11 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
+        let a = src.forward_log(dev.tensor_from_vec(x.clone(), (1, 11, h, w)), GradientFlow::PARAMS).unwrap().as_vec();
+        let x12 = crate::sample_count::append_spp_channel(&x, 1, h, w, &vec![9; h * w]).unwrap();
+        let b = spp.forward_log(dev.tensor_from_vec(x12, (1, 12, h, w)), GradientFlow::PARAMS).unwrap().as_vec();
+        assert_eq!(a, b);
+        // the same layout under another pyramid: the same parameters
+        let (c, _) = warm_start_weights::<CpuCascadeKernelDenoiser>(&f, &dev).unwrap();
+        assert_eq!(c.params.as_vec(), src.unet.params.as_vec());
+        // another trunk cannot start from it; the error names the file and the tensor
+        let e = warm_start_weights::<CpuDenoiser>(&f, &dev).unwrap_err().to_string();
+        assert!(e.contains("kernel.safetensors") && e.contains("output.weight"), "{e}");
+        // fewer inputs than the file: refused
+        let g = d.join("spp.safetensors");
+        spp.save(&g, &serde_json::json!({})).unwrap();
+        let e = warm_start_weights::<CpuKernelDenoiser>(&g, &dev).unwrap_err().to_string();
+        assert!(e.contains("enc0.conv0.weight"), "{e}");
+        let _ = std::fs::remove_dir_all(d);
     }
 
     #[test]

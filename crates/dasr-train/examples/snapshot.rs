@@ -1,5 +1,5 @@
 //! Writes the best-validated denoiser of a run's phase in progress (the checkpoint's
-//! `best-denoiser`, else the live one) as a weight file, so that a long phase can be
+//! `best-denoiser`, else the live one; with a third argument `live`, the live one) as a weight file, so that a long phase can be
 //! scored (`cargo xtask headroom --denoiser label=FILE`) before it ends. The run is not
 //! touched. Only kernel-predicting CPU denoisers (the default profile's).
 //!
@@ -14,12 +14,18 @@ use dasr_train::checkpoint;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let usage = "usage: snapshot RUN_DIR OUT.safetensors";
+    let usage = "usage: snapshot RUN_DIR OUT.safetensors [live]";
     let dir = PathBuf::from(args.next().ok_or(usage)?);
     let out = PathBuf::from(args.next().ok_or(usage)?);
+    let live = match args.next().as_deref() {
+        None => false,
+        Some("live") => true,
+        Some(other) => return Err(format!("unknown argument `{other}`; {usage}").into()),
+    };
     let (state, nets) = checkpoint::load(&dir.join(dasr_train::trainer::CHECKPOINT))?;
     let pick = |name: &str| nets.iter().find(|n| n.name == name);
-    let net = pick("best-denoiser").or_else(|| pick("denoiser")).ok_or("the checkpoint holds no denoiser")?;
+    let best = if live { None } else { pick("best-denoiser") };
+    let net = best.or_else(|| pick("denoiser")).ok_or("the checkpoint holds no denoiser")?;
     let dev = dfdx::prelude::Cpu::default();
     let d = Denoiser::<CpuKernelDenoiser> {
         unet: UNet::from_params(&dev, net.params.clone())?,

@@ -112,6 +112,12 @@ pub struct TrainProfile {
     /// RMS norm before the update (`Adam::step_scaled`); `None`: no clipping.
     #[serde(default)]
     pub gradient_clip: Option<f64>,
+    /// Stage 1 starts from this denoiser weight file rather than from a random network
+    /// (`dasr_nn::warm_start_weights`: the same layers, where the input layer may gain
+    /// channels, which start at zero), and the run standardises its inputs with the
+    /// file's statistics; `None`: a fresh network.
+    #[serde(default)]
+    pub warm_start: Option<String>,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -198,6 +204,7 @@ impl TrainProfile {
             stage1_spp: Some([1.0, 32.0]),
             stage1_lr_floor: Some(0.05),
             gradient_clip: Some(4.0),
+            warm_start: None,
         }
     }
 

@@ -28,7 +28,7 @@ use std::time::Instant;
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
-use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, NormalisationStatistics};
+use dasr_nn::{warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, NormalisationStatistics};
 use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
 use dfdx::prelude::*;
 
@@ -281,7 +281,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             );
             (state, nets)
         } else {
-            let normalisation = normalisation_of(train)?;
+            let normalisation = match &profile.warm_start {
+                // the warm-started weights expect the inputs standardised as they were trained
+                Some(f) => warm_start_weights::<DA>(Path::new(f), &Cpu::default())?.1.normalisation,
+                None => normalisation_of(train)?,
+            };
             tracing::info!("new run in {}; input normalisation {normalisation:?}", opts.run_dir.display());
             let state = RunState {
                 profile: profile.clone(),
@@ -394,7 +398,16 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     /// Sets up the live networks of a phase that has not started.
     fn begin_phase(&mut self, phase: &str) -> Result<()> {
         let seed = self.profile.seed;
-        let fresh_d = || UNet::<DA>::new(&self.dev, seed ^ 0xD1).map(|u| u.params.as_vec());
+        let fresh_d = || -> Result<Vec<f32>> {
+            Ok(match &self.profile.warm_start {
+                Some(f) => {
+                    let (unet, meta) = warm_start_weights::<DA>(Path::new(f), &self.dev)?;
+                    tracing::info!("stage 1 starts from {f} (`{}`)", meta.architecture);
+                    unet.params.as_vec()
+                }
+                None => UNet::<DA>::new(&self.dev, seed ^ 0xD1)?.params.as_vec(),
+            })
+        };
         // The sampling network starts as the uniform sampler: its output convolution is
         // zero, so every logit is equal and Eq. 1 gives the uniform map. (From a random
         // output layer the first maps are far from uniform, and stage 2 started at a

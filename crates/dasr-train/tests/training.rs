@@ -209,6 +209,34 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             assert!(r.final_train_loss.is_finite() && r.final_validation_loss.is_finite(), "{name}: {r:?}");
             assert_eq!(r.skipped_steps, 0, "{name}: {r:?}");
         }
+        if arch == ArchitectureChoice::CpuKernel {
+            // A warm start of the sample-count denoiser from this run's stage 1: the new
+            // channel starts at zero weight, so before any update it validates exactly as
+            // the file it started from did.
+            let stage1 = results.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            let warm = TrainProfile {
+                architecture: ArchitectureChoice::CpuKernelSpp,
+                warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
+                stage1_iterations: 0,
+                ..p.clone()
+            };
+            let warm_dir = dir("arch-warm");
+            let RunOutcome::Finished(w) = run(&warm, &d.train, &warm_dir, None) else { panic!("warm: not finished") };
+            let s = w.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            assert_eq!((s.iteration, s.validation_loss), (0, stage1.validation_loss));
+            let _ = std::fs::remove_dir_all(warm_dir);
+            // a file whose layers do not fit is an error naming it
+            let bad = TrainProfile {
+                architecture: ArchitectureChoice::Cpu,
+                warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
+                ..p.clone()
+            };
+            let bad_dir = dir("arch-bad");
+            let opts = TrainOptions { run_dir: bad_dir.clone(), stop_after: None, progress: None };
+            let e = train(&bad, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
+            assert!(e.contains("stage1-denoiser.safetensors"), "{e}");
+            let _ = std::fs::remove_dir_all(bad_dir);
+        }
         let f = run_dir.join("stage3-denoiser.safetensors");
         match arch {
             ArchitectureChoice::CpuKernel => drop(Denoiser::<CpuKernelDenoiser>::load(&f, &dev).unwrap()),
