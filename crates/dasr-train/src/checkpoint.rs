@@ -32,6 +32,11 @@ pub struct LossRecord {
     pub train_loss: Option<f64>,
     /// Validation loss at this iteration, when measured.
     pub validation_loss: Option<f64>,
+    /// The test metric on the validation views at this iteration (mean relative MSE of the
+    /// denoised images against their references, as `dasr_eval::metrics::rmse`), when
+    /// measured (not recorded before session 8).
+    #[serde(default)]
+    pub validation_rmse: Option<f64>,
     /// Wall-clock seconds since the run started (summed over resumed sessions).
     pub elapsed_seconds: f64,
 }
@@ -65,6 +70,9 @@ pub struct Selection {
     pub iteration: u64,
     /// Their validation loss.
     pub validation_loss: f64,
+    /// Their validation rMSE (absent in selections made before session 8).
+    #[serde(default)]
+    pub validation_rmse: Option<f64>,
 }
 
 /// The JSON part of a checkpoint.

@@ -25,15 +25,16 @@ fn cell(v: Option<f64>) -> String {
 
 /// The history as CSV text.
 pub fn to_csv(history: &[LossRecord]) -> String {
-    let mut s = String::from("phase,iteration,network,train_loss,validation_loss,elapsed_seconds\n");
+    let mut s = String::from("phase,iteration,network,train_loss,validation_loss,validation_rmse,elapsed_seconds\n");
     for r in history {
         s += &format!(
-            "{},{},{},{},{},{:.1}\n",
+            "{},{},{},{},{},{},{:.1}\n",
             r.phase,
             r.iteration,
             r.network,
             cell(r.train_loss),
             cell(r.validation_loss),
+            cell(r.validation_rmse),
             r.elapsed_seconds
         );
     }

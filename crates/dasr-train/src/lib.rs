@@ -33,5 +33,5 @@ pub use augment::Dihedral;
 pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
 pub use export::{export_models, ModelManifest, MODEL_FILES};
-pub use profile::{ArchitectureChoice, TrainProfile};
+pub use profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
 pub use trainer::{train, Progress, RunOutcome, TrainOptions, PHASES};

@@ -118,6 +118,23 @@ pub struct TrainProfile {
     /// file's statistics; `None`: a fresh network.
     #[serde(default)]
     pub warm_start: Option<String>,
+    /// What a phase's selection minimises on the validation views.
+    #[serde(default)]
+    pub selection_metric: SelectionMetric,
+}
+
+/// The score a phase keeps its best networks by (both are measured at every validation).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SelectionMetric {
+    /// The training loss (relative L1 + LoG in log space).
+    #[default]
+    ValidationLoss,
+    /// The test metric, the mean relative MSE of the linear images. Measured in the run of
+    /// sessions 7-8, the loss ranked networks unlike the test views' rMSE twice: a stage-1
+    /// network with a higher validation loss scored 8 % lower test rMSE, and stage 3's
+    /// live denoiser at 5 000 iterations beat its selection (iteration 50) by 3 % at 4 spp.
+    ValidationRmse,
 }
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
@@ -205,6 +222,7 @@ impl TrainProfile {
             stage1_lr_floor: Some(0.05),
             gradient_clip: Some(4.0),
             warm_start: None,
+            selection_metric: SelectionMetric::ValidationLoss,
         }
     }
 

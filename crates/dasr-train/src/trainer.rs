@@ -40,7 +40,7 @@ use crate::data::{
     StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
-use crate::profile::{ArchitectureChoice, TrainProfile};
+use crate::profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
 
 /// The phases, in order.
 pub const PHASES: [&str; 6] = [
@@ -215,6 +215,33 @@ fn selection_cadence(profile: &TrainProfile, phase: &str) -> u64 {
     } else {
         profile.selection_every
     }
+}
+
+/// One validation of a phase's networks.
+#[derive(Clone, Copy, Debug)]
+struct Validation {
+    /// The training loss.
+    loss: f64,
+    /// The mean relative MSE of the linear denoised images.
+    rmse: f64,
+}
+
+/// ε of the relative MSE, as in `dasr_eval::metrics::rmse`.
+const RMSE_EPSILON: f64 = 0.01;
+
+/// The mean over values of `(x − y)² / (y² + ε)` for log(1 + x) predictions `log_prediction`
+/// and linear references `reference` (the paper's rMSE; equal-sized views, so the mean over
+/// all values is the mean of the per-view rMSEs).
+fn relative_mse(log_prediction: &[f32], reference: &[f32]) -> f64 {
+    let sum: f64 = log_prediction
+        .iter()
+        .zip(reference)
+        .map(|(&p, &r)| {
+            let (x, y) = (p.exp_m1().max(0.0) as f64, r as f64);
+            (x - y) * (x - y) / (y * y + RMSE_EPSILON)
+        })
+        .sum();
+    sum / log_prediction.len().max(1) as f64
 }
 
 fn finite(v: &[f32]) -> bool {
@@ -476,7 +503,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             let t1 = Instant::now();
             let v = self.validate(phase, val_maps.as_ref())?;
             self.account(t1.elapsed().as_secs_f64());
-            tracing::info!("{phase} start: validation loss {v:.5}");
+            tracing::info!("{phase} start: validation loss {:.5}, rMSE {:.5}", v.loss, v.rmse);
             self.keep_best(0, v);
         }
         let network_of_step = |it: u64| match phase {
@@ -562,6 +589,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     network: network.into(),
                     train_loss: (n > 0).then(|| sum / n as f64),
                     validation_loss: None,
+                    validation_rmse: None,
                     elapsed_seconds: self.state.elapsed_seconds,
                 });
                 self.state.window = (0.0, 0);
@@ -573,14 +601,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 let t1 = Instant::now();
                 let v = self.validate(phase, val_maps.as_ref())?;
                 self.account(t1.elapsed().as_secs_f64());
-                tracing::info!("{phase} iteration {done}: validation loss {v:.5}");
-                if self.state.best.is_none_or(|b| v < b.validation_loss) {
+                tracing::info!("{phase} iteration {done}: validation loss {:.5}, rMSE {:.5}", v.loss, v.rmse);
+                if self.state.best.is_none_or(|b| self.score(&v) < self.selection_score(&b)) {
                     self.keep_best(done, v);
                 }
                 if let Some(last) = self.state.history.last_mut().filter(|r| r.iteration == done && r.phase == phase) {
-                    last.validation_loss = Some(v);
+                    last.validation_loss = Some(v.loss);
+                    last.validation_rmse = Some(v.rmse);
                 }
-                self.state.last_validation = Some(v);
+                self.state.last_validation = Some(v.loss);
             }
             if done % self.profile.checkpoint_every == 0 && done < iterations {
                 self.save_checkpoint()?;
@@ -606,7 +635,23 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     }
 
     /// Records the live networks as the phase's best so far (`best-<name>` copies).
-    fn keep_best(&mut self, iteration: u64, validation_loss: f64) {
+    /// The selection's score of a validation.
+    fn score(&self, v: &Validation) -> f64 {
+        match self.profile.selection_metric {
+            SelectionMetric::ValidationLoss => v.loss,
+            SelectionMetric::ValidationRmse => v.rmse,
+        }
+    }
+
+    /// The score of a kept selection (one made before rMSE was measured never wins).
+    fn selection_score(&self, s: &Selection) -> f64 {
+        match self.profile.selection_metric {
+            SelectionMetric::ValidationLoss => s.validation_loss,
+            SelectionMetric::ValidationRmse => s.validation_rmse.unwrap_or(f64::INFINITY),
+        }
+    }
+
+    fn keep_best(&mut self, iteration: u64, v: Validation) {
         let copies: Vec<NetworkState> = self
             .nets
             .iter()
@@ -615,7 +660,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             .collect();
         self.nets.retain(|n| !n.name.starts_with(BEST));
         self.nets.extend(copies);
-        self.state.best = Some(Selection { iteration, validation_loss });
+        self.state.best = Some(Selection { iteration, validation_loss: v.loss, validation_rmse: Some(v.rmse) });
     }
 
     fn finish_phase(&mut self, phase: &str) -> Result<()> {
@@ -799,8 +844,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Ok(self.apply(ks, value, &g))
     }
 
-    /// Validation loss of the phase's pipeline on the whole validation views.
-    fn validate(&self, phase: &str, maps: Option<&StrategyMaps>) -> Result<f64> {
+    /// Validation loss and rMSE of the phase's pipeline on the whole validation views.
+    fn validate(&self, phase: &str, maps: Option<&StrategyMaps>) -> Result<Validation> {
         let draws = whole_views(self.val, self.profile.seed ^ 0x7A11);
         let batch = Batch::new(self.val, draws)?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
@@ -830,6 +875,22 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
         let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
-        Ok(denoising_loss(y, &target)?.array() as f64)
+        let rmse = relative_mse(&y.as_vec(), &batch.reference);
+        Ok(Validation { loss: denoising_loss(y, &target)?.array() as f64, rmse })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_validation_rmse_is_the_papers_relative_mse_of_the_linear_images() {
+        // prediction 2 (log 3) against 1: (2 − 1)² / (1 + 0.01); prediction 0 against 0: 0;
+        // a negative log prediction reads as 0
+        let p = [3.0f32.ln(), 0.0, -1.0];
+        let r = [1.0f32, 0.0, 0.5];
+        let want = (1.0 / 1.01 + 0.0 + 0.25 / 0.26) / 3.0;
+        assert!((relative_mse(&p, &r) - want).abs() < 1e-6, "{}", relative_mse(&p, &r));
     }
 }

@@ -195,8 +195,14 @@ fn every_kernel_denoiser_trains_through_every_phase() {
         (ArchitectureChoice::CpuKernelCascade, "cascade"),
         (ArchitectureChoice::CpuKernelSpp, "spp"),
     ] {
+        // the sample-count run selects on the test metric
+        let selection_metric = match arch {
+            ArchitectureChoice::CpuKernelSpp => dasr_train::SelectionMetric::ValidationRmse,
+            _ => dasr_train::SelectionMetric::ValidationLoss,
+        };
         let p = TrainProfile {
             architecture: arch,
+            selection_metric,
             stage1_iterations: 2,
             stage2_iterations: 2,
             stage3_iterations: 2,
@@ -208,7 +214,12 @@ fn every_kernel_denoiser_trains_through_every_phase() {
         for r in &results {
             assert!(r.final_train_loss.is_finite() && r.final_validation_loss.is_finite(), "{name}: {r:?}");
             assert_eq!(r.skipped_steps, 0, "{name}: {r:?}");
+            let rmse = r.selected.and_then(|s| s.validation_rmse);
+            assert!(rmse.is_some_and(|v| v.is_finite() && v >= 0.0), "{name}: {r:?}");
         }
+        // every validation records both scores
+        let csv = std::fs::read_to_string(run_dir.join("losses.csv")).unwrap();
+        assert!(csv.starts_with("phase,iteration,network,train_loss,validation_loss,validation_rmse,"), "{csv}");
         if arch == ArchitectureChoice::CpuKernel {
             // A warm start of the sample-count denoiser from this run's stage 1: the new
             // channel starts at zero weight, so before any update it validates exactly as
