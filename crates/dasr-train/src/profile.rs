@@ -246,6 +246,24 @@ impl TrainProfile {
         }
     }
 
+    /// The default profile's denoiser with the per-pixel sample count as an input
+    /// (`ArchitectureChoice::CpuKernelSpp`), warm-started from the default run's stage-1
+    /// denoiser (the new channel starts at zero weight, so it starts from that network's
+    /// quality) for 10 000 stage-1 iterations at 3e-4 falling to 1.5e-5; every phase
+    /// selects on the validation views' rMSE. Runs in `runs/spp/`, exports to `models/spp/`
+    /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
+    pub fn spp() -> Self {
+        TrainProfile {
+            name: "spp".into(),
+            architecture: ArchitectureChoice::CpuKernelSpp,
+            learning_rate: 3e-4,
+            stage1_iterations: 10_000,
+            warm_start: Some("runs/default/stage1-denoiser.safetensors".into()),
+            selection_metric: SelectionMetric::ValidationRmse,
+            ..Self::default_profile()
+        }
+    }
+
     /// Seconds on the `tiny` dataset: for tests and smoke runs.
     pub fn tiny() -> Self {
         TrainProfile {
@@ -271,6 +289,7 @@ impl TrainProfile {
             "default" => Some(Self::default_profile()),
             "paper" => Some(Self::paper()),
             "tiny" => Some(Self::tiny()),
+            "spp" => Some(Self::spp()),
             _ => None,
         }
     }
