@@ -193,48 +193,39 @@ architecture!(
     CpuDenoiser, "cpu-denoiser", 11 -> 3, CPU_WIDTHS
 );
 
-/// Kernel-predicting denoiser, CPU widths: the same 11 buffers -> RGB as a filtered
-/// combination of the noisy demodulated radiance ([`crate::kernel_prediction`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CpuKernelDenoiser;
-impl Architecture for CpuKernelDenoiser {
-    const NAME: &'static str = "cpu-kernel-denoiser";
-    const IN: usize = 11;
-    const OUT: usize = 3;
-    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
-    const ACTIVATION: Nonlinearity = ACTIVATION;
-    const KERNELS: Option<KernelOutput> = Some(DEFAULT_KERNELS);
-    type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, DEFAULT_KERNELS) }>;
+macro_rules! kernel_architecture {
+    ($(#[$doc:meta])* $ty:ident, $name:literal, $inp:literal inputs, $kernels:expr) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+        pub struct $ty;
+        impl Architecture for $ty {
+            const NAME: &'static str = $name;
+            const IN: usize = $inp;
+            const OUT: usize = 3;
+            const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
+            const ACTIVATION: Nonlinearity = ACTIVATION;
+            const KERNELS: Option<KernelOutput> = Some($kernels);
+            type NumParams = Const<{ kernel_param_count($inp, CPU_WIDTHS, $kernels) }>;
+        }
+    };
 }
 
-/// [`CpuKernelDenoiser`] whose coarser scales filter the finer scale's filtered result
-/// ([`Pyramid::Filtered`]), so a firefly the finest kernels leave out reaches no coarser
-/// scale. Its parameters have [`CpuKernelDenoiser`]'s layout.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CpuCascadeKernelDenoiser;
-impl Architecture for CpuCascadeKernelDenoiser {
-    const NAME: &'static str = "cpu-kernel-denoiser-cascade";
-    const IN: usize = 11;
-    const OUT: usize = 3;
-    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
-    const ACTIVATION: Nonlinearity = ACTIVATION;
-    const KERNELS: Option<KernelOutput> = Some(CASCADE_KERNELS);
-    type NumParams = Const<{ kernel_param_count(11, CPU_WIDTHS, CASCADE_KERNELS) }>;
-}
-
-/// [`CpuKernelDenoiser`] that also takes each pixel's sample count
-/// ([`crate::sample_count`]): 12 input channels, the 11 buffers and `log2(spp) / 6`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CpuKernelSppDenoiser;
-impl Architecture for CpuKernelSppDenoiser {
-    const NAME: &'static str = "cpu-kernel-denoiser-spp";
-    const IN: usize = 12;
-    const OUT: usize = 3;
-    const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
-    const ACTIVATION: Nonlinearity = ACTIVATION;
-    const KERNELS: Option<KernelOutput> = Some(DEFAULT_KERNELS);
-    type NumParams = Const<{ kernel_param_count(12, CPU_WIDTHS, DEFAULT_KERNELS) }>;
-}
+kernel_architecture!(
+    /// Kernel-predicting denoiser, CPU widths: the same 11 buffers -> RGB as a filtered
+    /// combination of the noisy demodulated radiance ([`crate::kernel_prediction`]).
+    CpuKernelDenoiser, "cpu-kernel-denoiser", 11 inputs, DEFAULT_KERNELS
+);
+kernel_architecture!(
+    /// [`CpuKernelDenoiser`] whose coarser scales filter the finer scale's filtered result
+    /// ([`Pyramid::Filtered`]), so a firefly the finest kernels leave out reaches no coarser
+    /// scale. Its parameters have [`CpuKernelDenoiser`]'s layout.
+    CpuCascadeKernelDenoiser, "cpu-kernel-denoiser-cascade", 11 inputs, CASCADE_KERNELS
+);
+kernel_architecture!(
+    /// [`CpuKernelDenoiser`] that also takes each pixel's sample count
+    /// ([`crate::sample_count`]): 12 input channels, the 11 buffers and `log2(spp) / 6`.
+    CpuKernelSppDenoiser, "cpu-kernel-denoiser-spp", 12 inputs, DEFAULT_KERNELS
+);
 
 #[cfg(test)]
 mod tests {

@@ -178,6 +178,43 @@ mod erased {
     }
 }
 
+/// A weight file's tensors and metadata, after checking its format tag and the checksum of
+/// its tensor data.
+fn open_checked<'a>(path: &Path, bytes: &'a [u8]) -> Result<(::safetensors::SafeTensors<'a>, HashMap<String, String>)> {
+    let st = ::safetensors::SafeTensors::deserialize(bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let (_, header) = ::safetensors::SafeTensors::read_metadata(bytes)
+        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
+    match meta.get("format") {
+        Some(f) if f == FORMAT => {}
+        Some(f) => return Err(mismatch(format!("metadata `format` is `{f}`, expected `{FORMAT}`"))),
+        None => return Err(mismatch("metadata key `format` is missing".into())),
+    }
+    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
+        path: path.into(),
+        expected,
+        found,
+    })?;
+    Ok((st, meta))
+}
+
+/// The input statistics (validated) and the training record of a weight file's metadata.
+fn normalisation_and_training(
+    path: &Path,
+    meta: &HashMap<String, String>,
+) -> Result<(InputNormalisation, serde_json::Value)> {
+    let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
+    let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
+    let normalisation: InputNormalisation =
+        serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
+    normalisation.validate().map_err(|e| mismatch(e.to_string()))?;
+    let training: serde_json::Value =
+        serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
+    Ok((normalisation, training))
+}
+
 /// Starts architecture `A` from another architecture's weight file (a warm start): the
 /// file's checksum is verified and every layer of `A` is read by name. A tensor of the same
 /// shape is copied; a weight with more input channels in `A` than in the file (a new input
@@ -187,26 +224,10 @@ mod erased {
 /// Returns the network and the file's metadata (its normalisation included).
 pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
-    let st = ::safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let meta = header.metadata().clone().unwrap_or_default();
+    let (st, meta) = open_checked(path, &bytes)?;
     let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
-    if get("format")? != FORMAT {
-        return Err(mismatch(format!("metadata `format` is `{}`, expected `{FORMAT}`", get("format")?)));
-    }
-    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
-        path: path.into(),
-        expected,
-        found,
-    })?;
-    let normalisation: InputNormalisation =
-        serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
-    normalisation.validate().map_err(|e| mismatch(e.to_string()))?;
-    let training: serde_json::Value =
-        serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
+    let (normalisation, training) = normalisation_and_training(path, &meta)?;
     let architecture = get("architecture")?.clone();
     let mut values = vec![0.0f32; UNet::<A>::num_params()];
     for (k, l) in UNet::<A>::layers().into_iter().enumerate() {
@@ -257,21 +278,9 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
 /// tensor's name, dtype and shape, and that all values are finite.
 pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
-    let st = ::safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
-    let meta = header.metadata().clone().unwrap_or_default();
+    let (st, meta) = open_checked(path, &bytes)?;
     let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
-    if get("format")? != FORMAT {
-        return Err(mismatch(format!("metadata `format` is `{}`, expected `{FORMAT}`", get("format")?)));
-    }
-    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
-        path: path.into(),
-        expected,
-        found,
-    })?;
     if get("architecture")? != A::NAME {
         return Err(mismatch(format!("metadata `architecture` is `{}`, expected `{}`", get("architecture")?, A::NAME)));
     }
@@ -280,11 +289,7 @@ pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>,
     if widths != A::WIDTHS {
         return Err(mismatch(format!("metadata `widths` is {widths:?}, expected {:?}", A::WIDTHS)));
     }
-    let normalisation: InputNormalisation =
-        serde_json::from_str(get("normalisation")?).map_err(|e| mismatch(format!("metadata `normalisation`: {e}")))?;
-    normalisation.validate().map_err(|e| mismatch(e.to_string()))?;
-    let training: serde_json::Value =
-        serde_json::from_str(get("training")?).map_err(|e| mismatch(format!("metadata `training`: {e}")))?;
+    let (normalisation, training) = normalisation_and_training(path, &meta)?;
 
     let layers = UNet::<A>::layers();
     let expected: usize = 2 * layers.len();

@@ -141,34 +141,17 @@ pub fn train(
     opts: &TrainOptions,
 ) -> Result<RunOutcome> {
     profile.validate()?;
+    macro_rules! run {
+        ($sa:ty, $da:ty) => {
+            Run::<$sa, $da>::start(profile, train_views, validation_views, dataset_key, opts)?.run()
+        };
+    }
     match profile.architecture {
-        ArchitectureChoice::Cpu => {
-            Run::<CpuSamplingMap, CpuDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?.run()
-        }
-        ArchitectureChoice::CpuKernel => {
-            Run::<CpuSamplingMap, CpuKernelDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
-                .run()
-        }
-        ArchitectureChoice::CpuKernelCascade => Run::<CpuSamplingMap, CpuCascadeKernelDenoiser>::start(
-            profile,
-            train_views,
-            validation_views,
-            dataset_key,
-            opts,
-        )?
-        .run(),
-        ArchitectureChoice::CpuKernelSpp => Run::<CpuSamplingMap, CpuKernelSppDenoiser>::start(
-            profile,
-            train_views,
-            validation_views,
-            dataset_key,
-            opts,
-        )?
-        .run(),
-        ArchitectureChoice::Paper => {
-            Run::<PaperSamplingMap, PaperDenoiser>::start(profile, train_views, validation_views, dataset_key, opts)?
-                .run()
-        }
+        ArchitectureChoice::Cpu => run!(CpuSamplingMap, CpuDenoiser),
+        ArchitectureChoice::CpuKernel => run!(CpuSamplingMap, CpuKernelDenoiser),
+        ArchitectureChoice::CpuKernelCascade => run!(CpuSamplingMap, CpuCascadeKernelDenoiser),
+        ArchitectureChoice::CpuKernelSpp => run!(CpuSamplingMap, CpuKernelSppDenoiser),
+        ArchitectureChoice::Paper => run!(PaperSamplingMap, PaperDenoiser),
     }
 }
 
