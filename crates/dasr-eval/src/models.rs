@@ -335,6 +335,31 @@ mod tests {
     }
 
     #[test]
+    fn a_sample_count_denoiser_reads_the_counts_it_is_given() {
+        let dir = tmpdir("spp");
+        let dev = Cpu::default();
+        let f = dir.join("spp.safetensors");
+        Denoiser::<CpuKernelSppDenoiser>::new(&dev, 3, dasr_nn::InputNormalisation::default())
+            .unwrap()
+            .save(&f, &serde_json::json!({}))
+            .unwrap();
+        let d = AnyDenoiser::load(&f, &dev).unwrap();
+        assert_eq!(d.architecture(), CpuKernelSppDenoiser::NAME);
+        let (w, h) = (8u32, 6u32);
+        let mut input = PlanarImage::zeros(w, h);
+        for (i, v) in input.data.iter_mut().enumerate() {
+            *v = ((i * 13) % 7) as f32 / 7.0;
+        }
+        let a = d.denoise_uniform(&input, 1).unwrap();
+        let b = d.denoise_uniform(&input, 64).unwrap();
+        assert!(a.data.iter().chain(&b.data).all(|v| v.is_finite()));
+        assert_ne!(a.data, b.data, "the count channel reaches the output");
+        let e = d.denoise(&input, &[4; 7]).unwrap_err().to_string();
+        assert!(e.contains("7 sample counts"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn loads_untrained_cpu_networks_and_detects_their_architecture() {
         let dir = tmpdir("load");
         Models::write_untrained(&dir, 5).unwrap();
