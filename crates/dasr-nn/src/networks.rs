@@ -24,7 +24,12 @@ fn check_io<A: Architecture>(out: usize) -> Result<()> {
     if (A::IN != CHANNELS && !spp_ok) || A::OUT != out {
         return Err(NnError::invalid(
             A::NAME,
-            format!("architecture maps {} -> {}, expected {CHANNELS} -> {out}", A::IN, A::OUT),
+            format!(
+                "architecture maps {} -> {}, expected {CHANNELS} -> {out} ({} -> 3 for a kernel-predicting denoiser that takes the sample count)",
+                A::IN,
+                A::OUT,
+                CHANNELS + 1
+            ),
         ));
     }
     Ok(())
