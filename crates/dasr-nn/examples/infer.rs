@@ -1,6 +1,9 @@
-//! Inference timing of a denoiser on one 256x256 image (wall and CPU time): the paper's, or
-//! with `kernel` as the first argument the kernel-predicting CPU denoiser (e.g. under `perf`).
+//! Inference timing on one 256x256 image (wall and CPU time): the paper's denoiser, or with
+//! `kernel` as the first argument the kernel-predicting CPU denoiser, or with `both` the
+//! shipped pair (CPU sampling-map network, then the kernel-predicting denoiser), e.g. under
+//! `perf record`.
 use dasr_nn::prelude::*;
+use dasr_nn::unet::GradientFlow;
 use dfdx::prelude::*;
 #[path = "support/cpu_time.rs"]
 mod cpu_time;
@@ -9,13 +12,22 @@ fn main() {
     dasr_nn::allocator::keep_freed_memory();
     let dev = Cpu::default();
     let x: Tensor4 = dev.tensor_from_vec(vec![0.5; 11 * 256 * 256], (1, 11, 256, 256));
-    let kernel = std::env::args().nth(1).as_deref() == Some("kernel");
+    let mode = std::env::args().nth(1).unwrap_or_default();
+    let reps: usize = std::env::args().nth(2).and_then(|s| s.parse().ok()).unwrap_or(6);
     let paper = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
     let cpu_kernel = Denoiser::<CpuKernelDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
-    for _ in 0..6 {
+    let map = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 2, InputNormalisation::default()).unwrap();
+    for _ in 0..reps {
         let t = std::time::Instant::now();
         let c = cpu_ns();
-        let _ = if kernel { cpu_kernel.denoise(&x) } else { paper.denoise(&x) }.unwrap();
+        match mode.as_str() {
+            "kernel" => drop(cpu_kernel.denoise(&x).unwrap()),
+            "both" => {
+                drop(map.logits(x.clone(), GradientFlow::PARAMS).unwrap());
+                drop(cpu_kernel.denoise(&x).unwrap());
+            }
+            _ => drop(paper.denoise(&x).unwrap()),
+        }
         println!("{:.1} ms wall, {:.1} ms cpu", t.elapsed().as_secs_f64() * 1e3, (cpu_ns() - c) as f64 / 1e6);
     }
 }

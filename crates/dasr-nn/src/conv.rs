@@ -2,8 +2,9 @@
 //! the shapes, the dispatch between kernels, the backward pass, the differentiable op on
 //! [`FeatureMap`]s and a plain-loop reference.
 //!
-//! Kernels: AVX-512 direct convolution (`conv_direct`, no im2col) where the CPU has it and
-//! rows are at least 8 pixels wide, else banded im2col + `gemm` (`conv_gemm`). Both run in
+//! Kernels: direct convolution (`conv_direct`, AVX-512 or AVX2 + FMA, no im2col) where the
+//! CPU has it and rows are at least 8 pixels wide, else banded im2col + `gemm`
+//! (`conv_gemm`). All run in
 //! parallel on rayon and are deterministic: every output value is produced by one work
 //! item, and weight-gradient partial sums use a partition fixed by the shape (never by the
 //! thread count), added in a fixed order. Backward: the input gradient is the forward
@@ -412,15 +413,20 @@ mod path_tests {
     use super::*;
     use crate::feature_map::testing::values;
 
-    /// The AVX-512 direct kernels (used when available) against the portable gemm path.
+    /// Every direct kernel this CPU has (AVX-512, AVX2) against the portable gemm path.
     #[test]
     fn direct_kernels_match_the_gemm_path() {
-        if !crate::conv_direct::available() {
-            return;
+        for isa in crate::conv_direct::supported() {
+            direct_kernel_matches_the_gemm_path(isa);
         }
+    }
+
+    fn direct_kernel_matches_the_gemm_path(isa: crate::conv_direct::Isa) {
         for s in [
             ConvShape { n: 2, cin: 5, cout: 7, h: 9, w: 37 },
             ConvShape { n: 1, cin: 3, cout: 13, h: 6, w: 70 },
+            ConvShape { n: 1, cin: 4, cout: 6, h: 5, w: 16 },
+            ConvShape { n: 1, cin: 2, cout: 5, h: 3, w: 9 },
             ConvShape { n: 3, cin: 8, cout: 1, h: 4, w: 4 },
             ConvShape { n: 1, cin: 2, cout: 3, h: 20, w: 1 },
         ] {
@@ -431,19 +437,27 @@ mod path_tests {
             for act in [Nonlinearity::Identity, Nonlinearity::Relu, Nonlinearity::LeakyRelu(0.1)] {
                 let mut y1 = vec![0.0; s.n * s.cout * hw];
                 let mut y2 = y1.clone();
-                conv3x3_forward(&x, s, &w, Some(&b), act, &mut y1, false);
+                crate::conv_direct::forward_with(isa, &x, s, &w, Some(&b), act, &mut y1, false);
                 crate::conv_gemm::forward(&x, s, &w, Some(&b), act, &mut y2, false);
                 for (a, e) in y1.iter().zip(&y2) {
-                    assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} {act:?}: {a} vs {e}");
+                    assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{isa:?} {s:?} {act:?}: {a} vs {e}");
                 }
+            }
+            // accumulating into an existing output (the input gradient's second term)
+            let mut y1 = values(s.n * s.cout * hw, 5);
+            let mut y2 = y1.clone();
+            crate::conv_direct::forward_with(isa, &x, s, &w, None, Nonlinearity::Identity, &mut y1, true);
+            crate::conv_gemm::forward(&x, s, &w, None, Nonlinearity::Identity, &mut y2, true);
+            for (a, e) in y1.iter().zip(&y2) {
+                assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{isa:?} {s:?} accumulate: {a} vs {e}");
             }
             let dy = values(s.n * s.cout * hw, 4);
             let (mut w1, mut b1) = (vec![0.0; w.len()], vec![0.0; b.len()]);
             let (mut w2, mut b2) = (w1.clone(), b1.clone());
-            crate::conv_direct::weight_grad(&x, &dy, s, &mut w1, &mut b1);
+            crate::conv_direct::weight_grad_with(isa, &x, &dy, s, &mut w1, &mut b1);
             crate::conv_gemm::weight_grad(&x, &dy, s, &mut w2, &mut b2);
             for (a, e) in w1.iter().zip(&w2).chain(b1.iter().zip(&b2)) {
-                assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{s:?} dw: {a} vs {e}");
+                assert!((a - e).abs() < 1e-4 * (1.0 + e.abs()), "{isa:?} {s:?} dw: {a} vs {e}");
             }
         }
     }

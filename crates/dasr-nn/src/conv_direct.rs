@@ -1,12 +1,15 @@
-//! AVX-512 direct 3x3 convolution: the hot kernel of the forward pass and of the input
-//! gradient. No im2col: the input is copied once into a zero-padded buffer and the
-//! micro-kernel reads shifted rows of it directly. A tile is 6 output channels x up to 64
-//! pixels of one output row (24 accumulators in zmm registers); each of the `9 * cin`
-//! steps loads up to 4 input vectors and broadcasts 6 weights for 24 FMAs.
+//! Direct 3x3 convolution (AVX-512 or AVX2 + FMA): the hot kernel of the forward pass, of
+//! the input gradient and of the weight gradient. No im2col: the input is copied once into a
+//! zero-padded buffer and the micro-kernel reads shifted rows of it directly. A forward tile
+//! is 6 output channels x up to 64 (AVX-512) or 16 (AVX2) pixels of one output row (24 or
+//! 12 accumulators in vector registers); each of the `9 * cin` steps loads up to 4 (2) input
+//! vectors and broadcasts 6 weights.
 //!
 //! Every output value is computed by one tile in a fixed order of (ci, ky, kx), so the
-//! result does not depend on the thread count. The safe reference is the im2col + gemm
-//! path in `conv.rs` (and `reference_conv3x3`); the tests compare all three.
+//! result does not depend on the thread count (it does depend on the instruction set: the
+//! AVX-512 and AVX2 kernels sum in different orders). The safe reference is the im2col +
+//! gemm path in `conv_gemm.rs` (and `reference_conv3x3`); the tests compare all of them.
+//! `DASR_NO_AVX512` and `DASR_NO_AVX2` turn a kernel off (AVX2 off also means AVX-512 off).
 
 #![allow(unsafe_code)]
 
@@ -20,30 +23,57 @@ const COB: usize = 6;
 /// Extra zeros after the padded input so the last tile's full-width loads stay in bounds.
 const SLACK: usize = 64;
 
-/// Whether this CPU can run the kernel.
+/// The vector instruction set of a direct kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// AVX-512F: 16 floats per vector, masked tails.
+    Avx512,
+    /// AVX2 with FMA: 8 floats per vector.
+    Avx2,
+}
+
+impl Isa {
+    /// Pixels per forward tile: 4 vectors of 16, or 2 of 8.
+    fn tile_pixels(self) -> usize {
+        match self {
+            Isa::Avx512 => 64,
+            Isa::Avx2 => 16,
+        }
+    }
+}
+
+/// Whether this CPU can run a direct kernel.
 pub(crate) fn available() -> bool {
-    available_on_cpu()
+    isa().is_some()
 }
 
-/// Whether the direct kernels are used for this shape: the AVX-512 kernels vectorise
-/// along image rows, so rows narrower than 8 pixels go to the im2col + gemm path, which
-/// batches pixels across rows.
-pub(crate) fn use_for(s: &crate::conv::ConvShape) -> bool {
-    s.cin > 0 && s.w >= 8 && available_on_cpu()
-}
-
-fn available_on_cpu() -> bool {
+/// The direct kernels this CPU supports, best first (the tests run each).
+pub(crate) fn supported() -> Vec<Isa> {
+    let mut v = Vec::new();
     #[cfg(target_arch = "x86_64")]
     {
-        static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *OK.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx512f") && std::env::var_os("DASR_NO_AVX512").is_none()
-        })
+        let avx2 = std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+        if avx2 && std::env::var_os("DASR_NO_AVX2").is_none() {
+            if std::arch::is_x86_feature_detected!("avx512f") && std::env::var_os("DASR_NO_AVX512").is_none() {
+                v.push(Isa::Avx512);
+            }
+            v.push(Isa::Avx2);
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    v
+}
+
+/// The best direct kernel of this CPU, if any.
+pub(crate) fn isa() -> Option<Isa> {
+    static ISA: std::sync::OnceLock<Option<Isa>> = std::sync::OnceLock::new();
+    *ISA.get_or_init(|| supported().first().copied())
+}
+
+/// Whether the direct kernels are used for this shape: they vectorise along image rows, so
+/// rows narrower than 8 pixels go to the im2col + gemm path, which batches pixels across
+/// rows.
+pub(crate) fn use_for(s: &crate::conv::ConvShape) -> bool {
+    s.cin > 0 && s.w >= 8 && available()
 }
 
 /// Weights `[cout][cin][9]` repacked as `[cout / 6 blocks][cin][9][6]`, zero-filled.
@@ -209,6 +239,137 @@ mod kernel {
             }
         }
     }
+
+    /// Lanes `0..n` of a 256-bit mask (n <= 8).
+    #[target_feature(enable = "avx2")]
+    unsafe fn lanes(n: usize) -> __m256i {
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7))
+    }
+
+    /// The sum of a vector's 8 lanes, in a fixed order.
+    #[target_feature(enable = "avx2")]
+    unsafe fn hsum(v: __m256) -> f32 {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        let s = _mm_add_ss(s, _mm_movehdup_ps(s));
+        _mm_cvtss_f32(s)
+    }
+
+    /// The AVX2 forward tile: `NV` vectors of 8 pixels (the last holding `rem` of them,
+    /// 1..=8) x 6 output channels.
+    ///
+    /// # Safety
+    /// AVX2 and FMA must be available; otherwise as [`tile`], with `8 * NV` for `16 * NV`.
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+    pub(super) unsafe fn tile_avx2<const NV: usize>(
+        src: *const f32,
+        plane: usize,
+        row: usize,
+        cin: usize,
+        wts: *const f32,
+        bias: &[f32; COB],
+        out: &[*mut f32; COB],
+        valid: usize,
+        rem: usize,
+        act: Nonlinearity,
+        accumulate: bool,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); NV]; COB];
+        for ci in 0..cin {
+            let base = src.add(ci * plane);
+            let wb = wts.add(ci * 9 * COB);
+            for ky in 0..3 {
+                for kx in 0..3 {
+                    let s = base.add(ky * row + kx);
+                    let mut xs = [_mm256_setzero_ps(); NV];
+                    for (v, x) in xs.iter_mut().enumerate() {
+                        *x = _mm256_loadu_ps(s.add(8 * v));
+                    }
+                    let wv = wb.add((ky * 3 + kx) * COB);
+                    for (c, a) in acc.iter_mut().enumerate() {
+                        let b = _mm256_broadcast_ss(&*wv.add(c));
+                        for v in 0..NV {
+                            a[v] = _mm256_fmadd_ps(xs[v], b, a[v]);
+                        }
+                    }
+                }
+            }
+        }
+        let zero = _mm256_setzero_ps();
+        let tail = lanes(rem);
+        for c in 0..valid {
+            let bv = _mm256_set1_ps(bias[c]);
+            for v in 0..NV {
+                let full = v + 1 < NV || rem == 8;
+                let p = out[c].add(8 * v);
+                let mut r = _mm256_add_ps(acc[c][v], bv);
+                if accumulate {
+                    let prev = if full { _mm256_loadu_ps(p) } else { _mm256_maskload_ps(p, tail) };
+                    r = _mm256_add_ps(r, prev);
+                }
+                r = match act {
+                    Nonlinearity::Identity => r,
+                    Nonlinearity::Relu => _mm256_max_ps(r, zero),
+                    Nonlinearity::LeakyRelu(sl) => {
+                        let pos = _mm256_cmp_ps::<_CMP_GT_OQ>(r, zero);
+                        _mm256_blendv_ps(_mm256_mul_ps(r, _mm256_set1_ps(sl)), r, pos)
+                    }
+                };
+                if full {
+                    _mm256_storeu_ps(p, r);
+                } else {
+                    _mm256_maskstore_ps(p, tail, r);
+                }
+            }
+        }
+    }
+
+    /// The AVX2 weight-gradient tile: the contract of [`weight_grad_tile`], reading 8 values
+    /// past each padded row's `w + 2` at most. One kernel row `ky` at a time (9 accumulators
+    /// for 3 channels x 3 columns), so the registers hold it.
+    ///
+    /// # Safety
+    /// AVX2 and FMA must be available; otherwise as [`weight_grad_tile`].
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn weight_grad_tile_avx2(
+        dy: &[*const f32; 3],
+        valid: usize,
+        xp: *const f32,
+        row: usize,
+        rows: usize,
+        w: usize,
+        acc_out: &mut [f32; 27],
+    ) {
+        for ky in 0..3 {
+            let mut acc = [[_mm256_setzero_ps(); 3]; 3];
+            for y in 0..rows {
+                let mut x0 = 0;
+                while x0 < w {
+                    let rem = (w - x0).min(8);
+                    let m = lanes(rem);
+                    let mut d = [_mm256_setzero_ps(); 3];
+                    for c in 0..valid {
+                        let p = dy[c].add(y * w + x0);
+                        d[c] = if rem == 8 { _mm256_loadu_ps(p) } else { _mm256_maskload_ps(p, m) };
+                    }
+                    for kx in 0..3 {
+                        let p = xp.add((y + ky) * row + x0 + kx);
+                        let xv = if rem == 8 { _mm256_loadu_ps(p) } else { _mm256_maskload_ps(p, m) };
+                        for c in 0..3 {
+                            acc[c][kx] = _mm256_fmadd_ps(d[c], xv, acc[c][kx]);
+                        }
+                    }
+                    x0 += 8;
+                }
+            }
+            for c in 0..valid {
+                for kx in 0..3 {
+                    acc_out[c * 9 + ky * 3 + kx] += hsum(acc[c][kx]);
+                }
+            }
+        }
+    }
 }
 
 /// Same contract as [`crate::conv::conv3x3_forward`]; requires [`available`].
@@ -221,9 +382,25 @@ pub(crate) fn forward(
     out: &mut [f32],
     accumulate: bool,
 ) {
+    let isa = isa().expect("direct kernel requested on a CPU without one");
+    forward_with(isa, x, s, weight, bias, act, out, accumulate)
+}
+
+/// [`forward`] with the kernel of `isa`, which must be in [`supported`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn forward_with(
+    isa: Isa,
+    x: &[f32],
+    s: ConvShape,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    act: Nonlinearity,
+    out: &mut [f32],
+    accumulate: bool,
+) {
     #[cfg(target_arch = "x86_64")]
     {
-        assert!(available());
+        assert!(supported().contains(&isa), "{isa:?} is not supported here");
         let (h, w) = (s.h, s.w);
         let wp = w + 2;
         let wts = pack_weights(weight, s.cin, s.cout);
@@ -238,9 +415,10 @@ pub(crate) fn forward(
             for y in y0..y0 + rows {
                 let mut x0 = 0;
                 while x0 < w {
-                    let len = (w - x0).min(64);
-                    let nv = len.div_ceil(16);
-                    let rem = len - 16 * (nv - 1);
+                    let len = (w - x0).min(isa.tile_pixels());
+                    let lane = isa.tile_pixels() / if isa == Isa::Avx512 { 4 } else { 2 };
+                    let nv = len.div_ceil(lane);
+                    let rem = len - lane * (nv - 1);
                     let tail: u16 = if rem == 16 { 0xffff } else { (1u16 << rem) - 1 };
                     for b in 0..blocks {
                         let valid = (s.cout - b * COB).min(COB);
@@ -252,15 +430,28 @@ pub(crate) fn forward(
                             // SAFETY: in-bounds offset of `out` (co < cout, y < h, x0 < w).
                             outs[c] = unsafe { out_ptr.ptr().add(((img * s.cout + co) * h + y) * w + x0) };
                         }
-                        // SAFETY: avx512f checked by `available`. The source is padded row
-                        // y - y0 (input row y - 1), column x0 of plane 0 of `buf`; the
-                        // kernel reads up to plane cin - 1, row + 2, column x0 + 2 + 64,
-                        // inside `buf` thanks to SLACK. Weights hold cin * 9 * 6 values per
-                        // block. Each item writes only its own rows of image img, and the
-                        // masks keep stores within the row, so items never alias.
+                        // SAFETY: the instruction set is checked against `supported`.
+                        // The source is padded row y - y0 (input row y - 1), column x0 of
+                        // plane 0 of `buf`; the kernel reads up to plane cin - 1, row + 2,
+                        // column x0 + 2 + 64, inside `buf` thanks to SLACK. Weights hold
+                        // cin * 9 * 6 values per block. Each item writes only its own rows
+                        // of image img, and the masks keep stores within the row, so items
+                        // never alias.
                         unsafe {
                             let src = buf.as_ptr().add((y - y0) * wp + x0);
                             let wb = wts.as_ptr().add(b * s.cin * 9 * COB);
+                            if isa == Isa::Avx2 {
+                                if nv == 1 {
+                                    kernel::tile_avx2::<1>(
+                                        src, plane, wp, s.cin, wb, &bs, &outs, valid, rem, act, accumulate,
+                                    );
+                                } else {
+                                    kernel::tile_avx2::<2>(
+                                        src, plane, wp, s.cin, wb, &bs, &outs, valid, rem, act, accumulate,
+                                    );
+                                }
+                                continue;
+                            }
                             match nv {
                                 1 => kernel::tile::<1>(
                                     src, plane, wp, s.cin, wb, &bs, &outs, valid, tail, act, accumulate,
@@ -284,8 +475,8 @@ pub(crate) fn forward(
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (x, s, weight, bias, act, out, accumulate);
-        unreachable!("direct kernel requested without AVX-512");
+        let _ = (isa, x, s, weight, bias, act, out, accumulate);
+        unreachable!("direct kernel requested on a CPU without one");
     }
 }
 
@@ -297,9 +488,15 @@ const PARTS: usize = 16;
 /// Adds the weight and bias gradients of a conv with input `x` and pre-activation output
 /// gradient `dpre` to `dw` (`[cout][cin][9]`) and `db`; requires [`available`].
 pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &mut [f32]) {
+    let isa = isa().expect("direct kernel requested on a CPU without one");
+    weight_grad_with(isa, x, dpre, s, dw, db)
+}
+
+/// [`weight_grad`] with the kernel of `isa`, which must be in [`supported`].
+pub(crate) fn weight_grad_with(isa: Isa, x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32], db: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
-        assert!(available());
+        assert!(supported().contains(&isa), "{isa:?} is not supported here");
         let (h, w) = (s.h, s.w);
         let wp = w + 2;
         let bands = h.div_ceil(ROWS_DW);
@@ -328,20 +525,16 @@ pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32],
                                 dys[c] = g[(cb + c) * h * w + y0 * w..].as_ptr();
                             }
                             let mut acc = [0.0f32; 27];
-                            // SAFETY: avx512f checked; dys[c] points at `rows` rows of
+                            // SAFETY: the instruction set is checked; dys[c] points at `rows` rows of
                             // channel cb + c starting at row y0 (in bounds of `g`); the
                             // padded plane ci of `buf` holds rows + 2 rows of w + 2 values
-                            // and SLACK zeros after the last plane cover the 16-wide reads.
+                            // and SLACK zeros after the last plane cover the 16- (8-) wide reads.
                             unsafe {
-                                kernel::weight_grad_tile(
-                                    &dys,
-                                    valid,
-                                    buf.as_ptr().add(ci * plane),
-                                    wp,
-                                    rows,
-                                    w,
-                                    &mut acc,
-                                );
+                                let xp = buf.as_ptr().add(ci * plane);
+                                match isa {
+                                    Isa::Avx512 => kernel::weight_grad_tile(&dys, valid, xp, wp, rows, w, &mut acc),
+                                    Isa::Avx2 => kernel::weight_grad_tile_avx2(&dys, valid, xp, wp, rows, w, &mut acc),
+                                }
                             }
                             for c in 0..valid {
                                 for t in 0..9 {
@@ -365,7 +558,7 @@ pub(crate) fn weight_grad(x: &[f32], dpre: &[f32], s: ConvShape, dw: &mut [f32],
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (x, dpre, s, dw, db);
-        unreachable!("direct kernel requested without AVX-512");
+        let _ = (isa, x, dpre, s, dw, db);
+        unreachable!("direct kernel requested on a CPU without one");
     }
 }
