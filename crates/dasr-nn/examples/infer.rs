@@ -11,7 +11,10 @@ use cpu_time::cpu_ns;
 fn main() {
     dasr_nn::allocator::keep_freed_memory();
     let dev = Cpu::default();
-    let x: Tensor4 = dev.tensor_from_vec(vec![0.5; 11 * 256 * 256], (1, 11, 256, 256));
+    // a deterministic, varied input (a constant one would hide indexing errors)
+    let v: Vec<f32> =
+        (0..11 * 256 * 256u32).map(|i| (i.wrapping_mul(2654435761) >> 8) as f32 / (1u32 << 24) as f32).collect();
+    let x: Tensor4 = dev.tensor_from_vec(v, (1, 11, 256, 256));
     let mode = std::env::args().nth(1).unwrap_or_default();
     let reps: usize = std::env::args().nth(2).and_then(|s| s.parse().ok()).unwrap_or(6);
     let paper = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation::default()).unwrap();
@@ -21,7 +24,10 @@ fn main() {
         let t = std::time::Instant::now();
         let c = cpu_ns();
         match mode.as_str() {
-            "kernel" => drop(cpu_kernel.denoise(&x).unwrap()),
+            "kernel" => {
+                let y = cpu_kernel.denoise(&x).unwrap().as_vec();
+                println!("checksum {:.9e}", y.iter().map(|&v| v as f64).sum::<f64>());
+            }
             "both" => {
                 drop(map.logits(x.clone(), GradientFlow::PARAMS).unwrap());
                 drop(cpu_kernel.denoise(&x).unwrap());

@@ -278,57 +278,70 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
             let head = &hd[i * hc * hw..][..hc * hw];
             let r = &rd[i * 3 * hw..][..3 * hw];
             // rows in parallel (a fixed partition): each row's softmax weights and its
-            // interleaved RGB result, then gathered into planar layout
+            // planar RGB result, then gathered. Every loop runs along the row (contiguous,
+            // vectorised); per pixel the sums run over the taps in order, as in the backward.
+            let lo = rad.min(w);
+            let hi = w.saturating_sub(rad).max(lo);
             let rows: Vec<(Vec<f32>, Vec<f32>)> = (0..h)
                 .into_par_iter()
                 .map(|y| {
                     let mut row = vec![0.0f32; 3 * w];
                     let mut wrow = vec![0.0f32; taps * w];
-                    let mut e = vec![0.0f32; taps];
-                    for x in 0..w {
-                        let p = y * w + x;
-                        let mut m = f32::NEG_INFINITY;
-                        for t in 0..taps {
-                            m = m.max(head[t * hw + p]);
+                    let at = |t: usize| &head[t * hw + y * w..][..w];
+                    let mut m = at(0).to_vec();
+                    for t in 1..taps {
+                        for (m, &v) in m.iter_mut().zip(at(t)) {
+                            *m = m.max(v);
                         }
-                        let mut z = 0.0f32;
-                        for (t, e) in e.iter_mut().enumerate() {
-                            *e = (head[t * hw + p] - m).exp();
-                            z += *e;
+                    }
+                    let mut z = vec![0.0f32; w];
+                    for t in 0..taps {
+                        let e = &mut wrow[t * w..][..w];
+                        for ((e, &v), (z, &m)) in e.iter_mut().zip(at(t)).zip(z.iter_mut().zip(&m)) {
+                            *e = (v - m).exp();
+                            *z += *e;
                         }
-                        let inv = 1.0 / z;
-                        let mut acc = [0.0f32; 3];
-                        let interior = y >= rad && y + rad < h && x >= rad && x + rad < w;
-                        for (t, e) in e.iter().enumerate() {
-                            // inside, the neighbour is a fixed offset; at the border, clamped
-                            let q = if interior {
-                                (p as isize + offsets[t]) as usize
-                            } else {
-                                neighbour(y, x, t, size, h, w)
-                            };
-                            let wv = e * inv;
-                            wrow[t * w + x] = wv;
-                            for (c, a) in acc.iter_mut().enumerate() {
-                                *a += wv * r[c * hw + q];
+                    }
+                    for v in z.iter_mut() {
+                        *v = 1.0 / *v;
+                    }
+                    for t in 0..taps {
+                        for (e, &inv) in wrow[t * w..][..w].iter_mut().zip(&z) {
+                            *e *= inv;
+                        }
+                    }
+                    for t in 0..taps {
+                        let dy = (t / size) as isize - rad as isize;
+                        let dx = (t % size) as isize - rad as isize;
+                        let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+                        let wt = &wrow[t * w..][..w];
+                        for c in 0..3 {
+                            let src = &r[c * hw + yy * w..][..w];
+                            let acc = &mut row[c * w..][..w];
+                            let clamped = |x: usize| (x as isize + dx).clamp(0, w as isize - 1) as usize;
+                            for x in (0..lo).chain(hi..w) {
+                                acc[x] += wt[x] * src[clamped(x)];
+                            }
+                            if hi == lo {
+                                continue;
+                            }
+                            let shifted = &src[(lo as isize + dx) as usize..][..hi - lo];
+                            for ((a, &wv), &v) in acc[lo..hi].iter_mut().zip(&wt[lo..hi]).zip(shifted) {
+                                *a += wv * v;
                             }
                         }
-                        row[3 * x..3 * x + 3].copy_from_slice(&acc);
                     }
                     (row, wrow)
                 })
                 .collect();
             let mut wt = vec![0.0f32; taps * hw];
-            for (y, (_, wrow)) in rows.iter().enumerate() {
+            let mut fine = vec![0.0f32; 3 * hw];
+            for (y, (row, wrow)) in rows.iter().enumerate() {
                 for t in 0..taps {
                     wt[t * hw + y * w..][..w].copy_from_slice(&wrow[t * w..][..w]);
                 }
-            }
-            let mut fine = vec![0.0f32; 3 * hw];
-            for (y, (row, _)) in rows.iter().enumerate() {
-                for x in 0..w {
-                    for c in 0..3 {
-                        fine[c * hw + y * w + x] = row[3 * x + c];
-                    }
+                for c in 0..3 {
+                    fine[c * hw + y * w..][..w].copy_from_slice(&row[c * w..][..w]);
                 }
             }
             let (mut alpha, mut diff, mut out) = (Vec::new(), Vec::new(), fine.clone());
