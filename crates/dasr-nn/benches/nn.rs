@@ -123,6 +123,13 @@ fn inference(c: &mut Criterion) {
     g.bench_function("cpu sampling-map network", |b| b.iter(|| cs.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("cpu denoiser", |b| b.iter(|| cd.denoise(&x).unwrap()));
     g.bench_function("cpu kernel denoiser", |b| b.iter(|| kd.denoise(&x).unwrap()));
+    // the shipped pair (issue 14's target: at most 120 ms on 2 threads)
+    g.bench_function("shipped pair: cpu sampling map + cpu kernel denoiser", |b| {
+        b.iter(|| {
+            let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
+            (logits, kd.denoise(&x).unwrap())
+        })
+    });
     g.finish();
 }
 

@@ -262,9 +262,9 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
         None => (None, None, htape.merge(rtape)),
     };
     let rad = size / 2;
-    let offsets: Vec<isize> = (0..taps)
-        .map(|t| ((t / size) as isize - rad as isize) * w as isize + (t % size) as isize - rad as isize)
-        .collect();
+    // pixels lo..hi of a row have every tap inside the row; the others clamp to its ends
+    let lo = rad.min(w);
+    let hi = w.saturating_sub(rad).max(lo);
     // Forward, one image per task: weights, the fine result, the blend and the output.
     struct Fwd {
         w: Vec<f32>,
@@ -280,8 +280,6 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
             // rows in parallel (a fixed partition): each row's softmax weights and its
             // planar RGB result, then gathered. Every loop runs along the row (contiguous,
             // vectorised); per pixel the sums run over the taps in order, as in the backward.
-            let lo = rad.min(w);
-            let hi = w.saturating_sub(rad).max(lo);
             let rows: Vec<(Vec<f32>, Vec<f32>)> = (0..h)
                 .into_par_iter()
                 .map(|y| {
@@ -419,31 +417,47 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                         dhead[taps * hw + p] *= a * (1.0 - a);
                     }
                 }
+                // along rows, like the forward: per pixel the sums over c and t run in the
+                // forward's order; each tap's scatter into dr is a shifted row
                 let mut dr = vec![0.0f32; 3 * hw];
+                let mut dot = vec![0.0f32; w];
                 for y in 0..h {
-                    for x in 0..w {
-                        let p = y * w + x;
-                        let mut dot = 0.0f32;
-                        let interior = y >= rad && y + rad < h && x >= rad && x + rad < w;
-                        for t in 0..taps {
-                            let q = if interior {
-                                (p as isize + offsets[t]) as usize
-                            } else {
-                                neighbour(y, x, t, size, h, w)
-                            };
-                            let wv = f.w[t * hw + p];
-                            let mut dw = 0.0f32;
-                            for c in 0..3 {
-                                let gf = dfine[c * hw + p];
-                                dw += gf * r[c * hw + q];
-                                dr[c * hw + q] += wv * gf;
+                    dot.fill(0.0);
+                    for t in 0..taps {
+                        let dy = (t / size) as isize - rad as isize;
+                        let dx = (t % size) as isize - rad as isize;
+                        let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+                        let clamped = |x: usize| (x as isize + dx).clamp(0, w as isize - 1) as usize;
+                        let wt = &f.w[t * hw + y * w..][..w];
+                        let dh = &mut dhead[t * hw + y * w..][..w];
+                        for c in 0..3 {
+                            let gf = &dfine[c * hw + y * w..][..w];
+                            let src = &r[c * hw + yy * w..][..w];
+                            let drr = &mut dr[c * hw + yy * w..][..w];
+                            for x in (0..lo).chain(hi..w) {
+                                dh[x] += gf[x] * src[clamped(x)];
+                                drr[clamped(x)] += wt[x] * gf[x];
                             }
-                            dhead[t * hw + p] = dw;
-                            dot += wv * dw;
+                            if hi > lo {
+                                let off = (lo as isize + dx) as usize;
+                                let shifted = &src[off..][..hi - lo];
+                                for ((d, &g), &v) in dh[lo..hi].iter_mut().zip(&gf[lo..hi]).zip(shifted) {
+                                    *d += g * v;
+                                }
+                                let dst = &mut drr[off..][..hi - lo];
+                                for ((d, &wv), &g) in dst.iter_mut().zip(&wt[lo..hi]).zip(&gf[lo..hi]) {
+                                    *d += wv * g;
+                                }
+                            }
                         }
-                        for t in 0..taps {
-                            let wv = f.w[t * hw + p];
-                            dhead[t * hw + p] = wv * (dhead[t * hw + p] - dot);
+                        for ((d, &wv), &v) in dot.iter_mut().zip(wt).zip(dh.iter()) {
+                            *d += wv * v;
+                        }
+                    }
+                    for t in 0..taps {
+                        let wt = &f.w[t * hw + y * w..][..w];
+                        for ((d, &wv), &s) in dhead[t * hw + y * w..][..w].iter_mut().zip(wt).zip(&dot) {
+                            *d = wv * (*d - s);
                         }
                     }
                 }
@@ -590,15 +604,23 @@ mod tests {
 
     #[test]
     fn reconstruction_matches_its_f64_reference_and_its_gradients_finite_differences() {
-        let (n, h, w, size) = (2, 4, 6, 3);
-        let hc = 10;
+        // rows with interior pixels, rows narrower than the kernel (every tap clamps), and
+        // a 5x5 kernel with both
+        for (h, w, size) in [(4, 6, 3), (4, 4, 5), (6, 10, 5)] {
+            reconstruction_matches_reference(h, w, size);
+        }
+    }
+
+    fn reconstruction_matches_reference(h: usize, w: usize, size: usize) {
+        let n = 2;
+        let hc = size * size + 1;
         let head: Vec<f32> = values(n * hc * h * w, 5).iter().map(|v| v * 2.0).collect();
         let rv: Vec<f32> = values(n * 3 * h * w, 6).iter().map(|v| v + 1.2).collect();
-        let cv: Vec<f32> = values(n * 3 * 2 * 3, 7).iter().map(|v| v + 1.0).collect();
+        let cv: Vec<f32> = values(n * 3 * (h / 2) * (w / 2), 7).iter().map(|v| v + 1.0).collect();
         let dev = Cpu::default();
         let ht: Tensor4 = dev.tensor_from_vec(head.clone(), (n, hc, h, w));
         let rt: Tensor4 = dev.tensor_from_vec(rv.clone(), (n, 3, h, w));
-        let ct: Tensor4 = dev.tensor_from_vec(cv.clone(), (n, 3, 2, 3));
+        let ct: Tensor4 = dev.tensor_from_vec(cv.clone(), (n, 3, h / 2, w / 2));
         let hf = FeatureMap::from_tensor(ht.leaky_trace(), true);
         let rf = FeatureMap::from_tensor(rt.leaky_trace(), true);
         let cf = FeatureMap::from_tensor(ct.leaky_trace(), true);
