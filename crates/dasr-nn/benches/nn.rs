@@ -6,6 +6,12 @@
 //! PyTorch on the same 2-core machine (issue 4): conv 32->32 on 6x32x128x128 13-15 ms
 //! forward and 41-43 ms forward+backward; U-Net step 196 ms (64x64) and 622 ms (128x128);
 //! inference of one 256x256 image 123 ms.
+//!
+//! The shipped pair (`inference_256x256/shipped pair`; issue 14's target is 120 ms on 2
+//! threads), session 9 on an AVX2-only 2-vCPU EPYC with the other jobs stopped: 137 ms
+//! with the AVX2 direct conv, 183 ms with `DASR_NO_AVX2=1` (the im2col + gemm path). That
+//! machine's timings vary by +-15 % from run to run, and its two threads scale the conv
+//! by only about 1.6x (they seem to share one core's FMA units).
 
 use std::time::Duration;
 
