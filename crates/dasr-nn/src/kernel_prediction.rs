@@ -211,8 +211,9 @@ fn sigmoid(x: f32) -> f32 {
     }
 }
 
-/// Neighbour index of pixel (y, x) for tap t of a `size x size` kernel, clamped to the image.
-#[inline]
+/// Neighbour index of pixel (y, x) for tap t of a `size x size` kernel, clamped to the image
+/// (the f64 reference of the tests; the op itself walks whole rows).
+#[cfg(test)]
 fn neighbour(y: usize, x: usize, t: usize, size: usize, h: usize, w: usize) -> usize {
     let r = (size / 2) as isize;
     let dy = (t / size) as isize - r;

@@ -264,6 +264,24 @@ impl TrainProfile {
         }
     }
 
+    /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
+    /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
+    /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
+    /// the default denoiser's layout, so stage 1 starts from the default run's stage-1
+    /// weights, but they do not transfer (6-7x its error at the start): 10 000 stage-1
+    /// iterations at the default 1e-3 falling to 5e-5, every phase selecting on the
+    /// validation views' rMSE. Runs in `runs/cascade/`, exports to `models/cascade/`.
+    pub fn cascade() -> Self {
+        TrainProfile {
+            name: "cascade".into(),
+            architecture: ArchitectureChoice::CpuKernelCascade,
+            stage1_iterations: 10_000,
+            warm_start: Some("runs/default/stage1-denoiser.safetensors".into()),
+            selection_metric: SelectionMetric::ValidationRmse,
+            ..Self::default_profile()
+        }
+    }
+
     /// Seconds on the `tiny` dataset: for tests and smoke runs.
     pub fn tiny() -> Self {
         TrainProfile {
@@ -290,6 +308,7 @@ impl TrainProfile {
             "paper" => Some(Self::paper()),
             "tiny" => Some(Self::tiny()),
             "spp" => Some(Self::spp()),
+            "cascade" => Some(Self::cascade()),
             _ => None,
         }
     }
@@ -399,7 +418,10 @@ mod tests {
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for p in [TrainProfile::default_profile(), TrainProfile::paper(), TrainProfile::tiny()] {
+        for name in ["default", "paper", "tiny", "spp", "cascade"] {
+            let p = TrainProfile::by_name(name).expect("a named profile");
+            assert_eq!(p.name, name);
+            p.validate().expect("a named profile is valid");
             let (ours, baseline) = p.denoiser_updates();
             assert_eq!(
                 ours, baseline,
