@@ -46,13 +46,22 @@ pub struct GroundTruthArgs {
 /// The uniform 4-spp input of a view as every report uses it: the store's 4-spp render,
 /// alternative 0 (a real render, not a composition).
 pub fn uniform_input(store: &PowerOfTwoRenders, spp: u32) -> anyhow::Result<&dasr_simulator::PlanarImage> {
+    uniform_input_alternative(store, spp, 0)
+}
+
+/// [`uniform_input`] from another of the store's independent renders at that count.
+pub fn uniform_input_alternative(
+    store: &PowerOfTwoRenders,
+    spp: u32,
+    alternative: usize,
+) -> anyhow::Result<&dasr_simulator::PlanarImage> {
     let level = spp.trailing_zeros() as usize;
     anyhow::ensure!(spp.is_power_of_two(), "uniform inputs come at powers of two, not {spp} spp");
     store
         .levels
         .get(level)
-        .and_then(|l| l.first())
-        .with_context(|| format!("view {} has no {spp}-spp render", store.manifest.view))
+        .and_then(|l| l.get(alternative))
+        .with_context(|| format!("view {} has no {spp}-spp render (alternative {alternative})", store.manifest.view))
 }
 
 /// The dataset of profile `name` under `data` and its test views (the first `limit`),

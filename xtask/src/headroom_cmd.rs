@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 use dasr_eval::figures::{line_plot, Series};
-use dasr_eval::metrics::{rmse, rmse_map};
+use dasr_eval::metrics::{rmse, rmse_bias_variance, rmse_map};
 use dasr_eval::models::AnyDenoiser;
 use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
@@ -28,7 +28,7 @@ use dasr_simulator::PlanarImage;
 use dfdx::prelude::Cpu;
 use plotters::style::RGBColor;
 
-use crate::ground_truth_cmd::{test_split, uniform_input};
+use crate::ground_truth_cmd::{test_split, uniform_input, uniform_input_alternative};
 
 /// The sample counts of the report.
 pub const SPPS: [u32; 6] = [1, 2, 4, 8, 16, 32];
@@ -66,6 +66,16 @@ pub struct HeadroomArgs {
     /// Only the first N test views.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Also split each denoiser's error into bias and variance from its outputs on the
+    /// store's two independent renders at each count (`bias-variance.md` and `.csv`; with
+    /// `--export`, the second renders are exported too, as `sppNN-alt1.exr`).
+    #[arg(long)]
+    pub bias_variance: bool,
+    /// Outside denoisers' bias and variance on the exported inputs
+    /// (`view,denoiser,spp,bias,variance,reference`, from `tools/score_oidn.py --bias-variance`);
+    /// read with `--bias-variance` when the file exists.
+    #[arg(long, default_value = "docs/results/bias-variance-oidn.csv")]
+    pub outside_bias_variance: PathBuf,
 }
 
 pub(crate) fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
@@ -103,6 +113,8 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
     }
     // rmse[denoiser label][view] = (per spp, per spp the tiles' mean errors)
     let mut scores: Scores = BTreeMap::new();
+    // splits[denoiser label][view] = per spp (bias, variance) of its rMSE
+    let mut splits: BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>> = BTreeMap::new();
     let mut refs = Vec::new();
     for view in &views {
         let store = dataset.load_view(view)?;
@@ -120,6 +132,11 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             for s in SPPS.into_iter().filter(|&s| uniform_input(&store, s).is_ok()) {
                 let input = uniform_input(&store, s)?;
                 write_exr_channels(&vd.join(format!("spp{s:02}.exr")), w, h, planar_channels(input, &EXPORT_CHANNELS))?;
+                if args.bias_variance {
+                    let second = uniform_input_alternative(&store, s, 1)?;
+                    let path = vd.join(format!("spp{s:02}-alt1.exr"));
+                    write_exr_channels(&path, w, h, planar_channels(second, &EXPORT_CHANNELS))?;
+                }
             }
             let tag = crate::reproduce_cmd::reference_tag(&dir);
             let meta = serde_json::json!({
@@ -139,6 +156,17 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
                 }
             }
             println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
+            if args.bias_variance {
+                let mut split = [(f64::NAN, f64::NAN); 6];
+                for (k, s) in SPPS.iter().enumerate() {
+                    let (Ok(a), Ok(b)) = (uniform_input(&store, *s), uniform_input_alternative(&store, *s, 1)) else {
+                        continue;
+                    };
+                    let (da, db) = (net.denoise_uniform(a, *s)?, net.denoise_uniform(b, *s)?);
+                    split[k] = rmse_bias_variance(&da, &db, &rgb_ref)?;
+                }
+                splits.entry(label.clone()).or_default().insert(view.name.clone(), split);
+            }
             scores.entry(label.clone()).or_default().insert(view.name.clone(), (row, tiles));
         }
         refs.push(ViewReference {
@@ -172,7 +200,109 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             );
         }
     }
+    if args.bias_variance {
+        if args.outside_bias_variance.exists() {
+            read_outside_splits(&args.outside_bias_variance, &refs, &mut splits)?;
+        }
+        report_bias_variance(&args, &refs, &splits)?;
+    }
     report(&args, &refs, &scores)
+}
+
+/// Adds the rows of an outside denoiser's bias-variance CSV whose view is in `refs` and was
+/// scored against its current reference; a malformed line is an error naming file and line.
+fn read_outside_splits(
+    path: &Path,
+    refs: &[ViewReference],
+    splits: &mut BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>,
+) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut stale = std::collections::BTreeSet::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || {
+            format!("{}:{}: expected view,denoiser,spp,bias,variance,reference, got '{line}'", path.display(), i + 1)
+        };
+        anyhow::ensure!(f.len() == 6, bad());
+        let spp: u32 = f[2].parse().with_context(bad)?;
+        let (b, v): (f64, f64) = (f[3].parse().with_context(bad)?, f[4].parse().with_context(bad)?);
+        anyhow::ensure!(b.is_finite() && v.is_finite() && v >= 0.0, "{}: bias and variance must be finite", bad());
+        let (Some(k), Some(r)) = (SPPS.iter().position(|&x| x == spp), refs.iter().find(|r| r.name == f[0])) else {
+            continue;
+        };
+        if r.tag != f[5] {
+            stale.insert(f[0].to_string());
+            continue;
+        }
+        splits.entry(f[1].to_string()).or_default().entry(f[0].to_string()).or_insert([(f64::NAN, f64::NAN); 6])[k] =
+            (b, v);
+    }
+    if !stale.is_empty() {
+        println!(
+            "warning: {}: {} views were scored against another reference and are left out ({})",
+            path.display(),
+            stale.len(),
+            stale.into_iter().collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// `bias-variance.md` and `.csv`: each denoiser's mean bias and variance parts per count,
+/// over the views whose reference has an error estimate (its mean, which the bias parts
+/// include, is stated as their floor).
+fn report_bias_variance(
+    args: &HeadroomArgs,
+    refs: &[ViewReference],
+    splits: &BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let views: Vec<&ViewReference> = refs.iter().filter(|r| r.error.is_some()).collect();
+    let mut csv = String::from("view,denoiser,spp,bias,variance\n");
+    let mut md = String::from("# Bias and variance of each denoiser's error\n\n");
+    // the reference's own error estimate is an rMSE: independent of the outputs, it adds
+    // itself to their squared error, so to the bias part
+    let floor = views.iter().filter_map(|r| r.error).sum::<f64>() / views.len().max(1) as f64;
+    writeln!(
+        md,
+        "`cargo xtask headroom --bias-variance` on {} test views: each denoiser denoises the store's two \
+         independent uniform renders at each count; the variance part of its rMSE is half the relative \
+         squared difference of the two outputs, the bias part the rest (`dasr_eval::metrics::rmse_bias_variance`; \
+         bias + variance is the mean rMSE of the two). Means over the views, × 1e-3. Error that is bias \
+         (over-smoothing, lost detail) does not fall with samples; variance does. The references' own \
+         noise adds about {:.2} (the views' mean reference error estimate, × 1e-3) to every bias part.\n",
+        views.len(),
+        1e3 * floor
+    )?;
+    let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp bias / var")).collect();
+    writeln!(md, "| denoiser | {} |", head.join(" | "))?;
+    writeln!(md, "|---|{}", "---:|".repeat(SPPS.len()))?;
+    for (label, per_view) in splits {
+        let mut cells = Vec::new();
+        for k in 0..SPPS.len() {
+            let vals: Vec<(f64, f64)> =
+                views.iter().filter_map(|r| per_view.get(&r.name)).map(|s| s[k]).filter(|s| s.0.is_finite()).collect();
+            for r in &views {
+                if let Some(s) = per_view.get(&r.name) {
+                    if s[k].0.is_finite() {
+                        writeln!(csv, "{},{label},{},{:.6e},{:.6e}", r.name, SPPS[k], s[k].0, s[k].1)?;
+                    }
+                }
+            }
+            if vals.len() == views.len() && !vals.is_empty() {
+                let n = vals.len() as f64;
+                let (b, v) = vals.iter().fold((0.0, 0.0), |(b, v), s| (b + s.0, v + s.1));
+                cells.push(format!("{:.2} / {:.2}", 1e3 * b / n, 1e3 * v / n));
+            } else {
+                cells.push("–".into());
+            }
+        }
+        writeln!(md, "| {label} | {} |", cells.join(" | "))?;
+    }
+    write_text(&args.out.join("bias-variance.csv"), &csv)?;
+    write_text(&args.out.join("bias-variance.md"), &md)?;
+    println!("wrote {}/bias-variance.md", args.out.display());
+    Ok(())
 }
 
 /// One score of an outside denoiser (a line of `tools/score_oidn.py`'s CSV).

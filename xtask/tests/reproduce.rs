@@ -247,4 +247,36 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
             serde_json::from_str(&std::fs::read_to_string(v.join("view.json")).unwrap()).unwrap();
         assert!(meta["reference_error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{meta}");
     }
+
+    // Bias and variance from the two independent renders, with an outside denoiser's split
+    // read back where it names the view's current reference.
+    let bv_export = root.join("bv-export");
+    let splits = root.join("oidn-splits.csv");
+    let mut rows = String::from("view,denoiser,spp,bias,variance,reference\n");
+    for v in &views {
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(v.join("view.json")).unwrap()).unwrap();
+        let (name, tag) = (meta["view"].as_str().unwrap(), meta["reference"].as_str().unwrap());
+        for spp in [1, 2, 4, 8] {
+            rows.push_str(&format!("{name},OIDN,{spp},0.002,0.001,{tag}\n"));
+        }
+    }
+    std::fs::write(&splits, &rows).unwrap();
+    let o = headroom(&["--bias-variance", "--export", s(&bv_export), "--outside-bias-variance", s(&splits)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("bias-variance.md")).unwrap();
+    assert!(md.contains("| untrained |") && md.contains("| OIDN | 2.00 / 1.00 |"), "{md}");
+    let csv = std::fs::read_to_string(out.join("bias-variance.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 4, "{csv}");
+    for line in csv.lines().skip(1).filter(|l| l.contains(",untrained,")) {
+        let f: Vec<f64> = line.split(',').skip(3).map(|x| x.parse().unwrap()).collect();
+        assert!(f.iter().all(|x| x.is_finite()) && f[1] >= 0.0, "{line}");
+    }
+    for v in std::fs::read_dir(&bv_export).unwrap() {
+        assert!(v.unwrap().path().join("spp04-alt1.exr").is_file());
+    }
+    // a malformed outside line is an error naming the file and line
+    std::fs::write(&splits, "view,denoiser,spp,bias,variance,reference\nproc-x,OIDN,four,1,1,t\n").unwrap();
+    let o = headroom(&["--bias-variance", "--outside-bias-variance", s(&splits)]);
+    assert!(!o.status.success() && text(&o).contains("oidn-splits.csv:2"), "{}", text(&o));
 }

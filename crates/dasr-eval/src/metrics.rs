@@ -46,6 +46,30 @@ pub fn rmse(x: &RgbImage, y: &RgbImage) -> Result<f64> {
     mean_over(x, y, |a, b| (a - b) * (a - b) / (b * b + RMSE_EPSILON))
 }
 
+/// The relative MSE of a denoiser split into bias and variance, from its outputs `a` and
+/// `b` on two independent renders of the same view: per pixel and channel, the variance
+/// part is `(a − b)² / 2` and the bias part `((a + b) / 2 − y)² − (a − b)² / 4`, each weighted
+/// by `1 / (y² + 0.01)` as in [`rmse`]. Both are unbiased estimates over the renders' noise,
+/// and `bias + variance` is exactly the mean of `rmse(a, y)` and `rmse(b, y)`. A denoiser
+/// whose error is mostly bias (over-smoothing) gains little from more samples; one whose error
+/// is mostly variance gains from every sample. The reference's own noise adds its squared
+/// error to the bias part of every denoiser alike.
+pub fn rmse_bias_variance(a: &RgbImage, b: &RgbImage, y: &RgbImage) -> Result<(f64, f64)> {
+    check_pair(a, y)?;
+    check_pair(b, y)?;
+    let n = y.data.len() as f64;
+    let (mut bias, mut var) = (0.0f64, 0.0f64);
+    for ((&a, &b), &y) in a.data.iter().zip(&b.data).zip(&y.data) {
+        let (a, b, y) = (a as f64, b as f64, y as f64);
+        let w = 1.0 / (y * y + RMSE_EPSILON);
+        let d = a - b;
+        let m = 0.5 * (a + b) - y;
+        bias += (m * m - 0.25 * d * d) * w;
+        var += 0.5 * d * d * w;
+    }
+    Ok((bias / n, var / n))
+}
+
 /// The relative MSE after clipping both images to [0, 1], as the public copy of the
 /// authors' code computes it.
 pub fn rmse_clipped(x: &RgbImage, y: &RgbImage) -> Result<f64> {
@@ -234,6 +258,38 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) {
         assert!((a - b).abs() <= tol, "{a} vs {b}");
+    }
+
+    #[test]
+    fn bias_and_variance_add_up_to_the_mean_rmse_and_separate_a_shift_from_noise() {
+        let y = constant(64, 64, 0.5);
+        // a shifted denoiser with independent noise on each render: bias c², variance σ²
+        let (c, sigma) = (0.1f32, 0.2f32);
+        let gauss = |seed: u64| {
+            let (u1, u2) = (noise(64, 64, seed, 1.0), noise(64, 64, seed + 1, 1.0));
+            let v: Vec<f32> = u1
+                .data
+                .iter()
+                .zip(&u2.data)
+                .map(|(&a, &b)| {
+                    let r = (-2.0 * (a.max(1e-7) as f64).ln()).sqrt() * (std::f64::consts::TAU * b as f64).cos();
+                    0.5 + c + sigma * r as f32
+                })
+                .collect();
+            RgbImage::new(64, 64, v).unwrap()
+        };
+        let (a, b) = (gauss(11), gauss(23));
+        let (bias, var) = rmse_bias_variance(&a, &b, &y).unwrap();
+        let mean = 0.5 * (rmse(&a, &y).unwrap() + rmse(&b, &y).unwrap());
+        close(bias + var, mean, 1e-12 * mean.max(1.0));
+        let w = 1.0 / (0.25 + RMSE_EPSILON);
+        // 12 288 samples per estimate: a few per cent of statistical error
+        close(var, (sigma * sigma) as f64 * w, 0.05 * (sigma * sigma) as f64 * w);
+        close(bias, (c * c) as f64 * w, 0.25 * (c * c) as f64 * w);
+        // identical outputs have no variance; a denoiser equal to the reference has neither
+        assert_eq!(rmse_bias_variance(&a, &a, &y).unwrap().1, 0.0);
+        assert_eq!(rmse_bias_variance(&y, &y, &y).unwrap(), (0.0, 0.0));
+        assert!(rmse_bias_variance(&a, &constant(32, 64, 0.5), &y).is_err());
     }
 
     #[test]
