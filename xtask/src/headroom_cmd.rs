@@ -113,8 +113,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
     }
     // rmse[denoiser label][view] = (per spp, per spp the tiles' mean errors)
     let mut scores: Scores = BTreeMap::new();
-    // splits[denoiser label][view] = per spp (bias, variance) of its rMSE
-    let mut splits: BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>> = BTreeMap::new();
+    let mut splits: Splits = BTreeMap::new();
     let mut refs = Vec::new();
     for view in &views {
         let store = dataset.load_view(view)?;
@@ -211,11 +210,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
 
 /// Adds the rows of an outside denoiser's bias-variance CSV whose view is in `refs` and was
 /// scored against its current reference; a malformed line is an error naming file and line.
-fn read_outside_splits(
-    path: &Path,
-    refs: &[ViewReference],
-    splits: &mut BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>,
-) -> anyhow::Result<()> {
+fn read_outside_splits(path: &Path, refs: &[ViewReference], splits: &mut Splits) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut stale = std::collections::BTreeSet::new();
     for (i, line) in text.lines().enumerate().skip(1) {
@@ -251,11 +246,7 @@ fn read_outside_splits(
 /// `bias-variance.md` and `.csv`: each denoiser's mean bias and variance parts per count,
 /// over the views whose reference has an error estimate (its mean, which the bias parts
 /// include, is stated as their floor).
-fn report_bias_variance(
-    args: &HeadroomArgs,
-    refs: &[ViewReference],
-    splits: &BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>,
-) -> anyhow::Result<()> {
+fn report_bias_variance(args: &HeadroomArgs, refs: &[ViewReference], splits: &Splits) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let views: Vec<&ViewReference> = refs.iter().filter(|r| r.error.is_some()).collect();
     let mut csv = String::from("view,denoiser,spp,bias,variance\n");
@@ -336,6 +327,9 @@ pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScor
 
 /// Per denoiser label, per view: the rMSE at each of [`SPPS`], and at each the mean
 /// error of every tile (empty for outside scores, which come without images).
+/// splits[denoiser label][view] = per spp (bias, variance) of its rMSE.
+type Splits = BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>;
+
 type Scores = BTreeMap<String, BTreeMap<String, ([f64; 6], Vec<Vec<f64>>)>>;
 
 /// The mean of a per-pixel error map over square tiles of the largest side of 16, 8, 4, 2
