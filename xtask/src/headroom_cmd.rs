@@ -146,24 +146,21 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         for (label, net) in &denoisers {
             let mut row = [f64::NAN; 6];
             let mut tiles = vec![Vec::new(); 6];
+            let mut split = [(f64::NAN, f64::NAN); 6];
             // counts above the store's largest level stay NaN (shown as –)
             for (k, s) in SPPS.iter().enumerate() {
                 if let Ok(input) = uniform_input(&store, *s) {
                     let denoised = net.denoise_uniform(input, *s)?;
                     row[k] = rmse(&denoised, &rgb_ref)?;
                     tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
+                    if args.bias_variance {
+                        let second = net.denoise_uniform(uniform_input_alternative(&store, *s, 1)?, *s)?;
+                        split[k] = rmse_bias_variance(&denoised, &second, &rgb_ref)?;
+                    }
                 }
             }
             println!("{} {label}: {}", view.name, row.map(|v| format!("{v:.5}")).join(" / "));
             if args.bias_variance {
-                let mut split = [(f64::NAN, f64::NAN); 6];
-                for (k, s) in SPPS.iter().enumerate() {
-                    let (Ok(a), Ok(b)) = (uniform_input(&store, *s), uniform_input_alternative(&store, *s, 1)) else {
-                        continue;
-                    };
-                    let (da, db) = (net.denoise_uniform(a, *s)?, net.denoise_uniform(b, *s)?);
-                    split[k] = rmse_bias_variance(&da, &db, &rgb_ref)?;
-                }
                 splits.entry(label.clone()).or_default().insert(view.name.clone(), split);
             }
             scores.entry(label.clone()).or_default().insert(view.name.clone(), (row, tiles));
