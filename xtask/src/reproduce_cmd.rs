@@ -535,14 +535,34 @@ pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args)?;
     let views = ctx.showcase_views();
     let results = evaluate_views(&ctx, &views, None)?;
+    // outside denoisers on Uniform's exact 4-spp inputs, as Table 1 reads them
+    let own = ctx.args.out.join("table1-oidn.csv");
+    let outside_path = if own.exists() { own } else { PathBuf::from("docs/results/table1-oidn.csv") };
+    let outside = if outside_path.exists() { read_outside(&ctx, &outside_path)? } else { BTreeMap::new() };
     let mut s = String::from(
-        "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n\n",
+        "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n",
     );
-    s.push_str("| scene | Variance | SURE | Uniform | Ours | EQ spp |\n|---|---:|---:|---:|---:|---:|\n");
+    if !outside.is_empty() {
+        s.push_str(&format!(
+            "Outside denoisers on the Uniform method's exact 4-spp inputs, from `{}` (– where it has no score against \
+             the view's current reference).\n",
+            outside_path.display()
+        ));
+    }
+    s.push('\n');
+    let extra: String = outside.keys().map(|l| format!(" {l} on Uniform's inputs |")).collect();
+    s.push_str(&format!(
+        "| scene | Variance | SURE | Uniform | Ours | EQ spp |{extra}\n|---|---:|---:|---:|---:|---:|{}\n",
+        "---:|".repeat(outside.len())
+    ));
     for r in &results {
         let e = |m: Method| r.method(m).map_or(String::new(), |x| format!("{:.2}", x.metrics.rmse * 1e3));
+        let o: String = outside
+            .values()
+            .map(|per_view| per_view.get(&r.view).map_or(" – |".to_string(), |v| format!(" {:.2} |", v * 1e3)))
+            .collect();
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} |{o}\n",
             r.view.trim_start_matches("showcase-"),
             e(Method::Variance),
             e(Method::Sure),

@@ -105,7 +105,6 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     assert!(full.status.success(), "{}", text(&full));
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     assert!(md.contains("| OIDN on Uniform's 4-spp inputs | 4.00 | 2.00 |"), "{md}");
-    std::fs::remove_file(out.join("table1-oidn.csv")).unwrap();
 
     // The other tables and plots run on the same data (tiny has no showcase scenes: they use
     // its first test views).
@@ -123,6 +122,11 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
         assert!(o.status.success(), "{cmd}: {}", text(&o));
         assert!(out.join(file).is_file(), "{cmd}: {file} missing");
     }
+    // Table 3 shows the outside scores per scene beside the methods
+    let t3 = std::fs::read_to_string(out.join("table3.md")).unwrap();
+    let oidn_cells = t3.lines().filter(|l| l.ends_with("| 1.00 |") || l.ends_with("| 3.00 |")).count();
+    assert!(t3.contains("| OIDN on Uniform's inputs |") && oidn_cells == 2, "{t3}");
+    std::fs::remove_file(out.join("table1-oidn.csv")).unwrap();
     let bench = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     assert_eq!(bench.lines().count(), 1 + 2 * 2 * 4, "{bench}"); // 2 views x 2 budgets x 4 methods
 
