@@ -29,8 +29,9 @@ fn main() {
                 println!("checksum {:.9e}", y.iter().map(|&v| v as f64).sum::<f64>());
             }
             "both" => {
-                drop(map.logits(x.clone(), GradientFlow::PARAMS).unwrap());
+                let l = map.logits(x.clone(), GradientFlow::PARAMS).unwrap().as_vec();
                 drop(cpu_kernel.denoise(&x).unwrap());
+                println!("logits checksum {:.9e}", l.iter().map(|&v| (v as f64).abs()).sum::<f64>());
             }
             _ => drop(paper.denoise(&x).unwrap()),
         }

@@ -21,28 +21,49 @@ fn kernel(sigma: f32) -> Vec<f32> {
     (0..=2 * r).map(|i| (-((i as f32 - r as f32).powi(2)) / (2.0 * sigma * sigma)).exp()).collect()
 }
 
-/// One pass along rows (`stride` 1, `len` = w, `lines` = h) or columns of every plane.
-/// `adjoint` applies the transpose of the normalised blur.
+/// One pass along the rows (`horizontal`) or the columns of every plane; `adjoint` applies
+/// the transpose of the normalised blur.
 fn blur_pass(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], horizontal: bool, adjoint: bool) -> Vec<f32> {
     let r = k.len() / 2;
-    let (len, lines) = if horizontal { (w, h) } else { (h, w) };
-    let at = |line: usize, i: usize| if horizontal { line * w + i } else { i * w + line };
+    let len = if horizontal { w } else { h };
     // Z_i: the kernel weights inside the image at position i along the pass
     let z: Vec<f32> = (0..len)
         .map(|i| (0..k.len()).filter(|&t| (i + t).checked_sub(r).is_some_and(|j| j < len)).map(|t| k[t]).sum())
         .collect();
+    let tap = |i: usize, t: usize| (i + t).checked_sub(r).filter(|&j| j < len);
     let mut out = vec![0.0; x.len()];
-    out.par_chunks_mut(h * w).zip(x.par_chunks(h * w)).take(planes).for_each(|(o, p)| {
-        for line in 0..lines {
-            for i in 0..len {
+    if w == 0 || h == 0 {
+        return out;
+    }
+    // every output row of every plane in parallel (a map is one plane); each value sums its
+    // taps in the order t = 0.. in both directions, so the result does not depend on it
+    out.par_chunks_mut(w).take(planes * h).enumerate().for_each(|(row, o)| {
+        let (p, y) = (row / h, row % h);
+        let plane = &x[p * h * w..(p + 1) * h * w];
+        if horizontal {
+            let src = &plane[y * w..][..w];
+            for (i, o) in o.iter_mut().enumerate() {
                 let mut acc = 0.0;
                 for (t, &kt) in k.iter().enumerate() {
-                    if let Some(j) = (i + t).checked_sub(r).filter(|&j| j < len) {
+                    if let Some(j) = tap(i, t) {
                         // forward: y_i = sum_j k x_j / Z_i; adjoint: dx_i = sum_j k g_j / Z_j
-                        acc += kt * if adjoint { p[at(line, j)] / z[j] } else { p[at(line, j)] };
+                        acc += kt * if adjoint { src[j] / z[j] } else { src[j] };
                     }
                 }
-                o[at(line, i)] = if adjoint { acc } else { acc / z[i] };
+                *o = if adjoint { acc } else { acc / z[i] };
+            }
+        } else {
+            for (t, &kt) in k.iter().enumerate() {
+                if let Some(j) = tap(y, t) {
+                    for (o, &v) in o.iter_mut().zip(&plane[j * w..][..w]) {
+                        *o += kt * if adjoint { v / z[j] } else { v };
+                    }
+                }
+            }
+            if !adjoint {
+                for o in o.iter_mut() {
+                    *o /= z[y];
+                }
             }
         }
     });
