@@ -268,7 +268,8 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
     let hi = w.saturating_sub(rad).max(lo);
     // Forward, one image per task: weights, the fine result, the blend and the output.
     struct Fwd {
-        w: Vec<f32>,
+        /// The softmax weights, per row `y` as `taps x w` (`w[y][t * w + x]`).
+        w: Vec<Vec<f32>>,
         alpha: Vec<f32>,
         diff: Vec<f32>,
         out: Vec<f32>,
@@ -333,16 +334,13 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                     (row, wrow)
                 })
                 .collect();
-            let mut wt = vec![0.0f32; taps * hw];
             let mut fine = vec![0.0f32; 3 * hw];
-            for (y, (row, wrow)) in rows.iter().enumerate() {
-                for t in 0..taps {
-                    wt[t * hw + y * w..][..w].copy_from_slice(&wrow[t * w..][..w]);
-                }
+            for (y, (row, _)) in rows.iter().enumerate() {
                 for c in 0..3 {
                     fine[c * hw + y * w..][..w].copy_from_slice(&row[c * w..][..w]);
                 }
             }
+            let wt: Vec<Vec<f32>> = rows.into_iter().map(|(_, wrow)| wrow).collect();
             let (mut alpha, mut diff, mut out) = (Vec::new(), Vec::new(), fine.clone());
             if let Some(cd) = &cd {
                 let coarse = &cd[i * 3 * oh * ow..][..3 * oh * ow];
@@ -429,7 +427,7 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                         let dx = (t % size) as isize - rad as isize;
                         let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
                         let clamped = |x: usize| (x as isize + dx).clamp(0, w as isize - 1) as usize;
-                        let wt = &f.w[t * hw + y * w..][..w];
+                        let wt = &f.w[y][t * w..][..w];
                         let dh = &mut dhead[t * hw + y * w..][..w];
                         for c in 0..3 {
                             let gf = &dfine[c * hw + y * w..][..w];
@@ -456,7 +454,7 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
                         }
                     }
                     for t in 0..taps {
-                        let wt = &f.w[t * hw + y * w..][..w];
+                        let wt = &f.w[y][t * w..][..w];
                         for ((d, &wv), &s) in dhead[t * hw + y * w..][..w].iter_mut().zip(wt).zip(&dot) {
                             *d = wv * (*d - s);
                         }
@@ -503,8 +501,8 @@ pub fn remodulate_log<T: Tape<f32, Cpu>>(x: FeatureMap<T>, factor: Arc<Vec<f32>>
     }
     let shape = x.shape();
     let (data, _, grad, tape) = x.into_parts();
-    let lin: Vec<f32> = data.iter().zip(factor.iter()).map(|(v, f)| (v * f).max(0.0)).collect();
-    let out: Vec<f32> = lin.iter().map(|v| v.ln_1p()).collect();
+    let lin: Vec<f32> = data.par_iter().zip(factor.par_iter()).map(|(v, f)| (v * f).max(0.0)).collect();
+    let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
     let wants = grad.is_some();
     let len = lin.len();
     Ok(unary_op(grad, tape, out, shape, wants, move |dy, dx| {

@@ -3,6 +3,7 @@
 //! with its input preprocessing.
 
 use dfdx::prelude::*;
+use rayon::prelude::*;
 
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::concat::concat_taped;
@@ -182,7 +183,7 @@ impl<A: Architecture> Denoiser<A> {
         let y = self.forward_log(buffers.clone(), GradientFlow::PARAMS)?;
         let dev = y.device().clone();
         let s = *y.shape();
-        let v: Vec<f32> = y.as_vec().into_iter().map(|v| v.exp_m1().max(0.0)).collect();
+        let v: Vec<f32> = y.as_vec().into_par_iter().map(|v| v.exp_m1().max(0.0)).collect();
         Ok(dev.try_tensor_from_vec(v, s)?)
     }
 }
