@@ -8,11 +8,13 @@
 //! inference of one 256x256 image 123 ms.
 //!
 //! The shipped pair (`inference_256x256/shipped pair`; issue 14's target is 120 ms on 2
-//! threads), session 9 on an AVX2-only 2-vCPU EPYC with the other jobs stopped: 137 ms
-//! with the AVX2 direct conv, 183 ms with `DASR_NO_AVX2=1` (the im2col + gemm path). That
-//! machine's timings vary by +-15 % from run to run, and its two threads scale the conv
-//! by only about 1.6x (they seem to share one core's FMA units).
-
+//! threads), session 9 on an AVX2-only 2-vCPU EPYC with the other jobs stopped: 108-110 ms
+//! (criterion means of two runs; upper bounds 117-120 ms), 136 ms with `DASR_NO_AVX2=1`
+//! (the im2col + gemm path). Earlier that session, before the logit blur, the remodulation
+//! and the denoiser's output ran in parallel, it measured 137 ms (183 ms without AVX2). That
+//! machine's timings drift by +-15 % within minutes, and its two threads scale the conv by
+//! only about 1.6x (they seem to share one core's FMA units): compare within one run.
+//!
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
