@@ -14,7 +14,7 @@
 //! and the denoiser's output ran in parallel, it measured 137 ms (183 ms without AVX2). That
 //! machine's timings drift by +-15 % within minutes, and its two threads scale the conv by
 //! only about 1.6x (they seem to share one core's FMA units): compare within one run.
-//!
+
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
