@@ -113,6 +113,17 @@ fn export_inputs(
     Ok(())
 }
 
+/// Where Table 1 and Table 3 find outside scores unless told: the run's own
+/// `<out>/table1-oidn.csv`, else the committed `docs/results/table1-oidn.csv`.
+fn default_outside(out: &Path) -> PathBuf {
+    let own = out.join("table1-oidn.csv");
+    if own.exists() {
+        own
+    } else {
+        PathBuf::from("docs/results/table1-oidn.csv")
+    }
+}
+
 /// Outside scores at 4 spp by denoiser label, then view: only those made against the
 /// reference each view has now (`reference_tag`); a score without a tag or with another
 /// one is left out, so its view is reported missing.
@@ -469,14 +480,7 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     let mut table = Table1::from_results(&results, ctx.args.eq_max_spp);
     let out = &ctx.args.out;
     // the run's own scores, else the committed ones (used only where the references match)
-    let outside = args.outside.clone().unwrap_or_else(|| {
-        let own = out.join("table1-oidn.csv");
-        if own.exists() {
-            own
-        } else {
-            PathBuf::from("docs/results/table1-oidn.csv")
-        }
-    });
+    let outside = args.outside.clone().unwrap_or_else(|| default_outside(out));
     if outside.exists() {
         for (label, scores) in read_outside(&ctx, &outside)? {
             if let Err(missing) = table.add_outside(&label, &results, &scores) {
@@ -536,8 +540,7 @@ pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
     let views = ctx.showcase_views();
     let results = evaluate_views(&ctx, &views, None)?;
     // outside denoisers on Uniform's exact 4-spp inputs, as Table 1 reads them
-    let own = ctx.args.out.join("table1-oidn.csv");
-    let outside_path = if own.exists() { own } else { PathBuf::from("docs/results/table1-oidn.csv") };
+    let outside_path = default_outside(&ctx.args.out);
     let outside = if outside_path.exists() { read_outside(&ctx, &outside_path)? } else { BTreeMap::new() };
     let mut s = String::from(
         "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n",

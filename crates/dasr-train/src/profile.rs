@@ -253,15 +253,7 @@ impl TrainProfile {
     /// selects on the validation views' rMSE. Runs in `runs/spp/`, exports to `models/spp/`
     /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
     pub fn spp() -> Self {
-        TrainProfile {
-            name: "spp".into(),
-            architecture: ArchitectureChoice::CpuKernelSpp,
-            learning_rate: 3e-4,
-            stage1_iterations: 10_000,
-            warm_start: Some("runs/default/stage1-denoiser.safetensors".into()),
-            selection_metric: SelectionMetric::ValidationRmse,
-            ..Self::default_profile()
-        }
+        TrainProfile { learning_rate: 3e-4, ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp) }
     }
 
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
@@ -272,9 +264,16 @@ impl TrainProfile {
     /// iterations at the default 1e-3 falling to 5e-5, every phase selecting on the
     /// validation views' rMSE. Runs in `runs/cascade/`, exports to `models/cascade/`.
     pub fn cascade() -> Self {
+        Self::from_default_stage1("cascade", ArchitectureChoice::CpuKernelCascade)
+    }
+
+    /// A denoiser experiment on the default profile: `architecture`, warm-started from the
+    /// default run's stage-1 denoiser, 10 000 stage-1 iterations, every phase selecting on
+    /// the validation views' rMSE.
+    fn from_default_stage1(name: &str, architecture: ArchitectureChoice) -> Self {
         TrainProfile {
-            name: "cascade".into(),
-            architecture: ArchitectureChoice::CpuKernelCascade,
+            name: name.into(),
+            architecture,
             stage1_iterations: 10_000,
             warm_start: Some("runs/default/stage1-denoiser.safetensors".into()),
             selection_metric: SelectionMetric::ValidationRmse,
