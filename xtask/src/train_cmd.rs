@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
-use dasr_train::{export_models, train, RunOutcome, TrainOptions, TrainProfile};
+use dasr_train::{check_export_target, export_models, train, RunOutcome, TrainOptions, TrainProfile};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Args)]
@@ -70,6 +70,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
+    // Before hours of training, not after: the target must take this profile's networks.
+    check_export_target(&models, &profile.name)?;
     if !args.export_only {
         let dp = DatasetProfile::by_name(&profile.dataset)
             .with_context(|| format!("training profile names unknown dataset profile '{}'", profile.dataset))?;

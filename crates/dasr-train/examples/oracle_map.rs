@@ -13,6 +13,10 @@
 //! `renderer_gradient_clipped`). A good estimator's slope turns positive where the true
 //! loss turns up.
 //!
+//! Any CPU denoiser architecture (chosen by the weight file's `architecture` metadata); a
+//! denoiser that takes the per-pixel sample count gets it, and the gradient estimators then
+//! follow the image path only (not the count channel's direct path).
+//!
 //! ```text
 //! cargo run --release -p dasr-train --example oracle_map -- data runs/default/stage1-denoiser.safetensors [sampling-map]
 //! ```
@@ -21,10 +25,9 @@ use dasr_baselines::distribute;
 use dasr_nn::prelude::*;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::CHANNELS;
-use dasr_train::data::{compose_batch, redraw, whole_views, Batch};
+use dasr_train::data::{compose_denoiser_input, redraw, whole_views, Batch};
 use dfdx::prelude::*;
 
-type DA = dasr_nn::architecture::CpuDenoiser;
 type SA = dasr_nn::architecture::CpuSamplingMap;
 
 fn box_blur(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
@@ -45,8 +48,24 @@ fn box_blur(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    use dasr_nn::architecture::{CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser};
     let args: Vec<String> = std::env::args().collect();
+    let bytes = std::fs::read(&args[2])?;
+    let (_, header) = ::safetensors::SafeTensors::read_metadata(&bytes)?;
+    let arch = header.metadata().as_ref().and_then(|m| m.get("architecture").cloned()).unwrap_or_default();
+    match arch.as_str() {
+        CpuDenoiser::NAME => study::<CpuDenoiser>(&args),
+        CpuKernelDenoiser::NAME => study::<CpuKernelDenoiser>(&args),
+        CpuCascadeKernelDenoiser::NAME => study::<CpuCascadeKernelDenoiser>(&args),
+        CpuKernelSppDenoiser::NAME => study::<CpuKernelSppDenoiser>(&args),
+        other => Err(format!("{}: architecture `{other}` is not a CPU denoiser", args[2]).into()),
+    }
+}
+
+fn study<DA: Architecture>(args: &[String]) -> Result<(), Box<dyn std::error::Error>> {
     dasr_nn::allocator::keep_freed_memory();
+    // the denoisers whose input has one channel more take the per-pixel sample count
+    let (spp_channel, ch) = (DA::IN == CHANNELS + 1, DA::IN);
     let dataset = Dataset::new(&args[1], DatasetProfile::default_profile())?;
     let val = dataset.load_split(Split::Validation)?;
     let dev = Cpu::default();
@@ -60,8 +79,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let target: Tensor4 = dev.tensor_from_vec(b0.target_log(), (n, 3, h, w));
     let tv = b0.target_log();
     let denoise = |b: &Batch, add: &[Vec<u32>]| -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
-        let input = compose_batch(&val, b, add)?;
-        let y = d.forward_log(dev.tensor_from_vec(input, (n, CHANNELS, h, w)), GradientFlow::PARAMS)?;
+        let input = compose_denoiser_input(&val, b, add, spp_channel)?;
+        let y = d.forward_log(dev.tensor_from_vec(input, (n, ch, h, w)), GradientFlow::PARAMS)?;
         let yv = y.as_vec();
         Ok((denoising_loss(y, &target)?.array() as f64, yv))
     };
@@ -137,8 +156,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let draws = 8u64;
         for k in 0..draws {
             let b = batch_with_seed(0xABCD + k * 7919)?;
-            let input = compose_batch(&val, &b, &add)?;
-            let it: Tensor4 = dev.tensor_from_vec(input.clone(), (n, CHANNELS, h, w));
+            let input = compose_denoiser_input(&val, &b, &add, spp_channel)?;
+            let it: Tensor4 = dev.tensor_from_vec(input.clone(), (n, ch, h, w));
             let y = d.forward_log(it.leaky_trace(), GradientFlow::INPUT)?;
             let gi = denoising_loss(y, &target)?.backward().get(&it).as_vec();
             for (e, out_e) in out.iter_mut().enumerate() {
@@ -149,7 +168,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             let s = (1 + add[i][p]) as f64;
                             (0..3)
                                 .map(|c| {
-                                    let o = (i * CHANNELS + c) * m + p;
+                                    let o = (i * ch + c) * m + p;
                                     let (is, inf) = (input[o] as f64, conv[(i * 3 + c) * m + p] as f64);
                                     let dl = gi[o] as f64;
                                     match e {

@@ -67,11 +67,42 @@ fn architecture_and_checksum(path: &Path) -> Result<(String, Option<String>)> {
     Ok((architecture, meta.get(dasr_nn::weights::CHECKSUM_KEY).cloned()))
 }
 
+/// Refuses a `models_dir` that holds networks another training profile exported: the
+/// shipped `models/default/` may come from a profile other than `default` (its manifests say
+/// which), and exporting a different run over it would silently replace the weights every
+/// table was made with. A directory without manifests, or with manifests of `profile`, is
+/// fine. Unreadable manifests are an error naming the file.
+pub fn check_export_target(models_dir: &Path, profile: &str) -> Result<()> {
+    for (name, _, _) in MODEL_FILES {
+        let path = models_dir.join(format!("{name}.manifest.json"));
+        if !path.is_file() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let m: ModelManifest = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+            path: path.clone(),
+            message: format!("not a model manifest: {e}"),
+        })?;
+        if m.profile != profile {
+            return Err(TrainError::Config(format!(
+                "{} holds networks of training profile `{}` ({}); this run is profile `{profile}`: \
+                 export it elsewhere with --models DIR, or remove that directory's networks first",
+                models_dir.display(),
+                m.profile,
+                path.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Copies a finished run's networks to `models_dir` with their manifests, and the run's
-/// loss curves (`losses.csv`, `losses.png`) beside them.
+/// loss curves (`losses.csv`, `losses.png`) beside them. A `models_dir` holding another
+/// profile's networks is refused ([`check_export_target`]).
 pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) -> Result<Vec<ModelManifest>> {
     let state = run_state(run_dir)?
         .ok_or_else(|| TrainError::Config(format!("{} has no checkpoint: nothing to export", run_dir.display())))?;
+    check_export_target(models_dir, &state.profile.name)?;
     let mut out = Vec::new();
     for (name, source, phases) in MODEL_FILES {
         let results: Vec<PhaseResult> =

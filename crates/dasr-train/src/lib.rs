@@ -32,6 +32,6 @@ pub mod trainer;
 pub use augment::Dihedral;
 pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
-pub use export::{export_models, ModelManifest, MODEL_FILES};
+pub use export::{check_export_target, export_models, ModelManifest, MODEL_FILES};
 pub use profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
 pub use trainer::{train, Progress, RunOutcome, TrainOptions, PHASES};

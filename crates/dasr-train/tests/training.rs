@@ -158,9 +158,33 @@ fn a_killed_run_resumes_bit_identically() {
         assert!(m["checksum"].as_str().unwrap().starts_with("crc32:"), "{m}");
         assert_eq!(m["checksum"].as_str(), meta.get(dasr_nn::weights::CHECKSUM_KEY).map(String::as_str));
     }
+    // Exporting the same profile again is fine; a directory holding another profile's
+    // networks (the shipped models/default may come from another profile) is refused, naming
+    // both profiles, and a manifest that is not one names its file.
+    export_models(&a, &models, None).unwrap();
+    let manifest = models.join("denoiser-uniform.manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    m["profile"] = "spp".into();
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    let before = weights_in(&models);
+    let e = export_models(&a, &models, None).unwrap_err().to_string();
+    assert!(e.contains("`spp`") && e.contains(&format!("`{}`", p.name)) && e.contains("--models"), "{e}");
+    assert_eq!(weights_in(&models), before, "a refused export wrote nothing");
+    std::fs::write(&manifest, "{ not json").unwrap();
+    let e = dasr_train::check_export_target(&models, &p.name).unwrap_err().to_string();
+    assert!(e.contains("denoiser-uniform.manifest.json"), "{e}");
     for x in [a, b, models] {
         let _ = std::fs::remove_dir_all(x);
     }
+}
+
+/// Every weight file of a models directory, by name.
+fn weights_in(models: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    MODEL_FILES
+        .iter()
+        .map(|(name, _, _)| (name.to_string(), std::fs::read(models.join(format!("{name}.safetensors"))).unwrap()))
+        .collect()
 }
 
 #[test]
