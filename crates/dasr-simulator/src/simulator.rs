@@ -141,6 +141,64 @@ impl<'a> RenderSimulator<'a> {
         rng: &mut impl Rng,
         overflow: Overflow,
     ) -> Result<SimulatedRender> {
+        let alternatives = self.adaptive_alternatives(initial_alternative, rng)?;
+        let initial = self.initial(region, initial_alternative)?;
+        let extra_render = self.compose(extra, region, &alternatives, overflow)?;
+        let ones = vec![1u32; region.len()];
+        let image = combine_two(&initial, &ones, &extra_render.image, &extra_render.counts)?;
+        let counts = extra_render.counts.iter().map(|&s| s + 1).collect();
+        Ok(SimulatedRender { image, counts })
+    }
+
+    /// [`RenderSimulator::compose_adaptive`], with the alternative of the additional samples'
+    /// levels 1 and up drawn per pixel rather than once per level: one draw of alternatives,
+    /// and a second that differs from it at every level above 0 (level 0 keeps its one
+    /// alternative disjoint from the initial render, as both must), composed each, and every
+    /// pixel takes one of the two images by a fair coin. Each pixel is still a correct
+    /// 1 + `extra[p]`-spp estimate disjoint from its initial sample, and pixels stay
+    /// independent, but a view no longer yields only (alternatives)^(levels) noise
+    /// realisations of a fixed map: a denoiser fine-tuned on one fixed map (a baseline's)
+    /// would otherwise see the same few realisations of every training view at every step.
+    /// Pixels whose extra count is below 2 read level 0 only and are the same in both.
+    pub fn compose_adaptive_mixed(
+        &self,
+        initial_alternative: u32,
+        extra: &[u32],
+        region: Region,
+        rng: &mut impl Rng,
+        overflow: Overflow,
+    ) -> Result<SimulatedRender> {
+        let a = self.renders.manifest.layout.alternatives;
+        let first = self.adaptive_alternatives(initial_alternative, rng)?;
+        // the second draw: level 0 as the first, another alternative at every level above
+        let second: Vec<u32> = first
+            .iter()
+            .enumerate()
+            .map(|(l, &f)| if l == 0 { f } else { (f + 1 + rng.gen_range(0..a - 1)) % a })
+            .collect();
+        let initial = self.initial(region, initial_alternative)?;
+        let ones = vec![1u32; region.len()];
+        let compose = |alternatives: &[u32]| -> Result<SimulatedRender> {
+            let r = self.compose(extra, region, alternatives, overflow)?;
+            let image = combine_two(&initial, &ones, &r.image, &r.counts)?;
+            Ok(SimulatedRender { image, counts: r.counts.iter().map(|&s| s + 1).collect() })
+        };
+        let (mut mixed, other) = (compose(&first)?, compose(&second)?);
+        let m = region.len();
+        let coins: Vec<bool> = (0..m).map(|_| rng.gen()).collect();
+        for (plane, plane_other) in mixed.image.data.chunks_mut(m).zip(other.image.data.chunks(m)) {
+            for ((v, &o), &c) in plane.iter_mut().zip(plane_other).zip(&coins) {
+                if c {
+                    *v = o;
+                }
+            }
+        }
+        Ok(mixed)
+    }
+
+    /// One alternative per level for the additional samples of an adaptive composition:
+    /// level 0 any alternative but the initial render's.
+    fn adaptive_alternatives(&self, initial_alternative: u32, rng: &mut impl Rng) -> Result<Vec<u32>> {
         let a = self.renders.manifest.layout.alternatives;
         if a < 2 {
             return Err(SimulatorError::Shape(
@@ -149,15 +207,9 @@ impl<'a> RenderSimulator<'a> {
             ));
         }
         let mut alternatives = self.draw_alternatives(rng);
-        // Level 0: any alternative but the initial one.
         let k = rng.gen_range(0..a - 1);
         alternatives[0] = if k >= initial_alternative { k + 1 } else { k };
-        let initial = self.initial(region, initial_alternative)?;
-        let extra_render = self.compose(extra, region, &alternatives, overflow)?;
-        let ones = vec![1u32; region.len()];
-        let image = combine_two(&initial, &ones, &extra_render.image, &extra_render.counts)?;
-        let counts = extra_render.counts.iter().map(|&s| s + 1).collect();
-        Ok(SimulatedRender { image, counts })
+        Ok(alternatives)
     }
 
     /// The ground truth over `region`.

@@ -220,6 +220,77 @@ fn adaptive_composition_never_reuses_the_initial_sample() {
 }
 
 #[test]
+fn mixed_composition_draws_the_alternatives_above_level_0_per_pixel() {
+    // 3 levels, 2 alternatives, every value of level i, alternative a is 100 i + a + 1: a
+    // pixel with 3 extra samples is (initial + L0 + 2 L1) / 4, one with 5 is (initial + L0 +
+    // 4 L2) / 6, so its value names the alternative of level 1 or 2 it read.
+    let (w, h) = (16u32, 16u32);
+    let m = (w * h) as usize;
+    let region = Region::full(w, h);
+    let extra: Vec<u32> = (0..m).map(|p| [3, 5, 1, 0][p % 4]).collect();
+    for alternatives in [2u32, 3] {
+        let store = tagged_store(w, h, 3, alternatives);
+        let sim = RenderSimulator::new(&store);
+        for seed in 0..8u64 {
+            for initial in 0..alternatives {
+                let mut rng = Pcg64::seed_from_u64(seed);
+                let r = sim.compose_adaptive_mixed(initial, &extra, region, &mut rng, Overflow::Error).unwrap();
+                assert_eq!(r.counts, extra.iter().map(|&s| s + 1).collect::<Vec<_>>());
+                let mut again = Pcg64::seed_from_u64(seed);
+                let same = sim.compose_adaptive_mixed(initial, &extra, region, &mut again, Overflow::Error).unwrap();
+                assert_eq!(r.image, same.image, "deterministic for a seed");
+                let i0 = (initial + 1) as f64;
+                let value = |p: usize| r.image.data[p] as f64;
+                let mut level_alts: [std::collections::BTreeSet<u32>; 3] = Default::default();
+                for p in 0..m {
+                    for c in 1..CHANNELS {
+                        assert_eq!(r.image.data[c * m + p], r.image.data[p], "one composition per pixel");
+                    }
+                    // (initial, level 0's value, the rest's sum, the level the rest is)
+                    let (l0, rest, level) = match extra[p] {
+                        0 => {
+                            assert_eq!(value(p), i0, "no extra samples keep the initial one");
+                            continue;
+                        }
+                        1 => (2.0 * value(p) - i0, 0.0, 0usize),
+                        // level 0 is shared by every pixel: read it at pixel 2 (one extra)
+                        3 => (2.0 * value(2) - i0, 4.0 * value(p) - i0 - (2.0 * value(2) - i0), 1),
+                        _ => (2.0 * value(2) - i0, 6.0 * value(p) - i0 - (2.0 * value(2) - i0), 2),
+                    };
+                    assert!(l0 != i0 && (1.0..=alternatives as f64).contains(&l0), "level 0 read {l0}");
+                    if level == 0 {
+                        level_alts[0].insert(l0 as u32 - 1);
+                    } else {
+                        let n = (1u32 << level) as f64;
+                        let a = (rest / n - 100.0 * level as f64 - 1.0).round();
+                        assert!((0.0..alternatives as f64).contains(&a), "level {level} read {rest}");
+                        assert!((rest - n * (100.0 * level as f64 + a + 1.0)).abs() < 1e-3);
+                        level_alts[level].insert(a as u32);
+                    }
+                }
+                // one level-0 alternative for the whole image (the only one disjoint from
+                // the initial render when there are two), two at each level above, per pixel
+                assert_eq!(level_alts[0].len(), 1, "{level_alts:?}");
+                assert_eq!(level_alts[1].len(), 2, "{level_alts:?}");
+                assert_eq!(level_alts[2].len(), 2, "{level_alts:?}");
+            }
+        }
+    }
+    // about half the pixels take each draw
+    let store = tagged_store(w, h, 3, 2);
+    let r = RenderSimulator::new(&store)
+        .compose_adaptive_mixed(0, &vec![3; m], region, &mut Pcg64::seed_from_u64(1), Overflow::Error)
+        .unwrap();
+    let first = r.image.data[..m].iter().filter(|&&v| v == r.image.data[0]).count();
+    assert!((m / 3..=2 * m / 3).contains(&first), "{first} of {m} pixels read one draw");
+    // the per-level composition reads one alternative per level everywhere
+    let r = RenderSimulator::new(&store)
+        .compose_adaptive(0, &vec![3; m], region, &mut Pcg64::seed_from_u64(1), Overflow::Error)
+        .unwrap();
+    assert!(r.image.data[..m].iter().all(|&v| v == r.image.data[0]));
+}
+
+#[test]
 fn overflow_policies_are_as_documented() {
     let store = tagged_store(1, 1, 2, 1); // level 0 = 1, level 1 = 101, capacity 3
     let sim = RenderSimulator::new(&store);

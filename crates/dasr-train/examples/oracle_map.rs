@@ -25,7 +25,7 @@ use dasr_baselines::distribute;
 use dasr_nn::prelude::*;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::CHANNELS;
-use dasr_train::data::{compose_denoiser_input, redraw, whole_views, Batch};
+use dasr_train::data::{compose_denoiser_input, redraw, whole_views, Alternatives, Batch};
 use dfdx::prelude::*;
 
 type SA = dasr_nn::architecture::CpuSamplingMap;
@@ -79,7 +79,7 @@ fn study<DA: Architecture>(args: &[String]) -> Result<(), Box<dyn std::error::Er
     let target: Tensor4 = dev.tensor_from_vec(b0.target_log(), (n, 3, h, w));
     let tv = b0.target_log();
     let denoise = |b: &Batch, add: &[Vec<u32>]| -> Result<(f64, Vec<f32>), Box<dyn std::error::Error>> {
-        let input = compose_denoiser_input(&val, b, add, spp_channel)?;
+        let input = compose_denoiser_input(&val, b, add, spp_channel, Alternatives::PerLevel)?;
         let y = d.forward_log(dev.tensor_from_vec(input, (n, ch, h, w)), GradientFlow::PARAMS)?;
         let yv = y.as_vec();
         Ok((denoising_loss(y, &target)?.array() as f64, yv))
@@ -156,7 +156,7 @@ fn study<DA: Architecture>(args: &[String]) -> Result<(), Box<dyn std::error::Er
         let draws = 8u64;
         for k in 0..draws {
             let b = batch_with_seed(0xABCD + k * 7919)?;
-            let input = compose_denoiser_input(&val, &b, &add, spp_channel)?;
+            let input = compose_denoiser_input(&val, &b, &add, spp_channel, Alternatives::PerLevel)?;
             let it: Tensor4 = dev.tensor_from_vec(input.clone(), (n, ch, h, w));
             let y = d.forward_log(it.leaky_trace(), GradientFlow::INPUT)?;
             let gi = denoising_loss(y, &target)?.backward().get(&it).as_vec();

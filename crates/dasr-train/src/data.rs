@@ -171,17 +171,30 @@ impl Batch {
 /// converged (`Overflow::BlendToReference`, as the authors' code does); below it the
 /// composition is exact.
 pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[Vec<u32>]) -> Result<Vec<f32>> {
-    compose_denoiser_input(views, batch, additional, false)
+    compose_denoiser_input(views, batch, additional, false, Alternatives::PerLevel)
+}
+
+/// How a composition draws the stored alternatives of its additional samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Alternatives {
+    /// One alternative per level for the whole patch, as in the paper
+    /// (`RenderSimulator::compose_adaptive`).
+    PerLevel,
+    /// Levels above 0 per pixel (`RenderSimulator::compose_adaptive_mixed`): many more noise
+    /// realisations of one fixed map.
+    PerPixel,
 }
 
 /// [`compose_batch`], with the sample-count channel after the 11 buffers when
 /// `spp_channel` is set (`dasr_nn::sample_count`; the denoisers whose `IN` is 12):
-/// `n x (11 + 1) x h x w`, each pixel's total count (initial sample included).
+/// `n x (11 + 1) x h x w`, each pixel's total count (initial sample included); the
+/// additional samples' alternatives drawn as `alternatives` says.
 pub fn compose_denoiser_input(
     views: &[PowerOfTwoRenders],
     batch: &Batch,
     additional: &[Vec<u32>],
     spp_channel: bool,
+    alternatives: Alternatives,
 ) -> Result<Vec<f32>> {
     let parts: Vec<Result<Vec<f32>>> = batch
         .draws
@@ -190,7 +203,14 @@ pub fn compose_denoiser_input(
         .map(|(d, extra)| {
             let sim = RenderSimulator::new(&views[d.view]);
             let mut rng = TrainRng::seed_from_u64(d.seed);
-            let r = sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::BlendToReference)?;
+            let r = match alternatives {
+                Alternatives::PerLevel => {
+                    sim.compose_adaptive(d.initial, extra, d.region, &mut rng, Overflow::BlendToReference)?
+                }
+                Alternatives::PerPixel => {
+                    sim.compose_adaptive_mixed(d.initial, extra, d.region, &mut rng, Overflow::BlendToReference)?
+                }
+            };
             let mut out = transform(d, &r.image);
             if spp_channel {
                 let plane: Vec<f32> = r.counts.iter().map(|&s| dasr_nn::sample_count::spp_feature(s as f32)).collect();

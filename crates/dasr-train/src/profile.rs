@@ -121,6 +121,16 @@ pub struct TrainProfile {
     /// What a phase's selection minimises on the validation views.
     #[serde(default)]
     pub selection_metric: SelectionMetric,
+    /// The baselines' denoiser fine-tunes compose their inputs with the alternatives of
+    /// levels above 0 drawn per pixel (`data::Alternatives::PerPixel`) rather than once per
+    /// level. A baseline's map is fixed per view, so per level a training view yields only
+    /// 4 noise realisations of Uniform's 4 spp (2 initial renders x 2 level-1 alternatives)
+    /// at every step: the spp run's Uniform fine-tune lowered its validation rMSE and raised
+    /// the test views' (headroom at 4 spp 8.90e-3 against its start's 8.36e-3; on
+    /// proc-1000000000 Table 1's Uniform rose from 9.7e-3 to 84e-3). Stage 1's random maps
+    /// and stage 3's moving map vary the composition already. Validation stays per level.
+    #[serde(default)]
+    pub baseline_pixel_alternatives: bool,
 }
 
 /// The score a phase keeps its best networks by (both are measured at every validation).
@@ -223,6 +233,7 @@ impl TrainProfile {
             gradient_clip: Some(4.0),
             warm_start: None,
             selection_metric: SelectionMetric::ValidationLoss,
+            baseline_pixel_alternatives: false,
         }
     }
 
@@ -250,10 +261,15 @@ impl TrainProfile {
     /// (`ArchitectureChoice::CpuKernelSpp`), warm-started from the default run's stage-1
     /// denoiser (the new channel starts at zero weight, so it starts from that network's
     /// quality) for 10 000 stage-1 iterations at 3e-4 falling to 1.5e-5; every phase
-    /// selects on the validation views' rMSE. Runs in `runs/spp/`, exports to `models/spp/`
+    /// selects on the validation views' rMSE, and the baselines' fine-tunes draw their
+    /// inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
     /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
     pub fn spp() -> Self {
-        TrainProfile { learning_rate: 3e-4, ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp) }
+        TrainProfile {
+            learning_rate: 3e-4,
+            baseline_pixel_alternatives: true,
+            ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp)
+        }
     }
 
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::

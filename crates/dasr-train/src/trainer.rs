@@ -36,8 +36,8 @@ use crate::adam::{Adam, AdamConfig};
 use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, Selection};
 use crate::curves;
 use crate::data::{
-    compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views, Batch,
-    StrategyMaps, TrainRng,
+    compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views,
+    Alternatives, Batch, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
@@ -522,19 +522,24 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                             )
                         })
                         .collect::<Result<Vec<_>>>()?;
-                    self.denoiser_step(&batch, &add)?
+                    self.denoiser_step(&batch, &add, Alternatives::PerLevel)?
                 }
                 ("stage3-joint", _) => {
                     let batch = self.draw(&mut rng)?;
                     let s = self.sampler_from(self.nets[self.net("sampling-map")].params.clone())?;
                     let add = self.network_maps(&s, &batch)?;
-                    self.denoiser_step(&batch, &add)?
+                    self.denoiser_step(&batch, &add, Alternatives::PerLevel)?
                 }
                 _ => {
                     let batch = self.draw(&mut rng)?;
                     let m = maps.as_ref().expect("baseline phase has maps");
                     let add: Vec<Vec<u32>> = batch.draws.iter().map(|d| m.crop(d)).collect();
-                    self.denoiser_step(&batch, &add)?
+                    let alternatives = if self.profile.baseline_pixel_alternatives {
+                        Alternatives::PerPixel
+                    } else {
+                        Alternatives::PerLevel
+                    };
+                    self.denoiser_step(&batch, &add, alternatives)?
                 }
             };
             match loss {
@@ -726,8 +731,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     }
 
     /// One update of the live denoiser on inputs composed for `additional`.
-    fn denoiser_step(&mut self, batch: &Batch, additional: &[Vec<u32>]) -> Result<Option<f64>> {
-        let input = compose_denoiser_input(self.train, batch, additional, Self::SPP)?;
+    fn denoiser_step(
+        &mut self,
+        batch: &Batch,
+        additional: &[Vec<u32>],
+        alternatives: Alternatives,
+    ) -> Result<Option<f64>> {
+        let input = compose_denoiser_input(self.train, batch, additional, Self::SPP, alternatives)?;
         let k = self.net("denoiser");
         let d = self.denoiser_from(self.nets[k].params.clone())?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
@@ -854,7 +864,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 self.network_maps(&s, &batch)?
             }
         };
-        let input = compose_denoiser_input(self.val, &batch, &add, Self::SPP)?;
+        let input = compose_denoiser_input(self.val, &batch, &add, Self::SPP, Alternatives::PerLevel)?;
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
         let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;

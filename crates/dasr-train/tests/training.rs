@@ -278,6 +278,28 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             ArchitectureChoice::CpuKernelCascade => drop(Denoiser::<CpuCascadeKernelDenoiser>::load(&f, &dev).unwrap()),
             _ => drop(Denoiser::<CpuKernelSppDenoiser>::load(&f, &dev).unwrap()),
         }
+        if arch == ArchitectureChoice::CpuKernelSpp {
+            // The baselines' fine-tunes with per-pixel alternatives (the spp profile's):
+            // stages 1-3 are the same run; the baselines' inputs, and so their training
+            // losses, are not (their selection may keep the start in runs this short).
+            let mixed = TrainProfile { baseline_pixel_alternatives: true, ..p.clone() };
+            let mixed_dir = dir("arch-spp-mixed");
+            let RunOutcome::Finished(m) = run(&mixed, &d.train, &mixed_dir, None) else {
+                panic!("mixed: not finished")
+            };
+            assert!(m.iter().all(|r| r.final_train_loss.is_finite() && r.skipped_steps == 0), "{m:?}");
+            for ((name, a), (_, b)) in weights(&run_dir).iter().zip(&weights(&mixed_dir)) {
+                if !name.starts_with("baseline") {
+                    // the tensors: the metadata records the profile, which differs
+                    assert!(a.0 == b.0, "{name}");
+                }
+            }
+            let (plain, mixed_losses) = (losses(&run_dir), losses(&mixed_dir));
+            for (a, b) in plain.iter().zip(&mixed_losses) {
+                assert_eq!(a == b, !a.starts_with("baseline"), "{a} / {b}");
+            }
+            let _ = std::fs::remove_dir_all(mixed_dir);
+        }
         let _ = std::fs::remove_dir_all(run_dir);
     }
 }
