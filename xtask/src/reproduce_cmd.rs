@@ -51,6 +51,17 @@ pub struct EvalArgs {
     /// Cap of the equal-quality uniform search, in spp.
     #[arg(long, default_value_t = 64)]
     pub eq_max_spp: u32,
+    /// Denoise every method (EQ uniform included) with this method's denoiser (`ours`,
+    /// `uniform`, `variance` or `sure`) instead of each with its own: the control that
+    /// compares sampling maps alone.
+    #[arg(long, value_parser = parse_method)]
+    pub one_denoiser: Option<Method>,
+}
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    Method::ALL.iter().copied().find(|m| m.name() == s).ok_or_else(|| {
+        format!("unknown method '{s}' (known: {})", Method::ALL.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "))
+    })
 }
 
 #[derive(Args)]
@@ -163,8 +174,11 @@ impl EvalContext {
         let profile = DatasetProfile::by_name(&args.profile)
             .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
         let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
-        let models =
+        let mut models =
             Models::load(&weights).with_context(|| format!("loading the networks of {}", weights.display()))?;
+        if let Some(m) = args.one_denoiser {
+            models = models.with_one_denoiser(m);
+        }
         let dataset = Dataset::new(&args.data, profile.clone())?;
         let ctx = EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() };
         ctx.render_missing_views()?;
@@ -222,8 +236,12 @@ impl EvalContext {
     }
 
     pub fn models_label(&self) -> String {
+        let denoisers = match self.models.one_denoiser() {
+            Some(m) => format!("every method denoised by {}' denoiser", m.label()),
+            None => "denoisers".into(),
+        };
         format!(
-            "{} ({}; denoisers {})",
+            "{} ({}; {denoisers} {})",
             self.weights.display(),
             self.models.sampling_map.architecture(),
             self.models.denoiser(Method::Ours).architecture()
@@ -478,6 +496,7 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     println!("Table 1: {} test views of {} with {}", views.len(), ctx.dataset.dir().display(), ctx.models_label());
     let results = evaluate_views(&ctx, &views, args.export_inputs.as_deref())?;
     let mut table = Table1::from_results(&results, ctx.args.eq_max_spp);
+    table.one_denoiser = ctx.models.one_denoiser();
     let out = &ctx.args.out;
     // the run's own scores, else the committed ones (used only where the references match)
     let outside = args.outside.clone().unwrap_or_else(|| default_outside(out));
@@ -514,11 +533,12 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     }
     let info = RunInfo {
         command: format!(
-            "cargo xtask reproduce-table1 --profile {} --weights {} --data {} --out {}",
+            "cargo xtask reproduce-table1 --profile {} --weights {} --data {} --out {}{}",
             ctx.profile.name,
             ctx.weights.display(),
             ctx.args.data.display(),
-            out.display()
+            out.display(),
+            ctx.models.one_denoiser().map(|m| format!(" --one-denoiser {}", m.name())).unwrap_or_default()
         ),
         models: ctx.models_label(),
         dataset: ctx.dataset.dir().display().to_string(),

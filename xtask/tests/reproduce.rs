@@ -130,6 +130,21 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     let bench = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     assert_eq!(bench.lines().count(), 1 + 2 * 2 * 4, "{bench}"); // 2 views x 2 budgets x 4 methods
 
+    // The control: every method with Ours' denoiser re-evaluates (its own cache keys), says
+    // so under the title and in the command, and the Ours row is unchanged.
+    let mut one = args.to_vec();
+    one.extend(["--one-denoiser", "ours"]);
+    let control = xtask(&one);
+    assert!(control.status.success(), "{}", text(&control));
+    assert_eq!(String::from_utf8_lossy(&control.stdout).matches("rMSE x1e-3 variance").count(), 2);
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(md.contains("is denoised by Ours' denoiser** (`--one-denoiser ours`)"), "{md}");
+    assert!(std::fs::read_to_string(out.join("index.md")).unwrap().contains("--one-denoiser ours"));
+    let ours_row = |csv: &str| csv.lines().find(|l| l.starts_with("Ours,")).map(|l| untimed(l)).unwrap();
+    assert_eq!(ours_row(&std::fs::read_to_string(out.join("table1.csv")).unwrap()), ours_row(&csv));
+    let bad = xtask(&[&one[..one.len() - 1], &["best"]].concat());
+    assert!(!bad.status.success() && text(&bad).contains("unknown method 'best'"), "{}", text(&bad));
+
     // Other weights invalidate the cache.
     Models::write_untrained(&models, 2).unwrap();
     let third = xtask(&args);

@@ -260,6 +260,8 @@ pub struct Models {
     denoisers: Vec<AnyDenoiser>,
     /// The manifests (sampling map first, then the denoisers in [`Method::ALL`] order).
     pub manifests: Vec<(String, Option<ModelManifest>)>,
+    /// Set by [`Models::with_one_denoiser`]: the method whose denoiser every method uses.
+    one_denoiser: Option<Method>,
 }
 
 impl Models {
@@ -284,7 +286,27 @@ impl Models {
             denoisers.push(AnyDenoiser::load(&p, &dev)?);
             manifests.push((denoiser_file(m).to_string(), ModelManifest::read_beside(&p)?));
         }
-        Ok(Models { dir: dir.into(), sampling_map, denoisers, manifests })
+        Ok(Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None })
+    }
+
+    /// Every method denoised by `method`'s denoiser: the control that compares sampling
+    /// maps alone (with each method's own denoiser, a table also compares how well each
+    /// denoiser was trained). The fingerprint, and so every cache key, says so.
+    pub fn with_one_denoiser(mut self, method: Method) -> Models {
+        let d = self.denoiser(method).clone();
+        let k = Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL");
+        let manifest = self.manifests[1 + k].clone();
+        for (i, slot) in self.denoisers.iter_mut().enumerate() {
+            *slot = d.clone();
+            self.manifests[1 + i] = manifest.clone();
+        }
+        self.one_denoiser = Some(method);
+        self
+    }
+
+    /// The method whose denoiser every method uses ([`Models::with_one_denoiser`]), if any.
+    pub fn one_denoiser(&self) -> Option<Method> {
+        self.one_denoiser
     }
 
     /// The denoiser trained for `method`'s inputs.
@@ -303,7 +325,10 @@ impl Models {
                 h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
             }
         }
-        Ok(format!("{h:016x}"))
+        Ok(match self.one_denoiser {
+            Some(m) => format!("{h:016x}-all-{}", m.name()),
+            None => format!("{h:016x}"),
+        })
     }
 
     /// Writes freshly initialised CPU networks (seeded) into `dir`: for tests and smoke
@@ -380,6 +405,15 @@ mod tests {
         assert_eq!((out.width, out.height), (20, 12));
         // Different seeds give different files, so the fingerprint follows the weights.
         let f1 = models.fingerprint().unwrap();
+        // One denoiser for every method: each denoises as Ours' does, and the cache keys
+        // change with it.
+        let one = models.clone().with_one_denoiser(Method::Ours);
+        assert_eq!(one.one_denoiser(), Some(Method::Ours));
+        assert_ne!(one.fingerprint().unwrap(), f1);
+        for &m in Method::ALL {
+            assert_eq!(one.denoiser(m).denoise_uniform(&input, 4).unwrap(), out, "{m:?}");
+        }
+        assert_ne!(models.denoiser(Method::Uniform).denoise_uniform(&input, 4).unwrap(), out);
         Models::write_untrained(&dir, 6).unwrap();
         assert_ne!(Models::load(&dir).unwrap().fingerprint().unwrap(), f1);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -72,6 +72,10 @@ pub struct Table1 {
     /// Outside denoisers on the Uniform method's inputs ([`Table1::add_outside`]).
     #[serde(default)]
     pub outside: Vec<OutsideRow>,
+    /// The method whose denoiser every method used (`dasr_eval::Models::with_one_denoiser`),
+    /// if one did; stated under the title.
+    #[serde(default)]
+    pub one_denoiser: Option<Method>,
 }
 
 impl Table1 {
@@ -139,6 +143,7 @@ impl Table1 {
             ours_wins,
             ours_relative,
             outside: Vec::new(),
+            one_denoiser: None,
         }
     }
 
@@ -169,6 +174,15 @@ impl Table1 {
     pub fn to_markdown(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "Table 1 on {} test views (mean per view; rMSE × 1e-3).", self.views);
+        if let Some(m) = self.one_denoiser {
+            let _ = writeln!(
+                s,
+                "**Every method, EQ uniform included, is denoised by {}' denoiser** (`--one-denoiser {}`): \
+                 this table compares sampling maps alone, not how well each method's own denoiser was trained.",
+                m.label(),
+                m.name()
+            );
+        }
         let _ = writeln!(
             s,
             "`rMSE` is the paper's relative MSE, mean of (x − y)² / (y² + 0.01) on linear images; \
