@@ -8,7 +8,10 @@
 //! inference of one 256x256 image 123 ms.
 //!
 //! The shipped pair (`inference_256x256/shipped pair`; issue 14's target is 120 ms on 2
-//! threads), session 9 on an AVX2-only 2-vCPU EPYC with the other jobs stopped: 108-110 ms
+//! threads): since session 10 the sample-count kernel denoiser (12 inputs, the count
+//! channel's assembly timed too), 104-107 ms in two runs with the other jobs stopped (124 ms
+//! in a third, where the session-9 pair, `v2 pair`, also read 124 ms against 96 ms in
+//! another). Session 9, the v2 pair on the same AVX2-only 2-vCPU EPYC: 108-110 ms
 //! (criterion means of two runs; upper bounds 117-120 ms), 136 ms with `DASR_NO_AVX2=1`
 //! (the im2col + gemm path). Earlier that session, before the logit blur, the remodulation
 //! and the denoiser's output ran in parallel, it measured 137 ms (183 ms without AVX2). That
@@ -125,17 +128,28 @@ fn inference(c: &mut Criterion) {
     let pd = Denoiser::<PaperDenoiser>::new(&dev, 2, norm.clone()).unwrap();
     let cs = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm.clone()).unwrap();
     let cd = Denoiser::<CpuDenoiser>::new(&dev, 4, norm.clone()).unwrap();
-    let kd = Denoiser::<CpuKernelDenoiser>::new(&dev, 5, norm).unwrap();
+    let kd = Denoiser::<CpuKernelDenoiser>::new(&dev, 5, norm.clone()).unwrap();
+    let sd = Denoiser::<CpuKernelSppDenoiser>::new(&dev, 6, norm).unwrap();
+    let (x_host, counts) = (x.as_vec(), vec![4u32; 256 * 256]);
     g.bench_function("paper sampling-map network", |b| b.iter(|| ps.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("paper denoiser", |b| b.iter(|| pd.denoise(&x).unwrap()));
     g.bench_function("cpu sampling-map network", |b| b.iter(|| cs.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("cpu denoiser", |b| b.iter(|| cd.denoise(&x).unwrap()));
     g.bench_function("cpu kernel denoiser", |b| b.iter(|| kd.denoise(&x).unwrap()));
-    // the shipped pair (issue 14's target: at most 120 ms on 2 threads)
-    g.bench_function("shipped pair: cpu sampling map + cpu kernel denoiser", |b| {
+    // the pair shipped in session 9
+    g.bench_function("v2 pair: cpu sampling map + cpu kernel denoiser", |b| {
         b.iter(|| {
             let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
             (logits, kd.denoise(&x).unwrap())
+        })
+    });
+    // the shipped pair (issue 14's target: at most 120 ms on 2 threads), the sample-count
+    // channel's assembly included
+    g.bench_function("shipped pair: cpu sampling map + sample-count kernel denoiser", |b| {
+        b.iter(|| {
+            let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
+            let x12 = dasr_nn::sample_count::append_spp_channel(&x_host, 1, 256, 256, &counts).unwrap();
+            (logits, sd.denoise(&dev.tensor_from_vec(x12, (1, 12, 256, 256))).unwrap())
         })
     });
     g.finish();
