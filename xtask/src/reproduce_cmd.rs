@@ -460,23 +460,42 @@ fn machine_note() -> String {
     )
 }
 
+/// The `cargo xtask` steps that rebuild `weights` from nothing: the dataset, then the
+/// training profile its manifests name (the dataset profile's name if it has none), preceded
+/// by the run that profile warm-starts from (`runs/<base>/stage1-denoiser.safetensors`), whose
+/// networks go to `models/<base>-warm-start` so that they never replace `weights`.
+fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
+    let data = args.data.display().to_string();
+    let manifest = weights.join("sampling-map.manifest.json");
+    let trained = dasr_eval::ModelManifest::read_beside(&weights.join("sampling-map.safetensors"))?
+        .and_then(|m| m.profile)
+        .unwrap_or_else(|| args.profile.clone());
+    let profile = dasr_train::TrainProfile::by_name(&trained).with_context(|| {
+        format!("--retrain: {} names training profile `{trained}`, which this build does not know", manifest.display())
+    })?;
+    let train = |p: &str, models: String| -> Vec<String> {
+        ["train", "--profile", p, "--data", &data, "--models", &models].iter().map(|s| s.to_string()).collect()
+    };
+    let mut steps =
+        vec![vec!["dataset".into(), "--profile".into(), profile.dataset.clone(), "--root".into(), data.clone()]];
+    if let Some(base) = profile.warm_start.as_deref().and_then(|w| {
+        let p = std::path::Path::new(w);
+        (p.file_name()? == "stage1-denoiser.safetensors" && p.parent()?.parent()? == std::path::Path::new("runs"))
+            .then(|| p.parent()?.file_name()?.to_str().map(str::to_string))
+            .flatten()
+    }) {
+        if base != trained {
+            steps.push(train(&base, format!("models/{base}-warm-start")));
+        }
+    }
+    steps.push(train(&trained, weights.display().to_string()));
+    Ok(steps)
+}
+
 fn retrain(args: &EvalArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
-    let data = args.data.display().to_string();
     let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&args.profile));
-    let steps: [Vec<String>; 2] = [
-        vec!["dataset".into(), "--profile".into(), args.profile.clone(), "--root".into(), data.clone()],
-        vec![
-            "train".into(),
-            "--profile".into(),
-            args.profile.clone(),
-            "--data".into(),
-            data,
-            "--models".into(),
-            weights.display().to_string(),
-        ],
-    ];
-    for step in steps {
+    for step in retrain_steps(args, &weights)? {
         println!("--retrain: cargo xtask {}", step.join(" "));
         let status = std::process::Command::new(&exe).args(&step).status()?;
         if !status.success() {
@@ -730,4 +749,53 @@ pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
     }
     println!("wrote {}/convergence.csv and fig10-convergence.png", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args() -> EvalArgs {
+        EvalArgs {
+            profile: "default".into(),
+            weights: None,
+            data: "data".into(),
+            out: "results".into(),
+            limit: None,
+            eq_max_spp: 64,
+            one_denoiser: None,
+        }
+    }
+
+    #[test]
+    fn retrain_rebuilds_the_warm_start_run_first_and_never_over_the_weights() {
+        let dir = std::env::temp_dir().join(format!("dasr-retrain-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let line = |v: &Vec<String>| v.join(" ");
+        // no manifest: the dataset profile's own run
+        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
+        let w = dir.display().to_string();
+        assert_eq!(
+            steps,
+            [
+                "dataset --profile default --root data".to_string(),
+                format!("train --profile default --data data --models {w}")
+            ]
+        );
+        // weights of the spp profile: the default run it warm-starts from, exported aside
+        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp"}"#).unwrap();
+        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
+        assert_eq!(
+            steps,
+            [
+                "dataset --profile default --root data".to_string(),
+                "train --profile default --data data --models models/default-warm-start".to_string(),
+                format!("train --profile spp --data data --models {w}")
+            ]
+        );
+        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();
+        let e = format!("{:#}", retrain_steps(&args(), &dir).unwrap_err());
+        assert!(e.contains("`nope`") && e.contains("sampling-map.manifest.json"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -42,7 +42,7 @@ pub struct ModelManifest {
     /// Which network (`sampling-map`, `denoiser-ours`, ...).
     #[serde(default)]
     pub network: Option<String>,
-    /// The dataset profile it was trained on.
+    /// The training profile that made it (`dasr_train::TrainProfile::by_name`).
     #[serde(default)]
     pub profile: Option<String>,
     /// Architecture name.

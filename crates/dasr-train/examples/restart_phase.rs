@@ -8,6 +8,10 @@
 //! were trained), and with `SEED=<n>` that seed (a repeat of the restarted phases from the
 //! same stage 1: copy the run directory first, then `cargo xtask train --seed <n>`).
 //!
+//! With `KEEP_CURRENT=1` the phase in progress is kept (only the named phases restart, if
+//! any): with `ADOPT_PROFILE`, for a profile setting that only finished phases read (e.g.
+//! `baseline_pixel_alternatives` in a run that is in its stage 2 or whose baselines are done).
+//!
 //! ```text
 //! cargo run --release -p dasr-train --example restart_phase -- runs/default [PHASE ...]
 //! ```
@@ -23,13 +27,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = dir.join(dasr_train::trainer::CHECKPOINT);
     let (mut state, nets) = checkpoint::load(&path)?;
     let mut drop: Vec<String> = named.clone();
+    let keep_requested = std::env::var("KEEP_CURRENT").is_ok();
     if let Some(p) = state.phase.clone() {
-        if named.is_empty() || named.contains(&p) {
+        if !keep_requested && (named.is_empty() || named.contains(&p)) {
             drop.push(p);
         }
     }
-    if drop.is_empty() {
-        return Err("no phase in progress and none named".into());
+    if drop.is_empty() && !(keep_requested && std::env::var("ADOPT_PROFILE").is_ok()) {
+        return Err("no phase in progress and none named (KEEP_CURRENT needs ADOPT_PROFILE or a phase)".into());
     }
     let keep_current = state.phase.as_ref().is_some_and(|p| !drop.contains(p));
     for r in state.finished.iter().filter(|r| drop.contains(&r.phase)) {
@@ -60,6 +65,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{}: seed {}", dir.display(), state.profile.seed);
     }
     checkpoint::save(&path, &state, if keep_current { &nets } else { &[] })?;
-    println!("{}: {} restart", dir.display(), drop.join(", "));
+    if !drop.is_empty() {
+        println!("{}: {} restart", dir.display(), drop.join(", "));
+    }
     Ok(())
 }
