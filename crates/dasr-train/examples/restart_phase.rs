@@ -54,6 +54,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state.phase_seconds = 0.0;
         state.last_validation = None;
         state.best = None;
+        state.start_views.clear();
         state.adam_steps.clear();
     }
     if let Ok(name) = std::env::var("ADOPT_PROFILE") {

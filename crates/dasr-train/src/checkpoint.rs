@@ -110,6 +110,10 @@ pub struct RunState {
     /// the checkpoint as `best-<network>`.
     #[serde(default)]
     pub best: Option<Selection>,
+    /// The validation views' rMSE, one per view, of the phase's starting networks (for
+    /// `TrainProfile::selection_resolvable`); empty in phases begun before it was recorded.
+    #[serde(default)]
+    pub start_views: Vec<f64>,
 }
 
 /// A live network in a checkpoint: parameters and Adam state.
@@ -235,6 +239,7 @@ mod tests {
             history: Vec::new(),
             last_validation: None,
             best: None,
+            start_views: vec![0.01, 0.02],
         }
     }
 

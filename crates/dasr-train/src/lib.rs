@@ -27,6 +27,7 @@ pub mod data;
 pub mod error;
 pub mod export;
 pub mod profile;
+pub mod selection;
 pub mod trainer;
 
 pub use augment::Dihedral;

@@ -131,6 +131,14 @@ pub struct TrainProfile {
     /// and stage 3's moving map vary the composition already. Validation stays per level.
     #[serde(default)]
     pub baseline_pixel_alternatives: bool,
+    /// A phase leaves its starting networks only for networks whose gain on the validation
+    /// views' rMSE the views resolve (`selection::resolvable_gain`: a 95 % paired bootstrap
+    /// over the views of the per-view difference lies below 0), besides a lower score. The
+    /// spp run's Uniform fine-tune was selected for 0.6 % on the validation views' mean and
+    /// lost 7 % on the test views' (a few views failing), where the start was the better
+    /// denoiser.
+    #[serde(default)]
+    pub selection_resolvable: bool,
 }
 
 /// The score a phase keeps its best networks by (both are measured at every validation).
@@ -234,6 +242,7 @@ impl TrainProfile {
             warm_start: None,
             selection_metric: SelectionMetric::ValidationLoss,
             baseline_pixel_alternatives: false,
+            selection_resolvable: false,
         }
     }
 
@@ -261,13 +270,14 @@ impl TrainProfile {
     /// (`ArchitectureChoice::CpuKernelSpp`), warm-started from the default run's stage-1
     /// denoiser (the new channel starts at zero weight, so it starts from that network's
     /// quality) for 10 000 stage-1 iterations at 3e-4 falling to 1.5e-5; every phase
-    /// selects on the validation views' rMSE, and the baselines' fine-tunes draw their
-    /// inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
+    /// selects on the validation views' rMSE (leaving a phase's start only for a gain the
+    /// views resolve), and the baselines' fine-tunes draw their inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
     /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
     pub fn spp() -> Self {
         TrainProfile {
             learning_rate: 3e-4,
             baseline_pixel_alternatives: true,
+            selection_resolvable: true,
             ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp)
         }
     }

@@ -25,6 +25,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::selection::resolvable_gain;
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
@@ -201,12 +202,14 @@ fn selection_cadence(profile: &TrainProfile, phase: &str) -> u64 {
 }
 
 /// One validation of a phase's networks.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Validation {
     /// The training loss.
     loss: f64,
     /// The mean relative MSE of the linear denoised images.
     rmse: f64,
+    /// The relative MSE of each validation view.
+    per_view_rmse: Vec<f64>,
 }
 
 /// ε of the relative MSE, as in `dasr_eval::metrics::rmse`.
@@ -313,6 +316,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 history: Vec::new(),
                 last_validation: None,
                 best: None,
+                start_views: Vec::new(),
             };
             (state, Vec::new())
         };
@@ -454,6 +458,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.state.phase_seconds = 0.0;
         self.state.last_validation = None;
         self.state.best = None;
+        self.state.start_views.clear();
         tracing::info!("phase {phase}: {} iterations", phase_iterations(&self.profile, phase));
         Ok(())
     }
@@ -487,7 +492,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             let v = self.validate(phase, val_maps.as_ref())?;
             self.account(t1.elapsed().as_secs_f64());
             tracing::info!("{phase} start: validation loss {:.5}, rMSE {:.5}", v.loss, v.rmse);
-            self.keep_best(0, v);
+            self.state.start_views = v.per_view_rmse.clone();
+            self.keep_best(0, &v);
         }
         let network_of_step = |it: u64| match phase {
             "stage2-sampling-map" => "sampling-map",
@@ -590,8 +596,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 let v = self.validate(phase, val_maps.as_ref())?;
                 self.account(t1.elapsed().as_secs_f64());
                 tracing::info!("{phase} iteration {done}: validation loss {:.5}, rMSE {:.5}", v.loss, v.rmse);
-                if self.state.best.is_none_or(|b| self.score(&v) < self.selection_score(&b)) {
-                    self.keep_best(done, v);
+                let better = self.state.best.is_none_or(|b| self.score(&v) < self.selection_score(&b));
+                // (a phase begun before the start's per-view scores were recorded compares means)
+                let resolvable = !self.profile.selection_resolvable
+                    || self.state.start_views.is_empty()
+                    || resolvable_gain(&self.state.start_views, &v.per_view_rmse);
+                if better && resolvable {
+                    self.keep_best(done, &v);
                 }
                 if let Some(last) = self.state.history.last_mut().filter(|r| r.iteration == done && r.phase == phase) {
                     last.validation_loss = Some(v.loss);
@@ -639,7 +650,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         }
     }
 
-    fn keep_best(&mut self, iteration: u64, v: Validation) {
+    fn keep_best(&mut self, iteration: u64, v: &Validation) {
         let copies: Vec<NetworkState> = self
             .nets
             .iter()
@@ -710,6 +721,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.state.phase = None;
         self.state.iteration = 0;
         self.state.best = None;
+        self.state.start_views.clear();
         self.nets.clear();
         self.save_checkpoint()
     }
@@ -868,8 +880,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
         let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
-        let rmse = relative_mse(&y.as_vec(), &batch.reference);
-        Ok(Validation { loss: denoising_loss(y, &target)?.array() as f64, rmse })
+        let (prediction, m) = (y.as_vec(), 3 * h * w);
+        let per_view_rmse: Vec<f64> =
+            prediction.chunks(m).zip(batch.reference.chunks(m)).map(|(p, r)| relative_mse(p, r)).collect();
+        let rmse = relative_mse(&prediction, &batch.reference);
+        Ok(Validation { loss: denoising_loss(y, &target)?.array() as f64, rmse, per_view_rmse })
     }
 }
 

@@ -299,6 +299,17 @@ fn every_kernel_denoiser_trains_through_every_phase() {
                 assert_eq!(a == b, !a.starts_with("baseline"), "{a} / {b}");
             }
             let _ = std::fs::remove_dir_all(mixed_dir);
+            // The resolvable-gain selection (the spp profile's) changes what a phase exports,
+            // never how its live networks train: stage 1's curve is the same.
+            let strict = TrainProfile { selection_resolvable: true, ..p.clone() };
+            let strict_dir = dir("arch-spp-strict");
+            let RunOutcome::Finished(r) = run(&strict, &d.train, &strict_dir, None) else {
+                panic!("strict: not finished")
+            };
+            assert!(r.iter().all(|x| x.selected.is_some_and(|s| s.iteration <= x.iterations)), "{r:?}");
+            let stage1 = |l: &Vec<String>| l.iter().filter(|x| x.starts_with("stage1")).cloned().collect::<Vec<_>>();
+            assert_eq!(stage1(&losses(&strict_dir)), stage1(&plain));
+            let _ = std::fs::remove_dir_all(strict_dir);
         }
         let _ = std::fs::remove_dir_all(run_dir);
     }
