@@ -142,8 +142,21 @@ impl<'a> RenderSimulator<'a> {
         overflow: Overflow,
     ) -> Result<SimulatedRender> {
         let alternatives = self.adaptive_alternatives(initial_alternative, rng)?;
+        self.compose_after_initial(initial_alternative, extra, region, &alternatives, overflow)
+    }
+
+    /// The initial render (level 0 of `initial_alternative`) combined with `extra[p]` samples
+    /// composed from `alternatives`.
+    fn compose_after_initial(
+        &self,
+        initial_alternative: u32,
+        extra: &[u32],
+        region: Region,
+        alternatives: &[u32],
+        overflow: Overflow,
+    ) -> Result<SimulatedRender> {
         let initial = self.initial(region, initial_alternative)?;
-        let extra_render = self.compose(extra, region, &alternatives, overflow)?;
+        let extra_render = self.compose(extra, region, alternatives, overflow)?;
         let ones = vec![1u32; region.len()];
         let image = combine_two(&initial, &ones, &extra_render.image, &extra_render.counts)?;
         let counts = extra_render.counts.iter().map(|&s| s + 1).collect();
@@ -176,12 +189,8 @@ impl<'a> RenderSimulator<'a> {
             .enumerate()
             .map(|(l, &f)| if l == 0 { f } else { (f + 1 + rng.gen_range(0..a - 1)) % a })
             .collect();
-        let initial = self.initial(region, initial_alternative)?;
-        let ones = vec![1u32; region.len()];
-        let compose = |alternatives: &[u32]| -> Result<SimulatedRender> {
-            let r = self.compose(extra, region, alternatives, overflow)?;
-            let image = combine_two(&initial, &ones, &r.image, &r.counts)?;
-            Ok(SimulatedRender { image, counts: r.counts.iter().map(|&s| s + 1).collect() })
+        let compose = |alternatives: &[u32]| {
+            self.compose_after_initial(initial_alternative, extra, region, alternatives, overflow)
         };
         let (mut mixed, other) = (compose(&first)?, compose(&second)?);
         let m = region.len();
