@@ -136,7 +136,9 @@ pub struct TrainProfile {
     /// over the views of the per-view difference lies below 0), besides a lower score. The
     /// spp run's Uniform fine-tune was selected for 0.6 % on the validation views' mean and
     /// lost 7 % on the test views' (a few views failing), where the start was the better
-    /// denoiser.
+    /// denoiser. Measured with it (session 10), that fine-tune selected the same iteration:
+    /// its gain holds on every validation view, and the views it fails on are unlike them,
+    /// so no profile turns it on.
     #[serde(default)]
     pub selection_resolvable: bool,
 }
@@ -270,14 +272,13 @@ impl TrainProfile {
     /// (`ArchitectureChoice::CpuKernelSpp`), warm-started from the default run's stage-1
     /// denoiser (the new channel starts at zero weight, so it starts from that network's
     /// quality) for 10 000 stage-1 iterations at 3e-4 falling to 1.5e-5; every phase
-    /// selects on the validation views' rMSE (leaving a phase's start only for a gain the
-    /// views resolve), and the baselines' fine-tunes draw their inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
+    /// selects on the validation views' rMSE, and the baselines' fine-tunes draw their
+    /// inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
     /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
     pub fn spp() -> Self {
         TrainProfile {
             learning_rate: 3e-4,
             baseline_pixel_alternatives: true,
-            selection_resolvable: true,
             ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp)
         }
     }

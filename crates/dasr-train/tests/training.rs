@@ -299,7 +299,7 @@ fn every_kernel_denoiser_trains_through_every_phase() {
                 assert_eq!(a == b, !a.starts_with("baseline"), "{a} / {b}");
             }
             let _ = std::fs::remove_dir_all(mixed_dir);
-            // The resolvable-gain selection (the spp profile's) changes what a phase exports,
+            // The resolvable-gain selection changes what a phase exports,
             // never how its live networks train: stage 1's curve is the same.
             let strict = TrainProfile { selection_resolvable: true, ..p.clone() };
             let strict_dir = dir("arch-spp-strict");
