@@ -141,6 +141,11 @@ pub struct TrainProfile {
     /// so no profile turns it on.
     #[serde(default)]
     pub selection_resolvable: bool,
+    /// The share of each baseline fine-tune's patches that take a stage-1 random map instead
+    /// of the method's own (0: none, the paper's fine-tune), so that the fine-tune keeps the
+    /// range of inputs stage 1 learned from while it specialises.
+    #[serde(default)]
+    pub baseline_random_maps: f64,
 }
 
 /// The score a phase keeps its best networks by (both are measured at every validation).
@@ -245,6 +250,7 @@ impl TrainProfile {
             selection_metric: SelectionMetric::ValidationLoss,
             baseline_pixel_alternatives: false,
             selection_resolvable: false,
+            baseline_random_maps: 0.0,
         }
     }
 
@@ -281,6 +287,14 @@ impl TrainProfile {
             baseline_pixel_alternatives: true,
             ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp)
         }
+    }
+
+    /// The spp profile whose baseline fine-tunes give half their patches stage-1 random maps
+    /// (`baseline_random_maps`): an experiment on the Uniform fine-tune's failures
+    /// (`docs/sampling-map-study.md` §2). Run it in a copy of the spp run with the baselines
+    /// restarted (`examples/restart_phase.rs`).
+    pub fn spp_mixed_maps() -> Self {
+        TrainProfile { name: "spp-mixed-maps".into(), baseline_random_maps: 0.5, ..Self::spp() }
     }
 
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
@@ -335,6 +349,7 @@ impl TrainProfile {
             "tiny" => Some(Self::tiny()),
             "spp" => Some(Self::spp()),
             "cascade" => Some(Self::cascade()),
+            "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
             _ => None,
         }
     }
@@ -368,6 +383,9 @@ impl TrainProfile {
         let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
+        }
+        if !(0.0..=1.0).contains(&self.baseline_random_maps) {
+            return bad(format!("baseline_random_maps ({}) must be a share in [0, 1]", self.baseline_random_maps));
         }
         for (what, lr) in [
             ("learning rate", self.learning_rate),

@@ -513,20 +513,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 ("stage1-denoiser", _) => {
                     let batch = self.draw(&mut rng)?;
                     let add = (0..batch.len())
-                        .map(|_| {
-                            let average = match self.profile.stage1_spp {
-                                Some([lo, hi]) => stage1_average(&mut rng, lo, hi, self.cap),
-                                None => self.profile.average_additional,
-                            };
-                            random_map(
-                                &mut rng,
-                                batch.width,
-                                batch.height,
-                                self.profile.random_map_downscale,
-                                average,
-                                self.cap,
-                            )
-                        })
+                        .map(|_| self.stage1_map(&mut rng, batch.width, batch.height))
                         .collect::<Result<Vec<_>>>()?;
                     self.denoiser_step(&batch, &add, Alternatives::PerLevel)?
                 }
@@ -539,7 +526,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 _ => {
                     let batch = self.draw(&mut rng)?;
                     let m = maps.as_ref().expect("baseline phase has maps");
-                    let add: Vec<Vec<u32>> = batch.draws.iter().map(|d| m.crop(d)).collect();
+                    let share = self.profile.baseline_random_maps;
+                    let add = batch
+                        .draws
+                        .iter()
+                        .map(|d| match share > 0.0 && rand::Rng::gen::<f64>(&mut rng) < share {
+                            true => self.stage1_map(&mut rng, batch.width, batch.height),
+                            false => Ok(m.crop(d)),
+                        })
+                        .collect::<Result<Vec<_>>>()?;
                     let alternatives = if self.profile.baseline_pixel_alternatives {
                         Alternatives::PerPixel
                     } else {
@@ -733,6 +728,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 
     fn tensor(&self, data: Vec<f32>, n: usize, c: usize, h: usize, w: usize) -> Result<Tensor4> {
         Ok(self.dev.try_tensor_from_vec(data, (n, c, h, w)).map_err(dasr_nn::NnError::from)?)
+    }
+
+    /// A stage-1 random map for one patch: its average drawn from `stage1_spp`, if set.
+    fn stage1_map(&self, rng: &mut TrainRng, width: usize, height: usize) -> Result<Vec<u32>> {
+        let average = match self.profile.stage1_spp {
+            Some([lo, hi]) => stage1_average(rng, lo, hi, self.cap),
+            None => self.profile.average_additional,
+        };
+        random_map(rng, width, height, self.profile.random_map_downscale, average, self.cap)
     }
 
     /// The sampling network's maps of a batch (no gradient), in the views' layout.

@@ -279,26 +279,34 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             _ => drop(Denoiser::<CpuKernelSppDenoiser>::load(&f, &dev).unwrap()),
         }
         if arch == ArchitectureChoice::CpuKernelSpp {
-            // The baselines' fine-tunes with per-pixel alternatives (the spp profile's):
-            // stages 1-3 are the same run; the baselines' inputs, and so their training
-            // losses, are not (their selection may keep the start in runs this short).
-            let mixed = TrainProfile { baseline_pixel_alternatives: true, ..p.clone() };
-            let mixed_dir = dir("arch-spp-mixed");
-            let RunOutcome::Finished(m) = run(&mixed, &d.train, &mixed_dir, None) else {
-                panic!("mixed: not finished")
-            };
-            assert!(m.iter().all(|r| r.final_train_loss.is_finite() && r.skipped_steps == 0), "{m:?}");
-            for ((name, a), (_, b)) in weights(&run_dir).iter().zip(&weights(&mixed_dir)) {
-                if !name.starts_with("baseline") {
-                    // the tensors: the metadata records the profile, which differs
-                    assert!(a.0 == b.0, "{name}");
+            // The baselines' fine-tunes with per-pixel alternatives (the spp profile's), or
+            // with some stage-1 random maps among their own: stages 1-3 are the same run;
+            // the baselines' inputs, and so their training losses, are not (their selection
+            // may keep the start in runs this short).
+            let plain = losses(&run_dir);
+            for (what, mixed) in [
+                ("alternatives", TrainProfile { baseline_pixel_alternatives: true, ..p.clone() }),
+                ("maps", TrainProfile { baseline_random_maps: 0.5, ..p.clone() }),
+            ] {
+                let mixed_dir = dir(&format!("arch-spp-mixed-{what}"));
+                let RunOutcome::Finished(m) = run(&mixed, &d.train, &mixed_dir, None) else {
+                    panic!("{what}: not finished")
+                };
+                assert!(m.iter().all(|r| r.final_train_loss.is_finite() && r.skipped_steps == 0), "{what}: {m:?}");
+                for ((name, a), (_, b)) in weights(&run_dir).iter().zip(&weights(&mixed_dir)) {
+                    if !name.starts_with("baseline") {
+                        // the tensors: the metadata records the profile, which differs
+                        assert!(a.0 == b.0, "{what}: {name}");
+                    }
                 }
+                for (a, b) in plain.iter().zip(&losses(&mixed_dir)) {
+                    assert_eq!(a == b, !a.starts_with("baseline"), "{what}: {a} / {b}");
+                }
+                let _ = std::fs::remove_dir_all(mixed_dir);
             }
-            let (plain, mixed_losses) = (losses(&run_dir), losses(&mixed_dir));
-            for (a, b) in plain.iter().zip(&mixed_losses) {
-                assert_eq!(a == b, !a.starts_with("baseline"), "{a} / {b}");
-            }
-            let _ = std::fs::remove_dir_all(mixed_dir);
+            let bad = TrainProfile { baseline_random_maps: 1.5, ..p.clone() };
+            assert!(bad.validate().unwrap_err().to_string().contains("baseline_random_maps"));
+
             // The resolvable-gain selection changes what a phase exports,
             // never how its live networks train: stage 1's curve is the same.
             let strict = TrainProfile { selection_resolvable: true, ..p.clone() };
