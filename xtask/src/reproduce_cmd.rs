@@ -478,12 +478,10 @@ fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<V
     };
     let mut steps =
         vec![vec!["dataset".into(), "--profile".into(), profile.dataset.clone(), "--root".into(), data.clone()]];
-    if let Some(base) = profile.warm_start.as_deref().and_then(|w| {
-        let p = std::path::Path::new(w);
-        (p.file_name()? == "stage1-denoiser.safetensors" && p.parent()?.parent()? == std::path::Path::new("runs"))
-            .then(|| p.parent()?.file_name()?.to_str().map(str::to_string))
-            .flatten()
-    }) {
+    let base = profile.warm_start.as_deref().and_then(|w| {
+        w.strip_prefix("runs/")?.strip_suffix("/stage1-denoiser.safetensors").filter(|b| !b.contains('/'))
+    });
+    if let Some(base) = base {
         if base != trained {
             steps.push(train(&base, format!("models/{base}-warm-start")));
         }

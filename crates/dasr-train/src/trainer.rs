@@ -25,7 +25,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::selection::resolvable_gain;
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
@@ -42,6 +41,7 @@ use crate::data::{
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
+use crate::selection::resolvable_gain;
 
 /// The phases, in order.
 pub const PHASES: [&str; 6] = [
@@ -530,9 +530,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     let add = batch
                         .draws
                         .iter()
-                        .map(|d| match share > 0.0 && rand::Rng::gen::<f64>(&mut rng) < share {
-                            true => self.stage1_map(&mut rng, batch.width, batch.height),
-                            false => Ok(m.crop(d)),
+                        .map(|d| {
+                            // (no draw without a share: runs without it stay bit-identical)
+                            if share > 0.0 && rand::Rng::gen::<f64>(&mut rng) < share {
+                                self.stage1_map(&mut rng, batch.width, batch.height)
+                            } else {
+                                Ok(m.crop(d))
+                            }
                         })
                         .collect::<Result<Vec<_>>>()?;
                     let alternatives = if self.profile.baseline_pixel_alternatives {
@@ -887,6 +891,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let (prediction, m) = (y.as_vec(), 3 * h * w);
         let per_view_rmse: Vec<f64> =
             prediction.chunks(m).zip(batch.reference.chunks(m)).map(|(p, r)| relative_mse(p, r)).collect();
+        // the mean over all values, not of the per-view scores: the same number up to
+        // rounding, and bit-identical to what runs recorded before per-view scores existed
         let rmse = relative_mse(&prediction, &batch.reference);
         Ok(Validation { loss: denoising_loss(y, &target)?.array() as f64, rmse, per_view_rmse })
     }
