@@ -134,7 +134,7 @@ pub struct TrainProfile {
     /// A phase leaves its starting networks only for networks whose gain on the validation
     /// views' rMSE the views resolve (`selection::resolvable_gain`: a 95 % paired bootstrap
     /// over the views of the per-view difference lies below 0), besides a lower score. The
-    /// spp run's Uniform fine-tune was selected for 0.6 % on the validation views' mean and
+    /// spp run's Uniform fine-tune was selected for 0.8 % on the validation views' mean and
     /// lost 7 % on the test views' (a few views failing), where the start was the better
     /// denoiser. Measured with it (session 10), that fine-tune selected the same iteration:
     /// its gain holds on every validation view, and the views it fails on are unlike them,
