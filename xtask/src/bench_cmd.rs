@@ -161,7 +161,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 
     let mut md = format!(
         "# Run time against error\n\n`cargo xtask bench --profile {} --weights {}`; {} scenes at {}x{}, median of {} runs, \
-         {} threads, load average {}.\n\n| method | spp | rMSE ×1e-3 | s total | s render | s map | s denoise |\n|---|---:|---:|---:|---:|---:|---:|\n",
+         {} threads, load average {}.\n{}\n| method | spp | rMSE ×1e-3 | s total | s render | s map | s denoise |\n|---|---:|---:|---:|---:|---:|---:|\n",
         ctx.profile.name,
         ctx.weights.display(),
         views.len(),
@@ -169,7 +169,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         ctx.profile.height,
         args.repeats,
         std::thread::available_parallelism().map_or(0, |n| n.get()),
-        std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+        std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().take(3).collect::<Vec<_>>().join(" "),
+        ctx.one_denoiser_line()
     );
     for &b in &args.budgets {
         for &m in Method::ALL {

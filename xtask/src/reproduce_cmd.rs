@@ -248,6 +248,12 @@ impl EvalContext {
         )
     }
 
+    /// The line under a table's title when every method used one method's denoiser
+    /// (`--one-denoiser`), else nothing: no table made so reads as the usual one.
+    pub fn one_denoiser_line(&self) -> String {
+        self.models.one_denoiser().map(|m| format!("{}\n", dasr_eval::one_denoiser_note(m))).unwrap_or_default()
+    }
+
     /// The per-view cache key: `key` and what the view's reference is ([`reference_tag`]),
     /// so a refined ground truth re-evaluates the view.
     pub fn view_key(&self, key: &str, view: &ViewPlan) -> String {
@@ -582,6 +588,7 @@ pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
     let mut s = String::from(
         "Table 3: rMSE × 1e-3 on the showcase scenes (paper's rMSE, unclipped; EQ = uniform spp matching ours).\n",
     );
+    s.push_str(&ctx.one_denoiser_line());
     if !outside.is_empty() {
         s.push_str(&format!(
             "Outside denoisers on the Uniform method's exact 4-spp inputs, from `{}` (– where it has no score against \
@@ -655,8 +662,9 @@ pub fn table2(args: EvalArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     let mut s = format!(
         "Table 2: SURE from 1, 2, 3 initial spp (4 spp in all; SURE denoiser) on {} test views; rMSE × 1e-3 \
-         (paper's, unclipped).\n\n| initial spp | rMSE | paper | rMSE clip | PSNR dB | SSIM |\n|---:|---:|---:|---:|---:|---:|\n",
-        all.len()
+         (paper's, unclipped).\n{}\n| initial spp | rMSE | paper | rMSE clip | PSNR dB | SSIM |\n|---:|---:|---:|---:|---:|---:|\n",
+        all.len(),
+        ctx.one_denoiser_line()
     );
     for (k, &(spp, paper)) in PAPER_TABLE2.iter().enumerate() {
         let ms: Vec<Metrics> = all.iter().filter_map(|v| v.rows.get(k).map(|r| r.1)).collect();
@@ -740,6 +748,7 @@ pub fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
         false,
         true,
     )?;
+    print!("{}", ctx.one_denoiser_line());
     println!("mean rMSE x1e-3 after each batch of 4 spp:");
     for (k, &m) in Method::ALL.iter().enumerate() {
         let v: Vec<String> = sums[k].iter().map(|s| format!("{:.2}", s / n * 1e3)).collect();

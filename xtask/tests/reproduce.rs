@@ -142,6 +142,16 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     assert!(std::fs::read_to_string(out.join("index.md")).unwrap().contains("--one-denoiser ours"));
     let ours_row = |csv: &str| csv.lines().find(|l| l.starts_with("Ours,")).map(|l| untimed(l)).unwrap();
     assert_eq!(ours_row(&std::fs::read_to_string(out.join("table1.csv")).unwrap()), ours_row(&csv));
+    // the other tables made so say it too
+    for (cmd, file) in [("reproduce-table2", "table2.md"), ("reproduce-table3", "table3.md")] {
+        let mut a = vec![cmd];
+        a.extend(["--profile", "tiny", "--weights", s(&models), "--data", s(&data), "--out", s(&out)]);
+        a.extend(["--one-denoiser", "ours"]);
+        let o = xtask(&a);
+        assert!(o.status.success(), "{cmd}: {}", text(&o));
+        let t = std::fs::read_to_string(out.join(file)).unwrap();
+        assert!(t.contains("(`--one-denoiser ours`)"), "{cmd}: {t}");
+    }
     let bad = xtask(&[&one[..one.len() - 1], &["best"]].concat());
     assert!(!bad.status.success() && text(&bad).contains("unknown method 'best'"), "{}", text(&bad));
 

@@ -45,5 +45,5 @@ pub use metrics::Metrics;
 pub use models::{AnyDenoiser, AnySamplingMap, ModelManifest, Models};
 pub use paired::PairedComparison;
 pub use rgb::RgbImage;
-pub use table::{Table1, PAPER_TABLE1};
+pub use table::{one_denoiser_note, Table1, PAPER_TABLE1};
 pub use view::{evaluate_view, ViewImages, ViewResult};

@@ -175,13 +175,7 @@ impl Table1 {
         let mut s = String::new();
         let _ = writeln!(s, "Table 1 on {} test views (mean per view; rMSE × 1e-3).", self.views);
         if let Some(m) = self.one_denoiser {
-            let _ = writeln!(
-                s,
-                "**Every method, EQ uniform included, is denoised by {}' denoiser** (`--one-denoiser {}`): \
-                 this table compares sampling maps alone, not how well each method's own denoiser was trained.",
-                m.label(),
-                m.name()
-            );
+            let _ = writeln!(s, "{}", one_denoiser_note(m));
         }
         let _ = writeln!(
             s,
@@ -340,6 +334,17 @@ pub fn per_view_csv(results: &[ViewResult]) -> String {
         );
     }
     s
+}
+
+/// The sentence a table made with one method's denoiser for every method
+/// (`Models::with_one_denoiser`) carries under its title.
+pub fn one_denoiser_note(m: Method) -> String {
+    format!(
+        "**Every method, EQ uniform included, is denoised by {}' denoiser** (`--one-denoiser {}`): this table \
+         compares sampling maps alone, not how well each method's own denoiser was trained.",
+        m.label(),
+        m.name()
+    )
 }
 
 #[cfg(test)]
