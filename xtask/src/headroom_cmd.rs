@@ -57,7 +57,8 @@ pub struct HeadroomArgs {
     /// from `tools/score_oidn.py`; read when the file exists.
     #[arg(long, default_value = "docs/results/headroom-oidn.csv")]
     pub outside: PathBuf,
-    /// Write every view's inputs and reference as EXR into this directory.
+    /// Write every view's inputs and reference as EXR into this directory, and each dasr
+    /// denoiser's output beside them (`denoised-<label>-sppNN.exr`).
     #[arg(long)]
     pub export: Option<PathBuf>,
     /// Where the table, CSV and plot go.
@@ -80,6 +81,26 @@ pub struct HeadroomArgs {
 
 pub(crate) fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
     names.iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
+}
+
+/// A denoiser's label as part of a file name: ASCII letters and digits kept (lower-cased),
+/// every other run of characters one `-`.
+pub(crate) fn file_label(label: &str) -> String {
+    let mut out = String::new();
+    for c in label.chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c.to_ascii_lowercase());
+        } else if !out.ends_with('-') && !out.is_empty() {
+            out.push('-');
+        }
+    }
+    out.trim_end_matches('-').to_string()
+}
+
+/// An RGB image as the EXR channels `R`, `G`, `B`.
+fn rgb_channels(img: &RgbImage) -> Vec<(String, Vec<f32>)> {
+    let m = img.pixels();
+    ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), img.data[c * m..(c + 1) * m].to_vec())).collect()
 }
 
 fn colour() -> [RGBColor; 6] {
@@ -151,6 +172,11 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             for (k, s) in SPPS.iter().enumerate() {
                 if let Ok(input) = uniform_input(&store, *s) {
                     let denoised = net.denoise_uniform(input, *s)?;
+                    if let Some(root) = &args.export {
+                        let path = root.join(&view.name).join(format!("denoised-{}-spp{s:02}.exr", file_label(label)));
+                        let (w, h) = (reference.width, reference.height);
+                        write_exr_channels(&path, w, h, rgb_channels(&denoised))?;
+                    }
                     row[k] = rmse(&denoised, &rgb_ref)?;
                     tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
                     if args.bias_variance {

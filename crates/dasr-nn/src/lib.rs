@@ -88,7 +88,7 @@ pub use architecture::{
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};
 pub use feature_map::{FeatureMap, GradCell, Tensor4};
-pub use loss::{denoising_loss, to_log_space};
+pub use loss::{denoising_loss, to_log_space, weighted_denoising_loss};
 pub use networks::{Denoiser, SamplingMapNetwork};
 pub use preprocess::{InputNormalisation, NormalisationStatistics};
 pub use renderer_gradient::{renderer_gradient, renderer_gradient_clipped, Renderer};
@@ -100,8 +100,9 @@ pub use weights::{load_weights, save_weights, warm_start_weights, WeightsMetadat
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-        Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser,
-        PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
+        weighted_denoising_loss, Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser,
+        CpuKernelSppDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
+        NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig,
+        SamplingMapNetwork, Tensor4, UNet,
     };
 }

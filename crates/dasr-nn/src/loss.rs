@@ -196,6 +196,58 @@ pub fn loss_and_gradient(prediction: &[f32], target: &[f32], shape: [usize; 4]) 
     (value_det, l1)
 }
 
+/// The log-space prediction above which [`relative_mse_and_gradient`] reads the prediction
+/// as this value: `exp(16) − 1 ≈ 8.9e6` keeps the square and its gradient finite in f64 and
+/// f32 for any input (a prediction of 1e6 in log space would overflow `exp`).
+pub const RELATIVE_MSE_LOG_BOUND: f32 = 16.0;
+
+/// Value and gradient of the test metric itself, the relative MSE on linear values
+/// (`dasr_eval::metrics::rmse`): the mean over elements of `(x̂ − x)² / (x² + 0.01)` with
+/// `x̂ = exp(p) − 1` and `x = exp(t) − 1` from log-space prediction `p` and target `t`.
+/// The gradient with respect to `p` is `2 (x̂ − x) exp(p) / ((x² + 0.01) · len)`; past
+/// [`RELATIVE_MSE_LOG_BOUND`] the prediction is read as the bound (value) and the gradient
+/// is the bound's.
+///
+/// The paper's relative L1 in log space is a robust loss: its minimiser is a median, so a
+/// denoiser trained on it alone leaves a sparse bright sample where it fell (or drops it)
+/// rather than spreading its energy, which the squared metric punishes.
+pub fn relative_mse_and_gradient(prediction: &[f32], target: &[f32]) -> (f64, Vec<f32>) {
+    let k = prediction.len().max(1) as f64;
+    let term = |p: f32, t: f32| -> (f64, f32) {
+        let e = (p.min(RELATIVE_MSE_LOG_BOUND) as f64).exp();
+        let (xh, x) = (e - 1.0, (t as f64).exp_m1());
+        let w = 1.0 / (x * x + RELATIVE_EPSILON as f64);
+        let d = xh - x;
+        (d * d * w, (2.0 * d * w * e / k) as f32)
+    };
+    let value = prediction
+        .par_chunks(1 << 14)
+        .zip(target.par_chunks(1 << 14))
+        .map(|(p, t)| p.iter().zip(t).map(|(&p, &t)| term(p, t).0).sum::<f64>())
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum::<f64>()
+        / k;
+    let grad = prediction.par_iter().zip(target.par_iter()).map(|(&p, &t)| term(p, t).1).collect();
+    (value, grad)
+}
+
+/// [`loss_and_gradient`] plus `relative_mse_weight` times [`relative_mse_and_gradient`].
+pub fn weighted_loss_and_gradient(
+    prediction: &[f32],
+    target: &[f32],
+    shape: [usize; 4],
+    relative_mse_weight: f32,
+) -> (f64, Vec<f32>) {
+    let (mut value, mut grad) = loss_and_gradient(prediction, target, shape);
+    if relative_mse_weight != 0.0 {
+        let (v, g) = relative_mse_and_gradient(prediction, target);
+        value += relative_mse_weight as f64 * v;
+        grad.par_iter_mut().zip(g.par_iter()).for_each(|(a, b)| *a += relative_mse_weight * b);
+    }
+    (value, grad)
+}
+
 fn sign(v: f32) -> f32 {
     if v > 0.0 {
         1.0
@@ -212,6 +264,22 @@ pub fn denoising_loss<T: Tape<f32, Cpu>>(
     prediction_log: Tensor4<T>,
     target_log: &Tensor4,
 ) -> Result<Tensor<(), f32, Cpu, T>> {
+    weighted_denoising_loss(prediction_log, target_log, 0.0)
+}
+
+/// [`denoising_loss`] plus `relative_mse_weight` times the relative MSE on linear values
+/// ([`relative_mse_and_gradient`]), as one op.
+pub fn weighted_denoising_loss<T: Tape<f32, Cpu>>(
+    prediction_log: Tensor4<T>,
+    target_log: &Tensor4,
+    relative_mse_weight: f32,
+) -> Result<Tensor<(), f32, Cpu, T>> {
+    if !relative_mse_weight.is_finite() || relative_mse_weight < 0.0 {
+        return Err(NnError::InvalidArgument {
+            what: "relative_mse_weight".into(),
+            message: format!("{relative_mse_weight} must be finite and >= 0"),
+        });
+    }
     let shape = *prediction_log.shape();
     if *target_log.shape() != shape {
         let (a, b, c, d) = *target_log.shape();
@@ -220,7 +288,7 @@ pub fn denoising_loss<T: Tape<f32, Cpu>>(
     let dev = prediction_log.device().clone();
     let (p, mut tape) = prediction_log.split_tape();
     let (pv, tv) = (p.as_vec(), target_log.as_vec());
-    let (value, grad) = loss_and_gradient(&pv, &tv, [shape.0, shape.1, shape.2, shape.3]);
+    let (value, grad) = weighted_loss_and_gradient(&pv, &tv, [shape.0, shape.1, shape.2, shape.3], relative_mse_weight);
     let out = dev.tensor(value as f32);
     if T::OWNS_TAPE {
         let (pg, og) = (p.ghost(), out.ghost());
@@ -312,12 +380,63 @@ mod tests {
     }
 
     #[test]
+    fn relative_mse_is_the_metric_and_its_gradient_matches_finite_differences() {
+        let p: Vec<f32> = values(48, 5).iter().map(|v| (v.abs() * 2.0) as f32).collect();
+        let t: Vec<f32> = values(48, 6).iter().map(|v| (v.abs() * 2.0) as f32).collect();
+        let metric = |p: &[f64]| -> f64 {
+            p.iter()
+                .zip(&t)
+                .map(|(&p, &t)| {
+                    let (xh, x) = (p.exp_m1(), (t as f64).exp_m1());
+                    (xh - x) * (xh - x) / (x * x + 0.01)
+                })
+                .sum::<f64>()
+                / p.len() as f64
+        };
+        let (v, g) = relative_mse_and_gradient(&p, &t);
+        let p64: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        assert!((v - metric(&p64)).abs() < 1e-6 * v, "{v} vs {}", metric(&p64));
+        let h = 1e-6;
+        for i in 0..p.len() {
+            let mut q = p64.clone();
+            q[i] += h;
+            let lp = metric(&q);
+            q[i] -= 2.0 * h;
+            let fd = (lp - metric(&q)) / (2.0 * h);
+            assert!((g[i] as f64 - fd).abs() < 1e-3 * fd.abs() + 1e-7, "grad[{i}]: {} vs {fd}", g[i]);
+        }
+    }
+
+    #[test]
+    fn weighted_loss_adds_the_weighted_metric_and_rejects_bad_weights() {
+        let dev = Cpu::default();
+        let shape = (1, 3, 8, 8);
+        let pv: Vec<f32> = values(192, 7).iter().map(|v| v.abs() as f32).collect();
+        let tv: Vec<f32> = values(192, 8).iter().map(|v| v.abs() as f32).collect();
+        let t: Tensor4 = dev.tensor_from_vec(tv.clone(), shape);
+        let p: Tensor4 = dev.tensor_from_vec(pv.clone(), shape);
+        let base = denoising_loss(p.clone(), &t).unwrap().array() as f64;
+        let weighted = weighted_denoising_loss(p.clone(), &t, 2.5).unwrap().array() as f64;
+        let (m, _) = relative_mse_and_gradient(&pv, &tv);
+        assert!((weighted - base - 2.5 * m).abs() < 1e-5 * weighted, "{weighted} vs {base} + 2.5 x {m}");
+        let g0 = weighted_denoising_loss(p.leaky_trace(), &t, 2.5).unwrap().backward().get(&p).as_vec();
+        let (_, gm) = relative_mse_and_gradient(&pv, &tv);
+        let (_, gb) = loss_and_gradient(&pv, &tv, [1, 3, 8, 8]);
+        for i in 0..pv.len() {
+            assert!((g0[i] - gb[i] - 2.5 * gm[i]).abs() < 1e-5 * (1.0 + g0[i].abs()), "grad[{i}]");
+        }
+        for bad in [-1.0, f32::NAN, f32::INFINITY] {
+            assert!(weighted_denoising_loss(p.clone(), &t, bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
     fn finite_for_zero_and_huge_inputs() {
         let dev = Cpu::default();
         for (pv, tv) in [(0.0f32, 0.0f32), (1e6, 1e6), (1e6, 0.0), (0.0, 1e6)] {
             let p: Tensor4 = dev.tensor_from_vec(vec![pv; 3 * 16 * 16], (1, 3, 16, 16));
             let t: Tensor4 = dev.tensor_from_vec(to_log_space(&vec![tv; 3 * 16 * 16]), (1, 3, 16, 16));
-            let l = denoising_loss(p.leaky_trace(), &t).unwrap();
+            let l = weighted_denoising_loss(p.leaky_trace(), &t, 1.0).unwrap();
             assert!(l.array().is_finite());
             let g = l.backward().get(&p).as_vec();
             assert!(g.iter().all(|v| v.is_finite()));

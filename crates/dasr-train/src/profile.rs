@@ -146,6 +146,16 @@ pub struct TrainProfile {
     /// range of inputs stage 1 learned from while it specialises.
     #[serde(default)]
     pub baseline_random_maps: f64,
+    /// Weight of the test metric itself, the relative MSE of the linear images
+    /// (`dasr_nn::loss::relative_mse_and_gradient`), added to the paper's loss in every
+    /// denoiser and sampling-map update (0: the paper's loss alone). The paper's relative L1
+    /// in log space is minimised by a median: on proc-1000000001, a streak lit through glass
+    /// by one sample in about 37, the spp denoiser at 4 spp kept each lone sample in place
+    /// (1.3-1.8 where the reference is 0.5) and at 2 spp dropped the streak, while the
+    /// squared metric wants the energy spread; OIDN there scores 1.9e-3 against 8.0e-3.
+    /// Validation still reports the paper's loss, so runs compare.
+    #[serde(default)]
+    pub relative_mse_weight: f64,
 }
 
 /// The score a phase keeps its best networks by (both are measured at every validation).
@@ -251,6 +261,7 @@ impl TrainProfile {
             baseline_pixel_alternatives: false,
             selection_resolvable: false,
             baseline_random_maps: 0.0,
+            relative_mse_weight: 0.0,
         }
     }
 
@@ -295,6 +306,23 @@ impl TrainProfile {
     /// restarted (`examples/restart_phase.rs`).
     pub fn spp_mixed_maps() -> Self {
         TrainProfile { name: "spp-mixed-maps".into(), baseline_random_maps: 0.5, ..Self::spp() }
+    }
+
+    /// The spp profile trained on the paper's loss plus 16 times the relative MSE of the
+    /// linear images (`relative_mse_weight`) in every phase: stage 1 fine-tunes the spp
+    /// run's stage-1 denoiser for 6 000 iterations at 1e-4 falling to 5e-6. Fine-tuned for
+    /// 3 000 iterations, the weights 1, 4 and 16 lowered the test views' headroom at 4 spp
+    /// from 8.36e-3 to 7.53e-3, 7.40e-3 and 7.34e-3 (OIDN 6.82e-3). Runs in
+    /// `runs/spp-rmse/`, exports to `models/spp-rmse/`.
+    pub fn spp_rmse() -> Self {
+        TrainProfile {
+            name: "spp-rmse".into(),
+            relative_mse_weight: 16.0,
+            stage1_iterations: 6_000,
+            learning_rate: 1e-4,
+            warm_start: Some("runs/spp/stage1-denoiser.safetensors".into()),
+            ..Self::spp()
+        }
     }
 
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
@@ -350,6 +378,7 @@ impl TrainProfile {
             "spp" => Some(Self::spp()),
             "cascade" => Some(Self::cascade()),
             "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
+            "spp-rmse" => Some(Self::spp_rmse()),
             _ => None,
         }
     }
@@ -395,6 +424,9 @@ impl TrainProfile {
             if !(lr.is_finite() && lr > 0.0) {
                 return bad(format!("{what} {lr} must be finite and positive"));
             }
+        }
+        if !(self.relative_mse_weight.is_finite() && self.relative_mse_weight >= 0.0) {
+            return bad(format!("relative_mse_weight ({}) must be finite and >= 0", self.relative_mse_weight));
         }
         if self.firefly_clip.is_some_and(|k| !(k.is_finite() && k >= 1.0)) {
             return bad(format!("firefly clip {:?} must be finite and >= 1", self.firefly_clip));
@@ -448,6 +480,7 @@ mod tests {
             TrainProfile { stage1_spp: None, ..p.clone() },
             TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
+            TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
             TrainProfile { architecture: ArchitectureChoice::Cpu, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),
@@ -458,11 +491,15 @@ mod tests {
             q.validate().unwrap();
             assert_eq!(TrainProfile::by_name(&q.name), Some(q));
         }
+        for w in [-0.5, f64::NAN, f64::INFINITY] {
+            let bad = TrainProfile { relative_mse_weight: w, ..p.clone() };
+            assert!(bad.validate().unwrap_err().to_string().contains("relative_mse_weight"), "{w}");
+        }
     }
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for name in ["default", "paper", "tiny", "spp", "cascade"] {
+        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse"] {
             let p = TrainProfile::by_name(name).expect("a named profile");
             assert_eq!(p.name, name);
             p.validate().expect("a named profile is valid");

@@ -765,7 +765,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let grads = d.unet.alloc_grads();
         let y = d.forward_log(x.traced(grads), GradientFlow::PARAMS)?;
-        let loss = denoising_loss(y, &target)?;
+        let loss = weighted_denoising_loss(y, &target, self.profile.relative_mse_weight as f32)?;
         let value = loss.array() as f64;
         let g = loss.backward().get(&d.unet.params).as_vec();
         Ok(self.apply(k, value, &g))
@@ -850,7 +850,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             None => image,
         };
         let y = d.forward_log(image, GradientFlow::INPUT)?;
-        let loss = denoising_loss(y, &target)?;
+        let loss = weighted_denoising_loss(y, &target, self.profile.relative_mse_weight as f32)?;
         // the recorded loss is the denoiser's; the penalty only shapes the update
         let value = loss.array() as f64;
         let g = (loss + penalty).backward().get(&s.unet.params).as_vec();

@@ -318,6 +318,20 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             let stage1 = |l: &Vec<String>| l.iter().filter(|x| x.starts_with("stage1")).cloned().collect::<Vec<_>>();
             assert_eq!(stage1(&losses(&strict_dir)), stage1(&plain));
             let _ = std::fs::remove_dir_all(strict_dir);
+
+            // The relative-MSE term changes every update from the first (the recorded
+            // training loss includes it), and its steps stay finite.
+            let metric = TrainProfile { relative_mse_weight: 1.0, ..p.clone() };
+            let metric_dir = dir("arch-spp-metric");
+            let RunOutcome::Finished(r) = run(&metric, &d.train, &metric_dir, None) else {
+                panic!("metric: not finished")
+            };
+            assert!(r.iter().all(|x| x.final_train_loss.is_finite() && x.skipped_steps == 0), "{r:?}");
+            let curve = losses(&metric_dir);
+            let (a, b) = (stage1(&curve), stage1(&plain));
+            assert_eq!(a.len(), b.len());
+            assert!(a.iter().zip(&b).all(|(x, y)| x != y), "{a:?} / {b:?}");
+            let _ = std::fs::remove_dir_all(metric_dir);
         }
         let _ = std::fs::remove_dir_all(run_dir);
     }
