@@ -527,6 +527,16 @@ mod tests {
     }
 
     #[test]
+    fn labels_become_file_names_and_outputs_keep_the_planes() {
+        assert_eq!(file_label("dasr Ours' (shipped; stage 1)"), "dasr-ours-shipped-stage-1");
+        assert_eq!(file_label("  x  "), "x");
+        let img = RgbImage::new(2, 1, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
+        let ch = rgb_channels(&img);
+        assert_eq!(ch.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(), ["R", "G", "B"]);
+        assert_eq!(ch[1].1, vec![3.0, 4.0]);
+    }
+
+    #[test]
     fn a_rise_counts_only_beyond_its_bootstrap_interval() {
         // independent tile errors spread +-25 % around `level` (a fixed LCG per seed)
         let noisy = |seed: u64, level: f64| -> Vec<f64> {
