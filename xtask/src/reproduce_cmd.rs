@@ -468,29 +468,42 @@ fn machine_note() -> String {
 
 /// The `cargo xtask` steps that rebuild `weights` from nothing: the dataset, then the
 /// training profile its manifests name (the dataset profile's name if it has none), preceded
-/// by the run that profile warm-starts from (`runs/<base>/stage1-denoiser.safetensors`), whose
-/// networks go to `models/<base>-warm-start` so that they never replace `weights`.
+/// by the chain of runs it warm-starts from (`runs/<base>/stage1-denoiser.safetensors`, and
+/// what that base warm-starts from, oldest first), whose networks go to
+/// `models/<base>-warm-start` so that they never replace `weights`.
 fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
     let data = args.data.display().to_string();
     let manifest = weights.join("sampling-map.manifest.json");
     let trained = dasr_eval::ModelManifest::read_beside(&weights.join("sampling-map.safetensors"))?
         .and_then(|m| m.profile)
         .unwrap_or_else(|| args.profile.clone());
-    let profile = dasr_train::TrainProfile::by_name(&trained).with_context(|| {
-        format!("--retrain: {} names training profile `{trained}`, which this build does not know", manifest.display())
-    })?;
+    let known = |name: &str| {
+        dasr_train::TrainProfile::by_name(name).with_context(|| {
+            format!("--retrain: {} names training profile `{name}`, which this build does not know", manifest.display())
+        })
+    };
+    let profile = known(&trained)?;
     let train = |p: &str, models: String| -> Vec<String> {
         ["train", "--profile", p, "--data", &data, "--models", &models].iter().map(|s| s.to_string()).collect()
     };
+    let base_of = |p: &dasr_train::TrainProfile| -> Option<String> {
+        let w = p.warm_start.as_deref()?;
+        let b = w.strip_prefix("runs/")?.strip_suffix("/stage1-denoiser.safetensors")?;
+        (!b.contains('/') && b != p.name).then(|| b.to_string())
+    };
+    let mut bases: Vec<String> = Vec::new();
+    let mut at = profile.clone();
+    while let Some(b) = base_of(&at) {
+        if b == trained || bases.contains(&b) {
+            bail!("--retrain: the warm starts of `{trained}` form a cycle through `{b}`");
+        }
+        at = known(&b)?;
+        bases.push(b);
+    }
     let mut steps =
         vec![vec!["dataset".into(), "--profile".into(), profile.dataset.clone(), "--root".into(), data.clone()]];
-    let base = profile.warm_start.as_deref().and_then(|w| {
-        w.strip_prefix("runs/")?.strip_suffix("/stage1-denoiser.safetensors").filter(|b| !b.contains('/'))
-    });
-    if let Some(base) = base {
-        if base != trained {
-            steps.push(train(&base, format!("models/{base}-warm-start")));
-        }
+    for base in bases.iter().rev() {
+        steps.push(train(base, format!("models/{base}-warm-start")));
     }
     steps.push(train(&trained, weights.display().to_string()));
     Ok(steps)
@@ -798,6 +811,18 @@ mod tests {
                 "dataset --profile default --root data".to_string(),
                 "train --profile default --data data --models models/default-warm-start".to_string(),
                 format!("train --profile spp --data data --models {w}")
+            ]
+        );
+        // weights of the spp-rmse profile: the whole chain, spp-rmse <- spp <- default
+        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp-rmse"}"#).unwrap();
+        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
+        assert_eq!(
+            steps,
+            [
+                "dataset --profile default --root data".to_string(),
+                "train --profile default --data data --models models/default-warm-start".to_string(),
+                "train --profile spp --data data --models models/spp-warm-start".to_string(),
+                format!("train --profile spp-rmse --data data --models {w}")
             ]
         );
         std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();
