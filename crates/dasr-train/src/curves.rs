@@ -1,6 +1,8 @@
 //! Loss curves: the run's history as CSV (one row per record) and as a PNG with one panel
 //! per phase, training and validation loss on a linear scale with labelled ticks (plotters
 //! labels a log axis only at powers of ten, and a phase's losses span far less than a decade).
+//! The training curve is the update's objective (the paper's loss, plus the relative-MSE term
+//! when the profile weights one in); validation is always the paper's loss, so runs compare.
 
 use std::path::Path;
 
@@ -113,14 +115,14 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
                 chart
                     .draw_series(LineSeries::new(train, colour.stroke_width(1)))
                     .map_err(|e| fail(e.to_string()))?
-                    .label(format!("{net} train"))
+                    .label(format!("{net} train objective"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c2.stroke_width(1)));
                 let c3 = Palette99::pick(2 * k + 1).to_rgba();
                 let c4 = c3;
                 chart
                     .draw_series(LineSeries::new(val.clone(), c3.stroke_width(2)))
                     .map_err(|e| fail(e.to_string()))?
-                    .label(format!("{net} validation"))
+                    .label(format!("{net} validation (paper's loss)"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c4.stroke_width(2)));
                 chart
                     .draw_series(val.iter().map(|&p| Circle::new(p, 3, Palette99::pick(2 * k + 1).filled())))

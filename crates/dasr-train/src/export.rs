@@ -97,7 +97,7 @@ pub fn check_export_target(models_dir: &Path, profile: &str) -> Result<()> {
 }
 
 /// Copies a finished run's networks to `models_dir` with their manifests, and the run's
-/// loss curves (`losses.csv`, `losses.png`) beside them. A `models_dir` holding another
+/// loss curves (`losses.csv`, `losses.png`, from its checkpoint's history) beside them. A `models_dir` holding another
 /// profile's networks is refused ([`check_export_target`]).
 pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) -> Result<Vec<ModelManifest>> {
     let state = run_state(run_dir)?
@@ -137,13 +137,8 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
         write_atomically(&models_dir.join(format!("{name}.manifest.json")), json.as_bytes())?;
         out.push(m);
     }
-    // The curves of the run that made these networks go with them.
-    for f in ["losses.csv", "losses.png"] {
-        let src = run_dir.join(f);
-        if src.is_file() {
-            let bytes = std::fs::read(&src).map_err(io(&src))?;
-            write_atomically(&models_dir.join(f), &bytes)?;
-        }
-    }
+    // The curves of the run that made these networks go with them, drawn again from the
+    // checkpoint's history (the record losses.csv is written from) by this build's plotter.
+    crate::curves::write(models_dir, &state.history)?;
     Ok(out)
 }
