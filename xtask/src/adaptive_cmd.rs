@@ -16,7 +16,7 @@ use dasr_render::{PreparedScene, RenderSettings, Renderer};
 use crate::render_cmd::RenderArgs;
 use crate::scene_arg::NamedScene;
 
-fn beside(out: &Path, suffix: &str, ext: &str) -> PathBuf {
+pub(crate) fn beside(out: &Path, suffix: &str, ext: &str) -> PathBuf {
     let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
     out.with_file_name(format!("{stem}{suffix}.{ext}"))
 }

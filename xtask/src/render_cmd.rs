@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use dasr_render::output::{write_exr, write_png, ToneMap};
+use dasr_render::output::{write_exr, write_exr_channels, write_png, ToneMap};
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -42,7 +42,11 @@ pub struct RenderArgs {
     /// the noisy render (`.noisy.exr`) and the map (`.map.exr`), each with a PNG.
     #[arg(long)]
     pub adaptive: bool,
-    /// With --adaptive: the trained networks' directory.
+    /// Also denoise the uniform render with the trained Uniform method's denoiser (the one
+    /// trained on uniform inputs), written beside `--out` as `.denoised.exr` and `.png`.
+    #[arg(long, conflicts_with = "adaptive")]
+    pub denoise: bool,
+    /// With --adaptive or --denoise: the trained networks' directory.
     #[arg(long, default_value = "models/default")]
     pub weights: PathBuf,
 }
@@ -87,6 +91,20 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     write_exr(&args.out, &buffers)?;
     let png = args.out.with_extension("png");
     write_png(&png, w, h, &buffers.mean_color(), ToneMap::Filmic { exposure: args.exposure })?;
+    if args.denoise {
+        let models = dasr_eval::Models::load(&args.weights)
+            .with_context(|| format!("loading the networks of {}", args.weights.display()))?;
+        let t = Instant::now();
+        let input = dasr_simulator::PlanarImage::from_buffers(&buffers);
+        let denoised = models.denoiser(dasr_eval::Method::Uniform).denoise_uniform(&input, spp)?;
+        let planes =
+            ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), denoised.plane(c).to_vec())).collect();
+        let exr = crate::adaptive_cmd::beside(&args.out, ".denoised", "exr");
+        write_exr_channels(&exr, w, h, planes)?;
+        let dpng = crate::adaptive_cmd::beside(&args.out, ".denoised", "png");
+        write_png(&dpng, w, h, &denoised.to_pixels(), ToneMap::Filmic { exposure: args.exposure })?;
+        println!("denoised in {:.2}s with {}: {}", t.elapsed().as_secs_f64(), args.weights.display(), exr.display());
+    }
     println!(
         "{}: {w}x{h} at {spp} spp in {secs:.2}s ({:.2} M samples/s); {} invalid samples dropped\n  {}\n  {}",
         named.label,
