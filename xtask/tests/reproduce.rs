@@ -207,6 +207,34 @@ fn render_adaptive_writes_the_denoised_image_the_noisy_render_and_the_map() {
 }
 
 #[test]
+fn render_denoise_writes_the_uniform_denoisers_output_beside_the_render() {
+    let root = tmpdir("denoise");
+    let models = root.join("models");
+    Models::write_untrained(&models, 1).unwrap();
+    let out = root.join("cb.exr");
+    let args = |extra: &[&str]| {
+        let mut a = vec!["render", "showcase:cornell-box", "--spp", "4", "--width", "24", "--height", "16"];
+        a.extend_from_slice(&["--max-depth", "3", "--weights", s(&models), "--out", s(&out)]);
+        a.extend_from_slice(extra);
+        xtask(&a)
+    };
+    let o = args(&["--denoise"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let d = dasr_render::output::read_exr(&root.join("cb.denoised.exr")).unwrap();
+    for c in ["R", "G", "B"] {
+        let v = d.channel(c, &root.join("cb.denoised.exr")).unwrap();
+        assert_eq!(v.len(), 24 * 16);
+        assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{c}");
+    }
+    assert!(root.join("cb.denoised.png").is_file() && out.is_file());
+    // --denoise and --adaptive are two different pipelines
+    let o = args(&["--denoise", "--adaptive"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--adaptive"), "{}", text(&o));
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
 fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     let root = tmpdir("headroom");
     let (data, models, out, export) = (root.join("data"), root.join("models"), root.join("out"), root.join("export"));
