@@ -220,15 +220,26 @@ pub fn relative_mse_and_gradient(prediction: &[f32], target: &[f32]) -> (f64, Ve
         let d = xh - x;
         (d * d * w, (2.0 * d * w * e / k) as f32)
     };
-    let value = prediction
+    // one pass per fixed chunk; partial sums added in order, independent of the thread count
+    let parts: Vec<(f64, Vec<f32>)> = prediction
         .par_chunks(1 << 14)
         .zip(target.par_chunks(1 << 14))
-        .map(|(p, t)| p.iter().zip(t).map(|(&p, &t)| term(p, t).0).sum::<f64>())
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum::<f64>()
-        / k;
-    let grad = prediction.par_iter().zip(target.par_iter()).map(|(&p, &t)| term(p, t).1).collect();
+        .map(|(p, t)| {
+            let mut sum = 0.0f64;
+            let g = p
+                .iter()
+                .zip(t)
+                .map(|(&p, &t)| {
+                    let (v, g) = term(p, t);
+                    sum += v;
+                    g
+                })
+                .collect();
+            (sum, g)
+        })
+        .collect();
+    let value = parts.iter().map(|(v, _)| v).sum::<f64>() / k;
+    let grad = parts.into_iter().flat_map(|(_, g)| g).collect();
     (value, grad)
 }
 
