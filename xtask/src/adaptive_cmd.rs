@@ -42,10 +42,7 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let tone = ToneMap::Filmic { exposure: args.exposure };
-    let planes = |img: &dasr_eval::RgbImage| -> Vec<(String, Vec<f32>)> {
-        ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
-    };
-    write_exr_channels(&args.out, w, h, planes(&out.denoised))?;
+    write_exr_channels(&args.out, w, h, out.denoised.exr_channels())?;
     let png = args.out.with_extension("png");
     write_png(&png, w, h, &out.denoised.to_pixels(), tone)?;
     let noisy = beside(&args.out, ".noisy", "exr");

@@ -97,12 +97,6 @@ pub(crate) fn file_label(label: &str) -> String {
     out.trim_end_matches('-').to_string()
 }
 
-/// An RGB image as the EXR channels `R`, `G`, `B`.
-fn rgb_channels(img: &RgbImage) -> Vec<(String, Vec<f32>)> {
-    let m = img.pixels();
-    ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), img.data[c * m..(c + 1) * m].to_vec())).collect()
-}
-
 fn colour() -> [RGBColor; 6] {
     [
         RGBColor(214, 39, 40),
@@ -175,7 +169,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
                     if let Some(root) = &args.export {
                         let path = root.join(&view.name).join(format!("denoised-{}-spp{s:02}.exr", file_label(label)));
                         let (w, h) = (reference.width, reference.height);
-                        write_exr_channels(&path, w, h, rgb_channels(&denoised))?;
+                        write_exr_channels(&path, w, h, denoised.exr_channels())?;
                     }
                     row[k] = rmse(&denoised, &rgb_ref)?;
                     tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
@@ -527,13 +521,9 @@ mod tests {
     }
 
     #[test]
-    fn labels_become_file_names_and_outputs_keep_the_planes() {
+    fn labels_become_file_names() {
         assert_eq!(file_label("dasr Ours' (shipped; stage 1)"), "dasr-ours-shipped-stage-1");
         assert_eq!(file_label("  x  "), "x");
-        let img = RgbImage::new(2, 1, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
-        let ch = rgb_channels(&img);
-        assert_eq!(ch.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(), ["R", "G", "B"]);
-        assert_eq!(ch[1].1, vec![3.0, 4.0]);
     }
 
     #[test]

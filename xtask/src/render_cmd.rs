@@ -97,10 +97,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         let t = Instant::now();
         let input = dasr_simulator::PlanarImage::from_buffers(&buffers);
         let denoised = models.denoiser(dasr_eval::Method::Uniform).denoise_uniform(&input, spp)?;
-        let planes =
-            ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), denoised.plane(c).to_vec())).collect();
         let exr = crate::adaptive_cmd::beside(&args.out, ".denoised", "exr");
-        write_exr_channels(&exr, w, h, planes)?;
+        write_exr_channels(&exr, w, h, denoised.exr_channels())?;
         let dpng = crate::adaptive_cmd::beside(&args.out, ".denoised", "png");
         write_png(&dpng, w, h, &denoised.to_pixels(), ToneMap::Filmic { exposure: args.exposure })?;
         println!("denoised in {:.2}s with {}: {}", t.elapsed().as_secs_f64(), args.weights.display(), exr.display());

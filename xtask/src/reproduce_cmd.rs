@@ -114,8 +114,7 @@ fn export_inputs(
     use crate::headroom_cmd::{planar_channels, EXPORT_CHANNELS};
     let vd = dir.join(view);
     let (w, h) = (uniform.width, uniform.height);
-    let rgb = ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), reference.plane(c).to_vec())).collect();
-    dasr_render::output::write_exr_channels(&vd.join("reference.exr"), w, h, rgb)?;
+    dasr_render::output::write_exr_channels(&vd.join("reference.exr"), w, h, reference.exr_channels())?;
     dasr_render::output::write_exr_channels(&vd.join("spp04.exr"), w, h, planar_channels(uniform, &EXPORT_CHANNELS))?;
     let meta = serde_json::json!({
         "view": view, "method": "Uniform", "evaluation_seed": seed, "reference": tag, "reference_error": null

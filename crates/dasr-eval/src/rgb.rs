@@ -63,6 +63,11 @@ impl RgbImage {
         &self.data[c * m..(c + 1) * m]
     }
 
+    /// The planes as named EXR channels `R`, `G`, `B` (for `dasr_render::output::write_exr_channels`).
+    pub fn exr_channels(&self) -> Vec<(String, Vec<f32>)> {
+        ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), self.plane(c).to_vec())).collect()
+    }
+
     /// Per-pixel colours (row-major), e.g. for a PNG.
     pub fn to_pixels(&self) -> Vec<Vec3> {
         let m = self.pixels();
@@ -109,5 +114,21 @@ impl RgbImage {
             }
         }
         Ok(RgbImage { width: w, height: h, data })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exr_channels_are_the_named_planes_in_order() {
+        let img = RgbImage::new(2, 1, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
+        let ch = img.exr_channels();
+        assert_eq!(ch.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(), ["R", "G", "B"]);
+        assert_eq!(
+            ch.iter().map(|(_, v)| v.clone()).collect::<Vec<_>>(),
+            [vec![1.0, 2.0], vec![3.0, 4.0], vec![5.0, 6.0]]
+        );
     }
 }

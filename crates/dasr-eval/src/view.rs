@@ -162,10 +162,6 @@ pub fn eval_seed(view_seed: u64, used: &[u64]) -> u64 {
     s
 }
 
-fn rgb_channels(img: &RgbImage) -> Vec<(String, Vec<f32>)> {
-    ["R", "G", "B"].iter().enumerate().map(|(c, n)| (n.to_string(), img.plane(c).to_vec())).collect()
-}
-
 fn read_rgb(path: &Path) -> Result<RgbImage> {
     let exr = read_exr(path)?;
     let mut data = Vec::new();
@@ -182,11 +178,11 @@ impl ViewImages {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
         let (w, h) = (self.reference.width, self.reference.height);
-        write_exr_channels(&dir.join("reference.exr"), w, h, rgb_channels(&self.reference))?;
-        write_exr_channels(&dir.join("initial.exr"), w, h, rgb_channels(&self.initial))?;
+        write_exr_channels(&dir.join("reference.exr"), w, h, self.reference.exr_channels())?;
+        write_exr_channels(&dir.join("initial.exr"), w, h, self.initial.exr_channels())?;
         for (m, map, noisy, denoised) in &self.methods {
-            write_exr_channels(&dir.join(format!("noisy-{}.exr", m.name())), w, h, rgb_channels(noisy))?;
-            write_exr_channels(&dir.join(format!("denoised-{}.exr", m.name())), w, h, rgb_channels(denoised))?;
+            write_exr_channels(&dir.join(format!("noisy-{}.exr", m.name())), w, h, noisy.exr_channels())?;
+            write_exr_channels(&dir.join(format!("denoised-{}.exr", m.name())), w, h, denoised.exr_channels())?;
             let map: Vec<f32> = map.iter().map(|&s| s as f32).collect();
             write_exr_channels(&dir.join(format!("map-{}.exr", m.name())), w, h, vec![("Y".into(), map)])?;
         }
