@@ -26,8 +26,11 @@ pub enum ArchitectureChoice {
 }
 
 /// Everything that sizes a training run. Part of every checkpoint: a run only resumes
-/// under the profile it started with.
+/// under the profile it started with. A field this build does not know is an error, never
+/// dropped: a tool built before a field existed once rewrote a checkpoint without it (read
+/// back as its default, a different run).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrainProfile {
     /// Profile name (also the `models/<name>/` directory).
     pub name: String,
@@ -495,6 +498,21 @@ mod tests {
             let bad = TrainProfile { relative_mse_weight: w, ..p.clone() };
             assert!(bad.validate().unwrap_err().to_string().contains("relative_mse_weight"), "{w}");
         }
+    }
+
+    #[test]
+    fn a_field_this_build_does_not_know_is_an_error_and_a_missing_one_its_default() {
+        let p = TrainProfile::spp_rmse();
+        let mut v = serde_json::to_value(&p).unwrap();
+        let back: TrainProfile = serde_json::from_value(v.clone()).unwrap();
+        assert_eq!(back, p);
+        v["a_future_field"] = serde_json::json!(1.0);
+        let e = serde_json::from_value::<TrainProfile>(v.clone()).unwrap_err().to_string();
+        assert!(e.contains("a_future_field"), "{e}");
+        // a checkpoint written before a field existed reads it as its default
+        let mut old = serde_json::to_value(TrainProfile::default_profile()).unwrap();
+        old.as_object_mut().unwrap().remove("relative_mse_weight");
+        assert_eq!(serde_json::from_value::<TrainProfile>(old).unwrap().relative_mse_weight, 0.0);
     }
 
     #[test]
