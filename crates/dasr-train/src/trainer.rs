@@ -217,7 +217,10 @@ const RMSE_EPSILON: f64 = 0.01;
 
 /// The mean over values of `(x − y)² / (y² + ε)` for log(1 + x) predictions `log_prediction`
 /// and linear references `reference` (the paper's rMSE; equal-sized views, so the mean over
-/// all values is the mean of the per-view rMSEs).
+/// all values is the mean of the per-view rMSEs). The loss's term
+/// (`dasr_nn::loss::relative_mse_and_gradient`) is the same metric against the log-space
+/// training target; this one reads the linear reference and rounds as every recorded
+/// validation did, so selections stay comparable across runs.
 fn relative_mse(log_prediction: &[f32], reference: &[f32]) -> f64 {
     let sum: f64 = log_prediction
         .iter()
