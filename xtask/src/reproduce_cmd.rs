@@ -158,6 +158,22 @@ pub struct ConvergenceArgs {
     pub batches: u32,
 }
 
+/// Refuses weights trained on another dataset key than the one evaluated (another profile,
+/// renderer version or renderer output): their table would silently differ from the one
+/// their manifests describe. Weights without manifests are not checked.
+fn check_dataset_key(weights: &Path, trained_on: Option<&str>, dataset: &str) -> anyhow::Result<()> {
+    match trained_on {
+        Some(k) if k != dataset => bail!(
+            "{}: the networks were trained on dataset key {k}, the test views here are dataset key {dataset} \
+             (renderer {}); retrain with `cargo xtask train` on this dataset, or evaluate the dataset they were \
+             trained on (--data, --profile)",
+            weights.display(),
+            dasr_render::RENDERER_VERSION
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// Everything an evaluation needs, loaded once.
 pub struct EvalContext {
     pub args: EvalArgs,
@@ -179,6 +195,7 @@ impl EvalContext {
             models = models.with_one_denoiser(m);
         }
         let dataset = Dataset::new(&args.data, profile.clone())?;
+        check_dataset_key(&weights, models.dataset_key(), &dataset.key())?;
         let ctx = EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() };
         ctx.render_missing_views()?;
         Ok(ctx)
@@ -828,5 +845,15 @@ mod tests {
         let e = format!("{:#}", retrain_steps(&args(), &dir).unwrap_err());
         assert!(e.contains("`nope`") && e.contains("sampling-map.manifest.json"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn weights_of_another_dataset_key_are_refused_naming_both_keys() {
+        let w = Path::new("models/x");
+        assert!(check_dataset_key(w, Some("abc"), "abc").is_ok());
+        assert!(check_dataset_key(w, None, "abc").is_ok());
+        let e = check_dataset_key(w, Some("abc"), "def").unwrap_err().to_string();
+        assert!(e.contains("models/x") && e.contains("abc") && e.contains("def"), "{e}");
+        assert!(e.contains(dasr_render::RENDERER_VERSION), "{e}");
     }
 }

@@ -46,6 +46,17 @@ pub enum EvalError {
         /// What was wrong.
         message: String,
     },
+    /// Two networks of one directory that were not trained together (another dataset key,
+    /// or a sampling map and Ours' denoiser from different selections or runs).
+    #[error("{} and {} do not belong together: {message}", first.display(), second.display())]
+    NotTrainedTogether {
+        /// One manifest.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+        /// What differs, with both sides.
+        message: String,
+    },
     /// Reading or writing a file.
     #[error("{}: {source}", path.display())]
     Io {

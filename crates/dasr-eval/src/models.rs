@@ -66,6 +66,33 @@ pub struct ModelManifest {
     /// Git commit of the trainer.
     #[serde(default)]
     pub commit: Option<String>,
+    /// The phases that trained it, in order (the trainer writes every one).
+    #[serde(default)]
+    pub phases: Option<Vec<PhaseRecord>>,
+}
+
+/// One training phase as a manifest records it: the part that identifies the phase (the
+/// sampling map and Ours' denoiser of one run share their last phase record exactly).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseRecord {
+    /// Phase name (`stage3-joint`, ...).
+    pub phase: String,
+    /// Iterations run.
+    #[serde(default)]
+    pub iterations: Option<u64>,
+    /// Wall time of the phase (distinguishes two runs of one profile).
+    #[serde(default)]
+    pub wall_seconds: Option<f64>,
+    /// The iteration validation selected.
+    #[serde(default)]
+    pub selected: Option<SelectedRecord>,
+}
+
+/// The selection of a phase.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SelectedRecord {
+    /// Selected iteration.
+    pub iteration: u64,
 }
 
 impl ModelManifest {
@@ -286,7 +313,74 @@ impl Models {
             denoisers.push(AnyDenoiser::load(&p, &dev)?);
             manifests.push((denoiser_file(m).to_string(), ModelManifest::read_beside(&p)?));
         }
-        Ok(Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None })
+        let models = Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None };
+        models.check_trained_together()?;
+        Ok(models)
+    }
+
+    /// Refuses networks that were not trained together, naming both manifests and what
+    /// differs: every manifest that records a dataset key must record the same one, and the
+    /// sampling map and Ours' denoiser (trained jointly in stage 3) must share their last
+    /// phase (name, iterations, wall time and selected iteration). Networks without
+    /// manifests cannot be checked and are accepted (with a warning when only some have one).
+    pub fn check_trained_together(&self) -> Result<()> {
+        let path = |name: &str| self.dir.join(format!("{name}.manifest.json"));
+        let present: Vec<(&String, &ModelManifest)> =
+            self.manifests.iter().filter_map(|(n, m)| m.as_ref().map(|m| (n, m))).collect();
+        if !present.is_empty() && present.len() < self.manifests.len() {
+            let missing: Vec<&str> =
+                self.manifests.iter().filter(|(_, m)| m.is_none()).map(|(n, _)| n.as_str()).collect();
+            tracing::warn!(
+                "{}: no manifest for {missing:?}; whether those networks were trained with the others cannot be checked",
+                self.dir.display()
+            );
+        }
+        let keyed: Vec<(&String, &String)> =
+            present.iter().filter_map(|(n, m)| m.dataset_key.as_ref().map(|k| (*n, k))).collect();
+        if let Some((n0, k0)) = keyed.first() {
+            if let Some((n, k)) = keyed.iter().find(|(_, k)| k != k0) {
+                return Err(EvalError::NotTrainedTogether {
+                    first: path(n0),
+                    second: path(n),
+                    message: format!("trained on dataset key {k0} and {k} respectively"),
+                });
+            }
+        }
+        let ours = denoiser_file(Method::Ours);
+        let find = |name: &str| self.manifests.iter().find(|(n, _)| n == name).and_then(|(_, m)| m.as_ref());
+        if let (Some(map), Some(den)) = (find(SAMPLING_MAP_FILE), find(ours)) {
+            let last = |m: &ModelManifest| m.phases.as_ref().and_then(|p| p.last().cloned());
+            let describe = |m: &ModelManifest| match last(m) {
+                Some(p) => format!(
+                    "profile {}, last phase {} ({} iterations, {:.1} s, selected iteration {})",
+                    m.profile.as_deref().unwrap_or("?"),
+                    p.phase,
+                    p.iterations.map_or("?".into(), |i| i.to_string()),
+                    p.wall_seconds.unwrap_or(f64::NAN),
+                    p.selected.map_or("none".into(), |s| s.iteration.to_string())
+                ),
+                None => "no phases recorded".into(),
+            };
+            let comparable = last(map).is_some() && last(den).is_some();
+            if comparable && (last(map) != last(den) || map.profile != den.profile) {
+                return Err(EvalError::NotTrainedTogether {
+                    first: path(SAMPLING_MAP_FILE),
+                    second: path(ours),
+                    message: format!(
+                        "the sampling map comes from {}, Ours' denoiser from {}; the two are trained jointly \
+                         (stage 3) and must be exported from the same run and selection",
+                        describe(map),
+                        describe(den)
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The dataset key the networks were trained on, if their manifests record one.
+    pub fn dataset_key(&self) -> Option<&str> {
+        self.manifests.iter().find_map(|(_, m)| m.as_ref()?.dataset_key.as_deref())
     }
 
     /// Every method denoised by `method`'s denoiser: the control that compares sampling
@@ -460,5 +554,52 @@ mod tests {
         std::fs::write(dir.join("denoiser-ours.manifest.json"), "{oops").unwrap();
         assert!(matches!(Models::load(&dir), Err(EvalError::Format { .. })));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn networks_not_trained_together_are_refused_naming_both_sides() {
+        let dir = tmpdir("pairing");
+        Models::write_untrained(&dir, 1).unwrap();
+        let manifest = |name: &str, key: &str, wall: f64, selected: u64| {
+            let text = format!(
+                r#"{{"network":"{name}","profile":"p","dataset_key":"{key}","phases":[{{"phase":"stage3-joint",
+                "iterations":100,"wall_seconds":{wall},"files":[],"selected":{{"iteration":{selected},
+                "validation_loss":0.1}}}}]}}"#
+            );
+            std::fs::write(dir.join(format!("{name}.manifest.json")), text).unwrap();
+        };
+        let all = ["sampling-map", "denoiser-ours", "denoiser-uniform", "denoiser-variance", "denoiser-sure"];
+        for n in all {
+            manifest(n, "k1", 10.0, 50);
+        }
+        let models = Models::load(&dir).unwrap();
+        assert_eq!(models.dataset_key(), Some("k1"));
+        // Ours' denoiser from another selection of the joint stage.
+        manifest("denoiser-ours", "k1", 10.0, 60);
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("sampling-map.manifest.json") && e.contains("denoiser-ours.manifest.json"), "{e}");
+        assert!(e.contains("selected iteration 50") && e.contains("selected iteration 60"), "{e}");
+        // ... or from another run (the phase's wall time differs).
+        manifest("denoiser-ours", "k1", 11.0, 50);
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("10.0 s") && e.contains("11.0 s"), "{e}");
+        // A baseline denoiser trained on another dataset.
+        manifest("denoiser-ours", "k1", 10.0, 50);
+        manifest("denoiser-sure", "k2", 10.0, 50);
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("denoiser-sure.manifest.json") && e.contains("k1") && e.contains("k2"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn every_committed_model_directory_is_consistent() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        for entry in std::fs::read_dir(&root).unwrap() {
+            let dir = entry.unwrap().path();
+            if dir.join("sampling-map.safetensors").is_file() {
+                let models = Models::load(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+                assert!(models.manifests.iter().all(|(_, m)| m.is_some()), "{}", dir.display());
+            }
+        }
     }
 }

@@ -415,10 +415,20 @@ impl Dataset {
         if renders.manifest.config_key != key {
             return Err(SimulatorError::Mismatch {
                 path: crate::store::manifest_path(&dir),
-                message: format!(
-                    "view was rendered for key {}, this configuration is {key}; run `cargo xtask dataset` again",
-                    renders.manifest.config_key
-                ),
+                message: if renders.manifest.renderer_version != dasr_render::RENDERER_VERSION {
+                    format!(
+                        "view was rendered by renderer {} (key {}), this is renderer {} (key {key}); run `cargo xtask \
+                         dataset` again",
+                        renders.manifest.renderer_version,
+                        renders.manifest.config_key,
+                        dasr_render::RENDERER_VERSION
+                    )
+                } else {
+                    format!(
+                        "view was rendered for key {}, this configuration is {key}; run `cargo xtask dataset` again",
+                        renders.manifest.config_key
+                    )
+                },
             });
         }
         Ok(renders)

@@ -79,6 +79,18 @@ fn a_build_resumes_skips_finished_views_and_replaces_damaged_ones() {
     assert!(train.iter().all(|r| r.manifest.width == 32 && r.levels.len() == 4));
     assert_eq!(dataset.load_split(Split::Test).unwrap().len(), 2);
 
+    // A view another renderer version wrote is refused, naming both versions.
+    let manifest = dataset.view_dir(&views[2]).join("manifest.json");
+    let original = std::fs::read_to_string(&manifest).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&original).unwrap();
+    m["renderer_version"] = "dasr-render 0.0.9/1".into();
+    m["config_key"] = "0123456789abcdef-0".into();
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    let e = dataset.load_view(&views[2]).unwrap_err().to_string();
+    assert!(e.contains("dasr-render 0.0.9/1") && e.contains(dasr_render::RENDERER_VERSION), "{e}");
+    assert!(e.contains("manifest.json"), "{e}");
+    std::fs::write(&manifest, original).unwrap();
+
     // A changed configuration lives in another directory: nothing is mixed.
     let mut other = DatasetProfile::tiny();
     other.max_depth += 1;

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Ours against Uniform (and OIDN) at 4 spp on scene files outside the dataset: the check that
+the learned sampling map helps on scenes it has never seen. For each scene it renders, with
+`xtask render` (cached: a file that exists is not rendered again, and every file is written
+atomically by xtask):
+
+- two independent references (`ref-a.exr`, `ref-b.exr`, `--ref-spp` each);
+- for each of `--seeds` noise draws: uniform 4 spp denoised by the Uniform method's denoiser
+  (`--denoise`), and deep adaptive sampling (`--adaptive`: 1 spp, the map, 3 adaptive spp on
+  average, Ours' denoiser);
+
+then scores dasr's rMSE ((x - y)^2 / (y^2 + 0.01), the paper's) against the mean of the two
+references, with OIDN 2.x (`pip install pyoidn openexr numpy`; colour, albedo and normal,
+hdr=True, as in tools/score_oidn.py) on the same uniform 4-spp renders. A reference whose own
+error (rMSE(ref-a, ref-b) / 4) is above a tenth of the smallest score it is used for is
+refused, naming the files.
+
+    cargo build --release -p xtask
+    python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
+
+Writes `DIR/outside.md` (per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
+mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside.csv`.
+"""
+
+import argparse
+import csv
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from score_scene import load, rmse  # noqa: E402
+
+
+def render(xtask, scene, out, spp, a, seed, *extra):
+    if os.path.isfile(out):
+        return
+    cmd = [xtask, "render", scene, "--spp", str(spp), "--width", str(a.size), "--height", str(a.size),
+           "--seed", str(seed), "--weights", a.weights, "--out", out, *extra]
+    if a.max_depth:
+        cmd += ["--max-depth", str(a.max_depth)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed:\n{r.stderr}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenes", nargs="+")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--xtask", default="target/release/xtask")
+    ap.add_argument("--weights", default="models/default")
+    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--max-depth", type=int, default=0, help="0: each scene file's own")
+    ap.add_argument("--ref-spp", type=int, default=8192)
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--spp", type=int, default=4)
+    ap.add_argument("--quality", default="high")
+    a = ap.parse_args()
+    import pyoidn
+
+    rows = []
+    for scene in a.scenes:
+        name = os.path.splitext(os.path.basename(scene))[0]
+        d = os.path.join(a.out, name)
+        os.makedirs(d, exist_ok=True)
+        ra_path, rb_path = os.path.join(d, "ref-a.exr"), os.path.join(d, "ref-b.exr")
+        render(a.xtask, scene, ra_path, a.ref_spp, a, 1001)
+        render(a.xtask, scene, rb_path, a.ref_spp, a, 1002)
+        ra, rb = load(ra_path), load(rb_path)
+        ref = 0.5 * (ra + rb)
+        ref_error = rmse(ra, rb) / 4
+        scores = {"Uniform": [], "Ours": [], "OIDN": []}
+        for s in range(a.seeds):
+            seed = 7 + s
+            uni = os.path.join(d, f"uniform{a.spp}-seed{seed}.exr")
+            ours = os.path.join(d, f"ours{a.spp}-seed{seed}.exr")
+            render(a.xtask, scene, uni, a.spp, a, seed, "--denoise")
+            render(a.xtask, scene, ours, a.spp, a, seed, "--adaptive")
+            c = load(uni)
+            alb = load(uni, ("albedo.R", "albedo.G", "albedo.B"))
+            nrm = load(uni, ("normal.X", "normal.Y", "normal.Z"))
+            scores["OIDN"].append(rmse(pyoidn.denoise(c, albedo=alb, normal=nrm, hdr=True, quality=a.quality), ref))
+            scores["Uniform"].append(rmse(load(uni.replace(".exr", ".denoised.exr")), ref))
+            scores["Ours"].append(rmse(load(ours), ref))
+        smallest = min(min(v) for v in scores.values())
+        if ref_error > 0.1 * smallest:
+            sys.exit(f"{ra_path}, {rb_path}: reference error {ref_error:.3e} is above a tenth of {smallest:.3e}; "
+                     "raise --ref-spp (delete the two files first)")
+        m = {k: float(np.mean(v)) for k, v in scores.items()}
+        rows.append({"scene": name, "ref_error": ref_error, **m, "per_draw": scores})
+        print(f"{name}: Uniform {m['Uniform'] * 1e3:.2f}  Ours {m['Ours'] * 1e3:.2f}  OIDN {m['OIDN'] * 1e3:.2f}  "
+              f"Ours/Uniform {m['Ours'] / m['Uniform']:.3f}", flush=True)
+
+    with open(os.path.join(a.out, "outside.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scene", "draw", "uniform", "ours", "oidn", "reference_error"])
+        for r in rows:
+            for i in range(a.seeds):
+                w.writerow([r["scene"], i, r["per_draw"]["Uniform"][i], r["per_draw"]["Ours"][i], r["per_draw"]["OIDN"][i],
+                            r["ref_error"]])
+    lines = [
+        f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
+        f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`).\n",
+        "| scene | Uniform | Ours | OIDN (uniform) | Ours / Uniform | Ours / OIDN | reference error |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['scene']} | {r['Uniform'] * 1e3:.2f} | {r['Ours'] * 1e3:.2f} | {r['OIDN'] * 1e3:.2f} | "
+                     f"{r['Ours'] / r['Uniform']:.3f} | {r['Ours'] / r['OIDN']:.3f} | {r['ref_error'] * 1e3:.3f} |")
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("Uniform", "Ours", "OIDN")}
+    geo = math.exp(float(np.mean([math.log(r["Ours"] / r["Uniform"]) for r in rows])))
+    wins = sum(r["Ours"] < r["Uniform"] for r in rows)
+    lines.append(f"| **mean** | {mean['Uniform'] * 1e3:.2f} | {mean['Ours'] * 1e3:.2f} | {mean['OIDN'] * 1e3:.2f} | "
+                 f"{mean['Ours'] / mean['Uniform']:.3f} | {mean['Ours'] / mean['OIDN']:.3f} | |")
+    lines.append(f"\nGeometric mean of the per-scene Ours / Uniform: {geo:.3f}; Ours better on {wins} of {len(rows)} scenes.")
+    text = "\n".join(lines) + "\n"
+    tmp = os.path.join(a.out, "outside.md.tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, os.path.join(a.out, "outside.md"))
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
