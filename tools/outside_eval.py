@@ -6,7 +6,8 @@ atomically by xtask):
 
 - two independent references (`ref-a.exr`, `ref-b.exr`, `--ref-spp` each);
 - for each of `--seeds` noise draws: uniform 4 spp denoised by the Uniform method's denoiser
-  (`--denoise`), and deep adaptive sampling (`--adaptive`: 1 spp, the map, 3 adaptive spp on
+  (`--denoise`) and by Ours' denoiser (`--denoise --denoiser ours`: the control that holds the
+  denoiser fixed), and deep adaptive sampling (`--adaptive`: 1 spp, the map, 3 adaptive spp on
   average, Ours' denoiser);
 
 then scores dasr's rMSE ((x - y)^2 / (y^2 + 0.01), the paper's) against the mean of the two
@@ -73,19 +74,23 @@ def main():
         ra, rb = load(ra_path), load(rb_path)
         ref = 0.5 * (ra + rb)
         ref_error = rmse(ra, rb) / 4
-        scores = {"Uniform": [], "Ours": [], "OIDN": []}
+        scores = {"Uniform": [], "Ours": [], "OIDN": [], "OursDenUniform": []}
         for s in range(a.seeds):
             seed = 7 + s
             uni = os.path.join(d, f"uniform{a.spp}-seed{seed}.exr")
             ours = os.path.join(d, f"ours{a.spp}-seed{seed}.exr")
             render(a.xtask, scene, uni, a.spp, a, seed, "--denoise")
             render(a.xtask, scene, ours, a.spp, a, seed, "--adaptive")
+            # The same uniform render (same seed) denoised by Ours' denoiser: the map's own effect.
+            uni_od = os.path.join(d, f"uniform{a.spp}-oursdenoiser-seed{seed}.exr")
+            render(a.xtask, scene, uni_od, a.spp, a, seed, "--denoise", "--denoiser", "ours")
             c = load(uni)
             alb = load(uni, ("albedo.R", "albedo.G", "albedo.B"))
             nrm = load(uni, ("normal.X", "normal.Y", "normal.Z"))
             scores["OIDN"].append(rmse(pyoidn.denoise(c, albedo=alb, normal=nrm, hdr=True, quality=a.quality), ref))
             scores["Uniform"].append(rmse(load(uni.replace(".exr", ".denoised.exr")), ref))
             scores["Ours"].append(rmse(load(ours), ref))
+            scores["OursDenUniform"].append(rmse(load(uni_od.replace(".exr", ".denoised.exr")), ref))
         smallest = min(min(v) for v in scores.values())
         if ref_error > 0.1 * smallest:
             sys.exit(f"{ra_path}, {rb_path}: reference error {ref_error:.3e} is above a tenth of {smallest:.3e}; "
@@ -97,26 +102,31 @@ def main():
 
     with open(os.path.join(a.out, "outside.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["scene", "draw", "uniform", "ours", "oidn", "reference_error"])
+        w.writerow(["scene", "draw", "uniform", "ours", "oidn", "uniform_ours_denoiser", "reference_error"])
         for r in rows:
             for i in range(a.seeds):
-                w.writerow([r["scene"], i, r["per_draw"]["Uniform"][i], r["per_draw"]["Ours"][i], r["per_draw"]["OIDN"][i],
-                            r["ref_error"]])
+                p = r["per_draw"]
+                w.writerow([r["scene"], i, p["Uniform"][i], p["Ours"][i], p["OIDN"][i], p["OursDenUniform"][i], r["ref_error"]])
     lines = [
         f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
         f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`).\n",
-        "| scene | Uniform | Ours | OIDN (uniform) | Ours / Uniform | Ours / OIDN | reference error |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| scene | Uniform | Ours | OIDN (uniform) | uniform, Ours' denoiser | Ours / Uniform | map alone | Ours / OIDN | "
+        "reference error |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['Uniform'] * 1e3:.2f} | {r['Ours'] * 1e3:.2f} | {r['OIDN'] * 1e3:.2f} | "
-                     f"{r['Ours'] / r['Uniform']:.3f} | {r['Ours'] / r['OIDN']:.3f} | {r['ref_error'] * 1e3:.3f} |")
-    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("Uniform", "Ours", "OIDN")}
+                     f"{r['OursDenUniform'] * 1e3:.2f} | {r['Ours'] / r['Uniform']:.3f} | {r['Ours'] / r['OursDenUniform']:.3f} | "
+                     f"{r['Ours'] / r['OIDN']:.3f} | {r['ref_error'] * 1e3:.3f} |")
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("Uniform", "Ours", "OIDN", "OursDenUniform")}
     geo = math.exp(float(np.mean([math.log(r["Ours"] / r["Uniform"]) for r in rows])))
     wins = sum(r["Ours"] < r["Uniform"] for r in rows)
     lines.append(f"| **mean** | {mean['Uniform'] * 1e3:.2f} | {mean['Ours'] * 1e3:.2f} | {mean['OIDN'] * 1e3:.2f} | "
-                 f"{mean['Ours'] / mean['Uniform']:.3f} | {mean['Ours'] / mean['OIDN']:.3f} | |")
-    lines.append(f"\nGeometric mean of the per-scene Ours / Uniform: {geo:.3f}; Ours better on {wins} of {len(rows)} scenes.")
+                 f"{mean['OursDenUniform'] * 1e3:.2f} | {mean['Ours'] / mean['Uniform']:.3f} | "
+                 f"{mean['Ours'] / mean['OursDenUniform']:.3f} | {mean['Ours'] / mean['OIDN']:.3f} | |")
+    lines.append(f"\nGeometric mean of the per-scene Ours / Uniform: {geo:.3f}; Ours better on {wins} of {len(rows)} scenes. "
+                 "\"Map alone\" is Ours against the same uniform renders denoised by Ours' denoiser: what the sampling map "
+                 "gains with the denoiser held fixed.")
     text = "\n".join(lines) + "\n"
     tmp = os.path.join(a.out, "outside.md.tmp")
     with open(tmp, "w") as f:

@@ -46,6 +46,11 @@ pub struct RenderArgs {
     /// trained on uniform inputs), written beside `--out` as `.denoised.exr` and `.png`.
     #[arg(long, conflicts_with = "adaptive")]
     pub denoise: bool,
+    /// With --denoise: whose trained denoiser to use (`uniform`, `ours`, `variance` or `sure`);
+    /// `ours` on a uniform render separates what Ours' sampling map gains from what its
+    /// denoiser does.
+    #[arg(long, requires = "denoise", default_value = "uniform", value_parser = crate::reproduce_cmd::parse_method)]
+    pub denoiser: dasr_eval::Method,
     /// With --adaptive or --denoise: the trained networks' directory.
     #[arg(long, default_value = "models/default")]
     pub weights: PathBuf,
@@ -96,12 +101,18 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             .with_context(|| format!("loading the networks of {}", args.weights.display()))?;
         let t = Instant::now();
         let input = dasr_simulator::PlanarImage::from_buffers(&buffers);
-        let denoised = models.denoiser(dasr_eval::Method::Uniform).denoise_uniform(&input, spp)?;
+        let denoised = models.denoiser(args.denoiser).denoise_uniform(&input, spp)?;
         let exr = crate::adaptive_cmd::beside(&args.out, ".denoised", "exr");
         write_exr_channels(&exr, w, h, denoised.exr_channels())?;
         let dpng = crate::adaptive_cmd::beside(&args.out, ".denoised", "png");
         write_png(&dpng, w, h, &denoised.to_pixels(), ToneMap::Filmic { exposure: args.exposure })?;
-        println!("denoised in {:.2}s with {}: {}", t.elapsed().as_secs_f64(), args.weights.display(), exr.display());
+        println!(
+            "denoised in {:.2}s with {}'s {} denoiser: {}",
+            t.elapsed().as_secs_f64(),
+            args.weights.display(),
+            args.denoiser.name(),
+            exr.display()
+        );
     }
     println!(
         "{}: {w}x{h} at {spp} spp in {secs:.2}s ({:.2} M samples/s); {} invalid samples dropped\n  {}\n  {}",

@@ -58,7 +58,7 @@ pub struct EvalArgs {
     pub one_denoiser: Option<Method>,
 }
 
-fn parse_method(s: &str) -> Result<Method, String> {
+pub(crate) fn parse_method(s: &str) -> Result<Method, String> {
     Method::ALL.iter().copied().find(|m| m.name() == s).ok_or_else(|| {
         format!("unknown method '{s}' (known: {})", Method::ALL.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "))
     })

@@ -227,6 +227,16 @@ fn render_denoise_writes_the_uniform_denoisers_output_beside_the_render() {
         assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{c}");
     }
     assert!(root.join("cb.denoised.png").is_file() && out.is_file());
+    // --denoiser ours: the same render through Ours' denoiser (another network, another image).
+    let o = args(&["--denoise", "--denoiser", "ours"]);
+    assert!(o.status.success() && text(&o).contains("ours denoiser"), "{}", text(&o));
+    let ours = dasr_render::output::read_exr(&root.join("cb.denoised.exr")).unwrap();
+    let p = root.join("cb.denoised.exr");
+    assert_ne!(ours.channel("R", &p).unwrap(), d.channel("R", &p).unwrap());
+    let o = args(&["--denoiser", "ours"]);
+    assert!(!o.status.success() && text(&o).contains("--denoise"), "{}", text(&o));
+    let o = args(&["--denoise", "--denoiser", "oracle"]);
+    assert!(!o.status.success() && text(&o).contains("unknown method 'oracle'"), "{}", text(&o));
     // --denoise and --adaptive are two different pipelines
     let o = args(&["--denoise", "--adaptive"]);
     assert!(!o.status.success());
