@@ -19,8 +19,9 @@ refused, naming the files.
     cargo build --release -p xtask
     python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
 
-Writes `DIR/outside.md` (per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
-mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside.csv`.
+Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
+mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside-<weights>.csv`;
+the renders that depend on the networks are kept in `DIR/<scene>/<weights>/`.
 """
 
 import argparse
@@ -63,6 +64,7 @@ def main():
     a = ap.parse_args()
     import pyoidn
 
+    tag = os.path.basename(os.path.normpath(a.weights))
     rows = []
     for scene in a.scenes:
         name = os.path.splitext(os.path.basename(scene))[0]
@@ -75,14 +77,16 @@ def main():
         ref = 0.5 * (ra + rb)
         ref_error = rmse(ra, rb) / 4
         scores = {"Uniform": [], "Ours": [], "OIDN": [], "OursDenUniform": []}
+        wd = os.path.join(d, tag)  # what depends on the networks
+        os.makedirs(wd, exist_ok=True)
         for s in range(a.seeds):
             seed = 7 + s
-            uni = os.path.join(d, f"uniform{a.spp}-seed{seed}.exr")
-            ours = os.path.join(d, f"ours{a.spp}-seed{seed}.exr")
+            uni = os.path.join(wd, f"uniform{a.spp}-seed{seed}.exr")
+            ours = os.path.join(wd, f"ours{a.spp}-seed{seed}.exr")
             render(a.xtask, scene, uni, a.spp, a, seed, "--denoise")
             render(a.xtask, scene, ours, a.spp, a, seed, "--adaptive")
             # The same uniform render (same seed) denoised by Ours' denoiser: the map's own effect.
-            uni_od = os.path.join(d, f"uniform{a.spp}-oursdenoiser-seed{seed}.exr")
+            uni_od = os.path.join(wd, f"uniform{a.spp}-oursdenoiser-seed{seed}.exr")
             render(a.xtask, scene, uni_od, a.spp, a, seed, "--denoise", "--denoiser", "ours")
             c = load(uni)
             alb = load(uni, ("albedo.R", "albedo.G", "albedo.B"))
@@ -100,13 +104,15 @@ def main():
         print(f"{name}: Uniform {m['Uniform'] * 1e3:.2f}  Ours {m['Ours'] * 1e3:.2f}  OIDN {m['OIDN'] * 1e3:.2f}  "
               f"Ours/Uniform {m['Ours'] / m['Uniform']:.3f}", flush=True)
 
-    with open(os.path.join(a.out, "outside.csv"), "w", newline="") as f:
+    tmp = os.path.join(a.out, f"outside-{tag}.csv.tmp")
+    with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["scene", "draw", "uniform", "ours", "oidn", "uniform_ours_denoiser", "reference_error"])
         for r in rows:
             for i in range(a.seeds):
                 p = r["per_draw"]
                 w.writerow([r["scene"], i, p["Uniform"][i], p["Ours"][i], p["OIDN"][i], p["OursDenUniform"][i], r["ref_error"]])
+    os.replace(tmp, os.path.join(a.out, f"outside-{tag}.csv"))
     lines = [
         f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
         f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`).\n",
@@ -128,10 +134,10 @@ def main():
                  "\"Map alone\" is Ours against the same uniform renders denoised by Ours' denoiser: what the sampling map "
                  "gains with the denoiser held fixed.")
     text = "\n".join(lines) + "\n"
-    tmp = os.path.join(a.out, "outside.md.tmp")
+    tmp = os.path.join(a.out, f"outside-{tag}.md.tmp")
     with open(tmp, "w") as f:
         f.write(text)
-    os.replace(tmp, os.path.join(a.out, "outside.md"))
+    os.replace(tmp, os.path.join(a.out, f"outside-{tag}.md"))
     print(text)
 
 

@@ -9,6 +9,7 @@ mod bench_cmd;
 mod dataset_cmd;
 mod ground_truth_cmd;
 mod headroom_cmd;
+mod oracle_cmd;
 mod render_cmd;
 mod reproduce_cmd;
 mod scene_arg;
@@ -53,6 +54,10 @@ enum Command {
     /// Wall time (rendering + network or filter) against rMSE at 4, 8 and 16 spp per method on
     /// the showcase scenes, and the per-spp cost at which adaptive sampling breaks even.
     Bench(bench_cmd::BenchArgs),
+    /// Diagnostic: the rMSE of sampling maps built from Ours' denoiser's own error (read from
+    /// the reference) against uniform and the learned map, on the test views: the ceiling.
+    #[command(name = "oracle-map")]
+    OracleMap(oracle_cmd::OracleArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -71,5 +76,6 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(args) => bench_cmd::run(args),
         Command::GroundTruth(args) => ground_truth_cmd::run(args),
         Command::Headroom(args) => headroom_cmd::run(args),
+        Command::OracleMap(args) => oracle_cmd::run(args),
     }
 }

@@ -1,6 +1,13 @@
 //! Input preprocessing (Sec. 5): log(1 + x) for colour and depth, per-channel standardisation
 //! (training-set mean and standard deviation) for albedo, normal and visibility.
 //!
+//! Depth is encoded as [`InputNormalisation::depth`] says: the paper's `log(1 + d)`
+//! ([`DepthEncoding::Log1p`], which depends on the scene's units: a hall modelled in
+//! centimetres reads 100 times deeper than the same hall in metres), or
+//! [`DepthEncoding::RelativeLog1p`], `log(1 + d / d_med)` with `d_med` the median of the
+//! image's positive depths (1 when it has none): the same for a scene at any scale. Misses
+//! (depth 0) stay 0 under both.
+//!
 //! Input channel order of both networks: colour RGB (0..3), albedo RGB (3..6), shading
 //! normal (6..9), depth (9), direct-illumination visibility (10).
 
@@ -18,6 +25,22 @@ pub const LOG_CHANNELS: [usize; 4] = [0, 1, 2, 9];
 /// Channels standardised with training-set statistics, in the order of [`InputNormalisation::mean`].
 pub const STANDARDISED_CHANNELS: [usize; 7] = [3, 4, 5, 6, 7, 8, 10];
 
+/// Depth channel index.
+pub const DEPTH_CHANNEL: usize = 9;
+
+/// How the depth channel is encoded (stored with the weights; files written before the
+/// choice existed are [`DepthEncoding::Log1p`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthEncoding {
+    /// `log(1 + d)`, the paper's: depends on the scene's units.
+    #[default]
+    Log1p,
+    /// `log(1 + d / d_med)`, `d_med` the median positive depth of each input image: invariant
+    /// to the scene's scale.
+    RelativeLog1p,
+}
+
 /// Per-channel statistics of the standardised channels, stored with the weights.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InputNormalisation {
@@ -25,13 +48,28 @@ pub struct InputNormalisation {
     pub mean: [f32; 7],
     /// Standard deviation of each channel (> 0).
     pub std: [f32; 7],
+    /// The depth channel's encoding.
+    #[serde(default)]
+    pub depth: DepthEncoding,
 }
 
 impl Default for InputNormalisation {
     /// The identity standardisation (mean 0, std 1), for untrained networks.
     fn default() -> Self {
-        Self { mean: [0.0; 7], std: [1.0; 7] }
+        Self { mean: [0.0; 7], std: [1.0; 7], depth: DepthEncoding::Log1p }
     }
+}
+
+/// The median of the positive values of `depth` (1 when there are none): the scale
+/// [`DepthEncoding::RelativeLog1p`] divides by.
+pub fn median_positive_depth(depth: &[f32]) -> f32 {
+    let mut v: Vec<f32> = depth.iter().copied().filter(|d| *d > 0.0 && d.is_finite()).collect();
+    if v.is_empty() {
+        return 1.0;
+    }
+    let k = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    *m
 }
 
 /// Accumulates training-set statistics, image by image (f64 sums).
@@ -109,12 +147,25 @@ impl InputNormalisation {
         let (data, _, grad, tape) = x.into_parts();
         let mut out = vec![0.0; data.len()];
         let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
+        // Per plane, the scale a log channel is divided by before log(1 + x): 1, except
+        // depth under the relative encoding (a constant of the image: no gradient through it).
+        let scales: Vec<f32> = (0..n * c)
+            .map(|p| match self.depth {
+                DepthEncoding::RelativeLog1p if p % CHANNELS == DEPTH_CHANNEL && hw > 0 => {
+                    median_positive_depth(&data[p * hw..][..hw])
+                }
+                _ => 1.0,
+            })
+            .collect();
         if hw > 0 {
             out.par_chunks_mut(hw).enumerate().for_each(|(p, o)| {
                 let s = &data[p * hw..][..hw];
                 match stats[p % CHANNELS] {
                     Some((m, sd)) => o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v - m) / sd),
-                    None => o.iter_mut().zip(s).for_each(|(o, &v)| *o = v.max(0.0).ln_1p()),
+                    None => {
+                        let k = scales[p];
+                        o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v.max(0.0) / k).ln_1p())
+                    }
                 }
             });
         }
@@ -127,11 +178,14 @@ impl InputNormalisation {
                         let g = &dy[p * hw..][..hw];
                         match stats[p % CHANNELS] {
                             Some((_, sd)) => dp.iter_mut().zip(g).for_each(|(d, &g)| *d += g / sd),
-                            None => dp.iter_mut().zip(g.iter().zip(s)).for_each(|(d, (&g, &v))| {
-                                if v > 0.0 {
-                                    *d += g / (1.0 + v);
-                                }
-                            }),
+                            None => {
+                                let k = scales[p];
+                                dp.iter_mut().zip(g.iter().zip(s)).for_each(|(d, (&g, &v))| {
+                                    if v > 0.0 {
+                                        *d += g / (k + v);
+                                    }
+                                })
+                            }
                         }
                     })
                 })
@@ -168,8 +222,11 @@ mod tests {
 
     #[test]
     fn gradient_matches_finite_differences() {
-        let norm =
-            InputNormalisation { mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5], std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25] };
+        let norm = InputNormalisation {
+            mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5],
+            std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25],
+            depth: DepthEncoding::Log1p,
+        };
         let shape = [1, CHANNELS, 2, 3];
         let x: Vec<f32> = values(66, 8).iter().map(|v| v * 2.0 + 0.5).collect();
         let r = |i: usize| (i % 5) as f32 - 2.0;
@@ -185,5 +242,60 @@ mod tests {
                 .collect()
         };
         assert_close(&dx, &fd_grad(&x, &r64, reference), 1e-4, "dx");
+    }
+
+    #[test]
+    fn relative_depth_is_the_same_for_a_scene_at_any_scale_and_its_gradient_checks() {
+        let (h, w) = (3, 4);
+        let hw = h * w;
+        let norm = InputNormalisation { depth: DepthEncoding::RelativeLog1p, ..InputNormalisation::default() };
+        let mut x: Vec<f32> = values(2 * CHANNELS * hw, 5).iter().map(|v| v.abs() * 4.0 + 0.1).collect();
+        // Image 1 has misses (depth 0) in its depth plane.
+        for v in &mut x[(CHANNELS + DEPTH_CHANNEL) * hw..][..3] {
+            *v = 0.0;
+        }
+        let run = |x: Vec<f32>| norm.apply(FeatureMap::from_vec(x, [2, CHANNELS, h, w], NoneTape).unwrap()).unwrap();
+        let base = run(x.clone());
+        let mut scaled = x.clone();
+        for i in 0..2 {
+            for v in &mut scaled[(i * CHANNELS + DEPTH_CHANNEL) * hw..][..hw] {
+                *v *= 100.0;
+            }
+        }
+        let y = run(scaled);
+        for (a, b) in base.data().iter().zip(y.data()) {
+            assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "{a} {b}");
+        }
+        // The median depth maps to log 2; misses stay 0; log1p gives something else.
+        let d0 = &x[DEPTH_CHANNEL * hw..][..hw];
+        let med = median_positive_depth(d0);
+        let i = d0.iter().position(|&v| v == med).unwrap();
+        assert!((base.data()[DEPTH_CHANNEL * hw + i] - std::f32::consts::LN_2).abs() < 1e-6);
+        assert!(base.data()[(CHANNELS + DEPTH_CHANNEL) * hw..][..3].iter().all(|&v| v == 0.0));
+        let old = InputNormalisation::default()
+            .apply(FeatureMap::from_vec(x.clone(), [2, CHANNELS, h, w], NoneTape).unwrap());
+        assert_ne!(old.unwrap().data()[DEPTH_CHANNEL * hw + i], base.data()[DEPTH_CHANNEL * hw + i]);
+        assert_eq!(median_positive_depth(&[0.0, 0.0]), 1.0);
+        assert_eq!(median_positive_depth(&[3.0, 0.0, 1.0, 2.0]), 2.0);
+        // The gradient treats the image's median as a constant (1 / (d_med + d)).
+        let shape = [1, CHANNELS, h, w];
+        let one = x[..CHANNELS * hw].to_vec();
+        let r = |i: usize| (i % 5) as f32 - 2.0;
+        let (_, _, dx) = grad_through(one.clone(), shape, r, |f| norm.apply(f).unwrap());
+        let med1 = median_positive_depth(&one[DEPTH_CHANNEL * hw..][..hw]) as f64;
+        for p in 0..hw {
+            let i = DEPTH_CHANNEL * hw + p;
+            let want = r(i) as f64 / (med1 + one[i] as f64);
+            assert!((dx[i] as f64 - want).abs() < 1e-5, "{} {want}", dx[i]);
+        }
+    }
+
+    #[test]
+    fn normalisation_written_before_the_depth_choice_reads_as_log1p() {
+        let old = r#"{"mean":[0,0,0,0,0,0,0],"std":[1,1,1,1,1,1,1]}"#;
+        let n: InputNormalisation = serde_json::from_str(old).unwrap();
+        assert_eq!(n.depth, DepthEncoding::Log1p);
+        let new = serde_json::to_string(&InputNormalisation { depth: DepthEncoding::RelativeLog1p, ..n }).unwrap();
+        assert!(new.contains("relative-log1p"), "{new}");
     }
 }

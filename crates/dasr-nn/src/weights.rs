@@ -398,7 +398,7 @@ mod tests {
     #[test]
     fn round_trip_and_errors() {
         let dev = Cpu::default();
-        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7] };
+        let norm = InputNormalisation { mean: [0.5; 7], std: [0.25; 7], ..Default::default() };
         let net = Denoiser::<CpuDenoiser>::new(&dev, 5, norm.clone()).unwrap();
         let d = tmpdir("weights");
         let path = d.join("denoiser.safetensors");
@@ -447,7 +447,12 @@ mod tests {
     /// A fresh denoiser saved in a new directory `tag`: (device, directory, file, network).
     fn saved_denoiser(tag: &str) -> (Cpu, std::path::PathBuf, std::path::PathBuf, Denoiser<CpuDenoiser>) {
         let dev = Cpu::default();
-        let net = Denoiser::<CpuDenoiser>::new(&dev, 9, InputNormalisation { mean: [0.5; 7], std: [0.25; 7] }).unwrap();
+        let net = Denoiser::<CpuDenoiser>::new(
+            &dev,
+            9,
+            InputNormalisation { mean: [0.5; 7], std: [0.25; 7], ..Default::default() },
+        )
+        .unwrap();
         let d = tmpdir(tag);
         let path = d.join("denoiser.safetensors");
         net.save(&path, &serde_json::json!({"lr": 1e-4})).unwrap();

@@ -14,7 +14,12 @@ fn reference_safetensors_reads_our_weights() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("denoiser.safetensors");
     let dev = Cpu::default();
-    let net = Denoiser::<PaperDenoiser>::new(&dev, 1, InputNormalisation { mean: [0.0; 7], std: [1.0; 7] }).unwrap();
+    let net = Denoiser::<PaperDenoiser>::new(
+        &dev,
+        1,
+        InputNormalisation { mean: [0.0; 7], std: [1.0; 7], ..Default::default() },
+    )
+    .unwrap();
     net.save(&path, &serde_json::json!({ "profile": "test" })).unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/check_safetensors.py");
     let out = match Command::new("python3").arg(script).arg(&path).output() {

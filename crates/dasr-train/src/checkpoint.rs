@@ -226,7 +226,7 @@ mod tests {
         RunState {
             profile: TrainProfile::tiny(),
             dataset_key: "key".into(),
-            normalisation: dasr_nn::InputNormalisation { mean: [0.5; 7], std: [0.25; 7] },
+            normalisation: dasr_nn::InputNormalisation { mean: [0.5; 7], std: [0.25; 7], ..Default::default() },
             finished: Vec::new(),
             phase: Some("stage1-denoiser".into()),
             iteration: 2,

@@ -159,6 +159,13 @@ pub struct TrainProfile {
     /// Validation still reports the paper's loss, so runs compare.
     #[serde(default)]
     pub relative_mse_weight: f64,
+    /// How every network encodes the depth buffer (`dasr_nn::DepthEncoding`): the paper's
+    /// `log(1 + d)` depends on the scene's units (the outside scene `big_hall`, modelled in
+    /// centimetres, scored 6.25e-3 with Uniform against 3.86e-3 for the same hall in metres,
+    /// and the learned map lost to uniform on it), `relative-log1p` divides by each image's
+    /// median depth first. Runs written before the choice existed are `log1p`.
+    #[serde(default)]
+    pub depth_encoding: dasr_nn::DepthEncoding,
 }
 
 /// The score a phase keeps its best networks by (both are measured at every validation).
@@ -265,6 +272,7 @@ impl TrainProfile {
             selection_resolvable: false,
             baseline_random_maps: 0.0,
             relative_mse_weight: 0.0,
+            depth_encoding: dasr_nn::DepthEncoding::Log1p,
         }
     }
 
@@ -328,6 +336,19 @@ impl TrainProfile {
         }
     }
 
+    /// `spp-rmse` with scale-invariant depth (`DepthEncoding::RelativeLog1p`): stage 1
+    /// fine-tunes the spp-rmse run's stage-1 denoiser 4 000 iterations at 1e-4 (only the depth
+    /// channel's encoding changes), then stages 2-3 and the baselines as spp-rmse.
+    pub fn spp_rmse_depth() -> Self {
+        TrainProfile {
+            name: "spp-rmse-depth".into(),
+            depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
+            stage1_iterations: 4_000,
+            warm_start: Some("runs/spp-rmse/stage1-denoiser.safetensors".into()),
+            ..Self::spp_rmse()
+        }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -382,6 +403,7 @@ impl TrainProfile {
             "cascade" => Some(Self::cascade()),
             "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
             "spp-rmse" => Some(Self::spp_rmse()),
+            "spp-rmse-depth" => Some(Self::spp_rmse_depth()),
             _ => None,
         }
     }
@@ -484,6 +506,7 @@ mod tests {
             TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
+            TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },
             TrainProfile { architecture: ArchitectureChoice::Cpu, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
             TrainProfile::paper(),
@@ -512,12 +535,14 @@ mod tests {
         // a checkpoint written before a field existed reads it as its default
         let mut old = serde_json::to_value(TrainProfile::default_profile()).unwrap();
         old.as_object_mut().unwrap().remove("relative_mse_weight");
-        assert_eq!(serde_json::from_value::<TrainProfile>(old).unwrap().relative_mse_weight, 0.0);
+        assert_eq!(serde_json::from_value::<TrainProfile>(old.clone()).unwrap().relative_mse_weight, 0.0);
+        old.as_object_mut().unwrap().remove("depth_encoding");
+        assert_eq!(serde_json::from_value::<TrainProfile>(old).unwrap().depth_encoding, dasr_nn::DepthEncoding::Log1p);
     }
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse"] {
+        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse", "spp-rmse-depth"] {
             let p = TrainProfile::by_name(name).expect("a named profile");
             assert_eq!(p.name, name);
             p.validate().expect("a named profile is valid");

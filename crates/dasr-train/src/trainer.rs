@@ -297,11 +297,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             );
             (state, nets)
         } else {
-            let normalisation = match &profile.warm_start {
+            let mut normalisation = match &profile.warm_start {
                 // the warm-started weights expect the inputs standardised as they were trained
                 Some(f) => warm_start_weights::<DA>(Path::new(f), &Cpu::default())?.1.normalisation,
                 None => normalisation_of(train)?,
             };
+            // the depth encoding is the profile's (a warm start may change it: stage 1 adapts)
+            normalisation.depth = profile.depth_encoding;
             tracing::info!("new run in {}; input normalisation {normalisation:?}", opts.run_dir.display());
             let state = RunState {
                 profile: profile.clone(),
