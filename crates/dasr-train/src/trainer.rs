@@ -40,7 +40,7 @@ use crate::data::{
     Alternatives, Batch, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
-use crate::profile::{ArchitectureChoice, SelectionMetric, TrainProfile};
+use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, TrainProfile};
 use crate::selection::resolvable_gain;
 
 /// The phases, in order.
@@ -808,6 +808,9 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     /// One update of the sampling network: loss through the denoiser, the renderer
     /// gradient (the simulator renders the map) and Eq. 1.
     fn sampler_step(&mut self, rng: &mut TrainRng) -> Result<Option<f64>> {
+        if let MapObjective::DenoiserError { power, uniform, blur } = self.profile.map_objective {
+            return self.sampler_error_step(rng, power as f32, uniform as f32, blur);
+        }
         let batch = self.draw(rng)?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let ks = self.net("sampling-map");
@@ -859,6 +862,39 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         // the recorded loss is the denoiser's; the penalty only shapes the update
         let value = loss.array() as f64;
         let g = (loss + penalty).backward().get(&s.unet.params).as_vec();
+        Ok(self.apply(ks, value, &g))
+    }
+
+    /// One update of the sampling network under [`MapObjective::DenoiserError`]: the live
+    /// denoiser's per-pixel error on the patch's uniform render (1 + `average_additional`
+    /// spp, the simulator's alternatives) against the reference becomes target logits
+    /// ([`crate::error_target::target_logits`]); the network's logits of the 1-spp input
+    /// regress onto them (mean squared error, the recorded loss).
+    fn sampler_error_step(&mut self, rng: &mut TrainRng, power: f32, uniform: f32, blur: usize) -> Result<Option<f64>> {
+        let batch = self.draw(rng)?;
+        let (n, h, w) = (batch.len(), batch.height, batch.width);
+        let ks = self.net("sampling-map");
+        let s = self.sampler_from(self.nets[ks].params.clone())?;
+        let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
+        // a constant map is the same in the view's layout and the patch's
+        let extra = self.profile.average_additional.round() as u32;
+        let add: Vec<Vec<u32>> = (0..n).map(|_| vec![extra; h * w]).collect();
+        let input = compose_denoiser_input(self.train, &batch, &add, Self::SPP, Alternatives::PerLevel)?;
+        let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?.as_vec();
+        let (m, hw) = (3 * h * w, h * w);
+        let mut target = Vec::with_capacity(n * hw);
+        for i in 0..n {
+            let linear: Vec<f32> = y[i * m..(i + 1) * m].iter().map(|v| v.exp_m1()).collect();
+            let e = crate::error_target::per_pixel_error(&linear, &batch.reference[i * m..(i + 1) * m], hw);
+            target.extend(crate::error_target::target_logits(&e, w, h, power, uniform, blur));
+        }
+        let target = self.tensor(target, n, 1, h, w)?;
+        let x = self.tensor(batch.initial.clone(), n, CHANNELS, h, w)?;
+        let grads = s.unet.alloc_grads();
+        let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
+        let loss = (logits - target).square().mean();
+        let value = loss.array() as f64;
+        let g = loss.backward().get(&s.unet.params).as_vec();
         Ok(self.apply(ks, value, &g))
     }
 

@@ -336,3 +336,39 @@ fn every_kernel_denoiser_trains_through_every_phase() {
         let _ = std::fs::remove_dir_all(run_dir);
     }
 }
+
+#[test]
+fn the_error_regression_map_and_relative_depth_train_through_every_phase() {
+    use dasr_train::profile::ArchitectureChoice;
+    use dasr_train::MapObjective;
+    let d = data();
+    let dev = dfdx::prelude::Cpu::default();
+    let p = TrainProfile {
+        architecture: ArchitectureChoice::CpuKernelSpp,
+        depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
+        map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
+        stage1_iterations: 2,
+        stage2_iterations: 3,
+        stage3_iterations: 2,
+        baseline_iterations: 1,
+        ..profile()
+    };
+    let run_dir = dir("error-regression");
+    let RunOutcome::Finished(results) = run(&p, &d.train, &run_dir, None) else { panic!("not finished") };
+    for r in &results {
+        assert!(r.final_train_loss.is_finite() && r.final_validation_loss.is_finite(), "{r:?}");
+        assert_eq!(r.skipped_steps, 0, "{r:?}");
+    }
+    // the regression's loss is a mean squared logit error: bounded by (2 B)^2
+    let stage2 = results.iter().find(|r| r.phase == "stage2-sampling-map").unwrap();
+    assert!(stage2.final_train_loss >= 0.0 && stage2.final_train_loss <= 16.0, "{stage2:?}");
+    // every exported network carries the depth encoding it was trained with
+    let (s, _) =
+        SamplingMapNetwork::<CpuSamplingMap>::load(&run_dir.join("stage3-sampling-map.safetensors"), &dev).unwrap();
+    assert_eq!(s.normalisation.depth, dasr_nn::DepthEncoding::RelativeLog1p);
+    let (den, _) =
+        Denoiser::<dasr_nn::CpuKernelSppDenoiser>::load(&run_dir.join("baseline-sure-denoiser.safetensors"), &dev)
+            .unwrap();
+    assert_eq!(den.normalisation.depth, dasr_nn::DepthEncoding::RelativeLog1p);
+    let _ = std::fs::remove_dir_all(run_dir);
+}
