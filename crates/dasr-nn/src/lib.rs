@@ -90,7 +90,7 @@ pub use error::{NnError, Result};
 pub use feature_map::{FeatureMap, GradCell, Tensor4};
 pub use loss::{denoising_loss, to_log_space, weighted_denoising_loss};
 pub use networks::{Denoiser, SamplingMapNetwork};
-pub use preprocess::{DepthEncoding, InputNormalisation, NormalisationStatistics};
+pub use preprocess::{ColourEncoding, DepthEncoding, InputNormalisation, NormalisationStatistics};
 pub use renderer_gradient::{renderer_gradient, renderer_gradient_clipped, Renderer};
 pub use sampling_map::{normalise_logits, sampling_map, SamplingMap, SamplingMapConfig};
 pub use unet::{GradientFlow, UNet};

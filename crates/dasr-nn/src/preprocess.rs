@@ -8,6 +8,13 @@
 //! image's positive depths (1 when it has none): the same for a scene at any scale. Misses
 //! (depth 0) stay 0 under both.
 //!
+//! Colour likewise ([`InputNormalisation::colour`]): the paper's `log(1 + c)`
+//! ([`ColourEncoding::Log1p`]; the same glass scene at a tenth of the light scored twice the
+//! error) or [`ColourEncoding::Exposure`], `log(1 + k c)` with `k = 0.18 / L_geo`, `L_geo` the
+//! geometric mean of the image's 16 x 16-block mean luminances (OIDN's auto-exposure): the
+//! same features at any exposure, so a kernel-predicting denoiser, whose output is its
+//! kernels applied to the radiance, scales exactly with the input.
+//!
 //! Input channel order of both networks: colour RGB (0..3), albedo RGB (3..6), shading
 //! normal (6..9), depth (9), direct-illumination visibility (10).
 
@@ -41,6 +48,54 @@ pub enum DepthEncoding {
     RelativeLog1p,
 }
 
+/// How the colour channels are encoded (stored with the weights; files written before the
+/// choice existed are [`ColourEncoding::Log1p`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ColourEncoding {
+    /// `log(1 + c)`, the paper's: depends on the exposure.
+    #[default]
+    Log1p,
+    /// `log(1 + k c)`, `k` = [`exposure_scale`] of each input image: invariant to exposure.
+    Exposure,
+}
+
+/// The luminance the [`ColourEncoding::Exposure`] scale maps an image's geometric-mean
+/// block luminance to.
+pub const EXPOSURE_KEY: f32 = 0.18;
+
+/// `EXPOSURE_KEY / L_geo` for one image's colour planes (`3 x h x w`): `L_geo` is the geometric
+/// mean of the mean luminances of its 16 x 16 blocks (partial blocks at the borders count)
+/// that are above 1e-8; 1 for an image without any, and clamped to [1e-6, 1e6].
+pub fn exposure_scale(colour: &[f32], w: usize, h: usize) -> f32 {
+    const B: usize = 16;
+    let hw = w * h;
+    if hw == 0 || colour.len() < 3 * hw {
+        return 1.0;
+    }
+    let (bw, bh) = (w.div_ceil(B), h.div_ceil(B));
+    let mut sum = vec![0.0f64; bw * bh];
+    let mut count = vec![0u32; bw * bh];
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let l = 0.2126 * colour[i] as f64 + 0.7152 * colour[hw + i] as f64 + 0.0722 * colour[2 * hw + i] as f64;
+            let b = (y / B) * bw + x / B;
+            if l.is_finite() {
+                sum[b] += l.max(0.0);
+            }
+            count[b] += 1;
+        }
+    }
+    let logs: Vec<f64> =
+        sum.iter().zip(&count).map(|(s, &c)| s / c.max(1) as f64).filter(|&l| l > 1e-8).map(f64::ln).collect();
+    if logs.is_empty() {
+        return 1.0;
+    }
+    let geo = (logs.iter().sum::<f64>() / logs.len() as f64).exp();
+    ((EXPOSURE_KEY as f64 / geo) as f32).clamp(1e-6, 1e6)
+}
+
 /// Per-channel statistics of the standardised channels, stored with the weights.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InputNormalisation {
@@ -51,12 +106,15 @@ pub struct InputNormalisation {
     /// The depth channel's encoding.
     #[serde(default)]
     pub depth: DepthEncoding,
+    /// The colour channels' encoding.
+    #[serde(default)]
+    pub colour: ColourEncoding,
 }
 
 impl Default for InputNormalisation {
     /// The identity standardisation (mean 0, std 1), for untrained networks.
     fn default() -> Self {
-        Self { mean: [0.0; 7], std: [1.0; 7], depth: DepthEncoding::Log1p }
+        Self { mean: [0.0; 7], std: [1.0; 7], depth: DepthEncoding::Log1p, colour: ColourEncoding::Log1p }
     }
 }
 
@@ -149,11 +207,17 @@ impl InputNormalisation {
         let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
         // Per plane, the scale a log channel is divided by before log(1 + x): 1, except
         // depth under the relative encoding (a constant of the image: no gradient through it).
+        // Colour under the exposure encoding: log(1 + k c) = log(1 + c / (1 / k)).
+        let exposure: Vec<f32> = (0..n)
+            .map(|i| match self.colour {
+                ColourEncoding::Exposure if hw > 0 => 1.0 / exposure_scale(&data[i * CHANNELS * hw..][..3 * hw], w, h),
+                _ => 1.0,
+            })
+            .collect();
         let scales: Vec<f32> = (0..n * c)
-            .map(|p| match self.depth {
-                DepthEncoding::RelativeLog1p if p % CHANNELS == DEPTH_CHANNEL && hw > 0 => {
-                    median_positive_depth(&data[p * hw..][..hw])
-                }
+            .map(|p| match (p % CHANNELS, self.depth) {
+                (DEPTH_CHANNEL, DepthEncoding::RelativeLog1p) if hw > 0 => median_positive_depth(&data[p * hw..][..hw]),
+                (0..=2, _) => exposure[p / CHANNELS],
                 _ => 1.0,
             })
             .collect();
@@ -226,6 +290,7 @@ mod tests {
             mean: [0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.5],
             std: [0.5, 2.0, 1.0, 1.0, 0.3, 1.0, 0.25],
             depth: DepthEncoding::Log1p,
+            colour: ColourEncoding::Log1p,
         };
         let shape = [1, CHANNELS, 2, 3];
         let x: Vec<f32> = values(66, 8).iter().map(|v| v * 2.0 + 0.5).collect();
@@ -297,5 +362,42 @@ mod tests {
         assert_eq!(n.depth, DepthEncoding::Log1p);
         let new = serde_json::to_string(&InputNormalisation { depth: DepthEncoding::RelativeLog1p, ..n }).unwrap();
         assert!(new.contains("relative-log1p"), "{new}");
+    }
+
+    #[test]
+    fn exposure_encoded_colour_is_the_same_at_any_exposure_and_its_gradient_checks() {
+        let (h, w) = (20, 18); // partial 16 x 16 blocks at the borders
+        let hw = h * w;
+        let norm = InputNormalisation { colour: ColourEncoding::Exposure, ..InputNormalisation::default() };
+        let x: Vec<f32> = values(CHANNELS * hw, 9).iter().map(|v| v.abs() * 2.0).collect();
+        let run = |x: Vec<f32>| norm.apply(FeatureMap::from_vec(x, [1, CHANNELS, h, w], NoneTape).unwrap()).unwrap();
+        let base = run(x.clone());
+        for k in [1e-3f32, 0.1, 10.0, 1e4] {
+            let mut scaled = x.clone();
+            for v in &mut scaled[..3 * hw] {
+                *v *= k;
+            }
+            for (a, b) in base.data().iter().zip(run(scaled).data()) {
+                assert!((a - b).abs() <= 1e-4 * (1.0 + a.abs()), "{k}: {a} {b}");
+            }
+        }
+        // The scale maps the geometric-mean block luminance to the key; black gives 1.
+        let grey = vec![0.5f32; 3 * hw];
+        assert!((exposure_scale(&grey, w, h) - EXPOSURE_KEY / 0.5).abs() < 1e-5);
+        assert_eq!(exposure_scale(&vec![0.0; 3 * hw], w, h), 1.0);
+        let mut fire = grey.clone();
+        fire[7] = f32::INFINITY;
+        assert!(exposure_scale(&fire, w, h).is_finite());
+        // The gradient treats k as a constant: d/dc log(1 + k c) = k / (1 + k c).
+        let r = |i: usize| (i % 7) as f32 - 3.0;
+        let (_, _, dx) = grad_through(x.clone(), [1, CHANNELS, h, w], r, |f| norm.apply(f).unwrap());
+        let k = exposure_scale(&x[..3 * hw], w, h) as f64;
+        for i in [0, 5, hw + 3, 2 * hw + 11] {
+            let want = r(i) as f64 * k / (1.0 + k * x[i] as f64);
+            assert!((dx[i] as f64 - want).abs() < 1e-4 * (1.0 + want.abs()), "{i}: {} {want}", dx[i]);
+        }
+        let old: InputNormalisation =
+            serde_json::from_str(r#"{"mean":[0,0,0,0,0,0,0],"std":[1,1,1,1,1,1,1]}"#).unwrap();
+        assert_eq!(old.colour, ColourEncoding::Log1p);
     }
 }

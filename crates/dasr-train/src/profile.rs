@@ -166,6 +166,13 @@ pub struct TrainProfile {
     /// median depth first. Runs written before the choice existed are `log1p`.
     #[serde(default)]
     pub depth_encoding: dasr_nn::DepthEncoding,
+    /// How every network encodes the colour buffer (`dasr_nn::ColourEncoding`): the paper's
+    /// `log(1 + c)` depends on the exposure (`scenes/outside/glass_table.toml` with a tenth of
+    /// the light: the Uniform denoiser's error 9.25e-3 against 4.53e-3, OIDN 4.55 / 4.47),
+    /// `exposure` scales each image to a fixed geometric-mean luminance first. Runs written
+    /// before the choice existed are `log1p`.
+    #[serde(default)]
+    pub colour_encoding: dasr_nn::ColourEncoding,
     /// What the sampling map is trained on in stages 2 and 3 (the paper's end-to-end loss
     /// through the renderer gradient, or a regression onto the denoiser's own error).
     #[serde(default)]
@@ -301,6 +308,7 @@ impl TrainProfile {
             baseline_random_maps: 0.0,
             relative_mse_weight: 0.0,
             depth_encoding: dasr_nn::DepthEncoding::Log1p,
+            colour_encoding: dasr_nn::ColourEncoding::Log1p,
             map_objective: MapObjective::EndToEnd,
         }
     }
@@ -365,15 +373,18 @@ impl TrainProfile {
         }
     }
 
-    /// `spp-rmse` with scale-invariant depth (`DepthEncoding::RelativeLog1p`) and the
-    /// sampling map regressed onto the denoiser's error (`MapObjective::DenoiserError`,
-    /// power 1, a quarter uniform, blur 2: the best oracle of `cargo xtask oracle-map`):
-    /// stage 1 fine-tunes the spp-rmse run's stage-1 denoiser 4 000 iterations at 1e-4 (only
-    /// the depth channel's encoding changes), then stages 2-3 and the baselines as spp-rmse.
-    pub fn spp_rmse_depth() -> Self {
+    /// `spp-rmse` made for scenes it has never seen: scale-invariant depth
+    /// (`DepthEncoding::RelativeLog1p`) and exposure-invariant colour
+    /// (`ColourEncoding::Exposure`) in every network, and the sampling map regressed onto the
+    /// denoiser's error (`MapObjective::DenoiserError`, power 1, a quarter uniform, blur 2:
+    /// the best oracle of `cargo xtask oracle-map`). Stage 1 fine-tunes the spp-rmse run's
+    /// stage-1 denoiser 4 000 iterations at 1e-4 (only the two encodings change), then
+    /// stages 2-3 and the baselines as spp-rmse.
+    pub fn spp_rmse_invariant() -> Self {
         TrainProfile {
-            name: "spp-rmse-depth".into(),
+            name: "spp-rmse-invariant".into(),
             depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
+            colour_encoding: dasr_nn::ColourEncoding::Exposure,
             map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
             stage1_iterations: 4_000,
             warm_start: Some("runs/spp-rmse/stage1-denoiser.safetensors".into()),
@@ -435,7 +446,7 @@ impl TrainProfile {
             "cascade" => Some(Self::cascade()),
             "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
             "spp-rmse" => Some(Self::spp_rmse()),
-            "spp-rmse-depth" => Some(Self::spp_rmse_depth()),
+            "spp-rmse-invariant" => Some(Self::spp_rmse_invariant()),
             _ => None,
         }
     }
@@ -547,6 +558,7 @@ mod tests {
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
             TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },
+            TrainProfile { colour_encoding: dasr_nn::ColourEncoding::Exposure, ..p.clone() },
             TrainProfile {
                 map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
                 ..p.clone()
@@ -587,16 +599,18 @@ mod tests {
         assert_eq!(serde_json::from_value::<TrainProfile>(old.clone()).unwrap().relative_mse_weight, 0.0);
         old.as_object_mut().unwrap().remove("depth_encoding");
         old.as_object_mut().unwrap().remove("map_objective");
-        let v = serde_json::to_value(TrainProfile::spp_rmse_depth()).unwrap();
+        old.as_object_mut().unwrap().remove("colour_encoding");
+        let v = serde_json::to_value(TrainProfile::spp_rmse_invariant()).unwrap();
         assert_eq!(v["map_objective"]["type"], "denoiser-error", "{v}");
-        assert_eq!(serde_json::from_value::<TrainProfile>(v).unwrap(), TrainProfile::spp_rmse_depth());
+        assert_eq!(serde_json::from_value::<TrainProfile>(v).unwrap(), TrainProfile::spp_rmse_invariant());
         let back = serde_json::from_value::<TrainProfile>(old).unwrap();
         assert_eq!((back.depth_encoding, back.map_objective), (dasr_nn::DepthEncoding::Log1p, MapObjective::EndToEnd));
+        assert_eq!(back.colour_encoding, dasr_nn::ColourEncoding::Log1p);
     }
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse", "spp-rmse-depth"] {
+        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse", "spp-rmse-invariant"] {
             let p = TrainProfile::by_name(name).expect("a named profile");
             assert_eq!(p.name, name);
             p.validate().expect("a named profile is valid");

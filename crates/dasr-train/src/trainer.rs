@@ -302,8 +302,9 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 Some(f) => warm_start_weights::<DA>(Path::new(f), &Cpu::default())?.1.normalisation,
                 None => normalisation_of(train)?,
             };
-            // the depth encoding is the profile's (a warm start may change it: stage 1 adapts)
+            // the encodings are the profile's (a warm start may change them: stage 1 adapts)
             normalisation.depth = profile.depth_encoding;
+            normalisation.colour = profile.colour_encoding;
             tracing::info!("new run in {}; input normalisation {normalisation:?}", opts.run_dir.display());
             let state = RunState {
                 profile: profile.clone(),

@@ -338,7 +338,7 @@ fn every_kernel_denoiser_trains_through_every_phase() {
 }
 
 #[test]
-fn the_error_regression_map_and_relative_depth_train_through_every_phase() {
+fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phase() {
     use dasr_train::profile::ArchitectureChoice;
     use dasr_train::MapObjective;
     let d = data();
@@ -346,6 +346,7 @@ fn the_error_regression_map_and_relative_depth_train_through_every_phase() {
     let p = TrainProfile {
         architecture: ArchitectureChoice::CpuKernelSpp,
         depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
+        colour_encoding: dasr_nn::ColourEncoding::Exposure,
         map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
         stage1_iterations: 2,
         stage2_iterations: 3,
@@ -370,5 +371,9 @@ fn the_error_regression_map_and_relative_depth_train_through_every_phase() {
         Denoiser::<dasr_nn::CpuKernelSppDenoiser>::load(&run_dir.join("baseline-sure-denoiser.safetensors"), &dev)
             .unwrap();
     assert_eq!(den.normalisation.depth, dasr_nn::DepthEncoding::RelativeLog1p);
+    assert_eq!(
+        (s.normalisation.colour, den.normalisation.colour),
+        (dasr_nn::ColourEncoding::Exposure, dasr_nn::ColourEncoding::Exposure)
+    );
     let _ = std::fs::remove_dir_all(run_dir);
 }
