@@ -173,6 +173,14 @@ pub struct TrainProfile {
     /// before the choice existed are `log1p`.
     #[serde(default)]
     pub colour_encoding: dasr_nn::ColourEncoding,
+    /// Stage 3 keeps the sampling map fixed (stage 2's selection) and fine-tunes Ours'
+    /// denoiser on its maps at every iteration, as each baseline's denoiser is fine-tuned on
+    /// its method's fixed maps (and with the same alternatives, `baseline_pixel_alternatives`).
+    /// With `MapObjective::DenoiserError` the joint alternation moved the map's target under
+    /// it: in `runs/spp-rmse-invariant` the validation rMSE rose from 0.00701 to 0.00734 in
+    /// stage 3's first 50 iterations and never came back, so stage 3 exported its start.
+    #[serde(default)]
+    pub stage3_frozen_map: bool,
     /// What the sampling map is trained on in stages 2 and 3 (the paper's end-to-end loss
     /// through the renderer gradient, or a regression onto the denoiser's own error).
     #[serde(default)]
@@ -309,6 +317,7 @@ impl TrainProfile {
             relative_mse_weight: 0.0,
             depth_encoding: dasr_nn::DepthEncoding::Log1p,
             colour_encoding: dasr_nn::ColourEncoding::Log1p,
+            stage3_frozen_map: false,
             map_objective: MapObjective::EndToEnd,
         }
     }
@@ -378,14 +387,17 @@ impl TrainProfile {
     /// (`ColourEncoding::Exposure`) in every network, and the sampling map regressed onto the
     /// denoiser's error (`MapObjective::DenoiserError`, power 1, a quarter uniform, blur 2:
     /// the best oracle of `cargo xtask oracle-map`). Stage 1 fine-tunes the spp-rmse run's
-    /// stage-1 denoiser 4 000 iterations at 1e-4 (only the two encodings change), then
-    /// stages 2-3 and the baselines as spp-rmse.
+    /// stage-1 denoiser 4 000 iterations at 1e-4 (only the two encodings change), stage 2 as
+    /// spp-rmse, stage 3 fine-tunes Ours' denoiser 5 000 iterations on the fixed map
+    /// (`stage3_frozen_map`), the baselines as spp-rmse.
     pub fn spp_rmse_invariant() -> Self {
         TrainProfile {
             name: "spp-rmse-invariant".into(),
             depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
             colour_encoding: dasr_nn::ColourEncoding::Exposure,
             map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
+            stage3_frozen_map: true,
+            stage3_iterations: 5_000,
             stage1_iterations: 4_000,
             warm_start: Some("runs/spp-rmse/stage1-denoiser.safetensors".into()),
             ..Self::spp_rmse()
@@ -472,7 +484,8 @@ impl TrainProfile {
     /// baseline's)`. Stage 3 updates its denoiser on every other iteration. Equal numbers
     /// make the methods' denoisers equally trained, so that Table 1 compares sampling maps.
     pub fn denoiser_updates(&self) -> (u64, u64) {
-        (self.stage3_iterations / 2, self.baseline_iterations)
+        let ours = if self.stage3_frozen_map { self.stage3_iterations } else { self.stage3_iterations / 2 };
+        (ours, self.baseline_iterations)
     }
 
     /// Checks the numbers make a run.
@@ -559,6 +572,7 @@ mod tests {
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
             TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },
             TrainProfile { colour_encoding: dasr_nn::ColourEncoding::Exposure, ..p.clone() },
+            TrainProfile { stage3_frozen_map: true, ..p.clone() },
             TrainProfile {
                 map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
                 ..p.clone()
@@ -623,5 +637,7 @@ mod tests {
         }
         let unequal = TrainProfile { stage3_iterations: 5_000, ..TrainProfile::default_profile() };
         assert_eq!(unequal.denoiser_updates(), (2_500, 5_000));
+        let frozen = TrainProfile { stage3_frozen_map: true, ..unequal };
+        assert_eq!(frozen.denoiser_updates(), (5_000, 5_000));
     }
 }

@@ -501,9 +501,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             self.state.start_views = v.per_view_rmse.clone();
             self.keep_best(0, &v);
         }
+        let frozen = self.profile.stage3_frozen_map;
         let network_of_step = |it: u64| match phase {
             "stage2-sampling-map" => "sampling-map",
-            "stage3-joint" if it % 2 == 0 => "sampling-map",
+            "stage3-joint" if it % 2 == 0 && !frozen => "sampling-map",
             _ => "denoiser",
         };
         while self.state.iteration < iterations {
@@ -527,7 +528,13 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     let batch = self.draw(&mut rng)?;
                     let s = self.sampler_from(self.nets[self.net("sampling-map")].params.clone())?;
                     let add = self.network_maps(&s, &batch)?;
-                    self.denoiser_step(&batch, &add, Alternatives::PerLevel)?
+                    // a fixed map is fine-tuned on as the baselines' are
+                    let alternatives = if frozen && self.profile.baseline_pixel_alternatives {
+                        Alternatives::PerPixel
+                    } else {
+                        Alternatives::PerLevel
+                    };
+                    self.denoiser_step(&batch, &add, alternatives)?
                 }
                 _ => {
                     let batch = self.draw(&mut rng)?;

@@ -348,6 +348,7 @@ fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phas
         depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
         colour_encoding: dasr_nn::ColourEncoding::Exposure,
         map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
+        stage3_frozen_map: true,
         stage1_iterations: 2,
         stage2_iterations: 3,
         stage3_iterations: 2,
