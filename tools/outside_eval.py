@@ -21,7 +21,8 @@ refused, naming the files.
 
 Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
 mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside-<weights>.csv`;
-the renders that depend on the networks are kept in `DIR/<scene>/<weights>/`.
+the renders that depend on the networks are kept in `DIR/<scene>/weights-<hash>/`, the hash of
+the weight files' bytes.
 """
 
 import argparse
@@ -64,7 +65,19 @@ def main():
     a = ap.parse_args()
     import pyoidn
 
-    tag = os.path.basename(os.path.normpath(a.weights))
+    label = os.path.basename(os.path.normpath(a.weights))
+    # renders that depend on the networks are cached under a hash of the weight files' bytes,
+    # so a directory whose networks changed never reuses another's renders
+    import hashlib
+
+    h = hashlib.sha1()
+    for stem in ("sampling-map", "denoiser-ours", "denoiser-uniform", "denoiser-variance", "denoiser-sure"):
+        path = os.path.join(a.weights, f"{stem}.safetensors")
+        if not os.path.isfile(path):
+            sys.exit(f"{path}: missing")
+        with open(path, "rb") as f:
+            h.update(f.read())
+    tag = "weights-" + h.hexdigest()[:12]
     rows = []
     for scene in a.scenes:
         name = os.path.splitext(os.path.basename(scene))[0]
@@ -104,7 +117,7 @@ def main():
         print(f"{name}: Uniform {m['Uniform'] * 1e3:.2f}  Ours {m['Ours'] * 1e3:.2f}  OIDN {m['OIDN'] * 1e3:.2f}  "
               f"Ours/Uniform {m['Ours'] / m['Uniform']:.3f}", flush=True)
 
-    tmp = os.path.join(a.out, f"outside-{tag}.csv.tmp")
+    tmp = os.path.join(a.out, f"outside-{label}.csv.tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["scene", "draw", "uniform", "ours", "oidn", "uniform_ours_denoiser", "reference_error"])
@@ -112,10 +125,10 @@ def main():
             for i in range(a.seeds):
                 p = r["per_draw"]
                 w.writerow([r["scene"], i, p["Uniform"][i], p["Ours"][i], p["OIDN"][i], p["OursDenUniform"][i], r["ref_error"]])
-    os.replace(tmp, os.path.join(a.out, f"outside-{tag}.csv"))
+    os.replace(tmp, os.path.join(a.out, f"outside-{label}.csv"))
     lines = [
         f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
-        f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`).\n",
+        f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`, {tag}).\n",
         "| scene | Uniform | Ours | OIDN (uniform) | uniform, Ours' denoiser | Ours / Uniform | map alone | Ours / OIDN | "
         "reference error |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -134,10 +147,10 @@ def main():
                  "\"Map alone\" is Ours against the same uniform renders denoised by Ours' denoiser: what the sampling map "
                  "gains with the denoiser held fixed.")
     text = "\n".join(lines) + "\n"
-    tmp = os.path.join(a.out, f"outside-{tag}.md.tmp")
+    tmp = os.path.join(a.out, f"outside-{label}.md.tmp")
     with open(tmp, "w") as f:
         f.write(text)
-    os.replace(tmp, os.path.join(a.out, f"outside-{tag}.md"))
+    os.replace(tmp, os.path.join(a.out, f"outside-{label}.md"))
     print(text)
 
 
