@@ -14,8 +14,9 @@ use anyhow::Context;
 use clap::Args;
 use dasr_eval::method::{render_initial, run_method};
 use dasr_eval::metrics::rmse;
-use dasr_eval::{Method, RgbImage};
+use dasr_eval::Method;
 use dasr_render::Renderer;
+use dasr_train::error_target::{box_blur, per_pixel_error};
 
 use crate::reproduce_cmd::{EvalArgs, EvalContext};
 
@@ -32,40 +33,6 @@ pub struct OracleArgs {
     /// Box-blur radius of the error map, in pixels.
     #[arg(long, default_value_t = 2)]
     pub blur: usize,
-}
-
-fn box_blur(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
-    let mut out = vec![0.0; v.len()];
-    for y in 0..h {
-        for x in 0..w {
-            let (mut s, mut k) = (0.0, 0.0);
-            for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
-                for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
-                    s += v[yy * w + xx];
-                    k += 1.0;
-                }
-            }
-            out[y * w + x] = s / k;
-        }
-    }
-    out
-}
-
-/// Per-pixel relative squared error of `x` against `y`, averaged over RGB (Table 1's metric
-/// before the mean over pixels).
-fn per_pixel_error(x: &RgbImage, y: &RgbImage) -> Vec<f32> {
-    let m = y.pixels();
-    (0..m)
-        .map(|i| {
-            (0..3)
-                .map(|c| {
-                    let (a, b) = (x.data[c * m + i], y.data[c * m + i]);
-                    (a - b) * (a - b) / (b * b + 0.01)
-                })
-                .sum::<f32>()
-                / 3.0
-        })
-        .collect()
 }
 
 pub fn run(args: OracleArgs) -> anyhow::Result<()> {
@@ -103,7 +70,7 @@ pub fn run(args: OracleArgs) -> anyhow::Result<()> {
         let draw = Renderer::new(&prepared, other).render_uniform(4)?;
         let input = dasr_eval::method::denoiser_input(&draw, "oracle draw")?;
         let denoised = ours_den.denoise(&input, &draw.spp)?;
-        let err = box_blur(&per_pixel_error(&denoised, &reference), w, h, args.blur);
+        let err = box_blur(&per_pixel_error(&denoised.data, &reference.data, w * h), w, h, args.blur);
         let budget = cfg.additional_spp as u64 * (w * h) as u64;
         for &(p, u) in &configs {
             let shaped: Vec<f32> = err.iter().map(|&e| e.max(0.0).powf(p)).collect();

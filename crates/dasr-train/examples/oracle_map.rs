@@ -26,26 +26,10 @@ use dasr_nn::prelude::*;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_simulator::CHANNELS;
 use dasr_train::data::{compose_denoiser_input, redraw, whole_views, Alternatives, Batch};
+use dasr_train::error_target::box_blur;
 use dfdx::prelude::*;
 
 type SA = dasr_nn::architecture::CpuSamplingMap;
-
-fn box_blur(v: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
-    let mut out = vec![0.0; v.len()];
-    for y in 0..h {
-        for x in 0..w {
-            let (mut s, mut k) = (0.0, 0.0);
-            for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
-                for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
-                    s += v[yy * w + xx];
-                    k += 1.0;
-                }
-            }
-            out[y * w + x] = s / k;
-        }
-    }
-    out
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     use dasr_nn::architecture::{CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser};
