@@ -495,6 +495,13 @@ impl TrainProfile {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
         }
         if let MapObjective::DenoiserError { power, uniform, blur } = self.map_objective {
+            if self.average_additional.fract() != 0.0 {
+                return bad(format!(
+                    "map objective denoiser-error measures the denoiser on a uniform render of 1 + \
+                     average_additional spp, so average_additional ({}) must be a whole number",
+                    self.average_additional
+                ));
+            }
             if !(power.is_finite() && power > 0.0) || !(0.0..1.0).contains(&uniform) || blur > 32 {
                 return bad(format!(
                     "map objective denoiser-error needs a finite power > 0 ({power}), uniform in [0, 1) ({uniform}) \
@@ -592,6 +599,8 @@ mod tests {
                 TrainProfile { map_objective: MapObjective::DenoiserError { power, uniform, blur: 2 }, ..p.clone() };
             assert!(bad.validate().unwrap_err().to_string().contains("denoiser-error"), "{power} {uniform}");
         }
+        let half = TrainProfile { average_additional: 2.5, ..TrainProfile::spp_rmse_invariant() };
+        assert!(half.validate().unwrap_err().to_string().contains("whole number"));
         for w in [-0.5, f64::NAN, f64::INFINITY] {
             let bad = TrainProfile { relative_mse_weight: w, ..p.clone() };
             assert!(bad.validate().unwrap_err().to_string().contains("relative_mse_weight"), "{w}");
