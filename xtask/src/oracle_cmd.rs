@@ -39,6 +39,8 @@ pub fn run(args: OracleArgs) -> anyhow::Result<()> {
     let ctx = EvalContext::load(&args.eval)?;
     let views = ctx.test_views();
     let ours_den = ctx.models.denoiser(Method::Ours);
+    // uniform sampling denoised by Ours' denoiser, the oracle rows' denoiser
+    let ours_everywhere = ctx.models.clone().with_one_denoiser(Method::Ours);
     let configs: Vec<(f32, f32)> =
         args.powers.iter().flat_map(|&p| args.uniform_fractions.iter().map(move |&u| (p, u))).collect();
     // Sums over views of rMSE: uniform, learned map, then each oracle config.
@@ -55,13 +57,7 @@ pub fn run(args: OracleArgs) -> anyhow::Result<()> {
         let initial = render_initial(&renderer, 1)?;
         let (w, h) = (settings.width as usize, settings.height as usize);
         let cfg = ctx.cfg.clone();
-        let uniform = run_method(
-            &renderer,
-            &ctx.models.clone().with_one_denoiser(Method::Ours),
-            Method::Uniform,
-            &initial,
-            &cfg,
-        )?;
+        let uniform = run_method(&renderer, &ours_everywhere, Method::Uniform, &initial, &cfg)?;
         let learned = run_method(&renderer, &ctx.models, Method::Ours, &initial, &cfg)?;
         let mut row = vec![rmse(&uniform.denoised, &reference)?, rmse(&learned.denoised, &reference)?];
         // The error map from an independent draw: uniform 4 spp, Ours' denoiser.

@@ -347,3 +347,38 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     let o = headroom(&["--bias-variance", "--outside-bias-variance", s(&splits)]);
     assert!(!o.status.success() && text(&o).contains("oidn-splits.csv:2"), "{}", text(&o));
 }
+
+#[test]
+fn oracle_map_scores_every_test_view_and_its_uniform_row_is_table1_s_with_ours_denoiser() {
+    let root = tmpdir("oracle");
+    let (data, models, out) = (root.join("data"), root.join("models"), root.join("out"));
+    Dataset::new(&data, DatasetProfile::tiny()).unwrap().build(Shard::ALL, &|_| {}).unwrap();
+    Models::write_untrained(&models, 1).unwrap();
+    let common = ["--profile", "tiny", "--weights", s(&models), "--data", s(&data), "--out", s(&out)];
+    let mut a = vec!["oracle-map", "--powers", "1", "--uniform-fractions", "0.25"];
+    a.extend_from_slice(&common);
+    let o = xtask(&a);
+    assert!(o.status.success(), "{}", text(&o));
+    let csv = std::fs::read_to_string(out.join("oracle-map.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(csv.lines().next().unwrap(), "view,uniform,ours_map,oracle_p1_u0.25", "{csv}");
+    assert_eq!(rows.len(), 2, "{csv}");
+    let md = std::fs::read_to_string(out.join("oracle-map.md")).unwrap();
+    assert!(md.contains("| uniform |") && md.contains("| oracle p = 1, u = 0.25 |"), "{md}");
+    // Uniform with Ours' denoiser is Table 1's control on the same render.
+    let mut t = vec!["reproduce-table1", "--one-denoiser", "ours", "--eq-max-spp", "3"];
+    t.extend_from_slice(&common);
+    let o = xtask(&t);
+    assert!(o.status.success(), "{}", text(&o));
+    let per_view = std::fs::read_to_string(out.join("per-view.csv")).unwrap();
+    let header: Vec<&str> = per_view.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "rmse").unwrap_or_else(|| panic!("{header:?}"));
+    for r in &rows {
+        let prefix = format!("{},uniform,", r[0]);
+        let line = per_view.lines().find(|l| l.starts_with(&prefix)).unwrap_or_else(|| panic!("{per_view}"));
+        let want: f64 = line.split(',').nth(col).unwrap().parse().unwrap();
+        let got: f64 = r[1].parse().unwrap();
+        assert!((got - want).abs() <= 1e-6 * want.abs().max(1e-12), "{}: {got} {want}", r[0]);
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
