@@ -50,7 +50,7 @@ fn git_commit() -> Option<String> {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut profile = TrainProfile::by_name(&args.profile).with_context(|| {
-        format!("unknown training profile '{}' (known: default, paper, tiny, spp, cascade)", args.profile)
+        format!("unknown training profile '{}' (known: {})", args.profile, TrainProfile::NAMES.join(", "))
     })?;
     if let Some(seed) = args.seed {
         profile.seed = seed;

@@ -111,6 +111,11 @@ pub struct TrainProfile {
     /// this fraction of it at the last iteration; `None`: constant (the paper).
     #[serde(default)]
     pub stage1_lr_floor: Option<f64>,
+    /// Stage 2's sampling-map learning rate falls along a cosine from
+    /// `sampler_learning_rate` to this fraction of it at the phase's last iteration; `None`:
+    /// constant.
+    #[serde(default)]
+    pub stage2_lr_floor: Option<f64>,
     /// Every network's gradient is scaled down to at most this many times its running
     /// RMS norm before the update (`Adam::step_scaled`); `None`: no clipping.
     #[serde(default)]
@@ -308,6 +313,7 @@ impl TrainProfile {
             finetune_learning_rate: 1e-4,
             stage1_spp: Some([1.0, 32.0]),
             stage1_lr_floor: Some(0.05),
+            stage2_lr_floor: None,
             gradient_clip: Some(4.0),
             warm_start: None,
             selection_metric: SelectionMetric::ValidationLoss,
@@ -404,6 +410,22 @@ impl TrainProfile {
         }
     }
 
+    /// `spp-rmse-invariant` with the sampling map's regression fitted further: its training
+    /// loss was still falling after 5 000 iterations at 3e-5 (0.376 at the start, 0.221 at
+    /// 2 500, 0.205 at 5 000), so stage 2 runs 12 000 iterations at 3e-4 falling along a
+    /// cosine to 1.5e-5. Stage 1 and the baselines are `spp-rmse-invariant`'s (they do not
+    /// see the map): copy that run, restart stages 2 and 3 with `ADOPT_PROFILE=spp-error-map`
+    /// (`examples/restart_phase.rs`). Runs in `runs/spp-error-map/`.
+    pub fn spp_error_map() -> Self {
+        TrainProfile {
+            name: "spp-error-map".into(),
+            sampler_learning_rate: 3e-4,
+            stage2_lr_floor: Some(0.05),
+            stage2_iterations: 12_000,
+            ..Self::spp_rmse_invariant()
+        }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -448,6 +470,19 @@ impl TrainProfile {
         }
     }
 
+    /// Every name [`TrainProfile::by_name`] knows.
+    pub const NAMES: &'static [&'static str] = &[
+        "default",
+        "paper",
+        "tiny",
+        "spp",
+        "cascade",
+        "spp-mixed-maps",
+        "spp-rmse",
+        "spp-rmse-invariant",
+        "spp-error-map",
+    ];
+
     /// A profile by name.
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
@@ -459,6 +494,7 @@ impl TrainProfile {
             "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
             "spp-rmse" => Some(Self::spp_rmse()),
             "spp-rmse-invariant" => Some(Self::spp_rmse_invariant()),
+            "spp-error-map" => Some(Self::spp_error_map()),
             _ => None,
         }
     }
@@ -536,6 +572,9 @@ impl TrainProfile {
         if self.stage1_lr_floor.is_some_and(|f| !(f.is_finite() && f > 0.0 && f <= 1.0)) {
             return bad(format!("stage-1 learning-rate floor {:?} must be in (0, 1]", self.stage1_lr_floor));
         }
+        if self.stage2_lr_floor.is_some_and(|f| !(f.is_finite() && f > 0.0 && f <= 1.0)) {
+            return bad(format!("stage-2 learning-rate floor {:?} must be in (0, 1]", self.stage2_lr_floor));
+        }
         if self.gradient_clip.is_some_and(|k| !(k.is_finite() && k >= 1.0)) {
             return bad(format!("gradient clip {:?} must be finite and >= 1", self.gradient_clip));
         }
@@ -575,6 +614,7 @@ mod tests {
             TrainProfile { patch: 32, ..p.clone() },
             TrainProfile { stage1_spp: None, ..p.clone() },
             TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
+            TrainProfile { stage2_lr_floor: Some(0.1), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
             TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },
@@ -633,7 +673,7 @@ mod tests {
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for name in ["default", "paper", "tiny", "spp", "cascade", "spp-mixed-maps", "spp-rmse", "spp-rmse-invariant"] {
+        for &name in TrainProfile::NAMES {
             let p = TrainProfile::by_name(name).expect("a named profile");
             assert_eq!(p.name, name);
             p.validate().expect("a named profile is valid");

@@ -111,6 +111,21 @@ pub fn phase_iterations(profile: &TrainProfile, phase: &str) -> u64 {
     }
 }
 
+/// The learning rate's factor at `iteration` of `phase`: stage 1's cosine from 1 down to
+/// [`TrainProfile::stage1_lr_floor`] over the phase's iterations, stage 2's down to
+/// [`TrainProfile::stage2_lr_floor`], 1 elsewhere.
+pub fn phase_lr_scale(profile: &TrainProfile, phase: Option<&str>, iteration: u64) -> f64 {
+    let floor = match phase {
+        Some("stage1-denoiser") => profile.stage1_lr_floor,
+        Some("stage2-sampling-map") => profile.stage2_lr_floor,
+        _ => None,
+    };
+    match (phase, floor) {
+        (Some(p), Some(f)) => crate::adam::cosine_factor(iteration, phase_iterations(profile, p), f),
+        _ => 1.0,
+    }
+}
+
 /// The baseline strategy of a `baseline-*` phase.
 pub fn baseline_strategy(phase: &str) -> Option<SamplingStrategy> {
     match phase {
@@ -785,14 +800,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     }
 
     /// The learning rate's factor at the current iteration: stage 1's cosine from 1 down
-    /// to [`TrainProfile::stage1_lr_floor`] over the phase's iterations, 1 elsewhere.
+    /// to [`TrainProfile::stage1_lr_floor`] over the phase's iterations, stage 2's down to
+    /// [`TrainProfile::stage2_lr_floor`], 1 elsewhere.
     fn lr_scale(&self) -> f64 {
-        match (self.state.phase.as_deref(), self.profile.stage1_lr_floor) {
-            (Some("stage1-denoiser"), Some(floor)) => {
-                crate::adam::cosine_factor(self.state.iteration, self.profile.stage1_iterations, floor)
-            }
-            _ => 1.0,
-        }
+        phase_lr_scale(&self.profile, self.state.phase.as_deref(), self.state.iteration)
     }
 
     /// Applies a step to live network `k` when loss and gradient are finite.
@@ -950,6 +961,25 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_stage_follows_its_own_learning_rate_schedule() {
+        let p = TrainProfile::spp_error_map();
+        let (s1, s2) = (p.stage1_iterations, p.stage2_iterations);
+        assert!(s1 != s2, "the test needs phases of different lengths");
+        for (phase, n, floor) in [("stage1-denoiser", s1, 0.05), ("stage2-sampling-map", s2, 0.05)] {
+            assert!((phase_lr_scale(&p, Some(phase), 0) - 1.0).abs() < 1e-12);
+            assert!((phase_lr_scale(&p, Some(phase), n) - floor).abs() < 1e-9, "{phase}");
+            let mid = phase_lr_scale(&p, Some(phase), n / 2);
+            assert!((mid - (1.0 + floor) / 2.0).abs() < 1e-3, "{phase}: {mid}");
+        }
+        // stage 3, the baselines and a profile without a floor keep the rate constant
+        for phase in [Some("stage3-joint"), Some("baseline-uniform"), None] {
+            assert_eq!(phase_lr_scale(&p, phase, 100), 1.0);
+        }
+        let flat = TrainProfile::spp_rmse_invariant();
+        assert_eq!(phase_lr_scale(&flat, Some("stage2-sampling-map"), 2_500), 1.0);
+    }
 
     #[test]
     fn the_validation_rmse_is_the_papers_relative_mse_of_the_linear_images() {
