@@ -116,6 +116,15 @@ pub struct TrainProfile {
     /// constant.
     #[serde(default)]
     pub stage2_lr_floor: Option<f64>,
+    /// Stage 2 draws patches of this side and this many per batch instead of `patch` and
+    /// `batch`; `None`: the same as every phase. The map is deployed on whole views, where
+    /// Eq. 1 normalises over the view, but trained on patches, where the regression's target
+    /// (`MapObjective::DenoiserError`) and the network's logits are centred per patch: on
+    /// 64-pixel patches of 128-pixel views nothing tells the network how much error one
+    /// region has against another more than a patch away. Whole views (the side of the
+    /// views) make training's normalisation the deployment's.
+    #[serde(default)]
+    pub stage2_patch: Option<(u32, usize)>,
     /// Every network's gradient is scaled down to at most this many times its running
     /// RMS norm before the update (`Adam::step_scaled`); `None`: no clipping.
     #[serde(default)]
@@ -314,6 +323,7 @@ impl TrainProfile {
             stage1_spp: Some([1.0, 32.0]),
             stage1_lr_floor: Some(0.05),
             stage2_lr_floor: None,
+            stage2_patch: None,
             gradient_clip: Some(4.0),
             warm_start: None,
             selection_metric: SelectionMetric::ValidationLoss,
@@ -426,6 +436,15 @@ impl TrainProfile {
         }
     }
 
+    /// `spp-error-map` with stage 2 on whole 128-pixel views, two per batch
+    /// (`stage2_patch`: 1.3 times the pixels of six 64-pixel patches), so that the map's
+    /// target is normalised over the view as Eq. 1 is at deployment. Stage 1 and the
+    /// baselines are `spp-rmse-invariant`'s: copy that run and restart stages 2 and 3 with
+    /// `ADOPT_PROFILE=spp-error-map-views`. Runs in `runs/spp-error-map-views/`.
+    pub fn spp_error_map_views() -> Self {
+        TrainProfile { name: "spp-error-map-views".into(), stage2_patch: Some((128, 2)), ..Self::spp_error_map() }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -481,6 +500,7 @@ impl TrainProfile {
         "spp-rmse",
         "spp-rmse-invariant",
         "spp-error-map",
+        "spp-error-map-views",
     ];
 
     /// A profile by name.
@@ -495,6 +515,7 @@ impl TrainProfile {
             "spp-rmse" => Some(Self::spp_rmse()),
             "spp-rmse-invariant" => Some(Self::spp_rmse_invariant()),
             "spp-error-map" => Some(Self::spp_error_map()),
+            "spp-error-map-views" => Some(Self::spp_error_map_views()),
             _ => None,
         }
     }
@@ -529,6 +550,11 @@ impl TrainProfile {
         let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
+        }
+        if let Some((patch, batch)) = self.stage2_patch {
+            if patch == 0 || batch == 0 {
+                return bad(format!("stage-2 patch ({patch}) and batch ({batch}) must be positive"));
+            }
         }
         if let MapObjective::DenoiserError { power, uniform, blur } = self.map_objective {
             if self.average_additional.fract() != 0.0 {
@@ -615,6 +641,7 @@ mod tests {
             TrainProfile { stage1_spp: None, ..p.clone() },
             TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
             TrainProfile { stage2_lr_floor: Some(0.1), ..p.clone() },
+            TrainProfile { stage2_patch: Some((128, 2)), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
             TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },

@@ -754,7 +754,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     }
 
     fn draw(&self, rng: &mut TrainRng) -> Result<Batch> {
-        let draws = draw_patches(rng, self.train, self.profile.patch, self.profile.batch)?;
+        let (patch, batch) = match (self.state.phase.as_deref(), self.profile.stage2_patch) {
+            (Some("stage2-sampling-map"), Some(sized)) => sized,
+            _ => (self.profile.patch, self.profile.batch),
+        };
+        let draws = draw_patches(rng, self.train, patch, batch)?;
         Batch::new(self.train, draws)
     }
 
