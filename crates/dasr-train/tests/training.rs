@@ -349,12 +349,22 @@ fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phas
         colour_encoding: dasr_nn::ColourEncoding::Exposure,
         map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
         stage3_frozen_map: true,
+        // stage 2 on whole 32-pixel views, one per batch, its rate on a cosine
+        stage2_patch: Some((32, 1)),
+        stage2_lr_floor: Some(0.05),
         stage1_iterations: 2,
         stage2_iterations: 3,
         stage3_iterations: 2,
         baseline_iterations: 1,
         ..profile()
     };
+    // a stage-2 patch larger than the views is refused, naming both sizes
+    let too_big = TrainProfile { stage2_patch: Some((64, 1)), ..p.clone() };
+    let big_dir = dir("error-regression-too-big");
+    let opts = TrainOptions { run_dir: big_dir.clone(), stop_after: None, progress: None };
+    let e = train(&too_big, &d.train, &d.val, &d.key, &opts).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("32x32") && e.contains("64-pixel"), "{e}");
+    let _ = std::fs::remove_dir_all(big_dir);
     let run_dir = dir("error-regression");
     let RunOutcome::Finished(results) = run(&p, &d.train, &run_dir, None) else { panic!("not finished") };
     for r in &results {

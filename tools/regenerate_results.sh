@@ -1,0 +1,49 @@
+#!/bin/sh
+# Regenerates every committed table and figure under docs/results/ from the shipped weights
+# (models/default), in the order a reader meets them. Run after `cargo xtask dataset` and
+# `cargo xtask ground-truth --max-half-spp 32768` (the committed references), from the
+# repository root, with `pip install pyoidn openexr numpy safetensors` for the OIDN rows.
+#
+#     sh tools/regenerate_results.sh            # everything (about 40 minutes on 2 cores)
+#     sh tools/regenerate_results.sh table1     # only the steps named
+#
+# HEADROOM_PREVIOUS names the previously shipped weights for the headroom and bias-variance
+# rows beside the shipped ones (label=file, repeatable by spaces; default: none).
+set -eu
+X=./target/release/xtask
+OUT=docs/results
+steps=${*:-"table1 control oracle table2 table3 convergence headroom outside bench"}
+cargo build --release -p xtask
+for step in $steps; do
+    echo "== $step"
+    case $step in
+    table1)
+        $X reproduce-table1 --out $OUT ;;
+    control)
+        tmp=$(mktemp -d)
+        $X reproduce-table1 --one-denoiser ours --out "$tmp"
+        cp "$tmp/table1.md" $OUT/table1-one-denoiser-ours.md
+        rm -r "$tmp" ;;
+    oracle)
+        $X oracle-map --out $OUT ;;
+    table2)
+        $X reproduce-table2 --out $OUT ;;
+    table3)
+        $X reproduce-table3 --out $OUT ;;
+    convergence)
+        $X convergence --out $OUT ;;
+    headroom)
+        set -- --denoiser "dasr Ours' (shipped)=models/default/denoiser-ours.safetensors"
+        for d in ${HEADROOM_PREVIOUS:-}; do set -- "$@" --denoiser "$(echo "$d" | tr '_' ' ')"; done
+        set -- "$@" --denoiser "dasr uniform (shipped)=models/default/denoiser-uniform.safetensors"
+        $X headroom --bias-variance --out $OUT "$@" ;;
+    outside)
+        python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
+        cp results/outside/outside-default.md $OUT/outside.md
+        cp results/outside/outside-default.csv $OUT/outside.csv ;;
+    bench)
+        $X bench --out $OUT ;;
+    *)
+        echo "unknown step $step" >&2; exit 2 ;;
+    esac
+done
