@@ -7,8 +7,8 @@
 #     sh tools/regenerate_results.sh            # everything (about 40 minutes on 2 cores)
 #     sh tools/regenerate_results.sh table1     # only the steps named
 #
-# HEADROOM_PREVIOUS names the previously shipped weights for the headroom and bias-variance
-# rows beside the shipped ones (label=file, repeatable by spaces; default: none).
+# HEADROOM_PREVIOUS="label=weights.safetensors" adds a row for another denoiser (the previously
+# shipped one, say) to the headroom and bias-variance tables beside the shipped two.
 set -eu
 X=./target/release/xtask
 OUT=docs/results
@@ -34,7 +34,7 @@ for step in $steps; do
         $X convergence --out $OUT ;;
     headroom)
         set -- --denoiser "dasr Ours' (shipped)=models/default/denoiser-ours.safetensors"
-        for d in ${HEADROOM_PREVIOUS:-}; do set -- "$@" --denoiser "$(echo "$d" | tr '_' ' ')"; done
+        if [ -n "${HEADROOM_PREVIOUS:-}" ]; then set -- "$@" --denoiser "$HEADROOM_PREVIOUS"; fi
         set -- "$@" --denoiser "dasr uniform (shipped)=models/default/denoiser-uniform.safetensors"
         $X headroom --bias-variance --out $OUT "$@" ;;
     outside)
