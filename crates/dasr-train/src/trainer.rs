@@ -120,10 +120,7 @@ pub fn phase_lr_scale(profile: &TrainProfile, phase: Option<&str>, iteration: u6
         Some("stage2-sampling-map") => profile.stage2_lr_floor,
         _ => None,
     };
-    match (phase, floor) {
-        (Some(p), Some(f)) => crate::adam::cosine_factor(iteration, phase_iterations(profile, p), f),
-        _ => 1.0,
-    }
+    phase.zip(floor).map_or(1.0, |(p, f)| crate::adam::cosine_factor(iteration, phase_iterations(profile, p), f))
 }
 
 /// The baseline strategy of a `baseline-*` phase.
