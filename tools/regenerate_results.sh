@@ -2,9 +2,10 @@
 # Regenerates every committed table and figure under docs/results/ from the shipped weights
 # (models/default), in the order a reader meets them. Run after `cargo xtask dataset` and
 # `cargo xtask ground-truth --max-half-spp 32768` (the committed references), from the
-# repository root, with `pip install pyoidn openexr numpy safetensors` for the OIDN rows.
+# repository root, with `pip install pyoidn openexr numpy safetensors` for the OIDN rows: OIDN
+# is scored afresh on the exact inputs each table uses, against the current references.
 #
-#     sh tools/regenerate_results.sh            # everything (about 40 minutes on 2 cores)
+#     sh tools/regenerate_results.sh            # everything (not yet timed end to end)
 #     sh tools/regenerate_results.sh table1     # only the steps named
 #
 # HEADROOM_PREVIOUS="label=weights.safetensors" adds a row for another denoiser (the previously
@@ -18,6 +19,10 @@ for step in $steps; do
     echo "== $step"
     case $step in
     table1)
+        tmp=$(mktemp -d)
+        $X reproduce-table1 --out $OUT --export-inputs "$tmp"
+        python3 tools/score_oidn.py "$tmp" --out $OUT/table1-oidn.csv
+        rm -r "$tmp"
         $X reproduce-table1 --out $OUT ;;
     control)
         tmp=$(mktemp -d)
@@ -36,6 +41,10 @@ for step in $steps; do
         set -- --denoiser "dasr Ours' (shipped)=models/default/denoiser-ours.safetensors"
         if [ -n "${HEADROOM_PREVIOUS:-}" ]; then set -- "$@" --denoiser "$HEADROOM_PREVIOUS"; fi
         set -- "$@" --denoiser "dasr uniform (shipped)=models/default/denoiser-uniform.safetensors"
+        tmp=$(mktemp -d)
+        $X headroom --bias-variance --out $OUT --export "$tmp" "$@"
+        python3 tools/score_oidn.py "$tmp" --out $OUT/headroom-oidn.csv --bias-variance $OUT/bias-variance-oidn.csv
+        rm -r "$tmp"
         $X headroom --bias-variance --out $OUT "$@" ;;
     outside)
         python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside

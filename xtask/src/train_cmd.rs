@@ -50,7 +50,11 @@ fn git_commit() -> Option<String> {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut profile = TrainProfile::by_name(&args.profile).with_context(|| {
-        format!("unknown training profile '{}' (known: {})", args.profile, TrainProfile::NAMES.join(", "))
+        format!(
+            "unknown training profile '{}' (known: {})",
+            args.profile,
+            TrainProfile::names().collect::<Vec<_>>().join(", ")
+        )
     })?;
     if let Some(seed) = args.seed {
         profile.seed = seed;

@@ -48,6 +48,18 @@ pub struct PatchDraw {
     pub seed: u64,
 }
 
+/// Whether `side`-pixel patches fit in `view`: an error naming the view and both sizes if not.
+pub fn patch_fits(view: &PowerOfTwoRenders, side: u32) -> Result<()> {
+    let m = &view.manifest;
+    if m.width < side || m.height < side {
+        return Err(TrainError::Config(format!(
+            "view {} is {}x{}, smaller than the {side}-pixel patches",
+            m.view, m.width, m.height
+        )));
+    }
+    Ok(())
+}
+
 /// Draws `n` patches of side `side` (views smaller than `side` are refused).
 pub fn draw_patches(rng: &mut TrainRng, views: &[PowerOfTwoRenders], side: u32, n: usize) -> Result<Vec<PatchDraw>> {
     if views.is_empty() {
@@ -57,12 +69,7 @@ pub fn draw_patches(rng: &mut TrainRng, views: &[PowerOfTwoRenders], side: u32, 
         .map(|_| {
             let view = rng.gen_range(0..views.len());
             let m = &views[view].manifest;
-            if m.width < side || m.height < side {
-                return Err(TrainError::Config(format!(
-                    "view {} is {}x{}, smaller than the {side}-pixel patches",
-                    m.view, m.width, m.height
-                )));
-            }
+            patch_fits(&views[view], side)?;
             let x = rng.gen_range(0..=m.width - side);
             let y = rng.gen_range(0..=m.height - side);
             Ok(PatchDraw {

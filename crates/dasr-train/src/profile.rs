@@ -421,7 +421,7 @@ impl TrainProfile {
     }
 
     /// `spp-rmse-invariant` with the sampling map's regression fitted further: its training
-    /// loss was still falling after 5 000 iterations at 3e-5 (0.376 at the start, 0.221 at
+    /// loss was still falling after 5 000 iterations at 3e-5 (0.376 at the start, 0.225 at
     /// 2 500, 0.205 at 5 000), so stage 2 runs 12 000 iterations at 3e-4 falling along a
     /// cosine to 1.5e-5. Stage 1 and the baselines are `spp-rmse-invariant`'s (they do not
     /// see the map): copy that run, restart stages 2 and 3 with `ADOPT_PROFILE=spp-error-map`
@@ -489,35 +489,29 @@ impl TrainProfile {
         }
     }
 
-    /// Every name [`TrainProfile::by_name`] knows.
-    pub const NAMES: &'static [&'static str] = &[
-        "default",
-        "paper",
-        "tiny",
-        "spp",
-        "cascade",
-        "spp-mixed-maps",
-        "spp-rmse",
-        "spp-rmse-invariant",
-        "spp-error-map",
-        "spp-error-map-views",
+    /// Every named profile and its constructor: [`TrainProfile::by_name`] and
+    /// [`TrainProfile::names`] both read this one table.
+    const NAMED: &'static [(&'static str, fn() -> TrainProfile)] = &[
+        ("default", Self::default_profile),
+        ("paper", Self::paper),
+        ("tiny", Self::tiny),
+        ("spp", Self::spp),
+        ("cascade", Self::cascade),
+        ("spp-mixed-maps", Self::spp_mixed_maps),
+        ("spp-rmse", Self::spp_rmse),
+        ("spp-rmse-invariant", Self::spp_rmse_invariant),
+        ("spp-error-map", Self::spp_error_map),
+        ("spp-error-map-views", Self::spp_error_map_views),
     ];
+
+    /// Every name [`TrainProfile::by_name`] knows.
+    pub fn names() -> impl Iterator<Item = &'static str> {
+        Self::NAMED.iter().map(|(name, _)| *name)
+    }
 
     /// A profile by name.
     pub fn by_name(name: &str) -> Option<Self> {
-        match name {
-            "default" => Some(Self::default_profile()),
-            "paper" => Some(Self::paper()),
-            "tiny" => Some(Self::tiny()),
-            "spp" => Some(Self::spp()),
-            "cascade" => Some(Self::cascade()),
-            "spp-mixed-maps" => Some(Self::spp_mixed_maps()),
-            "spp-rmse" => Some(Self::spp_rmse()),
-            "spp-rmse-invariant" => Some(Self::spp_rmse_invariant()),
-            "spp-error-map" => Some(Self::spp_error_map()),
-            "spp-error-map-views" => Some(Self::spp_error_map_views()),
-            _ => None,
-        }
+        Self::NAMED.iter().find(|(n, _)| *n == name).map(|(_, make)| make())
     }
 
     /// True when a run started under `self` may continue under `other`: everything
@@ -700,7 +694,10 @@ mod tests {
 
     #[test]
     fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        for &name in TrainProfile::NAMES {
+        let names: Vec<&str> = TrainProfile::names().collect();
+        assert!(names.iter().enumerate().all(|(i, n)| !names[..i].contains(n)), "a name twice: {names:?}");
+        assert_eq!(TrainProfile::by_name("no-such-profile"), None);
+        for name in TrainProfile::names() {
             let p = TrainProfile::by_name(name).expect("a named profile");
             assert_eq!(p.name, name);
             p.validate().expect("a named profile is valid");

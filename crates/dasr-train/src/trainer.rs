@@ -154,6 +154,11 @@ pub fn train(
     opts: &TrainOptions,
 ) -> Result<RunOutcome> {
     profile.validate()?;
+    // every phase's patches fit every training view, checked before any phase runs (stage 2's
+    // would otherwise fail only after stage 1 and the baselines)
+    for side in [Some(profile.patch), profile.stage2_patch.map(|(side, _)| side)].into_iter().flatten() {
+        train_views.iter().try_for_each(|v| crate::data::patch_fits(v, side))?;
+    }
     macro_rules! run {
         ($sa:ty, $da:ty) => {
             Run::<$sa, $da>::start(profile, train_views, validation_views, dataset_key, opts)?.run()

@@ -358,12 +358,13 @@ fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phas
         baseline_iterations: 1,
         ..profile()
     };
-    // a stage-2 patch larger than the views is refused, naming both sizes
+    // a stage-2 patch larger than the views is refused before training starts, naming both sizes
     let too_big = TrainProfile { stage2_patch: Some((64, 1)), ..p.clone() };
     let big_dir = dir("error-regression-too-big");
     let opts = TrainOptions { run_dir: big_dir.clone(), stop_after: None, progress: None };
     let e = train(&too_big, &d.train, &d.val, &d.key, &opts).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("32x32") && e.contains("64-pixel"), "{e}");
+    assert!(!big_dir.join(dasr_train::trainer::CHECKPOINT).exists(), "refused before any phase ran");
     let _ = std::fs::remove_dir_all(big_dir);
     let run_dir = dir("error-regression");
     let RunOutcome::Finished(results) = run(&p, &d.train, &run_dir, None) else { panic!("not finished") };
