@@ -56,6 +56,11 @@ pub struct EvalArgs {
     /// compares sampling maps alone.
     #[arg(long, value_parser = parse_method)]
     pub one_denoiser: Option<Method>,
+    /// Score against each test view's store reference (one 1024-spp render), ignoring any
+    /// ground truth `cargo xtask ground-truth` made: the table a fresh clone prints before
+    /// the references are refined (`docs/results/table1-store-references.md`).
+    #[arg(long)]
+    pub store_references: bool,
 }
 
 pub(crate) fn parse_method(s: &str) -> Result<Method, String> {
@@ -139,7 +144,7 @@ fn default_outside(out: &Path) -> PathBuf {
 /// one is left out, so its view is reported missing.
 fn read_outside(ctx: &EvalContext, path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
     let tags: BTreeMap<String, String> =
-        ctx.test_views().iter().map(|v| (v.name.clone(), reference_tag(&ctx.dataset.view_dir(v)))).collect();
+        ctx.test_views().iter().map(|v| (v.name.clone(), ctx.reference_tag(v))).collect();
     let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     for s in crate::headroom_cmd::read_outside_scores(path)?.into_iter().filter(|s| s.spp == 4) {
         if s.reference.is_some() && s.reference.as_ref() == tags.get(&s.view) {
@@ -273,7 +278,17 @@ impl EvalContext {
     /// The per-view cache key: `key` and what the view's reference is ([`reference_tag`]),
     /// so a refined ground truth re-evaluates the view.
     pub fn view_key(&self, key: &str, view: &ViewPlan) -> String {
-        format!("{key}-{}", reference_tag(&self.dataset.view_dir(view)))
+        format!("{key}-{}", self.reference_tag(view))
+    }
+
+    /// The [`reference_tag`] of the reference this run scores `view` against: `store` under
+    /// `--store-references`, whatever ground truth the view has.
+    pub fn reference_tag(&self, view: &ViewPlan) -> String {
+        if self.args.store_references {
+            "store".into()
+        } else {
+            reference_tag(&self.dataset.view_dir(view))
+        }
     }
 
     /// Loads a view's reference (its ground truth where `cargo xtask ground-truth` made
@@ -292,8 +307,11 @@ impl EvalContext {
             )
         })?;
         let dir = self.dataset.view_dir(view);
-        let truth =
-            GroundTruth::load(&dir, &renders).with_context(|| format!("loading the ground truth of {}", view.name))?;
+        let truth = if self.args.store_references {
+            None
+        } else {
+            GroundTruth::load(&dir, &renders).with_context(|| format!("loading the ground truth of {}", view.name))?
+        };
         let mut used: Vec<u64> = renders.manifest.files.iter().map(|f| f.seed).collect();
         let (reference, info) = match &truth {
             Some(g) => {
@@ -410,7 +428,7 @@ pub fn evaluate_views(ctx: &EvalContext, views: &[ViewPlan], export: Option<&Pat
                 .with_context(|| format!("evaluating {}", view.name))?;
         if let Some(dir) = export {
             let (_, uniform) = inputs.iter().find(|(m, _)| *m == Method::Uniform).expect("uniform is in ALL");
-            let tag = reference_tag(&ctx.dataset.view_dir(view));
+            let tag = ctx.reference_tag(view);
             export_inputs(dir, &view.name, r.seed, (&reference, &tag), uniform)?;
         }
         if showcase {
@@ -800,6 +818,7 @@ mod tests {
             limit: None,
             eq_max_spp: 64,
             one_denoiser: None,
+            store_references: false,
         }
     }
 

@@ -259,6 +259,24 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
         a.extend_from_slice(extra);
         xtask(&a)
     };
+    // Table 1 before any ground truth: what a fresh clone prints.
+    let table1 = |out: &Path, extra: &[&str]| {
+        let mut a = vec!["reproduce-table1", "--profile", "tiny", "--weights", s(&models), "--data", s(&data)];
+        a.extend_from_slice(&["--out", s(out)]);
+        a.extend_from_slice(extra);
+        let o = xtask(&a);
+        assert!(o.status.success(), "{}", text(&o));
+        let untimed = |t: &str| -> Vec<String> {
+            t.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
+        };
+        (
+            untimed(&std::fs::read_to_string(out.join("table1.csv")).unwrap()),
+            std::fs::read_to_string(out.join("table1.md")).unwrap(),
+        )
+    };
+    let (fresh, fresh_md) = table1(&root.join("t1-fresh"), &[]);
+    assert!(fresh_md.contains("each view's store reference"), "{fresh_md}");
+
     // Without ground truth, every view is named and left out of the means.
     let o = headroom(&[]);
     assert!(o.status.success(), "{}", text(&o));
@@ -297,6 +315,15 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("refining it again"), "{}", text(&o));
     assert_eq!(table(&first), table(&String::from_utf8_lossy(&o.stdout)), "the same ground truth again");
+
+    // With ground truth, Table 1 scores against it; `--store-references` prints the fresh
+    // clone's table again, bit for bit but for the timings.
+    let (refined, refined_md) = table1(&root.join("t1-refined"), &[]);
+    assert!(refined_md.contains("2 of 2 views use their ground truth"), "{refined_md}");
+    assert_ne!(refined, fresh);
+    let (store, store_md) = table1(&root.join("t1-store"), &["--store-references"]);
+    assert_eq!(store, fresh, "--store-references is the table made before any ground truth");
+    assert!(store_md.contains("each view's store reference"), "{store_md}");
 
     let o = headroom(&["--export", s(&export)]);
     assert!(o.status.success(), "{}", text(&o));
