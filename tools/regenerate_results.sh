@@ -13,17 +13,32 @@
 set -eu
 X=./target/release/xtask
 OUT=docs/results
-steps=${*:-"table1 control oracle table2 table3 convergence headroom outside bench"}
+steps=${*:-"table1 store-table1 control oracle table2 table3 convergence headroom outside bench"}
 cargo build --release -p xtask
 for step in $steps; do
     echo "== $step"
     case $step in
     table1)
         tmp=$(mktemp -d)
-        $X reproduce-table1 --out $OUT --export-inputs "$tmp"
-        python3 tools/score_oidn.py "$tmp" --out $OUT/table1-oidn.csv
+        $X reproduce-table1 --out $OUT --export-inputs "$tmp/inputs"
+        python3 tools/score_oidn.py "$tmp/inputs" --out "$tmp/oidn.csv"
+        # keep the scores against the stores' references (store-table1's)
+        { cat "$tmp/oidn.csv"; grep ',store$' $OUT/table1-oidn.csv || true; } > "$tmp/all.csv"
+        mv "$tmp/all.csv" $OUT/table1-oidn.csv
         rm -r "$tmp"
         $X reproduce-table1 --out $OUT ;;
+    store-table1)
+        # the table a fresh clone prints before `cargo xtask ground-truth`: the stores'
+        # references; OIDN's scores against them are appended to table1-oidn.csv (each score
+        # names its reference, so neither table reads the other's)
+        tmp=$(mktemp -d)
+        $X reproduce-table1 --store-references --out "$tmp" --export-inputs "$tmp/inputs"
+        python3 tools/score_oidn.py "$tmp/inputs" --out "$tmp/oidn.csv"
+        { grep -v ',store$' $OUT/table1-oidn.csv; tail -n +2 "$tmp/oidn.csv"; } > "$tmp/all.csv"
+        mv "$tmp/all.csv" $OUT/table1-oidn.csv
+        $X reproduce-table1 --store-references --out "$tmp" --outside $OUT/table1-oidn.csv
+        cp "$tmp/table1.md" $OUT/table1-store-references.md
+        rm -r "$tmp" ;;
     control)
         tmp=$(mktemp -d)
         $X reproduce-table1 --one-denoiser ours --out "$tmp"

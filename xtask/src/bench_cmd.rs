@@ -25,8 +25,9 @@ use crate::reproduce_cmd::{EvalArgs, EvalContext};
 pub struct BenchArgs {
     #[command(flatten)]
     pub eval: EvalArgs,
-    /// Average total spp budgets.
-    #[arg(long, value_delimiter = ',', default_value = "4,8,16")]
+    /// Average total spp budgets. The break-even cost at a budget needs the uniform error at a
+    /// larger one, so the largest budget's row is an upper bound or unknown.
+    #[arg(long, value_delimiter = ',', default_value = "4,8,16,32")]
     pub budgets: Vec<u32>,
     /// Runs per measurement (the median time is kept; the images are identical).
     #[arg(long, default_value_t = 3)]
