@@ -502,8 +502,9 @@ fn machine_note() -> String {
 
 /// The `cargo xtask` steps that rebuild `weights` from nothing: the dataset, then the
 /// training profile its manifests name (the dataset profile's name if it has none), preceded
-/// by the chain of runs it warm-starts from (`runs/<base>/stage1-denoiser.safetensors`, and
-/// what that base warm-starts from, oldest first), whose networks go to
+/// by the runs it reads files of (its stage-1 warm start `runs/<base>/stage1-denoiser.safetensors`,
+/// its stage-2 denoiser `runs/<base>/stage3-denoiser.safetensors`, and what those read in turn;
+/// each run after its own prerequisites, each once), whose networks go to
 /// `models/<base>-warm-start` so that they never replace `weights`.
 fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
     let data = args.data.display().to_string();
@@ -520,23 +521,43 @@ fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<V
     let train = |p: &str, models: String| -> Vec<String> {
         ["train", "--profile", p, "--data", &data, "--models", &models].iter().map(|s| s.to_string()).collect()
     };
-    let base_of = |p: &dasr_train::TrainProfile| -> Option<String> {
-        let w = p.warm_start.as_deref()?;
-        let b = w.strip_prefix("runs/")?.strip_suffix("/stage1-denoiser.safetensors")?;
-        (!b.contains('/') && b != p.name).then(|| b.to_string())
+    // the runs a profile reads files of: its stage-1 warm start's and its stage-2 denoiser's
+    let run_of = |f: &str, file: &str| -> Option<String> {
+        let b = f.strip_prefix("runs/")?.strip_suffix(file)?;
+        (!b.contains('/')).then(|| b.to_string())
     };
-    let mut bases: Vec<String> = Vec::new();
-    let mut at = profile.clone();
-    while let Some(b) = base_of(&at) {
-        if b == trained || bases.contains(&b) {
-            bail!("--retrain: the warm starts of `{trained}` form a cycle through `{b}`");
+    let prerequisites = |p: &dasr_train::TrainProfile| -> Vec<String> {
+        let warm = p.warm_start.as_deref().and_then(|f| run_of(f, "/stage1-denoiser.safetensors"));
+        let stage2 = p.stage2_denoiser.as_deref().and_then(|f| run_of(f, "/stage3-denoiser.safetensors"));
+        warm.into_iter().chain(stage2).filter(|b| *b != p.name).collect()
+    };
+    // depth first, each run after the runs it reads, each once
+    fn visit(
+        name: &str,
+        path: &mut Vec<String>,
+        bases: &mut Vec<String>,
+        known: &dyn Fn(&str) -> anyhow::Result<dasr_train::TrainProfile>,
+        prerequisites: &dyn Fn(&dasr_train::TrainProfile) -> Vec<String>,
+    ) -> anyhow::Result<()> {
+        for b in prerequisites(&known(name)?) {
+            if path.contains(&b) || b == name {
+                bail!("--retrain: the warm starts of `{}` form a cycle through `{b}`", path[0]);
+            }
+            if bases.contains(&b) {
+                continue;
+            }
+            path.push(b.clone());
+            visit(&b, path, bases, known, prerequisites)?;
+            path.pop();
+            bases.push(b);
         }
-        at = known(&b)?;
-        bases.push(b);
+        Ok(())
     }
+    let mut bases: Vec<String> = Vec::new();
+    visit(&trained, &mut vec![trained.clone()], &mut bases, &known, &prerequisites)?;
     let mut steps =
         vec![vec!["dataset".into(), "--profile".into(), profile.dataset.clone(), "--root".into(), data.clone()]];
-    for base in bases.iter().rev() {
+    for base in &bases {
         steps.push(train(base, format!("models/{base}-warm-start")));
     }
     steps.push(train(&trained, weights.display().to_string()));
@@ -858,6 +879,22 @@ mod tests {
                 "train --profile default --data data --models models/default-warm-start".to_string(),
                 "train --profile spp --data data --models models/spp-warm-start".to_string(),
                 format!("train --profile spp-rmse --data data --models {w}")
+            ]
+        );
+        // the refit reads the stage-3 denoiser of spp-error-map-views, which warm-starts from
+        // spp-rmse as the refit itself does: each run once, after what it reads
+        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp-error-map-refit"}"#).unwrap();
+        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
+        assert_eq!(
+            steps,
+            [
+                "dataset --profile default --root data".to_string(),
+                "train --profile default --data data --models models/default-warm-start".to_string(),
+                "train --profile spp --data data --models models/spp-warm-start".to_string(),
+                "train --profile spp-rmse --data data --models models/spp-rmse-warm-start".to_string(),
+                "train --profile spp-error-map-views --data data --models models/spp-error-map-views-warm-start"
+                    .to_string(),
+                format!("train --profile spp-error-map-refit --data data --models {w}")
             ]
         );
         std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();

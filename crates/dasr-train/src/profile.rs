@@ -125,6 +125,13 @@ pub struct TrainProfile {
     /// views) make training's normalisation the deployment's.
     #[serde(default)]
     pub stage2_patch: Option<(u32, usize)>,
+    /// Stage 2 holds this denoiser weight file frozen instead of this run's stage-1
+    /// denoiser: with `MapObjective::DenoiserError` the map regresses onto its error. The
+    /// map is deployed with Ours' fine-tuned denoiser, not stage 1's, so the error of an
+    /// earlier run's fine-tuned denoiser is the closer target. The file must standardise its
+    /// inputs as this run does (checked before any phase runs). `None`: stage 1's.
+    #[serde(default)]
+    pub stage2_denoiser: Option<String>,
     /// Every network's gradient is scaled down to at most this many times its running
     /// RMS norm before the update (`Adam::step_scaled`); `None`: no clipping.
     #[serde(default)]
@@ -324,6 +331,7 @@ impl TrainProfile {
             stage1_lr_floor: Some(0.05),
             stage2_lr_floor: None,
             stage2_patch: None,
+            stage2_denoiser: None,
             gradient_clip: Some(4.0),
             warm_start: None,
             selection_metric: SelectionMetric::ValidationLoss,
@@ -445,6 +453,20 @@ impl TrainProfile {
         TrainProfile { name: "spp-error-map-views".into(), stage2_patch: Some((128, 2)), ..Self::spp_error_map() }
     }
 
+    /// `spp-error-map-views` with stage 2's map regressed onto the error of that run's
+    /// fine-tuned Ours' denoiser (`stage2_denoiser`: the denoiser the map is deployed with,
+    /// not stage 1's); stage 3 then fine-tunes stage 1's denoiser on the new map, the same
+    /// number of updates as each baseline's. Stage 1 and the baselines are
+    /// `spp-rmse-invariant`'s: copy `runs/spp-error-map-views` and restart stages 2 and 3
+    /// with `ADOPT_PROFILE=spp-error-map-refit`. Runs in `runs/spp-error-map-refit/`.
+    pub fn spp_error_map_refit() -> Self {
+        TrainProfile {
+            name: "spp-error-map-refit".into(),
+            stage2_denoiser: Some("runs/spp-error-map-views/stage3-denoiser.safetensors".into()),
+            ..Self::spp_error_map_views()
+        }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -502,6 +524,7 @@ impl TrainProfile {
         ("spp-rmse-invariant", Self::spp_rmse_invariant),
         ("spp-error-map", Self::spp_error_map),
         ("spp-error-map-views", Self::spp_error_map_views),
+        ("spp-error-map-refit", Self::spp_error_map_refit),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.

@@ -399,6 +399,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             // counts it was last run with
             self.save_checkpoint()?;
         }
+        if self.profile.stage2_denoiser.is_some()
+            && !self.state.finished.iter().any(|r| r.phase == "stage2-sampling-map")
+        {
+            self.stage2_denoiser()?; // a missing or mismatched file fails now, not after stage 1
+        }
         for (k, phase) in PHASES.iter().enumerate() {
             if self.state.finished.iter().any(|r| r.phase == *phase) {
                 continue;
@@ -426,6 +431,23 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
 
     fn load_denoiser(&self, name: &str) -> Result<Vec<f32>> {
         Ok(Denoiser::<DA>::load(&self.file(name), &self.dev)?.0.unet.params.as_vec())
+    }
+
+    /// The denoiser stage 2 holds frozen: the profile's `stage2_denoiser` file, which must
+    /// standardise its inputs as this run does, else this run's stage-1 denoiser.
+    fn stage2_denoiser(&self) -> Result<Vec<f32>> {
+        let Some(f) = &self.profile.stage2_denoiser else { return self.load_denoiser("stage1-denoiser") };
+        let (d, _) = Denoiser::<DA>::load(Path::new(f), &self.dev)
+            .map_err(|e| TrainError::Config(format!("stage2_denoiser {f}: {e}")))?;
+        if d.normalisation != self.state.normalisation {
+            return Err(TrainError::Config(format!(
+                "stage2_denoiser {f} standardises its inputs as {:?}, this run ({}) as {:?}",
+                d.normalisation,
+                self.opts.run_dir.display(),
+                self.state.normalisation
+            )));
+        }
+        Ok(d.unet.params.as_vec())
     }
 
     fn load_sampler(&self, name: &str) -> Result<Vec<f32>> {
@@ -464,7 +486,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         self.nets = match phase {
             "stage1-denoiser" => vec![live("denoiser", fresh_d()?, Some(self.adam(nd)))],
             "stage2-sampling-map" => vec![
-                live("denoiser", self.load_denoiser("stage1-denoiser")?, None),
+                live("denoiser", self.stage2_denoiser()?, None),
                 live("sampling-map", fresh_s()?, Some(self.sampler_adam(ns))),
             ],
             "stage3-joint" => vec![

@@ -389,3 +389,62 @@ fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phas
     );
     let _ = std::fs::remove_dir_all(run_dir);
 }
+
+#[test]
+fn stage2_holds_the_named_denoiser_frozen_and_refuses_a_missing_or_mismatched_one() {
+    let d = data();
+    let p = profile();
+    let plain_dir = dir("stage2-den-plain");
+    run(&p, &d.train, &plain_dir, None);
+    let files = dir("stage2-den-files");
+    std::fs::create_dir_all(&files).unwrap();
+    let stage1 = files.join("stage1.safetensors");
+    std::fs::copy(plain_dir.join("stage1-denoiser.safetensors"), &stage1).unwrap();
+    let named = |f: &Path| TrainProfile { stage2_denoiser: Some(f.display().to_string()), ..p.clone() };
+
+    // The run's own stage-1 denoiser named as a file: the same run, tensor for tensor.
+    let same_dir = dir("stage2-den-same");
+    run(&named(&stage1), &d.train, &same_dir, None);
+    for ((name, a), (_, b)) in weights(&plain_dir).iter().zip(&weights(&same_dir)) {
+        assert!(a.0 == b.0, "{name}"); // the tensors (the metadata records the profile)
+    }
+    assert_eq!(losses(&plain_dir), losses(&same_dir));
+
+    // Another denoiser (the fine-tuned stage 3's): stage 1 and the baselines are unchanged,
+    // stage 2 trains through the other network.
+    let stage3 = files.join("stage3.safetensors");
+    std::fs::copy(plain_dir.join("stage3-denoiser.safetensors"), &stage3).unwrap();
+    let other_dir = dir("stage2-den-other");
+    run(&named(&stage3), &d.train, &other_dir, None);
+    let (a, b) = (losses(&plain_dir), losses(&other_dir));
+    for (x, y) in a.iter().zip(&b) {
+        if x.starts_with("stage1") || x.starts_with("baseline") {
+            assert_eq!(x, y);
+        }
+    }
+    let stage2 = |l: &[String]| l.iter().filter(|x| x.starts_with("stage2")).cloned().collect::<Vec<_>>();
+    assert_ne!(stage2(&a), stage2(&b), "stage 2 must train through the named denoiser");
+
+    // A missing file, or one that standardises its inputs otherwise, fails before any phase
+    // runs, naming the file.
+    let dev = dfdx::prelude::Cpu::default();
+    let (mut den, training) = Denoiser::<CpuDenoiser>::load(&stage1, &dev).unwrap();
+    den.normalisation.depth = match den.normalisation.depth {
+        dasr_nn::DepthEncoding::RelativeLog1p => dasr_nn::DepthEncoding::default(),
+        _ => dasr_nn::DepthEncoding::RelativeLog1p,
+    };
+    let mismatched = files.join("other-normalisation.safetensors");
+    den.save(&mismatched, &training).unwrap();
+    for (f, what) in [(files.join("missing.safetensors"), "missing"), (mismatched, "standardises")] {
+        let bad_dir = dir("stage2-den-bad");
+        let opts = TrainOptions { run_dir: bad_dir.clone(), stop_after: None, progress: None };
+        let e = train(&named(&f), &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
+        assert!(e.contains(&f.display().to_string()), "{what}: {e}");
+        assert!(what == "missing" || e.contains(what), "{e}");
+        assert!(!bad_dir.join("stage1-denoiser.safetensors").exists(), "{what}: stage 1 ran first");
+        let _ = std::fs::remove_dir_all(bad_dir);
+    }
+    for d in [plain_dir, same_dir, other_dir, files] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
