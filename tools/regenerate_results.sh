@@ -64,7 +64,13 @@ for step in $steps; do
     outside)
         python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
         cp results/outside/outside-default.md $OUT/outside.md
-        cp results/outside/outside-default.csv $OUT/outside.csv ;;
+        cp results/outside/outside-default.csv $OUT/outside.csv
+        # the same at larger budgets: how the map's gain and the gap to OIDN move with spp
+        for spp in 8 16; do
+            python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside --spp $spp
+            cp results/outside/outside-default.md $OUT/outside-${spp}spp.md
+            cp results/outside/outside-default.csv $OUT/outside-${spp}spp.csv
+        done ;;
     bench)
         $X bench --out $OUT ;;
     *)
