@@ -118,8 +118,16 @@ fn a_killed_run_resumes_bit_identically() {
     assert_eq!(losses(&a), losses(&b));
     assert!(a.join("losses.png").exists());
 
-    // A finished run does nothing more; another profile in the same directory is refused.
+    // A finished run does nothing more, but clears what a killed process was writing (a
+    // run killed during its last write of losses.png never writes it again); another
+    // profile in the same directory is refused.
+    let dead = std::process::Command::new("true").spawn().unwrap();
+    let pid = dead.id();
+    drop(dead.wait_with_output());
+    let stale = a.join(format!(".{pid}.tmp.losses.png"));
+    std::fs::write(&stale, b"half a png").unwrap();
     assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
+    assert!(!stale.exists(), "{} left behind", stale.display());
     // New iteration counts on a finished run rerun nothing, but the run records them, so
     // that the export's manifests name the counts it was last run with.
     let before = weights(&a);
