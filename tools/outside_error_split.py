@@ -4,7 +4,8 @@ the uniform renders `tools/outside_eval.py` made (its `--seeds` draws) into the 
 of the draws' mean (bias, plus a 1/draws share of the variance) and the variance over draws,
 and the single-draw error into bands of the reference's luminance (each band's share of the
 image mean, so the bands sum to the total). Also the mean level of each denoiser's output
-against the reference's (energy lost or gained).
+against the reference's (energy lost or gained), and the rMSE once each output is scaled to
+the reference's mean (whether the lost energy is what costs).
 
     python3 tools/outside_eval.py scenes/outside/attic_slit.toml --out results/outside
     python3 tools/outside_error_split.py results/outside/attic_slit/weights-<hash> [--spp 4]
@@ -62,15 +63,18 @@ def main():
     lum = ref.mean(axis=2)
     n = len(inputs)
     print(f"{scene_dir}: {n} draws at {a.spp} spp; rMSE x 1e-3")
-    print(f"| denoiser | rMSE | error of the mean (bias + var/{n}) | variance | mean level / reference's |")
-    print("|---|---:|---:|---:|---:|")
+    print(f"| denoiser | rMSE | error of the mean (bias + var/{n}) | variance | mean level / reference's "
+          "| rMSE, each output scaled to the reference's mean |")
+    print("|---|---:|---:|---:|---:|---:|")
     for name, xs in outputs.items():
         x = np.array(xs)
         mean = x.mean(0)
         total = np.mean([rel(xi, ref).mean() for xi in x])
         bias = rel(mean, ref).mean()
         var = ((((x - mean) ** 2).sum(0) / (n - 1)) / (ref ** 2 + 0.01)).mean()
-        print(f"| {name} | {total * 1e3:.2f} | {bias * 1e3:.2f} | {var * 1e3:.2f} | {mean.mean() / ref.mean():.3f} |")
+        scaled = np.mean([rel(xi * (ref.mean() / xi.mean()), ref).mean() for xi in x])
+        print(f"| {name} | {total * 1e3:.2f} | {bias * 1e3:.2f} | {var * 1e3:.2f} | {mean.mean() / ref.mean():.3f} "
+              f"| {scaled * 1e3:.2f} |")
     print()
     print("| reference luminance | pixels | " + " | ".join(outputs) + " |")
     print("|---|---:|" + "---:|" * len(outputs))
