@@ -847,55 +847,31 @@ mod tests {
     fn retrain_rebuilds_the_warm_start_run_first_and_never_over_the_weights() {
         let dir = std::env::temp_dir().join(format!("dasr-retrain-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let line = |v: &Vec<String>| v.join(" ");
-        // no manifest: the dataset profile's own run
-        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
         let w = dir.display().to_string();
-        assert_eq!(
-            steps,
-            [
-                "dataset --profile default --root data".to_string(),
-                format!("train --profile default --data data --models {w}")
-            ]
-        );
-        // weights of the spp profile: the default run it warm-starts from, exported aside
-        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp"}"#).unwrap();
-        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
-        assert_eq!(
-            steps,
-            [
-                "dataset --profile default --root data".to_string(),
-                "train --profile default --data data --models models/default-warm-start".to_string(),
-                format!("train --profile spp --data data --models {w}")
-            ]
-        );
+        let steps_for = |profile: Option<&str>| -> Vec<String> {
+            if let Some(p) = profile {
+                std::fs::write(dir.join("sampling-map.manifest.json"), format!(r#"{{"profile": "{p}"}}"#)).unwrap();
+            }
+            retrain_steps(&args(), &dir).unwrap().iter().map(|v| v.join(" ")).collect()
+        };
+        // the dataset, each base run exported aside (never over the weights), then the profile
+        let expected = |bases: &[&str], last: &str| -> Vec<String> {
+            std::iter::once("dataset --profile default --root data".to_string())
+                .chain(bases.iter().map(|b| format!("train --profile {b} --data data --models models/{b}-warm-start")))
+                .chain(std::iter::once(format!("train --profile {last} --data data --models {w}")))
+                .collect()
+        };
+        // no manifest: the dataset profile's own run
+        assert_eq!(steps_for(None), expected(&[], "default"));
+        // weights of the spp profile: the default run it warm-starts from
+        assert_eq!(steps_for(Some("spp")), expected(&["default"], "spp"));
         // weights of the spp-rmse profile: the whole chain, spp-rmse <- spp <- default
-        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp-rmse"}"#).unwrap();
-        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
-        assert_eq!(
-            steps,
-            [
-                "dataset --profile default --root data".to_string(),
-                "train --profile default --data data --models models/default-warm-start".to_string(),
-                "train --profile spp --data data --models models/spp-warm-start".to_string(),
-                format!("train --profile spp-rmse --data data --models {w}")
-            ]
-        );
+        assert_eq!(steps_for(Some("spp-rmse")), expected(&["default", "spp"], "spp-rmse"));
         // the refit reads the stage-3 denoiser of spp-error-map-views, which warm-starts from
         // spp-rmse as the refit itself does: each run once, after what it reads
-        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "spp-error-map-refit"}"#).unwrap();
-        let steps: Vec<String> = retrain_steps(&args(), &dir).unwrap().iter().map(line).collect();
         assert_eq!(
-            steps,
-            [
-                "dataset --profile default --root data".to_string(),
-                "train --profile default --data data --models models/default-warm-start".to_string(),
-                "train --profile spp --data data --models models/spp-warm-start".to_string(),
-                "train --profile spp-rmse --data data --models models/spp-rmse-warm-start".to_string(),
-                "train --profile spp-error-map-views --data data --models models/spp-error-map-views-warm-start"
-                    .to_string(),
-                format!("train --profile spp-error-map-refit --data data --models {w}")
-            ]
+            steps_for(Some("spp-error-map-refit")),
+            expected(&["default", "spp", "spp-rmse", "spp-error-map-views"], "spp-error-map-refit")
         );
         std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();
         let e = format!("{:#}", retrain_steps(&args(), &dir).unwrap_err());
