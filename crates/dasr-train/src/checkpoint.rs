@@ -163,7 +163,7 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
 
 /// Writes `bytes` atomically ([`dasr_io::write_atomically`]), creating the directory.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    dasr_io::write_atomically(path, bytes).map_err(|e| TrainError::Io { path: e.path, source: e.source })
+    dasr_io::write_atomically(path, bytes).map_err(TrainError::from)
 }
 
 /// Reads a checkpoint: its state and networks (by name), after verifying the checksum of

@@ -138,5 +138,5 @@ pub fn plot(path: &Path, history: &[LossRecord]) -> Result<()> {
         }
         root.present().map_err(|e| fail(e.to_string()))
     };
-    dasr_io::write_atomically_with(path, draw, |e| TrainError::Io { path: e.path, source: e.source })
+    dasr_io::write_atomically_with(path, draw, TrainError::from)
 }

@@ -53,6 +53,12 @@ pub enum TrainError {
     },
 }
 
+impl From<dasr_io::IoError> for TrainError {
+    fn from(e: dasr_io::IoError) -> Self {
+        TrainError::Io { path: e.path, source: e.source }
+    }
+}
+
 /// Result with [`TrainError`].
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
 

@@ -396,8 +396,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         std::fs::create_dir_all(&self.opts.run_dir).map_err(crate::error::io(&self.opts.run_dir))?;
         // what a killed process was writing: each atomic write clears its own target's, but a
         // run killed during its last write of a file (losses.png at the end) never writes it again
-        dasr_io::remove_stale_temporaries(&self.opts.run_dir)
-            .map_err(|e| TrainError::Io { path: e.path, source: e.source })?;
+        dasr_io::remove_stale_temporaries(&self.opts.run_dir)?;
         if self.profile_adopted {
             // recorded now, so that an export of a run with nothing left to do names the
             // counts it was last run with
