@@ -23,13 +23,15 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from score_scene import load  # noqa: E402
+from score_scene import load, rmse  # noqa: E402
 
 BANDS = [0, 0.01, 0.03, 0.1, 0.3, 1, float("inf")]
 
 
 def rel(x, ref):
-    """The paper's per-pixel relative squared error, averaged over channels."""
+    """Per pixel, the terms `score_scene.rmse` averages (the paper's relative squared error),
+    averaged over channels."""
+    x, ref = x.astype(np.float64), ref.astype(np.float64)
     return ((x - ref) ** 2 / (ref ** 2 + 0.01)).mean(axis=2)
 
 
@@ -69,10 +71,10 @@ def main():
     for name, xs in outputs.items():
         x = np.array(xs)
         mean = x.mean(0)
-        total = np.mean([rel(xi, ref).mean() for xi in x])
+        total = np.mean([rmse(xi, ref) for xi in x])
         bias = rel(mean, ref).mean()
-        var = ((((x - mean) ** 2).sum(0) / (n - 1)) / (ref ** 2 + 0.01)).mean()
-        scaled = np.mean([rel(xi * (ref.mean() / xi.mean()), ref).mean() for xi in x])
+        var = ((((x - mean) ** 2).sum(0) / (n - 1)) / (ref.astype(np.float64) ** 2 + 0.01)).mean()
+        scaled = np.mean([rmse(xi * (ref.mean() / xi.mean()), ref) for xi in x])
         print(f"| {name} | {total * 1e3:.2f} | {bias * 1e3:.2f} | {var * 1e3:.2f} | {mean.mean() / ref.mean():.3f} "
               f"| {scaled * 1e3:.2f} |")
     print()

@@ -23,6 +23,11 @@ fn text(o: &Output) -> String {
     format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
+/// Every line of a table1.csv without its s/view column (column 7, the only timing).
+fn untimed(csv: &str) -> Vec<String> {
+    csv.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -80,9 +85,6 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
             assert!(inputs.join(n).join(f).is_file(), "{n}/{f} missing");
         }
     }
-    let untimed = |t: &str| -> Vec<String> {
-        t.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
-    };
     let again = std::fs::read_to_string(out.join("table1.csv")).unwrap();
     assert_eq!(untimed(&again), untimed(&csv), "the same inputs, the same table (timings aside)");
     // (the tiny dataset has no ground truth: its references are the stores', tag `store`;
@@ -266,9 +268,6 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
         a.extend_from_slice(extra);
         let o = xtask(&a);
         assert!(o.status.success(), "{}", text(&o));
-        let untimed = |t: &str| -> Vec<String> {
-            t.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
-        };
         (
             untimed(&std::fs::read_to_string(out.join("table1.csv")).unwrap()),
             std::fs::read_to_string(out.join("table1.md")).unwrap(),
