@@ -12,7 +12,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// Profile: `default` (2-core machine, about an hour), `paper` (the paper's scale) or `tiny`.
+    /// Profile: `default` (2-core machine, about an hour), `paper` (the paper's scale), `tiny`,
+    /// or one of the named experiments of `dasr_train::TrainProfile::by_name` (an unknown name lists them).
     #[arg(long, default_value = "default")]
     pub profile: String,
     /// Root directory of datasets (build it first with `cargo xtask dataset`).

@@ -6,6 +6,15 @@
 //! (see `dasr_render::buffers`), and a flipped or rotated image is the same world seen by
 //! a mirrored or rolled camera, so every normal vector keeps its value and only moves
 //! with its pixel. (Camera-space normals would have to be rotated with the image.)
+//!
+//! `ColourPermutation`: one of the six orders of the R, G and B channels, applied to the
+//! colour and albedo buffers and the ground truth alike. The renderer treats the three
+//! channels independently (every emission, reflectance and transmittance is per channel),
+//! so a permuted render is a render of the same scene with every spectrum permuted: a
+//! valid training input with other colours, which the stored views alone do not have.
+//! (Path sampling decisions that mix channels, such as Russian roulette on luminance, are
+//! unbiased whatever the colours, so the permuted input is still an unbiased estimate of
+//! the permuted ground truth.)
 
 use dasr_simulator::{PlanarImage, CHANNELS};
 
@@ -91,6 +100,57 @@ impl Dihedral {
     }
 }
 
+/// One of the six orders of the colour channels: output channel `c` shows input channel
+/// `order()[c]`, in the colour (0..3) and albedo (3..6) planes; the other planes are kept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ColourPermutation(pub u8);
+
+impl ColourPermutation {
+    /// R, G, B.
+    pub const IDENTITY: ColourPermutation = ColourPermutation(0);
+
+    const ORDERS: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+
+    /// All six.
+    pub fn all() -> impl Iterator<Item = ColourPermutation> {
+        (0..6).map(ColourPermutation)
+    }
+
+    /// A permutation drawn from a 64-bit seed (a patch's own seed, so that drawing it
+    /// takes nothing from the step's random stream).
+    pub fn from_seed(seed: u64) -> ColourPermutation {
+        let mut h = seed ^ 0xD6E8_FEB8_6659_FD93;
+        h = (h ^ (h >> 32)).wrapping_mul(0xD6E8_FEB8_6659_FD93);
+        h ^= h >> 32;
+        ColourPermutation((h % 6) as u8)
+    }
+
+    /// For each output channel, the input channel it shows.
+    pub fn order(self) -> [usize; 3] {
+        Self::ORDERS[self.0 as usize % 6]
+    }
+
+    /// Permutes, in place, the RGB triples of planes `0..3` and `3..6` of a planar image of
+    /// `planes` planes of `pixels` each (the reference's 3 planes: only the first triple).
+    pub fn apply_planes(self, data: &mut [f32], pixels: usize) {
+        if self == Self::IDENTITY {
+            return;
+        }
+        let order = self.order();
+        let planes = data.len() / pixels.max(1);
+        for base in [0, 3] {
+            if base + 3 > planes {
+                break;
+            }
+            let block = &mut data[base * pixels..(base + 3) * pixels];
+            let original = block.to_vec();
+            for (c, &from) in order.iter().enumerate() {
+                block[c * pixels..(c + 1) * pixels].copy_from_slice(&original[from * pixels..(from + 1) * pixels]);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,5 +183,41 @@ mod tests {
             let moved: Vec<u32> = d.apply_planes(&as_f, side).iter().map(|&v| v as u32).collect();
             prop_assert_eq!(d.invert_map(&moved, side), map);
         }
+    }
+
+    #[test]
+    fn colour_permutations_move_colour_and_albedo_only() {
+        let pixels = 4;
+        let img: Vec<f32> = (0..CHANNELS * pixels).map(|i| i as f32).collect();
+        let mut orders = std::collections::HashSet::new();
+        for p in ColourPermutation::all() {
+            let order = p.order();
+            assert!(orders.insert(order), "{p:?} repeats another order");
+            let mut out = img.clone();
+            p.apply_planes(&mut out, pixels);
+            for c in 0..CHANNELS {
+                let from = if c < 6 { (c / 3) * 3 + order[c % 3] } else { c };
+                assert_eq!(
+                    out[c * pixels..(c + 1) * pixels],
+                    img[from * pixels..(from + 1) * pixels],
+                    "{p:?} plane {c}"
+                );
+            }
+            // a 3-plane reference takes the colour's order
+            let mut reference = img[..3 * pixels].to_vec();
+            p.apply_planes(&mut reference, pixels);
+            assert_eq!(reference, out[..3 * pixels]);
+        }
+        assert_eq!(orders.len(), 6);
+    }
+
+    #[test]
+    fn colour_permutations_from_seeds_cover_all_six_evenly() {
+        let mut counts = [0u32; 6];
+        for seed in 0..6000u64 {
+            counts[ColourPermutation::from_seed(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)).0 as usize] += 1;
+        }
+        // 1000 expected each; 5 standard deviations is about 150
+        assert!(counts.iter().all(|&c| (850..=1150).contains(&c)), "{counts:?}");
     }
 }

@@ -1,6 +1,7 @@
 //! Training inputs from the render simulator: random patches of the stored views, drawn
-//! with a seeded generator, transformed by a random [`Dihedral`], and composed at the
-//! per-pixel sample counts a sampling map asks for.
+//! with a seeded generator, transformed by a random [`Dihedral`] (and, if the profile asks,
+//! a [`ColourPermutation`]), and composed at the per-pixel sample counts a sampling map
+//! asks for.
 //!
 //! Every patch keeps the view, region, transform, the alternative of its initial 1-spp
 //! render, and a seed for the simulator's choice of alternatives for the additional
@@ -16,7 +17,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use crate::augment::Dihedral;
+use crate::augment::{ColourPermutation, Dihedral};
 use crate::error::{Result, TrainError};
 
 /// The generator of every random choice in training.
@@ -42,6 +43,8 @@ pub struct PatchDraw {
     pub region: Region,
     /// Applied to every buffer after composition.
     pub transform: Dihedral,
+    /// Applied to the colour and albedo buffers and the ground truth after composition.
+    pub colour: ColourPermutation,
     /// Alternative of level 0 used as the initial 1-spp render.
     pub initial: u32,
     /// Seed of the simulator's draw of alternatives for the additional samples.
@@ -76,6 +79,7 @@ pub fn draw_patches(rng: &mut TrainRng, views: &[PowerOfTwoRenders], side: u32, 
                 view,
                 region: Region { x, y, width: side, height: side },
                 transform: Dihedral(rng.gen_range(0..8)),
+                colour: ColourPermutation::IDENTITY,
                 initial: rng.gen_range(0..m.layout.alternatives),
                 seed: rng.gen(),
             })
@@ -92,10 +96,18 @@ pub fn whole_views(views: &[PowerOfTwoRenders], seed: u64) -> Vec<PatchDraw> {
             view: i,
             region: Region::full(v.manifest.width, v.manifest.height),
             transform: Dihedral::IDENTITY,
+            colour: ColourPermutation::IDENTITY,
             initial: 0,
             seed: seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D),
         })
         .collect()
+}
+
+/// The same patches, each with a colour permutation drawn from its own seed
+/// ([`ColourPermutation::from_seed`]): the step's random stream is left as it was, so a
+/// profile without the augmentation draws exactly what it drew before it existed.
+pub fn with_colour_permutations(draws: Vec<PatchDraw>) -> Vec<PatchDraw> {
+    draws.into_iter().map(|d| PatchDraw { colour: ColourPermutation::from_seed(d.seed), ..d }).collect()
 }
 
 /// The same patches with another draw of the simulator's alternatives for their additional
@@ -121,11 +133,13 @@ pub struct Batch {
 }
 
 fn transform(d: &PatchDraw, img: &PlanarImage) -> Vec<f32> {
-    if d.transform == Dihedral::IDENTITY {
+    let mut out = if d.transform == Dihedral::IDENTITY {
         img.data.clone()
     } else {
         d.transform.apply_planes(&img.data, img.width as usize)
-    }
+    };
+    d.colour.apply_planes(&mut out, img.pixels());
+    out
 }
 
 impl Batch {

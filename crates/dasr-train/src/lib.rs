@@ -31,7 +31,7 @@ pub mod profile;
 pub mod selection;
 pub mod trainer;
 
-pub use augment::Dihedral;
+pub use augment::{ColourPermutation, Dihedral};
 pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
 pub use export::{check_export_target, export_models, ModelManifest, MODEL_FILES};

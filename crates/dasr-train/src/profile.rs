@@ -206,6 +206,12 @@ pub struct TrainProfile {
     /// through the renderer gradient, or a regression onto the denoiser's own error).
     #[serde(default)]
     pub map_objective: MapObjective,
+    /// Every training patch (not the validation views) gets a random order of its colour
+    /// channels, applied to the colour and albedo buffers and the ground truth alike
+    /// (`crate::ColourPermutation`): six times the colours of the stored views, for
+    /// denoisers and maps that meet scenes outside the generator.
+    #[serde(default)]
+    pub colour_permutation: bool,
 }
 
 /// The sampling map's training objective.
@@ -343,6 +349,7 @@ impl TrainProfile {
             colour_encoding: dasr_nn::ColourEncoding::Log1p,
             stage3_frozen_map: false,
             map_objective: MapObjective::EndToEnd,
+            colour_permutation: false,
         }
     }
 
@@ -467,6 +474,27 @@ impl TrainProfile {
         }
     }
 
+    /// `spp-error-map-views` with every training patch in a random order of its colour
+    /// channels (`colour_permutation`), for scenes outside the generator: stage 1
+    /// fine-tunes that run's stage-1 denoiser another 4 000 iterations at 1e-4 (cosine to
+    /// 5e-6), then the baselines, stage 2 and stage 3 as that run. Runs in
+    /// `runs/spp-colour/`.
+    pub fn spp_colour() -> Self {
+        TrainProfile {
+            name: "spp-colour".into(),
+            colour_permutation: true,
+            warm_start: Some("runs/spp-error-map-views/stage1-denoiser.safetensors".into()),
+            ..Self::spp_error_map_views()
+        }
+    }
+
+    /// `spp-colour` without the permutation: the control of its stage 1 (the same 4 000
+    /// further iterations on the stored colours), so that what the permutation changes is
+    /// told apart from what more training changes. Runs in `runs/spp-colour-control/`.
+    pub fn spp_colour_control() -> Self {
+        TrainProfile { name: "spp-colour-control".into(), colour_permutation: false, ..Self::spp_colour() }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -525,6 +553,8 @@ impl TrainProfile {
         ("spp-error-map", Self::spp_error_map),
         ("spp-error-map-views", Self::spp_error_map_views),
         ("spp-error-map-refit", Self::spp_error_map_refit),
+        ("spp-colour", Self::spp_colour),
+        ("spp-colour-control", Self::spp_colour_control),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.

@@ -37,7 +37,7 @@ use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, S
 use crate::curves;
 use crate::data::{
     compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views,
-    Alternatives, Batch, StrategyMaps, TrainRng,
+    with_colour_permutations, Alternatives, Batch, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, TrainProfile};
@@ -786,6 +786,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             _ => (self.profile.patch, self.profile.batch),
         };
         let draws = draw_patches(rng, self.train, patch, batch)?;
+        let draws = if self.profile.colour_permutation { with_colour_permutations(draws) } else { draws };
         Batch::new(self.train, draws)
     }
 

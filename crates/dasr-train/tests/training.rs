@@ -456,3 +456,47 @@ fn stage2_holds_the_named_denoiser_frozen_and_refuses_a_missing_or_mismatched_on
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn colour_permutation_permutes_the_composed_input_and_its_ground_truth_alike_and_reaches_the_trainer() {
+    use dasr_train::data::{compose_denoiser_input, draw_patches, random_map, step_rng, Alternatives, Batch};
+    use dasr_train::ColourPermutation;
+    let d = data();
+    let side = 16usize;
+    let plain = draw_patches(&mut step_rng(9, 0, 0), &d.train, side as u32, 3).unwrap();
+    let mut rng = step_rng(9, 1, 0);
+    let maps: Vec<Vec<u32>> = plain.iter().map(|_| random_map(&mut rng, side, side, 4, 3.0, 7).unwrap()).collect();
+    let base = Batch::new(&d.train, plain.clone()).unwrap();
+    let base_input = compose_denoiser_input(&d.train, &base, &maps, true, Alternatives::PerLevel).unwrap();
+    let m = side * side;
+    for p in ColourPermutation::all() {
+        let draws: Vec<_> = plain.iter().map(|x| dasr_train::data::PatchDraw { colour: p, ..*x }).collect();
+        let batch = Batch::new(&d.train, draws).unwrap();
+        let input = compose_denoiser_input(&d.train, &batch, &maps, true, Alternatives::PerLevel).unwrap();
+        for (planes, got, want) in
+            [(11, &batch.initial, &base.initial), (3, &batch.reference, &base.reference), (12, &input, &base_input)]
+        {
+            for (g, w) in got.chunks(planes * m).zip(want.chunks(planes * m)) {
+                let mut expected = w.to_vec();
+                p.apply_planes(&mut expected, m);
+                assert_eq!(g, &expected[..], "{p:?}, {planes} planes");
+            }
+        }
+    }
+    // the profile's flag reaches the trainer: the same run with and without it differs
+    let p = TrainProfile {
+        stage1_iterations: 2,
+        stage2_iterations: 1,
+        stage3_iterations: 2,
+        baseline_iterations: 1,
+        ..profile()
+    };
+    let permuted = TrainProfile { colour_permutation: true, ..p.clone() };
+    let (a, b) = (dir("colour-off"), dir("colour-on"));
+    let RunOutcome::Finished(results) = run(&permuted, &d.train, &b, None) else { panic!("not finished") };
+    assert!(results.iter().all(|r| r.final_train_loss.is_finite() && r.skipped_steps == 0), "{results:?}");
+    run(&p, &d.train, &a, None);
+    let stage1 = |dir: &Path| std::fs::read(dir.join("stage1-denoiser.safetensors")).unwrap();
+    assert_ne!(stage1(&a), stage1(&b));
+    let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
+}
