@@ -110,6 +110,14 @@ pub fn with_colour_permutations(draws: Vec<PatchDraw>) -> Vec<PatchDraw> {
     draws.into_iter().map(|d| PatchDraw { colour: ColourPermutation::from_seed(d.seed), ..d }).collect()
 }
 
+/// The validation views in permuted colours, view `i` in [`ColourPermutation`]`(i % 6)`, for
+/// a run whose training patches are permuted ([`with_colour_permutations`]): its selection
+/// then scores the distribution it trains on, every order included, rather than the stored
+/// colours alone (on which a denoiser that learns the other orders has nothing to gain).
+pub fn with_validation_colours(draws: Vec<PatchDraw>) -> Vec<PatchDraw> {
+    draws.into_iter().enumerate().map(|(i, d)| PatchDraw { colour: ColourPermutation((i % 6) as u8), ..d }).collect()
+}
+
 /// The same patches with another draw of the simulator's alternatives for their additional
 /// samples (`salt` mixed into each seed): for averaging a loss over the noise of the added
 /// samples while the initial render stays fixed.
@@ -391,6 +399,28 @@ mod tests {
         assert!(v.iter().any(|&a| a > 20.0) && v.iter().any(|&a| a < 0.2));
         assert_eq!(stage1_average(&mut rng, 4.0, 4.0, 63), 3.0);
         assert_eq!(stage1_average(&mut rng, 64.0, 128.0, 15), 15.0);
+    }
+
+    #[test]
+    fn colour_permutations_leave_every_other_choice_of_a_patch_alone() {
+        let region = Region { x: 0, y: 0, width: 8, height: 8 };
+        let draws: Vec<PatchDraw> = (0..14u64)
+            .map(|i| PatchDraw {
+                view: i as usize,
+                region,
+                transform: Dihedral((i % 8) as u8),
+                colour: ColourPermutation::IDENTITY,
+                initial: (i % 2) as u32,
+                seed: i.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            })
+            .collect();
+        let validation = with_validation_colours(draws.clone());
+        let training = with_colour_permutations(draws.clone());
+        for (i, d) in draws.iter().enumerate() {
+            assert_eq!(validation[i], PatchDraw { colour: ColourPermutation((i % 6) as u8), ..*d });
+            assert_eq!(training[i], PatchDraw { colour: ColourPermutation::from_seed(d.seed), ..*d });
+        }
+        assert!(training.iter().any(|d| d.colour != ColourPermutation::IDENTITY));
     }
 
     #[test]

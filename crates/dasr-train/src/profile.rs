@@ -209,7 +209,11 @@ pub struct TrainProfile {
     /// Every training patch (not the validation views) gets a random order of its colour
     /// channels, applied to the colour and albedo buffers and the ground truth alike
     /// (`crate::ColourPermutation`): six times the colours of the stored views, for
-    /// denoisers and maps that meet scenes outside the generator.
+    /// denoisers and maps that meet scenes outside the generator. The validation views are
+    /// then shown permuted too, view `i` in order `i % 6` (`data::with_validation_colours`):
+    /// selected on the stored colours alone, the first such stage 1 never beat its start
+    /// (validation loss 0.05309 at the start, 0.05318 to 0.05337 at every check) and
+    /// exported it unchanged.
     #[serde(default)]
     pub colour_permutation: bool,
 }

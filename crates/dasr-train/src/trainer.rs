@@ -37,7 +37,7 @@ use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, S
 use crate::curves;
 use crate::data::{
     compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views,
-    with_colour_permutations, Alternatives, Batch, StrategyMaps, TrainRng,
+    with_colour_permutations, with_validation_colours, Alternatives, Batch, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, TrainProfile};
@@ -952,6 +952,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     /// Validation loss and rMSE of the phase's pipeline on the whole validation views.
     fn validate(&self, phase: &str, maps: Option<&StrategyMaps>) -> Result<Validation> {
         let draws = whole_views(self.val, self.profile.seed ^ 0x7A11);
+        let draws = if self.profile.colour_permutation { with_validation_colours(draws) } else { draws };
         let batch = Batch::new(self.val, draws)?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let add: Vec<Vec<u32>> = match (phase, maps) {
