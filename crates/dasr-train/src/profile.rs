@@ -212,8 +212,8 @@ pub struct TrainProfile {
     /// denoisers and maps that meet scenes outside the generator. The validation views are
     /// then shown permuted too, view `i` in order `i % 6` (`data::with_validation_colours`):
     /// selected on the stored colours alone, the first such stage 1 never beat its start
-    /// (validation loss 0.05309 at the start, 0.05318 to 0.05337 at every check) and
-    /// exported it unchanged.
+    /// (validation rMSE 0.00830 at the start; 0.00834, 0.00837 and 0.00835 at iterations
+    /// 500, 1 000 and 3 000) and exported it unchanged.
     #[serde(default)]
     pub colour_permutation: bool,
 }
