@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 
 use dasr_nn::{
     Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-    Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4,
+    CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork,
+    Tensor4,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
@@ -165,6 +166,8 @@ pub enum AnyDenoiser {
     CpuCascadeKernel(Denoiser<CpuCascadeKernelDenoiser>),
     /// The kernel-predicting CPU-sized network that takes the per-pixel sample count.
     CpuKernelSpp(Denoiser<CpuKernelSppDenoiser>),
+    /// [`AnyDenoiser::CpuKernelSpp`] half as wide again.
+    CpuWideKernelSpp(Denoiser<CpuWideKernelSppDenoiser>),
 }
 
 impl AnyDenoiser {
@@ -181,6 +184,8 @@ impl AnyDenoiser {
             AnyDenoiser::CpuCascadeKernel(Denoiser::load(path, dev)?.0)
         } else if arch == CpuKernelSppDenoiser::NAME {
             AnyDenoiser::CpuKernelSpp(Denoiser::load(path, dev)?.0)
+        } else if arch == CpuWideKernelSppDenoiser::NAME {
+            AnyDenoiser::CpuWideKernelSpp(Denoiser::load(path, dev)?.0)
         } else {
             let known = [
                 CpuDenoiser::NAME,
@@ -188,6 +193,7 @@ impl AnyDenoiser {
                 CpuKernelDenoiser::NAME,
                 CpuCascadeKernelDenoiser::NAME,
                 CpuKernelSppDenoiser::NAME,
+                CpuWideKernelSppDenoiser::NAME,
             ];
             return Err(unknown(path, arch, &known));
         })
@@ -201,6 +207,7 @@ impl AnyDenoiser {
             AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
             AnyDenoiser::CpuCascadeKernel(_) => CpuCascadeKernelDenoiser::NAME,
             AnyDenoiser::CpuKernelSpp(_) => CpuKernelSppDenoiser::NAME,
+            AnyDenoiser::CpuWideKernelSpp(_) => CpuWideKernelSppDenoiser::NAME,
         }
     }
 
@@ -215,6 +222,10 @@ impl AnyDenoiser {
         }
         let y = match self {
             AnyDenoiser::CpuKernelSpp(d) => {
+                let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
+                d.denoise(&dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))?
+            }
+            AnyDenoiser::CpuWideKernelSpp(d) => {
                 let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
                 d.denoise(&dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))?
             }

@@ -103,10 +103,43 @@ pub fn kernel_layers(inp: usize, widths: [usize; LEVELS + 1], k: KernelOutput) -
 
 /// The conv layers of architecture `A`, in the order of its parameter vector.
 pub fn layers_of<A: Architecture>() -> Vec<ConvLayer> {
+    layers_with_widths::<A>(A::WIDTHS)
+}
+
+/// The conv layers `A` would have with other widths (the same inputs, outputs and kernels):
+/// the layout of a narrower network that [`crate::warm_start_weights`] widens into `A`.
+pub fn layers_with_widths<A: Architecture>(widths: [usize; LEVELS + 1]) -> Vec<ConvLayer> {
     match A::KERNELS {
-        Some(k) => kernel_layers(A::IN, A::WIDTHS, k),
-        None => layers(A::IN, A::OUT, A::WIDTHS),
+        Some(k) => kernel_layers(A::IN, widths, k),
+        None => layers(A::IN, A::OUT, widths),
     }
+}
+
+/// For every conv layer of `A` with these widths, in [`layers_with_widths`]' order, the sizes
+/// of the parts its input channels are concatenated from: one part (the previous layer's
+/// output, or the network's input) for every layer but a decoder unit's first, whose input is
+/// the upsampled coarser level and then the encoder's skip (`[widths[j + 1], widths[j]]`).
+pub fn input_parts<A: Architecture>(widths: [usize; LEVELS + 1]) -> Vec<Vec<usize>> {
+    let mut v = Vec::new();
+    let mut c = A::IN;
+    for &w in widths.iter().take(LEVELS) {
+        v.push(vec![c]);
+        v.push(vec![w]);
+        c = w;
+    }
+    v.push(vec![c]);
+    v.push(vec![widths[LEVELS]]);
+    c = widths[LEVELS];
+    for j in (0..LEVELS).rev() {
+        v.push(vec![c, widths[j]]);
+        v.push(vec![widths[j]]);
+        c = widths[j];
+    }
+    match A::KERNELS {
+        Some(k) => v.extend((0..k.scales).map(|j| vec![widths[j]])),
+        None => v.push(vec![c]),
+    }
+    v
 }
 
 /// The conv layers of a U-Net in execution order, with their names and parameter offsets.
@@ -173,6 +206,11 @@ pub const PAPER_WIDTHS: [usize; LEVELS + 1] = [32, 43, 57, 76, 101, 101];
 /// A smaller network for CPU inference: about a quarter of the paper's FLOPs.
 pub const CPU_WIDTHS: [usize; LEVELS + 1] = [16, 24, 32, 48, 64, 64];
 
+/// Wider CPU widths, half as wide again at every level (about twice [`CPU_WIDTHS`]' FLOPs):
+/// trained on its 128 views, the CPU-width denoiser scores them no better than views it never
+/// saw (`dasr-eval/examples/generalisation_gap.rs`), so it is short of capacity, not of data.
+pub const WIDE_WIDTHS: [usize; LEVELS + 1] = [24, 32, 48, 64, 80, 80];
+
 /// Input channels of both networks: colour (3), albedo (3), normal (3), depth, visibility.
 pub const INPUT_CHANNELS: usize = 11;
 
@@ -195,6 +233,9 @@ architecture!(
 
 macro_rules! kernel_architecture {
     ($(#[$doc:meta])* $ty:ident, $name:literal, $inp:literal inputs, $kernels:expr) => {
+        kernel_architecture!($(#[$doc])* $ty, $name, $inp inputs, $kernels, CPU_WIDTHS);
+    };
+    ($(#[$doc:meta])* $ty:ident, $name:literal, $inp:literal inputs, $kernels:expr, $widths:expr) => {
         $(#[$doc])*
         #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
         pub struct $ty;
@@ -202,10 +243,10 @@ macro_rules! kernel_architecture {
             const NAME: &'static str = $name;
             const IN: usize = $inp;
             const OUT: usize = 3;
-            const WIDTHS: [usize; LEVELS + 1] = CPU_WIDTHS;
+            const WIDTHS: [usize; LEVELS + 1] = $widths;
             const ACTIVATION: Nonlinearity = ACTIVATION;
             const KERNELS: Option<KernelOutput> = Some($kernels);
-            type NumParams = Const<{ kernel_param_count($inp, CPU_WIDTHS, $kernels) }>;
+            type NumParams = Const<{ kernel_param_count($inp, $widths, $kernels) }>;
         }
     };
 }
@@ -225,6 +266,12 @@ kernel_architecture!(
     /// [`CpuKernelDenoiser`] that also takes each pixel's sample count
     /// ([`crate::sample_count`]): 12 input channels, the 11 buffers and `log2(spp) / 6`.
     CpuKernelSppDenoiser, "cpu-kernel-denoiser-spp", 12 inputs, DEFAULT_KERNELS
+);
+kernel_architecture!(
+    /// [`CpuKernelSppDenoiser`] with [`WIDE_WIDTHS`]: the same inputs and kernels, about
+    /// twice the FLOPs; warm-started from a CPU-width file by widening
+    /// ([`crate::warm_start_weights`]), so it starts computing exactly what that file did.
+    CpuWideKernelSppDenoiser, "cpu-wide-kernel-denoiser-spp", 12 inputs, DEFAULT_KERNELS, WIDE_WIDTHS
 );
 
 #[cfg(test)]

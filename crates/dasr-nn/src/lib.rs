@@ -83,7 +83,7 @@ pub mod weights;
 
 pub use architecture::{
     Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-    PaperDenoiser, PaperSamplingMap,
+    CpuWideKernelSppDenoiser, PaperDenoiser, PaperSamplingMap,
 };
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};
@@ -101,8 +101,8 @@ pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
         weighted_denoising_loss, Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser,
-        CpuKernelSppDenoiser, CpuSamplingMap, Denoiser, FeatureMap, GradientFlow, InputNormalisation, NnError,
-        NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap, SamplingMapConfig,
-        SamplingMapNetwork, Tensor4, UNet,
+        CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, Denoiser, FeatureMap, GradientFlow,
+        InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap,
+        SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
     };
 }

@@ -56,7 +56,7 @@ impl<A: Architecture, E: Dtype, D: Device<E>> std::fmt::Debug for UNet<A, E, D> 
     }
 }
 
-fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
+pub(crate) fn he_init<A: Architecture>(seed: u64) -> Vec<f32> {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let ls = layers_of::<A>();
     let mut v = vec![0.0f32; <A::NumParams as ConstDim>::SIZE];

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use dfdx::prelude::*;
 
-use crate::architecture::Architecture;
+use crate::architecture::{input_parts, layers_with_widths, Architecture, LEVELS};
 use crate::error::{NnError, Result};
 use crate::networks::{Denoiser, SamplingMapNetwork};
 use crate::preprocess::InputNormalisation;
@@ -215,13 +215,26 @@ fn normalisation_and_training(
     Ok((normalisation, training))
 }
 
+/// Seed of the fresh channels a widening warm start adds.
+const WIDENING_SEED: u64 = 0x57_1DE5;
+
 /// Starts architecture `A` from another architecture's weight file (a warm start): the
 /// file's checksum is verified and every layer of `A` is read by name. A tensor of the same
 /// shape is copied; a weight with more input channels in `A` than in the file (a new input
 /// channel, such as the sample count) takes the file's channels first and zeros for the
-/// rest, so the network computes what the file's did. Any other difference (a missing
-/// layer, other widths or outputs, fewer inputs) is an error naming the file and the tensor.
-/// Returns the network and the file's metadata (its normalisation included).
+/// rest, so the network computes what the file's did.
+///
+/// A file of the same kernels and outputs with narrower widths (its metadata `widths`, each
+/// at most `A`'s) is *widened*: every old channel keeps its place within its part of the
+/// layer's input (a decoder unit's upsampled half and skip half separately,
+/// [`crate::architecture::input_parts`]) and its weights; the weights from every new channel
+/// into an old one are zero, and the new channels' own weights are a fresh initialisation
+/// (`UNet::new` with a fixed seed). The new channels therefore feed nothing the old ones
+/// compute, and `A` starts computing exactly what the file's network did, while the gradient
+/// reaches every new weight from the first step. Any other difference (a missing layer,
+/// other kernels or outputs, fewer inputs or narrower widths in `A`) is an error naming the
+/// file and the tensor. Returns the network and the file's metadata (its normalisation
+/// included).
 pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
     let (st, meta) = open_checked(path, &bytes)?;
@@ -229,8 +242,26 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
     let (normalisation, training) = normalisation_and_training(path, &meta)?;
     let architecture = get("architecture")?.clone();
-    let mut values = vec![0.0f32; UNet::<A>::num_params()];
+    let file_widths: Vec<usize> =
+        serde_json::from_str(get("widths")?).map_err(|e| mismatch(format!("metadata `widths`: {e}")))?;
+    let old_widths: [usize; LEVELS + 1] = file_widths
+        .clone()
+        .try_into()
+        .map_err(|_| mismatch(format!("metadata `widths` is {file_widths:?}, expected {} values", LEVELS + 1)))?;
+    if old_widths.iter().zip(A::WIDTHS).any(|(&o, n)| o == 0 || o > n) {
+        return Err(mismatch(format!(
+            "metadata `widths` is {file_widths:?}: `{}` ({:?}) can only start from widths between 1 and its own",
+            A::NAME,
+            A::WIDTHS
+        )));
+    }
+    let widened = old_widths != A::WIDTHS;
+    let old_layers = layers_with_widths::<A>(old_widths);
+    let (old_parts, new_parts) = (input_parts::<A>(old_widths), input_parts::<A>(A::WIDTHS));
+    let mut values =
+        if widened { crate::unet::he_init::<A>(WIDENING_SEED) } else { vec![0.0f32; UNet::<A>::num_params()] };
     for (k, l) in UNet::<A>::layers().into_iter().enumerate() {
+        let old = &old_layers[k];
         let read = |name: &str| -> Result<(Vec<usize>, Vec<f32>)> {
             let t = st.tensor(name).map_err(|_| {
                 mismatch(format!("tensor `{name}` of `{}` is missing (the file is `{architecture}`)", A::NAME))
@@ -246,28 +277,42 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
         };
         let wname = format!("{}.weight", l.name);
         let (ws, w) = read(&wname)?;
-        // only the network's input layer (the first) may gain input channels
-        let fits =
-            ws.len() == 4 && ws[0] == l.cout && ws[2..] == [3, 3] && (ws[1] == l.cin || (k == 0 && ws[1] < l.cin));
+        // only the network's input layer (the first) may gain input channels of its own
+        let fits = ws.len() == 4
+            && ws[0] == old.cout
+            && ws[2..] == [3, 3]
+            && (ws[1] == old.cin || (k == 0 && ws[1] < old.cin));
         if !fits {
-            let inputs = if k == 0 { format!("{} or fewer", l.cin) } else { l.cin.to_string() };
+            let inputs = if k == 0 { format!("{} or fewer", old.cin) } else { old.cin.to_string() };
+            let widths = if widened { format!(" (widths {file_widths:?})") } else { String::new() };
             return Err(mismatch(format!(
-                "tensor `{wname}` has shape {ws:?}; `{}` needs [{}, {inputs}, 3, 3]",
+                "tensor `{wname}` has shape {ws:?}; `{}`{widths} needs [{}, {inputs}, 3, 3]",
                 A::NAME,
-                l.cout
+                old.cout
             )));
         }
+        // where each of the file's input channels goes in A's layer
         let cin = ws[1];
-        for o in 0..l.cout {
-            let dst = &mut values[l.weight_offset + o * l.cin * 9..][..cin * 9];
-            dst.copy_from_slice(&w[o * cin * 9..][..cin * 9]);
+        let mut to_new = Vec::with_capacity(cin);
+        let (mut old_start, mut new_start) = (0, 0);
+        for (&o, &n) in old_parts[k].iter().zip(&new_parts[k]) {
+            to_new.extend((0..o).map(|i| new_start + i).take(cin.saturating_sub(old_start)));
+            old_start += o;
+            new_start += n;
+        }
+        for o in 0..old.cout {
+            let dst = &mut values[l.weight_offset + o * l.cin * 9..][..l.cin * 9];
+            dst.fill(0.0);
+            for (i, &ni) in to_new.iter().enumerate() {
+                dst[ni * 9..][..9].copy_from_slice(&w[(o * cin + i) * 9..][..9]);
+            }
         }
         let bname = format!("{}.bias", l.name);
         let (bs, b) = read(&bname)?;
-        if bs != [l.cout] {
-            return Err(mismatch(format!("tensor `{bname}` has shape {bs:?}, expected [{}]", l.cout)));
+        if bs != [old.cout] {
+            return Err(mismatch(format!("tensor `{bname}` has shape {bs:?}, expected [{}]", old.cout)));
         }
-        values[l.bias_offset..l.bias_offset + l.cout].copy_from_slice(&b);
+        values[l.bias_offset..l.bias_offset + old.cout].copy_from_slice(&b);
     }
     let unet = UNet::from_params(dev, values)?;
     Ok((unet, WeightsMetadata { architecture, normalisation, training }))
@@ -392,6 +437,55 @@ mod tests {
         spp.save(&g, &serde_json::json!({})).unwrap();
         let e = warm_start_weights::<CpuKernelDenoiser>(&g, &dev).unwrap_err().to_string();
         assert!(e.contains("enc0.conv0.weight"), "{e}");
+        let _ = std::fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn a_widening_warm_start_computes_what_the_narrower_file_did() {
+        use crate::architecture::{CpuKernelSppDenoiser, CpuWideKernelSppDenoiser};
+        use crate::networks::Denoiser;
+        use crate::unet::GradientFlow;
+        let dev = Cpu::default();
+        let d = tmpdir("widen");
+        // a narrow network with every parameter non-zero (biases included)
+        let n = UNet::<CpuKernelSppDenoiser>::num_params();
+        let values: Vec<f32> = crate::unet::he_init::<CpuKernelSppDenoiser>(3)
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.02 * (((i * 7919) % 1000) as f32 / 500.0 - 1.0))
+            .collect();
+        assert_eq!(values.len(), n);
+        let norm = InputNormalisation { mean: [0.1; 7], std: [0.9; 7], ..Default::default() };
+        let src =
+            Denoiser::<CpuKernelSppDenoiser> { unet: UNet::from_params(&dev, values).unwrap(), normalisation: norm };
+        let f = d.join("narrow.safetensors");
+        src.save(&f, &serde_json::json!({})).unwrap();
+        let (unet, meta) = warm_start_weights::<CpuWideKernelSppDenoiser>(&f, &dev).unwrap();
+        assert_eq!(meta.architecture, "cpu-kernel-denoiser-spp");
+        let wide = Denoiser::<CpuWideKernelSppDenoiser> { unet, normalisation: meta.normalisation.clone() };
+        assert_eq!(meta.normalisation, src.normalisation);
+        let (h, w) = (32, 32);
+        let x: Vec<f32> = (0..12 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
+        let run = |net: &dyn Fn(Tensor<(usize, usize, usize, usize), f32, Cpu>) -> Vec<f32>| {
+            net(dev.tensor_from_vec(x.clone(), (1, 12, h, w)))
+        };
+        let a = run(&|t| src.forward_log(t, GradientFlow::PARAMS).unwrap().as_vec());
+        let b = run(&|t| wide.forward_log(t, GradientFlow::PARAMS).unwrap().as_vec());
+        let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs() / (1e-3 + p.abs())).fold(0.0f32, f32::max);
+        assert!(worst < 1e-4, "widened network differs by {worst} (relative)");
+        // the new channels are live: their own weights are a fresh initialisation, not zeros
+        let wl = &UNet::<CpuWideKernelSppDenoiser>::layers()[1]; // enc0.conv1, 24 -> 24
+        let p = wide.unet.params.as_vec();
+        let new_row = &p[wl.weight_offset + 20 * wl.cin * 9..][..wl.cin * 9];
+        assert!(new_row.iter().any(|&v| v != 0.0));
+        // and what reaches an old channel from a new one is zero
+        let old_row = &p[wl.weight_offset + 3 * wl.cin * 9..][..wl.cin * 9];
+        assert!(old_row[16 * 9..].iter().all(|&v| v == 0.0));
+        // a wide file cannot start a narrower network: the error names the file and the widths
+        let g = d.join("wide.safetensors");
+        wide.save(&g, &serde_json::json!({})).unwrap();
+        let e = warm_start_weights::<CpuKernelSppDenoiser>(&g, &dev).unwrap_err().to_string();
+        assert!(e.contains("wide.safetensors") && e.contains("[24, 32, 48, 64, 80, 80]"), "{e}");
         let _ = std::fs::remove_dir_all(d);
     }
 

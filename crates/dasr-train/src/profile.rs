@@ -23,6 +23,9 @@ pub enum ArchitectureChoice {
     /// `CpuKernel` that also takes each pixel's sample count (`dasr_nn::CpuKernelSppDenoiser`,
     /// `dasr_nn::sample_count`); the sampling map's gradient then also flows through it.
     CpuKernelSpp,
+    /// `CpuKernelSpp` with the denoiser half as wide again (`dasr_nn::CpuWideKernelSppDenoiser`,
+    /// about twice the FLOPs); the sampling map keeps the CPU widths.
+    CpuWideKernelSpp,
 }
 
 /// Everything that sizes a training run. Part of every checkpoint: a run only resumes
@@ -499,6 +502,21 @@ impl TrainProfile {
         TrainProfile { name: "spp-colour-control".into(), colour_permutation: false, ..Self::spp_colour() }
     }
 
+    /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
+    /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
+    /// computing what that network did) and trains it 4 000 iterations at 3e-4 falling along
+    /// a cosine to 1.5e-5 (the new channels start from nothing); the baselines, stage 2 and
+    /// stage 3 as that run. Runs in `runs/spp-wide/`.
+    pub fn spp_wide() -> Self {
+        TrainProfile {
+            name: "spp-wide".into(),
+            architecture: ArchitectureChoice::CpuWideKernelSpp,
+            learning_rate: 3e-4,
+            warm_start: Some("runs/spp-error-map-views/stage1-denoiser.safetensors".into()),
+            ..Self::spp_error_map_views()
+        }
+    }
+
     /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
     /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
     /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
@@ -559,6 +577,7 @@ impl TrainProfile {
         ("spp-error-map-refit", Self::spp_error_map_refit),
         ("spp-colour", Self::spp_colour),
         ("spp-colour-control", Self::spp_colour_control),
+        ("spp-wide", Self::spp_wide),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.

@@ -28,7 +28,10 @@ use std::time::Instant;
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
-use dasr_nn::{warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, NormalisationStatistics};
+use dasr_nn::{
+    warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, CpuWideKernelSppDenoiser,
+    NormalisationStatistics,
+};
 use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
 use dfdx::prelude::*;
 
@@ -169,6 +172,7 @@ pub fn train(
         ArchitectureChoice::CpuKernel => run!(CpuSamplingMap, CpuKernelDenoiser),
         ArchitectureChoice::CpuKernelCascade => run!(CpuSamplingMap, CpuCascadeKernelDenoiser),
         ArchitectureChoice::CpuKernelSpp => run!(CpuSamplingMap, CpuKernelSppDenoiser),
+        ArchitectureChoice::CpuWideKernelSpp => run!(CpuSamplingMap, CpuWideKernelSppDenoiser),
         ArchitectureChoice::Paper => run!(PaperSamplingMap, PaperDenoiser),
     }
 }
