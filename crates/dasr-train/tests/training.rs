@@ -287,6 +287,24 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             _ => drop(Denoiser::<CpuKernelSppDenoiser>::load(&f, &dev).unwrap()),
         }
         if arch == ArchitectureChoice::CpuKernelSpp {
+            // A widening warm start of the wider denoiser from this run's stage 1: before any
+            // update it validates as the file it started from did (up to rounding).
+            let stage1 = results.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            let wide = TrainProfile {
+                architecture: ArchitectureChoice::CpuWideKernelSpp,
+                warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
+                stage1_iterations: 0,
+                ..p.clone()
+            };
+            let wide_dir = dir("arch-wide");
+            let RunOutcome::Finished(w) = run(&wide, &d.train, &wide_dir, None) else { panic!("wide: not finished") };
+            let s = w.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            assert_eq!(s.iteration, 0);
+            let rel = (s.validation_loss - stage1.validation_loss).abs() / stage1.validation_loss;
+            assert!(rel < 1e-4, "widened start {} against {}", s.validation_loss, stage1.validation_loss);
+            let f = wide_dir.join("stage3-denoiser.safetensors");
+            drop(Denoiser::<dasr_nn::CpuWideKernelSppDenoiser>::load(&f, &dev).unwrap());
+            let _ = std::fs::remove_dir_all(wide_dir);
             // The baselines' fine-tunes with per-pixel alternatives (the spp profile's), or
             // with some stage-1 random maps among their own: stages 1-3 are the same run;
             // the baselines' inputs, and so their training losses, are not (their selection
