@@ -504,13 +504,15 @@ impl TrainProfile {
 
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
-    /// computing what that network did) and trains it 4 000 iterations at 3e-4 falling along
-    /// a cosine to 1.5e-5 (the new channels start from nothing); the baselines, stage 2 and
-    /// stage 3 as that run. Runs in `runs/spp-wide/`.
+    /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
+    /// a cosine to 1.5e-5 (the new channels start from nothing: with 4 000, its validation
+    /// never beat the start and its training loss was 0.6 % below the narrow control's over
+    /// the last 500); the baselines, stage 2 and stage 3 as that run. Runs in `runs/spp-wide/`.
     pub fn spp_wide() -> Self {
         TrainProfile {
             name: "spp-wide".into(),
             architecture: ArchitectureChoice::CpuWideKernelSpp,
+            stage1_iterations: 20_000,
             learning_rate: 3e-4,
             warm_start: Some("runs/spp-error-map-views/stage1-denoiser.safetensors".into()),
             ..Self::spp_error_map_views()
