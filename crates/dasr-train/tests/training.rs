@@ -216,6 +216,30 @@ fn non_finite_steps_are_skipped_and_never_applied() {
     let _ = std::fs::remove_dir_all(r);
 }
 
+/// A run of `arch` warm-started from the stage-1 denoiser of the finished run in `run_dir`
+/// (`results` its phases), with no stage-1 update: (that run's stage-1 selection, the new
+/// run's, the new run's directory).
+fn warm_started(
+    results: &[dasr_train::checkpoint::PhaseResult],
+    run_dir: &Path,
+    p: &TrainProfile,
+    arch: dasr_train::profile::ArchitectureChoice,
+    tag: &str,
+) -> (dasr_train::checkpoint::Selection, dasr_train::checkpoint::Selection, PathBuf) {
+    let d = data();
+    let stage1 = results.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+    let warm = TrainProfile {
+        architecture: arch,
+        warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
+        stage1_iterations: 0,
+        ..p.clone()
+    };
+    let warm_dir = dir(&format!("arch-{tag}"));
+    let RunOutcome::Finished(w) = run(&warm, &d.train, &warm_dir, None) else { panic!("{tag}: not finished") };
+    let s = w.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+    (stage1, s, warm_dir)
+}
+
 #[test]
 fn every_kernel_denoiser_trains_through_every_phase() {
     use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser};
@@ -256,16 +280,7 @@ fn every_kernel_denoiser_trains_through_every_phase() {
             // A warm start of the sample-count denoiser from this run's stage 1: the new
             // channel starts at zero weight, so before any update it validates exactly as
             // the file it started from did.
-            let stage1 = results.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
-            let warm = TrainProfile {
-                architecture: ArchitectureChoice::CpuKernelSpp,
-                warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
-                stage1_iterations: 0,
-                ..p.clone()
-            };
-            let warm_dir = dir("arch-warm");
-            let RunOutcome::Finished(w) = run(&warm, &d.train, &warm_dir, None) else { panic!("warm: not finished") };
-            let s = w.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            let (stage1, s, warm_dir) = warm_started(&results, &run_dir, &p, ArchitectureChoice::CpuKernelSpp, "warm");
             assert_eq!((s.iteration, s.validation_loss), (0, stage1.validation_loss));
             let _ = std::fs::remove_dir_all(warm_dir);
             // a file whose layers do not fit is an error naming it
@@ -289,16 +304,8 @@ fn every_kernel_denoiser_trains_through_every_phase() {
         if arch == ArchitectureChoice::CpuKernelSpp {
             // A widening warm start of the wider denoiser from this run's stage 1: before any
             // update it validates as the file it started from did (up to rounding).
-            let stage1 = results.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
-            let wide = TrainProfile {
-                architecture: ArchitectureChoice::CpuWideKernelSpp,
-                warm_start: Some(run_dir.join("stage1-denoiser.safetensors").display().to_string()),
-                stage1_iterations: 0,
-                ..p.clone()
-            };
-            let wide_dir = dir("arch-wide");
-            let RunOutcome::Finished(w) = run(&wide, &d.train, &wide_dir, None) else { panic!("wide: not finished") };
-            let s = w.iter().find(|r| r.phase == "stage1-denoiser").unwrap().selected.unwrap();
+            let (stage1, s, wide_dir) =
+                warm_started(&results, &run_dir, &p, ArchitectureChoice::CpuWideKernelSpp, "wide");
             assert_eq!(s.iteration, 0);
             let rel = (s.validation_loss - stage1.validation_loss).abs() / stage1.validation_loss;
             assert!(rel < 1e-4, "widened start {} against {}", s.validation_loss, stage1.validation_loss);
