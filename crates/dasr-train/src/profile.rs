@@ -508,6 +508,9 @@ impl TrainProfile {
     /// a cosine to 1.5e-5 (the new channels start from nothing: with 4 000, its validation
     /// never beat the start and its training loss was 0.6 % below the narrow control's over
     /// the last 500); the baselines, stage 2 and stage 3 as that run. Runs in `runs/spp-wide/`.
+    /// Stage 1 (2 017 s, selected at 20 000) as the Uniform denoiser: 7.39e-3 on the test views
+    /// at 4 spp against 7.54e-3 for the narrow control's 4 000 further iterations, 8.40e-3 on
+    /// the outside scenes against 8.50e-3 (OIDN 6.06e-3); its later phases were not run.
     pub fn spp_wide() -> Self {
         TrainProfile {
             name: "spp-wide".into(),
