@@ -216,7 +216,7 @@ fn normalisation_and_training(
 }
 
 /// Seed of the fresh channels a widening warm start adds.
-const WIDENING_SEED: u64 = 0x57_1DE5;
+const WIDENING_SEED: u64 = 0x0057_1DE5;
 
 /// Starts architecture `A` from another architecture's weight file (a warm start): the
 /// file's checksum is verified and every layer of `A` is read by name. A tensor of the same
@@ -466,11 +466,9 @@ mod tests {
         assert_eq!(meta.normalisation, src.normalisation);
         let (h, w) = (32, 32);
         let x: Vec<f32> = (0..12 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
-        let run = |net: &dyn Fn(Tensor<(usize, usize, usize, usize), f32, Cpu>) -> Vec<f32>| {
-            net(dev.tensor_from_vec(x.clone(), (1, 12, h, w)))
-        };
-        let a = run(&|t| src.forward_log(t, GradientFlow::PARAMS).unwrap().as_vec());
-        let b = run(&|t| wide.forward_log(t, GradientFlow::PARAMS).unwrap().as_vec());
+        let input = || dev.tensor_from_vec(x.clone(), (1, 12, h, w));
+        let a = src.forward_log(input(), GradientFlow::PARAMS).unwrap().as_vec();
+        let b = wide.forward_log(input(), GradientFlow::PARAMS).unwrap().as_vec();
         let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs() / (1e-3 + p.abs())).fold(0.0f32, f32::max);
         assert!(worst < 1e-4, "widened network differs by {worst} (relative)");
         // the new channels are live: their own weights are a fresh initialisation, not zeros
