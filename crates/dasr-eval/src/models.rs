@@ -220,15 +220,14 @@ impl AnyDenoiser {
         if spp.len() != h * w {
             return Err(EvalError::Shape(format!("{} sample counts for a {w}x{h} input", spp.len())));
         }
+        // the denoisers that also take the sample count, as a 12th channel
+        let with_spp = || -> Result<Tensor4> {
+            let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
+            Ok(dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))
+        };
         let y = match self {
-            AnyDenoiser::CpuKernelSpp(d) => {
-                let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
-                d.denoise(&dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))?
-            }
-            AnyDenoiser::CpuWideKernelSpp(d) => {
-                let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
-                d.denoise(&dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))?
-            }
+            AnyDenoiser::CpuKernelSpp(d) => d.denoise(&with_spp()?)?,
+            AnyDenoiser::CpuWideKernelSpp(d) => d.denoise(&with_spp()?)?,
             AnyDenoiser::Cpu(d) => d.denoise(&x)?,
             AnyDenoiser::Paper(d) => d.denoise(&x)?,
             AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,

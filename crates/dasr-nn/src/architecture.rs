@@ -206,9 +206,10 @@ pub const PAPER_WIDTHS: [usize; LEVELS + 1] = [32, 43, 57, 76, 101, 101];
 /// A smaller network for CPU inference: about a quarter of the paper's FLOPs.
 pub const CPU_WIDTHS: [usize; LEVELS + 1] = [16, 24, 32, 48, 64, 64];
 
-/// Wider CPU widths, half as wide again at every level (about twice [`CPU_WIDTHS`]' FLOPs):
-/// trained on its 128 views, the CPU-width denoiser scores them no better than views it never
-/// saw (`dasr-eval/examples/generalisation_gap.rs`), so it is short of capacity, not of data.
+/// Wider CPU widths, half as wide again at every level (about twice [`CPU_WIDTHS`]' FLOPs),
+/// to test whether capacity is what the CPU-width denoiser lacks: it scores its 128 training
+/// views no better than views it never saw (`dasr-eval/examples/generalisation_gap.rs`). In
+/// session 15 the wide stage 1 gained 2-5 % on the test views and 1 % outside the generator.
 pub const WIDE_WIDTHS: [usize; LEVELS + 1] = [24, 32, 48, 64, 80, 80];
 
 /// Input channels of both networks: colour (3), albedo (3), normal (3), depth, visibility.

@@ -229,7 +229,7 @@ const WIDENING_SEED: u64 = 0x0057_1DE5;
 /// layer's input (a decoder unit's upsampled half and skip half separately,
 /// [`crate::architecture::input_parts`]) and its weights; the weights from every new channel
 /// into an old one are zero, and the new channels' own weights are a fresh initialisation
-/// (`UNet::new` with a fixed seed). The new channels therefore feed nothing the old ones
+/// (`UNet::new`'s He initialisation, with a fixed seed). The new channels therefore feed nothing the old ones
 /// compute, and `A` starts computing exactly what the file's network did, while the gradient
 /// reaches every new weight from the first step. Any other difference (a missing layer,
 /// other kernels or outputs, fewer inputs or narrower widths in `A`) is an error naming the
