@@ -55,12 +55,9 @@ pub fn uniform_input_alternative(
     spp: u32,
     alternative: usize,
 ) -> anyhow::Result<&dasr_simulator::PlanarImage> {
-    let level = spp.trailing_zeros() as usize;
     anyhow::ensure!(spp.is_power_of_two(), "uniform inputs come at powers of two, not {spp} spp");
     store
-        .levels
-        .get(level)
-        .and_then(|l| l.get(alternative))
+        .uniform_render(spp, alternative)
         .with_context(|| format!("view {} has no {spp}-spp render (alternative {alternative})", store.manifest.view))
 }
 

@@ -37,11 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for v in &views {
             let store = dataset.load_view(v)?;
             let spp = 4u32;
-            let input = store
-                .levels
-                .get(spp.trailing_zeros() as usize)
-                .and_then(|l| l.first())
-                .ok_or_else(|| format!("{} has no {spp}-spp render", v.name))?;
+            let input = store.uniform_render(spp, 0).ok_or_else(|| format!("{} has no {spp}-spp render", v.name))?;
             let denoised = net.denoise_uniform(input, spp)?;
             scores.push(rmse(&denoised, &RgbImage::from_planar(&store.reference))?);
         }

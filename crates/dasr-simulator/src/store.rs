@@ -192,6 +192,15 @@ impl PowerOfTwoRenders {
         1 << level
     }
 
+    /// The stored `spp`-sample render of alternative `alternative` (a real render, not a
+    /// composition); `None` if `spp` is not a power of two or the store has no such render.
+    pub fn uniform_render(&self, spp: u32, alternative: usize) -> Option<&PlanarImage> {
+        if !spp.is_power_of_two() {
+            return None;
+        }
+        self.levels.get(spp.trailing_zeros() as usize)?.get(alternative)
+    }
+
     /// Checks shapes against the layout and every value for NaN/Inf.
     pub fn validate(&self) -> Result<()> {
         let m = &self.manifest;

@@ -353,3 +353,19 @@ fn non_finite_inputs_are_rejected_naming_view_and_level() {
     store.reference.data[0] = f32::INFINITY;
     assert!(store.validate().unwrap_err().to_string().contains("reference"));
 }
+
+#[test]
+fn a_uniform_render_is_the_stored_level_of_its_count() {
+    let store = tagged_store(2, 2, 4, 2);
+    for (spp, level) in [(1u32, 0u32), (2, 1), (4, 2), (8, 3)] {
+        for a in 0..2 {
+            let img = store.uniform_render(spp, a).unwrap();
+            assert!(img.data.iter().all(|&v| v == (100 * level + a as u32 + 1) as f32), "{spp} spp, alternative {a}");
+        }
+    }
+    // not a power of two, beyond the store's levels, or a missing alternative
+    assert!(store.uniform_render(3, 0).is_none());
+    assert!(store.uniform_render(0, 0).is_none());
+    assert!(store.uniform_render(16, 0).is_none());
+    assert!(store.uniform_render(4, 2).is_none());
+}
