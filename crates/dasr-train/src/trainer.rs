@@ -399,7 +399,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     fn run(mut self) -> Result<RunOutcome> {
         std::fs::create_dir_all(&self.opts.run_dir).map_err(crate::error::io(&self.opts.run_dir))?;
         // what a killed process was writing: each atomic write clears its own target's, but a
-        // run killed during its last write of a file (losses.png at the end) never writes it again
+        // run killed during its last write of a file (losses.png at the end) may not write it again
         dasr_io::remove_stale_temporaries(&self.opts.run_dir)?;
         if self.profile_adopted {
             // recorded now, so that an export of a run with nothing left to do names the
@@ -422,6 +422,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 return Ok(stop);
             }
         }
+        // The curves are the checkpoint's history drawn again: a run killed between its last
+        // checkpoint and its curves (or during their last write) resumes with nothing left to
+        // train, and its curves must still be the finished run's.
+        curves::write(&self.opts.run_dir, &self.state.history)?;
         Ok(RunOutcome::Finished(self.state.finished.clone()))
     }
 

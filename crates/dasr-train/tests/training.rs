@@ -119,15 +119,21 @@ fn a_killed_run_resumes_bit_identically() {
     assert!(a.join("losses.png").exists());
 
     // A finished run does nothing more, but clears what a killed process was writing (a
-    // run killed during its last write of losses.png never writes it again); another
+    // run killed during its last write of losses.png would not write it again); another
     // profile in the same directory is refused.
     let dead = std::process::Command::new("true").spawn().unwrap();
     let pid = dead.id();
     drop(dead.wait_with_output());
     let stale = a.join(format!(".{pid}.tmp.losses.png"));
     std::fs::write(&stale, b"half a png").unwrap();
+    // and curves older than the final checkpoint (killed between the two writes) drawn again
+    let (csv, png) = (std::fs::read(a.join("losses.csv")).unwrap(), std::fs::read(a.join("losses.png")).unwrap());
+    std::fs::write(a.join("losses.csv"), b"phase\n").unwrap();
+    std::fs::write(a.join("losses.png"), b"an older png").unwrap();
     assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
     assert!(!stale.exists(), "{} left behind", stale.display());
+    assert_eq!(std::fs::read(a.join("losses.csv")).unwrap(), csv, "stale losses.csv kept");
+    assert_eq!(std::fs::read(a.join("losses.png")).unwrap(), png, "stale losses.png kept");
     // New iteration counts on a finished run rerun nothing, but the run records them, so
     // that the export's manifests name the counts it was last run with.
     let before = weights(&a);
