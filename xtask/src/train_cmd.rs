@@ -88,7 +88,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 profile.dataset
             )
         };
-        let train_views = dataset.load_split(Split::Train).with_context(hint)?;
+        let mut train_views = dataset.load_split(Split::Train).with_context(hint)?;
         let val_views = dataset.load_split(Split::Validation).with_context(hint)?;
         println!(
             "training profile {} on dataset {} ({} training, {} validation views) in {}",
@@ -98,6 +98,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             val_views.len(),
             run_dir.display()
         );
+        for name in &profile.extra_datasets {
+            let dp = DatasetProfile::by_name(name)
+                .with_context(|| format!("training profile names unknown extra dataset profile '{name}'"))?;
+            let extra = Dataset::new(&args.data, dp)?;
+            let views = extra.load_split(Split::Train).with_context(|| {
+                format!(
+                    "load the extra dataset {} (build it with `cargo xtask dataset --profile {name}`)",
+                    extra.dir().display()
+                )
+            })?;
+            println!("  joined by {} training views of dataset {} ({name})", views.len(), extra.key());
+            train_views.extend(views);
+        }
         dasr_nn::allocator::keep_freed_memory();
         let bar = ProgressBar::new(0);
         bar.set_style(

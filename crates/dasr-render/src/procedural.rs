@@ -3,7 +3,9 @@
 //! (rooms lit by ceiling lights, or by a sun and sky through window
 //! openings), glossy and metal surfaces, glass, depth of field, motion blur,
 //! textures and thin structures. [`GeneratorFlags`] asks for (or forces off)
-//! each effect; left at [`Effect::Random`], each seed decides.
+//! each effect; left at [`Effect::Random`], each seed decides. A second family,
+//! [`SceneFamily::LampLit`] ([`lamp_lit`]), furnishes interiors lit by small and hidden
+//! lights; [`generate_family_scene`] makes either.
 //!
 //! **Determinism**: a scene is a pure function of `(seed, flags)`, on every
 //! platform: the generator uses its own fixed random number generator
@@ -32,6 +34,8 @@ use crate::scene::Scene;
 use crate::scene_builder::{SceneBuilder, SceneRng, Window};
 use crate::shapes;
 use crate::textures::Texture;
+
+pub mod lamp_lit;
 
 /// Seeds for training scenes.
 pub const TRAIN_SEEDS: Range<u64> = 0..1_000_000;
@@ -152,8 +156,28 @@ pub struct GeneratedEffects {
     pub textures: bool,
     /// Thin structures are present.
     pub thin_structures: bool,
-    /// Lit through windows (else by ceiling lights).
+    /// Lit through openings: windows onto a sun and sky (rooms; else ceiling lights), or an
+    /// opening with a bright light beyond it (lamp-lit interiors; besides their lamps).
     pub windows: bool,
+}
+
+/// A family of generated scenes: each its own generator, drawing from the same seeds and
+/// honouring the same [`GeneratorFlags`]. The same seed in two families gives unrelated scenes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SceneFamily {
+    /// Box rooms lit by ceiling panels, or by a sun and sky through windows (the family the
+    /// training, validation and test views of the default dataset come from).
+    #[default]
+    Rooms,
+    /// Furnished interiors lit by small and hidden lights: bulbs, shaded lamps, cove lights,
+    /// wall washers, a bright light beyond an opening ([`lamp_lit`]).
+    LampLit,
+}
+
+impl SceneFamily {
+    /// Every family.
+    pub const ALL: [SceneFamily; 2] = [SceneFamily::Rooms, SceneFamily::LampLit];
 }
 
 /// The scene for `seed` (see the module docs).
@@ -163,7 +187,16 @@ pub fn generate_scene(seed: u64, flags: &GeneratorFlags) -> Scene {
 
 /// The scene for `seed` and which effects it contains.
 pub fn generate_scene_with_effects(seed: u64, flags: &GeneratorFlags) -> (Scene, GeneratedEffects) {
-    let mut rng = SceneRng::new(seed.wrapping_mul(0xA076_1D64_78BD_642F) ^ 0xE703_7ED1_A0B4_28DB);
+    generate_family_scene(SceneFamily::Rooms, seed, flags)
+}
+
+/// The scene of `family` for `seed`, and which effects it contains.
+pub fn generate_family_scene(family: SceneFamily, seed: u64, flags: &GeneratorFlags) -> (Scene, GeneratedEffects) {
+    let salt = match family {
+        SceneFamily::Rooms => 0xE703_7ED1_A0B4_28DB,
+        SceneFamily::LampLit => 0x8EBC_6AF0_9C88_C6E3,
+    };
+    let mut rng = SceneRng::new(seed.wrapping_mul(0xA076_1D64_78BD_642F) ^ salt);
     let fx = GeneratedEffects {
         glossy: flags.glossy.decide(&mut rng, 0.6),
         glass: flags.glass.decide(&mut rng, 0.4),
@@ -181,7 +214,10 @@ pub fn generate_scene_with_effects(seed: u64, flags: &GeneratorFlags) -> (Scene,
         },
     };
     let mut g = Generator { b: SceneBuilder::new(), rng, fx, occupied: Vec::new() };
-    g.build(flags.max_objects.max(2));
+    match family {
+        SceneFamily::Rooms => g.build(flags.max_objects.max(2)),
+        SceneFamily::LampLit => g.build_lamp_lit(flags.max_objects.max(2)),
+    }
     (g.b.finish(), fx)
 }
 
@@ -294,10 +330,9 @@ impl Generator {
         None
     }
 
-    /// One main object standing on the floor at `p` with footprint radius
-    /// `r`; returns its mesh (world space) and its centre.
-    fn object(&mut self, p: Vec2, r: f32, mat: MaterialId) -> (TriangleMesh, Vec3) {
-        let base = Vec3::new(p.x, 0.0, p.y);
+    /// One main object standing at `base` (on the floor, a table, a shelf) with footprint
+    /// radius `r`; returns its mesh (world space) and its centre.
+    fn object(&mut self, base: Vec3, r: f32, mat: MaterialId) -> (TriangleMesh, Vec3) {
         let h = self.rng.range(0.5, 2.0) * r;
         let spin = Quat::from_rotation_y(self.rng.range(0.0, std::f32::consts::TAU));
         let mesh = match self.rng.int(0, 6) {
@@ -429,14 +464,9 @@ impl Generator {
         }
     }
 
-    fn build(&mut self, max_objects: u32) {
-        let size = Vec3::new(self.rng.range(4.0, 8.0), self.rng.range(2.5, 4.0), self.rng.range(4.0, 8.0));
-        let half = Vec2::new(size.x, size.z) * 0.5;
-        // Surfaces of the room.
-        let wall_colour = self.rng.colour(0.35, 0.85);
-        let walls = self.b.diffuse("walls", wall_colour);
-        let ceiling = self.b.diffuse("ceiling", Vec3::splat(self.rng.range(0.6, 0.9)));
-        let floor = if self.fx.textures && self.rng.chance(0.8) {
+    /// The floor's material: textured, glossy or diffuse, as the enabled effects allow.
+    fn floor_material(&mut self) -> MaterialId {
+        if self.fx.textures && self.rng.chance(0.8) {
             let t = self.random_texture();
             if self.fx.glossy && self.rng.chance(0.4) {
                 let r = self.rng.range(0.05, 0.4);
@@ -451,7 +481,17 @@ impl Generator {
         } else {
             let c = self.rng.colour(0.1, 0.7);
             self.b.diffuse("floor", c)
-        };
+        }
+    }
+
+    fn build(&mut self, max_objects: u32) {
+        let size = Vec3::new(self.rng.range(4.0, 8.0), self.rng.range(2.5, 4.0), self.rng.range(4.0, 8.0));
+        let half = Vec2::new(size.x, size.z) * 0.5;
+        // Surfaces of the room.
+        let wall_colour = self.rng.colour(0.35, 0.85);
+        let walls = self.b.diffuse("walls", wall_colour);
+        let ceiling = self.b.diffuse("ceiling", Vec3::splat(self.rng.range(0.6, 0.9)));
+        let floor = self.floor_material();
         // Lighting.
         let mut windows = Vec::new();
         if self.fx.windows {
@@ -521,60 +561,14 @@ impl Generator {
             let Some(p) = self.free_spot(usable, r) else { continue };
             let mat = self.object_material(forced.get(placed).copied());
             placed += 1;
-            let (mesh, centre) = self.object(p, r, mat);
-            let motion = if self.fx.motion_blur && (moving == 0 || self.rng.chance(0.3)) {
-                moving += 1;
-                Some(
-                    Vec3::new(self.rng.range(-1.0, 1.0), self.rng.range(0.0, 0.5), self.rng.range(-1.0, 1.0))
-                        .normalize()
-                        * self.rng.range(0.1, 0.5),
-                )
-            } else {
-                None
-            };
+            let (mesh, centre) = self.object(Vec3::new(p.x, 0.0, p.y), r, mat);
+            let motion = self.motion(&mut moving);
             self.b.place(mesh, Affine3A::IDENTITY, motion);
             centres.push(centre);
         }
-        // Forced kinds that found no floor space: small balls in mid-air.
-        for &kind in forced.iter().skip(placed) {
-            let mat = self.object_material(Some(kind));
-            let c = Vec3::new(
-                self.rng.range(-usable.x, usable.x),
-                self.rng.range(0.5, 0.8) * size.y,
-                self.rng.range(-usable.y, usable.y),
-            );
-            self.b.add(shapes::uv_sphere(c, 0.2, 24, 12, mat));
-            centres.push(c);
-        }
-        if self.fx.thin_structures {
-            let mut placed = 0;
-            for _ in 0..self.rng.int(1, 3) {
-                let r = self.rng.range(0.25, 0.5);
-                if let Some(p) = self.free_spot(usable, r) {
-                    let m = self.thin_structure(p, r);
-                    self.b.add(m);
-                    placed += 1;
-                }
-            }
-            if placed == 0 {
-                // Guarantee one: a rod across the room near the ceiling.
-                let metal = self.object_material(Some(0));
-                self.b.add(shapes::rod(
-                    Vec3::new(-half.x + 0.1, size.y * 0.8, 0.0),
-                    Vec3::new(half.x - 0.1, size.y * 0.7, 0.3),
-                    0.01,
-                    6,
-                    metal,
-                ));
-            }
-        }
-        if self.fx.motion_blur && moving == 0 {
-            // No object found room: a small moving ball in mid-air.
-            let mat = self.object_material(None);
-            let m = shapes::uv_sphere(Vec3::new(0.0, size.y * 0.5, 0.0), 0.2, 24, 12, mat);
-            self.b.place(m, Affine3A::IDENTITY, Some(Vec3::new(0.3, 0.0, 0.0)));
-            centres.push(Vec3::new(0.0, size.y * 0.5, 0.0));
-        }
+        self.forced_leftovers(&forced[placed.min(forced.len())..], usable, size, &mut centres);
+        self.thin_structures(usable, half, size);
+        self.motion_leftover(moving, size, &mut centres);
         // Camera near a wall, looking at an object.
         let side = self.rng.int(0, 3);
         let along = self.rng.range(-0.7, 0.7);
@@ -593,6 +587,78 @@ impl Generator {
         };
         let fov = self.rng.range(35.0, 65.0);
         self.b.camera(position, target, fov);
+        self.lens_and_shutter(position, target);
+    }
+
+    /// The displacement over the shutter of the next placed object, if it moves: the first
+    /// one always (when the scene has motion blur), later ones 30 % of the time.
+    fn motion(&mut self, moving: &mut u32) -> Option<Vec3> {
+        if self.fx.motion_blur && (*moving == 0 || self.rng.chance(0.3)) {
+            *moving += 1;
+            Some(
+                Vec3::new(self.rng.range(-1.0, 1.0), self.rng.range(0.0, 0.5), self.rng.range(-1.0, 1.0)).normalize()
+                    * self.rng.range(0.1, 0.5),
+            )
+        } else {
+            None
+        }
+    }
+
+    /// The forced material kinds that found no place: small balls in mid-air.
+    fn forced_leftovers(&mut self, kinds: &[u32], usable: Vec2, size: Vec3, centres: &mut Vec<Vec3>) {
+        for &kind in kinds {
+            let mat = self.object_material(Some(kind));
+            let c = Vec3::new(
+                self.rng.range(-usable.x, usable.x),
+                self.rng.range(0.5, 0.8) * size.y,
+                self.rng.range(-usable.y, usable.y),
+            );
+            self.b.add(shapes::uv_sphere(c, 0.2, 24, 12, mat));
+            centres.push(c);
+        }
+    }
+
+    /// One to three thin structures on free floor (when the scene has them); a rod across
+    /// the room near the ceiling if none found room.
+    fn thin_structures(&mut self, usable: Vec2, half: Vec2, size: Vec3) {
+        if !self.fx.thin_structures {
+            return;
+        }
+        let mut placed = 0;
+        for _ in 0..self.rng.int(1, 3) {
+            let r = self.rng.range(0.25, 0.5);
+            if let Some(p) = self.free_spot(usable, r) {
+                let m = self.thin_structure(p, r);
+                self.b.add(m);
+                placed += 1;
+            }
+        }
+        if placed == 0 {
+            // Guarantee one: a rod across the room near the ceiling.
+            let metal = self.object_material(Some(0));
+            self.b.add(shapes::rod(
+                Vec3::new(-half.x + 0.1, size.y * 0.8, 0.0),
+                Vec3::new(half.x - 0.1, size.y * 0.7, 0.3),
+                0.01,
+                6,
+                metal,
+            ));
+        }
+    }
+
+    /// A moving ball in mid-air when the scene has motion blur but no object moves.
+    fn motion_leftover(&mut self, moving: u32, size: Vec3, centres: &mut Vec<Vec3>) {
+        if self.fx.motion_blur && moving == 0 {
+            // No object found room: a small moving ball in mid-air.
+            let mat = self.object_material(None);
+            let m = shapes::uv_sphere(Vec3::new(0.0, size.y * 0.5, 0.0), 0.2, 24, 12, mat);
+            self.b.place(m, Affine3A::IDENTITY, Some(Vec3::new(0.3, 0.0, 0.0)));
+            centres.push(Vec3::new(0.0, size.y * 0.5, 0.0));
+        }
+    }
+
+    /// A thin-lens aperture focused on `target`, and the open shutter, when the scene has them.
+    fn lens_and_shutter(&mut self, position: Vec3, target: Vec3) {
         if self.fx.depth_of_field {
             self.b.scene.camera.aperture_radius = self.rng.range(0.01, 0.08);
             self.b.scene.camera.focus_distance = position.distance(target);

@@ -4,7 +4,7 @@
 
 use dasr_render::features::SceneFeatures;
 use dasr_render::procedural::{
-    generate_scene, generate_scene_with_effects, Effect, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS,
+    generate_family_scene, generate_scene, Effect, GeneratorFlags, Lighting, SceneFamily, TEST_SEEDS, TRAIN_SEEDS,
 };
 use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 use dasr_render::showcase::{showcase, showcase_names};
@@ -44,11 +44,19 @@ fn seed_ranges_never_overlap() {
 fn same_seed_same_scene_different_seed_different_scene() {
     let flags = GeneratorFlags::default();
     let mut seen = std::collections::HashSet::new();
-    for seed in (0..12).chain(TEST_SEEDS.start..TEST_SEEDS.start + 4) {
-        let a = fingerprint(&generate_scene(seed, &flags));
-        assert_eq!(a, fingerprint(&generate_scene(seed, &flags)), "seed {seed} is not deterministic");
-        assert!(seen.insert(a), "seed {seed} repeats an earlier scene");
+    for family in SceneFamily::ALL {
+        for seed in (0..12).chain(TEST_SEEDS.start..TEST_SEEDS.start + 4) {
+            let a = fingerprint(&generate_family_scene(family, seed, &flags).0);
+            let again = fingerprint(&generate_family_scene(family, seed, &flags).0);
+            assert_eq!(a, again, "{family:?} seed {seed} is not deterministic");
+            assert!(seen.insert(a), "{family:?} seed {seed} repeats an earlier scene (of either family)");
+        }
     }
+    // The rooms are generate_scene's.
+    assert_eq!(
+        fingerprint(&generate_scene(5, &flags)),
+        fingerprint(&generate_family_scene(SceneFamily::Rooms, 5, &flags).0)
+    );
 }
 
 #[test]
@@ -62,14 +70,14 @@ fn flags_force_effects_on_and_off() {
         ("motion blur", |f, e| f.motion_blur = e, |s| s.motion),
         ("textures", |f, e| f.textures = e, |s| s.textures),
     ];
-    for seed in 0..6 {
+    for (family, seed) in SceneFamily::ALL.into_iter().flat_map(|f| (0..6).map(move |s| (f, s))) {
         for (name, set, get) in effects {
             for (effect, want) in [(Effect::On, true), (Effect::Off, false)] {
                 let mut flags = GeneratorFlags::default();
                 set(&mut flags, effect);
-                let (scene, fx) = generate_scene_with_effects(seed, &flags);
+                let (scene, fx) = generate_family_scene(family, seed, &flags);
                 let features = SceneFeatures::detect(&scene);
-                assert_eq!(get(&features), want, "seed {seed}: {name} {effect:?}");
+                assert_eq!(get(&features), want, "{family:?} seed {seed}: {name} {effect:?}");
                 if name == "motion blur" {
                     assert_eq!(scene.camera.shutter_close > scene.camera.shutter_open, want);
                     assert_eq!(fx.motion_blur, want);
@@ -80,11 +88,24 @@ fn flags_force_effects_on_and_off() {
         let thin_names = ["rod", "rods", "wire cube", "plant"];
         for (effect, want) in [(Effect::On, true), (Effect::Off, false)] {
             let flags = GeneratorFlags { thin_structures: effect, ..GeneratorFlags::default() };
-            let scene = generate_scene(seed, &flags);
+            let scene = generate_family_scene(family, seed, &flags).0;
             let has = scene.meshes.iter().any(|m| thin_names.contains(&m.name.as_str()));
-            assert_eq!(has, want, "seed {seed}: thin structures {effect:?}");
+            assert_eq!(has, want, "{family:?} seed {seed}: thin structures {effect:?}");
         }
         // Lighting.
+        let lit = |lighting| generate_family_scene(family, seed, &GeneratorFlags { lighting, ..Default::default() });
+        let (opening, fx) = lit(Lighting::Windows);
+        let (closed, no_fx) = lit(Lighting::CeilingLights);
+        assert!(fx.windows && !no_fx.windows, "{family:?} seed {seed}");
+        assert!(closed.environment.is_none(), "{family:?} seed {seed}: a closed room has no sky");
+        assert!(closed.validate().unwrap().emissive_triangles > 0);
+        if family == SceneFamily::LampLit {
+            // An opening has a light beyond it; a closed room its lamps.
+            let names = |s: &dasr_render::Scene| s.meshes.iter().map(|m| m.name.clone()).collect::<Vec<_>>();
+            assert!(names(&opening).contains(&"light beyond".to_string()), "seed {seed}");
+            assert!(!names(&closed).contains(&"light beyond".to_string()), "seed {seed}");
+            continue;
+        }
         let windows =
             generate_scene(seed, &GeneratorFlags { lighting: Lighting::Windows, ..GeneratorFlags::default() });
         assert!(windows.environment.is_some(), "seed {seed}: windows need a sky");
@@ -98,11 +119,17 @@ fn flags_force_effects_on_and_off() {
 #[test]
 fn generated_scenes_are_valid_and_lit() {
     let flags = GeneratorFlags::default();
-    for seed in (TRAIN_SEEDS.start..TRAIN_SEEDS.start + 40).chain(TEST_SEEDS.start..TEST_SEEDS.start + 10) {
-        let scene = generate_scene(seed, &flags);
-        let s = scene.validate().unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-        assert!(s.has_light(), "seed {seed}");
-        assert!(s.triangles > 12 && s.triangles < 100_000, "seed {seed}: {} triangles", s.triangles);
+    for family in SceneFamily::ALL {
+        for seed in (TRAIN_SEEDS.start..TRAIN_SEEDS.start + 40).chain(TEST_SEEDS.start..TEST_SEEDS.start + 10) {
+            let scene = generate_family_scene(family, seed, &flags).0;
+            let s = scene.validate().unwrap_or_else(|e| panic!("{family:?} seed {seed}: {e}"));
+            assert!(s.has_light(), "{family:?} seed {seed}");
+            assert!(s.triangles > 12 && s.triangles < 100_000, "{family:?} seed {seed}: {} triangles", s.triangles);
+            // The camera is inside the room.
+            let room = scene.meshes.iter().find(|m| m.name == "room").expect("a room").bounds().unwrap();
+            let p = scene.camera.position;
+            assert!(p.cmpgt(room.0).all() && p.cmplt(room.1).all(), "{family:?} seed {seed}: camera at {p}");
+        }
     }
     // Everything on at once, and everything off, still valid.
     let all = GeneratorFlags::all_on(Lighting::Windows, 12);
@@ -116,18 +143,21 @@ fn generated_scenes_are_valid_and_lit() {
         lighting: Lighting::CeilingLights,
         max_objects: 2,
     };
-    for seed in 0..10 {
+    for (family, seed) in SceneFamily::ALL.into_iter().flat_map(|f| (0..10).map(move |s| (f, s))) {
         for flags in [all, none] {
-            let scene = generate_scene(seed, &flags);
-            assert!(scene.validate().unwrap().has_light());
+            let scene = generate_family_scene(family, seed, &flags).0;
+            assert!(scene.validate().unwrap().has_light(), "{family:?} seed {seed}");
         }
     }
 }
 
 #[test]
 fn generated_scenes_render_without_invalid_samples() {
-    for seed in [0, 1, 2, 3, 4, 5, TEST_SEEDS.start, TEST_SEEDS.start + 1] {
-        check_renders(&format!("seed {seed}"), &generate_scene(seed, &GeneratorFlags::default()));
+    for family in SceneFamily::ALL {
+        for seed in [0, 1, 2, 3, 4, 5, TEST_SEEDS.start, TEST_SEEDS.start + 1] {
+            let scene = generate_family_scene(family, seed, &GeneratorFlags::default()).0;
+            check_renders(&format!("{family:?} seed {seed}"), &scene);
+        }
     }
 }
 

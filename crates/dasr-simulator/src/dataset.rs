@@ -17,7 +17,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dasr_render::procedural::{generate_scene, GeneratorFlags, Lighting, TEST_SEEDS, TRAIN_SEEDS};
+use dasr_render::procedural::{
+    generate_family_scene, generate_scene, GeneratorFlags, Lighting, SceneFamily, TEST_SEEDS, TRAIN_SEEDS,
+};
 use dasr_render::render::Renderer;
 use dasr_render::render::{PreparedScene, RenderSettings};
 use dasr_render::{showcase, Scene};
@@ -62,6 +64,14 @@ pub enum ViewSource {
         /// Its name.
         name: String,
     },
+    /// `dasr_render::procedural::generate_family_scene(family, seed, default flags)`, for a
+    /// family other than the rooms (which are [`ViewSource::Procedural`]).
+    Generated {
+        /// The generator.
+        family: SceneFamily,
+        /// Generator seed.
+        seed: u64,
+    },
 }
 
 impl ViewSource {
@@ -70,6 +80,9 @@ impl ViewSource {
         match self {
             ViewSource::Procedural { seed } => Ok(generate_scene(*seed, &GeneratorFlags::default())),
             ViewSource::Showcase { name } => Ok(showcase::showcase(name)?),
+            ViewSource::Generated { family, seed } => {
+                Ok(generate_family_scene(*family, *seed, &GeneratorFlags::default()).0)
+            }
         }
     }
 }
@@ -87,8 +100,10 @@ pub struct ViewPlan {
     pub seed: u64,
 }
 
-/// Size and contents of a dataset.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Size and contents of a dataset. (Its `Debug` form is hashed into the dataset key; a
+/// profile of the rooms family prints as it did before families existed, so that no dataset
+/// built then is rendered again.)
+#[derive(Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetProfile {
     /// Profile name (part of the directory name).
     pub name: String,
@@ -108,6 +123,29 @@ pub struct DatasetProfile {
     pub test_views: u32,
     /// Whether the showcase scenes join the test split.
     pub showcase: bool,
+    /// The generator of the procedural views (files written before families existed are
+    /// [`SceneFamily::Rooms`]).
+    #[serde(default)]
+    pub family: SceneFamily,
+}
+
+impl std::fmt::Debug for DatasetProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut d = f.debug_struct("DatasetProfile");
+        d.field("name", &self.name)
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("max_depth", &self.max_depth)
+            .field("layout", &self.layout)
+            .field("train_views", &self.train_views)
+            .field("validation_views", &self.validation_views)
+            .field("test_views", &self.test_views)
+            .field("showcase", &self.showcase);
+        if self.family != SceneFamily::Rooms {
+            d.field("family", &self.family);
+        }
+        d.finish()
+    }
 }
 
 impl DatasetProfile {
@@ -131,6 +169,7 @@ impl DatasetProfile {
             validation_views: 8,
             test_views: 32,
             showcase: true,
+            family: SceneFamily::Rooms,
         }
     }
 
@@ -146,6 +185,7 @@ impl DatasetProfile {
             validation_views: 20,
             test_views: 60,
             showcase: true,
+            family: SceneFamily::Rooms,
         }
     }
 
@@ -161,6 +201,26 @@ impl DatasetProfile {
             validation_views: 1,
             test_views: 2,
             showcase: false,
+            family: SceneFamily::Rooms,
+        }
+    }
+
+    /// Training views of the second generator family, [`SceneFamily::LampLit`] (furnished
+    /// interiors lit by bulbs, shaded lamps, cove lights, wall washers and light beyond
+    /// openings), at the default profile's size and layout: 96 views that a training profile
+    /// joins to the default dataset's own (`TrainProfile::extra_datasets`), so that its
+    /// denoiser sees more than one generator's scenes. No validation or test views: runs
+    /// select on the default dataset's validation views, and the test of what these views
+    /// buy is the scenes outside every generator.
+    pub fn lamp_lit() -> Self {
+        DatasetProfile {
+            name: "lamp-lit".into(),
+            train_views: 96,
+            validation_views: 0,
+            test_views: 0,
+            showcase: false,
+            family: SceneFamily::LampLit,
+            ..Self::default_profile()
         }
     }
 
@@ -170,6 +230,7 @@ impl DatasetProfile {
             "default" => Some(Self::default_profile()),
             "paper" => Some(Self::paper()),
             "tiny" => Some(Self::tiny()),
+            "lamp-lit" => Some(Self::lamp_lit()),
             _ => None,
         }
     }
@@ -180,10 +241,17 @@ impl DatasetProfile {
     /// (counting down), test from the start of `TEST_SEEDS`.
     pub fn plan(&self) -> Vec<ViewPlan> {
         let mut views = Vec::new();
+        let family = self.family;
         let proc = |split: Split, seed: u64| ViewPlan {
             split,
-            name: format!("proc-{seed:08}"),
-            source: ViewSource::Procedural { seed },
+            name: match family {
+                SceneFamily::Rooms => format!("proc-{seed:08}"),
+                SceneFamily::LampLit => format!("lamp-{seed:08}"),
+            },
+            source: match family {
+                SceneFamily::Rooms => ViewSource::Procedural { seed },
+                _ => ViewSource::Generated { family, seed },
+            },
             seed: seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ split as u64,
         };
         for i in 0..self.train_views as u64 {

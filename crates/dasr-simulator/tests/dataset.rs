@@ -11,7 +11,7 @@ fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
         .into_iter()
         .filter(|v| v.split == split)
         .filter_map(|v| match v.source {
-            ViewSource::Procedural { seed } => Some(seed),
+            ViewSource::Procedural { seed } | ViewSource::Generated { seed, .. } => Some(seed),
             ViewSource::Showcase { .. } => None,
         })
         .collect()
@@ -19,7 +19,13 @@ fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
 
 #[test]
 fn training_validation_and_test_views_never_share_a_procedural_seed() {
-    for profile in [DatasetProfile::default_profile(), DatasetProfile::paper(), DatasetProfile::tiny()] {
+    let profiles = [
+        DatasetProfile::default_profile(),
+        DatasetProfile::paper(),
+        DatasetProfile::tiny(),
+        DatasetProfile::lamp_lit(),
+    ];
+    for profile in profiles {
         let (train, val, test) =
             (seeds(&profile, Split::Train), seeds(&profile, Split::Validation), seeds(&profile, Split::Test));
         assert_eq!(train.len(), profile.train_views as usize, "{}", profile.name);
@@ -29,6 +35,34 @@ fn training_validation_and_test_views_never_share_a_procedural_seed() {
         let names: HashSet<(Split, String)> = profile.plan().into_iter().map(|v| (v.split, v.name)).collect();
         assert_eq!(names.len(), profile.plan().len(), "view names are unique");
     }
+}
+
+#[test]
+fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alone() {
+    let lamp = DatasetProfile::lamp_lit();
+    let plan = lamp.plan();
+    assert_eq!(plan.len(), 96);
+    for v in &plan {
+        assert_eq!(v.split, Split::Train);
+        assert!(v.name.starts_with("lamp-"), "{}", v.name);
+        let ViewSource::Generated { family, seed } = v.source else { panic!("{v:?}") };
+        assert_eq!(family, dasr_render::procedural::SceneFamily::LampLit);
+        let want = dasr_render::procedural::generate_family_scene(family, seed, &Default::default()).0;
+        assert_eq!(format!("{:?}", v.source.scene().unwrap()), format!("{want:?}"));
+    }
+    // The key hashes the profile's Debug form: a rooms profile prints as before families
+    // existed (every dataset built then keeps its key), another family names itself.
+    let text = format!("{:?}", DatasetProfile::default_profile());
+    assert_eq!(
+        text,
+        "DatasetProfile { name: \"default\", width: 128, height: 128, max_depth: 5, layout: StoreLayout { levels: 6, \
+         alternatives: 2, reference_spp: 1024 }, train_views: 128, validation_views: 8, test_views: 32, showcase: true }"
+    );
+    assert!(format!("{lamp:?}").ends_with("showcase: false, family: LampLit }"), "{lamp:?}");
+    // and profile files written before families existed read as the rooms
+    let mut v = serde_json::to_value(DatasetProfile::default_profile()).unwrap();
+    v.as_object_mut().unwrap().remove("family");
+    assert_eq!(serde_json::from_value::<DatasetProfile>(v).unwrap(), DatasetProfile::default_profile());
 }
 
 #[test]

@@ -219,6 +219,13 @@ pub struct TrainProfile {
     /// 500, 1 000 and 3 000) and exported it unchanged.
     #[serde(default)]
     pub colour_permutation: bool,
+    /// Dataset profiles (`dasr_simulator::DatasetProfile`) whose training views join
+    /// `dataset`'s, e.g. `lamp-lit`, the second generator family's: training patches are
+    /// drawn from the union, validation and every test stay `dataset`'s, and the weights'
+    /// manifests keep `dataset`'s key (the test views' key: the extra views are rendered by
+    /// the same renderer, whose version and output fingerprint both keys hash).
+    #[serde(default)]
+    pub extra_datasets: Vec<String>,
 }
 
 /// The sampling map's training objective.
@@ -357,6 +364,7 @@ impl TrainProfile {
             stage3_frozen_map: false,
             map_objective: MapObjective::EndToEnd,
             colour_permutation: false,
+            extra_datasets: Vec::new(),
         }
     }
 
@@ -502,6 +510,19 @@ impl TrainProfile {
         TrainProfile { name: "spp-colour-control".into(), colour_permutation: false, ..Self::spp_colour() }
     }
 
+    /// `spp-colour-control` (4 000 further stage-1 iterations from `spp-error-map-views`'
+    /// stage-1 denoiser at 1e-4, then that run's later phases) with the 96 training views of
+    /// the second generator family (`extra_datasets = ["lamp-lit"]`) joined to the 128 of the
+    /// rooms: whether a denoiser that sees two generators' scenes does better on scenes
+    /// outside both. Runs in `runs/spp-lamp-lit/`.
+    pub fn spp_lamp_lit() -> Self {
+        TrainProfile {
+            name: "spp-lamp-lit".into(),
+            extra_datasets: vec!["lamp-lit".into()],
+            ..Self::spp_colour_control()
+        }
+    }
+
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
     /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
@@ -583,6 +604,7 @@ impl TrainProfile {
         ("spp-colour", Self::spp_colour),
         ("spp-colour-control", Self::spp_colour_control),
         ("spp-wide", Self::spp_wide),
+        ("spp-lamp-lit", Self::spp_lamp_lit),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.
@@ -790,6 +812,17 @@ mod tests {
             );
         }
         let unequal = TrainProfile { stage3_iterations: 5_000, ..TrainProfile::default_profile() };
+        // Every dataset a named profile trains on exists, and an extra one's views are the
+        // size of the main dataset's (patches of both are drawn alike).
+        for p in TrainProfile::names().map(|n| TrainProfile::by_name(n).unwrap()) {
+            let main = dasr_simulator::dataset::DatasetProfile::by_name(&p.dataset).expect("the profile's dataset");
+            for extra in &p.extra_datasets {
+                let e = dasr_simulator::dataset::DatasetProfile::by_name(extra).expect("an extra dataset");
+                assert!(e.train_views > 0, "{}: {extra} has no training views", p.name);
+                assert_eq!((e.width, e.height, &e.layout), (main.width, main.height, &main.layout), "{}", p.name);
+            }
+        }
+        assert_eq!(TrainProfile::spp_lamp_lit().extra_datasets, ["lamp-lit"]);
         assert_eq!(unequal.denoiser_updates(), (2_500, 5_000));
         let frozen = TrainProfile { stage3_frozen_map: true, ..unequal };
         assert_eq!(frozen.denoiser_updates(), (5_000, 5_000));
