@@ -89,7 +89,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             )
         };
         let mut train_views = dataset.load_split(Split::Train).with_context(hint)?;
-        let val_views = dataset.load_split(Split::Validation).with_context(hint)?;
+        let mut val_views = dataset.load_split(Split::Validation).with_context(hint)?;
         println!(
             "training profile {} on dataset {} ({} training, {} validation views) in {}",
             profile.name,
@@ -102,14 +102,24 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let dp = DatasetProfile::by_name(name)
                 .with_context(|| format!("training profile names unknown extra dataset profile '{name}'"))?;
             let extra = Dataset::new(&args.data, dp)?;
-            let views = extra.load_split(Split::Train).with_context(|| {
+            let hint = || {
                 format!(
                     "load the extra dataset {} (build it with `cargo xtask dataset --profile {name}`)",
                     extra.dir().display()
                 )
-            })?;
-            println!("  joined by {} training views of dataset {} ({name})", views.len(), extra.key());
-            train_views.extend(views);
+            };
+            let (train, val) = (
+                extra.load_split(Split::Train).with_context(hint)?,
+                extra.load_split(Split::Validation).with_context(hint)?,
+            );
+            println!(
+                "  joined by {} training and {} validation views of dataset {} ({name})",
+                train.len(),
+                val.len(),
+                extra.key()
+            );
+            train_views.extend(train);
+            val_views.extend(val);
         }
         dasr_nn::allocator::keep_freed_memory();
         let bar = ProgressBar::new(0);

@@ -209,9 +209,8 @@ impl DatasetProfile {
     /// interiors lit by bulbs, shaded lamps, cove lights, wall washers and light beyond
     /// openings), at the default profile's size and layout: 96 views that a training profile
     /// joins to the default dataset's own (`TrainProfile::extra_datasets`), so that its
-    /// denoiser sees more than one generator's scenes. No validation or test views: runs
-    /// select on the default dataset's validation views, and the test of what these views
-    /// buy is the scenes outside every generator.
+    /// denoiser sees more than one generator's scenes. No test views: the test of what these
+    /// views buy is the scenes outside every generator.
     pub fn lamp_lit() -> Self {
         DatasetProfile {
             name: "lamp-lit".into(),
@@ -224,6 +223,14 @@ impl DatasetProfile {
         }
     }
 
+    /// Eight validation views of the lamp-lit family (from the far end of the training seeds,
+    /// as every profile's), a dataset of their own so that `lamp-lit`'s training views keep
+    /// their key: a run that trains on both families selects on both (validating on the rooms
+    /// alone, a stage 1 trained on both never beat its start and exported it unchanged).
+    pub fn lamp_lit_validation() -> Self {
+        DatasetProfile { name: "lamp-lit-validation".into(), train_views: 0, validation_views: 8, ..Self::lamp_lit() }
+    }
+
     /// A profile by name.
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
@@ -231,6 +238,7 @@ impl DatasetProfile {
             "paper" => Some(Self::paper()),
             "tiny" => Some(Self::tiny()),
             "lamp-lit" => Some(Self::lamp_lit()),
+            "lamp-lit-validation" => Some(Self::lamp_lit_validation()),
             _ => None,
         }
     }

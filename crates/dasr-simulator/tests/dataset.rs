@@ -24,6 +24,7 @@ fn training_validation_and_test_views_never_share_a_procedural_seed() {
         DatasetProfile::paper(),
         DatasetProfile::tiny(),
         DatasetProfile::lamp_lit(),
+        DatasetProfile::lamp_lit_validation(),
     ];
     for profile in profiles {
         let (train, val, test) =
@@ -59,6 +60,11 @@ fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alon
          alternatives: 2, reference_spp: 1024 }, train_views: 128, validation_views: 8, test_views: 32, showcase: true }"
     );
     assert!(format!("{lamp:?}").ends_with("showcase: false, family: LampLit }"), "{lamp:?}");
+    // Its validation views are a dataset of their own, on seeds its training views never use.
+    let val = DatasetProfile::lamp_lit_validation().plan();
+    assert_eq!(val.len(), 8);
+    assert!(val.iter().all(|v| v.split == Split::Validation && v.name.starts_with("lamp-")));
+    assert!(val.iter().all(|v| !plan.iter().any(|t| t.source == v.source)));
     // and profile files written before families existed read as the rooms
     let mut v = serde_json::to_value(DatasetProfile::default_profile()).unwrap();
     v.as_object_mut().unwrap().remove("family");

@@ -219,11 +219,12 @@ pub struct TrainProfile {
     /// 500, 1 000 and 3 000) and exported it unchanged.
     #[serde(default)]
     pub colour_permutation: bool,
-    /// Dataset profiles (`dasr_simulator::DatasetProfile`) whose training views join
-    /// `dataset`'s, e.g. `lamp-lit`, the second generator family's: training patches are
-    /// drawn from the union, validation and every test stay `dataset`'s, and the weights'
-    /// manifests keep `dataset`'s key (the test views' key: the extra views are rendered by
-    /// the same renderer, whose version and output fingerprint both keys hash).
+    /// Dataset profiles (`dasr_simulator::DatasetProfile`) whose training and validation
+    /// views join `dataset`'s, e.g. `lamp-lit` and `lamp-lit-validation`, the second generator
+    /// family's: training patches are drawn from the union and each phase selects on the
+    /// union's validation views; every test stays `dataset`'s, and the weights' manifests keep
+    /// `dataset`'s key (the test views' key: the extra views are rendered by the same
+    /// renderer, whose version and output fingerprint both keys hash).
     #[serde(default)]
     pub extra_datasets: Vec<String>,
 }
@@ -514,11 +515,11 @@ impl TrainProfile {
     /// stage-1 denoiser at 1e-4, then that run's later phases) with the 96 training views of
     /// the second generator family (`extra_datasets = ["lamp-lit"]`) joined to the 128 of the
     /// rooms: whether a denoiser that sees two generators' scenes does better on scenes
-    /// outside both. Runs in `runs/spp-lamp-lit/`.
+    /// outside both. Validation: 8 views of each family. Runs in `runs/spp-lamp-lit/`.
     pub fn spp_lamp_lit() -> Self {
         TrainProfile {
             name: "spp-lamp-lit".into(),
-            extra_datasets: vec!["lamp-lit".into()],
+            extra_datasets: vec!["lamp-lit".into(), "lamp-lit-validation".into()],
             ..Self::spp_colour_control()
         }
     }
@@ -818,11 +819,11 @@ mod tests {
             let main = dasr_simulator::dataset::DatasetProfile::by_name(&p.dataset).expect("the profile's dataset");
             for extra in &p.extra_datasets {
                 let e = dasr_simulator::dataset::DatasetProfile::by_name(extra).expect("an extra dataset");
-                assert!(e.train_views > 0, "{}: {extra} has no training views", p.name);
+                assert!(e.train_views + e.validation_views > 0, "{}: {extra} has no views", p.name);
                 assert_eq!((e.width, e.height, &e.layout), (main.width, main.height, &main.layout), "{}", p.name);
             }
         }
-        assert_eq!(TrainProfile::spp_lamp_lit().extra_datasets, ["lamp-lit"]);
+        assert_eq!(TrainProfile::spp_lamp_lit().extra_datasets, ["lamp-lit", "lamp-lit-validation"]);
         assert_eq!(unequal.denoiser_updates(), (2_500, 5_000));
         let frozen = TrainProfile { stage3_frozen_map: true, ..unequal };
         assert_eq!(frozen.denoiser_updates(), (5_000, 5_000));
