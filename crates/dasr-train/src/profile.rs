@@ -524,6 +524,19 @@ impl TrainProfile {
         }
     }
 
+    /// `spp-lamp-lit` with the longer, faster stage 1 `spp-wide` needed to leave its start:
+    /// 20 000 iterations at 3e-4 along a cosine to 1.5e-5 from the same stage-1 denoiser, on
+    /// both families (4 000 at 1e-4 may be too short for a network to learn a second
+    /// family's scenes). Runs in `runs/spp-lamp-lit-long/`.
+    pub fn spp_lamp_lit_long() -> Self {
+        TrainProfile {
+            name: "spp-lamp-lit-long".into(),
+            stage1_iterations: 20_000,
+            learning_rate: 3e-4,
+            ..Self::spp_lamp_lit()
+        }
+    }
+
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
     /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
@@ -606,6 +619,7 @@ impl TrainProfile {
         ("spp-colour-control", Self::spp_colour_control),
         ("spp-wide", Self::spp_wide),
         ("spp-lamp-lit", Self::spp_lamp_lit),
+        ("spp-lamp-lit-long", Self::spp_lamp_lit_long),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.
