@@ -559,12 +559,7 @@ impl Generator {
         for _ in 0..n {
             let r = self.rng.range(0.2, 0.6);
             let Some(p) = self.free_spot(usable, r) else { continue };
-            let mat = self.object_material(forced.get(placed).copied());
-            placed += 1;
-            let (mesh, centre) = self.object(Vec3::new(p.x, 0.0, p.y), r, mat);
-            let motion = self.motion(&mut moving);
-            self.b.place(mesh, Affine3A::IDENTITY, motion);
-            centres.push(centre);
+            centres.push(self.place_object(Vec3::new(p.x, 0.0, p.y), r, &forced, &mut placed, &mut moving));
         }
         self.forced_leftovers(&forced[placed.min(forced.len())..], usable, size, &mut centres);
         self.thin_structures(usable, half, size);
@@ -588,6 +583,17 @@ impl Generator {
         let fov = self.rng.range(35.0, 65.0);
         self.b.camera(position, target, fov);
         self.lens_and_shutter(position, target);
+    }
+
+    /// One object of radius `r` standing on `base`, in the next of the `forced` materials not
+    /// yet `placed` (else any), moving when [`Generator::motion`] says so; returns its centre.
+    fn place_object(&mut self, base: Vec3, r: f32, forced: &[u32], placed: &mut usize, moving: &mut u32) -> Vec3 {
+        let mat = self.object_material(forced.get(*placed).copied());
+        *placed += 1;
+        let (mesh, centre) = self.object(base, r, mat);
+        let motion = self.motion(moving);
+        self.b.place(mesh, Affine3A::IDENTITY, motion);
+        centre
     }
 
     /// The displacement over the shutter of the next placed object, if it moves: the first

@@ -130,12 +130,7 @@ impl Generator {
                 // A cove light: a ledge along a wall near the ceiling, an emitter on it facing up,
                 // a lip in front that hides it from below.
                 let wall = self.rng.int(0, 3);
-                let (along, out) = match wall {
-                    0 => (Vec3::Z, Vec3::X),
-                    1 => (Vec3::Z, -Vec3::X),
-                    2 => (Vec3::X, Vec3::Z),
-                    _ => (Vec3::X, -Vec3::Z),
-                };
+                let (along, out) = wall_axes(wall);
                 let wall_len = if wall < 2 { size.z } else { size.x };
                 let len = wall_len * self.rng.range(0.4, 0.95) * 0.5;
                 let depth = self.rng.range(0.15, 0.3);
@@ -163,12 +158,7 @@ impl Generator {
             _ => {
                 // A wall washer: an emitter facing a wall from close by, on a backing plate.
                 let wall = self.rng.int(0, 3);
-                let (along, out) = match wall {
-                    0 => (Vec3::Z, Vec3::X),
-                    1 => (Vec3::Z, -Vec3::X),
-                    2 => (Vec3::X, Vec3::Z),
-                    _ => (Vec3::X, -Vec3::Z),
-                };
+                let (along, out) = wall_axes(wall);
                 let wall_half = if wall < 2 { half.y } else { half.x };
                 let dist = if wall < 2 { half.x } else { half.y };
                 let s = self.rng.range(-0.6, 0.6) * wall_half;
@@ -289,12 +279,7 @@ impl Generator {
                     continue;
                 }
                 spots.push((q, s));
-                let mat = self.object_material(forced.get(placed).copied());
-                placed += 1;
-                let (mesh, centre) = self.object(Vec3::new(q.x, top, q.y), s, mat);
-                let motion = self.motion(&mut moving);
-                self.b.place(mesh, Affine3A::IDENTITY, motion);
-                centres.push(centre);
+                centres.push(self.place_object(Vec3::new(q.x, top, q.y), s, &forced, &mut placed, &mut moving));
             }
         }
         // The lights: at least one unless light comes in through the opening.
@@ -316,12 +301,7 @@ impl Generator {
         for _ in 0..self.rng.int(1, max_objects.max(2)) {
             let r = self.rng.range(0.15, 0.6);
             let Some(p) = self.free_spot(usable, r) else { continue };
-            let mat = self.object_material(forced.get(placed).copied());
-            placed += 1;
-            let (mesh, centre) = self.object(Vec3::new(p.x, 0.0, p.y), r, mat);
-            let motion = self.motion(&mut moving);
-            self.b.place(mesh, Affine3A::IDENTITY, motion);
-            centres.push(centre);
+            centres.push(self.place_object(Vec3::new(p.x, 0.0, p.y), r, &forced, &mut placed, &mut moving));
         }
         self.forced_leftovers(&forced[placed.min(forced.len())..], usable, size, &mut centres);
         self.thin_structures(usable, half, size);
@@ -337,6 +317,16 @@ impl Generator {
         let fov = self.rng.range(25.0, 75.0);
         self.b.camera(position, target, fov);
         self.lens_and_shutter(position, target);
+    }
+}
+
+/// The directions along wall `wall` (0: -x, 1: +x, 2: -z, 3: +z) and out of it into the room.
+fn wall_axes(wall: u32) -> (Vec3, Vec3) {
+    match wall {
+        0 => (Vec3::Z, Vec3::X),
+        1 => (Vec3::Z, -Vec3::X),
+        2 => (Vec3::X, Vec3::Z),
+        _ => (Vec3::X, -Vec3::Z),
     }
 }
 
