@@ -98,6 +98,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             val_views.len(),
             run_dir.display()
         );
+        let mut extra_dataset_keys = Vec::new();
         for name in &profile.extra_datasets {
             let dp = DatasetProfile::by_name(name)
                 .with_context(|| format!("training profile names unknown extra dataset profile '{name}'"))?;
@@ -120,6 +121,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             );
             train_views.extend(train);
             val_views.extend(val);
+            extra_dataset_keys.push(extra.key());
         }
         dasr_nn::allocator::keep_freed_memory();
         let bar = ProgressBar::new(0);
@@ -133,7 +135,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let loss = p.loss.map(|l| format!("{l:.4}")).unwrap_or_else(|| "skipped".into());
             bar.set_message(format!("{} {}/{} loss {loss}", p.phase, p.iteration, p.iterations));
         };
-        let opts = TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: Some(&progress) };
+        let opts =
+            TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: Some(&progress), extra_dataset_keys };
         let outcome = train(&profile, &train_views, &val_views, &dataset.key(), &opts)?;
         bar.finish();
         if let RunOutcome::Finished(results) = &outcome {

@@ -96,7 +96,11 @@ pub struct ViewPlan {
     pub name: String,
     /// The scene.
     pub source: ViewSource,
-    /// Base render seed of the view.
+    /// Base render seed of the view. It depends on the generator seed and the split, not on
+    /// the family: a lamp-lit view shares its noise seeds with the rooms view of the same
+    /// generator seed. The two scenes differ from the first bounce on, and no training draw
+    /// pairs them, so the shared seeds correlate nothing; salting them would change every
+    /// lamp-lit dataset key.
     pub seed: u64,
 }
 

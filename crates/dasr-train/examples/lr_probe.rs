@@ -29,7 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let run_dir = std::env::var("RUN_DIR")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|_| std::env::temp_dir().join(format!("dasr-lr-probe-{}", std::process::id())));
-    let opts = TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: None };
+    let opts =
+        TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let RunOutcome::Finished(_) = train(&profile, &train_views, &val, &dataset.key(), &opts)? else { unreachable!() };
     print!("{}", std::fs::read_to_string(run_dir.join("losses.csv"))?);
     if std::env::var("RUN_DIR").is_err() {

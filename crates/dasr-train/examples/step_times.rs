@@ -35,7 +35,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..TrainProfile::default_profile()
     };
     let run_dir = std::env::temp_dir().join(format!("dasr-step-times-{}", std::process::id()));
-    let opts = TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: None };
+    let opts =
+        TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let RunOutcome::Finished(results) = train(&profile, train_views, val, &dataset.key(), &opts)? else {
         unreachable!("no stop requested")
     };

@@ -82,6 +82,10 @@ pub struct RunState {
     pub profile: TrainProfile,
     /// Key of the dataset it trains on.
     pub dataset_key: String,
+    /// Keys of the datasets joined to it (`TrainProfile::extra_datasets`; absent in runs
+    /// begun before they were recorded).
+    #[serde(default)]
+    pub extra_dataset_keys: Vec<String>,
     /// Input normalisation shared by all networks.
     pub normalisation: dasr_nn::InputNormalisation,
     /// Phases finished, in order.
@@ -226,6 +230,7 @@ mod tests {
         RunState {
             profile: TrainProfile::tiny(),
             dataset_key: "key".into(),
+            extra_dataset_keys: Vec::new(),
             normalisation: dasr_nn::InputNormalisation { mean: [0.5; 7], std: [0.25; 7], ..Default::default() },
             finished: Vec::new(),
             phase: Some("stage1-denoiser".into()),

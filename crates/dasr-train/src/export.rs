@@ -29,6 +29,9 @@ pub struct ModelManifest {
     pub architecture: String,
     /// Key of the dataset trained on.
     pub dataset_key: String,
+    /// Keys of the datasets joined to it in training (`TrainProfile::extra_datasets`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_dataset_keys: Vec<String>,
     /// Iterations of each phase that trained it, in order.
     pub phases: Vec<PhaseResult>,
     /// Sum of the phases' iterations.
@@ -123,6 +126,7 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
             profile: state.profile.name.clone(),
             architecture,
             dataset_key: state.dataset_key.clone(),
+            extra_dataset_keys: state.extra_dataset_keys.clone(),
             iterations: results.iter().map(|r| r.iterations).sum(),
             final_train_loss: last.final_train_loss,
             final_validation_loss: last.final_validation_loss,

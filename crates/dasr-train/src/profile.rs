@@ -524,14 +524,14 @@ impl TrainProfile {
         }
     }
 
-    /// `spp-lamp-lit` with the longer, faster stage 1 `spp-wide` needed to leave its start:
-    /// 20 000 iterations at 3e-4 along a cosine to 1.5e-5 from the same stage-1 denoiser, on
+    /// `spp-lamp-lit` with a longer, faster stage 1, as `spp-wide` needed to leave its start:
+    /// 10 000 iterations at 3e-4 along a cosine to 1.5e-5 from the same stage-1 denoiser, on
     /// both families (4 000 at 1e-4 may be too short for a network to learn a second
     /// family's scenes). Runs in `runs/spp-lamp-lit-long/`.
     pub fn spp_lamp_lit_long() -> Self {
         TrainProfile {
             name: "spp-lamp-lit-long".into(),
-            stage1_iterations: 20_000,
+            stage1_iterations: 10_000,
             learning_rate: 3e-4,
             ..Self::spp_lamp_lit()
         }

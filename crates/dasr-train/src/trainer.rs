@@ -88,6 +88,10 @@ pub struct TrainOptions<'a> {
     pub stop_after: Option<u64>,
     /// Called after every step.
     pub progress: Option<&'a (dyn Fn(&Progress) + Sync)>,
+    /// Keys of the datasets joined to the main one (`TrainProfile::extra_datasets`, in that
+    /// order; empty without them). Recorded in the checkpoint and the manifests: a run is not
+    /// resumed on other data.
+    pub extra_dataset_keys: Vec<String>,
 }
 
 /// How a call to [`train`] ended.
@@ -196,7 +200,8 @@ struct Run<'a, SA: Architecture, DA: Architecture> {
     opts: &'a TrainOptions<'a>,
     cap: u32,
     steps_this_call: u64,
-    /// The checkpoint was made under other iteration counts or cadence than `profile`.
+    /// The checkpoint was made under other iteration counts or cadence than `profile`, or
+    /// before it recorded its extra datasets' keys: saved again at once.
     profile_adopted: bool,
     _arch: std::marker::PhantomData<(SA, DA)>,
 }
@@ -305,6 +310,28 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     ),
                 });
             }
+            if state.extra_dataset_keys != opts.extra_dataset_keys {
+                if state.extra_dataset_keys.is_empty()
+                    && state.profile.extra_datasets.len() == opts.extra_dataset_keys.len()
+                {
+                    // begun before the keys were recorded: record the data it resumes on
+                    tracing::warn!(
+                        "{}: the run did not record its extra datasets' keys; recording {:?}",
+                        path.display(),
+                        opts.extra_dataset_keys
+                    );
+                    state.extra_dataset_keys = opts.extra_dataset_keys.clone();
+                    adopted = true;
+                } else {
+                    return Err(TrainError::Checkpoint {
+                        path,
+                        message: format!(
+                            "this run trains on extra datasets {:?}, not {:?}; use another run directory",
+                            state.extra_dataset_keys, opts.extra_dataset_keys
+                        ),
+                    });
+                }
+            }
             if state.profile != *profile {
                 tracing::info!("resuming with new iteration counts or cadence: {profile:?}");
                 state.profile = profile.clone();
@@ -330,6 +357,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             let state = RunState {
                 profile: profile.clone(),
                 dataset_key: dataset_key.to_string(),
+                extra_dataset_keys: opts.extra_dataset_keys.clone(),
                 normalisation,
                 finished: Vec::new(),
                 phase: None,
@@ -729,6 +757,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             "phase": phase,
             "profile": self.profile,
             "dataset_key": self.state.dataset_key,
+            "extra_dataset_keys": self.state.extra_dataset_keys,
             "iterations": self.state.iteration,
         });
         let mut files = Vec::new();

@@ -53,7 +53,7 @@ fn dir(name: &str) -> PathBuf {
 
 fn run(p: &TrainProfile, train_views: &[PowerOfTwoRenders], run_dir: &Path, stop_after: Option<u64>) -> RunOutcome {
     let d = data();
-    let opts = TrainOptions { run_dir: run_dir.into(), stop_after, progress: None };
+    let opts = TrainOptions { run_dir: run_dir.into(), stop_after, progress: None, extra_dataset_keys: Vec::new() };
     train(p, train_views, &d.val, &d.key, &opts).unwrap()
 }
 
@@ -144,7 +144,7 @@ fn a_killed_run_resumes_bit_identically() {
     assert!(matches!(run(&p, &d.train, &a, None), RunOutcome::Finished(_)));
     assert_eq!(run_state(&a).unwrap().unwrap().profile, p);
     let other = TrainProfile { seed: 1, ..p.clone() };
-    let opts = TrainOptions { run_dir: a.clone(), stop_after: None, progress: None };
+    let opts = TrainOptions { run_dir: a.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let e = train(&other, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
     assert!(e.contains("checkpoint.safetensors") && e.contains("another profile"), "{e}");
 
@@ -189,6 +189,42 @@ fn a_killed_run_resumes_bit_identically() {
     let e = dasr_train::check_export_target(&models, &p.name).unwrap_err().to_string();
     assert!(e.contains("denoiser-uniform.manifest.json"), "{e}");
     for x in [a, b, models] {
+        let _ = std::fs::remove_dir_all(x);
+    }
+}
+
+#[test]
+fn a_run_resumes_only_on_the_extra_datasets_it_began_with() {
+    let d = data();
+    let p = TrainProfile { extra_datasets: vec!["second-family".into()], ..profile() };
+    let go = |dir: &Path, keys: &[&str], stop_after| {
+        let opts = TrainOptions {
+            run_dir: dir.into(),
+            stop_after,
+            progress: None,
+            extra_dataset_keys: keys.iter().map(|k| k.to_string()).collect(),
+        };
+        train(&p, &d.train, &d.val, &d.key, &opts)
+    };
+    let a = dir("extra-keys");
+    assert!(matches!(go(&a, &["k1"], Some(3)), Ok(RunOutcome::Stopped { .. })));
+    assert_eq!(run_state(&a).unwrap().unwrap().extra_dataset_keys, ["k1"]);
+    // other keys, none, or more of them: refused, naming both sides
+    for other in [&["k2"][..], &[], &["k1", "k2"]] {
+        let e = go(&a, other, Some(1)).unwrap_err().to_string();
+        assert!(
+            e.contains("checkpoint.safetensors") && e.contains("\"k1\"") && e.contains(&format!("{other:?}")),
+            "{e}"
+        );
+    }
+    // A run begun before the keys were recorded (its checkpoint has none although its
+    // profile names an extra dataset) records those it resumes on, then holds to them.
+    let b = dir("extra-keys-old");
+    assert!(matches!(go(&b, &[], Some(3)), Ok(RunOutcome::Stopped { .. })));
+    assert!(matches!(go(&b, &["k1"], Some(1)), Ok(RunOutcome::Stopped { .. })));
+    assert_eq!(run_state(&b).unwrap().unwrap().extra_dataset_keys, ["k1"]);
+    assert!(go(&b, &["k2"], Some(1)).is_err());
+    for x in [a, b] {
         let _ = std::fs::remove_dir_all(x);
     }
 }
@@ -296,7 +332,12 @@ fn every_kernel_denoiser_trains_through_every_phase() {
                 ..p.clone()
             };
             let bad_dir = dir("arch-bad");
-            let opts = TrainOptions { run_dir: bad_dir.clone(), stop_after: None, progress: None };
+            let opts = TrainOptions {
+                run_dir: bad_dir.clone(),
+                stop_after: None,
+                progress: None,
+                extra_dataset_keys: Vec::new(),
+            };
             let e = train(&bad, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
             assert!(e.contains("stage1-denoiser.safetensors"), "{e}");
             let _ = std::fs::remove_dir_all(bad_dir);
@@ -400,7 +441,8 @@ fn the_error_regression_map_and_the_invariant_encodings_train_through_every_phas
     // a stage-2 patch larger than the views is refused before training starts, naming both sizes
     let too_big = TrainProfile { stage2_patch: Some((64, 1)), ..p.clone() };
     let big_dir = dir("error-regression-too-big");
-    let opts = TrainOptions { run_dir: big_dir.clone(), stop_after: None, progress: None };
+    let opts =
+        TrainOptions { run_dir: big_dir.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let e = train(&too_big, &d.train, &d.val, &d.key, &opts).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("32x32") && e.contains("64-pixel"), "{e}");
     assert!(!big_dir.join(dasr_train::trainer::CHECKPOINT).exists(), "refused before any phase ran");
@@ -476,7 +518,8 @@ fn stage2_holds_the_named_denoiser_frozen_and_refuses_a_missing_or_mismatched_on
     den.save(&mismatched, &training).unwrap();
     for (f, what) in [(files.join("missing.safetensors"), "missing"), (mismatched, "standardises")] {
         let bad_dir = dir("stage2-den-bad");
-        let opts = TrainOptions { run_dir: bad_dir.clone(), stop_after: None, progress: None };
+        let opts =
+            TrainOptions { run_dir: bad_dir.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
         let e = train(&named(&f), &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
         assert!(e.contains(&f.display().to_string()), "{what}: {e}");
         assert!(what == "missing" || e.contains(what), "{e}");
