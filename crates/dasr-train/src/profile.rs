@@ -537,6 +537,14 @@ impl TrainProfile {
         }
     }
 
+    /// The control of `spp-lamp-lit-long`: the same 10 000 stage-1 iterations at 3e-4 from the
+    /// same start on the rooms alone (selected on their 8 validation views), so that what the
+    /// second family changes is told apart from what the longer, faster schedule does. Runs in
+    /// `runs/spp-rooms-long/`.
+    pub fn spp_rooms_long() -> Self {
+        TrainProfile { name: "spp-rooms-long".into(), extra_datasets: Vec::new(), ..Self::spp_lamp_lit_long() }
+    }
+
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
     /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
@@ -620,6 +628,7 @@ impl TrainProfile {
         ("spp-wide", Self::spp_wide),
         ("spp-lamp-lit", Self::spp_lamp_lit),
         ("spp-lamp-lit-long", Self::spp_lamp_lit_long),
+        ("spp-rooms-long", Self::spp_rooms_long),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.
