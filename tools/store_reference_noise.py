@@ -25,13 +25,16 @@ import sys
 import numpy as np
 
 
-def plane(path):
+def plane(path, channels=3):
+    """The first `channels` planes of a store's `.plane` file (colour, then albedo, normal, ...)."""
     with open(path, "rb") as f:
         b = f.read()
     if b[:8] != b"DASRPLN1":
         sys.exit(f"{path}: not a dasr plane file")
     w, h, c, _spp = struct.unpack("<4I", b[8:24])
-    return np.frombuffer(b[24:24 + 4 * w * h * c], "<f4").reshape(c, h, w)[:3].astype(np.float64)
+    if len(b) != 24 + 4 * w * h * c + 4 or c < channels:
+        sys.exit(f"{path}: {len(b)} bytes, not a {w}x{h}x{c} plane file")
+    return np.frombuffer(b[24:24 + 4 * w * h * c], "<f4").reshape(c, h, w)[:channels].astype(np.float64)
 
 
 def main():
