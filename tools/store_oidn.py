@@ -17,6 +17,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from score_scene import rmse  # noqa: E402
 from store_reference_noise import plane  # noqa: E402
 
 
@@ -42,8 +43,7 @@ def main():
         ref = plane(os.path.join(d, "reference.plane"))
         hwc = lambda c: np.ascontiguousarray(np.transpose(c, (1, 2, 0)), dtype=np.float32)  # noqa: E731
         out = pyoidn.denoise(hwc(x[0:3]), albedo=hwc(x[3:6]), normal=hwc(x[6:9]), hdr=True, quality=a.quality)
-        y = np.transpose(ref, (1, 2, 0))
-        scores.append(float(np.mean((out.astype(np.float64) - y) ** 2 / (y**2 + 0.01))))
+        scores.append(rmse(out, np.transpose(ref, (1, 2, 0))))
     s = np.array(scores)
     print(f"{a.split_dir}: OIDN at {a.spp} spp, {len(s)} views: mean rMSE {s.mean():.3e}, median {np.median(s):.3e}")
 

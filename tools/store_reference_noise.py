@@ -24,6 +24,9 @@ import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from score_scene import rmse  # noqa: E402
+
 
 def plane(path, channels=3):
     """The first `channels` planes of a store's `.plane` file (colour, then albedo, normal, ...)."""
@@ -48,8 +51,8 @@ def main():
         ref = plane(os.path.join(d, "reference.plane"))
         den = ref**2 + 0.01
         a, b = (sum(2**i * plane(os.path.join(d, f"level{i:02d}-alt{k}.plane")) for i in range(6)) / 63 for k in (0, 1))
-        ab = float(np.mean((a - b) ** 2 / den))
-        noise.append((float(np.mean((a - ref) ** 2 / den)) + float(np.mean((b - ref) ** 2 / den)) - ab) / 2)
+        ab = float(np.mean((a - b) ** 2 / den))  # both against the reference's denominator, not rmse(a, b)
+        noise.append((rmse(a, ref) + rmse(b, ref) - ab) / 2)
         n63.append(ab / 2)
         names.append(os.path.basename(d))
     if not noise:
