@@ -123,6 +123,12 @@ pub struct DatasetProfile {
     pub train_views: u32,
     /// Number of procedural validation views.
     pub validation_views: u32,
+    /// Validation seeds skipped before this profile's first: validation views count down from
+    /// the end of the training seeds, so a profile that skips the default profile's 8 draws
+    /// further validation views that none of its views repeat (`rooms-validation`). Files
+    /// written before the field existed skip none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub validation_skip: u32,
     /// Number of procedural test views.
     pub test_views: u32,
     /// Whether the showcase scenes join the test split.
@@ -142,9 +148,12 @@ impl std::fmt::Debug for DatasetProfile {
             .field("max_depth", &self.max_depth)
             .field("layout", &self.layout)
             .field("train_views", &self.train_views)
-            .field("validation_views", &self.validation_views)
-            .field("test_views", &self.test_views)
-            .field("showcase", &self.showcase);
+            .field("validation_views", &self.validation_views);
+        // printed only when set, so every profile without it keeps its key
+        if self.validation_skip != 0 {
+            d.field("validation_skip", &self.validation_skip);
+        }
+        d.field("test_views", &self.test_views).field("showcase", &self.showcase);
         if self.family != SceneFamily::Rooms {
             d.field("family", &self.family);
         }
@@ -171,6 +180,7 @@ impl DatasetProfile {
             layout: StoreLayout::default(),
             train_views: 128,
             validation_views: 8,
+            validation_skip: 0,
             test_views: 32,
             showcase: true,
             family: SceneFamily::Rooms,
@@ -187,6 +197,7 @@ impl DatasetProfile {
             layout: StoreLayout { levels: 7, alternatives: 3, reference_spp: 4096 },
             train_views: 700,
             validation_views: 20,
+            validation_skip: 0,
             test_views: 60,
             showcase: true,
             family: SceneFamily::Rooms,
@@ -203,6 +214,7 @@ impl DatasetProfile {
             layout: StoreLayout { levels: 4, alternatives: 2, reference_spp: 64 },
             train_views: 3,
             validation_views: 1,
+            validation_skip: 0,
             test_views: 2,
             showcase: false,
             family: SceneFamily::Rooms,
@@ -235,6 +247,25 @@ impl DatasetProfile {
         DatasetProfile { name: "lamp-lit-validation".into(), train_views: 0, validation_views: 8, ..Self::lamp_lit() }
     }
 
+    /// 32 further validation views of the rooms, after the default profile's 8 (disjoint from
+    /// them and from every training and test view), a dataset of their own so that the default
+    /// dataset keeps its key: joined to a training profile (`TrainProfile::extra_datasets`)
+    /// they make the selection's 8 rooms views 40. Every stage 1 since the first was selected
+    /// on the same 8, so a later run's start carries their selection's luck: a 10 000-iteration
+    /// stage 1 never beat its start on them while its last iterate was 3 % better on the 32
+    /// test views (session 18).
+    pub fn rooms_validation() -> Self {
+        DatasetProfile {
+            name: "rooms-validation".into(),
+            train_views: 0,
+            validation_views: 32,
+            validation_skip: 8,
+            test_views: 0,
+            showcase: false,
+            ..Self::default_profile()
+        }
+    }
+
     /// A profile by name.
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
@@ -243,6 +274,7 @@ impl DatasetProfile {
             "tiny" => Some(Self::tiny()),
             "lamp-lit" => Some(Self::lamp_lit()),
             "lamp-lit-validation" => Some(Self::lamp_lit_validation()),
+            "rooms-validation" => Some(Self::rooms_validation()),
             _ => None,
         }
     }
@@ -270,7 +302,7 @@ impl DatasetProfile {
             views.push(proc(Split::Train, TRAIN_SEEDS.start + i));
         }
         for i in 0..self.validation_views as u64 {
-            views.push(proc(Split::Validation, TRAIN_SEEDS.end - 1 - i));
+            views.push(proc(Split::Validation, TRAIN_SEEDS.end - 1 - self.validation_skip as u64 - i));
         }
         for i in 0..self.test_views as u64 {
             views.push(proc(Split::Test, TEST_SEEDS.start + i));
@@ -292,6 +324,10 @@ impl DatasetProfile {
     pub fn total_samples(&self) -> u64 {
         self.plan().len() as u64 * self.layout.samples_per_view() * self.width as u64 * self.height as u64
     }
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 /// FNV-1a over formatted text, so a scene can be hashed through `Debug`

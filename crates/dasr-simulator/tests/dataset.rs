@@ -25,6 +25,7 @@ fn training_validation_and_test_views_never_share_a_procedural_seed() {
         DatasetProfile::tiny(),
         DatasetProfile::lamp_lit(),
         DatasetProfile::lamp_lit_validation(),
+        DatasetProfile::rooms_validation(),
     ];
     for profile in profiles {
         let (train, val, test) =
@@ -69,6 +70,28 @@ fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alon
     let mut v = serde_json::to_value(DatasetProfile::default_profile()).unwrap();
     v.as_object_mut().unwrap().remove("family");
     assert_eq!(serde_json::from_value::<DatasetProfile>(v).unwrap(), DatasetProfile::default_profile());
+}
+
+#[test]
+fn further_validation_views_follow_the_default_profile_s_and_repeat_none_of_its_views() {
+    let default = DatasetProfile::default_profile();
+    let more = DatasetProfile::rooms_validation();
+    let all: HashSet<u64> =
+        [Split::Train, Split::Validation, Split::Test].iter().flat_map(|s| seeds(&default, *s)).collect();
+    let extra = seeds(&more, Split::Validation);
+    assert_eq!(extra.len(), 32);
+    assert!(extra.is_disjoint(&all), "rooms-validation repeats a default view");
+    // the 8 skipped are exactly the default's validation seeds: the two count down together
+    let both = DatasetProfile { validation_views: 40, validation_skip: 0, ..more.clone() };
+    let mut union = seeds(&default, Split::Validation);
+    union.extend(&extra);
+    assert_eq!(seeds(&both, Split::Validation), union);
+    // the skip is printed (and so keyed) only where it is set, and read as 0 from older files
+    assert!(!format!("{default:?}").contains("validation_skip"));
+    assert!(format!("{more:?}").contains("validation_skip: 8"));
+    let v = serde_json::to_value(&default).unwrap();
+    assert!(v.get("validation_skip").is_none());
+    assert_eq!(serde_json::from_value::<DatasetProfile>(v).unwrap(), default);
 }
 
 #[test]

@@ -35,5 +35,5 @@ pub use augment::{ColourPermutation, Dihedral};
 pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
 pub use export::{check_export_target, export_models, ModelManifest, MODEL_FILES};
-pub use profile::{ArchitectureChoice, MapObjective, SelectionMetric, TrainProfile};
+pub use profile::{ArchitectureChoice, MapObjective, SelectionMetric, Stage1ValidationMaps, TrainProfile};
 pub use trainer::{train, Progress, RunOutcome, TrainOptions, PHASES};

@@ -227,6 +227,25 @@ pub struct TrainProfile {
     /// renderer, whose version and output fingerprint both keys hash).
     #[serde(default)]
     pub extra_datasets: Vec<String>,
+    /// The maps stage 1 is validated, and so selected, with: its training draws a random
+    /// map per patch, and validation drew one per view (`random-maps`, the runs before
+    /// the choice existed). With `uniform` it scores the denoiser at 1 + `average_additional`
+    /// spp everywhere, as the Uniform baseline and the headroom tables deploy it: on the 8
+    /// rooms validation views, `spp-rooms-long`'s last iterate scored 7.71e-3 at uniform
+    /// 4 spp against its start's 7.82e-3 while the random-map validation kept the start.
+    #[serde(default)]
+    pub stage1_validation_maps: Stage1ValidationMaps,
+}
+
+/// The maps of stage 1's validation (`TrainProfile::stage1_validation_maps`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stage1ValidationMaps {
+    /// One random map per view (`data::random_map`, a fixed seed), as in training.
+    #[default]
+    RandomMaps,
+    /// `average_additional` more spp at every pixel (it must be a whole number).
+    Uniform,
 }
 
 /// The sampling map's training objective.
@@ -366,6 +385,7 @@ impl TrainProfile {
             map_objective: MapObjective::EndToEnd,
             colour_permutation: false,
             extra_datasets: Vec::new(),
+            stage1_validation_maps: Stage1ValidationMaps::RandomMaps,
         }
     }
 
@@ -545,6 +565,19 @@ impl TrainProfile {
         TrainProfile { name: "spp-rooms-long".into(), extra_datasets: Vec::new(), ..Self::spp_lamp_lit_long() }
     }
 
+    /// `spp-lamp-lit-long` selected as it is deployed: stage 1 validated at uniform 4 spp
+    /// (`Stage1ValidationMaps::Uniform`) on 48 views, the 8 rooms views every earlier run
+    /// selected on, 32 further rooms views (`rooms-validation`) and the 8 lamp-lit views;
+    /// later phases select on the same 48. Same start, schedule and training views. Runs in
+    /// `runs/spp-select/`.
+    pub fn spp_select() -> Self {
+        let mut p = Self::spp_lamp_lit_long();
+        p.name = "spp-select".into();
+        p.extra_datasets.push("rooms-validation".into());
+        p.stage1_validation_maps = Stage1ValidationMaps::Uniform;
+        p
+    }
+
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
     /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
@@ -629,6 +662,7 @@ impl TrainProfile {
         ("spp-lamp-lit", Self::spp_lamp_lit),
         ("spp-lamp-lit-long", Self::spp_lamp_lit_long),
         ("spp-rooms-long", Self::spp_rooms_long),
+        ("spp-select", Self::spp_select),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.
@@ -676,6 +710,12 @@ impl TrainProfile {
             if patch == 0 || batch == 0 {
                 return bad(format!("stage-2 patch ({patch}) and batch ({batch}) must be positive"));
             }
+        }
+        if self.stage1_validation_maps == Stage1ValidationMaps::Uniform && self.average_additional.fract() != 0.0 {
+            return bad(format!(
+                "stage 1 validated at uniform 1 + average_additional spp needs a whole number ({})",
+                self.average_additional
+            ));
         }
         if let MapObjective::DenoiserError { power, uniform, blur } = self.map_objective {
             if self.average_additional.fract() != 0.0 {

@@ -43,7 +43,7 @@ use crate::data::{
     with_colour_permutations, with_validation_colours, Alternatives, Batch, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
-use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, TrainProfile};
+use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, Stage1ValidationMaps, TrainProfile};
 use crate::selection::resolvable_gain;
 
 /// The phases, in order.
@@ -224,6 +224,20 @@ fn selection_cadence(profile: &TrainProfile, phase: &str) -> u64 {
         profile.validation_every
     } else {
         profile.selection_every
+    }
+}
+
+/// The additional samples stage 1 validates its denoiser with, one map per validation view
+/// (`TrainProfile::stage1_validation_maps`): random maps from a fixed seed, or
+/// `average_additional` everywhere.
+fn stage1_validation_maps(p: &TrainProfile, n: usize, w: usize, h: usize, cap: u32) -> Result<Vec<Vec<u32>>> {
+    match p.stage1_validation_maps {
+        // a whole number (TrainProfile::validate)
+        Stage1ValidationMaps::Uniform => Ok(vec![vec![p.average_additional as u32; w * h]; n]),
+        Stage1ValidationMaps::RandomMaps => {
+            let mut rng = step_rng(p.seed, 1000, 0);
+            (0..n).map(|_| random_map(&mut rng, w, h, p.random_map_downscale, p.average_additional, cap)).collect()
+        }
     }
 }
 
@@ -994,21 +1008,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let add: Vec<Vec<u32>> = match (phase, maps) {
             (_, Some(m)) => batch.draws.iter().map(|d| m.crop(d)).collect(),
-            ("stage1-denoiser", _) => {
-                let mut rng = step_rng(self.profile.seed, 1000, 0);
-                (0..n)
-                    .map(|_| {
-                        random_map(
-                            &mut rng,
-                            w,
-                            h,
-                            self.profile.random_map_downscale,
-                            self.profile.average_additional,
-                            self.cap,
-                        )
-                    })
-                    .collect::<Result<_>>()?
-            }
+            ("stage1-denoiser", _) => stage1_validation_maps(&self.profile, n, w, h, self.cap)?,
             _ => {
                 let s = self.sampler_from(self.nets[self.net("sampling-map")].params.clone())?;
                 self.network_maps(&s, &batch)?
@@ -1049,6 +1049,25 @@ mod tests {
         }
         let flat = TrainProfile::spp_rmse_invariant();
         assert_eq!(phase_lr_scale(&flat, Some("stage2-sampling-map"), 2_500), 1.0);
+    }
+
+    #[test]
+    fn stage1_validates_on_random_maps_or_on_the_uniform_budget_as_the_profile_says() {
+        let p = TrainProfile::spp_lamp_lit_long();
+        let random = stage1_validation_maps(&p, 3, 24, 16, 15).unwrap();
+        // the runs before the choice: the seed's random maps, each view its own
+        let mut rng = step_rng(p.seed, 1000, 0);
+        for m in &random {
+            assert_eq!(m, &random_map(&mut rng, 24, 16, p.random_map_downscale, 3.0, 15).unwrap());
+        }
+        assert!(random.iter().any(|m| m.iter().any(|&a| a != 3)) && random[0] != random[1]);
+        let uniform = stage1_validation_maps(&TrainProfile::spp_select(), 3, 24, 16, 15).unwrap();
+        assert_eq!(uniform, vec![vec![3u32; 24 * 16]; 3]);
+        // the same budget in total
+        let total = |v: &[Vec<u32>]| v.iter().flatten().map(|&a| a as u64).sum::<u64>();
+        assert_eq!(total(&uniform), total(&random));
+        let half = TrainProfile { average_additional: 2.5, ..TrainProfile::spp_select() };
+        assert!(half.validate().unwrap_err().to_string().contains("whole number"));
     }
 
     #[test]

@@ -574,3 +574,26 @@ fn colour_permutation_permutes_the_composed_input_and_its_ground_truth_alike_and
     assert_ne!(stage1(&a), stage1(&b));
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }
+
+#[test]
+fn stage1_s_validation_maps_reach_the_trainer() {
+    // The same stage 1 (same seed, same steps) validated on random maps and at the uniform
+    // budget trains identically and selects by different numbers.
+    let d = data();
+    let p = TrainProfile { stage1_iterations: 3, validation_every: 3, ..profile() };
+    let uniform = TrainProfile { stage1_validation_maps: dasr_train::Stage1ValidationMaps::Uniform, ..p.clone() };
+    let stage1 = |p: &TrainProfile, tag: &str| {
+        let run_dir = dir(tag);
+        // stops in the next phase, after stage 1 finished
+        assert!(matches!(run(p, &d.train, &run_dir, Some(3)), RunOutcome::Stopped { .. }));
+        let state = run_state(&run_dir).unwrap().unwrap();
+        let r = state.finished.iter().find(|r| r.phase == "stage1-denoiser").cloned().expect("stage 1 finished");
+        let _ = std::fs::remove_dir_all(run_dir);
+        r
+    };
+    let (a, b) = (stage1(&p, "val-random"), stage1(&uniform, "val-uniform"));
+    assert_eq!(a.final_train_loss, b.final_train_loss, "validation changes no training step");
+    let rmse = |r: &dasr_train::checkpoint::PhaseResult| r.selected.unwrap().validation_rmse.unwrap();
+    assert!(rmse(&a).is_finite() && rmse(&b).is_finite());
+    assert_ne!(rmse(&a), rmse(&b), "{a:?} {b:?}");
+}
