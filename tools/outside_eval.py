@@ -22,7 +22,7 @@ refused, naming the files.
 Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
 mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside-<weights>.csv`;
 the renders that depend on the networks are kept in `DIR/<scene>/weights-<hash>/`, the hash of
-the weight files' bytes.
+the weight files' bytes (and of the directory's `inference.json`, if it has one).
 """
 
 import argparse
@@ -77,6 +77,11 @@ def main():
             sys.exit(f"{path}: missing")
         with open(path, "rb") as f:
             h.update(f.read())
+    # and how the denoisers are run (dasr_eval::self_ensemble), when the directory says
+    inference = os.path.join(a.weights, "inference.json")
+    if os.path.isfile(inference):
+        with open(inference, "rb") as f:
+            h.update(b"inference.json" + f.read())
     tag = "weights-" + h.hexdigest()[:12]
     rows = []
     for scene in a.scenes:

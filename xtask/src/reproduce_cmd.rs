@@ -261,8 +261,12 @@ impl EvalContext {
             Some(m) => format!("every method denoised by {}' denoiser", m.label()),
             None => "denoisers".into(),
         };
+        let ensemble = match self.models.inference().self_ensemble {
+            dasr_eval::SelfEnsemble::None => "",
+            dasr_eval::SelfEnsemble::Flips => ", each run as the mean of its four flips (inference.json)",
+        };
         format!(
-            "{} ({}; {denoisers} {})",
+            "{} ({}; {denoisers} {}{ensemble})",
             self.weights.display(),
             self.models.sampling_map.architecture(),
             self.models.denoiser(Method::Ours).architecture()

@@ -33,6 +33,7 @@ pub mod models;
 pub mod paired;
 pub mod report;
 pub mod rgb;
+pub mod self_ensemble;
 pub mod table;
 pub mod view;
 
@@ -42,8 +43,9 @@ pub use method::{
     PhaseTimes,
 };
 pub use metrics::Metrics;
-pub use models::{AnyDenoiser, AnySamplingMap, ModelManifest, Models};
+pub use models::{AnyDenoiser, AnySamplingMap, MethodDenoiser, ModelManifest, Models};
 pub use paired::PairedComparison;
 pub use rgb::RgbImage;
+pub use self_ensemble::{InferenceConfig, SelfEnsemble};
 pub use table::{one_denoiser_note, Table1, PAPER_TABLE1};
 pub use view::{evaluate_view, ViewImages, ViewResult};

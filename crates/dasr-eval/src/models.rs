@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{EvalError, Result};
 use crate::method::Method;
 use crate::rgb::RgbImage;
+use crate::self_ensemble::{InferenceConfig, SelfEnsemble};
 
 /// File stem of the sampling-map network.
 pub const SAMPLING_MAP_FILE: &str = "sampling-map";
@@ -299,6 +300,34 @@ pub struct Models {
     pub manifests: Vec<(String, Option<ModelManifest>)>,
     /// Set by [`Models::with_one_denoiser`]: the method whose denoiser every method uses.
     one_denoiser: Option<Method>,
+    /// How the denoisers are run (`DIR/inference.json`; one pass without it).
+    inference: InferenceConfig,
+}
+
+/// One method's denoiser as its models directory runs it ([`InferenceConfig`]).
+#[derive(Clone, Copy, Debug)]
+pub struct MethodDenoiser<'a> {
+    /// The network.
+    pub network: &'a AnyDenoiser,
+    /// How it is run.
+    pub self_ensemble: SelfEnsemble,
+}
+
+impl MethodDenoiser<'_> {
+    /// [`AnyDenoiser::denoise`], run as the directory says.
+    pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
+        crate::self_ensemble::run(self.self_ensemble, input, spp, |x, s| self.network.denoise(x, s))
+    }
+
+    /// [`MethodDenoiser::denoise`] of an input with `spp` samples in every pixel.
+    pub fn denoise_uniform(&self, input: &PlanarImage, spp: u32) -> Result<RgbImage> {
+        self.denoise(input, &vec![spp; input.width as usize * input.height as usize])
+    }
+
+    /// The network's architecture name.
+    pub fn architecture(&self) -> &'static str {
+        self.network.architecture()
+    }
 }
 
 impl Models {
@@ -323,7 +352,8 @@ impl Models {
             denoisers.push(AnyDenoiser::load(&p, &dev)?);
             manifests.push((denoiser_file(m).to_string(), ModelManifest::read_beside(&p)?));
         }
-        let models = Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None };
+        let inference = InferenceConfig::read(dir)?;
+        let models = Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None, inference };
         models.check_trained_together()?;
         Ok(models)
     }
@@ -397,8 +427,8 @@ impl Models {
     /// maps alone (with each method's own denoiser, a table also compares how well each
     /// denoiser was trained). The fingerprint, and so every cache key, says so.
     pub fn with_one_denoiser(mut self, method: Method) -> Models {
-        let d = self.denoiser(method).clone();
         let k = Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL");
+        let d = self.denoisers[k].clone();
         let manifest = self.manifests[1 + k].clone();
         for (i, slot) in self.denoisers.iter_mut().enumerate() {
             *slot = d.clone();
@@ -413,9 +443,17 @@ impl Models {
         self.one_denoiser
     }
 
-    /// The denoiser trained for `method`'s inputs.
-    pub fn denoiser(&self, method: Method) -> &AnyDenoiser {
-        &self.denoisers[Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL")]
+    /// The denoiser trained for `method`'s inputs, run as the directory's `inference.json` says.
+    pub fn denoiser(&self, method: Method) -> MethodDenoiser<'_> {
+        MethodDenoiser {
+            network: &self.denoisers[Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL")],
+            self_ensemble: self.inference.self_ensemble,
+        }
+    }
+
+    /// How the directory's denoisers are run.
+    pub fn inference(&self) -> InferenceConfig {
+        self.inference
     }
 
     /// A stable text that changes whenever any weight file does (sizes and modification
@@ -429,9 +467,13 @@ impl Models {
                 h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
             }
         }
+        let ensemble = match self.inference.self_ensemble {
+            SelfEnsemble::None => "",
+            SelfEnsemble::Flips => "-flips",
+        };
         Ok(match self.one_denoiser {
-            Some(m) => format!("{h:016x}-all-{}", m.name()),
-            None => format!("{h:016x}"),
+            Some(m) => format!("{h:016x}-all-{}{ensemble}", m.name()),
+            None => format!("{h:016x}{ensemble}"),
         })
     }
 
@@ -518,6 +560,20 @@ mod tests {
             assert_eq!(one.denoiser(m).denoise_uniform(&input, 4).unwrap(), out, "{m:?}");
         }
         assert_ne!(models.denoiser(Method::Uniform).denoise_uniform(&input, 4).unwrap(), out);
+        // The directory's inference.json runs every denoiser as the flips' mean, and the
+        // cache keys say so.
+        std::fs::write(dir.join(crate::self_ensemble::INFERENCE_FILE), r#"{"self_ensemble": "flips"}"#).unwrap();
+        let flips = Models::load(&dir).unwrap();
+        assert_eq!(flips.inference().self_ensemble, SelfEnsemble::Flips);
+        assert_eq!(flips.fingerprint().unwrap(), format!("{f1}-flips"));
+        let ensembled = flips.denoiser(Method::Ours).denoise_uniform(&input, 4).unwrap();
+        let by_hand = crate::self_ensemble::run(SelfEnsemble::Flips, &input, &[4; 240], |x, s| {
+            flips.denoiser(Method::Ours).network.denoise(x, s)
+        })
+        .unwrap();
+        assert_eq!(ensembled, by_hand);
+        assert_ne!(ensembled, out, "an untrained network is not flip-symmetric");
+        std::fs::remove_file(dir.join(crate::self_ensemble::INFERENCE_FILE)).unwrap();
         Models::write_untrained(&dir, 6).unwrap();
         assert_ne!(Models::load(&dir).unwrap().fingerprint().unwrap(), f1);
         std::fs::remove_dir_all(&dir).unwrap();
