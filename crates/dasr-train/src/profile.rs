@@ -569,7 +569,9 @@ impl TrainProfile {
     /// (`Stage1ValidationMaps::Uniform`) on 48 views, the 8 rooms views every earlier run
     /// selected on, 32 further rooms views (`rooms-validation`) and the 8 lamp-lit views;
     /// later phases select on the same 48. Same start, schedule and training views. Runs in
-    /// `runs/spp-select/`.
+    /// `runs/spp-select/` (session 19, 89 minutes with the CPU shared): on the test views
+    /// against the stores' references Ours / Uniform 0.844, 40 of 40; outside Ours 6.23
+    /// (5.87 with the flips' mean, `dasr_eval::SelfEnsemble::Flips`; OIDN 6.06).
     pub fn spp_select() -> Self {
         let mut p = Self::spp_lamp_lit_long();
         p.name = "spp-select".into();
