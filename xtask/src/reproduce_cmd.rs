@@ -559,8 +559,20 @@ fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<V
     }
     let mut bases: Vec<String> = Vec::new();
     visit(&trained, &mut vec![trained.clone()], &mut bases, &known, &prerequisites)?;
-    let mut steps =
-        vec![vec!["dataset".into(), "--profile".into(), profile.dataset.clone(), "--root".into(), data.clone()]];
+    // every dataset a run of the chain reads, the shipped profile's own first, each once
+    let mut datasets = vec![profile.dataset.clone()];
+    for p in std::iter::once(&trained).chain(&bases) {
+        let p = known(p)?;
+        for d in std::iter::once(&p.dataset).chain(&p.extra_datasets) {
+            if !datasets.contains(d) {
+                datasets.push(d.clone());
+            }
+        }
+    }
+    let mut steps: Vec<Vec<String>> = datasets
+        .iter()
+        .map(|d| vec!["dataset".into(), "--profile".into(), d.clone(), "--root".into(), data.clone()])
+        .collect();
     for base in &bases {
         steps.push(train(base, format!("models/{base}-warm-start")));
     }
@@ -877,6 +889,14 @@ mod tests {
             steps_for(Some("spp-error-map-refit")),
             expected(&["default", "spp", "spp-rmse", "spp-error-map-views"], "spp-error-map-refit")
         );
+        // the shipped chain reads two further families' datasets: each is built first, once
+        let datasets = ["default", "lamp-lit", "lamp-lit-validation", "rooms-validation"]
+            .map(|d| format!("dataset --profile {d} --root data"));
+        let chain = ["default", "spp", "spp-rmse", "spp-error-map-views"]
+            .map(|b| format!("train --profile {b} --data data --models models/{b}-warm-start"));
+        let mut shipped: Vec<String> = datasets.into_iter().chain(chain).collect();
+        shipped.push(format!("train --profile spp-select --data data --models {w}"));
+        assert_eq!(steps_for(Some("spp-select")), shipped);
         std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();
         let e = format!("{:#}", retrain_steps(&args(), &dir).unwrap_err());
         assert!(e.contains("`nope`") && e.contains("sampling-map.manifest.json"), "{e}");
