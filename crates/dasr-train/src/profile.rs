@@ -571,7 +571,8 @@ impl TrainProfile {
     /// later phases select on the same 48. Same start, schedule and training views. Runs in
     /// `runs/spp-select/` (session 19, 89 minutes with the CPU shared): on the test views
     /// against the stores' references Ours / Uniform 0.844, 40 of 40; outside Ours 6.23
-    /// (5.87 with the flips' mean, `dasr_eval::SelfEnsemble::Flips`; OIDN 6.06).
+    /// (5.87 with the flips' mean, `dasr_eval::SelfEnsemble::Flips`; OIDN 6.06). Shipped since
+    /// session 20 with the flips' mean: Table 1 Ours / Uniform 0.832, Ours 6.13e-3 (OIDN 6.55).
     pub fn spp_select() -> Self {
         let mut p = Self::spp_lamp_lit_long();
         p.name = "spp-select".into();
