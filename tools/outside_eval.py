@@ -7,8 +7,9 @@ atomically by xtask):
 - two independent references (`ref-a.exr`, `ref-b.exr`, `--ref-spp` each);
 - for each of `--seeds` noise draws: uniform 4 spp denoised by the Uniform method's denoiser
   (`--denoise`) and by Ours' denoiser (`--denoise --denoiser ours`: the control that holds the
-  denoiser fixed), and deep adaptive sampling (`--adaptive`: 1 spp, the map, 3 adaptive spp on
-  average, Ours' denoiser);
+  denoiser fixed), deep adaptive sampling (`--adaptive`: 1 spp, the map, 3 adaptive spp on
+  average, Ours' denoiser), and the two baselines' maps from the same 1 spp, each with its own
+  method's denoiser (`--adaptive --sampler variance`, `--sampler sure`);
 
 then scores dasr's rMSE ((x - y)^2 / (y^2 + 0.01), the paper's) against the mean of the two
 references, with OIDN 2.x (`pip install pyoidn openexr numpy`; colour, albedo and normal,
@@ -19,8 +20,9 @@ refused, naming the files.
     cargo build --release -p xtask
     python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
 
-Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws, Ours / Uniform, Ours / OIDN; then the
-mean over scenes and the geometric mean of the per-scene ratios) and `DIR/outside-<weights>.csv`;
+Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws,
+Ours / Uniform, Ours / OIDN; then the mean over scenes, the geometric mean of the per-scene ratios and Ours against
+the baselines) and `DIR/outside-<weights>.csv`;
 the renders that depend on the networks are kept in `DIR/<scene>/weights-<hash>/`, the hash of
 the weight files' bytes (and of the directory's `inference.json`, if it has one).
 """
@@ -94,7 +96,7 @@ def main():
         ra, rb = load(ra_path), load(rb_path)
         ref = 0.5 * (ra + rb)
         ref_error = rmse(ra, rb) / 4
-        scores = {"Uniform": [], "Ours": [], "OIDN": [], "OursDenUniform": []}
+        scores = {"Uniform": [], "Variance": [], "SURE": [], "Ours": [], "OIDN": [], "OursDenUniform": []}
         wd = os.path.join(d, tag)  # what depends on the networks
         os.makedirs(wd, exist_ok=True)
         for s in range(a.seeds):
@@ -103,6 +105,10 @@ def main():
             ours = os.path.join(wd, f"ours{a.spp}-seed{seed}.exr")
             render(a.xtask, scene, uni, a.spp, a, seed, "--denoise")
             render(a.xtask, scene, ours, a.spp, a, seed, "--adaptive")
+            for method, sampler in (("Variance", "variance"), ("SURE", "sure")):
+                path = os.path.join(wd, f"{sampler}{a.spp}-seed{seed}.exr")
+                render(a.xtask, scene, path, a.spp, a, seed, "--adaptive", "--sampler", sampler)
+                scores[method].append(rmse(load(path), ref))
             # The same uniform render (same seed) denoised by Ours' denoiser: the map's own effect.
             uni_od = os.path.join(wd, f"uniform{a.spp}-oursdenoiser-seed{seed}.exr")
             render(a.xtask, scene, uni_od, a.spp, a, seed, "--denoise", "--denoiser", "ours")
@@ -125,32 +131,40 @@ def main():
     tmp = os.path.join(a.out, f"outside-{label}.csv.tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["scene", "draw", "uniform", "ours", "oidn", "uniform_ours_denoiser", "reference_error"])
+        w.writerow(["scene", "draw", "uniform", "ours", "oidn", "uniform_ours_denoiser", "reference_error", "variance",
+                    "sure"])
         for r in rows:
             for i in range(a.seeds):
                 p = r["per_draw"]
-                w.writerow([r["scene"], i, p["Uniform"][i], p["Ours"][i], p["OIDN"][i], p["OursDenUniform"][i], r["ref_error"]])
+                w.writerow([r["scene"], i, p["Uniform"][i], p["Ours"][i], p["OIDN"][i], p["OursDenUniform"][i], r["ref_error"],
+                            p["Variance"][i], p["SURE"][i]])
     os.replace(tmp, os.path.join(a.out, f"outside-{label}.csv"))
     lines = [
         f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
         f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`, {tag}).\n",
-        "| scene | Uniform | Ours | OIDN (uniform) | uniform, Ours' denoiser | Ours / Uniform | map alone | Ours / OIDN | "
-        "reference error |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| scene | Variance | SURE | Uniform | Ours | OIDN (uniform) | uniform, Ours' denoiser | Ours / Uniform | map alone | "
+        "Ours / OIDN | reference error |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['scene']} | {r['Uniform'] * 1e3:.2f} | {r['Ours'] * 1e3:.2f} | {r['OIDN'] * 1e3:.2f} | "
+        lines.append(f"| {r['scene']} | {r['Variance'] * 1e3:.2f} | {r['SURE'] * 1e3:.2f} | {r['Uniform'] * 1e3:.2f} | "
+                     f"{r['Ours'] * 1e3:.2f} | {r['OIDN'] * 1e3:.2f} | "
                      f"{r['OursDenUniform'] * 1e3:.2f} | {r['Ours'] / r['Uniform']:.3f} | {r['Ours'] / r['OursDenUniform']:.3f} | "
                      f"{r['Ours'] / r['OIDN']:.3f} | {r['ref_error'] * 1e3:.3f} |")
-    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("Uniform", "Ours", "OIDN", "OursDenUniform")}
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("Variance", "SURE", "Uniform", "Ours", "OIDN", "OursDenUniform")}
     geo = math.exp(float(np.mean([math.log(r["Ours"] / r["Uniform"]) for r in rows])))
     wins = sum(r["Ours"] < r["Uniform"] for r in rows)
-    lines.append(f"| **mean** | {mean['Uniform'] * 1e3:.2f} | {mean['Ours'] * 1e3:.2f} | {mean['OIDN'] * 1e3:.2f} | "
+    lines.append(f"| **mean** | {mean['Variance'] * 1e3:.2f} | {mean['SURE'] * 1e3:.2f} | {mean['Uniform'] * 1e3:.2f} | "
+                 f"{mean['Ours'] * 1e3:.2f} | {mean['OIDN'] * 1e3:.2f} | "
                  f"{mean['OursDenUniform'] * 1e3:.2f} | {mean['Ours'] / mean['Uniform']:.3f} | "
                  f"{mean['Ours'] / mean['OursDenUniform']:.3f} | {mean['Ours'] / mean['OIDN']:.3f} | |")
     lines.append(f"\nGeometric mean of the per-scene Ours / Uniform: {geo:.3f}; Ours better on {wins} of {len(rows)} scenes. "
                  "\"Map alone\" is Ours against the same uniform renders denoised by Ours' denoiser: what the sampling map "
                  "gains with the denoiser held fixed.")
+    against = [f"{b} {mean['Ours'] / mean[b]:.3f} in the mean, better on {sum(r['Ours'] < r[b] for r in rows)} of {len(rows)}"
+               for b in ("Variance", "SURE")]
+    lines.append(f"\nOurs against the baselines (each its own map from the same 1 spp and its own method's denoiser): "
+                 f"{'; '.join(against)}.")
     text = "\n".join(lines) + "\n"
     tmp = os.path.join(a.out, f"outside-{label}.md.tmp")
     with open(tmp, "w") as f:

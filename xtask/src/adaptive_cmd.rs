@@ -1,6 +1,7 @@
 //! `cargo xtask render SCENE --adaptive --weights DIR --out FILE.exr`: deep adaptive
 //! sampling of any scene — 1 spp with auxiliary buffers, the trained sampling map, the
-//! adaptive samples with the real renderer, and the trained denoiser. Writes beside FILE:
+//! adaptive samples with the real renderer, and the trained denoiser (`--sampler variance`
+//! or `sure`: a baseline's map and that method's trained denoiser instead). Writes beside FILE:
 //! `FILE.exr` (denoised RGB) and `.png`, `FILE.noisy.exr` (the 1 + s(p) spp render with
 //! every buffer) and `.png`, `FILE.map.exr` (channel `Y`: additional samples) and `.png`.
 
@@ -9,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use dasr_eval::figures::{colour_map, save_rgb8};
 use dasr_eval::method::{render_initial, run_method};
-use dasr_eval::{Method, MethodConfig, Models};
+use dasr_eval::{MethodConfig, Models};
 use dasr_render::output::{write_exr, write_exr_channels, write_png, ToneMap};
 use dasr_render::{PreparedScene, RenderSettings, Renderer};
 
@@ -35,7 +36,7 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     let renderer = Renderer::new(&prepared, settings);
     let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
     let initial = render_initial(&renderer, 1)?;
-    let out = run_method(&renderer, &models, Method::Ours, &initial, &cfg)?;
+    let out = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
     let buffers = &out.buffers;
 
     if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -58,9 +59,10 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     save_rgb8(&map_png, w, h, &rgb)?;
     let t = out.times;
     println!(
-        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}) with {} networks; render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
+        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}, {}'s map and denoiser; {} networks); render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
         named.label,
         total - 1,
+        args.sampler.name(),
         models.sampling_map.architecture(),
         t.render_initial,
         t.render_adaptive,

@@ -51,6 +51,11 @@ pub struct RenderArgs {
     /// denoiser does.
     #[arg(long, requires = "denoise", default_value = "uniform", value_parser = crate::reproduce_cmd::parse_method)]
     pub denoiser: dasr_eval::Method,
+    /// With --adaptive: whose sampling map places the adaptive samples — `ours` (the trained
+    /// network), `variance` or `sure` (the baselines, configured as Table 1 runs them) or
+    /// `uniform` — each denoised by its own method's trained denoiser.
+    #[arg(long, requires = "adaptive", default_value = "ours", value_parser = crate::reproduce_cmd::parse_method)]
+    pub sampler: dasr_eval::Method,
     /// With --adaptive or --denoise: the trained networks' directory.
     #[arg(long, default_value = "models/default")]
     pub weights: PathBuf,

@@ -889,7 +889,8 @@ mod tests {
             steps_for(Some("spp-error-map-refit")),
             expected(&["default", "spp", "spp-rmse", "spp-error-map-views"], "spp-error-map-refit")
         );
-        // the shipped chain reads two further families' datasets: each is built first, once
+        // the shipped chain also reads the lamp-lit family's training and validation views and 32
+        // further rooms validation views: each dataset is built first, once
         let datasets = ["default", "lamp-lit", "lamp-lit-validation", "rooms-validation"]
             .map(|d| format!("dataset --profile {d} --root data"));
         let chain = ["default", "spp", "spp-rmse", "spp-error-map-views"]

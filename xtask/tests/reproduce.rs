@@ -205,6 +205,22 @@ fn render_adaptive_writes_the_denoised_image_the_noisy_render_and_the_map() {
     let map = dasr_render::output::read_exr(&root.join("cb.map.exr")).unwrap();
     let map = map.channel("Y", &root.join("cb.map.exr")).unwrap();
     assert_eq!(map.iter().sum::<f32>(), 3.0 * 24.0 * 16.0);
+    // --sampler variance: the baseline's map (another map, the same budget) and its denoiser
+    let models = root.join("models");
+    let args = |extra: &[&str]| {
+        let mut a = vec!["render", "showcase:cornell-box", "--weights", s(&models)];
+        a.extend_from_slice(&["--width", "24", "--height", "16", "--max-depth", "3", "--out", s(&out)]);
+        a.extend_from_slice(extra);
+        xtask(&a)
+    };
+    let o = args(&["--adaptive", "--sampler", "variance"]);
+    assert!(o.status.success() && text(&o).contains("variance's map and denoiser"), "{}", text(&o));
+    let variance = dasr_render::output::read_exr(&root.join("cb.map.exr")).unwrap();
+    let variance = variance.channel("Y", &root.join("cb.map.exr")).unwrap();
+    assert_eq!(variance.iter().sum::<f32>(), 3.0 * 24.0 * 16.0);
+    assert_ne!(variance, map);
+    let o = args(&["--sampler", "variance"]);
+    assert!(!o.status.success() && text(&o).contains("--adaptive"), "{}", text(&o));
     std::fs::remove_dir_all(&root).unwrap();
 }
 
