@@ -8,7 +8,9 @@
 //! Inputs are the store's own renders at those counts (alternative 0): real renders, no
 //! composition. The reference is the view's ground truth (`cargo xtask ground-truth`) when
 //! it has one. A view whose reference has no error estimate, or one above a tenth of a
-//! denoiser's 4-spp error, is named and left out of that denoiser's means.
+//! denoiser's 4-spp error, is named and left out of that denoiser's means. Each weight file
+//! is run as its directory's `inference.json` says (`dasr_eval::self_ensemble`; the row's
+//! label then ends in "+ flips' mean").
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -21,7 +23,7 @@ use dasr_eval::metrics::{rmse, rmse_bias_variance, rmse_map};
 use dasr_eval::models::AnyDenoiser;
 use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
-use dasr_eval::RgbImage;
+use dasr_eval::{InferenceConfig, MethodDenoiser, RgbImage, SelfEnsemble};
 use dasr_render::output::write_exr_channels;
 use dasr_simulator::ground_truth::GroundTruth;
 use dasr_simulator::PlanarImage;
@@ -124,7 +126,15 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
     for d in &args.denoisers {
         let (label, path) = d.split_once('=').with_context(|| format!("--denoiser '{d}' is not label=path"))?;
         let net = AnyDenoiser::load(Path::new(path), &dev).with_context(|| format!("loading the denoiser {path}"))?;
-        denoisers.push((label.to_string(), net));
+        // run as the weight file's directory says (its `inference.json`), as every command
+        // that loads a models directory does; the label says so
+        let dir = Path::new(path).parent().unwrap_or(Path::new("."));
+        let mode = InferenceConfig::read(dir)?.self_ensemble;
+        let label = match mode {
+            SelfEnsemble::None => label.to_string(),
+            SelfEnsemble::Flips => format!("{label} + flips' mean"),
+        };
+        denoisers.push((label, net, mode));
     }
     // rmse[denoiser label][view] = (per spp, per spp the tiles' mean errors)
     let mut scores: Scores = BTreeMap::new();
@@ -158,7 +168,8 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             });
             write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
         }
-        for (label, net) in &denoisers {
+        for (label, network, mode) in &denoisers {
+            let net = MethodDenoiser { network, self_ensemble: *mode };
             let mut row = [f64::NAN; 6];
             let mut tiles = vec![Vec::new(); 6];
             let mut split = [(f64::NAN, f64::NAN); 6];

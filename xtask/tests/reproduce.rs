@@ -388,6 +388,20 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     std::fs::write(&splits, "view,denoiser,spp,bias,variance,reference\nproc-x,OIDN,four,1,1,t\n").unwrap();
     let o = headroom(&["--bias-variance", "--outside-bias-variance", s(&splits)]);
     assert!(!o.status.success() && text(&o).contains("oidn-splits.csv:2"), "{}", text(&o));
+
+    // A weight file whose directory runs its denoisers as the flips' mean is scored so, and
+    // its row says it (another network output: other numbers).
+    let one_pass = std::fs::read_to_string(out.join("headroom.csv")).unwrap();
+    std::fs::write(models.join("inference.json"), r#"{"self_ensemble": "flips"}"#).unwrap();
+    let o = headroom(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("headroom.md")).unwrap();
+    assert!(md.contains("| untrained + flips' mean |"), "{md}");
+    let flips = std::fs::read_to_string(out.join("headroom.csv")).unwrap();
+    let scores = |csv: &str| csv.lines().skip(1).map(|l| l.split(',').nth(3).unwrap().to_string()).collect::<Vec<_>>();
+    assert_eq!(scores(&one_pass).len(), scores(&flips).len());
+    assert_ne!(scores(&one_pass), scores(&flips));
+    std::fs::remove_dir_all(&root).unwrap();
 }
 
 #[test]

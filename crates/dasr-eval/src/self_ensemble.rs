@@ -5,7 +5,7 @@
 //! transposed inputs (which training sees as often) scored one view 2.6 times worse.
 //!
 //! The file belongs to the directory, so every command that loads it (Table 1, renders,
-//! the bench) runs the denoisers alike, and the directory's fingerprint, every cache key,
+//! the bench, and `headroom` for each weight file it scores) runs the denoisers alike, and the directory's fingerprint, every cache key,
 //! names the mode.
 
 use std::path::Path;
