@@ -581,6 +581,27 @@ impl TrainProfile {
         p
     }
 
+    /// `spp-select` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`, twice the
+    /// FLOPs): stage 1 widens the shipped run's stage-1 denoiser (`dasr_nn::warm_start_weights`)
+    /// and trains it 20 000 iterations at 3e-4 along a cosine to 1.5e-5 on both families, as
+    /// `spp-wide` did on the rooms alone; selection and later phases as `spp-select`. Whether
+    /// the shipped denoiser, no better in one pass than session 14's on the test views after
+    /// 10 000 further iterations on more scenes, is limited by its capacity. Runs in
+    /// `runs/spp-select-wide/` (session 20: stage 1 only, about 2 000 s, selected at 16 500,
+    /// validation rMSE 8.99e-3 → 8.76e-3; stage 2 was stopped at its start and resumes). As the
+    /// Uniform denoiser, one pass, against the narrow stage 1 it widens: test views 7.33e-3
+    /// against 7.44 at 4 spp (OIDN 6.82), outside 8.05 against 8.20 (OIDN 6.06) — 1.6–1.8 %
+    /// for twice the FLOPs, as `spp-wide` found on the rooms alone.
+    pub fn spp_select_wide() -> Self {
+        TrainProfile {
+            name: "spp-select-wide".into(),
+            architecture: ArchitectureChoice::CpuWideKernelSpp,
+            stage1_iterations: 20_000,
+            warm_start: Some("runs/spp-select/stage1-denoiser.safetensors".into()),
+            ..Self::spp_select()
+        }
+    }
+
     /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
     /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
     /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
@@ -666,6 +687,7 @@ impl TrainProfile {
         ("spp-lamp-lit-long", Self::spp_lamp_lit_long),
         ("spp-rooms-long", Self::spp_rooms_long),
         ("spp-select", Self::spp_select),
+        ("spp-select-wide", Self::spp_select_wide),
     ];
 
     /// Every name [`TrainProfile::by_name`] knows.
