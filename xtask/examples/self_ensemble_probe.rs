@@ -2,7 +2,7 @@
 //! denoised, transformed back) lower its error? For each view of a split, the store's 4-spp
 //! render (alternative 0) against the store's 1024-spp reference, as `generalisation_gap`:
 //! one pass, the four flips' mean exactly as a models directory's `inference.json` runs it
-//! (`dasr_eval::self_ensemble`), and the mean over all eight symmetries of training's
+//! (`dasr::self_ensemble`), and the mean over all eight symmetries of training's
 //! augmentation (`dasr_train::Dihedral`), with each symmetry's own score. Square views only.
 //!
 //!     cargo run --release -p xtask --example self_ensemble_probe -- data WEIGHTS.safetensors [N [PROFILE [SPLIT]]]
@@ -12,9 +12,9 @@
 use std::path::Path;
 
 use dasr_eval::metrics::rmse;
-use dasr_eval::models::AnyDenoiser;
-use dasr_eval::rgb::RgbImage;
-use dasr_eval::self_ensemble::{self, SelfEnsemble};
+use dasr::AnyDenoiser;
+use dasr::RgbImage;
+use dasr::self_ensemble::{self, SelfEnsemble};
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_train::Dihedral;
 

@@ -8,9 +8,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
+use dasr::{AdaptiveRender, AdaptiveRenderer, Budget, Method, Models};
 use dasr_eval::figures::{colour_map, save_rgb8};
 use dasr_eval::method::{render_initial, run_method};
-use dasr_eval::{MethodConfig, Models};
+use dasr_eval::MethodConfig;
 use dasr_render::output::{write_exr, write_exr_channels, write_png, ToneMap};
 use dasr_render::{PreparedScene, RenderSettings, Renderer};
 
@@ -34,9 +35,17 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
     let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
     let renderer = Renderer::new(&prepared, settings);
-    let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
-    let initial = render_initial(&renderer, 1)?;
-    let out = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
+    let budget = Budget::total(total)?;
+    let out: AdaptiveRender = if args.sampler == Method::Ours {
+        // the library's adaptive renderer, as a renderer embedding dasr calls it
+        AdaptiveRenderer::new(&models).budget(budget).render(&renderer)?
+    } else {
+        // a baseline's map (dasr-baselines) and the denoiser trained for it
+        let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
+        let initial = render_initial(&renderer, 1)?;
+        let o = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
+        AdaptiveRender { additional: o.additional, input: o.input, buffers: o.buffers, denoised: o.denoised, times: o.times }
+    };
     let buffers = &out.buffers;
 
     if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {

@@ -9,7 +9,7 @@
 //! composition. The reference is the view's ground truth (`cargo xtask ground-truth`) when
 //! it has one. A view whose reference has no error estimate, or one above a tenth of a
 //! denoiser's 4-spp error, is named and left out of that denoiser's means. Each weight file
-//! is run as its directory's `inference.json` says (`dasr_eval::self_ensemble`; the row's
+//! is run as its directory's `inference.json` says (`dasr::self_ensemble`; the row's
 //! label then ends in "+ flips' mean").
 
 use std::collections::BTreeMap;
@@ -20,7 +20,7 @@ use anyhow::Context;
 use clap::Args;
 use dasr_eval::figures::{line_plot, Series};
 use dasr_eval::metrics::{rmse, rmse_bias_variance, rmse_map};
-use dasr_eval::models::AnyDenoiser;
+use dasr::AnyDenoiser;
 use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
 use dasr_eval::{InferenceConfig, MethodDenoiser, RgbImage, SelfEnsemble};

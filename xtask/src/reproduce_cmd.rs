@@ -514,7 +514,7 @@ fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<V
     let data = args.data.display().to_string();
     let manifest = weights.join("sampling-map.manifest.json");
     let trained = dasr_eval::ModelManifest::read_beside(&weights.join("sampling-map.safetensors"))?
-        .and_then(|m| m.profile)
+        .map(|m| m.profile)
         .unwrap_or_else(|| args.profile.clone());
     let known = |name: &str| {
         dasr_train::TrainProfile::by_name(name).with_context(|| {

@@ -14,8 +14,8 @@
 use std::path::Path;
 
 use dasr_eval::metrics::rmse;
-use dasr_eval::models::AnyDenoiser;
-use dasr_eval::rgb::RgbImage;
+use dasr::AnyDenoiser;
+use dasr::RgbImage;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

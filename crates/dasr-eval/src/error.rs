@@ -22,39 +22,12 @@ pub enum EvalError {
     /// Sizes that do not fit together.
     #[error("shape mismatch: {0}")]
     Shape(String),
-    /// A weight file that does not exist.
-    #[error("weight file {} not found; run `cargo xtask train` or pass --weights DIR", path.display())]
-    MissingWeights {
-        /// The path looked at.
-        path: PathBuf,
-    },
-    /// A weight file whose architecture is not one this crate can load.
-    #[error("{}: metadata `architecture` is `{found}`, expected one of {expected:?}", path.display())]
-    UnknownArchitecture {
-        /// The weight file.
-        path: PathBuf,
-        /// The architecture it names.
-        found: String,
-        /// The names this crate loads.
-        expected: Vec<&'static str>,
-    },
     /// A file that is not what it should be.
     #[error("{}: {message}", path.display())]
     Format {
         /// The file.
         path: PathBuf,
         /// What was wrong.
-        message: String,
-    },
-    /// Two networks of one directory that were not trained together (another dataset key,
-    /// or a sampling map and Ours' denoiser from different selections or runs).
-    #[error("{} and {} do not belong together: {message}", first.display(), second.display())]
-    NotTrainedTogether {
-        /// One manifest.
-        first: PathBuf,
-        /// The other.
-        second: PathBuf,
-        /// What differs, with both sides.
         message: String,
     },
     /// Reading or writing a file.
@@ -65,6 +38,9 @@ pub enum EvalError {
         /// The cause.
         source: std::io::Error,
     },
+    /// From the adaptive renderer (models directory, networks).
+    #[error(transparent)]
+    Dasr(#[from] dasr::DasrError),
     /// From the networks.
     #[error(transparent)]
     Nn(#[from] dasr_nn::NnError),

@@ -17,7 +17,7 @@ use plotters::prelude::*;
 use crate::error::{EvalError, Result};
 use crate::method::Method;
 use crate::metrics::rmse_map;
-use crate::rgb::RgbImage;
+use dasr::RgbImage;
 use crate::view::{ViewImages, ViewResult};
 
 static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");

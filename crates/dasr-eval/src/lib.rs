@@ -2,7 +2,7 @@
 //! every method of Table 1 run end to end with the real renderer, the tables, the figures
 //! and the report.
 //!
-//! - **Input**: trained networks (`models/<profile>/`, [`Models`]), the dataset's test views
+//! - **Input**: trained networks (`models/<profile>/`, loaded by the `dasr` library as [`Models`]), the dataset's test views
 //!   (their scenes and stored references, from `dasr-simulator`), and `dasr-render` for
 //!   the initial and the adaptive samples.
 //! - **Output**: per-view [`ViewResult`]s (cached as JSON so a run resumes), Table 1 as
@@ -29,11 +29,8 @@ pub mod error;
 pub mod figures;
 pub mod method;
 pub mod metrics;
-pub mod models;
 pub mod paired;
 pub mod report;
-pub mod rgb;
-pub mod self_ensemble;
 pub mod table;
 pub mod view;
 
@@ -43,9 +40,8 @@ pub use method::{
     PhaseTimes,
 };
 pub use metrics::Metrics;
-pub use models::{AnyDenoiser, AnySamplingMap, MethodDenoiser, ModelManifest, Models};
+pub use dasr::{AnyDenoiser, AnySamplingMap, MethodDenoiser, ModelManifest, Models, RgbImage};
 pub use paired::PairedComparison;
-pub use rgb::RgbImage;
-pub use self_ensemble::{InferenceConfig, SelfEnsemble};
+pub use dasr::{InferenceConfig, SelfEnsemble};
 pub use table::{one_denoiser_note, Table1, PAPER_TABLE1};
 pub use view::{evaluate_view, ViewImages, ViewResult};

@@ -7,53 +7,16 @@
 use std::time::Instant;
 
 use dasr_baselines::{InitialRender, SamplingStrategy, SureConfig, VarianceConfig};
-use dasr_nn::SamplingMapConfig;
 use dasr_render::{RenderBuffers, Renderer};
 use dasr_simulator::PlanarImage;
 use serde::{Deserialize, Serialize};
 
+use dasr::{Models, RgbImage};
+
 use crate::error::{EvalError, Result};
 use crate::metrics::rmse;
-use crate::models::Models;
-use crate::rgb::RgbImage;
 
-/// A sampling strategy of Table 1, each with its own denoiser.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Method {
-    /// 4x4-patch variance (Lee, Redner, Uselton 1985).
-    Variance,
-    /// SURE (Li, Wu, Chuang 2012).
-    Sure,
-    /// Uniform samples.
-    Uniform,
-    /// The sampling-map network (the paper's method).
-    Ours,
-}
-
-impl Method {
-    /// Every method, in the order of the paper's Table 1.
-    pub const ALL: &'static [Method] = &[Method::Variance, Method::Sure, Method::Uniform, Method::Ours];
-
-    /// Short lower-case name for files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Variance => "variance",
-            Method::Sure => "sure",
-            Method::Uniform => "uniform",
-            Method::Ours => "ours",
-        }
-    }
-
-    /// Name for tables.
-    pub fn label(self) -> &'static str {
-        match self {
-            Method::Variance => "Variance",
-            Method::Sure => "SURE",
-            Method::Uniform => "Uniform",
-            Method::Ours => "Ours",
-        }
-    }
-}
+pub use dasr::Method;
 
 /// How a method is run.
 #[derive(Clone, Debug, PartialEq)]
@@ -82,25 +45,7 @@ impl Default for MethodConfig {
     }
 }
 
-/// Wall time of each phase of one method on one view, in seconds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PhaseTimes {
-    /// The initial uniform render (shared by every method of a view).
-    pub render_initial: f64,
-    /// Making the sampling map (network or filter).
-    pub map: f64,
-    /// Rendering the additional samples.
-    pub render_adaptive: f64,
-    /// The denoiser.
-    pub denoise: f64,
-}
-
-impl PhaseTimes {
-    /// Sum of the phases.
-    pub fn total(&self) -> f64 {
-        self.render_initial + self.map + self.render_adaptive + self.denoise
-    }
-}
+pub use dasr::PhaseTimes;
 
 /// The initial uniform render, shared by every method of a view.
 #[derive(Clone, Debug)]
@@ -149,10 +94,8 @@ impl MethodOutput {
 pub fn sampling_map(models: &Models, method: Method, initial: &RenderBuffers, cfg: &MethodConfig) -> Result<Vec<u32>> {
     Ok(match method {
         Method::Ours => {
-            let input = PlanarImage::from_buffers(initial);
-            RgbImage::from_planar(&input).check_finite("initial render")?;
-            let smc = SamplingMapConfig { average_samples: cfg.additional_spp as f64, cap: cfg.cap };
-            models.sampling_map.sampling_map(&input, &smc)?
+            let budget = dasr::Budget { initial_spp: cfg.initial_spp, additional_spp: cfg.additional_spp, cap: cfg.cap };
+            models.sampling_map(&dasr::network_input(initial, "initial render")?, &budget)?
         }
         Method::Uniform => {
             SamplingStrategy::Uniform.map(&InitialRender::from_buffers(initial)?, cfg.additional_spp, cfg.cap)?
@@ -172,23 +115,12 @@ pub fn sampling_map(models: &Models, method: Method, initial: &RenderBuffers, cf
 
 /// The 11-channel denoiser input of a render, refusing NaN or Inf.
 pub fn denoiser_input(buffers: &RenderBuffers, what: &str) -> Result<PlanarImage> {
-    let input = PlanarImage::from_buffers(buffers);
-    if let Some(i) = input.data.iter().position(|v| !v.is_finite()) {
-        let m = input.pixels().max(1);
-        let w = input.width.max(1) as usize;
-        return Err(EvalError::NonFinite {
-            image: what.to_string(),
-            channel: i / m,
-            x: ((i % m) % w) as u32,
-            y: ((i % m) / w) as u32,
-            value: input.data[i],
-        });
-    }
-    Ok(input)
+    Ok(dasr::network_input(buffers, what)?)
 }
 
 /// Runs one method end to end from a shared initial render: map, additional samples with
-/// the real renderer (`render_more` continues each pixel's sample sequence), denoiser.
+/// the real renderer (`render_more` continues each pixel's sample sequence), denoiser
+/// ([`dasr::complete`], the library's own path).
 pub fn run_method(
     renderer: &Renderer<'_>,
     models: &Models,
@@ -196,19 +128,20 @@ pub fn run_method(
     initial: &InitialSamples,
     cfg: &MethodConfig,
 ) -> Result<MethodOutput> {
-    let mut times = PhaseTimes { render_initial: initial.seconds, ..PhaseTimes::default() };
     let t = Instant::now();
     let additional = sampling_map(models, method, &initial.buffers, cfg)?;
-    times.map = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let mut buffers = initial.buffers.clone();
-    renderer.render_more(&mut buffers, &additional)?;
-    times.render_adaptive = t.elapsed().as_secs_f64();
-    let input = denoiser_input(&buffers, &format!("{} render", method.name()))?;
-    let t = Instant::now();
-    let denoised = models.denoiser(method).denoise(&input, &buffers.spp)?;
-    times.denoise = t.elapsed().as_secs_f64();
-    Ok(MethodOutput { method, additional, noisy: RgbImage::from_planar(&input), input, buffers, denoised, times })
+    let map = t.elapsed().as_secs_f64();
+    let out = dasr::complete(renderer, models, method, initial.buffers.clone(), additional)?;
+    let times = PhaseTimes { render_initial: initial.seconds, map, ..out.times };
+    Ok(MethodOutput {
+        method,
+        additional: out.additional,
+        noisy: RgbImage::from_planar(&out.input),
+        input: out.input,
+        buffers: out.buffers,
+        denoised: out.denoised,
+        times,
+    })
 }
 
 /// The result of the equal-quality uniform search on one view.
@@ -246,7 +179,7 @@ pub fn eq_uniform(
             return f64::INFINITY;
         }
         let result = denoiser_input(buffers, "EQ uniform render")
-            .and_then(|input| denoiser.denoise(&input, &buffers.spp))
+            .and_then(|input| Ok(denoiser.denoise(&input, &buffers.spp)?))
             .and_then(|img| Ok((rmse(&img, reference)?, img)));
         match result {
             Ok((e, img)) => {
@@ -302,7 +235,7 @@ pub fn run_batches(
         renderer.render_more(&mut buffers, &additional)?;
         combined.accumulate(&buffers)?;
         let input = denoiser_input(&combined, "combined batches")?;
-        let denoised = models.denoiser(method).denoise(&input, &combined.spp)?;
+        let denoised = models.denoise_as(method, &input, &combined.spp)?;
         let mean_spp = combined.spp.iter().map(|&s| s as f64).sum::<f64>() / combined.len().max(1) as f64;
         steps.push(BatchStep { batches: b + 1, mean_spp, denoised });
     }

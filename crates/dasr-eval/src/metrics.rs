@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
-use crate::rgb::RgbImage;
+use dasr::RgbImage;
 
 /// ε of the relative MSE, (x − y)² / (y² + ε): the paper's 0.01.
 pub const RMSE_EPSILON: f64 = 0.01;
@@ -31,7 +31,7 @@ fn check_pair(x: &RgbImage, y: &RgbImage) -> Result<()> {
         return Err(EvalError::Shape("metrics of an empty image".into()));
     }
     x.check_finite("estimate")?;
-    y.check_finite("reference")
+    Ok(y.check_finite("reference")?)
 }
 
 fn mean_over(x: &RgbImage, y: &RgbImage, f: impl Fn(f64, f64) -> f64) -> Result<f64> {
@@ -386,14 +386,16 @@ mod tests {
         let y = constant(4, 3, 0.5);
         for r in [rmse(&x, &y), rmse_clipped(&x, &y), psnr(&x, &y), smape(&x, &y)] {
             match r {
-                Err(EvalError::NonFinite { image, channel: 1, x: 1, y: 1, .. }) => assert_eq!(image, "estimate"),
+                Err(EvalError::Dasr(dasr::DasrError::NonFinite { buffer, channel: 1, x: 1, y: 1, .. })) => {
+                    assert_eq!(buffer, "estimate")
+                }
                 other => panic!("expected NonFinite, got {other:?}"),
             }
         }
         let mut y = constant(4, 3, 0.5);
         y.data[0] = f32::INFINITY;
         assert!(
-            matches!(rmse(&constant(4, 3, 0.5), &y), Err(EvalError::NonFinite { ref image, .. }) if image == "reference")
+            matches!(rmse(&constant(4, 3, 0.5), &y), Err(EvalError::Dasr(dasr::DasrError::NonFinite { ref buffer, .. })) if buffer == "reference")
         );
     }
 

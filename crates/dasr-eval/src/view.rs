@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{EvalError, Result};
 use crate::method::{eq_uniform, render_initial, run_method, EqUniform, Method, MethodConfig, PhaseTimes};
 use crate::metrics::Metrics;
-use crate::models::Models;
-use crate::rgb::RgbImage;
+use dasr::Models;
+use dasr::RgbImage;
 
 /// One method's scores on one view.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -168,7 +168,7 @@ fn read_rgb(path: &Path) -> Result<RgbImage> {
     for n in ["R", "G", "B"] {
         data.extend_from_slice(exr.channel(n, path)?);
     }
-    RgbImage::new(exr.width, exr.height, data)
+    Ok(RgbImage::new(exr.width, exr.height, data)?)
 }
 
 impl ViewImages {

@@ -41,39 +41,9 @@ pub struct LossRecord {
     pub elapsed_seconds: f64,
 }
 
-/// What a finished phase left behind.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PhaseResult {
-    /// Phase name.
-    pub phase: String,
-    /// Iterations run.
-    pub iterations: u64,
-    /// Mean training loss over the last window.
-    pub final_train_loss: f64,
-    /// Validation loss at the end.
-    pub final_validation_loss: f64,
-    /// Wall-clock seconds the phase took.
-    pub wall_seconds: f64,
-    /// Steps skipped for non-finite loss or gradient.
-    pub skipped_steps: u64,
-    /// Weight files written, relative to the run directory.
-    pub files: Vec<String>,
-    /// The validation the exported networks were selected by.
-    #[serde(default)]
-    pub selected: Option<Selection>,
-}
-
-/// Where a phase that selects by validation loss found its best networks.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Selection {
-    /// Iterations done when the networks were validated (0: the phase's start).
-    pub iteration: u64,
-    /// Their validation loss.
-    pub validation_loss: f64,
-    /// Their validation rMSE (absent in selections made before session 8).
-    #[serde(default)]
-    pub validation_rmse: Option<f64>,
-}
+/// What a finished phase left behind, and where it selected its networks: the records a
+/// model manifest carries too (`dasr::manifest`).
+pub use dasr::manifest::{PhaseResult, Selection};
 
 /// The JSON part of a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

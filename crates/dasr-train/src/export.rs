@@ -3,8 +3,6 @@
 
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
-
 use crate::checkpoint::{write_atomically, PhaseResult};
 use crate::error::{io, Result, TrainError};
 use crate::trainer::run_state;
@@ -18,44 +16,9 @@ pub const MODEL_FILES: [(&str, &str, &[&str]); 5] = [
     ("denoiser-sure", "baseline-sure-denoiser", &["stage1-denoiser", "baseline-sure"]),
 ];
 
-/// What `<name>.manifest.json` holds.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ModelManifest {
-    /// The network's file stem (`sampling-map`, `denoiser-ours`, ...).
-    pub network: String,
-    /// Training profile name.
-    pub profile: String,
-    /// Architecture name stored in the weights (`cpu-denoiser`, ...).
-    pub architecture: String,
-    /// Key of the dataset trained on.
-    pub dataset_key: String,
-    /// Keys of the datasets joined to it in training (`TrainProfile::extra_datasets`).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub extra_dataset_keys: Vec<String>,
-    /// Iterations of each phase that trained it, in order.
-    pub phases: Vec<PhaseResult>,
-    /// Sum of the phases' iterations.
-    pub iterations: u64,
-    /// Training loss over the last window of its last phase.
-    pub final_train_loss: f64,
-    /// Validation loss at the end of its last phase.
-    pub final_validation_loss: f64,
-    /// The validation its last phase selected these weights by (every phase after stage
-    /// 1 exports its best-validated networks): iteration and loss.
-    #[serde(default)]
-    pub selected: Option<crate::Selection>,
-    /// The tensor-data checksum stored in the weight file
-    /// ([`dasr_nn::weights::CHECKSUM_KEY`], e.g. `crc32:1a2b3c4d`); `None` in manifests
-    /// written before checksums existed.
-    #[serde(default)]
-    pub checksum: Option<String>,
-    /// Wall-clock seconds of its phases.
-    pub wall_seconds: f64,
-    /// The commit of the code that trained it (`git rev-parse HEAD` at export).
-    pub commit: Option<String>,
-    /// The full training profile.
-    pub training_profile: crate::TrainProfile,
-}
+/// What `<name>.manifest.json` holds: the library's type, so what is written here is what
+/// `dasr::Models::load` checks.
+pub use dasr::ModelManifest;
 
 /// The `architecture` and checksum metadata of a weight file.
 fn architecture_and_checksum(path: &Path) -> Result<(String, Option<String>)> {
@@ -135,10 +98,10 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
             wall_seconds: results.iter().map(|r| r.wall_seconds).sum(),
             phases: results,
             commit: commit.clone(),
-            training_profile: state.profile.clone(),
+            training_profile: serde_json::to_value(&state.profile).expect("a profile serialises"),
         };
-        let json = serde_json::to_string_pretty(&m).expect("plain data serialises");
-        write_atomically(&models_dir.join(format!("{name}.manifest.json")), json.as_bytes())?;
+        let weights = models_dir.join(format!("{name}.safetensors"));
+        m.write_beside(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), message: e.to_string() })?;
         out.push(m);
     }
     // The curves of the run that made these networks go with them, drawn again from the

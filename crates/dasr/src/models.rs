@@ -1,27 +1,23 @@
-//! The trained networks of one profile, read from `models/<profile>/`: the sampling map
-//! and the four denoisers (one per sampling strategy), whichever architecture they were
-//! trained with (the CPU variants or the paper's), detected from each file's
-//! `architecture` metadata.
+//! A models directory (`models/default/` ships one): the sampling-map network and a
+//! denoiser for each sampling strategy, checked to belong together, and run as the
+//! directory's `inference.json` says.
 //!
-//! Layout (written by the trainer): `sampling-map.safetensors`, `denoiser-ours`,
+//! Layout (written by `dasr-train`'s export): `sampling-map.safetensors`, `denoiser-ours`,
 //! `denoiser-uniform`, `denoiser-variance`, `denoiser-sure` (`.safetensors`), each with a
-//! `<name>.manifest.json` beside it describing its training.
+//! `<name>.manifest.json` beside it ([`ModelManifest`]), and optionally `inference.json`
+//! ([`InferenceConfig`]).
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use dasr_nn::{
-    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-    CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork,
-    Tensor4,
-};
+use dasr_nn::{CpuDenoiser, CpuSamplingMap, Denoiser, SamplingMapNetwork};
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{EvalError, Result};
-use crate::method::Method;
-use crate::rgb::RgbImage;
+use crate::error::{DasrError, Result};
+use crate::image::RgbImage;
+use crate::manifest::ModelManifest;
+use crate::networks::{AnyDenoiser, AnySamplingMap};
 use crate::self_ensemble::{InferenceConfig, SelfEnsemble};
 
 /// File stem of the sampling-map network.
@@ -37,253 +33,42 @@ pub fn denoiser_file(method: Method) -> &'static str {
     }
 }
 
-/// The training record beside a weight file (`<name>.manifest.json`). Fields the trainer
-/// did not write are `None`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct ModelManifest {
-    /// Which network (`sampling-map`, `denoiser-ours`, ...).
-    #[serde(default)]
-    pub network: Option<String>,
-    /// The training profile that made it (`dasr_train::TrainProfile::by_name`).
-    #[serde(default)]
-    pub profile: Option<String>,
-    /// Architecture name.
-    #[serde(default)]
-    pub architecture: Option<String>,
-    /// The dataset's configuration key.
-    #[serde(default)]
-    pub dataset_key: Option<String>,
-    /// Training iterations.
-    #[serde(default)]
-    pub iterations: Option<u64>,
-    /// Training loss at the end.
-    #[serde(default)]
-    pub final_train_loss: Option<f64>,
-    /// Validation loss at the end.
-    #[serde(default)]
-    pub final_validation_loss: Option<f64>,
-    /// Training wall time.
-    #[serde(default)]
-    pub wall_seconds: Option<f64>,
-    /// Git commit of the trainer.
-    #[serde(default)]
-    pub commit: Option<String>,
-    /// The phases that trained it, in order (the trainer writes every one).
-    #[serde(default)]
-    pub phases: Option<Vec<PhaseRecord>>,
+/// A sampling strategy, each with the denoiser a models directory trained for its inputs
+/// (the paper's Table 1 compares the four).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    /// 4x4-patch variance (Lee, Redner, Uselton 1985).
+    Variance,
+    /// SURE (Li, Wu, Chuang 2012).
+    Sure,
+    /// Uniform samples.
+    Uniform,
+    /// The sampling-map network (the paper's method).
+    Ours,
 }
 
-/// One training phase as a manifest records it: the part that identifies the phase (the
-/// sampling map and Ours' denoiser of one run share their last phase record exactly).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PhaseRecord {
-    /// Phase name (`stage3-joint`, ...).
-    pub phase: String,
-    /// Iterations run.
-    #[serde(default)]
-    pub iterations: Option<u64>,
-    /// Wall time of the phase (distinguishes two runs of one profile).
-    #[serde(default)]
-    pub wall_seconds: Option<f64>,
-    /// The iteration validation selected.
-    #[serde(default)]
-    pub selected: Option<SelectedRecord>,
-}
+impl Method {
+    /// Every method, in the order of the paper's Table 1.
+    pub const ALL: &'static [Method] = &[Method::Variance, Method::Sure, Method::Uniform, Method::Ours];
 
-/// The selection of a phase.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SelectedRecord {
-    /// Selected iteration.
-    pub iteration: u64,
-}
-
-impl ModelManifest {
-    /// Reads the manifest beside `weights` (`None` if there is none).
-    pub fn read_beside(weights: &Path) -> Result<Option<ModelManifest>> {
-        let path = manifest_path(weights);
-        if !path.exists() {
-            return Ok(None);
-        }
-        let text = std::fs::read_to_string(&path).map_err(|e| EvalError::io(&path, e))?;
-        serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| EvalError::Format { path, message: format!("not a model manifest: {e}") })
-    }
-}
-
-/// `DIR/name.safetensors` → `DIR/name.manifest.json`.
-pub fn manifest_path(weights: &Path) -> PathBuf {
-    let stem = weights.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    weights.with_file_name(format!("{stem}.manifest.json"))
-}
-
-/// The `architecture` metadata of a safetensors weight file, reading only its header.
-pub fn read_architecture(path: &Path) -> Result<String> {
-    if !path.exists() {
-        return Err(EvalError::MissingWeights { path: path.into() });
-    }
-    let bad = |m: String| EvalError::Format { path: path.into(), message: m };
-    let mut f = std::fs::File::open(path).map_err(|e| EvalError::io(path, e))?;
-    let mut len = [0u8; 8];
-    f.read_exact(&mut len).map_err(|_| bad("too short for a safetensors header".into()))?;
-    let len = u64::from_le_bytes(len);
-    let size = f.metadata().map_err(|e| EvalError::io(path, e))?.len();
-    if len > size.saturating_sub(8) || len > 100_000_000 {
-        return Err(bad(format!("safetensors header of {len} bytes in a {size}-byte file")));
-    }
-    let mut header = vec![0u8; len as usize];
-    f.read_exact(&mut header).map_err(|e| EvalError::io(path, e))?;
-    let json: serde_json::Value =
-        serde_json::from_slice(&header).map_err(|e| bad(format!("safetensors header is not JSON: {e}")))?;
-    json.get("__metadata__")
-        .and_then(|m| m.get("architecture"))
-        .and_then(|a| a.as_str())
-        .map(str::to_string)
-        .ok_or_else(|| bad("safetensors metadata has no `architecture`".into()))
-}
-
-fn tensor_of(dev: &Cpu, input: &PlanarImage) -> Result<Tensor4> {
-    let (h, w) = (input.height as usize, input.width as usize);
-    if input.data.len() != dasr_simulator::CHANNELS * h * w {
-        return Err(EvalError::Shape(format!("{} values for an 11-channel {w}x{h} input", input.data.len())));
-    }
-    Ok(dev.tensor_from_vec(input.data.clone(), (1, dasr_simulator::CHANNELS, h, w)))
-}
-
-fn unknown(path: &Path, found: String, expected: &[&'static str]) -> EvalError {
-    EvalError::UnknownArchitecture { path: path.into(), found, expected: expected.to_vec() }
-}
-
-/// A denoiser of either architecture.
-#[derive(Clone, Debug)]
-pub enum AnyDenoiser {
-    /// The CPU-sized network (default profile).
-    Cpu(Denoiser<CpuDenoiser>),
-    /// The paper's widths.
-    Paper(Denoiser<PaperDenoiser>),
-    /// The kernel-predicting CPU-sized network (default profile).
-    CpuKernel(Denoiser<CpuKernelDenoiser>),
-    /// The kernel-predicting CPU-sized network with a filtered pyramid.
-    CpuCascadeKernel(Denoiser<CpuCascadeKernelDenoiser>),
-    /// The kernel-predicting CPU-sized network that takes the per-pixel sample count.
-    CpuKernelSpp(Denoiser<CpuKernelSppDenoiser>),
-    /// [`AnyDenoiser::CpuKernelSpp`] half as wide again.
-    CpuWideKernelSpp(Denoiser<CpuWideKernelSppDenoiser>),
-}
-
-impl AnyDenoiser {
-    /// Loads a weight file, choosing the type from its `architecture` metadata.
-    pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
-        let arch = read_architecture(path)?;
-        Ok(if arch == CpuDenoiser::NAME {
-            AnyDenoiser::Cpu(Denoiser::load(path, dev)?.0)
-        } else if arch == PaperDenoiser::NAME {
-            AnyDenoiser::Paper(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuKernelDenoiser::NAME {
-            AnyDenoiser::CpuKernel(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuCascadeKernelDenoiser::NAME {
-            AnyDenoiser::CpuCascadeKernel(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuKernelSppDenoiser::NAME {
-            AnyDenoiser::CpuKernelSpp(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuWideKernelSppDenoiser::NAME {
-            AnyDenoiser::CpuWideKernelSpp(Denoiser::load(path, dev)?.0)
-        } else {
-            let known = [
-                CpuDenoiser::NAME,
-                PaperDenoiser::NAME,
-                CpuKernelDenoiser::NAME,
-                CpuCascadeKernelDenoiser::NAME,
-                CpuKernelSppDenoiser::NAME,
-                CpuWideKernelSppDenoiser::NAME,
-            ];
-            return Err(unknown(path, arch, &known));
-        })
-    }
-
-    /// The architecture's name.
-    pub fn architecture(&self) -> &'static str {
+    /// Short lower-case name for files.
+    pub fn name(self) -> &'static str {
         match self {
-            AnyDenoiser::Cpu(_) => CpuDenoiser::NAME,
-            AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
-            AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
-            AnyDenoiser::CpuCascadeKernel(_) => CpuCascadeKernelDenoiser::NAME,
-            AnyDenoiser::CpuKernelSpp(_) => CpuKernelSppDenoiser::NAME,
-            AnyDenoiser::CpuWideKernelSpp(_) => CpuWideKernelSppDenoiser::NAME,
+            Method::Variance => "variance",
+            Method::Sure => "sure",
+            Method::Uniform => "uniform",
+            Method::Ours => "ours",
         }
     }
 
-    /// Denoises one 11-channel input (averaged colour and auxiliary buffers) whose pixels
-    /// hold `spp[p]` samples each (row-major; read by the denoisers that take the count).
-    pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
-        let dev = Cpu::default();
-        let x = tensor_of(&dev, input)?;
-        let (h, w) = (input.height as usize, input.width as usize);
-        if spp.len() != h * w {
-            return Err(EvalError::Shape(format!("{} sample counts for a {w}x{h} input", spp.len())));
-        }
-        // the denoisers that also take the sample count, as a 12th channel
-        let with_spp = || -> Result<Tensor4> {
-            let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
-            Ok(dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))
-        };
-        let y = match self {
-            AnyDenoiser::CpuKernelSpp(d) => d.denoise(&with_spp()?)?,
-            AnyDenoiser::CpuWideKernelSpp(d) => d.denoise(&with_spp()?)?,
-            AnyDenoiser::Cpu(d) => d.denoise(&x)?,
-            AnyDenoiser::Paper(d) => d.denoise(&x)?,
-            AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,
-            AnyDenoiser::CpuCascadeKernel(d) => d.denoise(&x)?,
-        };
-        let out = RgbImage::new(input.width, input.height, y.as_vec())?;
-        out.check_finite("denoiser output")?;
-        Ok(out)
-    }
-
-    /// [`AnyDenoiser::denoise`] of an input with `spp` samples in every pixel.
-    pub fn denoise_uniform(&self, input: &PlanarImage, spp: u32) -> Result<RgbImage> {
-        self.denoise(input, &vec![spp; input.width as usize * input.height as usize])
-    }
-}
-
-/// A sampling-map network of either architecture.
-#[derive(Clone, Debug)]
-pub enum AnySamplingMap {
-    /// The CPU-sized network (default profile).
-    Cpu(SamplingMapNetwork<CpuSamplingMap>),
-    /// The paper's widths.
-    Paper(SamplingMapNetwork<PaperSamplingMap>),
-}
-
-impl AnySamplingMap {
-    /// Loads a weight file, choosing the type from its `architecture` metadata.
-    pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
-        let arch = read_architecture(path)?;
-        Ok(if arch == CpuSamplingMap::NAME {
-            AnySamplingMap::Cpu(SamplingMapNetwork::load(path, dev)?.0)
-        } else if arch == PaperSamplingMap::NAME {
-            AnySamplingMap::Paper(SamplingMapNetwork::load(path, dev)?.0)
-        } else {
-            return Err(unknown(path, arch, &[CpuSamplingMap::NAME, PaperSamplingMap::NAME]));
-        })
-    }
-
-    /// The architecture's name.
-    pub fn architecture(&self) -> &'static str {
+    /// Name for tables.
+    pub fn label(self) -> &'static str {
         match self {
-            AnySamplingMap::Cpu(_) => CpuSamplingMap::NAME,
-            AnySamplingMap::Paper(_) => PaperSamplingMap::NAME,
+            Method::Variance => "Variance",
+            Method::Sure => "SURE",
+            Method::Uniform => "Uniform",
+            Method::Ours => "Ours",
         }
-    }
-
-    /// The map of additional samples (Eq. 1) for one 1-spp input, row-major.
-    pub fn sampling_map(&self, input: &PlanarImage, cfg: &SamplingMapConfig) -> Result<Vec<u32>> {
-        let dev = Cpu::default();
-        let x = tensor_of(&dev, input)?;
-        let map = match self {
-            AnySamplingMap::Cpu(n) => n.sampling_map(&x, cfg)?,
-            AnySamplingMap::Paper(n) => n.sampling_map(&x, cfg)?,
-        };
-        Ok(map.additional)
     }
 }
 
@@ -341,7 +126,7 @@ impl Models {
         for stem in std::iter::once(SAMPLING_MAP_FILE).chain(Method::ALL.iter().map(|&m| denoiser_file(m))) {
             let p = file(stem);
             if !p.exists() {
-                return Err(EvalError::MissingWeights { path: p });
+                return Err(DasrError::MissingWeights { path: p });
             }
         }
         let sampling_map = AnySamplingMap::load(&sm_path, &dev)?;
@@ -352,58 +137,68 @@ impl Models {
             denoisers.push(AnyDenoiser::load(&p, &dev)?);
             manifests.push((denoiser_file(m).to_string(), ModelManifest::read_beside(&p)?));
         }
+        for (stem, manifest) in &manifests {
+            if let Some(m) = manifest {
+                m.check_describes(&file(stem), stem)?;
+            }
+        }
         let inference = InferenceConfig::read(dir)?;
         let models = Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None, inference };
         models.check_trained_together()?;
         Ok(models)
     }
 
-    /// Refuses networks that were not trained together, naming both manifests and what
-    /// differs: every manifest that records a dataset key must record the same one, and the
-    /// sampling map and Ours' denoiser (trained jointly in stage 3) must share their last
-    /// phase (name, iterations, wall time and selected iteration). Networks without
-    /// manifests cannot be checked and are accepted (with a warning when only some have one).
+    /// Refuses networks that were not trained together, naming both files and what
+    /// differs: when any network has a manifest every one must; every manifest must record
+    /// the same dataset keys; and the sampling map and Ours' denoiser (trained jointly in
+    /// stage 3) must come from the same profile and share their last phase record exactly.
+    /// A directory without any manifest (bare weight files, e.g. [`Models::write_untrained`])
+    /// cannot be checked and is accepted with a warning.
     pub fn check_trained_together(&self) -> Result<()> {
         let path = |name: &str| self.dir.join(format!("{name}.manifest.json"));
         let present: Vec<(&String, &ModelManifest)> =
             self.manifests.iter().filter_map(|(n, m)| m.as_ref().map(|m| (n, m))).collect();
-        if !present.is_empty() && present.len() < self.manifests.len() {
-            let missing: Vec<&str> =
-                self.manifests.iter().filter(|(_, m)| m.is_none()).map(|(n, _)| n.as_str()).collect();
+        if present.is_empty() {
             tracing::warn!(
-                "{}: no manifest for {missing:?}; whether those networks were trained with the others cannot be checked",
+                "{}: no manifests; whether these networks were trained together cannot be checked",
                 self.dir.display()
             );
+            return Ok(());
         }
-        let keyed: Vec<(&String, &String)> =
-            present.iter().filter_map(|(n, m)| m.dataset_key.as_ref().map(|k| (*n, k))).collect();
-        if let Some((n0, k0)) = keyed.first() {
-            if let Some((n, k)) = keyed.iter().find(|(_, k)| k != k0) {
-                return Err(EvalError::NotTrainedTogether {
-                    first: path(n0),
-                    second: path(n),
-                    message: format!("trained on dataset key {k0} and {k} respectively"),
-                });
-            }
+        if let Some((missing, _)) = self.manifests.iter().find(|(_, m)| m.is_none()) {
+            return Err(DasrError::NotTrainedTogether {
+                first: path(present[0].0),
+                second: path(missing),
+                message: "the first exists, the second is missing: a models directory ships a manifest beside \
+                          every network, or none"
+                    .into(),
+            });
+        }
+        let (n0, m0) = present[0];
+        let keys = |m: &ModelManifest| (m.dataset_key.clone(), m.extra_dataset_keys.clone());
+        if let Some((n, m)) = present.iter().find(|(_, m)| keys(m) != keys(m0)) {
+            return Err(DasrError::NotTrainedTogether {
+                first: path(n0),
+                second: path(n),
+                message: format!("trained on dataset keys {:?} and {:?} respectively", keys(m0), keys(m)),
+            });
         }
         let ours = denoiser_file(Method::Ours);
         let find = |name: &str| self.manifests.iter().find(|(n, _)| n == name).and_then(|(_, m)| m.as_ref());
         if let (Some(map), Some(den)) = (find(SAMPLING_MAP_FILE), find(ours)) {
-            let last = |m: &ModelManifest| m.phases.as_ref().and_then(|p| p.last().cloned());
-            let describe = |m: &ModelManifest| match last(m) {
+            let describe = |m: &ModelManifest| match m.phases.last() {
                 Some(p) => format!(
                     "profile {}, last phase {} ({} iterations, {:.1} s, selected iteration {})",
-                    m.profile.as_deref().unwrap_or("?"),
+                    m.profile,
                     p.phase,
-                    p.iterations.map_or("?".into(), |i| i.to_string()),
-                    p.wall_seconds.unwrap_or(f64::NAN),
+                    p.iterations,
+                    p.wall_seconds,
                     p.selected.map_or("none".into(), |s| s.iteration.to_string())
                 ),
                 None => "no phases recorded".into(),
             };
-            let comparable = last(map).is_some() && last(den).is_some();
-            if comparable && (last(map) != last(den) || map.profile != den.profile) {
-                return Err(EvalError::NotTrainedTogether {
+            if map.phases.last() != den.phases.last() || map.profile != den.profile {
+                return Err(DasrError::NotTrainedTogether {
                     first: path(SAMPLING_MAP_FILE),
                     second: path(ours),
                     message: format!(
@@ -420,7 +215,7 @@ impl Models {
 
     /// The dataset key the networks were trained on, if their manifests record one.
     pub fn dataset_key(&self) -> Option<&str> {
-        self.manifests.iter().find_map(|(_, m)| m.as_ref()?.dataset_key.as_deref())
+        self.manifests.iter().find_map(|(_, m)| m.as_ref().map(|m| m.dataset_key.as_str()))
     }
 
     /// Every method denoised by `method`'s denoiser: the control that compares sampling
@@ -462,7 +257,7 @@ impl Models {
         let mut h: u64 = 0xCBF2_9CE4_8422_2325;
         for stem in std::iter::once(SAMPLING_MAP_FILE).chain(Method::ALL.iter().map(|&m| denoiser_file(m))) {
             let p = self.dir.join(format!("{stem}.safetensors"));
-            let bytes = std::fs::read(&p).map_err(|e| EvalError::io(&p, e))?;
+            let bytes = std::fs::read(&p).map_err(|e| DasrError::io(&p, e))?;
             for b in bytes {
                 h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
             }
@@ -481,7 +276,7 @@ impl Models {
     /// runs before trained weights exist. Their outputs mean nothing.
     pub fn write_untrained(dir: &Path, seed: u64) -> Result<()> {
         let dev = Cpu::default();
-        std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
+        std::fs::create_dir_all(dir).map_err(|e| DasrError::io(dir, e))?;
         let norm = dasr_nn::InputNormalisation::default();
         let training = serde_json::json!({ "untrained": true, "seed": seed });
         SamplingMapNetwork::<CpuSamplingMap>::new(&dev, seed, norm.clone())?
@@ -497,9 +292,10 @@ impl Models {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dasr_nn::{Architecture, CpuKernelSppDenoiser, SamplingMapConfig};
 
     fn tmpdir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("dasr-eval-models-{}-{name}", std::process::id()));
+        let d = std::env::temp_dir().join(format!("dasr-models-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
@@ -597,28 +393,87 @@ mod tests {
         // A denoiser file where the sampling map belongs.
         std::fs::copy(dir.join("denoiser-ours.safetensors"), dir.join("sampling-map.safetensors")).unwrap();
         match Models::load(&dir) {
-            Err(EvalError::UnknownArchitecture { found, .. }) => assert_eq!(found, CpuDenoiser::NAME),
+            Err(DasrError::UnknownArchitecture { found, .. }) => assert_eq!(found, CpuDenoiser::NAME),
             other => panic!("expected UnknownArchitecture, got {other:?}"),
         }
         std::fs::write(dir.join("sampling-map.safetensors"), b"not a weight file").unwrap();
-        assert!(matches!(Models::load(&dir), Err(EvalError::Format { .. })));
+        assert!(matches!(Models::load(&dir), Err(DasrError::Format { .. })));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Writes a manifest that truly describes `dir/name.safetensors`.
+    fn manifest(dir: &Path, name: &str, key: &str, wall: f64, selected: u64) -> ModelManifest {
+        let weights = dir.join(format!("{name}.safetensors"));
+        let header = crate::manifest::WeightsHeader::read(&weights).unwrap();
+        let sel = crate::manifest::Selection { iteration: selected, validation_loss: 0.1, validation_rmse: None };
+        let phase = crate::manifest::PhaseResult {
+            phase: "stage3-joint".into(),
+            iterations: 100,
+            final_train_loss: 0.2,
+            final_validation_loss: 0.1,
+            wall_seconds: wall,
+            skipped_steps: 0,
+            files: vec![],
+            selected: Some(sel),
+        };
+        let m = ModelManifest {
+            network: name.into(),
+            profile: "p".into(),
+            architecture: header.architecture,
+            dataset_key: key.into(),
+            extra_dataset_keys: vec![],
+            phases: vec![phase],
+            iterations: 100,
+            final_train_loss: 0.2,
+            final_validation_loss: 0.1,
+            selected: Some(sel),
+            checksum: header.checksum,
+            wall_seconds: wall,
+            commit: None,
+            training_profile: serde_json::json!({}),
+        };
+        m.write_beside(&weights).unwrap();
+        m
+    }
+
+    const ALL: [&str; 5] = ["sampling-map", "denoiser-ours", "denoiser-uniform", "denoiser-variance", "denoiser-sure"];
+
     #[test]
-    fn manifests_are_read_when_present() {
+    fn manifests_are_read_and_must_describe_their_file() {
         let dir = tmpdir("manifest");
         Models::write_untrained(&dir, 1).unwrap();
-        std::fs::write(
-            dir.join("denoiser-ours.manifest.json"),
-            r#"{"network":"denoiser-ours","profile":"default","iterations":12,"final_validation_loss":0.25}"#,
-        )
-        .unwrap();
+        for n in ALL {
+            manifest(&dir, n, "k1", 10.0, 50);
+        }
         let models = Models::load(&dir).unwrap();
         let m = models.manifests.iter().find(|(n, _)| n == "denoiser-ours").unwrap().1.clone().unwrap();
-        assert_eq!((m.iterations, m.final_validation_loss), (Some(12), Some(0.25)));
+        assert_eq!((m.iterations, m.final_validation_loss), (100, 0.1));
+        // Not a manifest, or one with a field this version does not know.
         std::fs::write(dir.join("denoiser-ours.manifest.json"), "{oops").unwrap();
-        assert!(matches!(Models::load(&dir), Err(EvalError::Format { .. })));
+        assert!(matches!(Models::load(&dir), Err(DasrError::Format { .. })));
+        let mut text = serde_json::to_value(&m).unwrap();
+        text["surprise"] = serde_json::json!(1);
+        std::fs::write(dir.join("denoiser-ours.manifest.json"), text.to_string()).unwrap();
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("denoiser-ours.manifest.json") && e.contains("surprise"), "{e}");
+        // Uniform's weights copied over Ours' (manifest kept): the checksums differ.
+        manifest(&dir, "denoiser-ours", "k1", 10.0, 50);
+        std::fs::copy(dir.join("denoiser-uniform.safetensors"), dir.join("denoiser-ours.safetensors")).unwrap();
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("denoiser-ours.manifest.json") && e.contains("denoiser-ours.safetensors"), "{e}");
+        assert!(e.contains("checksum"), "{e}");
+        // Another network's manifest beside a file.
+        Models::write_untrained(&dir, 1).unwrap();
+        let uniform = std::fs::read(dir.join("denoiser-uniform.manifest.json")).unwrap();
+        std::fs::write(dir.join("denoiser-ours.manifest.json"), uniform).unwrap();
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("network `denoiser-uniform`"), "{e}");
+        // One manifest deleted.
+        manifest(&dir, "denoiser-ours", "k1", 10.0, 50);
+        Models::load(&dir).unwrap();
+        std::fs::remove_file(dir.join("denoiser-sure.manifest.json")).unwrap();
+        let e = Models::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("denoiser-sure.manifest.json") && e.contains("missing"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -626,32 +481,23 @@ mod tests {
     fn networks_not_trained_together_are_refused_naming_both_sides() {
         let dir = tmpdir("pairing");
         Models::write_untrained(&dir, 1).unwrap();
-        let manifest = |name: &str, key: &str, wall: f64, selected: u64| {
-            let text = format!(
-                r#"{{"network":"{name}","profile":"p","dataset_key":"{key}","phases":[{{"phase":"stage3-joint",
-                "iterations":100,"wall_seconds":{wall},"files":[],"selected":{{"iteration":{selected},
-                "validation_loss":0.1}}}}]}}"#
-            );
-            std::fs::write(dir.join(format!("{name}.manifest.json")), text).unwrap();
-        };
-        let all = ["sampling-map", "denoiser-ours", "denoiser-uniform", "denoiser-variance", "denoiser-sure"];
-        for n in all {
-            manifest(n, "k1", 10.0, 50);
+        for n in ALL {
+            manifest(&dir, n, "k1", 10.0, 50);
         }
         let models = Models::load(&dir).unwrap();
         assert_eq!(models.dataset_key(), Some("k1"));
         // Ours' denoiser from another selection of the joint stage.
-        manifest("denoiser-ours", "k1", 10.0, 60);
+        manifest(&dir, "denoiser-ours", "k1", 10.0, 60);
         let e = Models::load(&dir).unwrap_err().to_string();
         assert!(e.contains("sampling-map.manifest.json") && e.contains("denoiser-ours.manifest.json"), "{e}");
         assert!(e.contains("selected iteration 50") && e.contains("selected iteration 60"), "{e}");
         // ... or from another run (the phase's wall time differs).
-        manifest("denoiser-ours", "k1", 11.0, 50);
+        manifest(&dir, "denoiser-ours", "k1", 11.0, 50);
         let e = Models::load(&dir).unwrap_err().to_string();
         assert!(e.contains("10.0 s") && e.contains("11.0 s"), "{e}");
         // A baseline denoiser trained on another dataset.
-        manifest("denoiser-ours", "k1", 10.0, 50);
-        manifest("denoiser-sure", "k2", 10.0, 50);
+        manifest(&dir, "denoiser-ours", "k1", 10.0, 50);
+        manifest(&dir, "denoiser-sure", "k2", 10.0, 50);
         let e = Models::load(&dir).unwrap_err().to_string();
         assert!(e.contains("denoiser-sure.manifest.json") && e.contains("k1") && e.contains("k2"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();

@@ -5,7 +5,7 @@
 use dasr_simulator::PlanarImage;
 use glam::Vec3;
 
-use crate::error::{EvalError, Result};
+use crate::error::{DasrError, Result};
 
 /// Linear RGB, channel-major: channel `c` of pixel `i` is `data[c * width * height + i]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,7 +23,7 @@ impl RgbImage {
     pub fn new(width: u32, height: u32, data: Vec<f32>) -> Result<Self> {
         let want = 3 * width as usize * height as usize;
         if data.len() != want {
-            return Err(EvalError::Shape(format!(
+            return Err(DasrError::Shape(format!(
                 "{} values for a {width}x{height} RGB image (want {want})",
                 data.len()
             )));
@@ -41,7 +41,7 @@ impl RgbImage {
     pub fn from_pixels(width: u32, height: u32, pixels: &[Vec3]) -> Result<Self> {
         let m = width as usize * height as usize;
         if pixels.len() != m {
-            return Err(EvalError::Shape(format!("{} pixels for a {width}x{height} image", pixels.len())));
+            return Err(DasrError::Shape(format!("{} pixels for a {width}x{height} image", pixels.len())));
         }
         let mut data = vec![0.0; 3 * m];
         for (i, c) in pixels.iter().enumerate() {
@@ -81,25 +81,13 @@ impl RgbImage {
 
     /// The first NaN or Inf as an error naming the image, channel and pixel.
     pub fn check_finite(&self, image: &str) -> Result<()> {
-        let m = self.pixels().max(1);
-        if let Some(i) = self.data.iter().position(|v| !v.is_finite()) {
-            let p = i % m;
-            let w = self.width.max(1) as usize;
-            return Err(EvalError::NonFinite {
-                image: image.to_string(),
-                channel: i / m,
-                x: (p % w) as u32,
-                y: (p / w) as u32,
-                value: self.data[i],
-            });
-        }
-        Ok(())
+        DasrError::first_non_finite(image, &self.data, self.width, self.height)
     }
 
     /// A `w x h` region starting at (`x`, `y`), which must lie inside.
     pub fn crop(&self, x: u32, y: u32, w: u32, h: u32) -> Result<RgbImage> {
         if x + w > self.width || y + h > self.height {
-            return Err(EvalError::Shape(format!(
+            return Err(DasrError::Shape(format!(
                 "crop {w}x{h} at ({x}, {y}) is not inside a {}x{} image",
                 self.width, self.height
             )));

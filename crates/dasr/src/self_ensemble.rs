@@ -13,8 +13,8 @@ use std::path::Path;
 use dasr_simulator::PlanarImage;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{EvalError, Result};
-use crate::rgb::RgbImage;
+use crate::error::{DasrError, Result};
+use crate::image::RgbImage;
 
 /// File name of the inference configuration in a models directory.
 pub const INFERENCE_FILE: &str = "inference.json";
@@ -46,8 +46,8 @@ impl InferenceConfig {
         if !path.exists() {
             return Ok(InferenceConfig::default());
         }
-        let text = std::fs::read_to_string(&path).map_err(|e| EvalError::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| EvalError::Format {
+        let text = std::fs::read_to_string(&path).map_err(|e| DasrError::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| DasrError::Format {
             path,
             message: format!("not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\"}}): {e}"),
         })

@@ -1,0 +1,200 @@
+//! Deep adaptive sampling of one view, end to end: render the initial uniform samples with
+//! their auxiliary buffers, make the sampling map, render the additional samples where it
+//! says (each pixel's sample sequence continued), and denoise the result with the denoiser
+//! trained for that map. [`AdaptiveRenderer`] runs it on a `dasr_render` scene; a renderer
+//! of your own calls [`Models::sampling_map`] and [`Models::denoise`] between its passes.
+
+use std::time::Instant;
+
+use dasr_nn::SamplingMapConfig;
+use dasr_render::{RenderBuffers, Renderer};
+use dasr_simulator::PlanarImage;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DasrError, Result};
+use crate::frame::check_input;
+use crate::image::RgbImage;
+use crate::models::{Method, Models};
+
+/// The sample budget of one adaptive render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Budget {
+    /// Uniform samples per pixel of the initial render (the paper: 1).
+    pub initial_spp: u32,
+    /// Additional samples per pixel on average, placed by the map (the paper: 3).
+    pub additional_spp: u32,
+    /// Optional per-pixel cap on the additional samples.
+    pub cap: Option<u32>,
+}
+
+impl Budget {
+    /// `total` samples per pixel on average: 1 initial and `total - 1` placed by the map.
+    pub fn total(total: u32) -> Result<Budget> {
+        if total < 2 {
+            return Err(DasrError::Shape(format!(
+                "an adaptive budget of {total} spp: it needs at least 2 (1 initial + adaptive samples)"
+            )));
+        }
+        Ok(Budget { initial_spp: 1, additional_spp: total - 1, cap: None })
+    }
+
+    /// The sampling map's configuration for this budget.
+    pub fn map_config(&self) -> SamplingMapConfig {
+        SamplingMapConfig { average_samples: self.additional_spp as f64, cap: self.cap }
+    }
+}
+
+impl Default for Budget {
+    /// The paper's: 1 initial + 3 adaptive spp.
+    fn default() -> Self {
+        Budget { initial_spp: 1, additional_spp: 3, cap: None }
+    }
+}
+
+/// Wall time of each phase of one adaptive render, in seconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// The initial uniform render.
+    pub render_initial: f64,
+    /// Making the sampling map (network or filter).
+    pub map: f64,
+    /// Rendering the additional samples.
+    pub render_adaptive: f64,
+    /// The denoiser.
+    pub denoise: f64,
+}
+
+impl PhaseTimes {
+    /// Sum of the phases.
+    pub fn total(&self) -> f64 {
+        self.render_initial + self.map + self.render_adaptive + self.denoise
+    }
+}
+
+/// What one adaptive render produced.
+#[derive(Clone, Debug)]
+pub struct AdaptiveRender {
+    /// Additional samples per pixel (row-major); the initial ones are not counted.
+    pub additional: Vec<u32>,
+    /// The denoiser's input: the combined buffers' means.
+    pub input: PlanarImage,
+    /// The combined render (initial + additional samples), every buffer.
+    pub buffers: RenderBuffers,
+    /// The denoised image.
+    pub denoised: RgbImage,
+    /// Wall time per phase.
+    pub times: PhaseTimes,
+}
+
+impl AdaptiveRender {
+    /// The combined render before denoising (mean colour over initial + additional samples).
+    pub fn noisy(&self) -> RgbImage {
+        RgbImage::from_planar(&self.input)
+    }
+
+    /// Average samples per pixel in all (initial + additional).
+    pub fn mean_spp(&self) -> f64 {
+        self.buffers.spp.iter().map(|&s| s as f64).sum::<f64>() / self.buffers.spp.len().max(1) as f64
+    }
+}
+
+/// The 11-channel network input of a render (its buffers' means), refusing NaN or Inf.
+pub fn network_input(buffers: &RenderBuffers, what: &str) -> Result<PlanarImage> {
+    let input = PlanarImage::from_buffers(buffers);
+    check_input(&input, what)?;
+    Ok(input)
+}
+
+impl Models {
+    /// The map of additional samples (Eq. 1 of the paper: `budget.additional_spp` on
+    /// average, exactly, and at most `budget.cap` in a pixel) for an initial render's
+    /// network input, row-major.
+    pub fn sampling_map(&self, initial: &PlanarImage, budget: &Budget) -> Result<Vec<u32>> {
+        check_input(initial, "initial render")?;
+        self.sampling_map.sampling_map(initial, &budget.map_config())
+    }
+
+    /// Ours' denoiser on an adaptive render's network input whose pixel `p` holds `spp[p]`
+    /// samples in all, run as the directory's `inference.json` says.
+    pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
+        self.denoise_as(Method::Ours, input, spp)
+    }
+
+    /// The denoiser trained for `method`'s sampling on its input.
+    pub fn denoise_as(&self, method: Method, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
+        check_input(input, &format!("{} render", method.name()))?;
+        let m = input.width as usize * input.height as usize;
+        if spp.len() != m {
+            return Err(DasrError::Shape(format!(
+                "{} sample counts for a {}x{} input",
+                spp.len(),
+                input.width,
+                input.height
+            )));
+        }
+        if let Some(p) = spp.iter().position(|&s| s == 0) {
+            let w = input.width as usize;
+            return Err(DasrError::Shape(format!("pixel ({}, {}) has no samples", p % w, p / w)));
+        }
+        let out = self.denoiser(method).denoise(input, spp)?;
+        out.check_finite("denoiser output")?;
+        Ok(out)
+    }
+}
+
+/// Adaptive rendering of a `dasr_render` scene with one models directory's networks.
+#[derive(Clone, Copy, Debug)]
+pub struct AdaptiveRenderer<'m> {
+    models: &'m Models,
+    budget: Budget,
+}
+
+impl<'m> AdaptiveRenderer<'m> {
+    /// The paper's budget (1 + 3 spp) with `models`.
+    pub fn new(models: &'m Models) -> Self {
+        AdaptiveRenderer { models, budget: Budget::default() }
+    }
+
+    /// Another sample budget.
+    pub fn budget(mut self, budget: Budget) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// Renders `renderer`'s view adaptively: initial samples, map, additional samples,
+    /// Ours' denoiser.
+    pub fn render(&self, renderer: &Renderer<'_>) -> Result<AdaptiveRender> {
+        let t = Instant::now();
+        let initial = renderer.render_uniform(self.budget.initial_spp)?;
+        let render_initial = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let additional = self.models.sampling_map(&network_input(&initial, "initial render")?, &self.budget)?;
+        let map = t.elapsed().as_secs_f64();
+        let mut out = complete(renderer, self.models, Method::Ours, initial, additional)?;
+        out.times.render_initial = render_initial;
+        out.times.map = map;
+        Ok(out)
+    }
+}
+
+/// Finishes an adaptive render from its initial samples and a map of additional samples
+/// (any method's): renders them, builds the denoiser input and denoises it with `method`'s
+/// denoiser. Times the two phases it runs (the others are left 0).
+pub fn complete(
+    renderer: &Renderer<'_>,
+    models: &Models,
+    method: Method,
+    initial: RenderBuffers,
+    additional: Vec<u32>,
+) -> Result<AdaptiveRender> {
+    let mut times = PhaseTimes::default();
+    let t = Instant::now();
+    let mut buffers = initial;
+    renderer.render_more(&mut buffers, &additional)?;
+    times.render_adaptive = t.elapsed().as_secs_f64();
+    let input = network_input(&buffers, &format!("{} render", method.name()))?;
+    let t = Instant::now();
+    let denoised = models.denoise_as(method, &input, &buffers.spp)?;
+    times.denoise = t.elapsed().as_secs_f64();
+    Ok(AdaptiveRender { additional, input, buffers, denoised, times })
+}
