@@ -11,10 +11,10 @@
 
 use std::path::Path;
 
-use dasr_eval::metrics::rmse;
+use dasr::self_ensemble::{self, SelfEnsemble};
 use dasr::AnyDenoiser;
 use dasr::RgbImage;
-use dasr::self_ensemble::{self, SelfEnsemble};
+use dasr_eval::metrics::rmse;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 use dasr_train::Dihedral;
 

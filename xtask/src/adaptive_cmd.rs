@@ -44,7 +44,13 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
         let initial = render_initial(&renderer, 1)?;
         let o = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
-        AdaptiveRender { additional: o.additional, input: o.input, buffers: o.buffers, denoised: o.denoised, times: o.times }
+        AdaptiveRender {
+            additional: o.additional,
+            input: o.input,
+            buffers: o.buffers,
+            denoised: o.denoised,
+            times: o.times,
+        }
     };
     let buffers = &out.buffers;
 

@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use dasr_eval::metrics::rmse;
 use dasr::AnyDenoiser;
+use dasr_eval::metrics::rmse;
 use dasr_eval::RgbImage;
 use dasr_render::{PreparedScene, RenderSettings};
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split, ViewPlan};

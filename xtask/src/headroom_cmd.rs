@@ -18,9 +18,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use dasr::AnyDenoiser;
 use dasr_eval::figures::{line_plot, Series};
 use dasr_eval::metrics::{rmse, rmse_bias_variance, rmse_map};
-use dasr::AnyDenoiser;
 use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
 use dasr_eval::{InferenceConfig, MethodDenoiser, RgbImage, SelfEnsemble};

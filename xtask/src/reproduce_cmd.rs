@@ -866,7 +866,23 @@ mod tests {
         let w = dir.display().to_string();
         let steps_for = |profile: Option<&str>| -> Vec<String> {
             if let Some(p) = profile {
-                std::fs::write(dir.join("sampling-map.manifest.json"), format!(r#"{{"profile": "{p}"}}"#)).unwrap();
+                let m = dasr::ModelManifest {
+                    network: "sampling-map".into(),
+                    profile: p.into(),
+                    architecture: "cpu-sampling-map".into(),
+                    dataset_key: "k".into(),
+                    extra_dataset_keys: vec![],
+                    phases: vec![],
+                    iterations: 0,
+                    final_train_loss: 0.0,
+                    final_validation_loss: 0.0,
+                    selected: None,
+                    checksum: None,
+                    wall_seconds: 0.0,
+                    commit: None,
+                    training_profile: serde_json::json!({}),
+                };
+                m.write_beside(&dir.join("sampling-map.safetensors")).unwrap();
             }
             retrain_steps(&args(), &dir).unwrap().iter().map(|v| v.join(" ")).collect()
         };

@@ -13,9 +13,9 @@
 
 use std::path::Path;
 
-use dasr_eval::metrics::rmse;
 use dasr::AnyDenoiser;
 use dasr::RgbImage;
+use dasr_eval::metrics::rmse;
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

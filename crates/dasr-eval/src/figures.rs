@@ -17,8 +17,8 @@ use plotters::prelude::*;
 use crate::error::{EvalError, Result};
 use crate::method::Method;
 use crate::metrics::rmse_map;
-use dasr::RgbImage;
 use crate::view::{ViewImages, ViewResult};
+use dasr::RgbImage;
 
 static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();

@@ -34,14 +34,14 @@ pub mod report;
 pub mod table;
 pub mod view;
 
+pub use dasr::{AnyDenoiser, AnySamplingMap, MethodDenoiser, ModelManifest, Models, RgbImage};
+pub use dasr::{InferenceConfig, SelfEnsemble};
 pub use error::{EvalError, Result};
 pub use method::{
     eq_uniform, render_initial, run_batches, run_method, EqUniform, InitialSamples, Method, MethodConfig, MethodOutput,
     PhaseTimes,
 };
 pub use metrics::Metrics;
-pub use dasr::{AnyDenoiser, AnySamplingMap, MethodDenoiser, ModelManifest, Models, RgbImage};
 pub use paired::PairedComparison;
-pub use dasr::{InferenceConfig, SelfEnsemble};
 pub use table::{one_denoiser_note, Table1, PAPER_TABLE1};
 pub use view::{evaluate_view, ViewImages, ViewResult};

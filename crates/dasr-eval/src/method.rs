@@ -94,7 +94,8 @@ impl MethodOutput {
 pub fn sampling_map(models: &Models, method: Method, initial: &RenderBuffers, cfg: &MethodConfig) -> Result<Vec<u32>> {
     Ok(match method {
         Method::Ours => {
-            let budget = dasr::Budget { initial_spp: cfg.initial_spp, additional_spp: cfg.additional_spp, cap: cfg.cap };
+            let budget =
+                dasr::Budget { initial_spp: cfg.initial_spp, additional_spp: cfg.additional_spp, cap: cfg.cap };
             models.sampling_map(&dasr::network_input(initial, "initial render")?, &budget)?
         }
         Method::Uniform => {

@@ -10,6 +10,19 @@
 //! - **Inputs**: paths and bytes. **Outputs**: files, and [`IoError`]s naming the path.
 //! - **Does not know**: file formats, checksums (each format carries its own and verifies
 //!   it on read), or what a file means.
+//!
+//! ```
+//! let dir = std::env::temp_dir().join(format!("dasr-io-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let path = dir.join("table.md");
+//! dasr_io::write_atomically(&path, b"| method | rMSE |")?;
+//! assert_eq!(std::fs::read(&path).unwrap(), b"| method | rMSE |");
+//! // Nothing but the finished file is left in the directory.
+//! assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+//! assert_eq!(dasr_io::remove_stale_temporaries(&dir)?, 0);
+//! # std::fs::remove_dir_all(&dir).unwrap();
+//! # Ok::<(), dasr_io::IoError>(())
+//! ```
 
 use std::fs;
 use std::io::Write;

@@ -4,6 +4,7 @@
 //! `perf record`.
 use dasr_nn::prelude::*;
 use dasr_nn::unet::GradientFlow;
+use dasr_nn::CpuKernelDenoiser;
 use dfdx::prelude::*;
 #[path = "support/cpu_time.rs"]
 mod cpu_time;

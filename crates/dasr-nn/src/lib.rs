@@ -4,9 +4,13 @@
 //! **Job.** The sampling-map network (1-spp colour + albedo + normal + depth + visibility,
 //! 11 channels -> one logit per pixel), the normalisation of its logits into an integer
 //! map of additional samples (Eq. 1), the renderer gradient that lets the loss reach the
-//! sampling map (Sec. 4.2, Eq. 8), the denoiser (averaged colour + 8 auxiliary channels ->
-//! RGB), the training loss (relative L1 + relative L1 of LoG responses on log(1 + x)) and
-//! safetensors weight files.
+//! sampling map (Sec. 4.2, Eq. 8), the denoiser, the training losses and safetensors weight
+//! files with checksums. The shipped denoiser ([`CpuKernelSppDenoiser`]) reads the 11
+//! channels of the adaptive render plus its per-pixel sample count as a 12th
+//! ([`sample_count`]), and predicts per-pixel kernels at several scales that filter the
+//! albedo-demodulated radiance ([`kernel_prediction`]); the paper's direct-prediction
+//! U-Nets ([`PaperDenoiser`], [`PaperSamplingMap`]) and experimental variants are here too,
+//! each named by its `architecture` metadata ([`Architecture::NAME`]).
 //!
 //! **Inputs and outputs.** Buffers are dfdx tensors `N x 11 x H x W` of linear values
 //! (any H and W); the sampling-map network returns logits `N x 1 x H x W` and
@@ -96,13 +100,14 @@ pub use sampling_map::{normalise_logits, sampling_map, SamplingMap, SamplingMapC
 pub use unet::{GradientFlow, UNet};
 pub use weights::{load_weights, save_weights, warm_start_weights, WeightsMetadata};
 
-/// Everything a training or inference program needs, in one import.
+/// Everything a training or inference program needs, in one import: the shipped
+/// architectures (`CpuSamplingMap`, `CpuKernelSppDenoiser`), the paper's widths and the small
+/// direct-prediction `CpuDenoiser` of tests; the experimental variants are at the crate root.
 pub mod prelude {
     pub use crate::{
         denoising_loss, normalise_logits, renderer_gradient, renderer_gradient_clipped, sampling_map, to_log_space,
-        weighted_denoising_loss, Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser,
-        CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, Denoiser, FeatureMap, GradientFlow,
-        InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer, SamplingMap,
-        SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
+        weighted_denoising_loss, Architecture, CpuDenoiser, CpuKernelSppDenoiser, CpuSamplingMap, Denoiser, FeatureMap,
+        GradientFlow, InputNormalisation, NnError, NormalisationStatistics, PaperDenoiser, PaperSamplingMap, Renderer,
+        SamplingMap, SamplingMapConfig, SamplingMapNetwork, Tensor4, UNet,
     };
 }

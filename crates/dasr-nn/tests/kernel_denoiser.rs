@@ -2,6 +2,7 @@
 //! input gradients against finite differences; textures survive through demodulation.
 
 use dasr_nn::prelude::*;
+use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelDenoiser};
 use dfdx::prelude::*;
 use rand::RngCore;
 

@@ -14,6 +14,23 @@
 //!   and a render can be continued with more samples.
 //! - **Does not know** about sampling maps, networks, the render simulator
 //!   or training: it renders the counts it is given.
+//!
+//! ```
+//! use dasr_render::{showcase, PreparedScene, RenderSettings, Renderer};
+//!
+//! let scene = PreparedScene::new(&showcase::cornell_box())?;
+//! let renderer = Renderer::new(&scene, RenderSettings::new(16, 16).seed(3));
+//! let mut buffers = renderer.render_uniform(1)?; // 1 spp with auxiliary buffers
+//! // Continue each pixel's sample sequence: 2 more samples in the left half, none elsewhere.
+//! let more: Vec<u32> = (0..16 * 16).map(|i| if i % 16 < 8 { 2 } else { 0 }).collect();
+//! renderer.render_more(&mut buffers, &more)?;
+//! assert_eq!((buffers.spp[0], buffers.spp[15]), (3, 1));
+//! // The same counts in one go give the same sums: the k-th sample of a pixel is fixed.
+//! let counts: Vec<u32> = more.iter().map(|m| m + 1).collect();
+//! assert_eq!(renderer.render_counts(&counts)?.color_sum, buffers.color_sum);
+//! assert!(buffers.mean_color().iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
+//! # Ok::<(), dasr_render::RenderError>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod accel;

@@ -15,15 +15,26 @@
 //! - **Does not know** about networks, sampling maps or losses: it composes
 //!   the counts it is given.
 //!
+//! A store of one view rendered at 1, 2 and 4 spp (two alternatives each) and a 16-spp
+//! reference, and an image composed from it at 1 to 7 spp per pixel:
+//!
 //! ```
-//! use dasr_simulator::{combine_two, PlanarImage};
-//! // Two disjoint renders: 1 sample of value 1 and 3 samples averaging 5.
-//! let mut a = PlanarImage::zeros(1, 1);
-//! a.data.fill(1.0);
-//! let mut b = PlanarImage::zeros(1, 1);
-//! b.data.fill(5.0);
-//! let c = combine_two(&a, &[1], &b, &[3]).unwrap();
-//! assert_eq!(c.data[0], 4.0); // (1·1 + 3·5) / 4
+//! use dasr_render::{showcase, PreparedScene, RenderSettings};
+//! use dasr_simulator::{render_view, Overflow, Region, RenderSimulator, StoreLayout, ViewSpec};
+//!
+//! let scene = PreparedScene::new(&showcase::cornell_box())?;
+//! let layout = StoreLayout { levels: 3, alternatives: 2, reference_spp: 16 };
+//! let spec = ViewSpec { view: "doc/cornell".into(), config_key: "doc".into(), seed: 5 };
+//! let store = render_view(&scene, RenderSettings::new(8, 8), layout, &spec, &|_, _| {})?;
+//! let sim = RenderSimulator::new(&store);
+//! // Any count up to 2^3 - 1 = 7 per pixel, from its binary decomposition (5 = 1 + 4 spp).
+//! let counts: Vec<u32> = (0..64).map(|i| 1 + i % 7).collect();
+//! let composed = sim.compose(&counts, Region::full(8, 8), &[0, 1, 0], Overflow::Error)?;
+//! assert_eq!(composed.counts, counts);
+//! // A pixel of 4 samples is exactly the stored 4-spp render's.
+//! let four = store.uniform_render(4, 0).unwrap();
+//! assert_eq!(composed.image.data[3], four.data[3]);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![warn(missing_docs)]
 

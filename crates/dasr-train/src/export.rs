@@ -101,7 +101,8 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
             training_profile: serde_json::to_value(&state.profile).expect("a profile serialises"),
         };
         let weights = models_dir.join(format!("{name}.safetensors"));
-        m.write_beside(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), message: e.to_string() })?;
+        m.write_beside(&weights)
+            .map_err(|e| TrainError::Checkpoint { path: weights.clone(), message: e.to_string() })?;
         out.push(m);
     }
     // The curves of the run that made these networks go with them, drawn again from the

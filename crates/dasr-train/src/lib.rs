@@ -3,20 +3,48 @@
 //! of trained weights with their manifests.
 //!
 //! **Job.** Stage 1 trains the denoiser on inputs the render simulator composes from
-//! random smooth sampling maps; stage 2 trains the sampling-map network through the
-//! frozen denoiser and the renderer gradient; stage 3 alternates between the two; then a
-//! denoiser is fine-tuned for each baseline strategy (uniform, variance, SURE) on that
-//! strategy's inputs. Adam, mini-batches of random patches, flips and 90° rotations.
+//! random smooth sampling maps at several budgets, with the per-pixel sample count as an
+//! input; stage 2 trains the sampling-map network with the denoiser frozen, either through
+//! the renderer gradient (Sec. 4.2) or by regressing the map onto the denoiser's error on
+//! whole views ([`MapObjective`]); stage 3 alternates between the two; then a denoiser is
+//! fine-tuned for each baseline strategy (uniform, variance, SURE) on that strategy's inputs.
+//! Adam, mini-batches of random patches, flips, 90° rotations and colour permutations; every
+//! phase after stage 1 selects its networks on the validation views ([`SelectionMetric`]).
 //!
 //! **Inputs and outputs.** In: a [`TrainProfile`], the training and validation views of a
-//! simulator dataset (`dasr_simulator::Dataset`), a run directory. Out: a checkpoint that
+//! simulator dataset (`dasr_simulator::dataset`), a run directory. Out: a checkpoint that
 //! a killed run resumes from bit-identically, intermediate weights, `losses.csv` and
-//! `losses.png`; [`export_models`] copies the final networks to `models/<profile>/` with a
-//! manifest each.
+//! `losses.png`; [`export_models`] copies the final networks to a models directory with a
+//! manifest each (`dasr::ModelManifest`, the type `dasr::Models::load` checks).
 //!
 //! **What it does not know.** Nothing of scenes, rays or the path tracer: training sees
 //! only stored power-of-two renders, and the renderer enters as the simulator's combiner.
 //! It does not evaluate methods on the test set (that is `dasr-eval`).
+//!
+//! Train the `tiny` profile for a few steps on the `tiny` dataset, export, and load the
+//! networks as a renderer would:
+//!
+//! ```
+//! use dasr_simulator::dataset::{Dataset, DatasetProfile, Shard, Split};
+//! use dasr_train::{export_models, train, RunOutcome, TrainOptions, TrainProfile};
+//!
+//! let tmp = std::env::temp_dir().join(format!("dasr-train-doc-{}", std::process::id()));
+//! let dataset = Dataset::new(&tmp.join("data"), DatasetProfile::tiny())?;
+//! dataset.build(Shard::ALL, &|_| {})?;
+//! let (views, validation) = (dataset.load_split(Split::Train)?, dataset.load_split(Split::Validation)?);
+//! let profile = TrainProfile {
+//!     stage1_iterations: 3, stage2_iterations: 2, stage3_iterations: 2, baseline_iterations: 1,
+//!     validation_every: 2, ..TrainProfile::tiny()
+//! };
+//! let opts = TrainOptions { run_dir: tmp.join("run"), stop_after: None, progress: None,
+//!                           extra_dataset_keys: vec![] };
+//! assert!(matches!(train(&profile, &views, &validation, &dataset.key(), &opts)?, RunOutcome::Finished(_)));
+//! export_models(&tmp.join("run"), &tmp.join("models"), None)?;
+//! let models = dasr::Models::load(&tmp.join("models"))?; // manifests checked against the files
+//! assert_eq!(models.dataset_key(), Some(dataset.key().as_str()));
+//! # std::fs::remove_dir_all(&tmp)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod adam;

@@ -28,6 +28,7 @@ use std::time::Instant;
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
+use dasr_nn::CpuKernelDenoiser;
 use dasr_nn::{
     warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, CpuWideKernelSppDenoiser,
     NormalisationStatistics,
