@@ -914,8 +914,12 @@ mod tests {
         let mut shipped: Vec<String> = datasets.into_iter().chain(chain).collect();
         shipped.push(format!("train --profile spp-select --data data --models {w}"));
         assert_eq!(steps_for(Some("spp-select")), shipped);
-        std::fs::write(dir.join("sampling-map.manifest.json"), r#"{"profile": "nope"}"#).unwrap();
-        let e = format!("{:#}", retrain_steps(&args(), &dir).unwrap_err());
+        let e = format!("{:#}", {
+            steps_for(Some("default"));
+            let text = std::fs::read_to_string(dir.join("sampling-map.manifest.json")).unwrap();
+            std::fs::write(dir.join("sampling-map.manifest.json"), text.replace("\"default\"", "\"nope\"")).unwrap();
+            retrain_steps(&args(), &dir).unwrap_err()
+        });
         assert!(e.contains("`nope`") && e.contains("sampling-map.manifest.json"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
