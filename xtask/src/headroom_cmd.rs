@@ -169,7 +169,8 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
         }
         for (label, network, mode) in &denoisers {
-            let net = MethodDenoiser { network, self_ensemble: *mode };
+            // store inputs have no emission buffer: the whole colour is filtered
+            let net = MethodDenoiser { network, self_ensemble: *mode, emission: dasr::EmissionHandling::Filtered };
             let mut row = [f64::NAN; 6];
             let mut tiles = vec![Vec::new(); 6];
             let mut split = [(f64::NAN, f64::NAN); 6];

@@ -236,7 +236,7 @@ pub fn run_batches(
         renderer.render_more(&mut buffers, &additional)?;
         combined.accumulate(&buffers)?;
         let input = denoiser_input(&combined, "combined batches")?;
-        let denoised = models.denoise_as(method, &input, &combined.spp)?;
+        let denoised = models.denoise_as(method, &input, &combined.spp, Some(&dasr::emission_planes(&combined)))?;
         let mean_spp = combined.spp.iter().map(|&s| s as f64).sum::<f64>() / combined.len().max(1) as f64;
         steps.push(BatchStep { batches: b + 1, mean_spp, denoised });
     }

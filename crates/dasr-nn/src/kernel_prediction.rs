@@ -518,6 +518,177 @@ pub fn remodulate_log<T: Tape<f32, Cpu>>(x: FeatureMap<T>, factor: Arc<Vec<f32>>
     }))
 }
 
+/// Keeps emitted radiance out of the filtered signal: `max(r − E / factor, 0)` for the
+/// demodulated radiance `r = colour / factor` (`N x 3 x H x W`) and the emission `E` seen
+/// directly at each pixel's first hit (same shape, per-pixel means, no gradient). An
+/// emitter's albedo is black, so its demodulated radiance `E / ε` is a hundred times its
+/// radiance, and any kernel weight on it remodulated by a neighbour's albedo creates light;
+/// without its emission the emitter is a black pixel like any other, and
+/// [`remodulate_log_with_emission`] adds each pixel's own emission back after filtering.
+pub fn remove_emission<T: Tape<f32, Cpu>>(
+    radiance: FeatureMap<T>,
+    emission: &[f32],
+    factor: &[f32],
+) -> Result<FeatureMap<T>> {
+    if emission.len() != radiance.len() || factor.len() != radiance.len() {
+        return Err(NnError::shape(
+            "emission and demodulation factor",
+            format!("{:?} each", radiance.shape()),
+            &[emission.len(), factor.len()],
+        ));
+    }
+    let shape = radiance.shape();
+    let (data, _, grad, tape) = radiance.into_parts();
+    let out: Vec<f32> = data
+        .par_iter()
+        .zip(emission.par_iter().zip(factor.par_iter()))
+        .map(|(r, (e, f))| (r - e.max(0.0) / f).max(0.0))
+        .collect();
+    let kept: Vec<bool> = out.iter().map(|&v| v > 0.0).collect();
+    let wants = grad.is_some();
+    let len = out.len();
+    Ok(unary_op(grad, tape, out, shape, wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(len, |d| {
+                for k in 0..len {
+                    if kept[k] {
+                        d[k] += dy[k];
+                    }
+                }
+            })
+        }
+    }))
+}
+
+/// [`remodulate_log`] with each pixel's own emission added back:
+/// `log(1 + max(factor · x + E, 0))`.
+pub fn remodulate_log_with_emission<T: Tape<f32, Cpu>>(
+    x: FeatureMap<T>,
+    factor: Arc<Vec<f32>>,
+    emission: Option<Arc<Vec<f32>>>,
+) -> Result<FeatureMap<T>> {
+    let Some(emission) = emission else {
+        return remodulate_log(x, factor);
+    };
+    if factor.len() != x.len() || emission.len() != x.len() {
+        return Err(NnError::shape(
+            "remodulation factor and emission",
+            format!("{:?} each", x.shape()),
+            &[factor.len(), emission.len()],
+        ));
+    }
+    let shape = x.shape();
+    let (data, _, grad, tape) = x.into_parts();
+    let lin: Vec<f32> = data
+        .par_iter()
+        .zip(factor.par_iter().zip(emission.par_iter()))
+        .map(|(v, (f, e))| (v * f + e.max(0.0)).max(0.0))
+        .collect();
+    let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
+    let wants = grad.is_some();
+    let len = lin.len();
+    Ok(unary_op(grad, tape, out, shape, wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(len, |d| {
+                for k in 0..len {
+                    if lin[k] > 0.0 {
+                        d[k] += dy[k] * factor[k] / (1.0 + lin[k]);
+                    }
+                }
+            })
+        }
+    }))
+}
+
+impl KernelOutput {
+    /// How far (in pixels, in x and in y) the input radiance that reaches one output pixel
+    /// can lie: at scale j a kernel reads `size / 2` blocks of `2^j` pixels either side of
+    /// its own block, so `(size / 2 + 1) · 2^(S−1) − 1` at the coarsest.
+    pub const fn footprint_radius(&self) -> usize {
+        (self.size / 2 + 1) * (1 << (self.scales - 1)) - 1
+    }
+}
+
+/// The most a denoised pixel may exceed the largest input radiance within its footprint
+/// ([`bound_by_footprint`]).
+pub const FOOTPRINT_ENERGY_FACTOR: f32 = 2.0;
+
+/// Clamps each denoised value (`N x 3 x H x W`, linear) to [`FOOTPRINT_ENERGY_FACTOR`] times
+/// the largest input radiance of its channel within `radius` pixels (a square window,
+/// clamped at the image's edges): a denoiser may move light around its footprint, never
+/// create it. Returns how many values were clamped. Exact (a max filter), so deterministic.
+pub fn bound_by_footprint(out: &mut [f32], colour: &[f32], [n, c, h, w]: [usize; 4], radius: usize) -> Result<usize> {
+    if out.len() != n * c * h * w || colour.len() != out.len() {
+        return Err(NnError::shape(
+            "footprint bound",
+            format!("{n} x {c} x {h} x {w} twice"),
+            &[out.len(), colour.len()],
+        ));
+    }
+    let hw = h * w;
+    if hw == 0 {
+        return Ok(0);
+    }
+    let clamped: usize = out
+        .par_chunks_mut(hw)
+        .zip(colour.par_chunks(hw))
+        .map(|(o, x)| {
+            let m = window_max(x, h, w, radius);
+            let mut k = 0;
+            for (v, &m) in o.iter_mut().zip(&m) {
+                let cap = FOOTPRINT_ENERGY_FACTOR * m.max(0.0);
+                if *v > cap {
+                    *v = cap;
+                    k += 1;
+                }
+            }
+            k
+        })
+        .sum();
+    Ok(clamped)
+}
+
+/// The maximum over the `(2 radius + 1)²` window around each pixel of a plane (windows
+/// clamped to the image), separably: rows, then columns.
+fn window_max(x: &[f32], h: usize, w: usize, radius: usize) -> Vec<f32> {
+    fn line_max(src: &[f32], dst: &mut [f32], r: usize) {
+        // van Herk / Gil-Werman on the line padded with r values of -inf either side: every
+        // window is then exactly one block wide, and its maximum is the suffix maximum of
+        // its first value's block and the prefix maximum of its last value's, O(1) per value
+        let block = 2 * r + 1;
+        let mut ext = vec![f32::NEG_INFINITY; src.len() + 2 * r];
+        ext[r..r + src.len()].copy_from_slice(src);
+        let n = ext.len();
+        let mut pre = vec![f32::NEG_INFINITY; n];
+        let mut suf = vec![f32::NEG_INFINITY; n];
+        for i in 0..n {
+            pre[i] = if i % block == 0 { ext[i] } else { pre[i - 1].max(ext[i]) };
+        }
+        for i in (0..n).rev() {
+            suf[i] = if i % block == block - 1 || i == n - 1 { ext[i] } else { suf[i + 1].max(ext[i]) };
+        }
+        for (i, d) in dst.iter_mut().enumerate() {
+            *d = suf[i].max(pre[i + 2 * r]);
+        }
+    }
+    let mut rows = vec![0.0f32; h * w];
+    for y in 0..h {
+        line_max(&x[y * w..(y + 1) * w], &mut rows[y * w..(y + 1) * w], radius);
+    }
+    let mut out = vec![0.0f32; h * w];
+    let (mut col, mut colmax) = (vec![0.0f32; h], vec![0.0f32; h]);
+    for x0 in 0..w {
+        for y in 0..h {
+            col[y] = rows[y * w + x0];
+        }
+        line_max(&col, &mut colmax, radius);
+        for y in 0..h {
+            out[y * w + x0] = colmax[y];
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -713,4 +884,57 @@ mod tests {
         };
         assert!(run(1) == run(2));
     }
+
+    #[test]
+    fn the_window_maximum_equals_brute_force_at_every_radius() {
+        let (h, w) = (7usize, 11usize);
+        let x: Vec<f32> = (0..h * w).map(|i| ((i * 7919) % 23) as f32 - 5.0).collect();
+        for r in 0..9 {
+            let m = window_max(&x, h, w, r);
+            for y in 0..h {
+                for x0 in 0..w {
+                    let mut want = f32::NEG_INFINITY;
+                    for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                        for xx in x0.saturating_sub(r)..(x0 + r + 1).min(w) {
+                            want = want.max(x[yy * w + xx]);
+                        }
+                    }
+                    assert_eq!(m[y * w + x0], want, "r {r} at ({x0}, {y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn emission_is_kept_out_of_the_filtered_signal_and_added_back() {
+        // r = colour / f; with the emission removed and added back, a flat kernel output of
+        // the reflected part remodulates to reflected + emission
+        let dev = Cpu::default();
+        let r: Tensor4 = dev.tensor_from_vec(vec![1200.0, 0.5], (1, 1, 1, 2));
+        let f = FeatureMap::from_tensor(r, false);
+        let e = [12.0, 0.0];
+        let factor = [0.01, 0.81];
+        let kept = remove_emission(f, &e, &factor).unwrap();
+        assert_eq!(kept.data().to_vec(), vec![0.0, 0.5]);
+        let y = remodulate_log_with_emission(kept, Arc::new(factor.to_vec()), Some(Arc::new(e.to_vec()))).unwrap();
+        let lin: Vec<f32> = y.data().iter().map(|v| v.exp_m1()).collect();
+        assert!((lin[0] - 12.0).abs() < 1e-4 && (lin[1] - 0.405).abs() < 1e-5, "{lin:?}");
+    }
+
+    #[test]
+    fn the_footprint_bound_clamps_only_what_exceeds_twice_the_local_maximum() {
+        let (h, w) = (1usize, 40usize);
+        let mut colour = vec![0.1f32; 3 * w];
+        colour[0] = 12.0; // a bright pixel at the left edge, channel 0
+        let mut out = vec![1.0f32; 3 * w];
+        let k = bound_by_footprint(&mut out, &colour, [1, 3, h, w], 23).unwrap();
+        // channel 0: pixels within 23 of x = 0 may keep 1.0 (cap 24), the rest are capped at 0.2
+        assert_eq!(&out[..24], &[1.0; 24][..]);
+        assert!(out[24..w].iter().all(|&v| v == 0.2));
+        assert!(out[w..].iter().all(|&v| v == 0.2));
+        assert_eq!(k, (w - 24) + 2 * w);
+        assert_eq!(DEFAULT_KERNELS_FOR_TEST.footprint_radius(), 23);
+    }
+
+    const DEFAULT_KERNELS_FOR_TEST: KernelOutput = KernelOutput { scales: 4, size: 5, pyramid: Pyramid::Noisy };
 }

@@ -2,6 +2,8 @@
 //! pixel) and the denoiser (averaged colour + 8 auxiliary channels -> RGB), each a U-Net
 //! with its input preprocessing.
 
+use std::sync::Arc;
+
 use dfdx::prelude::*;
 use rayon::prelude::*;
 
@@ -10,8 +12,8 @@ use crate::concat::concat_taped;
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
 use crate::kernel_prediction::{
-    avg_pool2x2, channel_range, colour_channels, demodulate, leading_channels, reconstruct_scale, remodulate_log,
-    Pyramid,
+    avg_pool2x2, channel_range, colour_channels, demodulate, leading_channels, reconstruct_scale,
+    remodulate_log_with_emission, remove_emission, Pyramid,
 };
 use crate::map_smoothing::gaussian_smooth;
 use crate::padding::{crop_to, pad_to};
@@ -133,6 +135,20 @@ impl<A: Architecture> Denoiser<A> {
     /// log colour; a kernel-predicting one ([`Architecture::KERNELS`]) filters the noisy
     /// demodulated radiance with the kernels it predicts ([`crate::kernel_prediction`]).
     pub fn forward_log<T: Tape<f32, Cpu>>(&self, buffers: Tensor4<T>, grads: GradientFlow) -> Result<Tensor4<T>> {
+        self.forward_log_with_emission(buffers, grads, None)
+    }
+
+    /// [`Denoiser::forward_log`] with the emission seen directly at each pixel's first hit
+    /// (`N x 3 x H x W` per-pixel means, row-major planes; no gradient) kept out of the
+    /// signal the kernels filter and added back to each pixel after
+    /// ([`crate::kernel_prediction::remove_emission`]). The network's own input is
+    /// unchanged. A direct-prediction architecture ignores the emission.
+    pub fn forward_log_with_emission<T: Tape<f32, Cpu>>(
+        &self,
+        buffers: Tensor4<T>,
+        grads: GradientFlow,
+        emission: Option<Arc<Vec<f32>>>,
+    ) -> Result<Tensor4<T>> {
         let Some(k) = A::KERNELS else {
             return run(&self.unet, &self.normalisation, buffers, grads);
         };
@@ -150,6 +166,10 @@ impl<A: Architecture> Denoiser<A> {
         };
         let (demodulated, factor) = demodulate(f)?;
         let radiance = colour_channels(demodulated.fork())?;
+        let radiance = match &emission {
+            Some(e) => remove_emission(radiance, e, &factor)?,
+            None => radiance,
+        };
         let x = self.normalisation.apply(demodulated)?;
         let x = match spp {
             Some(s) => concat_taped(x, s)?,
@@ -175,15 +195,39 @@ impl<A: Architecture> Denoiser<A> {
             out = Some(reconstruct_scale(head, r, out, k.size)?);
         }
         let out = crop_to(out.expect("at least one scale"), h, w)?;
-        remodulate_log(out, factor)?.into_tensor(&dev)
+        remodulate_log_with_emission(out, factor, emission)?.into_tensor(&dev)
     }
 
-    /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`.
+    /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`, each value at most
+    /// [`crate::kernel_prediction::FOOTPRINT_ENERGY_FACTOR`] times the largest input
+    /// radiance of its channel within the kernels' footprint (kernel architectures).
     pub fn denoise(&self, buffers: &Tensor4) -> Result<Tensor4> {
-        let y = self.forward_log(buffers.clone(), GradientFlow::PARAMS)?;
+        self.denoise_with_emission(buffers, None)
+    }
+
+    /// [`Denoiser::denoise`] with the directly seen emission kept out of the filtered signal
+    /// ([`Denoiser::forward_log_with_emission`]).
+    pub fn denoise_with_emission(&self, buffers: &Tensor4, emission: Option<&[f32]>) -> Result<Tensor4> {
+        let (n, _, h, w) = *buffers.shape();
+        if let Some(e) = emission {
+            if e.len() != n * 3 * h * w {
+                return Err(NnError::shape("emission", format!("{n} x 3 x {h} x {w}"), &[e.len()]));
+            }
+        }
+        let y = self.forward_log_with_emission(
+            buffers.clone(),
+            GradientFlow::PARAMS,
+            emission.map(|e| Arc::new(e.to_vec())),
+        )?;
         let dev = y.device().clone();
         let s = *y.shape();
-        let v: Vec<f32> = y.as_vec().into_par_iter().map(|v| v.exp_m1().max(0.0)).collect();
+        let mut v: Vec<f32> = y.as_vec().into_par_iter().map(|v| v.exp_m1().max(0.0)).collect();
+        if let Some(k) = A::KERNELS {
+            let input = buffers.as_vec();
+            let c = input.len() / (n * h * w).max(1);
+            let colour: Vec<f32> = (0..n).flat_map(|i| input[i * c * h * w..][..3 * h * w].iter().copied()).collect();
+            crate::kernel_prediction::bound_by_footprint(&mut v, &colour, [n, 3, h, w], k.footprint_radius())?;
+        }
         Ok(dev.try_tensor_from_vec(v, s)?)
     }
 }

@@ -17,6 +17,9 @@
 //! - **visibility**: fraction of unoccluded next-event shadow rays at the
 //!   first hit (1 for an emitter or a miss, 0 at a delta-specular hit, where
 //!   no shadow ray is cast).
+//! - **emission**: the radiance an emitter at the first hit emits towards the
+//!   camera (0 elsewhere, the environment included): the part of the colour
+//!   that a denoiser must not divide by the emitter's black albedo.
 
 use glam::Vec3;
 
@@ -33,6 +36,8 @@ pub struct AuxSample {
     pub depth: f32,
     /// Fraction of unoccluded shadow rays at the first hit.
     pub visibility: f32,
+    /// Radiance emitted towards the camera by an emitter at the first hit.
+    pub emission: Vec3,
 }
 
 /// Per-pixel sums over samples, row-major from the top-left pixel.
@@ -54,6 +59,8 @@ pub struct RenderBuffers {
     pub depth_sum: Vec<f32>,
     /// Sum of [`AuxSample::visibility`].
     pub visibility_sum: Vec<f32>,
+    /// Sum of [`AuxSample::emission`].
+    pub emission_sum: Vec<Vec3>,
     /// Number of samples taken at each pixel.
     pub spp: Vec<u32>,
     /// Samples whose radiance was NaN or infinite: counted here (and in
@@ -74,6 +81,7 @@ impl RenderBuffers {
             normal_sum: vec![Vec3::ZERO; n],
             depth_sum: vec![0.0; n],
             visibility_sum: vec![0.0; n],
+            emission_sum: vec![Vec3::ZERO; n],
             spp: vec![0; n],
             invalid_samples: 0,
         }
@@ -105,6 +113,7 @@ impl RenderBuffers {
             self.normal_sum[i] += other.normal_sum[i];
             self.depth_sum[i] += other.depth_sum[i];
             self.visibility_sum[i] += other.visibility_sum[i];
+            self.emission_sum[i] += other.emission_sum[i];
             self.spp[i] += other.spp[i];
         }
         self.invalid_samples += other.invalid_samples;
@@ -133,6 +142,11 @@ impl RenderBuffers {
     /// where samples see different surfaces, which is information).
     pub fn mean_normal(&self) -> Vec<Vec3> {
         Self::mean3(&self.normal_sum, &self.spp)
+    }
+
+    /// Mean directly seen emission per pixel.
+    pub fn mean_emission(&self) -> Vec<Vec3> {
+        Self::mean3(&self.emission_sum, &self.spp)
     }
 
     /// Mean depth per pixel.

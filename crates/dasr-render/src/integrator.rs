@@ -254,6 +254,7 @@ impl PathTracer<'_> {
                 out.aux.depth = hit.t;
                 if mat.emissive && front {
                     out.aux.visibility = 1.0;
+                    out.aux.emission = mat.emission;
                 }
             }
             // The last vertex needs no frame: only its emission counted.

@@ -11,6 +11,7 @@
 //! | `normal.X/Y/Z` | mean world-space shading normal |
 //! | `depth.Z` | mean camera distance |
 //! | `visibility.Y` | mean direct-light visibility |
+//! | `emission.R/G/B` | mean emission seen directly (absent in files of older versions: read as 0) |
 //! | `variance.R/G/B` | unbiased per-pixel sample variance of colour (0 below 2 spp) |
 //! | `spp` | samples taken at the pixel |
 //!
@@ -29,7 +30,7 @@ use crate::buffers::RenderBuffers;
 use crate::error::{RenderError, Result};
 
 /// Channel names of an EXR written by [`write_exr`], in the file's (sorted) order.
-pub const EXR_CHANNELS: [&str; 15] = [
+pub const EXR_CHANNELS: [&str; 18] = [
     "B",
     "G",
     "R",
@@ -37,6 +38,9 @@ pub const EXR_CHANNELS: [&str; 15] = [
     "albedo.G",
     "albedo.R",
     "depth.Z",
+    "emission.B",
+    "emission.G",
+    "emission.R",
     "normal.X",
     "normal.Y",
     "normal.Z",
@@ -116,7 +120,7 @@ fn split3(v: &[Vec3]) -> [Vec<f32>; 3] {
 /// Writes a render's per-pixel means, variance and sample counts (see the
 /// module docs for the channels).
 pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
-    let mut channels = Vec::with_capacity(15);
+    let mut channels = Vec::with_capacity(EXR_CHANNELS.len());
     let mut push3 = |names: [&str; 3], v: Vec<Vec3>| {
         for (name, data) in names.into_iter().zip(split3(&v)) {
             channels.push((name.to_string(), data));
@@ -126,6 +130,7 @@ pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
     push3(["albedo.R", "albedo.G", "albedo.B"], buffers.mean_albedo());
     push3(["normal.X", "normal.Y", "normal.Z"], buffers.mean_normal());
     push3(["variance.R", "variance.G", "variance.B"], buffers.color_variance());
+    push3(["emission.R", "emission.G", "emission.B"], buffers.mean_emission());
     channels.push(("depth.Z".into(), buffers.mean_depth()));
     channels.push(("visibility.Y".into(), buffers.mean_visibility()));
     channels.push(("spp".into(), buffers.spp.iter().map(|&n| n as f32).collect()));
@@ -190,6 +195,11 @@ pub fn read_exr_buffers(path: &Path) -> Result<RenderBuffers> {
     let variance = get3(["variance.R", "variance.G", "variance.B"])?;
     let depth = img.channel("depth.Z", path)?;
     let vis = img.channel("visibility.Y", path)?;
+    let emission = if img.channels.contains_key("emission.R") {
+        get3(["emission.R", "emission.G", "emission.B"])?
+    } else {
+        vec![Vec3::ZERO; b.len()]
+    };
     for i in 0..b.len() {
         let n = b.spp[i] as f32;
         b.color_sum[i] = color[i] * n;
@@ -197,6 +207,7 @@ pub fn read_exr_buffers(path: &Path) -> Result<RenderBuffers> {
         b.normal_sum[i] = normal[i] * n;
         b.depth_sum[i] = depth[i] * n;
         b.visibility_sum[i] = vis[i] * n;
+        b.emission_sum[i] = emission[i] * n;
         // sum of squares = (n - 1) var + n mean^2
         b.color_sq_sum[i] = variance[i] * (n - 1.0).max(0.0) + color[i] * color[i] * n;
     }

@@ -277,6 +277,7 @@ struct PixelSums {
     normal: Vec3,
     depth: f32,
     visibility: f32,
+    emission: Vec3,
     spp: u32,
 }
 
@@ -411,26 +412,30 @@ impl<'a> Renderer<'a> {
             b.normal_sum.par_chunks_mut(band),
             b.depth_sum.par_chunks_mut(band),
             b.visibility_sum.par_chunks_mut(band),
+            b.emission_sum.par_chunks_mut(band),
             b.spp.par_chunks_mut(band),
         )
             .into_par_iter()
             .zip(tiles.par_chunks(tx as usize))
             .enumerate()
-            .for_each(|(row, ((color, color_sq, albedo, normal, depth, visibility, spp), band_tiles))| {
-                let base = row * band;
-                for t in band_tiles.iter().flatten() {
-                    for &(p, ref s) in &t.pixels {
-                        let q = p - base;
-                        color[q] = s.color;
-                        color_sq[q] = s.color_sq;
-                        albedo[q] = s.albedo;
-                        normal[q] = s.normal;
-                        depth[q] = s.depth;
-                        visibility[q] = s.visibility;
-                        spp[q] = s.spp;
+            .for_each(
+                |(row, ((color, color_sq, albedo, normal, depth, visibility, emission, spp), band_tiles))| {
+                    let base = row * band;
+                    for t in band_tiles.iter().flatten() {
+                        for &(p, ref s) in &t.pixels {
+                            let q = p - base;
+                            color[q] = s.color;
+                            color_sq[q] = s.color_sq;
+                            albedo[q] = s.albedo;
+                            normal[q] = s.normal;
+                            depth[q] = s.depth;
+                            visibility[q] = s.visibility;
+                            emission[q] = s.emission;
+                            spp[q] = s.spp;
+                        }
                     }
-                }
-            });
+                },
+            );
         buffers.invalid_samples += stats.invalid_samples;
         if stats.invalid_samples > 0 {
             tracing::warn!(
@@ -474,6 +479,7 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
                 normal: existing.normal_sum[p],
                 depth: existing.depth_sum[p],
                 visibility: existing.visibility_sum[p],
+                emission: existing.emission_sum[p],
                 spp: existing.spp[p],
             };
             let start = s.spp;
@@ -491,6 +497,7 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
                 s.normal += aux.normal;
                 s.depth += aux.depth;
                 s.visibility += aux.visibility;
+                s.emission += aux.emission;
             }
             s.spp = start + c;
             out.samples += c as u64;
@@ -505,5 +512,11 @@ fn render_tile<const MOTION: bool, const DOF: bool, const TEXTURES: bool>(
 fn sanitize(a: AuxSample) -> AuxSample {
     let v3 = |v: Vec3| if v.is_finite() { v } else { Vec3::ZERO };
     let v1 = |v: f32| if v.is_finite() { v } else { 0.0 };
-    AuxSample { albedo: v3(a.albedo), normal: v3(a.normal), depth: v1(a.depth), visibility: v1(a.visibility) }
+    AuxSample {
+        albedo: v3(a.albedo),
+        normal: v3(a.normal),
+        depth: v1(a.depth),
+        visibility: v1(a.visibility),
+        emission: v3(a.emission),
+    }
 }

@@ -98,6 +98,19 @@ impl AdaptiveRender {
     }
 }
 
+/// The directly seen emission of a render (`3 x H x W` planes of per-pixel means), the
+/// denoiser's `emission` argument.
+pub fn emission_planes(buffers: &RenderBuffers) -> Vec<f32> {
+    let m = buffers.len();
+    let mut planes = vec![0.0f32; 3 * m];
+    for (i, e) in buffers.mean_emission().iter().enumerate() {
+        for c in 0..3 {
+            planes[c * m + i] = e[c];
+        }
+    }
+    planes
+}
+
 /// The 11-channel network input of a render (its buffers' means), refusing NaN or Inf.
 pub fn network_input(buffers: &RenderBuffers, what: &str) -> Result<PlanarImage> {
     let input = PlanarImage::from_buffers(buffers);
@@ -115,13 +128,20 @@ impl Models {
     }
 
     /// Ours' denoiser on an adaptive render's network input whose pixel `p` holds `spp[p]`
-    /// samples in all, run as the directory's `inference.json` says.
-    pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
-        self.denoise_as(Method::Ours, input, spp)
+    /// samples in all, given the render's directly seen emission if the renderer keeps it
+    /// (`3 x H x W` planes), run as the directory's `inference.json` says.
+    pub fn denoise(&self, input: &PlanarImage, spp: &[u32], emission: Option<&[f32]>) -> Result<RgbImage> {
+        self.denoise_as(Method::Ours, input, spp, emission)
     }
 
     /// The denoiser trained for `method`'s sampling on its input.
-    pub fn denoise_as(&self, method: Method, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
+    pub fn denoise_as(
+        &self,
+        method: Method,
+        input: &PlanarImage,
+        spp: &[u32],
+        emission: Option<&[f32]>,
+    ) -> Result<RgbImage> {
         check_input(input, &format!("{} render", method.name()))?;
         let m = input.width as usize * input.height as usize;
         if spp.len() != m {
@@ -136,7 +156,18 @@ impl Models {
             let w = input.width as usize;
             return Err(DasrError::Shape(format!("pixel ({}, {}) has no samples", p % w, p / w)));
         }
-        let out = self.denoiser(method).denoise(input, spp)?;
+        if let Some(e) = emission {
+            if e.len() != 3 * m {
+                return Err(DasrError::Shape(format!(
+                    "{} emission values for a {}x{} input",
+                    e.len(),
+                    input.width,
+                    input.height
+                )));
+            }
+            DasrError::first_non_finite("emission", e, input.width, input.height)?;
+        }
+        let out = self.denoiser(method).denoise_with_emission(input, spp, emission)?;
         out.check_finite("denoiser output")?;
         Ok(out)
     }
@@ -194,7 +225,7 @@ pub fn complete(
     times.render_adaptive = t.elapsed().as_secs_f64();
     let input = network_input(&buffers, &format!("{} render", method.name()))?;
     let t = Instant::now();
-    let denoised = models.denoise_as(method, &input, &buffers.spp)?;
+    let denoised = models.denoise_as(method, &input, &buffers.spp, Some(&emission_planes(&buffers)))?;
     times.denoise = t.elapsed().as_secs_f64();
     Ok(AdaptiveRender { additional, input, buffers, denoised, times })
 }

@@ -11,7 +11,10 @@
 //! - **depth**: camera distance (0 for a miss; any unit: the networks take it relative to
 //!   the image's median);
 //! - **visibility**: fraction of unoccluded next-event shadow rays (1 for an emitter or a
-//!   miss, 0 at a delta-specular hit).
+//!   miss, 0 at a delta-specular hit);
+//! - **emission** (optional): the radiance an emitter at the first hit emits towards the
+//!   camera, 0 elsewhere. With it (and `"emission": "kept-out"` in the models directory's
+//!   `inference.json`) the denoiser never divides an emitter's radiance by its black albedo.
 
 use dasr_simulator::PlanarImage;
 
@@ -34,9 +37,34 @@ pub struct FrameBuffers<'a> {
     pub depth: &'a [f32],
     /// Fraction of unoccluded shadow rays at the first hit.
     pub visibility: &'a [f32],
+    /// Radiance emitted towards the camera at the first hit, if the renderer keeps it.
+    pub emission: Option<&'a [[f32; 3]]>,
 }
 
 impl FrameBuffers<'_> {
+    /// The emission as `3 x H x W` planes (`None` without it), refusing a wrong length or
+    /// NaN or Inf.
+    pub fn emission_planes(&self) -> Result<Option<Vec<f32>>> {
+        let Some(e) = self.emission else { return Ok(None) };
+        let m = self.width as usize * self.height as usize;
+        if e.len() != m {
+            return Err(DasrError::Shape(format!(
+                "buffer 'emission' has {} pixels, the {}x{} frame {m}",
+                e.len(),
+                self.width,
+                self.height
+            )));
+        }
+        let mut planes = vec![0.0f32; 3 * m];
+        for (i, v) in e.iter().enumerate() {
+            for c in 0..3 {
+                planes[c * m + i] = v[c];
+            }
+        }
+        DasrError::first_non_finite("emission", &planes, self.width, self.height)?;
+        Ok(Some(planes))
+    }
+
     /// The planar 11-channel image, refusing buffers of the wrong length (naming the
     /// buffer and both lengths) and NaN or Inf (naming the buffer, channel and pixel).
     pub fn to_planar(&self) -> Result<PlanarImage> {
@@ -111,6 +139,7 @@ mod tests {
             normal: &normal,
             depth: &[7.0, 8.0],
             visibility: &[1.0, 0.5],
+            emission: None,
         };
         let p = f.to_planar().unwrap();
         assert_eq!(p.data[..6], [1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
@@ -122,5 +151,11 @@ mod tests {
         assert!(e.contains("albedo.G") && e.contains("(0, 0)"), "{e}");
         let e = FrameBuffers { width: 0, ..f }.to_planar().unwrap_err().to_string();
         assert!(e.contains("no pixels"), "{e}");
+        assert_eq!(f.emission_planes().unwrap(), None);
+        let emission = [[12.0, 11.0, 10.0], [0.0; 3]];
+        let planes = FrameBuffers { emission: Some(&emission), ..f }.emission_planes().unwrap().unwrap();
+        assert_eq!(planes, [12.0, 0.0, 11.0, 0.0, 10.0, 0.0]);
+        let e = FrameBuffers { emission: Some(&emission[..1]), ..f }.emission_planes().unwrap_err().to_string();
+        assert!(e.contains("'emission'"), "{e}");
     }
 }

@@ -42,12 +42,12 @@
 //! let (colour, albedo, normal) = (vec![[0.3f32; 3]; n], vec![[0.6f32; 3]; n], vec![[0.0, 0.0, 1.0]; n]);
 //! let (depth, visibility) = (vec![2.0f32; n], vec![1.0f32; n]);
 //! let frame = FrameBuffers { width: w, height: h, colour: &colour, albedo: &albedo, normal: &normal,
-//!                            depth: &depth, visibility: &visibility };
+//!                            depth: &depth, visibility: &visibility, emission: None };
 //! let additional = models.sampling_map(&frame.to_planar()?, &Budget::default())?;
 //! // ... your second pass renders additional[p] more samples in pixel p; then the means
 //! // over all 1 + additional[p] samples, and the count, go to the denoiser:
 //! let spp: Vec<u32> = additional.iter().map(|a| 1 + a).collect();
-//! let image = models.denoise(&frame.to_planar()?, &spp)?;
+//! let image = models.denoise(&frame.to_planar()?, &spp, frame.emission_planes()?.as_deref())?;
 //! assert!(image.data.iter().all(|v| v.is_finite()));
 //! // A buffer of the wrong size is an error that names it.
 //! let short = FrameBuffers { depth: &depth[1..], ..frame };
@@ -66,7 +66,7 @@ pub mod models;
 pub mod networks;
 pub mod self_ensemble;
 
-pub use adaptive::{complete, network_input, AdaptiveRender, AdaptiveRenderer, Budget, PhaseTimes};
+pub use adaptive::{complete, emission_planes, network_input, AdaptiveRender, AdaptiveRenderer, Budget, PhaseTimes};
 pub use dasr_simulator::PlanarImage;
 pub use error::{DasrError, Result};
 pub use frame::FrameBuffers;
@@ -74,4 +74,4 @@ pub use image::RgbImage;
 pub use manifest::{ModelManifest, PhaseResult, Selection};
 pub use models::{denoiser_file, Method, MethodDenoiser, Models, SAMPLING_MAP_FILE};
 pub use networks::{AnyDenoiser, AnySamplingMap};
-pub use self_ensemble::{InferenceConfig, SelfEnsemble};
+pub use self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};

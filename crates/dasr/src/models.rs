@@ -18,7 +18,7 @@ use crate::error::{DasrError, Result};
 use crate::image::RgbImage;
 use crate::manifest::ModelManifest;
 use crate::networks::{AnyDenoiser, AnySamplingMap};
-use crate::self_ensemble::{InferenceConfig, SelfEnsemble};
+use crate::self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};
 
 /// File stem of the sampling-map network.
 pub const SAMPLING_MAP_FILE: &str = "sampling-map";
@@ -96,12 +96,32 @@ pub struct MethodDenoiser<'a> {
     pub network: &'a AnyDenoiser,
     /// How it is run.
     pub self_ensemble: SelfEnsemble,
+    /// What its kernels filter at directly seen emitters.
+    pub emission: EmissionHandling,
 }
 
 impl MethodDenoiser<'_> {
-    /// [`AnyDenoiser::denoise`], run as the directory says.
+    /// [`AnyDenoiser::denoise`], run as the directory says (no emission buffer: the whole
+    /// colour is filtered).
     pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
-        crate::self_ensemble::run(self.self_ensemble, input, spp, |x, s| self.network.denoise(x, s))
+        self.denoise_with_emission(input, spp, None)
+    }
+
+    /// [`MethodDenoiser::denoise`] given the render's directly seen emission (`3 x H x W`
+    /// planes), which the directory's [`EmissionHandling`] uses or ignores.
+    pub fn denoise_with_emission(
+        &self,
+        input: &PlanarImage,
+        spp: &[u32],
+        emission: Option<&[f32]>,
+    ) -> Result<RgbImage> {
+        let emission = match self.emission {
+            EmissionHandling::KeptOut => emission,
+            EmissionHandling::Filtered => None,
+        };
+        crate::self_ensemble::run_with_emission(self.self_ensemble, input, spp, emission, |x, s, e| {
+            self.network.denoise_with_emission(x, s, e)
+        })
     }
 
     /// [`MethodDenoiser::denoise`] of an input with `spp` samples in every pixel.
@@ -243,6 +263,7 @@ impl Models {
         MethodDenoiser {
             network: &self.denoisers[Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL")],
             self_ensemble: self.inference.self_ensemble,
+            emission: self.inference.emission,
         }
     }
 
@@ -262,9 +283,11 @@ impl Models {
                 h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
             }
         }
-        let ensemble = match self.inference.self_ensemble {
-            SelfEnsemble::None => "",
-            SelfEnsemble::Flips => "-flips",
+        let ensemble = match (self.inference.self_ensemble, self.inference.emission) {
+            (SelfEnsemble::None, EmissionHandling::Filtered) => "",
+            (SelfEnsemble::Flips, EmissionHandling::Filtered) => "-flips",
+            (SelfEnsemble::None, EmissionHandling::KeptOut) => "-emission-kept-out",
+            (SelfEnsemble::Flips, EmissionHandling::KeptOut) => "-flips-emission-kept-out",
         };
         Ok(match self.one_denoiser {
             Some(m) => format!("{h:016x}-all-{}{ensemble}", m.name()),

@@ -90,6 +90,18 @@ impl AnyDenoiser {
     /// Denoises one 11-channel input (averaged colour and auxiliary buffers) whose pixels
     /// hold `spp[p]` samples each (row-major; read by the denoisers that take the count).
     pub fn denoise(&self, input: &PlanarImage, spp: &[u32]) -> Result<RgbImage> {
+        self.denoise_with_emission(input, spp, None)
+    }
+
+    /// [`AnyDenoiser::denoise`] with the directly seen emission (`3 x H x W` planes of
+    /// per-pixel means) kept out of what the kernels filter and added back after
+    /// (`dasr_nn::kernel_prediction::remove_emission`).
+    pub fn denoise_with_emission(
+        &self,
+        input: &PlanarImage,
+        spp: &[u32],
+        emission: Option<&[f32]>,
+    ) -> Result<RgbImage> {
         let dev = Cpu::default();
         let x = tensor_of(&dev, input)?;
         let (h, w) = (input.height as usize, input.width as usize);
@@ -102,12 +114,12 @@ impl AnyDenoiser {
             Ok(dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))
         };
         let y = match self {
-            AnyDenoiser::CpuKernelSpp(d) => d.denoise(&with_spp()?)?,
-            AnyDenoiser::CpuWideKernelSpp(d) => d.denoise(&with_spp()?)?,
-            AnyDenoiser::Cpu(d) => d.denoise(&x)?,
-            AnyDenoiser::Paper(d) => d.denoise(&x)?,
-            AnyDenoiser::CpuKernel(d) => d.denoise(&x)?,
-            AnyDenoiser::CpuCascadeKernel(d) => d.denoise(&x)?,
+            AnyDenoiser::CpuKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
+            AnyDenoiser::CpuWideKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
+            AnyDenoiser::Cpu(d) => d.denoise_with_emission(&x, emission)?,
+            AnyDenoiser::Paper(d) => d.denoise_with_emission(&x, emission)?,
+            AnyDenoiser::CpuKernel(d) => d.denoise_with_emission(&x, emission)?,
+            AnyDenoiser::CpuCascadeKernel(d) => d.denoise_with_emission(&x, emission)?,
         };
         let out = RgbImage::new(input.width, input.height, y.as_vec())?;
         out.check_finite("denoiser output")?;

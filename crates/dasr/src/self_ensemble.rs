@@ -30,6 +30,20 @@ pub enum SelfEnsemble {
     Flips,
 }
 
+/// What the kernels of a denoiser filter at pixels that see an emitter directly.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EmissionHandling {
+    /// The whole colour, emission included, divided by the albedo (as the stored training
+    /// renders hold it): an emitter's black albedo makes its demodulated radiance a hundred
+    /// times its radiance.
+    #[default]
+    Filtered,
+    /// The emission kept out of the filtered signal and added back to each pixel after
+    /// (the render's `emission` buffer): no light is created at an emitter's edge.
+    KeptOut,
+}
+
 /// `DIR/inference.json`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -37,6 +51,9 @@ pub struct InferenceConfig {
     /// How each denoiser is evaluated.
     #[serde(default)]
     pub self_ensemble: SelfEnsemble,
+    /// What the kernels filter at directly seen emitters.
+    #[serde(default)]
+    pub emission: EmissionHandling,
 }
 
 impl InferenceConfig {
@@ -49,7 +66,10 @@ impl InferenceConfig {
         let text = std::fs::read_to_string(&path).map_err(|e| DasrError::io(&path, e))?;
         serde_json::from_str(&text).map_err(|e| DasrError::Format {
             path,
-            message: format!("not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\"}}): {e}"),
+            message: format!(
+                "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\", \
+                 \"emission\": \"filtered\" | \"kept-out\"}}): {e}"
+            ),
         })
     }
 }
@@ -77,15 +97,27 @@ pub fn run(
     spp: &[u32],
     denoise: impl Fn(&PlanarImage, &[u32]) -> Result<RgbImage>,
 ) -> Result<RgbImage> {
+    run_with_emission(mode, input, spp, None, |x, s, _| denoise(x, s))
+}
+
+/// [`run`] with the directly seen emission (`3 x H x W` planes), flipped with the input.
+pub fn run_with_emission(
+    mode: SelfEnsemble,
+    input: &PlanarImage,
+    spp: &[u32],
+    emission: Option<&[f32]>,
+    denoise: impl Fn(&PlanarImage, &[u32], Option<&[f32]>) -> Result<RgbImage>,
+) -> Result<RgbImage> {
     match mode {
-        SelfEnsemble::None => denoise(input, spp),
+        SelfEnsemble::None => denoise(input, spp, emission),
         SelfEnsemble::Flips => {
             let (w, h) = (input.width as usize, input.height as usize);
             let mut sum = vec![0.0f64; 3 * w * h];
             for k in 0..4u8 {
                 let flipped =
                     PlanarImage { width: input.width, height: input.height, data: flip(&input.data, w, h, k) };
-                let y = denoise(&flipped, &flip(spp, w, h, k))?;
+                let e = emission.map(|e| flip(e, w, h, k));
+                let y = denoise(&flipped, &flip(spp, w, h, k), e.as_deref())?;
                 for (s, v) in sum.iter_mut().zip(flip(&y.data, w, h, k)) {
                     *s += v as f64;
                 }
