@@ -15,6 +15,8 @@ mod reproduce_cmd;
 mod scene_arg;
 mod train_cmd;
 
+use std::io::IsTerminal;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -64,6 +66,8 @@ fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
+        // colour codes only for a person at a terminal, never into a log file or a pipe
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
