@@ -8,8 +8,12 @@
 #     sh tools/regenerate_results.sh            # everything (not yet timed end to end)
 #     sh tools/regenerate_results.sh table1     # only the steps named
 #
-# HEADROOM_PREVIOUS="label=weights.safetensors" adds a row for another denoiser (the previously
-# shipped one, say) to the headroom and bias-variance tables beside the shipped two.
+# The headroom and bias-variance tables carry a row for the previously shipped Ours' denoiser
+# (`runs/spp-error-map-views`, one pass) beside the shipped two; HEADROOM_PREVIOUS="label=weights"
+# names another one instead, and HEADROOM_PREVIOUS= (empty) leaves the row out.
+#
+# docs/results holds exactly the files the steps below write, each listed on its step's
+# `# writes:` line (xtask/tests/tidy_tree.rs checks the directory against those lines).
 set -eu
 X=./target/release/xtask
 OUT=docs/results
@@ -19,6 +23,8 @@ for step in $steps; do
     echo "== $step"
     case $step in
     table1)
+        # writes: table1.md table1.csv per-view.csv index.md table1-oidn.csv
+        # writes: fig5-relative-rmse.png fig6-eq-histogram.png fig7-grid.png fig8-maps.png map-vs-error.png
         tmp=$(mktemp -d)
         $X reproduce-table1 --out $OUT --export-inputs "$tmp/inputs"
         python3 tools/score_oidn.py "$tmp/inputs" --out "$tmp/oidn.csv"
@@ -28,6 +34,7 @@ for step in $steps; do
         rm -r "$tmp"
         $X reproduce-table1 --out $OUT ;;
     store-table1)
+        # writes: table1-store-references.md (and appends to table1-oidn.csv)
         # the table a fresh clone prints before `cargo xtask ground-truth`: the stores'
         # references; OIDN's scores against them are appended to table1-oidn.csv (each score
         # names its reference, so neither table reads the other's)
@@ -40,21 +47,29 @@ for step in $steps; do
         cp "$tmp/table1.md" $OUT/table1-store-references.md
         rm -r "$tmp" ;;
     control)
+        # writes: table1-one-denoiser-ours.md
         tmp=$(mktemp -d)
         $X reproduce-table1 --one-denoiser ours --out "$tmp"
         cp "$tmp/table1.md" $OUT/table1-one-denoiser-ours.md
         rm -r "$tmp" ;;
     oracle)
+        # writes: oracle-map.md oracle-map.csv
         $X oracle-map --out $OUT ;;
     table2)
+        # writes: table2.md
         $X reproduce-table2 --out $OUT ;;
     table3)
+        # writes: table3.md
         $X reproduce-table3 --out $OUT ;;
     convergence)
+        # writes: convergence.csv fig10-convergence.png
         $X convergence --out $OUT ;;
     headroom)
+        # writes: headroom.md headroom.csv headroom.png headroom-oidn.csv
+        # writes: bias-variance.md bias-variance.csv bias-variance-oidn.csv
         set -- --denoiser "dasr Ours' (shipped)=models/default/denoiser-ours.safetensors"
-        if [ -n "${HEADROOM_PREVIOUS:-}" ]; then set -- "$@" --denoiser "$HEADROOM_PREVIOUS"; fi
+        previous=${HEADROOM_PREVIOUS-"dasr Ours' (spp-error-map-views)=runs/spp-error-map-views/stage3-denoiser.safetensors"}
+        if [ -n "$previous" ]; then set -- "$@" --denoiser "$previous"; fi
         set -- "$@" --denoiser "dasr uniform (shipped)=models/default/denoiser-uniform.safetensors"
         tmp=$(mktemp -d)
         $X headroom --bias-variance --out $OUT --export "$tmp" "$@"
@@ -62,6 +77,7 @@ for step in $steps; do
         rm -r "$tmp"
         $X headroom --bias-variance --out $OUT "$@" ;;
     outside)
+        # writes: outside.md outside.csv outside-8spp.md outside-8spp.csv outside-16spp.md outside-16spp.csv
         python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
         cp results/outside/outside-default.md $OUT/outside.md
         cp results/outside/outside-default.csv $OUT/outside.csv
@@ -72,6 +88,7 @@ for step in $steps; do
             cp results/outside/outside-default.csv $OUT/outside-${spp}spp.csv
         done ;;
     bench)
+        # writes: bench.md bench.csv bench.png
         $X bench --out $OUT ;;
     *)
         echo "unknown step $step" >&2; exit 2 ;;

@@ -1,7 +1,7 @@
 //! The paper's figures as PNG: Fig. 5 (each view's rMSE relative to ours, per method),
 //! Fig. 6 (histogram of EQ uniform spp), Fig. 7 (image grids with zoomed insets), Fig. 8
 //! (each method's sampling map), the sampling map beside the uniform denoiser's error
-//! (issue 6), and line plots for convergence (Fig. 10) and time against error.
+//! (the map-against-error figure), and line plots for convergence (Fig. 10) and time against error.
 //!
 //! Plots are drawn with plotters (labels in the DejaVu Sans shipped under `assets/fonts`),
 //! image grids with the `image` crate; every file is written through a temporary file and

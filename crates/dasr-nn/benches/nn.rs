@@ -3,18 +3,19 @@
 //! 256x256 image with both networks. Run with
 //! `CARGO_TARGET_DIR=/work/target-nn cargo bench -p dasr-nn --bench nn`.
 //!
-//! PyTorch on the same 2-core machine (issue 4): conv 32->32 on 6x32x128x128 13-15 ms
+//! PyTorch on the same 2-core machine (measured 2026-12-13, when these ops were written): conv 32->32 on 6x32x128x128 13-15 ms
 //! forward and 41-43 ms forward+backward; U-Net step 196 ms (64x64) and 622 ms (128x128);
 //! inference of one 256x256 image 123 ms.
 //!
-//! The shipped pair (`inference_256x256/shipped pair`; issue 14's target is 120 ms on 2
-//! threads): since session 10 the sample-count kernel denoiser (12 inputs, the count
-//! channel's assembly timed too), 104-107 ms in two runs with the other jobs stopped (124 ms
-//! in a third, where the session-9 pair, `v2 pair`, also read 124 ms against 96 ms in
-//! another). Session 9, the v2 pair on the same AVX2-only 2-vCPU EPYC: 108-110 ms
-//! (criterion means of two runs; upper bounds 117-120 ms), 136 ms with `DASR_NO_AVX2=1`
-//! (the im2col + gemm path). Earlier that session, before the logit blur, the remodulation
-//! and the denoiser's output ran in parallel, it measured 137 ms (183 ms without AVX2). That
+//! The shipped pair (`inference_256x256/shipped pair`; the target is 120 ms on 2 threads):
+//! since 2026-12-17 (`runs/spp`, commit 6befbda) the sample-count kernel denoiser (12 inputs,
+//! the count channel's assembly timed too), 104-107 ms in two runs with the other jobs stopped
+//! (124 ms in a third, where the pair shipped before it, `v2 pair`, also read 124 ms against
+//! 96 ms in another). The v2 pair (`runs/default`, shipped 2026-12-17 in commit 1d05e90) on the
+//! same AVX2-only 2-vCPU EPYC: 108-110 ms (criterion means of two runs; upper bounds 117-120
+//! ms), 136 ms with `DASR_NO_AVX2=1` (the im2col + gemm path). Earlier the same day, before the
+//! logit blur, the remodulation and the denoiser's output ran in parallel, it measured 137 ms
+//! (183 ms without AVX2). That
 //! machine's timings drift by +-15 % within minutes, and its two threads scale the conv by
 //! only about 1.6x (they seem to share one core's FMA units): compare within one run.
 
@@ -136,14 +137,14 @@ fn inference(c: &mut Criterion) {
     g.bench_function("cpu sampling-map network", |b| b.iter(|| cs.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("cpu denoiser", |b| b.iter(|| cd.denoise(&x).unwrap()));
     g.bench_function("cpu kernel denoiser", |b| b.iter(|| kd.denoise(&x).unwrap()));
-    // the pair shipped in session 9
+    // the pair shipped before the sample-count denoiser (`runs/default`, the v2 run)
     g.bench_function("v2 pair: cpu sampling map + cpu kernel denoiser", |b| {
         b.iter(|| {
             let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
             (logits, kd.denoise(&x).unwrap())
         })
     });
-    // the shipped pair (issue 14's target: at most 120 ms on 2 threads), the sample-count
+    // the shipped pair (the target: at most 120 ms on 2 threads), the sample-count
     // channel's assembly included
     g.bench_function("shipped pair: cpu sampling map + sample-count kernel denoiser", |b| {
         b.iter(|| {

@@ -208,8 +208,9 @@ pub const CPU_WIDTHS: [usize; LEVELS + 1] = [16, 24, 32, 48, 64, 64];
 
 /// Wider CPU widths, half as wide again at every level (about twice [`CPU_WIDTHS`]' FLOPs),
 /// to test whether capacity is what the CPU-width denoiser lacks: it scores its 128 training
-/// views no better than views it never saw (`dasr-eval/examples/generalisation_gap.rs`). In
-/// session 15 the wide stage 1 gained 2-5 % on the test views and 1 % outside the generator.
+/// views no better than views it never saw (`dasr-eval/examples/generalisation_gap.rs`). The
+/// wide stage 1 (`runs/spp-wide`, 2026-12-20) gained 2-5 % on the test views and 1 % outside
+/// the generator.
 pub const WIDE_WIDTHS: [usize; LEVELS + 1] = [24, 32, 48, 64, 80, 80];
 
 /// Input channels of both networks: colour (3), albedo (3), normal (3), depth, visibility.

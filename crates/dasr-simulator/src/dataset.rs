@@ -253,7 +253,7 @@ impl DatasetProfile {
     /// they make the selection's 8 rooms views 40. Every stage 1 since the first was selected
     /// on the same 8, so a later run's start carries their selection's luck: a 10 000-iteration
     /// stage 1 never beat its start on them while its last iterate was 3 % better on the 32
-    /// test views (session 18).
+    /// test views (`runs/spp-rooms-long`, 2026-12-23).
     pub fn rooms_validation() -> Self {
         DatasetProfile {
             name: "rooms-validation".into(),

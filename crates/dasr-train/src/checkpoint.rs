@@ -34,10 +34,10 @@ pub struct LossRecord {
     pub validation_loss: Option<f64>,
     /// The test metric on the validation views at this iteration (mean relative MSE of the
     /// denoised images against their references, as `dasr_eval::metrics::rmse`), when
-    /// measured (not recorded before session 8).
+    /// measured (not recorded by runs before 2026-12-17, commit 80989ec).
     #[serde(default)]
     pub validation_rmse: Option<f64>,
-    /// Wall-clock seconds since the run started (summed over resumed sessions).
+    /// Wall-clock seconds since the run started (summed over the processes that resumed it).
     pub elapsed_seconds: f64,
 }
 
@@ -70,7 +70,7 @@ pub struct Selection {
     pub iteration: u64,
     /// Their validation loss.
     pub validation_loss: f64,
-    /// Their validation rMSE (absent in selections made before session 8).
+    /// Their validation rMSE (absent in selections made before 2026-12-17, commit 80989ec).
     #[serde(default)]
     pub validation_rmse: Option<f64>,
 }

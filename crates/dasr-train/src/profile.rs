@@ -163,7 +163,7 @@ pub struct TrainProfile {
     /// over the views of the per-view difference lies below 0), besides a lower score. The
     /// spp run's Uniform fine-tune was selected for 0.8 % on the validation views' mean and
     /// lost 7 % on the test views' (a few views failing), where the start was the better
-    /// denoiser. Measured with it (session 10), that fine-tune selected the same iteration:
+    /// denoiser. Measured with it (2026-12-17), that fine-tune selected the same iteration:
     /// its gain holds on every validation view, and the views it fails on are unlike them,
     /// so no profile turns it on.
     #[serde(default)]
@@ -279,8 +279,8 @@ pub enum SelectionMetric {
     /// The training loss (relative L1 + LoG in log space).
     #[default]
     ValidationLoss,
-    /// The test metric, the mean relative MSE of the linear images. Measured in the run of
-    /// sessions 7-8, the loss ranked networks unlike the test views' rMSE twice: a stage-1
+    /// The test metric, the mean relative MSE of the linear images. Measured in the v2 run of
+    /// the default profile (`runs/default`, 2026-12-16/17), the loss ranked networks unlike the test views' rMSE twice: a stage-1
     /// network with a higher validation loss scored 8 % lower test rMSE, and stage 3's
     /// live denoiser at 5 000 iterations beat its selection (iteration 50) by 3 % at 4 spp.
     ValidationRmse,
@@ -318,7 +318,7 @@ impl TrainProfile {
     /// constant 1e-3, no clipping) was still improving (validation 0.0597 at 5 000, 0.0576
     /// at 9 000) when one step at 9 450 threw it to 0.248; it ended at 0.119 and the
     /// selection kept iteration 9 000. About 2.5 hours of 2-core training: resumable
-    /// across sessions like every phase.
+    /// when killed, like every phase.
     ///
     /// The earlier direct-prediction default took about an hour in all when nothing else ran (measured in a fresh clone's `--retrain`: stage 1
     /// 16 minutes, stage 2 11, stage 3 18, each baseline denoiser 5–6; about 95 minutes
@@ -569,10 +569,10 @@ impl TrainProfile {
     /// (`Stage1ValidationMaps::Uniform`) on 48 views, the 8 rooms views every earlier run
     /// selected on, 32 further rooms views (`rooms-validation`) and the 8 lamp-lit views;
     /// later phases select on the same 48. Same start, schedule and training views. Runs in
-    /// `runs/spp-select/` (session 19, 89 minutes with the CPU shared): on the test views
+    /// `runs/spp-select/` (2026-12-23, 89 minutes with the CPU shared): on the test views
     /// against the stores' references Ours / Uniform 0.844, 40 of 40; outside Ours 6.23
     /// (5.87 with the flips' mean, `dasr_eval::SelfEnsemble::Flips`; OIDN 6.06). Shipped since
-    /// session 20 with the flips' mean: Table 1 Ours / Uniform 0.832, Ours 6.13e-3 (OIDN 6.55).
+    /// 2026-12-24 (commit 47032c2) with the flips' mean: Table 1 Ours / Uniform 0.832, Ours 6.13e-3 (OIDN 6.55).
     pub fn spp_select() -> Self {
         let mut p = Self::spp_lamp_lit_long();
         p.name = "spp-select".into();
@@ -585,9 +585,9 @@ impl TrainProfile {
     /// FLOPs): stage 1 widens the shipped run's stage-1 denoiser (`dasr_nn::warm_start_weights`)
     /// and trains it 20 000 iterations at 3e-4 along a cosine to 1.5e-5 on both families, as
     /// `spp-wide` did on the rooms alone; selection and later phases as `spp-select`. Whether
-    /// the shipped denoiser, no better in one pass than session 14's on the test views after
+    /// the shipped denoiser, no better in one pass than spp-error-map-views' on the test views after
     /// 10 000 further iterations on more scenes, is limited by its capacity. Runs in
-    /// `runs/spp-select-wide/` (session 20: stage 1 only, about 2 000 s, selected at 16 500,
+    /// `runs/spp-select-wide/` (2026-12-24: stage 1 only, about 2 000 s, selected at 16 500,
     /// validation rMSE 8.99e-3 → 8.76e-3; stage 2 was stopped at its start and resumes). As the
     /// Uniform denoiser, one pass, against the narrow stage 1 it widens: test views 7.33e-3
     /// against 7.44 at 4 spp (OIDN 6.82), outside 8.05 against 8.20 (OIDN 6.06) — 1.6–1.8 %
