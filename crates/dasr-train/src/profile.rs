@@ -94,7 +94,7 @@ pub struct TrainProfile {
     /// is the paper's gradient. Along a line of maps on the validation views, the paper's
     /// estimate of the loss's slope stayed negative where the true loss had turned up, and
     /// with 2 it turned positive near the true minimum (`examples/oracle_map.rs`;
-    /// `docs/sampling-map-study.md`).
+    /// `docs/study.md`).
     #[serde(default = "defaults::firefly_clip")]
     pub firefly_clip: Option<f32>,
     /// Adam learning rate of the denoisers fine-tuned from stage 1 (the stage-3 denoiser and
@@ -332,7 +332,7 @@ impl TrainProfile {
     /// the stage-3 denoiser was the weaker one whatever map it was given: on the 40 test
     /// views, with the uniform map, rMSE 14.23e-3 against the uniform denoiser's 13.59e-3,
     /// and with the stage-3 map 14.36e-3 against 13.68e-3 (the networks swapped in
-    /// `models/`; `docs/sampling-map-study.md` §5).
+    /// `models/`; `docs/study.md` §5).
     ///
     /// 5 000 rather than 1 000 iterations for stages 2 and 3 and the baseline denoisers
     /// lowered every method's best validation loss: stage 3 0.06300 -> 0.06237, uniform
@@ -426,7 +426,7 @@ impl TrainProfile {
 
     /// The spp profile whose baseline fine-tunes give half their patches stage-1 random maps
     /// (`baseline_random_maps`): an experiment on the Uniform fine-tune's failures
-    /// (`docs/sampling-map-study.md` §2). Run it in a copy of the spp run with the baselines
+    /// (`docs/study.md` §2). Run it in a copy of the spp run with the baselines
     /// restarted (`examples/restart_phase.rs`).
     pub fn spp_mixed_maps() -> Self {
         TrainProfile { name: "spp-mixed-maps".into(), baseline_random_maps: 0.5, ..Self::spp() }

@@ -1,7 +1,7 @@
 //! Whether a validation gain over a phase's start is one the validation views can resolve:
 //! a 95 % paired bootstrap over the views of the mean per-view score difference. With 8
 //! validation views the noise of a mean score is as large as the gains a fine-tune selects
-//! (`docs/sampling-map-study.md` §2: the Uniform fine-tune lowered the validation rMSE by
+//! (`docs/study.md` §2: the Uniform fine-tune lowered the validation rMSE by
 //! 0.8 % and raised the test views' by 7 %), so a phase that uses it leaves its start only for
 //! a gain whose whole interval is a gain.
 
