@@ -76,7 +76,7 @@ pub struct Selection {
     pub iteration: u64,
     /// Their validation loss.
     pub validation_loss: f64,
-    /// Their validation rMSE (absent in selections of the earliest runs).
+    /// Their validation rMSE (absent in selections made before 2026-12-17, commit 80989ec).
     #[serde(default)]
     pub validation_rmse: Option<f64>,
 }
