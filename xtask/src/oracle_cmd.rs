@@ -65,7 +65,7 @@ pub fn run(args: OracleArgs) -> anyhow::Result<()> {
         other.seed = settings.seed ^ 0x0AC1_E5EE_D000_0001;
         let draw = Renderer::new(&prepared, other).render_uniform(4)?;
         let input = dasr_eval::method::denoiser_input(&draw, "oracle draw")?;
-        let denoised = ours_den.denoise(&input, &draw.spp)?;
+        let denoised = ours_den.denoise_with_emission(&input, &draw.spp, Some(&dasr::emission_planes(&draw)))?;
         let err = box_blur(&per_pixel_error(&denoised.data, &reference.data, w * h), w, h, args.blur);
         let budget = cfg.additional_spp as u64 * (w * h) as u64;
         for &(p, u) in &configs {
@@ -79,7 +79,8 @@ pub fn run(args: OracleArgs) -> anyhow::Result<()> {
             let mut buffers = initial.buffers.clone();
             renderer.render_more(&mut buffers, &additional)?;
             let input = dasr_eval::method::denoiser_input(&buffers, "oracle render")?;
-            row.push(rmse(&ours_den.denoise(&input, &buffers.spp)?, &reference)?);
+            let emission = dasr::emission_planes(&buffers);
+            row.push(rmse(&ours_den.denoise_with_emission(&input, &buffers.spp, Some(&emission))?, &reference)?);
         }
         for (k, v) in row.iter().enumerate() {
             sums[k] += v;

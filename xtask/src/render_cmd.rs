@@ -106,7 +106,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             .with_context(|| format!("loading the networks of {}", args.weights.display()))?;
         let t = Instant::now();
         let input = dasr_simulator::PlanarImage::from_buffers(&buffers);
-        let denoised = models.denoiser(args.denoiser).denoise_uniform(&input, spp)?;
+        let denoised =
+            models.denoise_as(args.denoiser, &input, &buffers.spp, Some(&dasr::emission_planes(&buffers)))?;
         let exr = crate::adaptive_cmd::beside(&args.out, ".denoised", "exr");
         write_exr_channels(&exr, w, h, denoised.exr_channels())?;
         let dpng = crate::adaptive_cmd::beside(&args.out, ".denoised", "png");

@@ -180,7 +180,9 @@ pub fn eq_uniform(
             return f64::INFINITY;
         }
         let result = denoiser_input(buffers, "EQ uniform render")
-            .and_then(|input| Ok(denoiser.denoise(&input, &buffers.spp)?))
+            .and_then(|input| {
+                Ok(denoiser.denoise_with_emission(&input, &buffers.spp, Some(&dasr::emission_planes(buffers)))?)
+            })
             .and_then(|img| Ok((rmse(&img, reference)?, img)));
         match result {
             Ok((e, img)) => {
