@@ -69,6 +69,10 @@ fn main() -> anyhow::Result<()> {
         // colour codes only for a person at a terminal, never into a log file or a pipe
         .with_ansi(std::io::stderr().is_terminal())
         .init();
+    // Every network op allocates its output: keep freed blocks in the heap instead of
+    // returning them to the kernel, or each pass pays for fresh zeroed pages (a quarter of
+    // the denoiser's time at 512², measured).
+    dasr::keep_freed_memory();
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),

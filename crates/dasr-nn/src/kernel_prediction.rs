@@ -649,41 +649,68 @@ pub fn bound_by_footprint(out: &mut [f32], colour: &[f32], [n, c, h, w]: [usize;
 }
 
 /// The maximum over the `(2 radius + 1)²` window around each pixel of a plane (windows
-/// clamped to the image), separably: rows, then columns.
+/// clamped to the image), separably: rows, then columns, each by van Herk / Gil-Werman on
+/// the line padded with `radius` values of -inf either side, so every window is exactly one
+/// block `2 radius + 1` wide and its maximum is the suffix maximum of its first value's block
+/// and the prefix maximum of its last value's: O(1) per value whatever the radius. Rows in
+/// parallel, then strips of columns in parallel, a whole row of a strip at a time.
 fn window_max(x: &[f32], h: usize, w: usize, radius: usize) -> Vec<f32> {
-    fn line_max(src: &[f32], dst: &mut [f32], r: usize) {
-        // van Herk / Gil-Werman on the line padded with r values of -inf either side: every
-        // window is then exactly one block wide, and its maximum is the suffix maximum of
-        // its first value's block and the prefix maximum of its last value's, O(1) per value
-        let block = 2 * r + 1;
-        let mut ext = vec![f32::NEG_INFINITY; src.len() + 2 * r];
-        ext[r..r + src.len()].copy_from_slice(src);
-        let n = ext.len();
+    let block = 2 * radius + 1;
+    let mut rows = vec![0.0f32; h * w];
+    rows.par_chunks_mut(w).zip(x.par_chunks(w)).for_each(|(dst, src)| {
+        let n = w + 2 * radius;
+        let at = |i: usize| if i >= radius && i < radius + w { src[i - radius] } else { f32::NEG_INFINITY };
         let mut pre = vec![f32::NEG_INFINITY; n];
         let mut suf = vec![f32::NEG_INFINITY; n];
         for i in 0..n {
-            pre[i] = if i % block == 0 { ext[i] } else { pre[i - 1].max(ext[i]) };
+            pre[i] = if i % block == 0 { at(i) } else { pre[i - 1].max(at(i)) };
         }
         for i in (0..n).rev() {
-            suf[i] = if i % block == block - 1 || i == n - 1 { ext[i] } else { suf[i + 1].max(ext[i]) };
+            suf[i] = if i % block == block - 1 || i == n - 1 { at(i) } else { suf[i + 1].max(at(i)) };
         }
         for (i, d) in dst.iter_mut().enumerate() {
-            *d = suf[i].max(pre[i + 2 * r]);
+            *d = suf[i].max(pre[i + 2 * radius]);
         }
-    }
-    let mut rows = vec![0.0f32; h * w];
-    for y in 0..h {
-        line_max(&x[y * w..(y + 1) * w], &mut rows[y * w..(y + 1) * w], radius);
-    }
+    });
+    const STRIP: usize = 64;
+    let strips: Vec<(usize, Vec<f32>)> = (0..w.div_ceil(STRIP))
+        .into_par_iter()
+        .map(|k| {
+            let (x0, sw) = (k * STRIP, STRIP.min(w - k * STRIP));
+            let n = h + 2 * radius;
+            let row = |y: usize| -> Option<&[f32]> {
+                (y >= radius && y < radius + h).then(|| &rows[(y - radius) * w + x0..][..sw])
+            };
+            let mut pre = vec![f32::NEG_INFINITY; n * sw];
+            let mut suf = vec![f32::NEG_INFINITY; n * sw];
+            for y in 0..n {
+                let start = y % block == 0;
+                for j in 0..sw {
+                    let v = row(y).map_or(f32::NEG_INFINITY, |r| r[j]);
+                    pre[y * sw + j] = if start { v } else { pre[(y - 1) * sw + j].max(v) };
+                }
+            }
+            for y in (0..n).rev() {
+                let end = y % block == block - 1 || y == n - 1;
+                for j in 0..sw {
+                    let v = row(y).map_or(f32::NEG_INFINITY, |r| r[j]);
+                    suf[y * sw + j] = if end { v } else { suf[(y + 1) * sw + j].max(v) };
+                }
+            }
+            let mut out = vec![0.0f32; h * sw];
+            for y in 0..h {
+                for j in 0..sw {
+                    out[y * sw + j] = suf[y * sw + j].max(pre[(y + 2 * radius) * sw + j]);
+                }
+            }
+            (x0, out)
+        })
+        .collect();
     let mut out = vec![0.0f32; h * w];
-    let (mut col, mut colmax) = (vec![0.0f32; h], vec![0.0f32; h]);
-    for x0 in 0..w {
+    for (x0, strip) in strips {
+        let sw = strip.len() / h.max(1);
         for y in 0..h {
-            col[y] = rows[y * w + x0];
-        }
-        line_max(&col, &mut colmax, radius);
-        for y in 0..h {
-            out[y * w + x0] = colmax[y];
+            out[y * w + x0..][..sw].copy_from_slice(&strip[y * sw..][..sw]);
         }
     }
     out
@@ -887,19 +914,20 @@ mod tests {
 
     #[test]
     fn the_window_maximum_equals_brute_force_at_every_radius() {
-        let (h, w) = (7usize, 11usize);
-        let x: Vec<f32> = (0..h * w).map(|i| ((i * 7919) % 23) as f32 - 5.0).collect();
-        for r in 0..9 {
-            let m = window_max(&x, h, w, r);
-            for y in 0..h {
-                for x0 in 0..w {
-                    let mut want = f32::NEG_INFINITY;
-                    for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
-                        for xx in x0.saturating_sub(r)..(x0 + r + 1).min(w) {
-                            want = want.max(x[yy * w + xx]);
+        for (h, w, r) in [(7usize, 11usize, 0..9), (5, 150, 20..24), (70, 3, 0..3)] {
+            let x: Vec<f32> = (0..h * w).map(|i| ((i * 7919) % 23) as f32 - 5.0).collect();
+            for r in r {
+                let m = window_max(&x, h, w, r);
+                for y in 0..h {
+                    for x0 in 0..w {
+                        let mut want = f32::NEG_INFINITY;
+                        for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                            for xx in x0.saturating_sub(r)..(x0 + r + 1).min(w) {
+                                want = want.max(x[yy * w + xx]);
+                            }
                         }
+                        assert_eq!(m[y * w + x0], want, "r {r} at ({x0}, {y})");
                     }
-                    assert_eq!(m[y * w + x0], want, "r {r} at ({x0}, {y})");
                 }
             }
         }

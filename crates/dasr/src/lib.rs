@@ -14,6 +14,10 @@
 //!   training, datasets, metrics or plotting here (that is `dasr-train` and `dasr-eval`).
 //!   Errors are typed ([`DasrError`]), name the file or buffer, and a wrong-sized buffer or
 //!   a NaN is refused, never a panic.
+//! - **Speed**: each network op allocates its output; a renderer that calls the networks
+//!   every frame should call [`keep_freed_memory`] once at start-up (it tells glibc to keep
+//!   freed blocks in the heap, process-wide), or every pass pays for fresh zeroed pages — a
+//!   quarter of the denoiser's time at 512² on 2 cores.
 //!
 //! With a scene of `dasr_render` (here the Cornell box at 32 x 32, 1 + 3 spp):
 //!
@@ -67,6 +71,7 @@ pub mod networks;
 pub mod self_ensemble;
 
 pub use adaptive::{complete, emission_planes, network_input, AdaptiveRender, AdaptiveRenderer, Budget, PhaseTimes};
+pub use dasr_nn::allocator::keep_freed_memory;
 pub use dasr_simulator::PlanarImage;
 pub use error::{DasrError, Result};
 pub use frame::FrameBuffers;

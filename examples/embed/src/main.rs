@@ -14,6 +14,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => showcase::cornell_box(),
     };
     let models_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/default");
+    dasr::keep_freed_memory(); // reuse freed memory across the networks' passes
     let models = Models::load(models_dir.as_ref())?; // manifests checked, inference.json applied
     let prepared = PreparedScene::new(&scene)?;
     let renderer = Renderer::new(&prepared, RenderSettings::new(128, 128).seed(7));
