@@ -133,6 +133,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         let label = match mode {
             SelfEnsemble::None => label.to_string(),
             SelfEnsemble::Flips => format!("{label} + flips' mean"),
+            SelfEnsemble::FlipPair => format!("{label} + flip pair's mean"),
         };
         denoisers.push((label, net, mode));
     }

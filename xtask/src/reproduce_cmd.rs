@@ -264,6 +264,9 @@ impl EvalContext {
         let ensemble = match self.models.inference().self_ensemble {
             dasr_eval::SelfEnsemble::None => "",
             dasr_eval::SelfEnsemble::Flips => ", each run as the mean of its four flips (inference.json)",
+            dasr_eval::SelfEnsemble::FlipPair => {
+                ", each run as the mean of two passes, as it is and flipped in x and y (inference.json)"
+            }
         };
         format!(
             "{} ({}; {denoisers} {}{ensemble})",

@@ -283,12 +283,18 @@ impl Models {
                 h = (h ^ b as u64).wrapping_mul(0x100_0000_01B3);
             }
         }
-        let ensemble = match (self.inference.self_ensemble, self.inference.emission) {
-            (SelfEnsemble::None, EmissionHandling::Filtered) => "",
-            (SelfEnsemble::Flips, EmissionHandling::Filtered) => "-flips",
-            (SelfEnsemble::None, EmissionHandling::KeptOut) => "-emission-kept-out",
-            (SelfEnsemble::Flips, EmissionHandling::KeptOut) => "-flips-emission-kept-out",
-        };
+        let ensemble = format!(
+            "{}{}",
+            match self.inference.self_ensemble {
+                SelfEnsemble::None => "",
+                SelfEnsemble::Flips => "-flips",
+                SelfEnsemble::FlipPair => "-flip-pair",
+            },
+            match self.inference.emission {
+                EmissionHandling::Filtered => "",
+                EmissionHandling::KeptOut => "-emission-kept-out",
+            }
+        );
         Ok(match self.one_denoiser {
             Some(m) => format!("{h:016x}-all-{}{ensemble}", m.name()),
             None => format!("{h:016x}{ensemble}"),

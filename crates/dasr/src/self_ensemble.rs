@@ -28,6 +28,19 @@ pub enum SelfEnsemble {
     None,
     /// The mean of the four flips' passes (four times the denoiser's cost).
     Flips,
+    /// The mean of two passes: the input as it is and flipped in x and y (twice the cost).
+    FlipPair,
+}
+
+impl SelfEnsemble {
+    /// The flips (`flip`'s `k`) whose passes are averaged.
+    pub fn flips(self) -> &'static [u8] {
+        match self {
+            SelfEnsemble::None => &[0],
+            SelfEnsemble::Flips => &[0, 1, 2, 3],
+            SelfEnsemble::FlipPair => &[0, 3],
+        }
+    }
 }
 
 /// What the kernels of a denoiser filter at pixels that see an emitter directly.
@@ -67,7 +80,7 @@ impl InferenceConfig {
         serde_json::from_str(&text).map_err(|e| DasrError::Format {
             path,
             message: format!(
-                "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\", \
+                "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\" | \"flip-pair\", \
                  \"emission\": \"filtered\" | \"kept-out\"}}): {e}"
             ),
         })
@@ -108,23 +121,22 @@ pub fn run_with_emission(
     emission: Option<&[f32]>,
     denoise: impl Fn(&PlanarImage, &[u32], Option<&[f32]>) -> Result<RgbImage>,
 ) -> Result<RgbImage> {
-    match mode {
-        SelfEnsemble::None => denoise(input, spp, emission),
-        SelfEnsemble::Flips => {
-            let (w, h) = (input.width as usize, input.height as usize);
-            let mut sum = vec![0.0f64; 3 * w * h];
-            for k in 0..4u8 {
-                let flipped =
-                    PlanarImage { width: input.width, height: input.height, data: flip(&input.data, w, h, k) };
-                let e = emission.map(|e| flip(e, w, h, k));
-                let y = denoise(&flipped, &flip(spp, w, h, k), e.as_deref())?;
-                for (s, v) in sum.iter_mut().zip(flip(&y.data, w, h, k)) {
-                    *s += v as f64;
-                }
-            }
-            RgbImage::new(input.width, input.height, sum.into_iter().map(|s| (s / 4.0) as f32).collect())
+    if mode == SelfEnsemble::None {
+        return denoise(input, spp, emission);
+    }
+    let (w, h) = (input.width as usize, input.height as usize);
+    let mut sum = vec![0.0f64; 3 * w * h];
+    let flips = mode.flips();
+    for &k in flips {
+        let flipped = PlanarImage { width: input.width, height: input.height, data: flip(&input.data, w, h, k) };
+        let e = emission.map(|e| flip(e, w, h, k));
+        let y = denoise(&flipped, &flip(spp, w, h, k), e.as_deref())?;
+        for (s, v) in sum.iter_mut().zip(flip(&y.data, w, h, k)) {
+            *s += v as f64;
         }
     }
+    let n = flips.len() as f64;
+    RgbImage::new(input.width, input.height, sum.into_iter().map(|s| (s / n) as f32).collect())
 }
 
 #[cfg(test)]
@@ -164,6 +176,17 @@ mod tests {
             assert!((got.data[i] - want).abs() < 1e-5, "{i}: {} vs {want}", got.data[i]);
         }
         assert_eq!(run(SelfEnsemble::None, &input, &spp, net).unwrap(), net(&input, &spp).unwrap());
+        // the pair (as it is, flipped in x and y) averages the ramp too, in two passes
+        let calls = std::cell::Cell::new(0);
+        let pair = run(SelfEnsemble::FlipPair, &input, &spp, |x, s| {
+            calls.set(calls.get() + 1);
+            net(x, s)
+        })
+        .unwrap();
+        assert_eq!(calls.get(), 2);
+        for (a, b) in pair.data.iter().zip(&got.data) {
+            assert!((a - b).abs() < 1e-5);
+        }
         // flipping the input flips the ensemble's output
         let flipped = PlanarImage { data: flip(&input.data, w, h, 1), ..input.clone() };
         let out = run(SelfEnsemble::Flips, &flipped, &flip(&spp, w, h, 1), net).unwrap();
@@ -179,7 +202,15 @@ mod tests {
         assert_eq!(InferenceConfig::read(&dir).unwrap(), InferenceConfig::default());
         std::fs::write(dir.join(INFERENCE_FILE), r#"{"self_ensemble": "flips"}"#).unwrap();
         assert_eq!(InferenceConfig::read(&dir).unwrap().self_ensemble, SelfEnsemble::Flips);
-        for bad in [r#"{"self_ensemble": "rotations"}"#, r#"{"self_ensemble": "flips", "x": 1}"#, "{"] {
+        std::fs::write(dir.join(INFERENCE_FILE), r#"{"self_ensemble": "flip-pair", "emission": "kept-out"}"#).unwrap();
+        let both = InferenceConfig::read(&dir).unwrap();
+        assert_eq!((both.self_ensemble, both.emission), (SelfEnsemble::FlipPair, EmissionHandling::KeptOut));
+        for bad in [
+            r#"{"self_ensemble": "rotations"}"#,
+            r#"{"emission": "dropped"}"#,
+            r#"{"self_ensemble": "flips", "x": 1}"#,
+            "{",
+        ] {
             std::fs::write(dir.join(INFERENCE_FILE), bad).unwrap();
             let e = InferenceConfig::read(&dir).unwrap_err().to_string();
             assert!(e.contains("inference.json") && e.contains("inference configuration"), "{e}");
