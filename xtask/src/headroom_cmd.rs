@@ -357,7 +357,7 @@ pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScor
 
 /// Per denoiser label, per view: the rMSE at each of [`SPPS`], and at each the mean
 /// error of every tile (empty for outside scores, which come without images).
-/// splits[denoiser label][view] = per spp (bias, variance) of its rMSE.
+/// `splits[denoiser label][view]` = per spp (bias, variance) of its rMSE.
 type Splits = BTreeMap<String, BTreeMap<String, [(f64, f64); 6]>>;
 
 type Scores = BTreeMap<String, BTreeMap<String, ([f64; 6], Vec<Vec<f64>>)>>;

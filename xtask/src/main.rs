@@ -32,7 +32,7 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Render the training/validation/test power-of-two stores (resumable, shardable).
     Dataset(dataset_cmd::DatasetArgs),
-    /// Train every network (staged, resumable) and export them to models/<profile>/.
+    /// Train every network (staged, resumable) and export them to `models/<profile>/`.
     Train(train_cmd::TrainArgs),
     /// The paper's Table 1 on the test split with the trained networks, every method with the
     /// real renderer; writes tables, Figs. 5-8 and index.md (cached per view, resumable).

@@ -26,7 +26,7 @@ pub trait Architecture: 'static + Send + Sync + Copy + Default + std::fmt::Debug
     const IN: usize;
     /// Output channels.
     const OUT: usize;
-    /// Widths of encoder units 0..5 and of the bottleneck; decoder unit i has width WIDTHS[i].
+    /// Widths of encoder units 0..5 and of the bottleneck; decoder unit i has width `WIDTHS[i]`.
     const WIDTHS: [usize; LEVELS + 1];
     /// The nonlinearity after every conv but the last.
     const ACTIVATION: Nonlinearity;

@@ -20,7 +20,7 @@
 //! optimisers (the networks implement `TensorCollection`).
 //!
 //! **How.** dfdx's own conv and pooling need a nightly compiler, so the data-heavy ops
-//! ([`conv`], [`pool`], [`upsample`], [`concat`], [`padding`]) are custom, multi-threaded
+//! ([`conv`], [`pool`], [`upsample`], [`concat`](mod@concat), [`padding`]) are custom, multi-threaded
 //! (rayon) and deterministic: results are bit-identical on any number of threads. They
 //! pass activations as [`FeatureMap`]s that carry dfdx's tape; the 3x3 conv uses AVX-512
 //! direct kernels where the CPU has them and banded im2col + `gemm` elsewhere.

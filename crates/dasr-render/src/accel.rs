@@ -19,7 +19,7 @@
 //! closest hit. Degenerate (zero-area) triangles can never be hit and are
 //! dropped at build time.
 //!
-//! A group of at most [`crate::bvh8::SOUP_MAX_TRIANGLES`] triangles (the
+//! A group of at most `SOUP_MAX_TRIANGLES` triangles (the
 //! Cornell box's whole static world) skips its tree: every triangle is tested
 //! 8 at a time with SIMD, which measured 13% faster per sample on that box
 //! than traversing (branch-free; the tree's node visits and leaf tests cost
