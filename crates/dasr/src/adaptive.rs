@@ -229,3 +229,52 @@ pub fn complete(
     times.denoise = t.elapsed().as_secs_f64();
     Ok(AdaptiveRender { additional, input, buffers, denoised, times })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn models() -> Models {
+        let dir = std::env::temp_dir().join(format!("dasr-adaptive-{}", std::process::id()));
+        Models::write_untrained(&dir, 2).unwrap();
+        let m = Models::load(&dir).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        m
+    }
+
+    #[test]
+    fn bad_buffers_are_typed_errors_naming_them_never_panics() {
+        let models = models();
+        let (w, h) = (9u32, 7u32);
+        let m = (w * h) as usize;
+        let mut input = PlanarImage::zeros(w, h);
+        input.data.iter_mut().enumerate().for_each(|(i, v)| *v = (i % 5) as f32 * 0.2);
+        assert_eq!(models.sampling_map(&input, &Budget::default()).unwrap().iter().sum::<u32>(), 3 * m as u32);
+        let spp = vec![4u32; m];
+        models.denoise(&input, &spp, None).unwrap();
+        // NaN in the albedo
+        let mut nan = input.clone();
+        nan.data[4 * m + 10] = f32::NAN;
+        for e in
+            [models.sampling_map(&nan, &Budget::default()).unwrap_err(), models.denoise(&nan, &spp, None).unwrap_err()]
+        {
+            assert!(matches!(e, DasrError::NonFinite { channel: 4, x: 1, y: 1, .. }), "{e}");
+            assert!(e.to_string().contains("albedo.G"), "{e}");
+        }
+        // wrong sizes: the input, the counts, the emission; a pixel without samples
+        let short = PlanarImage { data: input.data[1..].to_vec(), ..input.clone() };
+        assert!(matches!(models.sampling_map(&short, &Budget::default()), Err(DasrError::Shape(_))));
+        let e = models.denoise(&input, &spp[1..], None).unwrap_err().to_string();
+        assert!(e.contains("62 sample counts"), "{e}");
+        let e = models.denoise(&input, &spp, Some(&[1.0; 5])).unwrap_err().to_string();
+        assert!(e.contains("5 emission values"), "{e}");
+        let mut zero = spp.clone();
+        zero[3] = 0;
+        let e = models.denoise(&input, &zero, None).unwrap_err().to_string();
+        assert!(e.contains("pixel (3, 0) has no samples"), "{e}");
+        let e = models.denoise(&input, &spp, Some(&vec![f32::INFINITY; 3 * m])).unwrap_err().to_string();
+        assert!(e.contains("emission"), "{e}");
+        // a budget below 2 spp
+        assert!(Budget::total(1).unwrap_err().to_string().contains("at least 2"));
+    }
+}
