@@ -68,14 +68,15 @@ pub enum NnError {
         /// What did not match (names the tensor or metadata key).
         message: String,
     },
-    /// A weights file's tensor data does not match the checksum in its metadata.
-    #[error("weights file {path} is damaged: tensor-data checksum expected {expected}, found {found}")]
+    /// A weights file's content (tensor data or metadata) does not match the checksum in
+    /// its metadata.
+    #[error("weights file {path} is damaged or edited: checksum expected {expected}, found {found}")]
     Damaged {
         /// The file.
         path: PathBuf,
         /// The checksum stored in the file's metadata.
         expected: String,
-        /// The checksum of the tensor data as read.
+        /// The checksum of the content as read.
         found: String,
     },
     /// A weights file holds a NaN or infinite value.

@@ -16,18 +16,40 @@ use crate::networks::{Denoiser, SamplingMapNetwork};
 use crate::preprocess::InputNormalisation;
 use crate::unet::UNet;
 
-/// Value of the `format` metadata key.
-pub const FORMAT: &str = "dasr-nn/1";
+/// Value of the `format` metadata key of the files this version writes. Their
+/// [`CHECKSUM_KEY`] is mandatory and of the [`FULL_CHECKSUM_SCHEME`]: it covers every
+/// metadata value (architecture, widths, normalisation, ...) and every tensor.
+pub const FORMAT: &str = "dasr-nn/2";
 
-/// Metadata key of the tensor-data checksum, a value like `crc32:1a2b3c4d` (see
-/// [`tensor_checksum`]). Files written before it existed have no such key; they still load,
-/// with a warning.
+/// The `format` of files written before the checksum covered the metadata: they still load
+/// when their tensor-only checksum ([`tensor_checksum`]) matches, with a warning that their
+/// metadata is unprotected. Such a file without any checksum is refused.
+pub const LEGACY_FORMAT: &str = "dasr-nn/1";
+
+/// Metadata key of the checksum. Its value names its scheme: `crc32-v2:1a2b3c4d`
+/// ([`file_checksum`], everything) in the files this version writes, `crc32:1a2b3c4d`
+/// ([`tensor_checksum`], tensor data only) in [`LEGACY_FORMAT`] files. A missing key is an
+/// error for every format, so renaming it cannot downgrade the check; a `crc32-v2` value is
+/// verified whatever the `format` says, and covers the `format` value itself, so editing the
+/// format tag cannot downgrade it either.
 pub const CHECKSUM_KEY: &str = "checksum";
+
+/// Prefix (scheme name) of the checksum of [`file_checksum`].
+pub const FULL_CHECKSUM_SCHEME: &str = "crc32-v2";
+
+/// Prefix (scheme name) of the legacy tensor-only checksum of [`tensor_checksum`].
+pub const TENSOR_CHECKSUM_SCHEME: &str = "crc32";
+
+/// Metadata key of a weight file's network role (`sampling-map`, `denoiser-ours`, ...),
+/// written when a run's networks are exported under the names the evaluation reads (see
+/// [`verify_against_manifest`]); files in a run directory have none.
+pub const NETWORK_KEY: &str = "network";
 
 /// The checksum of a safetensors file's tensor data: CRC-32 of every tensor's raw bytes,
 /// concatenated in the order of the tensor names (independent of their order in the file),
 /// written `crc32:` and eight lower-case hex digits. In Python:
 /// `"crc32:%08x" % zlib.crc32(b"".join(t[n].tobytes() for n in sorted(t)))`.
+/// The legacy scheme: [`file_checksum`] is what this version writes.
 pub fn tensor_checksum<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [u8])>) -> String {
     let mut tensors: Vec<(&str, &[u8])> = tensors.into_iter().collect();
     tensors.sort_by_key(|(name, _)| *name);
@@ -35,45 +57,202 @@ pub fn tensor_checksum<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [u8])
     for (_, data) in tensors {
         h.update(data);
     }
-    format!("crc32:{:08x}", h.finalize())
+    format!("{TENSOR_CHECKSUM_SCHEME}:{:08x}", h.finalize())
 }
 
-/// The tensor data of a file does not match the checksum in its metadata: the file is damaged.
+/// One tensor as [`file_checksum`] sees it: name, dtype (as safetensors spells it, `F32`),
+/// shape and raw little-endian data.
+pub type ChecksumTensor<'a> = (&'a str, String, Vec<usize>, &'a [u8]);
+
+/// The checksum of everything in a safetensors file that a reader interprets: CRC-32 over,
+/// first, every metadata entry except [`CHECKSUM_KEY`] in key order, then every tensor in
+/// name order, each field preceded by its length as a little-endian u64 (a metadata entry:
+/// key, value; a tensor: name, dtype, the shape's dimensions as u64s, data), so no two
+/// different files share a byte stream. Written `crc32-v2:` and eight lower-case hex
+/// digits. Header whitespace and the order of keys in the file are not covered: they change
+/// nothing a reader sees.
+pub fn file_checksum<'a>(
+    meta: &HashMap<String, String>,
+    tensors: impl IntoIterator<Item = ChecksumTensor<'a>>,
+) -> String {
+    let mut h = crc32fast::Hasher::new();
+    let mut field = |b: &[u8]| {
+        h.update(&(b.len() as u64).to_le_bytes());
+        h.update(b);
+    };
+    let mut keys: Vec<&String> = meta.keys().filter(|k| k.as_str() != CHECKSUM_KEY).collect();
+    keys.sort();
+    field(&(keys.len() as u64).to_le_bytes());
+    for k in keys {
+        field(k.as_bytes());
+        field(meta[k].as_bytes());
+    }
+    let mut tensors: Vec<ChecksumTensor<'a>> = tensors.into_iter().collect();
+    tensors.sort_by(|a, b| a.0.cmp(b.0));
+    for (name, dtype, shape, data) in tensors {
+        field(name.as_bytes());
+        field(dtype.as_bytes());
+        let dims: Vec<u8> = shape.iter().flat_map(|&d| (d as u64).to_le_bytes()).collect();
+        field(&dims);
+        field(data);
+    }
+    format!("{FULL_CHECKSUM_SCHEME}:{:08x}", h.finalize())
+}
+
+/// The [`file_checksum`] of a parsed safetensors file with metadata `meta`.
+pub fn file_checksum_of(meta: &HashMap<String, String>, st: &::safetensors::SafeTensors<'_>) -> String {
+    file_checksum(meta, st.iter().map(|(name, view)| (name, format!("{:?}", view.dtype()), view.shape().to_vec(), view.data())))
+}
+
+/// Why a file's checksum does not vouch for it.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ChecksumMismatch {
-    /// The checksum stored in the metadata.
-    pub expected: String,
-    /// The checksum of the data as read.
-    pub found: String,
+pub enum ChecksumError {
+    /// No [`CHECKSUM_KEY`] in the metadata.
+    Missing,
+    /// The stored checksum does not match the content as read: the file is damaged or edited.
+    Mismatch {
+        /// The checksum stored in the metadata.
+        expected: String,
+        /// The checksum of the content as read.
+        found: String,
+    },
+    /// A tensor-only (legacy) checksum in a file whose format requires the full one.
+    LegacyScheme {
+        /// The stored value.
+        found: String,
+        /// The file's `format`.
+        format: String,
+    },
+    /// A checksum value of no known scheme.
+    UnknownScheme(String),
 }
 
-impl std::fmt::Display for ChecksumMismatch {
+impl std::fmt::Display for ChecksumError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "damaged: tensor-data checksum expected {}, found {}", self.expected, self.found)
+        match self {
+            ChecksumError::Missing => write!(
+                f,
+                "no `{CHECKSUM_KEY}` metadata: its content cannot be verified (every file this project writes has one)"
+            ),
+            ChecksumError::Mismatch { expected, found } => {
+                write!(f, "damaged or edited: checksum expected {expected}, found {found}")
+            }
+            ChecksumError::LegacyScheme { found, format } => write!(
+                f,
+                "`{CHECKSUM_KEY}` is `{found}` (tensor data only), but format `{format}` requires `{FULL_CHECKSUM_SCHEME}:` (data and metadata)"
+            ),
+            ChecksumError::UnknownScheme(v) => write!(
+                f,
+                "`{CHECKSUM_KEY}` is `{v}`, expected `{FULL_CHECKSUM_SCHEME}:` or `{TENSOR_CHECKSUM_SCHEME}:` and 8 hex digits"
+            ),
+        }
     }
 }
 
-/// Checks the tensors of `st` (read from `path`) against the checksum in its string
-/// metadata `meta`. A file without one (written before checksums existed) passes, with a
-/// warning naming `path`.
-pub fn verify_tensor_checksum(
+impl std::error::Error for ChecksumError {}
+
+/// Checks the content of `st` (read from `path`) against the checksum in its string
+/// metadata `meta`. A `crc32-v2:` value is verified over everything ([`file_checksum`]); a
+/// tensor-only `crc32:` value only when `legacy_allowed` (the file's format predates the
+/// full checksum), with a warning naming `path` that its metadata is not covered. A missing
+/// checksum is always an error.
+pub fn verify_checksum(
     path: &Path,
     meta: &HashMap<String, String>,
     st: &::safetensors::SafeTensors<'_>,
-) -> std::result::Result<(), ChecksumMismatch> {
+    legacy_allowed: bool,
+) -> std::result::Result<(), ChecksumError> {
     let Some(expected) = meta.get(CHECKSUM_KEY) else {
+        return Err(ChecksumError::Missing);
+    };
+    let found = if expected.starts_with(&format!("{FULL_CHECKSUM_SCHEME}:")) {
+        file_checksum_of(meta, st)
+    } else if expected.starts_with(&format!("{TENSOR_CHECKSUM_SCHEME}:")) {
+        if !legacy_allowed {
+            return Err(ChecksumError::LegacyScheme {
+                found: expected.clone(),
+                format: meta.get("format").cloned().unwrap_or_default(),
+            });
+        }
         tracing::warn!(
-            "{}: no `{CHECKSUM_KEY}` metadata (written before checksums), so damage to its tensors cannot be detected",
+            "{}: written by an older version; its checksum covers the tensor data only, not the metadata (normalisation, architecture)",
             path.display()
         );
-        return Ok(());
+        tensor_checksum(st.iter().map(|(name, view)| (name, view.data())))
+    } else {
+        return Err(ChecksumError::UnknownScheme(expected.clone()));
     };
-    let found = tensor_checksum(st.iter().map(|(name, view)| (name, view.data())));
     if *expected == found {
         Ok(())
     } else {
-        Err(ChecksumMismatch { expected: expected.clone(), found })
+        Err(ChecksumError::Mismatch { expected: expected.clone(), found })
     }
+}
+
+/// `bytes` (a safetensors file) with the metadata entries of `set` added or replaced, the
+/// format tag set to `format` and the full checksum recomputed; tensors unchanged, header
+/// canonical ([`serialize_canonical`]). Used to bring a legacy file up to [`FORMAT`]
+/// (`set` empty, `format` = [`FORMAT`]) and to record a network role at export.
+pub fn rewrite_metadata(
+    bytes: &[u8],
+    format: &str,
+    set: &[(&str, &str)],
+) -> std::result::Result<Vec<u8>, String> {
+    let st = ::safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
+    let (_, header) = ::safetensors::SafeTensors::read_metadata(bytes).map_err(|e| e.to_string())?;
+    let mut meta = header.metadata().clone().unwrap_or_default();
+    meta.insert("format".into(), format.into());
+    for (k, v) in set {
+        meta.insert((*k).into(), (*v).into());
+    }
+    meta.remove(CHECKSUM_KEY);
+    let sum = file_checksum_of(&meta, &st);
+    meta.insert(CHECKSUM_KEY.into(), sum);
+    let views: Vec<(String, ::safetensors::tensor::TensorView<'_>)> =
+        st.tensors().into_iter().map(|(n, v)| (n, v)).collect();
+    serialize_canonical(views, meta)
+}
+
+/// The checksum a weight file stores ([`CHECKSUM_KEY`]), after verifying the file: what a
+/// manifest written beside it must record.
+pub fn stored_checksum(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
+    let (_, meta) = open_checked(path, &bytes)?;
+    Ok(meta.get(CHECKSUM_KEY).cloned().unwrap_or_default())
+}
+
+/// Checks that the weight file `path` is the one its manifest describes: the manifest
+/// records `expected_checksum` (its `checksum`) and `expected_network` (its `network`, the
+/// role such as `denoiser-ours`). The file must verify against its own checksum, that
+/// checksum must equal the manifest's (a file copied over another, or a manifest of another
+/// network, is refused), its name must be `<expected_network>.safetensors` and, when it
+/// records a role ([`NETWORK_KEY`]), that role must be `expected_network`. Each error
+/// names the file and both values.
+pub fn verify_against_manifest(path: &Path, expected_checksum: &str, expected_network: &str) -> Result<()> {
+    let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    if stem != expected_network {
+        return Err(mismatch(format!(
+            "its manifest describes network `{expected_network}`, but the file is named for `{stem}`"
+        )));
+    }
+    let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
+    let (_, meta) = open_checked(path, &bytes)?;
+    let stored = meta.get(CHECKSUM_KEY).cloned().unwrap_or_default();
+    if stored != expected_checksum {
+        return Err(mismatch(format!(
+            "does not belong to its manifest: the manifest records checksum `{expected_checksum}`, the file holds `{stored}` \
+             (another network's file copied over it, or a manifest of another file)"
+        )));
+    }
+    if let Some(role) = meta.get(NETWORK_KEY) {
+        if role != expected_network {
+            return Err(mismatch(format!(
+                "is network `{role}` (metadata `{NETWORK_KEY}`), its manifest describes `{expected_network}`"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Everything in a weight file besides the tensors.
@@ -118,7 +297,6 @@ pub fn save_weights<A: Architecture>(
     let json = |v: &dyn erased::Json| v.to_json();
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT.to_string());
-    meta.insert(CHECKSUM_KEY.to_string(), tensor_checksum(bufs.iter().map(|(n, _, d)| (n.as_str(), d.as_slice()))));
     meta.insert("architecture".to_string(), A::NAME.to_string());
     meta.insert("in_channels".to_string(), A::IN.to_string());
     meta.insert("out_channels".to_string(), A::OUT.to_string());
@@ -130,6 +308,8 @@ pub fn save_weights<A: Architecture>(
         "layout".to_string(),
         "conv weights OIHW float32; NCHW activations; last conv `output` has no activation".to_string(),
     );
+    let sum = file_checksum(&meta, bufs.iter().map(|(n, s, d)| (n.as_str(), "F32".to_string(), s.clone(), d.as_slice())));
+    meta.insert(CHECKSUM_KEY.to_string(), sum);
     let bytes = serialize_canonical(views, meta).map_err(|message| NnError::Format { path: path.into(), message })?;
     dasr_io::write_atomically(path, &bytes).map_err(|e| NnError::Io { path: e.path, source: e.source })
 }
@@ -187,15 +367,15 @@ fn open_checked<'a>(path: &Path, bytes: &'a [u8]) -> Result<(::safetensors::Safe
         .map_err(|e| NnError::Format { path: path.into(), message: e.to_string() })?;
     let meta = header.metadata().clone().unwrap_or_default();
     let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
-    match meta.get("format") {
-        Some(f) if f == FORMAT => {}
-        Some(f) => return Err(mismatch(format!("metadata `format` is `{f}`, expected `{FORMAT}`"))),
+    let legacy = match meta.get("format") {
+        Some(f) if f == FORMAT => false,
+        Some(f) if f == LEGACY_FORMAT => true,
+        Some(f) => return Err(mismatch(format!("metadata `format` is `{f}`, expected `{FORMAT}` (or `{LEGACY_FORMAT}`)"))),
         None => return Err(mismatch("metadata key `format` is missing".into())),
-    }
-    verify_tensor_checksum(path, &meta, &st).map_err(|ChecksumMismatch { expected, found }| NnError::Damaged {
-        path: path.into(),
-        expected,
-        found,
+    };
+    verify_checksum(path, &meta, &st, legacy).map_err(|e| match e {
+        ChecksumError::Mismatch { expected, found } => NnError::Damaged { path: path.into(), expected, found },
+        other => mismatch(other.to_string()),
     })?;
     Ok((st, meta))
 }
@@ -510,11 +690,12 @@ mod tests {
         let cut = d.join("cut.safetensors");
         std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
         assert!(matches!(Denoiser::<CpuDenoiser>::load(&cut, &dev), Err(NnError::Format { .. })));
-        // a NaN in a tensor of a file without checksum (with one, the checksum catches it
-        // first): the header is untouched, so patch the last value
-        let mut bad = without_checksum(&bytes);
+        // a NaN in a tensor of a file whose checksum was recomputed over it (otherwise the
+        // checksum catches it first): the header is untouched, so patch the last value
+        let mut bad = bytes.clone();
         let n = bad.len();
         bad[n - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
+        let bad = rewrite_metadata(&bad, FORMAT, &[]).unwrap();
         let nan = d.join("nan.safetensors");
         std::fs::write(&nan, &bad).unwrap();
         match Denoiser::<CpuDenoiser>::load(&nan, &dev) {
@@ -526,14 +707,24 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 
-    /// `bytes` (a safetensors file) rewritten with the same tensors and metadata minus
-    /// [`CHECKSUM_KEY`], as files written before checksums existed.
-    fn without_checksum(bytes: &[u8]) -> Vec<u8> {
+    /// `bytes` (a safetensors file) rewritten with the same tensors and metadata, with
+    /// `edit` applied to the metadata (checksum untouched unless `edit` touches it).
+    fn with_meta(bytes: &[u8], edit: impl FnOnce(&mut HashMap<String, String>)) -> Vec<u8> {
         let st = ::safetensors::SafeTensors::deserialize(bytes).unwrap();
         let (_, header) = ::safetensors::SafeTensors::read_metadata(bytes).unwrap();
         let mut meta = header.metadata().clone().unwrap();
-        assert!(meta.remove(CHECKSUM_KEY).is_some());
+        edit(&mut meta);
         ::safetensors::serialize(st.tensors(), &Some(meta)).unwrap()
+    }
+
+    /// `bytes` as a legacy file: format [`LEGACY_FORMAT`] and the tensor-only checksum.
+    fn as_legacy(bytes: &[u8]) -> Vec<u8> {
+        let st = ::safetensors::SafeTensors::deserialize(bytes).unwrap();
+        let sum = tensor_checksum(st.iter().map(|(n, v)| (n, v.data())));
+        with_meta(bytes, |m| {
+            m.insert("format".into(), LEGACY_FORMAT.into());
+            m.insert(CHECKSUM_KEY.into(), sum);
+        })
     }
 
     /// A fresh denoiser saved in a new directory `tag`: (device, directory, file, network).
@@ -565,18 +756,104 @@ mod tests {
         assert!(matches!(e, NnError::Damaged { .. }), "{e:?}");
         let msg = e.to_string();
         assert!(msg.contains("flipped.safetensors") && msg.contains("damaged"), "{msg}");
-        assert!(msg.contains("expected crc32:") && msg.contains("found crc32:"), "{msg}");
+        assert!(msg.contains("expected crc32-v2:") && msg.contains("found crc32-v2:"), "{msg}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
-    fn file_without_checksum_still_loads() {
-        let (dev, d, path, net) = saved_denoiser("no-checksum");
+    fn a_missing_or_renamed_checksum_is_an_error_in_every_format() {
+        let (dev, d, path, _) = saved_denoiser("no-checksum");
+        let bytes = std::fs::read(&path).unwrap();
+        for (name, file) in [
+            ("renamed", with_meta(&bytes, |m| {
+                let v = m.remove(CHECKSUM_KEY).unwrap();
+                m.insert("checksum-old".into(), v);
+            })),
+            ("legacy-renamed", with_meta(&as_legacy(&bytes), |m| {
+                m.remove(CHECKSUM_KEY);
+            })),
+            // a full checksum stays a full checksum whatever the format tag says
+            ("format-downgraded", with_meta(&bytes, |m| {
+                m.insert("format".into(), LEGACY_FORMAT.into());
+            })),
+            // a tensor-only checksum in a current-format file
+            ("scheme-downgraded", with_meta(&bytes, |m| {
+                let v = m[CHECKSUM_KEY].replace("crc32-v2:", "crc32:");
+                m.insert(CHECKSUM_KEY.into(), v);
+            })),
+        ] {
+            let p = d.join(format!("{name}.safetensors"));
+            std::fs::write(&p, file).unwrap();
+            let e = Denoiser::<CpuDenoiser>::load(&p, &dev).unwrap_err().to_string();
+            assert!(e.contains(&format!("{name}.safetensors")) && e.contains("checksum"), "{name}: {e}");
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_legacy_file_with_its_tensor_checksum_still_loads() {
+        let (dev, d, path, net) = saved_denoiser("legacy");
         let old = d.join("old.safetensors");
-        std::fs::write(&old, without_checksum(&std::fs::read(&path).unwrap())).unwrap();
+        let legacy = as_legacy(&std::fs::read(&path).unwrap());
+        std::fs::write(&old, &legacy).unwrap();
         let (back, training) = Denoiser::<CpuDenoiser>::load(&old, &dev).unwrap();
         assert_eq!(back.unet.params.as_vec(), net.unet.params.as_vec());
         assert_eq!(training, serde_json::json!({"lr": 1e-4}));
+        // brought up to the current format: same tensors, the full checksum, loads the same
+        let up = d.join("up.safetensors");
+        std::fs::write(&up, rewrite_metadata(&legacy, FORMAT, &[]).unwrap()).unwrap();
+        assert!(stored_checksum(&up).unwrap().starts_with("crc32-v2:"));
+        let (again, _) = Denoiser::<CpuDenoiser>::load(&up, &dev).unwrap();
+        assert_eq!(again.unet.params.as_vec(), net.unet.params.as_vec());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// Replaces the first occurrence of `from` in the header of `bytes` by `to` (same length).
+    fn edit_header(bytes: &[u8], from: &str, to: &str) -> Vec<u8> {
+        assert_eq!(from.len(), to.len());
+        let (n, _) = ::safetensors::SafeTensors::read_metadata(bytes).unwrap();
+        let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+        let at = header.find(from).unwrap_or_else(|| panic!("`{from}` not in {header}"));
+        let mut out = bytes.to_vec();
+        out[8 + at..8 + at + to.len()].copy_from_slice(to.as_bytes());
+        out
+    }
+
+    #[test]
+    fn one_edited_character_of_the_metadata_is_caught() {
+        let (dev, d, path, _) = saved_denoiser("edited");
+        let bytes = std::fs::read(&path).unwrap();
+        // normalisation mean 0.5 -> 0.9, an architecture width, the activation, the format
+        for (i, (from, to)) in
+            [("[0.5,", "[0.9,"), ("0.25,", "0.75,"), ("[16,", "[17,"), ("dasr-nn/2", "dasr-nn/1")].into_iter().enumerate()
+        {
+            let p = d.join(format!("edit{i}.safetensors"));
+            std::fs::write(&p, edit_header(&bytes, from, to)).unwrap();
+            let e = Denoiser::<CpuDenoiser>::load(&p, &dev).unwrap_err();
+            assert!(matches!(e, NnError::Damaged { .. }) || e.to_string().contains("checksum"), "{from}: {e}");
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_manifest_is_checked_against_the_file_beside_it() {
+        let (_, d, path, _) = saved_denoiser("manifest");
+        let role = d.join("denoiser-ours.safetensors");
+        let tagged = rewrite_metadata(&std::fs::read(&path).unwrap(), FORMAT, &[(NETWORK_KEY, "denoiser-ours")]).unwrap();
+        std::fs::write(&role, &tagged).unwrap();
+        let sum = stored_checksum(&role).unwrap();
+        verify_against_manifest(&role, &sum, "denoiser-ours").unwrap();
+        // another file's checksum in the manifest: refused, naming both
+        let e = verify_against_manifest(&role, "crc32-v2:00000000", "denoiser-ours").unwrap_err().to_string();
+        assert!(e.contains("denoiser-ours.safetensors") && e.contains("crc32-v2:00000000") && e.contains(&sum), "{e}");
+        // a manifest of another network
+        let e = verify_against_manifest(&role, &sum, "denoiser-uniform").unwrap_err().to_string();
+        assert!(e.contains("denoiser-uniform") && e.contains("denoiser-ours"), "{e}");
+        // a file of another role copied under this name
+        let other = d.join("denoiser-uniform.safetensors");
+        std::fs::write(&other, &tagged).unwrap();
+        let e = verify_against_manifest(&other, &sum, "denoiser-uniform").unwrap_err().to_string();
+        assert!(e.contains("is network `denoiser-ours`"), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 
@@ -586,5 +863,18 @@ mod tests {
         let one = tensor_checksum([("a", &a[..]), ("b", &b[..])]);
         assert_eq!(one, tensor_checksum([("b", &b[..]), ("a", &a[..])]));
         assert_eq!(one, format!("crc32:{:08x}", crc32fast::hash(&[1, 2, 3, 4, 5, 6, 7, 8])));
+        let meta: HashMap<String, String> = [("a".to_string(), "1".to_string())].into();
+        let full = |m: &HashMap<String, String>, t: &[u8]| file_checksum(m, [("a", "F32".to_string(), vec![1], t)]);
+        // every field changes it: metadata value, key, tensor data, shape, dtype
+        let base = full(&meta, &a);
+        assert_ne!(base, full(&[("a".to_string(), "2".to_string())].into(), &a));
+        assert_ne!(base, full(&[("b".to_string(), "1".to_string())].into(), &a));
+        assert_ne!(base, full(&meta, &b));
+        assert_ne!(base, file_checksum(&meta, [("a", "F32".to_string(), vec![1, 1], &a[..])]));
+        assert_ne!(base, file_checksum(&meta, [("a", "I32".to_string(), vec![1], &a[..])]));
+        // the stored checksum itself is not covered
+        let mut with_sum = meta.clone();
+        with_sum.insert(CHECKSUM_KEY.into(), "x".into());
+        assert_eq!(base, full(&with_sum, &a));
     }
 }

@@ -1,7 +1,8 @@
 //! Checkpoints: the whole state of a run in one safetensors file — every live network's
 //! parameters and Adam moments as tensors, and the rest (profile, dataset key, phase,
-//! iteration, loss history, finished phases) as JSON metadata, with a checksum of the
-//! tensor data (the weight files' [`dasr_nn::weights::CHECKSUM_KEY`]) verified on load.
+//! iteration, loss history, finished phases) as JSON metadata, with a checksum of all of it
+//! (the weight files' [`dasr_nn::weights::CHECKSUM_KEY`], scheme
+//! [`dasr_nn::weights::FULL_CHECKSUM_SCHEME`]) verified on load.
 //! Written to a temporary file and renamed, so a killed run always finds either the
 //! previous checkpoint or the new one, whole.
 
@@ -10,14 +11,17 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use dasr_nn::weights::{tensor_checksum, verify_tensor_checksum, CHECKSUM_KEY};
+use dasr_nn::weights::{file_checksum, verify_checksum, CHECKSUM_KEY};
 
 use crate::adam::{Adam, AdamConfig};
 use crate::error::{io, Result, TrainError};
 use crate::profile::TrainProfile;
 
-/// Value of the `format` metadata key.
-pub const FORMAT: &str = "dasr-train-checkpoint/1";
+/// Value of the `format` metadata key: checkpoints of this format carry the full checksum.
+pub const FORMAT: &str = "dasr-train-checkpoint/2";
+
+/// The format of checkpoints whose checksum covers the tensors only: still loaded.
+pub const LEGACY_FORMAT: &str = "dasr-train-checkpoint/1";
 
 /// One point of a loss curve.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -156,11 +160,12 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
         .collect::<Result<Vec<_>>>()?;
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT.to_string());
-    meta.insert(CHECKSUM_KEY.to_string(), tensor_checksum(bufs.iter().map(|(n, b, _)| (n.as_str(), b.as_slice()))));
     meta.insert("state".to_string(), serde_json::to_string(state).map_err(|e| err(e.to_string()))?);
     let lr: HashMap<&str, AdamConfig> =
         networks.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.as_str(), a.cfg))).collect();
     meta.insert("adam".to_string(), serde_json::to_string(&lr).map_err(|e| err(e.to_string()))?);
+    let sum = file_checksum(&meta, bufs.iter().map(|(n, b, len)| (n.as_str(), "F32".to_string(), vec![*len], b.as_slice())));
+    meta.insert(CHECKSUM_KEY.to_string(), sum);
     let bytes = dasr_nn::weights::serialize_canonical(views, meta).map_err(err)?;
     write_atomically(path, &bytes)
 }
@@ -171,17 +176,20 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Reads a checkpoint: its state and networks (by name), after verifying the checksum of
-/// its tensors (a checkpoint written before checksums loads with a warning).
+/// its content (a checkpoint of [`LEGACY_FORMAT`] by its tensor-only checksum, with a
+/// warning; one without a checksum is refused).
 pub fn load(path: &Path) -> Result<(RunState, Vec<NetworkState>)> {
     let bytes = std::fs::read(path).map_err(io(path))?;
     let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
     let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| err(format!("not a checkpoint: {e}")))?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| err(e.to_string()))?;
     let meta = header.metadata().clone().unwrap_or_default();
-    if meta.get("format").map(String::as_str) != Some(FORMAT) {
-        return Err(err(format!("metadata `format` is {:?}, expected `{FORMAT}`", meta.get("format"))));
-    }
-    verify_tensor_checksum(path, &meta, &st).map_err(|e| err(e.to_string()))?;
+    let legacy = match meta.get("format").map(String::as_str) {
+        Some(FORMAT) => false,
+        Some(LEGACY_FORMAT) => true,
+        f => return Err(err(format!("metadata `format` is {f:?}, expected `{FORMAT}` (or `{LEGACY_FORMAT}`)"))),
+    };
+    verify_checksum(path, &meta, &st, legacy).map_err(|e| err(e.to_string()))?;
     let state: RunState = serde_json::from_str(meta.get("state").ok_or_else(|| err("no `state` metadata".into()))?)
         .map_err(|e| err(format!("metadata `state`: {e}")))?;
     let adam: HashMap<String, AdamConfig> =
@@ -281,12 +289,12 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         let e = load(&path).unwrap_err().to_string();
         assert!(e.contains("checkpoint.safetensors") && e.contains("damaged"), "{e}");
-        assert!(e.contains("expected crc32:") && e.contains("found crc32:"), "{e}");
+        assert!(e.contains("expected crc32-v2:") && e.contains("found crc32-v2:"), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
-    fn checkpoint_without_checksum_still_loads() {
+    fn a_checkpoint_without_checksum_is_refused_and_a_legacy_one_loads() {
         let d = tmp("old");
         let path = d.join("checkpoint.safetensors");
         save(&path, &state(), &networks()).unwrap();
@@ -294,10 +302,26 @@ mod tests {
         let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
         let mut meta = header.metadata().clone().unwrap();
-        assert!(meta.remove(CHECKSUM_KEY).is_some());
-        std::fs::write(&path, safetensors::serialize(st.tensors(), &Some(meta)).unwrap()).unwrap();
+        assert!(meta.remove(CHECKSUM_KEY).unwrap().starts_with("crc32-v2:"));
+        std::fs::write(&path, safetensors::serialize(st.tensors(), &Some(meta.clone())).unwrap()).unwrap();
+        let e = load(&path).unwrap_err().to_string();
+        assert!(e.contains("checkpoint.safetensors") && e.contains("checksum"), "{e}");
+        // the previous format with its tensor-only checksum
+        meta.insert("format".into(), LEGACY_FORMAT.into());
+        let sum = dasr_nn::weights::tensor_checksum(st.iter().map(|(n, v)| (n, v.data())));
+        meta.insert(CHECKSUM_KEY.into(), sum);
+        std::fs::write(&path, safetensors::serialize(st.tensors(), &Some(meta.clone())).unwrap()).unwrap();
         let (s, n) = load(&path).unwrap();
         assert_eq!((s, n), (state(), networks()));
+        // an edited state in a current checkpoint is caught
+        save(&path, &state(), &networks()).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let (hn, _) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let header = String::from_utf8(bytes[8..8 + hn].to_vec()).unwrap();
+        let at = header.find("iteration").unwrap();
+        bytes[8 + at] = b'J';
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(load(&path).is_err());
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -44,8 +44,8 @@ pub struct ModelManifest {
     /// 1 exports its best-validated networks): iteration and loss.
     #[serde(default)]
     pub selected: Option<crate::Selection>,
-    /// The tensor-data checksum stored in the weight file
-    /// ([`dasr_nn::weights::CHECKSUM_KEY`], e.g. `crc32:1a2b3c4d`); `None` in manifests
+    /// The checksum stored in the weight file ([`dasr_nn::weights::CHECKSUM_KEY`], e.g.
+    /// `crc32-v2:1a2b3c4d`, see [`dasr_nn::weights::verify_against_manifest`]); `None` in manifests
     /// written before checksums existed.
     #[serde(default)]
     pub checksum: Option<String>,
@@ -117,9 +117,17 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
             )));
         }
         let src = run_dir.join(format!("{source}.safetensors"));
+        // verified before it is copied, then written with its role recorded and the full
+        // checksum (tensors unchanged), which the manifest records
+        dasr_nn::weights::stored_checksum(&src)
+            .map_err(|e| TrainError::Checkpoint { path: src.clone(), message: e.to_string() })?;
         let bytes = std::fs::read(&src).map_err(io(&src))?;
-        write_atomically(&models_dir.join(format!("{name}.safetensors")), &bytes)?;
-        let (architecture, checksum) = architecture_and_checksum(&src)?;
+        let bytes =
+            dasr_nn::weights::rewrite_metadata(&bytes, dasr_nn::weights::FORMAT, &[(dasr_nn::weights::NETWORK_KEY, name)])
+                .map_err(|message| TrainError::Checkpoint { path: src.clone(), message })?;
+        let dst = models_dir.join(format!("{name}.safetensors"));
+        write_atomically(&dst, &bytes)?;
+        let (architecture, checksum) = architecture_and_checksum(&dst)?;
         let last = results.last().expect("at least one phase");
         let m = ModelManifest {
             network: name.into(),
