@@ -169,8 +169,15 @@ fn a_killed_run_resumes_bit_identically() {
         // the manifest records the checksum the weight file carries
         let bytes = std::fs::read(models.join(format!("denoiser-{name}.safetensors"))).unwrap();
         let (_, meta) = contents(&bytes);
-        assert!(m["checksum"].as_str().unwrap().starts_with("crc32:"), "{m}");
+        assert!(m["checksum"].as_str().unwrap().starts_with("crc32-v2:"), "{m}");
         assert_eq!(m["checksum"].as_str(), meta.get(dasr_nn::weights::CHECKSUM_KEY).map(String::as_str));
+        // and the file carries its role: the manifest and the file belong together
+        dasr_nn::weights::verify_against_manifest(
+            &models.join(format!("denoiser-{name}.safetensors")),
+            m["checksum"].as_str().unwrap(),
+            &format!("denoiser-{name}"),
+        )
+        .unwrap();
     }
     // Exporting the same profile again is fine; a directory holding another profile's
     // networks (the shipped models/default may come from another profile) is refused, naming
