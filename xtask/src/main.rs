@@ -14,6 +14,7 @@ mod render_cmd;
 mod reproduce_cmd;
 mod scene_arg;
 mod train_cmd;
+mod validate;
 
 use clap::{Parser, Subcommand};
 
@@ -65,17 +66,19 @@ fn main() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
         .init();
+    // every command's arguments are checked (validate.rs) before it does any work; `render`
+    // checks its own once the scene file has given its defaults
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
-        Command::Dataset(args) => dataset_cmd::run(args),
-        Command::Train(args) => train_cmd::run(args),
-        Command::ReproduceTable1(args) => reproduce_cmd::table1(args),
-        Command::ReproduceTable2(args) => reproduce_cmd::table2(args),
-        Command::ReproduceTable3(args) => reproduce_cmd::table3(args),
-        Command::Convergence(args) => reproduce_cmd::convergence(args),
-        Command::Bench(args) => bench_cmd::run(args),
-        Command::GroundTruth(args) => ground_truth_cmd::run(args),
-        Command::Headroom(args) => headroom_cmd::run(args),
-        Command::OracleMap(args) => oracle_cmd::run(args),
+        Command::Dataset(args) => args.validate().and_then(|()| dataset_cmd::run(args)),
+        Command::Train(args) => args.validate().and_then(|()| train_cmd::run(args)),
+        Command::ReproduceTable1(args) => args.validate().and_then(|()| reproduce_cmd::table1(args)),
+        Command::ReproduceTable2(args) => args.validate().and_then(|()| reproduce_cmd::table2(args)),
+        Command::ReproduceTable3(args) => args.validate().and_then(|()| reproduce_cmd::table3(args)),
+        Command::Convergence(args) => args.validate().and_then(|()| reproduce_cmd::convergence(args)),
+        Command::Bench(args) => args.validate().and_then(|()| bench_cmd::run(args)),
+        Command::GroundTruth(args) => args.validate().and_then(|()| ground_truth_cmd::run(args)),
+        Command::Headroom(args) => args.validate().and_then(|()| headroom_cmd::run(args)),
+        Command::OracleMap(args) => args.validate().and_then(|()| oracle_cmd::run(args)),
     }
 }

@@ -63,6 +63,7 @@ pub struct RenderArgs {
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let named = scene_arg::load(&args.scene)?;
+    args.validate(&named.defaults)?;
     if args.adaptive {
         return crate::adaptive_cmd::run(&args, named);
     }
@@ -70,6 +71,15 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (w, h) = (args.width.unwrap_or(d.width), args.height.unwrap_or(d.height));
     let spp = args.spp.unwrap_or(d.spp);
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
+    // the networks are loaded (and checked) before anything is rendered or written
+    let models = if args.denoise {
+        Some(
+            dasr_eval::Models::load(&args.weights)
+                .with_context(|| format!("loading the networks of {}", args.weights.display()))?,
+        )
+    } else {
+        None
+    };
     let prepare_start = Instant::now();
     let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
     tracing::info!(
@@ -101,9 +111,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     write_exr(&args.out, &buffers)?;
     let png = args.out.with_extension("png");
     write_png(&png, w, h, &buffers.mean_color(), ToneMap::Filmic { exposure: args.exposure })?;
-    if args.denoise {
-        let models = dasr_eval::Models::load(&args.weights)
-            .with_context(|| format!("loading the networks of {}", args.weights.display()))?;
+    if let Some(models) = models {
         let t = Instant::now();
         let input = dasr_simulator::PlanarImage::from_buffers(&buffers);
         let denoised = models.denoiser(args.denoiser).denoise_uniform(&input, spp)?;

@@ -172,7 +172,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     })();
     if let Err(e) = written {
         let _ = fs::remove_file(&tmp);
-        return Err(IoError::new(&tmp, e));
+        // the error names the path the caller gave, not the temporary beside it
+        return Err(IoError::new(path, e));
     }
     commit(&tmp, path)
 }
@@ -190,7 +191,7 @@ pub fn write_atomically_with<E>(
     let result = write(&tmp).and_then(|()| {
         kill_point(path);
         let synced = fs::OpenOptions::new().write(true).open(&tmp).and_then(|f| f.sync_all());
-        synced.map_err(|e| io(IoError::new(&tmp, e)))?;
+        synced.map_err(|e| io(IoError::new(path, e)))?;
         commit(&tmp, path).map_err(&io)
     });
     if result.is_err() {

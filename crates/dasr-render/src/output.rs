@@ -82,6 +82,12 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) ->
 
 /// Writes named f32 channels of a `width` x `height` image as one-part EXR.
 pub fn write_exr_channels(path: &Path, width: u32, height: u32, channels: Vec<(String, Vec<f32>)>) -> Result<()> {
+    if width == 0 || height == 0 {
+        return Err(RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!("a {width}x{height} image has no pixels; width and height must be at least 1"),
+        });
+    }
     let n = width as usize * height as usize;
     for (name, data) in &channels {
         if data.len() != n {
@@ -101,7 +107,7 @@ pub fn write_exr_channels(path: &Path, width: u32, height: u32, channels: Vec<(S
     );
     let image = Image::from_layer(layer);
     write_atomically(path, |tmp| {
-        let file = File::create(tmp).map_err(|e| RenderError::io(tmp, e))?;
+        let file = File::create(tmp).map_err(|e| RenderError::io(path, e))?;
         image
             .write()
             .to_buffered(BufWriter::new(file))
@@ -249,6 +255,12 @@ pub fn linear_to_srgb(x: f32) -> f32 {
 
 /// Writes linear RGB pixels as a tone-mapped sRGB PNG.
 pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[Vec3], tone: ToneMap) -> Result<()> {
+    if width == 0 || height == 0 {
+        return Err(RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!("a {width}x{height} image has no pixels; width and height must be at least 1"),
+        });
+    }
     if pixels.len() != width as usize * height as usize {
         return Err(RenderError::Image {
             path: path.to_path_buf(),
