@@ -67,18 +67,48 @@ fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     // every command's arguments are checked (validate.rs) before it does any work; `render`
-    // checks its own once the scene file has given its defaults
+    // checks its own once the scene file has given its defaults. A command that writes a
+    // store holds its lock (one writer per data root, run and results directory) throughout;
+    // `train` takes its run directory's once it has resolved it.
+    let lock = |dir: &std::path::Path| dasr_io::lock::StoreLock::acquire(dir).map_err(anyhow::Error::from);
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
-        Command::Dataset(args) => args.validate().and_then(|()| dataset_cmd::run(args)),
+        Command::Dataset(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.root)?;
+            dataset_cmd::run(args)
+        }),
         Command::Train(args) => args.validate().and_then(|()| train_cmd::run(args)),
-        Command::ReproduceTable1(args) => args.validate().and_then(|()| reproduce_cmd::table1(args)),
-        Command::ReproduceTable2(args) => args.validate().and_then(|()| reproduce_cmd::table2(args)),
-        Command::ReproduceTable3(args) => args.validate().and_then(|()| reproduce_cmd::table3(args)),
-        Command::Convergence(args) => args.validate().and_then(|()| reproduce_cmd::convergence(args)),
-        Command::Bench(args) => args.validate().and_then(|()| bench_cmd::run(args)),
-        Command::GroundTruth(args) => args.validate().and_then(|()| ground_truth_cmd::run(args)),
-        Command::Headroom(args) => args.validate().and_then(|()| headroom_cmd::run(args)),
-        Command::OracleMap(args) => args.validate().and_then(|()| oracle_cmd::run(args)),
+        Command::ReproduceTable1(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            reproduce_cmd::table1(args)
+        }),
+        Command::ReproduceTable2(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            reproduce_cmd::table2(args)
+        }),
+        Command::ReproduceTable3(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            reproduce_cmd::table3(args)
+        }),
+        Command::Convergence(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            reproduce_cmd::convergence(args)
+        }),
+        Command::Bench(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            bench_cmd::run(args)
+        }),
+        Command::GroundTruth(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.data)?;
+            ground_truth_cmd::run(args)
+        }),
+        Command::Headroom(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            headroom_cmd::run(args)
+        }),
+        Command::OracleMap(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            oracle_cmd::run(args)
+        }),
     }
 }

@@ -74,6 +74,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         );
     }
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
+    // one writer per run directory, for the whole run
+    let _lock = dasr_io::lock::StoreLock::acquire(&run_dir)?;
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
     // Before hours of training, not after: the target must take this profile's networks.
     check_export_target(&models, &profile.name)?;

@@ -7,9 +7,12 @@
 //!   [`kill_point`] lets a crash test kill the process with SIGKILL in the middle of a
 //!   chosen write (the environment variable [`KILL_AT_VAR`]); unset, it costs one relaxed
 //!   atomic load.
+//! - [`lock::StoreLock`]: one writer per store directory (an advisory lock naming its holder).
 //! - **Inputs**: paths and bytes. **Outputs**: files, and [`IoError`]s naming the path.
 //! - **Does not know**: file formats, checksums (each format carries its own and verifies
 //!   it on read), or what a file means.
+
+pub mod lock;
 
 use std::fs;
 use std::io::Write;

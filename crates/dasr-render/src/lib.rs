@@ -41,6 +41,7 @@ pub mod scene_file;
 pub mod shapes;
 pub mod showcase;
 pub mod textures;
+pub mod value_rules;
 pub mod warp;
 
 pub use buffers::{AuxSample, RenderBuffers};

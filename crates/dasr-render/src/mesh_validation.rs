@@ -1,8 +1,8 @@
 //! Checks that geometry and scenes can be rendered, shared by the OBJ
 //! loader, the scene file, the generators and library users who build
 //! scenes in code: finite vertices, normals and texture coordinates,
-//! indices and material/texture references in range, sane material
-//! parameters. Zero-area triangles are not an error: they can never be hit,
+//! indices and material/texture references in range, material, texture and
+//! environment parameters by the rules of [`crate::value_rules`]. Zero-area triangles are not an error: they can never be hit,
 //! so [`TriangleMesh::remove_degenerate_triangles`] drops and counts them
 //! (the OBJ loader does this and logs the count).
 
@@ -13,6 +13,7 @@ use crate::materials::{Albedo, Bsdf, Material};
 use crate::mesh::TriangleMesh;
 use crate::scene::Scene;
 use crate::textures::Texture;
+use crate::value_rules as rules;
 
 /// What [`Scene::validate`] found in a valid scene.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -57,6 +58,9 @@ impl TriangleMesh {
         let n = self.positions.len();
         if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
             return bad(format!("vertex {i} has a non-finite position {}", self.positions[i]));
+        }
+        for (i, p) in self.positions.iter().enumerate() {
+            rules::coordinate(&format!("vertex {i} position"), *p).or_else(bad)?;
         }
         if !self.normals.is_empty() {
             if self.normals.len() != n {
@@ -139,57 +143,40 @@ impl TriangleMesh {
     }
 }
 
-/// Checks one material's parameters and texture references.
+/// Checks one material's parameters and texture references by [`crate::value_rules`].
 pub(crate) fn check_material(m: &Material, index: usize, texture_count: usize) -> Result<()> {
     let bad = |what: String| Err(RenderError::InvalidScene(format!("material {index} '{}': {what}", m.name)));
-    let albedo_ok = |a: &Albedo| -> std::result::Result<(), String> {
+    let albedo_ok = |a: &Albedo| -> rules::Rule {
         match a {
-            Albedo::Constant(c) if !c.is_finite() || c.min_element() < 0.0 => {
-                Err(format!("albedo {c} must be finite and non-negative"))
-            }
+            Albedo::Constant(c) => rules::reflectance("albedo", *c),
             Albedo::Texture(t) if *t >= texture_count => {
                 Err(format!("uses texture {t} but there are only {texture_count} textures"))
             }
-            _ => Ok(()),
+            Albedo::Texture(_) => Ok(()),
         }
     };
-    let rough_ok = |r: f32| r.is_finite() && (0.0..=1.0).contains(&r);
     match &m.bsdf {
         Bsdf::Diffuse { albedo } => albedo_ok(albedo).or_else(bad)?,
         Bsdf::Conductor { albedo, roughness } => {
             albedo_ok(albedo).or_else(bad)?;
-            if !rough_ok(*roughness) {
-                return bad(format!("roughness {roughness} must be in [0, 1]"));
-            }
+            rules::roughness("roughness", *roughness).or_else(bad)?;
         }
         Bsdf::Dielectric { ior, roughness, tint } => {
-            if !(ior.is_finite() && *ior > 0.0) {
-                return bad(format!("ior {ior} must be finite and positive"));
-            }
-            if !rough_ok(*roughness) {
-                return bad(format!("roughness {roughness} must be in [0, 1]"));
-            }
-            if !tint.is_finite() || tint.min_element() < 0.0 {
-                return bad(format!("tint {tint} must be finite and non-negative"));
-            }
+            rules::ior("ior", *ior).or_else(bad)?;
+            rules::roughness("roughness", *roughness).or_else(bad)?;
+            rules::reflectance("tint", *tint).or_else(bad)?;
         }
         Bsdf::Glossy { albedo, roughness, ior } => {
             albedo_ok(albedo).or_else(bad)?;
-            if !rough_ok(*roughness) {
-                return bad(format!("roughness {roughness} must be in [0, 1]"));
-            }
-            if !(ior.is_finite() && *ior > 0.0) {
-                return bad(format!("ior {ior} must be finite and positive"));
-            }
+            rules::roughness("roughness", *roughness).or_else(bad)?;
+            rules::ior("ior", *ior).or_else(bad)?;
         }
     }
-    if !m.emission.is_finite() || m.emission.min_element() < 0.0 {
-        return bad(format!("emission {} must be finite and non-negative", m.emission));
-    }
-    Ok(())
+    rules::radiance("emission", m.emission).or_else(bad)
 }
 
-fn check_texture(t: &Texture, index: usize) -> Result<()> {
+/// Checks one texture's parameters by [`crate::value_rules`].
+pub(crate) fn check_texture(t: &Texture, index: usize) -> Result<()> {
     let bad = |what: String| Err(RenderError::InvalidScene(format!("texture {index}: {what}")));
     match t {
         Texture::Image(img) => {
@@ -200,10 +187,23 @@ fn check_texture(t: &Texture, index: usize) -> Result<()> {
                 return bad("non-finite texel".into());
             }
         }
-        Texture::Checker { a, b, scale } if !(a.is_finite() && b.is_finite() && scale.is_finite()) => {
-            return bad("non-finite checker parameters".into());
+        Texture::Checker { a, b, scale } => {
+            rules::reflectance("checker colour a", *a).or_else(bad)?;
+            rules::reflectance("checker colour b", *b).or_else(bad)?;
+            rules::texture_scale("checker scale", *scale).or_else(bad)?;
         }
-        _ => {}
+        Texture::Noise { a, b, scale, octaves, seed: _ } => {
+            rules::reflectance("noise colour a", *a).or_else(bad)?;
+            rules::reflectance("noise colour b", *b).or_else(bad)?;
+            rules::texture_scale("noise scale", *scale).or_else(bad)?;
+            rules::octaves("noise octaves", *octaves).or_else(bad)?;
+        }
+        Texture::Marble { a, b, scale, turbulence, seed: _ } => {
+            rules::reflectance("marble colour a", *a).or_else(bad)?;
+            rules::reflectance("marble colour b", *b).or_else(bad)?;
+            rules::texture_scale("marble scale", *scale).or_else(bad)?;
+            rules::turbulence("marble turbulence", *turbulence).or_else(bad)?;
+        }
     }
     Ok(())
 }
@@ -234,6 +234,12 @@ impl Scene {
             if !(inst.transform.matrix3.is_finite() && inst.transform.translation.is_finite()) {
                 return bad("transform is not finite".into());
             }
+            let inst_err = |what: String| RenderError::InvalidScene(format!("instance {i}: {what}"));
+            rules::coordinate("translation", inst.transform.translation.into()).map_err(inst_err)?;
+            let m3 = inst.transform.matrix3;
+            for (axis, c) in [("x", m3.x_axis), ("y", m3.y_axis), ("z", m3.z_axis)] {
+                rules::coordinate(&format!("transform {axis} axis"), c.into()).map_err(inst_err)?;
+            }
             if inst.transform.matrix3.determinant().abs() < 1e-12 {
                 return bad("transform is singular".into());
             }
@@ -241,6 +247,7 @@ impl Scene {
                 if !m.translation.is_finite() {
                     return bad("motion is not finite".into());
                 }
+                rules::coordinate("motion", m.translation).map_err(inst_err)?;
                 summary.moving_instances += 1;
             }
             if let Some(m) = inst.material_override {
@@ -263,19 +270,16 @@ impl Scene {
         }
         if let Some(env) = &self.environment {
             use crate::environment::Environment;
-            let (ok, lit) = match env {
-                Environment::Constant(c) => (c.is_finite() && c.min_element() >= 0.0, c.max_element() > 0.0),
+            let radiances: Vec<(&str, Vec3)> = match env {
+                Environment::Constant(c) => vec![("environment radiance", *c)],
                 Environment::Sky { zenith, horizon, ground } => {
-                    let all = [*zenith, *horizon, *ground];
-                    (
-                        all.iter().all(|c| c.is_finite() && c.min_element() >= 0.0),
-                        all.iter().any(|c| c.max_element() > 0.0),
-                    )
+                    vec![("sky zenith", *zenith), ("sky horizon", *horizon), ("sky ground", *ground)]
                 }
             };
-            if !ok {
-                return Err(RenderError::InvalidScene("environment radiance must be finite and non-negative".into()));
+            for (what, c) in &radiances {
+                rules::radiance(what, *c).map_err(RenderError::InvalidScene)?;
             }
+            let lit = radiances.iter().any(|(_, c)| c.max_element() > 0.0);
             summary.has_environment = lit;
         }
         Ok(summary)

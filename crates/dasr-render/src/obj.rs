@@ -43,6 +43,10 @@
 //!   [`RenderError::Obj`] naming the MTL and the OBJ that referenced it.
 //! - Zero-length normals are replaced by smooth vertex normals; normals or
 //!   texture coordinates that do not cover every vertex are dropped.
+//! - MTL values are checked by the rules TOML scene values are
+//!   ([`crate::value_rules`]): `Kd -5 1e38 0.5`, `Ke nan 1 1`, `Ns -1`, `d 2` or
+//!   `Tf 1 2` are a [`RenderError::Obj`] naming the MTL, the material and the value,
+//!   never clamped or ignored.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -56,6 +60,7 @@ use crate::materials::{Albedo, Bsdf, Material, MaterialId};
 use crate::mesh::TriangleMesh;
 use crate::scene::Scene;
 use crate::textures::{ImageTexture, Texture, TextureId};
+use crate::value_rules as rules;
 
 /// The contents of one OBJ file and its MTL libraries, with material and
 /// texture indices local to this struct; [`ObjScene::append_to`] moves them
@@ -243,7 +248,9 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
             }
             _ => None,
         };
-        out.materials.push(convert_material(m, texture));
+        let material = convert_material(m, texture)
+            .map_err(|message| obj_error(path, format!("material '{}' in {}: {message}", m.name, mtl_path.display())))?;
+        out.materials.push(material);
     }
 
     let mut default_material = None;
@@ -349,48 +356,82 @@ pub fn load_texture(path: &Path) -> std::result::Result<ImageTexture, String> {
     ImageTexture::from_srgb8(rgb.width(), rgb.height(), rgb.as_raw()).map_err(|e| e.to_string())
 }
 
-/// GGX alpha from a Phong exponent.
+/// GGX alpha from a Phong exponent (validated by [`rules::exponent`]); 0.3 when absent.
 fn alpha_from_ns(ns: Option<f32>) -> f32 {
     match ns {
-        Some(n) if n.is_finite() && n >= 0.0 => (2.0 / (n + 2.0)).sqrt().clamp(0.0, 1.0),
-        _ => 0.3,
+        Some(n) => (2.0 / (n + 2.0)).sqrt().clamp(0.0, 1.0),
+        None => 0.3,
     }
 }
 
-fn rgb(c: Option<[f32; 3]>) -> Option<Vec3> {
-    c.map(Vec3::from).map(|v| if v.is_finite() { v.max(Vec3::ZERO) } else { Vec3::ZERO })
+/// A colour statement's value, checked by `rule`.
+fn colour(c: Option<[f32; 3]>, key: &str, rule: fn(&str, Vec3) -> rules::Rule) -> std::result::Result<Option<Vec3>, String> {
+    match c.map(Vec3::from) {
+        Some(v) => rule(key, v).map(|()| Some(v)),
+        None => Ok(None),
+    }
 }
 
-fn param3(m: &tobj::Material, key: &str) -> Option<Vec3> {
-    let v: Vec<f32> = m.unknown_param.get(key)?.split_whitespace().filter_map(|w| w.parse().ok()).collect();
+/// An extra statement (`Tf`) as a colour: one value (grey) or three.
+fn param3(m: &tobj::Material, key: &str) -> std::result::Result<Option<Vec3>, String> {
+    let Some(text) = m.unknown_param.get(key) else { return Ok(None) };
+    let v: Vec<f32> = text
+        .split_whitespace()
+        .map(|w| w.parse::<f32>().map_err(|_| format!("{key} `{text}` is not one or three numbers")))
+        .collect::<std::result::Result<_, _>>()?;
     match v.as_slice() {
-        [x] => Some(Vec3::splat(*x)),
-        [x, y, z, ..] => Some(Vec3::new(*x, *y, *z)),
-        _ => None,
+        [x] => Ok(Some(Vec3::splat(*x))),
+        [x, y, z] => Ok(Some(Vec3::new(*x, *y, *z))),
+        _ => Err(format!("{key} `{text}` is not one or three numbers")),
     }
-    .filter(|v: &Vec3| v.is_finite())
 }
 
-/// Maps one MTL material onto a [`Material`] (see the module docs).
-fn convert_material(m: &tobj::Material, texture: Option<TextureId>) -> Material {
-    let kd = rgb(m.diffuse);
-    let ks = rgb(m.specular).unwrap_or(Vec3::ZERO);
-    let emission = rgb(m.emissive).unwrap_or(Vec3::ZERO);
+/// Maps one MTL material onto a [`Material`] (see the module docs). Every value is checked
+/// by the rules a TOML scene's are ([`crate::value_rules`]): `Kd`, `Ks` and `Tf` are
+/// reflectances, `Ke` a radiance, `Ns` a non-negative exponent, `d` and `Tr` fractions,
+/// `Ni` an index of refraction (from 0 to below 1, which exporters write for "unspecified",
+/// it means the default 1.5). The error names the statement and the value.
+fn convert_material(m: &tobj::Material, texture: Option<TextureId>) -> std::result::Result<Material, String> {
+    let kd = colour(m.diffuse, "Kd", rules::reflectance)?;
+    let ks = colour(m.specular, "Ks", rules::reflectance)?.unwrap_or(Vec3::ZERO);
+    let emission = colour(m.emissive, "Ke", rules::radiance)?.unwrap_or(Vec3::ZERO);
+    if let Some(n) = m.shininess {
+        rules::exponent("Ns", n)?;
+    }
     let alpha = alpha_from_ns(m.shininess);
-    let ior = m.optical_density.filter(|n| n.is_finite() && *n >= 1.0).unwrap_or(1.5);
+    let ior = match m.optical_density {
+        Some(n) if (0.0..1.0).contains(&n) => 1.5,
+        Some(n) => {
+            rules::ior("Ni", n)?;
+            n
+        }
+        None => 1.5,
+    };
+    if let Some(d) = m.dissolve {
+        rules::fraction("d", d)?;
+    }
+    let tr = match m.unknown_param.get("Tr") {
+        Some(t) => {
+            let v = t.trim().parse::<f32>().map_err(|_| format!("Tr `{t}` is not a number"))?;
+            rules::fraction("Tr", v)?;
+            Some(v)
+        }
+        None => None,
+    };
+    let tf = param3(m, "Tf")?;
+    if let Some(t) = tf {
+        rules::reflectance("Tf", t)?;
+    }
     let illum = m.illumination_model;
-    let tr = m.unknown_param.get("Tr").and_then(|s| s.trim().parse::<f32>().ok()).filter(|t| t.is_finite());
-    let transparent = matches!(illum, Some(4 | 6 | 7))
-        || m.dissolve.is_some_and(|d| d.is_finite() && d < 1.0)
-        || tr.is_some_and(|t| t > 0.0);
+    let transparent =
+        matches!(illum, Some(4 | 6 | 7)) || m.dissolve.is_some_and(|d| d < 1.0) || tr.is_some_and(|t| t > 0.0);
     let albedo_of = |c: Vec3| match texture {
         Some(t) => Albedo::Texture(t),
-        None => Albedo::Constant(c.min(Vec3::ONE)),
+        None => Albedo::Constant(c),
     };
     let bsdf = if transparent {
-        let tint = param3(m, "Tf").unwrap_or(Vec3::ONE).clamp(Vec3::ZERO, Vec3::ONE);
         let roughness = if m.shininess.is_some() { alpha } else { 0.0 };
-        Bsdf::Dielectric { ior, roughness, tint }
+        Bsdf::Dielectric { ior, roughness, tint: tf.unwrap_or(Vec3::ONE) }
     } else if ks.max_element() > 0.01 && !matches!(illum, Some(0 | 1)) {
         if texture.is_none() && kd.is_none_or(|d| d.max_element() < 0.01) {
             Bsdf::Conductor { albedo: albedo_of(ks), roughness: alpha }
@@ -400,10 +441,9 @@ fn convert_material(m: &tobj::Material, texture: Option<TextureId>) -> Material 
     } else {
         Bsdf::Diffuse { albedo: albedo_of(kd.unwrap_or(Vec3::splat(0.8))) }
     };
-    Material { name: m.name.clone(), bsdf, emission }
+    Ok(Material { name: m.name.clone(), bsdf, emission })
 }
 
-/// Converts one tobj mesh (already triangulated and single-indexed).
 fn convert_mesh(m: &tobj::Mesh, name: &str, material: MaterialId) -> std::result::Result<TriangleMesh, String> {
     if m.positions.len() % 3 != 0 || m.indices.len() % 3 != 0 {
         return Err("positions or indices are not a multiple of three".into());
@@ -466,6 +506,9 @@ mod tests {
     fn phong_exponent_maps_to_alpha() {
         assert!((alpha_from_ns(Some(0.0)) - 1.0).abs() < 1e-6);
         assert!((alpha_from_ns(Some(1000.0)) - 0.0447).abs() < 1e-3);
-        assert_eq!(alpha_from_ns(Some(f32::NAN)), 0.3);
+        assert_eq!(alpha_from_ns(None), 0.3);
+        // a NaN or negative `Ns` never reaches it: the material is refused
+        let m = tobj::Material { name: "m".into(), shininess: Some(f32::NAN), ..Default::default() };
+        assert!(convert_material(&m, None).unwrap_err().contains("Ns"));
     }
 }

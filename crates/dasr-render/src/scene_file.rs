@@ -586,11 +586,7 @@ impl Builder<'_> {
 
     fn shape(&self, s: &ShapeTable, mat: MaterialId) -> Result<TriangleMesh> {
         let pos = |v: f32, what: &str| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(self.err(format!("shape {what} must be a positive number")))
-            }
+            crate::value_rules::extent(&format!("shape {what}"), v).map(|()| v).map_err(|m| self.err(m))
         };
         let segs = |n: Option<u32>, d: u32| n.unwrap_or(d).clamp(3, MAX_SEGMENTS);
         let mesh = match s {
