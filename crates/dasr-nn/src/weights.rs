@@ -503,7 +503,12 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
 /// tensor's name, dtype and shape, and that all values are finite.
 pub fn load_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
-    let (st, meta) = open_checked(path, &bytes)?;
+    load_weights_from::<A>(path, &bytes, dev)
+}
+
+/// [`load_weights`] of the bytes of a file read from `path`.
+fn load_weights_from<A: Architecture>(path: &Path, bytes: &[u8], dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
+    let (st, meta) = open_checked(path, bytes)?;
     let mismatch = |m: String| NnError::Mismatch { path: path.into(), message: m };
     let get = |k: &str| meta.get(k).ok_or_else(|| mismatch(format!("metadata key `{k}` is missing")));
     if get("architecture")? != A::NAME {
@@ -854,6 +859,42 @@ mod tests {
         std::fs::write(&other, &tagged).unwrap();
         let e = verify_against_manifest(&other, &sum, "denoiser-uniform").unwrap_err().to_string();
         assert!(e.contains("is network `denoiser-ours`"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_thousand_header_and_data_mutations_are_refused_or_load_the_same_network() {
+        use rand::{Rng, SeedableRng};
+        let (dev, d, path, net) = saved_denoiser("mutations");
+        let bytes = std::fs::read(&path).unwrap();
+        let (n, _) = ::safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let original = net.unet.params.as_vec();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(30);
+        let (mut refused, mut same) = (0, 0);
+        for _ in 0..1000 {
+            let mut b = bytes.clone();
+            // four in five in the header (JSON: keys, shapes, offsets, metadata), else data
+            let at = if rng.gen_bool(0.8) { 8 + rng.gen_range(0..n) } else { rng.gen_range(8 + n..b.len()) };
+            let old = b[at];
+            b[at] = match rng.gen_range(0..3) {
+                0 => b"0123456789"[rng.gen_range(0..10)],
+                1 => rng.gen_range(b' '..=b'~'),
+                _ => rng.gen(),
+            };
+            match load_weights_from::<CpuDenoiser>(Path::new("mutated.safetensors"), &b, &dev) {
+                Err(e) => {
+                    assert!(e.to_string().contains("mutated.safetensors"), "{e}");
+                    refused += 1;
+                }
+                Ok((unet, meta)) => {
+                    // only a change nothing reads (header padding, or no change) may load
+                    assert_eq!(unet.params.as_vec(), original, "byte {at}: {old} -> {}", b[at]);
+                    assert_eq!(meta.normalisation, net.normalisation);
+                    same += 1;
+                }
+            }
+        }
+        assert!(refused > 900, "{refused} refused, {same} loaded unchanged");
         std::fs::remove_dir_all(&d).unwrap();
     }
 
