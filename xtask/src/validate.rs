@@ -69,7 +69,7 @@ fn gib(bytes: u64) -> f64 {
 /// (`bytes_per_pixel` each) fits [`memory_budget`].
 pub fn image_size(width: u32, height: u32, bytes_per_pixel: u64) -> Result<()> {
     ensure!(width >= 1 && height >= 1, "--width and --height must be at least 1 (got {width}x{height})");
-    let estimate = width as u64 * height as u64 * bytes_per_pixel;
+    let estimate = (width as u64 * height as u64).saturating_mul(bytes_per_pixel);
     let budget = memory_budget();
     ensure!(
         estimate <= budget,
@@ -85,7 +85,7 @@ pub fn image_size(width: u32, height: u32, bytes_per_pixel: u64) -> Result<()> {
 pub fn spp(option: &str, spp: u32, min: u32, pixels: u64) -> Result<()> {
     ensure!(spp >= min, "{option} must be at least {min} (got {spp})");
     ensure!(spp <= MAX_SPP, "{option} is {spp}, over the cap of {MAX_SPP} samples per pixel");
-    let samples = pixels * spp as u64;
+    let samples = pixels.saturating_mul(spp as u64);
     let hours = samples as f64 / SAMPLES_PER_SECOND / 3600.0;
     ensure!(
         samples <= MAX_SAMPLES,
@@ -325,7 +325,10 @@ mod tests {
     }
 
     fn render(extra: &[&str]) -> RenderArgs {
-        let mut argv = vec!["render", "showcase:cornell-box", "--out", "/tmp/x.exr"];
+        let mut argv = vec!["render", "showcase:cornell-box"];
+        if !extra.contains(&"--out") {
+            argv.extend(["--out", "/tmp/x.exr"]);
+        }
         argv.extend_from_slice(extra);
         Render::try_parse_from(argv).unwrap().args
     }
@@ -384,9 +387,9 @@ mod tests {
             let ok = args.validate(&RenderDefaults::default()).is_ok();
             let bpp = if mode == 0 { UNIFORM_BYTES_PER_PIXEL } else { NETWORK_BYTES_PER_PIXEL };
             let within = w >= 1 && h >= 1
-                && (w as u64 * h as u64 * bpp) <= memory_budget()
+                && (w as u128 * h as u128 * bpp as u128) <= memory_budget() as u128
                 && s >= if mode == 1 { 2 } else { 1 } && s <= MAX_SPP
-                && w as u64 * h as u64 * s as u64 <= MAX_SAMPLES
+                && w as u128 * h as u128 * s as u128 <= MAX_SAMPLES as u128
                 && (1..=MAX_DEPTH).contains(&depth)
                 && exposure.is_finite() && exposure.abs() <= 64.0
                 && ext.eq_ignore_ascii_case("exr");
