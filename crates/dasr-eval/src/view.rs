@@ -282,7 +282,9 @@ mod tests {
         for m in scene.materials.iter_mut().filter(|m| m.emission.max_element() > 0.0) {
             m.emission = glam::Vec3::splat(1e38);
         }
-        let prepared = PreparedScene::new(&scene).unwrap();
+        // no valid scene is this bright: the scene rules refuse it, so past them
+        assert!(PreparedScene::new(&scene).unwrap_err().to_string().contains("emission"));
+        let prepared = PreparedScene::new_beyond_radiance_cap(&scene).unwrap();
         let settings = RenderSettings::new(16, 16).max_depth(3).seed(eval_seed(99, &[]));
         let renderer = Renderer::new(&prepared, settings);
         let reference = RgbImage::from_pixels(16, 16, &vec![glam::Vec3::splat(0.5); 256]).unwrap();

@@ -148,6 +148,27 @@ impl PreparedScene {
         // Every check on the description (references, finiteness, material
         // parameters, textures) in one place, for hand-built scenes too.
         scene.validate()?;
+        Self::build(scene)
+    }
+
+    /// [`PreparedScene::new`] for a scene whose emitters are brighter than
+    /// [`crate::value_rules::MAX_RADIANCE`] allows (finite still): everything else is
+    /// checked as by `new`. No valid scene needs it: it exists so that tests can reach
+    /// the guards against non-finite samples downstream (radiance squared overflows f32
+    /// for an emitter of 1e38).
+    #[doc(hidden)]
+    pub fn new_beyond_radiance_cap(scene: &Scene) -> Result<PreparedScene> {
+        let mut capped = scene.clone();
+        for m in &mut capped.materials {
+            if m.emission.is_finite() {
+                m.emission = m.emission.min(Vec3::splat(crate::value_rules::MAX_RADIANCE));
+            }
+        }
+        capped.validate()?;
+        Self::build(scene)
+    }
+
+    fn build(scene: &Scene) -> Result<PreparedScene> {
         scene.camera.prepare(1, 1)?;
         for (i, m) in scene.materials.iter().enumerate() {
             if !m.emission.is_finite() || m.emission.min_element() < 0.0 {

@@ -218,7 +218,9 @@ fn a_view_with_too_many_invalid_samples_is_an_error_naming_the_view() {
     let layout = StoreLayout { levels: 2, alternatives: 1, reference_spp: 4 };
     let spec = ViewSpec { view: "train/overflow".into(), config_key: "test".into(), seed: 5 };
     // Radiance squared overflows f32 for an emitter of 1e38: those samples are invalid.
-    let prepared = PreparedScene::new(&lamp_scene(1e38)).unwrap();
+    // (no valid scene is this bright: the scene rules refuse it, so past them)
+    assert!(PreparedScene::new(&lamp_scene(1e38)).is_err());
+    let prepared = PreparedScene::new_beyond_radiance_cap(&lamp_scene(1e38)).unwrap();
     let e = render_view(&prepared, settings, layout, &spec, &|_, _| {}).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, dasr_simulator::SimulatorError::InvalidSamples { .. }), "{e:?}");
