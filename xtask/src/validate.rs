@@ -220,8 +220,9 @@ impl TrainArgs {
 impl EvalArgs {
     /// Checks the arguments.
     pub fn validate(&self) -> Result<()> {
+        // a missing --weights directory is the loader's to report: it says how to make one
         if let Some(w) = &self.weights {
-            existing_dir("--weights", w)?;
+            ensure!(!w.is_file(), "--weights {} is a file; give the networks' directory", w.display());
         }
         dir_option("--data", &self.data)?;
         dir_option("--out", &self.out)?;
@@ -301,7 +302,10 @@ impl OracleArgs {
     /// Checks the arguments.
     pub fn validate(&self) -> Result<()> {
         self.eval.validate()?;
-        ensure!(!self.powers.is_empty() && !self.uniform_fractions.is_empty(), "--powers and --uniform-fractions need a value each");
+        ensure!(
+            !self.powers.is_empty() && !self.uniform_fractions.is_empty(),
+            "--powers and --uniform-fractions need a value each"
+        );
         for &p in &self.powers {
             finite_in("--powers", p as f64, 1e-3, 16.0)?;
         }

@@ -133,6 +133,11 @@ fn comparable(path: &Path) -> Vec<u8> {
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
         let meta: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
         for (k, v) in meta {
+            // the checksum covers the metadata, wall-clock timings included, so it differs
+            // with them; each load verifies it
+            if k == dasr_nn::weights::CHECKSUM_KEY {
+                continue;
+            }
             out.extend(k.as_bytes());
             out.extend(json_without_timings(&v).as_bytes());
         }

@@ -93,25 +93,112 @@ fn the_broken_render_arguments_fail_cleanly_before_any_work() {
             vec!["render".into(), "showcase:cornell-box".into(), "--out".into(), d.join("x.png").display().to_string()],
             "ending in .exr",
         ),
-        (vec!["render".into(), "showcase:cornell-box".into(), "--out".into(), d.display().to_string()], "ending in .exr"),
+        (
+            vec!["render".into(), "showcase:cornell-box".into(), "--out".into(), d.display().to_string()],
+            "ending in .exr",
+        ),
         (vec!["render".into(), "showcase:nope".into(), "--out".into(), o.into()], "unknown showcase scene"),
         (vec!["render".into(), "procedural:x".into(), "--out".into(), o.into()], "is not a seed"),
         (vec!["render".into(), "/nonexistent.toml".into(), "--out".into(), o.into()], "/nonexistent.toml"),
-        (vec!["dataset".into(), "--shard".into(), "1/0".into(), "--root".into(), d.join("data").display().to_string()], "--shard"),
-        (vec!["dataset".into(), "--shard".into(), "3/2".into(), "--root".into(), d.join("data").display().to_string()], "--shard"),
+        (
+            vec![
+                "dataset".into(),
+                "--shard".into(),
+                "1/0".into(),
+                "--root".into(),
+                d.join("data").display().to_string(),
+            ],
+            "--shard",
+        ),
+        (
+            vec![
+                "dataset".into(),
+                "--shard".into(),
+                "3/2".into(),
+                "--root".into(),
+                d.join("data").display().to_string(),
+            ],
+            "--shard",
+        ),
         (vec!["dataset".into(), "--root".into(), out.display().to_string() + ".file"], "not a directory"),
-        (vec!["reproduce-table1".into(), "--eq-max-spp".into(), "0".into(), "--out".into(), d.join("r").display().to_string()], "--eq-max-spp"),
-        (vec!["reproduce-table2".into(), "--limit".into(), "0".into(), "--out".into(), d.join("r").display().to_string()], "--limit"),
-        (vec!["convergence".into(), "--batches".into(), "0".into(), "--out".into(), d.join("r").display().to_string()], "--batches"),
-        (vec!["bench".into(), "--budgets".into(), "1".into(), "--out".into(), d.join("r").display().to_string()], "--budgets"),
-        (vec!["bench".into(), "--repeats".into(), "0".into(), "--out".into(), d.join("r").display().to_string()], "--repeats"),
-        (vec!["oracle-map".into(), "--powers".into(), "NaN".into(), "--out".into(), d.join("r").display().to_string()], "--powers"),
-        (vec!["oracle-map".into(), "--uniform-fractions".into(), "2".into(), "--out".into(), d.join("r").display().to_string()], "--uniform-fractions"),
+        (
+            vec![
+                "reproduce-table1".into(),
+                "--eq-max-spp".into(),
+                "0".into(),
+                "--out".into(),
+                d.join("r").display().to_string(),
+            ],
+            "--eq-max-spp",
+        ),
+        (
+            vec![
+                "reproduce-table2".into(),
+                "--limit".into(),
+                "0".into(),
+                "--out".into(),
+                d.join("r").display().to_string(),
+            ],
+            "--limit",
+        ),
+        (
+            vec![
+                "convergence".into(),
+                "--batches".into(),
+                "0".into(),
+                "--out".into(),
+                d.join("r").display().to_string(),
+            ],
+            "--batches",
+        ),
+        (
+            vec!["bench".into(), "--budgets".into(), "1".into(), "--out".into(), d.join("r").display().to_string()],
+            "--budgets",
+        ),
+        (
+            vec!["bench".into(), "--repeats".into(), "0".into(), "--out".into(), d.join("r").display().to_string()],
+            "--repeats",
+        ),
+        (
+            vec![
+                "oracle-map".into(),
+                "--powers".into(),
+                "NaN".into(),
+                "--out".into(),
+                d.join("r").display().to_string(),
+            ],
+            "--powers",
+        ),
+        (
+            vec![
+                "oracle-map".into(),
+                "--uniform-fractions".into(),
+                "2".into(),
+                "--out".into(),
+                d.join("r").display().to_string(),
+            ],
+            "--uniform-fractions",
+        ),
         (vec!["ground-truth".into(), "--half-spp".into(), "0".into()], "--half-spp"),
         (vec!["ground-truth".into(), "--fraction".into(), "NaN".into()], "--fraction"),
-        (vec!["ground-truth".into(), "--half-spp".into(), "9000".into(), "--max-half-spp".into(), "10".into()], "--max-half-spp"),
-        (vec!["ground-truth".into(), "--denoiser".into(), "/nonexistent.safetensors".into()], "/nonexistent.safetensors"),
-        (vec!["train".into(), "--stage2-iterations".into(), "999999999999".into(), "--run-dir".into(), d.join("run").display().to_string()], "--stage2-iterations"),
+        (
+            vec!["ground-truth".into(), "--half-spp".into(), "9000".into(), "--max-half-spp".into(), "10".into()],
+            "--max-half-spp",
+        ),
+        (
+            vec!["ground-truth".into(), "--denoiser".into(), "/nonexistent.safetensors".into()],
+            "/nonexistent.safetensors",
+        ),
+        (
+            vec![
+                "train".into(),
+                "--stage2-iterations".into(),
+                "999999999999".into(),
+                "--run-dir".into(),
+                d.join("run").display().to_string(),
+            ],
+            "--stage2-iterations",
+        ),
     ];
     std::fs::write(out.display().to_string() + ".file", "").unwrap();
     let n = cases.len();
@@ -121,13 +208,25 @@ fn the_broken_render_arguments_fail_cleanly_before_any_work() {
     }
     assert!(n >= 35, "{n} cases");
     // where a write fails the error names the user's path, not the temporary
-    let o = xtask(&["render", "showcase:cornell-box", "--width", "8", "--height", "8", "--spp", "1", "--out", "/proc/x.exr"]);
+    let o = xtask(&[
+        "render",
+        "showcase:cornell-box",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "1",
+        "--out",
+        "/proc/x.exr",
+    ]);
     let t = text(&o);
     assert_eq!(o.status.code(), Some(1), "{t}");
     assert!(t.contains("/proc") && !t.contains(".tmp."), "{t}");
     // the smallest valid images render, finite, with every network
     for extra in [&[][..], &["--denoise"], &["--adaptive"], &["--adaptive", "--sampler", "sure"]] {
-        let mut args = vec!["render", "showcase:cornell-box", "--width", "1", "--height", "3", "--spp", "2", "--out", o_str(&out)];
+        let mut args =
+            vec!["render", "showcase:cornell-box", "--width", "1", "--height", "3", "--spp", "2", "--out", o_str(&out)];
         args.extend_from_slice(extra);
         let r = xtask(&args);
         assert!(r.status.success(), "{args:?}: {}", text(&r));
@@ -181,7 +280,19 @@ fn edited_weight_files_are_refused_before_rendering() {
     ] {
         let models = copy_models(&d.join(format!("m-{file}-{}", from.len() + to.len())));
         edit_header(&models.join(file), from, to);
-        let args = ["render", "showcase:cornell-box", "--width", "8", "--height", "8", "--adaptive", "--weights", o_str(&models), "--out", o_str(&x)];
+        let args = [
+            "render",
+            "showcase:cornell-box",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--adaptive",
+            "--weights",
+            o_str(&models),
+            "--out",
+            o_str(&x),
+        ];
         refused(&args, file, &out);
     }
     let _ = std::fs::remove_dir_all(&d);

@@ -4,7 +4,7 @@
 //! holds it, with an error naming the directory and the holder's pid (which the lock file
 //! records); the lock is released when the [`StoreLock`] is dropped (which clears the pid)
 //! or the process dies, so the lock file of a dead process is simply taken over (and said
-//! so, with its pid, on stderr).
+//! so, with its pid, through `tracing`).
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -100,7 +100,7 @@ impl StoreLock {
             text.trim().parse::<u32>().ok()
         };
         if let Some(pid) = previous.filter(|&p| p != std::process::id()) {
-            eprintln!("{}: taking over the lock of process {pid}, which is no longer running", dir.display());
+            tracing::warn!("{}: taking over the lock of process {pid}, which is no longer running", dir.display());
         }
         Ok(StoreLock { _file: lock, clear, path })
     }

@@ -101,7 +101,10 @@ pub fn file_checksum<'a>(
 
 /// The [`file_checksum`] of a parsed safetensors file with metadata `meta`.
 pub fn file_checksum_of(meta: &HashMap<String, String>, st: &::safetensors::SafeTensors<'_>) -> String {
-    file_checksum(meta, st.iter().map(|(name, view)| (name, format!("{:?}", view.dtype()), view.shape().to_vec(), view.data())))
+    file_checksum(
+        meta,
+        st.iter().map(|(name, view)| (name, format!("{:?}", view.dtype()), view.shape().to_vec(), view.data())),
+    )
 }
 
 /// Why a file's checksum does not vouch for it.
@@ -193,11 +196,7 @@ pub fn verify_checksum(
 /// format tag set to `format` and the full checksum recomputed; tensors unchanged, header
 /// canonical ([`serialize_canonical`]). Used to bring a legacy file up to [`FORMAT`]
 /// (`set` empty, `format` = [`FORMAT`]) and to record a network role at export.
-pub fn rewrite_metadata(
-    bytes: &[u8],
-    format: &str,
-    set: &[(&str, &str)],
-) -> std::result::Result<Vec<u8>, String> {
+pub fn rewrite_metadata(bytes: &[u8], format: &str, set: &[(&str, &str)]) -> std::result::Result<Vec<u8>, String> {
     let st = ::safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
     let (_, header) = ::safetensors::SafeTensors::read_metadata(bytes).map_err(|e| e.to_string())?;
     let mut meta = header.metadata().clone().unwrap_or_default();
@@ -308,7 +307,8 @@ pub fn save_weights<A: Architecture>(
         "layout".to_string(),
         "conv weights OIHW float32; NCHW activations; last conv `output` has no activation".to_string(),
     );
-    let sum = file_checksum(&meta, bufs.iter().map(|(n, s, d)| (n.as_str(), "F32".to_string(), s.clone(), d.as_slice())));
+    let sum =
+        file_checksum(&meta, bufs.iter().map(|(n, s, d)| (n.as_str(), "F32".to_string(), s.clone(), d.as_slice())));
     meta.insert(CHECKSUM_KEY.to_string(), sum);
     let bytes = serialize_canonical(views, meta).map_err(|message| NnError::Format { path: path.into(), message })?;
     dasr_io::write_atomically(path, &bytes).map_err(|e| NnError::Io { path: e.path, source: e.source })
@@ -370,7 +370,9 @@ fn open_checked<'a>(path: &Path, bytes: &'a [u8]) -> Result<(::safetensors::Safe
     let legacy = match meta.get("format") {
         Some(f) if f == FORMAT => false,
         Some(f) if f == LEGACY_FORMAT => true,
-        Some(f) => return Err(mismatch(format!("metadata `format` is `{f}`, expected `{FORMAT}` (or `{LEGACY_FORMAT}`)"))),
+        Some(f) => {
+            return Err(mismatch(format!("metadata `format` is `{f}`, expected `{FORMAT}` (or `{LEGACY_FORMAT}`)")))
+        }
         None => return Err(mismatch("metadata key `format` is missing".into())),
     };
     verify_checksum(path, &meta, &st, legacy).map_err(|e| match e {
@@ -770,22 +772,34 @@ mod tests {
         let (dev, d, path, _) = saved_denoiser("no-checksum");
         let bytes = std::fs::read(&path).unwrap();
         for (name, file) in [
-            ("renamed", with_meta(&bytes, |m| {
-                let v = m.remove(CHECKSUM_KEY).unwrap();
-                m.insert("checksum-old".into(), v);
-            })),
-            ("legacy-renamed", with_meta(&as_legacy(&bytes), |m| {
-                m.remove(CHECKSUM_KEY);
-            })),
+            (
+                "renamed",
+                with_meta(&bytes, |m| {
+                    let v = m.remove(CHECKSUM_KEY).unwrap();
+                    m.insert("checksum-old".into(), v);
+                }),
+            ),
+            (
+                "legacy-renamed",
+                with_meta(&as_legacy(&bytes), |m| {
+                    m.remove(CHECKSUM_KEY);
+                }),
+            ),
             // a full checksum stays a full checksum whatever the format tag says
-            ("format-downgraded", with_meta(&bytes, |m| {
-                m.insert("format".into(), LEGACY_FORMAT.into());
-            })),
+            (
+                "format-downgraded",
+                with_meta(&bytes, |m| {
+                    m.insert("format".into(), LEGACY_FORMAT.into());
+                }),
+            ),
             // a tensor-only checksum in a current-format file
-            ("scheme-downgraded", with_meta(&bytes, |m| {
-                let v = m[CHECKSUM_KEY].replace("crc32-v2:", "crc32:");
-                m.insert(CHECKSUM_KEY.into(), v);
-            })),
+            (
+                "scheme-downgraded",
+                with_meta(&bytes, |m| {
+                    let v = m[CHECKSUM_KEY].replace("crc32-v2:", "crc32:");
+                    m.insert(CHECKSUM_KEY.into(), v);
+                }),
+            ),
         ] {
             let p = d.join(format!("{name}.safetensors"));
             std::fs::write(&p, file).unwrap();
@@ -829,8 +843,9 @@ mod tests {
         let (dev, d, path, _) = saved_denoiser("edited");
         let bytes = std::fs::read(&path).unwrap();
         // normalisation mean 0.5 -> 0.9, an architecture width, the activation, the format
-        for (i, (from, to)) in
-            [("[0.5,", "[0.9,"), ("0.25,", "0.75,"), ("[16,", "[17,"), ("dasr-nn/2", "dasr-nn/1")].into_iter().enumerate()
+        for (i, (from, to)) in [("[0.5,", "[0.9,"), ("0.25,", "0.75,"), ("[16,", "[17,"), ("dasr-nn/2", "dasr-nn/1")]
+            .into_iter()
+            .enumerate()
         {
             let p = d.join(format!("edit{i}.safetensors"));
             std::fs::write(&p, edit_header(&bytes, from, to)).unwrap();
@@ -844,7 +859,8 @@ mod tests {
     fn a_manifest_is_checked_against_the_file_beside_it() {
         let (_, d, path, _) = saved_denoiser("manifest");
         let role = d.join("denoiser-ours.safetensors");
-        let tagged = rewrite_metadata(&std::fs::read(&path).unwrap(), FORMAT, &[(NETWORK_KEY, "denoiser-ours")]).unwrap();
+        let tagged =
+            rewrite_metadata(&std::fs::read(&path).unwrap(), FORMAT, &[(NETWORK_KEY, "denoiser-ours")]).unwrap();
         std::fs::write(&role, &tagged).unwrap();
         let sum = stored_checksum(&role).unwrap();
         verify_against_manifest(&role, &sum, "denoiser-ours").unwrap();

@@ -248,8 +248,9 @@ pub fn load_obj(path: &Path) -> Result<ObjScene> {
             }
             _ => None,
         };
-        let material = convert_material(m, texture)
-            .map_err(|message| obj_error(path, format!("material '{}' in {}: {message}", m.name, mtl_path.display())))?;
+        let material = convert_material(m, texture).map_err(|message| {
+            obj_error(path, format!("material '{}' in {}: {message}", m.name, mtl_path.display()))
+        })?;
         out.materials.push(material);
     }
 
@@ -365,7 +366,11 @@ fn alpha_from_ns(ns: Option<f32>) -> f32 {
 }
 
 /// A colour statement's value, checked by `rule`.
-fn colour(c: Option<[f32; 3]>, key: &str, rule: fn(&str, Vec3) -> rules::Rule) -> std::result::Result<Option<Vec3>, String> {
+fn colour(
+    c: Option<[f32; 3]>,
+    key: &str,
+    rule: fn(&str, Vec3) -> rules::Rule,
+) -> std::result::Result<Option<Vec3>, String> {
     match c.map(Vec3::from) {
         Some(v) => rule(key, v).map(|()| Some(v)),
         None => Ok(None),

@@ -203,7 +203,8 @@ fn numbers(text: &str) -> Vec<(usize, usize)> {
     while i < b.len() {
         let starts = (b[i].is_ascii_digit() || b[i] == b'-') && (i == 0 || !b[i - 1].is_ascii_alphanumeric());
         if starts {
-            let j = (i + 1..b.len()).find(|&j| !(b[j].is_ascii_digit() || b[j] == b'.' || b[j] == b'e')).unwrap_or(b.len());
+            let j =
+                (i + 1..b.len()).find(|&j| !(b[j].is_ascii_digit() || b[j] == b'.' || b[j] == b'e')).unwrap_or(b.len());
             if text[i..j].parse::<f64>().is_ok() {
                 out.push((i, j));
             }

@@ -164,7 +164,8 @@ pub fn save(path: &Path, state: &RunState, networks: &[NetworkState]) -> Result<
     let lr: HashMap<&str, AdamConfig> =
         networks.iter().filter_map(|n| n.adam.as_ref().map(|a| (n.name.as_str(), a.cfg))).collect();
     meta.insert("adam".to_string(), serde_json::to_string(&lr).map_err(|e| err(e.to_string()))?);
-    let sum = file_checksum(&meta, bufs.iter().map(|(n, b, len)| (n.as_str(), "F32".to_string(), vec![*len], b.as_slice())));
+    let sum =
+        file_checksum(&meta, bufs.iter().map(|(n, b, len)| (n.as_str(), "F32".to_string(), vec![*len], b.as_slice())));
     meta.insert(CHECKSUM_KEY.to_string(), sum);
     let bytes = dasr_nn::weights::serialize_canonical(views, meta).map_err(err)?;
     write_atomically(path, &bytes)

@@ -122,9 +122,12 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
         dasr_nn::weights::stored_checksum(&src)
             .map_err(|e| TrainError::Checkpoint { path: src.clone(), message: e.to_string() })?;
         let bytes = std::fs::read(&src).map_err(io(&src))?;
-        let bytes =
-            dasr_nn::weights::rewrite_metadata(&bytes, dasr_nn::weights::FORMAT, &[(dasr_nn::weights::NETWORK_KEY, name)])
-                .map_err(|message| TrainError::Checkpoint { path: src.clone(), message })?;
+        let bytes = dasr_nn::weights::rewrite_metadata(
+            &bytes,
+            dasr_nn::weights::FORMAT,
+            &[(dasr_nn::weights::NETWORK_KEY, name)],
+        )
+        .map_err(|message| TrainError::Checkpoint { path: src.clone(), message })?;
         let dst = models_dir.join(format!("{name}.safetensors"));
         write_atomically(&dst, &bytes)?;
         let (architecture, checksum) = architecture_and_checksum(&dst)?;
