@@ -189,7 +189,10 @@ fn non_finite_samples_are_counted_not_averaged() {
     let mut s = cornell_box();
     let light = s.materials.iter().position(|m| m.emission.max_element() > 0.0).unwrap();
     s.materials[light].emission = Vec3::splat(3.0e38);
-    let b = render(&s, 16, 16, 2, |_| {});
+    // the scene rules refuse it (no valid scene is this bright), so past them
+    assert!(PreparedScene::new(&s).unwrap_err().to_string().contains("emission"));
+    let prepared = PreparedScene::new_beyond_radiance_cap(&s).unwrap();
+    let b = Renderer::new(&prepared, RenderSettings::new(16, 16)).render_uniform(2).unwrap();
     assert!(b.invalid_samples > 0, "overflowing samples are counted");
     assert!(b.color_sum.iter().chain(&b.color_sq_sum).all(|c| c.is_finite()));
     assert_eq!(b.spp.iter().map(|&n| n as u64).sum::<u64>(), 2 * 16 * 16);
