@@ -14,6 +14,7 @@ mod render_cmd;
 mod reproduce_cmd;
 mod scene_arg;
 mod train_cmd;
+mod validate;
 
 use std::io::IsTerminal;
 
@@ -73,17 +74,49 @@ fn main() -> anyhow::Result<()> {
     // returning them to the kernel, or each pass pays for fresh zeroed pages (a quarter of
     // the denoiser's time at 512², measured).
     dasr::keep_freed_memory();
+    // every command's arguments are checked (validate.rs) before it does any work; `render`
+    // checks its own once the scene file has given its defaults. A command that writes a
+    // store holds its lock (one writer per data root, run and results directory) throughout;
+    // `train` takes its run directory's once it has resolved it.
+    let lock = |dir: &std::path::Path| dasr_io::lock::StoreLock::acquire(dir).map_err(anyhow::Error::from);
     match Cli::parse().command {
         Command::Render(args) => render_cmd::run(args),
-        Command::Dataset(args) => dataset_cmd::run(args),
-        Command::Train(args) => train_cmd::run(args),
-        Command::ReproduceTable1(args) => reproduce_cmd::table1(args),
-        Command::ReproduceTable2(args) => reproduce_cmd::table2(args),
-        Command::ReproduceTable3(args) => reproduce_cmd::table3(args),
-        Command::Convergence(args) => reproduce_cmd::convergence(args),
-        Command::Bench(args) => bench_cmd::run(args),
-        Command::GroundTruth(args) => ground_truth_cmd::run(args),
-        Command::Headroom(args) => headroom_cmd::run(args),
-        Command::OracleMap(args) => oracle_cmd::run(args),
+        Command::Dataset(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.root)?;
+            dataset_cmd::run(args)
+        }),
+        Command::Train(args) => args.validate().and_then(|()| train_cmd::run(args)),
+        Command::ReproduceTable1(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            reproduce_cmd::table1(args)
+        }),
+        Command::ReproduceTable2(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            reproduce_cmd::table2(args)
+        }),
+        Command::ReproduceTable3(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            reproduce_cmd::table3(args)
+        }),
+        Command::Convergence(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            reproduce_cmd::convergence(args)
+        }),
+        Command::Bench(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            bench_cmd::run(args)
+        }),
+        Command::GroundTruth(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.data)?;
+            ground_truth_cmd::run(args)
+        }),
+        Command::Headroom(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.out)?;
+            headroom_cmd::run(args)
+        }),
+        Command::OracleMap(args) => args.validate().and_then(|()| {
+            let _lock = lock(&args.eval.out)?;
+            oracle_cmd::run(args)
+        }),
     }
 }

@@ -7,6 +7,7 @@
 //!   [`kill_point`] lets a crash test kill the process with SIGKILL in the middle of a
 //!   chosen write (the environment variable [`KILL_AT_VAR`]); unset, it costs one relaxed
 //!   atomic load.
+//! - [`lock::StoreLock`]: one writer per store directory (an advisory lock naming its holder).
 //! - **Inputs**: paths and bytes. **Outputs**: files, and [`IoError`]s naming the path.
 //! - **Does not know**: file formats, checksums (each format carries its own and verifies
 //!   it on read), or what a file means.
@@ -23,6 +24,8 @@
 //! # std::fs::remove_dir_all(&dir).unwrap();
 //! # Ok::<(), dasr_io::IoError>(())
 //! ```
+
+pub mod lock;
 
 use std::fs;
 use std::io::Write;
@@ -185,7 +188,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     })();
     if let Err(e) = written {
         let _ = fs::remove_file(&tmp);
-        return Err(IoError::new(&tmp, e));
+        // the error names the path the caller gave, not the temporary beside it
+        return Err(IoError::new(path, e));
     }
     commit(&tmp, path)
 }
@@ -203,7 +207,7 @@ pub fn write_atomically_with<E>(
     let result = write(&tmp).and_then(|()| {
         kill_point(path);
         let synced = fs::OpenOptions::new().write(true).open(&tmp).and_then(|f| f.sync_all());
-        synced.map_err(|e| io(IoError::new(&tmp, e)))?;
+        synced.map_err(|e| io(IoError::new(path, e)))?;
         commit(&tmp, path).map_err(&io)
     });
     if result.is_err() {

@@ -125,6 +125,8 @@ impl ModelManifest {
             if want != got {
                 return Err(mismatch("checksum", want, got));
             }
+            // the file against its own checksum, and the role it records
+            dasr_nn::weights::verify_against_manifest(weights, want, &self.network)?;
         }
         Ok(())
     }
