@@ -68,6 +68,30 @@ pub struct RenderBuffers {
     pub invalid_samples: u64,
 }
 
+/// The sums a store keeps of a render (every buffer but the emission), printed with `{:?}`
+/// exactly as [`RenderBuffers`] printed before it also kept the emission: what the renderer
+/// fingerprint, and so every dataset key, hashes, so adding a buffer the stores do not hold
+/// changes no key.
+pub struct StoredBuffers<'a>(pub &'a RenderBuffers);
+
+impl std::fmt::Debug for StoredBuffers<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let b = self.0;
+        f.debug_struct("RenderBuffers")
+            .field("width", &b.width)
+            .field("height", &b.height)
+            .field("color_sum", &b.color_sum)
+            .field("color_sq_sum", &b.color_sq_sum)
+            .field("albedo_sum", &b.albedo_sum)
+            .field("normal_sum", &b.normal_sum)
+            .field("depth_sum", &b.depth_sum)
+            .field("visibility_sum", &b.visibility_sum)
+            .field("spp", &b.spp)
+            .field("invalid_samples", &b.invalid_samples)
+            .finish()
+    }
+}
+
 impl RenderBuffers {
     /// Empty buffers (all sums zero, no samples).
     pub fn new(width: u32, height: u32) -> Self {

@@ -217,7 +217,7 @@ fn debug_hash(value: &impl std::fmt::Debug) -> u64 {
 fn buffers_hash(scene: &Scene, settings: RenderSettings, counts: &[u32]) -> u64 {
     let prepared = PreparedScene::new(scene).unwrap();
     let buffers = Renderer::new(&prepared, settings).render_counts(counts).unwrap();
-    debug_hash(&buffers)
+    debug_hash(&dasr_render::buffers::StoredBuffers(&buffers))
 }
 
 /// The renderer's output is pinned bit for bit: rendered datasets and the
@@ -282,4 +282,26 @@ fn output_is_pinned_bit_for_bit() {
         ],
     );
     assert_eq!(got, expected, "renderer output changed: got {got:x?}");
+}
+
+/// The emission buffer holds what an emitter at the first hit sends to the camera: on a
+/// black emitter it is the whole colour, off emitters nothing, never more than the colour.
+#[test]
+fn the_emission_buffer_is_the_directly_seen_emission() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/checks/emitter_edge.toml");
+    let scene = dasr_render::scene_file::load_scene_file(&path).unwrap();
+    let prepared = PreparedScene::new(&scene).unwrap();
+    let b = Renderer::new(&prepared, RenderSettings::new(48, 48).seed(4)).render_uniform(2).unwrap();
+    let (colour, emission) = (b.mean_color(), b.mean_emission());
+    let (mut lamp, mut off) = (0, 0);
+    for (c, e) in colour.iter().zip(&emission) {
+        assert!(e.cmple(*c + glam::Vec3::splat(1e-5)).all(), "emission {e} above colour {c}");
+        if *e == glam::Vec3::splat(12.0) {
+            assert_eq!(*c, *e, "a black emitter reflects nothing");
+            lamp += 1;
+        } else if *e == glam::Vec3::ZERO {
+            off += 1;
+        }
+    }
+    assert!(lamp > 20 && off > 1000, "{lamp} lamp pixels, {off} without emission");
 }

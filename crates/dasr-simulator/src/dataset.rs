@@ -361,46 +361,9 @@ pub fn renderer_fingerprint() -> Result<u64> {
     for scene in [showcase::cornell_box(), generate_scene(1, &on)] {
         let prepared = PreparedScene::new(&scene)?;
         let b = Renderer::new(&prepared, RenderSettings::new(12, 12).max_depth(6).seed(7)).render_uniform(2)?;
-        h ^= debug_hash(&StoredBuffers::of(&b)).rotate_left(17);
+        h ^= debug_hash(&dasr_render::buffers::StoredBuffers(&b)).rotate_left(17);
     }
     Ok(h)
-}
-
-/// The buffers a store keeps of a render, printed as `RenderBuffers` printed them before it
-/// also kept the emission (which the stores do not hold): the fingerprint, so every dataset
-/// key, follows what is stored and nothing else.
-#[derive(Debug)]
-#[allow(dead_code)] // read through Debug only
-struct RenderBuffers<'a> {
-    width: u32,
-    height: u32,
-    color_sum: &'a [glam::Vec3],
-    color_sq_sum: &'a [glam::Vec3],
-    albedo_sum: &'a [glam::Vec3],
-    normal_sum: &'a [glam::Vec3],
-    depth_sum: &'a [f32],
-    visibility_sum: &'a [f32],
-    spp: &'a [u32],
-    invalid_samples: u64,
-}
-
-type StoredBuffers<'a> = RenderBuffers<'a>;
-
-impl<'a> StoredBuffers<'a> {
-    fn of(b: &'a dasr_render::RenderBuffers) -> Self {
-        RenderBuffers {
-            width: b.width,
-            height: b.height,
-            color_sum: &b.color_sum,
-            color_sq_sum: &b.color_sq_sum,
-            albedo_sum: &b.albedo_sum,
-            normal_sum: &b.normal_sum,
-            depth_sum: &b.depth_sum,
-            visibility_sum: &b.visibility_sum,
-            spp: &b.spp,
-            invalid_samples: b.invalid_samples,
-        }
-    }
 }
 
 /// Which part of the views a build takes: views with `i % count == index`.
