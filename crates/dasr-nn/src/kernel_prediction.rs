@@ -496,26 +496,7 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
 /// `log(1 + max(factor · x, 0))`: multiplies the albedo back and moves to the loss's log
 /// space. `factor` has `x`'s shape.
 pub fn remodulate_log<T: Tape<f32, Cpu>>(x: FeatureMap<T>, factor: Arc<Vec<f32>>) -> Result<FeatureMap<T>> {
-    if factor.len() != x.len() {
-        return Err(NnError::shape("remodulation factor", format!("{:?}", x.shape()), &[factor.len()]));
-    }
-    let shape = x.shape();
-    let (data, _, grad, tape) = x.into_parts();
-    let lin: Vec<f32> = data.par_iter().zip(factor.par_iter()).map(|(v, f)| (v * f).max(0.0)).collect();
-    let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
-    let wants = grad.is_some();
-    let len = lin.len();
-    Ok(unary_op(grad, tape, out, shape, wants, move |dy, dx| {
-        if let Some(dx) = dx {
-            dx.accumulate(len, |d| {
-                for k in 0..len {
-                    if lin[k] > 0.0 {
-                        d[k] += dy[k] * factor[k] / (1.0 + lin[k]);
-                    }
-                }
-            })
-        }
-    }))
+    remodulate_log_with_emission(x, factor, None)
 }
 
 /// Keeps emitted radiance out of the filtered signal: `max(r − E / factor, 0)` for the
@@ -567,23 +548,24 @@ pub fn remodulate_log_with_emission<T: Tape<f32, Cpu>>(
     factor: Arc<Vec<f32>>,
     emission: Option<Arc<Vec<f32>>>,
 ) -> Result<FeatureMap<T>> {
-    let Some(emission) = emission else {
-        return remodulate_log(x, factor);
-    };
-    if factor.len() != x.len() || emission.len() != x.len() {
+    let n = x.len();
+    if factor.len() != n || emission.as_ref().is_some_and(|e| e.len() != n) {
         return Err(NnError::shape(
             "remodulation factor and emission",
             format!("{:?} each", x.shape()),
-            &[factor.len(), emission.len()],
+            &[factor.len(), emission.as_ref().map_or(n, |e| e.len())],
         ));
     }
     let shape = x.shape();
     let (data, _, grad, tape) = x.into_parts();
-    let lin: Vec<f32> = data
-        .par_iter()
-        .zip(factor.par_iter().zip(emission.par_iter()))
-        .map(|(v, (f, e))| (v * f + e.max(0.0)).max(0.0))
-        .collect();
+    let lin: Vec<f32> = match &emission {
+        Some(e) => data
+            .par_iter()
+            .zip(factor.par_iter().zip(e.par_iter()))
+            .map(|(v, (f, e))| (v * f + e.max(0.0)).max(0.0))
+            .collect(),
+        None => data.par_iter().zip(factor.par_iter()).map(|(v, f)| (v * f).max(0.0)).collect(),
+    };
     let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
     let wants = grad.is_some();
     let len = lin.len();
