@@ -7,6 +7,9 @@
 //! (interpolated log-log on the uniform curve). Ours costs its map on top of B spp; uniform
 //! costs n(e) − B more spp. So adaptive wins at equal time when one spp costs more than
 //! t_map / (n(e) − B), and never when n(e) ≤ B. Timings are medians of `--repeats` runs.
+//!
+//! `--equal-time` runs the other benchmark instead (`equal_time_cmd.rs`): dasr against uniform
+//! + OIDN at equal wall time, on scenes rendered at several sizes.
 
 use std::time::Instant;
 
@@ -19,12 +22,15 @@ use dasr_eval::report::write_text;
 use dasr_eval::{Method, MethodConfig};
 use dasr_render::Renderer;
 
+use crate::equal_time_cmd::{self, EqualTimeArgs};
 use crate::reproduce_cmd::{EvalArgs, EvalContext};
 
 #[derive(Args)]
 pub struct BenchArgs {
     #[command(flatten)]
     pub eval: EvalArgs,
+    #[command(flatten)]
+    pub equal_time: EqualTimeArgs,
     /// Average total spp budgets. The break-even cost at a budget needs the uniform error at a
     /// larger one, so the largest budget's row is an upper bound or unknown.
     #[arg(long, value_delimiter = ',', default_value = "4,8,16,32")]
@@ -70,6 +76,10 @@ fn uniform_spp_for(curve: &[(f64, f64)], target: f64) -> Option<f64> {
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if args.equal_time.equal_time {
+        let weights = args.eval.weights.clone().unwrap_or_else(|| format!("models/{}", args.eval.profile).into());
+        return equal_time_cmd::run(&args.equal_time, &args.budgets, args.repeats, &weights, &args.eval.out);
+    }
     let ctx = EvalContext::load(&args.eval)?;
     let views = ctx.showcase_views();
     if args.budgets.iter().any(|&b| b < 2) {

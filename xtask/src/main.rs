@@ -7,6 +7,7 @@
 mod adaptive_cmd;
 mod bench_cmd;
 mod dataset_cmd;
+mod equal_time_cmd;
 mod ground_truth_cmd;
 mod headroom_cmd;
 mod oracle_cmd;
@@ -54,7 +55,9 @@ enum Command {
     /// plot), with an export of the exact inputs for outside denoisers (tools/score_oidn.py).
     Headroom(headroom_cmd::HeadroomArgs),
     /// Wall time (rendering + network or filter) against rMSE at 4, 8 and 16 spp per method on
-    /// the showcase scenes, and the per-spp cost at which adaptive sampling breaks even.
+    /// the showcase scenes, and the per-spp cost at which adaptive sampling breaks even;
+    /// `--equal-time`: dasr against uniform + OIDN at equal wall time, warm and cold, at
+    /// several film sizes on the showcase and outside scenes (`equal-time.md`).
     Bench(bench_cmd::BenchArgs),
     /// Diagnostic: the rMSE of sampling maps built from Ours' denoiser's own error (read from
     /// the reference) against uniform and the learned map, on the test views: the ceiling.

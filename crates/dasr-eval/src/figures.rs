@@ -1,7 +1,8 @@
 //! The paper's figures as PNG: Fig. 5 (each view's rMSE relative to ours, per method),
 //! Fig. 6 (histogram of EQ uniform spp), Fig. 7 (image grids with zoomed insets), Fig. 8
 //! (each method's sampling map), the sampling map beside the uniform denoiser's error
-//! (the map-against-error figure), and line plots for convergence (Fig. 10) and time against error.
+//! (the map-against-error figure), and line plots for convergence (Fig. 10) and time against error
+//! (one plot, or a grid of panels: `line_plot_grid`).
 //!
 //! Plots are drawn with plotters (labels in the DejaVu Sans shipped under `assets/fonts`),
 //! image grids with the `image` crate; every file is written through a temporary file and
@@ -382,74 +383,132 @@ pub fn line_plot(
     let mut buf = vec![255u8; (3 * w * h) as usize];
     {
         let f = fig_err(path);
-        let pts = || series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for &(x, y) in pts() {
-            if (log_x && x <= 0.0) || (log_y && y <= 0.0) {
-                continue;
-            }
-            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-        }
-        if x0 > x1 {
-            (x0, x1, y0, y1) = (1.0, 2.0, 1.0, 2.0);
-        }
-        // plotters labels a log axis only at powers of ten: within less than a decade or so
-        // a log axis would have no labels, so such an axis is drawn linear.
-        let log_x = log_x && x0 > 0.0 && x1 / x0 >= 20.0;
-        let log_y = log_y && y0 > 0.0 && y1 / y0 >= 20.0;
-        let pad = |a: f64, b: f64, log: bool| {
-            if log {
-                (a / 1.2, b * 1.2)
-            } else {
-                let d = ((b - a) * 0.05).max(1e-9);
-                (a - d, b + d)
-            }
-        };
-        let ((x0, x1), (y0, y1)) = (pad(x0, x1, log_x), pad(y0, y1, log_y));
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        let mut builder = ChartBuilder::on(&root);
-        builder.caption(title, ("sans-serif", 22)).margin(14).x_label_area_size(48).y_label_area_size(80);
-        macro_rules! draw {
-            ($chart:expr) => {{
-                let mut chart = $chart;
-                chart
-                    .configure_mesh()
-                    .x_desc(x_label)
-                    .y_desc(y_label)
-                    .label_style(("sans-serif", 15))
-                    .draw()
-                    .map_err(&f)?;
-                for s in series {
-                    let col = s.colour;
-                    let p: Vec<(f64, f64)> =
-                        s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
-                    chart
-                        .draw_series(LineSeries::new(p.clone(), col.stroke_width(2)))
-                        .map_err(&f)?
-                        .label(s.label.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
-                    chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, col.filled()))).map_err(&f)?;
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 15))
-                    .draw()
-                    .map_err(&f)?;
-            }};
-        }
-        match (log_x, log_y) {
-            (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(&f)?),
-            (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1).map_err(&f)?),
-            (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale()).map_err(&f)?),
-            (true, true) => {
-                draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale()).map_err(&f)?)
-            }
+        draw_line_panel(&root, path, title, x_label, y_label, series, log_x, log_y, 22, 15)?;
+        root.present().map_err(&f)?;
+    }
+    save_rgb8(path, w, h, &buf)
+}
+
+/// One panel of a [`line_plot_grid`].
+pub struct Panel {
+    /// The panel's caption.
+    pub title: String,
+    /// Its lines.
+    pub series: Vec<Series>,
+}
+
+/// Line plots in a grid of `columns` panels per row (row-major), each with its own axes
+/// (log-log where they span a factor of 20), under one title.
+pub fn line_plot_grid(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    panels: &[Panel],
+    columns: usize,
+) -> Result<()> {
+    register_font();
+    let columns = columns.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(columns).max(1);
+    let (pw, ph, top) = (420u32, 300u32, 40u32);
+    let (w, h) = (pw * columns as u32, ph * rows as u32 + top);
+    let mut buf = vec![255u8; (3 * w * h) as usize];
+    {
+        let f = fig_err(path);
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let (head, body) = root.split_vertically(top);
+        head.titled(title, ("sans-serif", 22)).map_err(&f)?;
+        for (area, panel) in body.split_evenly((rows, columns)).iter().zip(panels) {
+            draw_line_panel(area, path, &panel.title, x_label, y_label, &panel.series, true, true, 15, 11)?;
         }
         root.present().map_err(&f)?;
     }
     save_rgb8(path, w, h, &buf)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn draw_line_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    log_x: bool,
+    log_y: bool,
+    title_size: u32,
+    label_size: u32,
+) -> Result<()> {
+    let f = fig_err(path);
+    let pts = || series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in pts() {
+        if (log_x && x <= 0.0) || (log_y && y <= 0.0) {
+            continue;
+        }
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    if x0 > x1 {
+        (x0, x1, y0, y1) = (1.0, 2.0, 1.0, 2.0);
+    }
+    // plotters labels a log axis only at powers of ten: within less than a decade or so
+    // a log axis would have no labels, so such an axis is drawn linear.
+    let log_x = log_x && x0 > 0.0 && x1 / x0 >= 20.0;
+    let log_y = log_y && y0 > 0.0 && y1 / y0 >= 20.0;
+    let pad = |a: f64, b: f64, log: bool| {
+        if log {
+            (a / 1.2, b * 1.2)
+        } else {
+            let d = ((b - a) * 0.05).max(1e-9);
+            (a - d, b + d)
+        }
+    };
+    let ((x0, x1), (y0, y1)) = (pad(x0, x1, log_x), pad(y0, y1, log_y));
+    let mut builder = ChartBuilder::on(area);
+    let scale = label_size as f64 / 15.0;
+    builder
+        .caption(title, ("sans-serif", title_size))
+        .margin((14.0 * scale) as u32)
+        .x_label_area_size((48.0 * scale) as u32)
+        .y_label_area_size((80.0 * scale) as u32);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .label_style(("sans-serif", label_size))
+                .draw()
+                .map_err(&f)?;
+            for s in series {
+                let col = s.colour;
+                let p: Vec<(f64, f64)> =
+                    s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+                chart
+                    .draw_series(LineSeries::new(p.clone(), col.stroke_width(2)))
+                    .map_err(&f)?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+                chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, col.filled()))).map_err(&f)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", label_size))
+                .draw()
+                .map_err(&f)?;
+        }};
+    }
+    match (log_x, log_y) {
+        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(&f)?),
+        (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1).map_err(&f)?),
+        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale()).map_err(&f)?),
+        (true, true) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale()).map_err(&f)?),
+    }
+    Ok(())
 }
 
 /// Fig. 5: every view's rMSE of each baseline divided by ours, views sorted by the uniform
