@@ -17,7 +17,7 @@
 set -eu
 X=./target/release/xtask
 OUT=docs/results
-steps=${*:-"table1 store-table1 control oracle table2 table3 convergence headroom outside bench"}
+steps=${*:-"table1 store-table1 control oracle table2 table3 convergence headroom outside bench equal-time"}
 cargo build --release -p xtask
 for step in $steps; do
     echo "== $step"
@@ -90,6 +90,14 @@ for step in $steps; do
     bench)
         # writes: bench.md bench.csv bench.png
         $X bench --out $OUT ;;
+    equal-time)
+        # writes: equal-time.md equal-time.csv equal-time.png
+        # dasr against uniform + OIDN at equal wall time (needs `pip install pyoidn`); the
+        # references are cached in results/equal-time, so a rerun renders none. The committed
+        # run: EQUAL_TIME="--sizes 128x128,256x256 --ref-spp 512,256 --budgets 4,8,16"
+        # shellcheck disable=SC2086
+        $X bench --equal-time --out results/equal-time ${EQUAL_TIME-}
+        for f in equal-time.md equal-time.csv equal-time.png; do cp results/equal-time/$f $OUT/$f; done ;;
     *)
         echo "unknown step $step" >&2; exit 2 ;;
     esac

@@ -219,7 +219,11 @@ impl OidnWorker {
             .spawn()
         {
             Ok(c) => c,
-            Err(e) => return Ok(OidnStart::Missing(format!("cannot run '{python}' ({e}); install Python 3 and `pip install pyoidn`"))),
+            Err(e) => {
+                return Ok(OidnStart::Missing(format!(
+                    "cannot run '{python}' ({e}); install Python 3 and `pip install pyoidn`"
+                )))
+            }
         };
         let stdin = child.stdin.take().context("the OIDN sidecar's stdin")?;
         let mut stdout = BufReader::new(child.stdout.take().context("the OIDN sidecar's stdout")?);
@@ -394,7 +398,12 @@ fn reference(
 }
 
 fn load_avg() -> String {
-    std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+    std::fs::read_to_string("/proc/loadavg")
+        .unwrap_or_default()
+        .split_whitespace()
+        .take(3)
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn load1() -> f64 {
@@ -407,7 +416,11 @@ fn load1() -> f64 {
 fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into())
 }
 
@@ -481,7 +494,15 @@ fn measure(
         }
         let e = rmse(&runs[0].denoised, &reference.image)?;
         let t = |f: fn(&dasr::PhaseTimes) -> f64| median(runs.iter().map(|r| f(&r.times)).collect());
-        let p = mk(DASR, b, e, t(|t| t.total()), t(|t| t.render_initial + t.render_adaptive), t(|t| t.map), t(|t| t.denoise));
+        let p = mk(
+            DASR,
+            b,
+            e,
+            t(|t| t.total()),
+            t(|t| t.render_initial + t.render_adaptive),
+            t(|t| t.map),
+            t(|t| t.denoise),
+        );
         println!(
             "  {label} {w}x{h} dasr {b:3} spp: rMSE {:.3}e-3 in {:.3}s (render {:.3}, map {:.3}, denoise {:.3})",
             e * 1e3,
@@ -648,8 +669,7 @@ fn cells(points: &[Point], have_oidn: bool) -> Vec<Cell> {
     for d in points.iter().filter(|p| p.method == DASR) {
         let same = |p: &&Point| p.method == UNI_OIDN && p.scene == d.scene && p.size == d.size;
         let warm_curve: Vec<(f64, f64)> = points.iter().filter(same).map(|p| (p.warm, p.rmse)).collect();
-        let cold_curve: Vec<(f64, f64)> =
-            points.iter().filter(same).filter_map(|p| Some((p.cold?, p.rmse))).collect();
+        let cold_curve: Vec<(f64, f64)> = points.iter().filter(same).filter_map(|p| Some((p.cold?, p.rmse))).collect();
         let (oidn_warm, warm_verdict) = if have_oidn {
             verdict(&warm_curve, d.warm, d.rmse)
         } else {
@@ -937,10 +957,10 @@ fn report(r: &ReportInput) -> String {
         let warm = fraction(cs.iter().map(|c| &c.warm_verdict));
         let cold_v: Vec<&Verdict> = cs.iter().filter_map(|c| c.cold_verdict.as_ref()).collect();
         let cold = fraction(cold_v.into_iter());
-        let nets = median(
-            r.points.iter().filter(|p| p.method == DASR && p.size == size).map(|p| p.map + p.denoise).collect(),
-        );
-        let oidn = median(r.points.iter().filter(|p| p.method == UNI_OIDN && p.size == size).map(|p| p.denoise).collect());
+        let nets =
+            median(r.points.iter().filter(|p| p.method == DASR && p.size == size).map(|p| p.map + p.denoise).collect());
+        let oidn =
+            median(r.points.iter().filter(|p| p.method == UNI_OIDN && p.size == size).map(|p| p.denoise).collect());
         let rs: Vec<&(String, (u32, u32), f64, u32)> = r.refs.iter().filter(|x| x.1 == size).collect();
         let ref_err = rs.iter().map(|x| x.2).fold(0.0, f64::max);
         md.push_str(&format!(
@@ -976,7 +996,9 @@ fn report(r: &ReportInput) -> String {
          warm verdict | dasr s (cold) | OIDN rMSE at that time ×1e-3 | cold verdict | reference error ×1e-3 |\n\
          |---|---|---:|---:|---:|---:|---|---:|---:|---|---:|\n",
     );
-    let opt = |v: Option<f64>, scale: f64, digits: usize| v.map_or("–".to_string(), |x| format!("{:.*}", digits, x * scale));
+    let opt = |v: Option<f64>, scale: f64, digits: usize| {
+        v.map_or("–".to_string(), |x| format!("{:.*}", digits, x * scale))
+    };
     for c in r.cells {
         let re = r.refs.iter().find(|x| x.0 == c.scene && x.1 == c.size).map_or(f64::NAN, |x| x.2);
         md.push_str(&format!(
@@ -1016,10 +1038,7 @@ fn report(r: &ReportInput) -> String {
             p.denoise
         ));
     }
-    md.push_str(&format!(
-        "\nMeasured in {:.0} s. Plot: `equal-time.png`; every point: `equal-time.csv`.\n",
-        r.seconds
-    ));
+    md.push_str(&format!("\nMeasured in {:.0} s. Plot: `equal-time.png`; every point: `equal-time.csv`.\n", r.seconds));
     md
 }
 

@@ -53,8 +53,10 @@ fn the_equal_time_bench_measures_dasr_and_oidn_warm_and_cold() {
         }
     }
     // the uniform levels bracket dasr's largest time (or reach the cap)
-    let max_dasr = rows.iter().filter(|r| r[3] == "dasr adaptive").map(|r| r[6].parse::<f64>().unwrap()).fold(0.0, f64::max);
-    let max_oidn = rows.iter().filter(|r| r[3] == "uniform + OIDN").map(|r| r[6].parse::<f64>().unwrap()).fold(0.0, f64::max);
+    let max_dasr =
+        rows.iter().filter(|r| r[3] == "dasr adaptive").map(|r| r[6].parse::<f64>().unwrap()).fold(0.0, f64::max);
+    let max_oidn =
+        rows.iter().filter(|r| r[3] == "uniform + OIDN").map(|r| r[6].parse::<f64>().unwrap()).fold(0.0, f64::max);
     assert!(max_oidn > max_dasr, "uniform + OIDN stops at {max_oidn}s before dasr's {max_dasr}s:\n{csv}");
     let png = std::fs::read(dir.join("equal-time.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
