@@ -94,7 +94,7 @@ for step in $steps; do
         # writes: equal-time.md equal-time.csv equal-time.png
         # dasr against uniform + OIDN at equal wall time (needs `pip install pyoidn`); the
         # references are cached in results/equal-time, so a rerun renders none. The committed
-        # run: EQUAL_TIME="--sizes 128x128,256x256 --ref-spp 512,256 --budgets 4,8,16"
+        # run: EQUAL_TIME="--sizes 128x128 --ref-spp 512 --budgets 4,8,16"
         # shellcheck disable=SC2086
         $X bench --equal-time --out results/equal-time ${EQUAL_TIME-}
         for f in equal-time.md equal-time.csv equal-time.png; do cp results/equal-time/$f $OUT/$f; done ;;
