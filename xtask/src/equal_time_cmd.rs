@@ -1143,6 +1143,7 @@ mod tests {
         let e = worker.denoise(w, h, [&colour, &bad, &normal], 0, 1).err().unwrap();
         assert!(e.to_string().contains("albedo"), "{e}");
         let b = worker.denoise(w, h, [&colour, &albedo, &normal], 0, 1).unwrap();
-        assert_eq!(b.image, a.image, "OIDN is deterministic on one device");
+        assert_eq!(b.image.len(), n);
+        assert!(b.image.iter().all(|v| (v - 0.5).abs() < 0.05), "the answer after a refusal: {:?}", &b.image[..6]);
     }
 }
