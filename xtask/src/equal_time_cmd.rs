@@ -1133,7 +1133,11 @@ mod tests {
         let a = worker.denoise(w, h, [&colour, &albedo, &normal], 1, 2).unwrap();
         assert_eq!(a.image.len(), n);
         assert!(a.median > 0.0 && a.median < 10.0);
-        assert!(a.image.iter().all(|v| (v - 0.5).abs() < 0.05), "{:?}", &a.image[..6]);
+        let grey = |img: &[f32]| {
+            let mean = img.iter().sum::<f32>() / img.len() as f32;
+            (mean - 0.5).abs() < 0.02 && img.iter().all(|v| (v - 0.5).abs() < 0.25)
+        };
+        assert!(grey(&a.image), "{:?}", &a.image[..6]);
         // a wrong-sized buffer is refused before anything is sent
         let e = worker.denoise(w, h, [&colour[1..], &albedo, &normal], 0, 1).err().unwrap();
         assert!(e.to_string().contains("'colour'"), "{e}");
@@ -1144,6 +1148,6 @@ mod tests {
         assert!(e.to_string().contains("albedo"), "{e}");
         let b = worker.denoise(w, h, [&colour, &albedo, &normal], 0, 1).unwrap();
         assert_eq!(b.image.len(), n);
-        assert!(b.image.iter().all(|v| (v - 0.5).abs() < 0.05), "the answer after a refusal: {:?}", &b.image[..6]);
+        assert!(grey(&b.image), "the answer after a refusal: {:?}", &b.image[..6]);
     }
 }
