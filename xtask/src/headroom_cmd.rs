@@ -171,7 +171,12 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         }
         for (label, network, mode) in &denoisers {
             // store inputs have no emission buffer: the whole colour is filtered
-            let net = MethodDenoiser { network, self_ensemble: *mode, emission: dasr::EmissionHandling::Filtered };
+            let net = MethodDenoiser {
+                network,
+                self_ensemble: *mode,
+                emission: dasr::EmissionHandling::Filtered,
+                tiling: dasr::Tiling::default(),
+            };
             let mut row = [f64::NAN; 6];
             let mut tiles = vec![Vec::new(); 6];
             let mut split = [(f64::NAN, f64::NAN); 6];

@@ -69,6 +69,7 @@ pub mod manifest;
 pub mod models;
 pub mod networks;
 pub mod self_ensemble;
+pub mod tiling;
 
 pub use adaptive::{complete, emission_planes, network_input, AdaptiveRender, AdaptiveRenderer, Budget, PhaseTimes};
 pub use dasr_nn::allocator::keep_freed_memory;
@@ -80,3 +81,4 @@ pub use manifest::{ModelManifest, PhaseResult, Selection};
 pub use models::{denoiser_file, Method, MethodDenoiser, Models, SAMPLING_MAP_FILE};
 pub use networks::{AnyDenoiser, AnySamplingMap};
 pub use self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};
+pub use tiling::Tiling;

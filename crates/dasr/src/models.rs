@@ -19,6 +19,7 @@ use crate::image::RgbImage;
 use crate::manifest::ModelManifest;
 use crate::networks::{AnyDenoiser, AnySamplingMap};
 use crate::self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};
+use crate::tiling::Tiling;
 
 /// File stem of the sampling-map network.
 pub const SAMPLING_MAP_FILE: &str = "sampling-map";
@@ -87,6 +88,8 @@ pub struct Models {
     one_denoiser: Option<Method>,
     /// How the denoisers are run (`DIR/inference.json`; one pass without it).
     inference: InferenceConfig,
+    /// How large an image a denoiser takes in one piece ([`Models::with_tiling`]).
+    tiling: Tiling,
 }
 
 /// One method's denoiser as its models directory runs it ([`InferenceConfig`]).
@@ -98,6 +101,8 @@ pub struct MethodDenoiser<'a> {
     pub self_ensemble: SelfEnsemble,
     /// What its kernels filter at directly seen emitters.
     pub emission: EmissionHandling,
+    /// How large an image it denoises in one piece.
+    pub tiling: Tiling,
 }
 
 impl MethodDenoiser<'_> {
@@ -120,7 +125,7 @@ impl MethodDenoiser<'_> {
             EmissionHandling::Filtered => None,
         };
         crate::self_ensemble::run_with_emission(self.self_ensemble, input, spp, emission, |x, s, e| {
-            self.network.denoise_with_emission(x, s, e)
+            crate::tiling::denoise_tiled(self.tiling, x, s, e, |x, s, e| self.network.denoise_with_emission(x, s, e))
         })
     }
 
@@ -163,7 +168,15 @@ impl Models {
             }
         }
         let inference = InferenceConfig::read(dir)?;
-        let models = Models { dir: dir.into(), sampling_map, denoisers, manifests, one_denoiser: None, inference };
+        let models = Models {
+            dir: dir.into(),
+            sampling_map,
+            denoisers,
+            manifests,
+            one_denoiser: None,
+            inference,
+            tiling: Tiling::default(),
+        };
         models.check_trained_together()?;
         Ok(models)
     }
@@ -264,7 +277,15 @@ impl Models {
             network: &self.denoisers[Method::ALL.iter().position(|&m| m == method).expect("every method is in ALL")],
             self_ensemble: self.inference.self_ensemble,
             emission: self.inference.emission,
+            tiling: self.tiling,
         }
+    }
+
+    /// Another tiling of large images for the denoisers ([`Tiling::NONE`]: always whole,
+    /// fastest, memory grows with the image).
+    pub fn with_tiling(mut self, tiling: Tiling) -> Models {
+        self.tiling = tiling;
+        self
     }
 
     /// How the directory's denoisers are run.
