@@ -167,9 +167,8 @@ impl Models {
             }
             DasrError::first_non_finite("emission", e, input.width, input.height)?;
         }
-        let out = self.denoiser(method).denoise_with_emission(input, spp, emission)?;
-        out.check_finite("denoiser output")?;
-        Ok(out)
+        // each pass refuses a non-finite output itself (AnyDenoiser::denoise_with_emission)
+        self.denoiser(method).denoise_with_emission(input, spp, emission)
     }
 }
 
@@ -199,7 +198,8 @@ impl<'m> AdaptiveRenderer<'m> {
         let initial = renderer.render_uniform(self.budget.initial_spp)?;
         let render_initial = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let additional = self.models.sampling_map(&network_input(&initial, "initial render")?, &self.budget)?;
+        // Models::sampling_map checks the input (size, NaN/Inf) itself
+        let additional = self.models.sampling_map(&PlanarImage::from_buffers(&initial), &self.budget)?;
         let map = t.elapsed().as_secs_f64();
         let mut out = complete(renderer, self.models, Method::Ours, initial, additional)?;
         out.times.render_initial = render_initial;
@@ -223,7 +223,8 @@ pub fn complete(
     let mut buffers = initial;
     renderer.render_more(&mut buffers, &additional)?;
     times.render_adaptive = t.elapsed().as_secs_f64();
-    let input = network_input(&buffers, &format!("{} render", method.name()))?;
+    // Models::denoise_as checks the input (size, NaN/Inf) itself
+    let input = PlanarImage::from_buffers(&buffers);
     let t = Instant::now();
     let denoised = models.denoise_as(method, &input, &buffers.spp, Some(&emission_planes(&buffers)))?;
     times.denoise = t.elapsed().as_secs_f64();

@@ -103,7 +103,6 @@ impl AnyDenoiser {
         emission: Option<&[f32]>,
     ) -> Result<RgbImage> {
         let dev = Cpu::default();
-        let x = tensor_of(&dev, input)?;
         let (h, w) = (input.height as usize, input.width as usize);
         if spp.len() != h * w {
             return Err(DasrError::Shape(format!("{} sample counts for a {w}x{h} input", spp.len())));
@@ -116,10 +115,11 @@ impl AnyDenoiser {
         let y = match self {
             AnyDenoiser::CpuKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
             AnyDenoiser::CpuWideKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
-            AnyDenoiser::Cpu(d) => d.denoise_with_emission(&x, emission)?,
-            AnyDenoiser::Paper(d) => d.denoise_with_emission(&x, emission)?,
-            AnyDenoiser::CpuKernel(d) => d.denoise_with_emission(&x, emission)?,
-            AnyDenoiser::CpuCascadeKernel(d) => d.denoise_with_emission(&x, emission)?,
+            // the 11-channel tensor is made only for the networks that read it alone
+            AnyDenoiser::Cpu(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
+            AnyDenoiser::Paper(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
+            AnyDenoiser::CpuKernel(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
+            AnyDenoiser::CpuCascadeKernel(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
         };
         let out = RgbImage::new(input.width, input.height, y.as_vec())?;
         out.check_finite("denoiser output")?;
