@@ -268,8 +268,12 @@ impl EvalContext {
                 ", each run as the mean of two passes, as it is and flipped in x and y (inference.json)"
             }
         };
+        let precision = match self.models.sampling_map.precision() {
+            dasr_nn::Precision::Fp32 => "",
+            dasr_nn::Precision::Bf16 => ", convolutions in bf16",
+        };
         format!(
-            "{} ({}; {denoisers} {}{ensemble})",
+            "{} ({}; {denoisers} {}{ensemble}{precision})",
             self.weights.display(),
             self.models.sampling_map.architecture(),
             self.models.denoiser(Method::Ours).architecture()

@@ -95,9 +95,57 @@ fn pack_weights(w: &[f32], cin: usize, cout: usize) -> Vec<f32> {
 /// per-thread buffer (reused, so no fresh pages), then runs the tiles of its rows.
 const ROWS: usize = 4;
 
-/// Copies input rows `y0 - 1 .. y0 + rows + 1` of `cin` planes (`h x w`) into `buf` as
-/// zero-padded rows of `w + 2`, plane after plane, followed by `SLACK` zeros.
-fn pad_rows(x: &[f32], cin: usize, h: usize, w: usize, y0: usize, rows: usize, buf: &mut Vec<f32>) {
+/// One part of a convolution's input channels, which are the parts' channels in order:
+/// `channels` planes per image at the convolution's size, or, `upsampled`, at half its size
+/// and read through a 2x nearest-neighbour upsampling (a decoder unit's input, without
+/// the upsampled and concatenated copy).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Part<'a> {
+    /// `n * channels` planes.
+    pub data: &'a [f32],
+    /// Channels per image.
+    pub channels: usize,
+    /// Planes are `h/2 x w/2`, upsampled 2x.
+    pub upsampled: bool,
+}
+
+/// Row `sy` of input channel `ci` of image `img` of the concatenated `parts` (the
+/// convolution's size `h x w`): a slice of a part, or `tmp` filled with an upsampled row.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn channel_row<'a>(
+    parts: &[Part<'a>],
+    img: usize,
+    ci: usize,
+    sy: usize,
+    h: usize,
+    w: usize,
+    tmp: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    let mut c = ci;
+    for p in parts {
+        if c < p.channels {
+            if !p.upsampled {
+                return &p.data[((img * p.channels + c) * h + sy) * w..][..w];
+            }
+            let (sh, sw) = (h / 2, w / 2);
+            let src = &p.data[((img * p.channels + c) * sh + sy / 2) * sw..][..sw];
+            tmp.clear();
+            for &v in src {
+                tmp.push(v);
+                tmp.push(v);
+            }
+            return &tmp[..w];
+        }
+        c -= p.channels;
+    }
+    unreachable!("channel {ci} beyond the parts' channels")
+}
+
+/// Copies input rows `y0 - 1 .. y0 + rows + 1` of the `cin` channels of image `img` of
+/// `parts` (`h x w`) into `buf` as zero-padded rows of `w + 2`, plane after plane, followed
+/// by `SLACK` zeros.
+#[allow(clippy::too_many_arguments)]
+fn pad_rows(parts: &[Part], img: usize, cin: usize, h: usize, w: usize, y0: usize, rows: usize, buf: &mut Vec<f32>) {
     let wp = w + 2;
     let rp = rows + 2;
     let len = cin * rp * wp;
@@ -107,13 +155,14 @@ fn pad_rows(x: &[f32], cin: usize, h: usize, w: usize, y0: usize, rows: usize, b
         buf.resize(len + SLACK, 0.0);
     }
     buf[len..len + SLACK].fill(0.0);
+    let mut tmp = Vec::new();
     for ci in 0..cin {
         for r in 0..rp {
             let dst = &mut buf[(ci * rp + r) * wp..][..wp];
             let sy = y0 as isize + r as isize - 1;
             if sy >= 0 && (sy as usize) < h {
                 dst[0] = 0.0;
-                dst[1..=w].copy_from_slice(&x[(ci * h + sy as usize) * w..][..w]);
+                dst[1..=w].copy_from_slice(channel_row(parts, img, ci, sy as usize, h, w, &mut tmp));
                 dst[w + 1] = 0.0;
             } else {
                 dst.fill(0.0);
@@ -398,6 +447,22 @@ pub(crate) fn forward_with(
     out: &mut [f32],
     accumulate: bool,
 ) {
+    forward_parts(isa, &[Part { data: x, channels: s.cin, upsampled: false }], s, weight, bias, act, out, accumulate)
+}
+
+/// [`forward_with`] of the concatenated `parts` (their channels adding up to `s.cin`).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn forward_parts(
+    isa: Isa,
+    parts: &[Part],
+    s: ConvShape,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    act: Nonlinearity,
+    out: &mut [f32],
+    accumulate: bool,
+) {
+    assert_eq!(parts.iter().map(|p| p.channels).sum::<usize>(), s.cin);
     #[cfg(target_arch = "x86_64")]
     {
         assert!(supported().contains(&isa), "{isa:?} is not supported here");
@@ -410,7 +475,7 @@ pub(crate) fn forward_with(
         (0..s.n * bands).into_par_iter().for_each_init(Vec::new, |buf, item| {
             let (img, y0) = (item / bands, (item % bands) * ROWS);
             let rows = (h - y0).min(ROWS);
-            pad_rows(&x[img * s.cin * h * w..(img + 1) * s.cin * h * w], s.cin, h, w, y0, rows, buf);
+            pad_rows(parts, img, s.cin, h, w, y0, rows, buf);
             let plane = (rows + 2) * wp;
             for y in y0..y0 + rows {
                 let mut x0 = 0;
@@ -475,7 +540,7 @@ pub(crate) fn forward_with(
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (isa, x, s, weight, bias, act, out, accumulate);
+        let _ = (isa, parts, s, weight, bias, act, out, accumulate);
         unreachable!("direct kernel requested on a CPU without one");
     }
 }
@@ -511,7 +576,7 @@ pub(crate) fn weight_grad_with(isa: Isa, x: &[f32], dpre: &[f32], s: ConvShape, 
                 for item in range {
                     let (img, y0) = (item / bands, (item % bands) * ROWS_DW);
                     let rows = (h - y0).min(ROWS_DW);
-                    pad_rows(&x[img * s.cin * h * w..(img + 1) * s.cin * h * w], s.cin, h, w, y0, rows, &mut buf);
+                    pad_rows(&[Part { data: x, channels: s.cin, upsampled: false }], img, s.cin, h, w, y0, rows, &mut buf);
                     let plane = (rows + 2) * wp;
                     let g = &dpre[img * s.cout * h * w..(img + 1) * s.cout * h * w];
                     for (co, b) in pb.iter_mut().enumerate() {

@@ -79,6 +79,30 @@ fn merged_cells(cells: &[&Option<GradCell>]) -> bool {
     cells.iter().any(|c| c.is_some())
 }
 
+/// The forward arithmetic of [`demodulate`] on `n` raw inputs (`n x 11 x hw`): the
+/// demodulated buffers and the factor `max(albedo, 0) + ε` (`n x 3 x hw`).
+pub(crate) fn demodulate_planes(data: &[f32], n: usize, hw: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut factor = vec![0.0f32; n * 3 * hw];
+    for i in 0..n {
+        for ch in 0..3 {
+            let a = &data[(i * CHANNELS + 3 + ch) * hw..][..hw];
+            for (f, &a) in factor[(i * 3 + ch) * hw..][..hw].iter_mut().zip(a) {
+                *f = a.max(0.0) + DEMODULATION_EPSILON;
+            }
+        }
+    }
+    let mut out = data.to_vec();
+    for i in 0..n {
+        for ch in 0..3 {
+            let f = &factor[(i * 3 + ch) * hw..][..hw];
+            for (o, &f) in out[(i * CHANNELS + ch) * hw..][..hw].iter_mut().zip(f) {
+                *o /= f;
+            }
+        }
+    }
+    (out, factor)
+}
+
 /// Demodulates raw network inputs `N x 11 x H x W`: the colour channels become
 /// `colour / (max(albedo, 0) + ε)`, the others pass through. Returns the demodulated
 /// buffers and the factor `albedo + ε` (`N x 3 x H x W`, no gradient: the albedo is
@@ -90,24 +114,7 @@ pub fn demodulate<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<(FeatureMap<T>,
     }
     let hw = h * w;
     let (data, shape, grad, tape) = x.into_parts();
-    let mut factor = vec![0.0f32; n * 3 * hw];
-    for i in 0..n {
-        for ch in 0..3 {
-            let a = &data[(i * CHANNELS + 3 + ch) * hw..][..hw];
-            for (f, &a) in factor[(i * 3 + ch) * hw..][..hw].iter_mut().zip(a) {
-                *f = a.max(0.0) + DEMODULATION_EPSILON;
-            }
-        }
-    }
-    let mut out = (*data).clone();
-    for i in 0..n {
-        for ch in 0..3 {
-            let f = &factor[(i * 3 + ch) * hw..][..hw];
-            for (o, &f) in out[(i * CHANNELS + ch) * hw..][..hw].iter_mut().zip(f) {
-                *o /= f;
-            }
-        }
-    }
+    let (out, factor) = demodulate_planes(&data, n, hw);
     let factor = Arc::new(factor);
     let fb = factor.clone();
     let wants = grad.is_some();
@@ -164,15 +171,10 @@ pub fn channel_range<T: Tape<f32, Cpu>>(x: FeatureMap<T>, start: usize, k: usize
     }))
 }
 
-/// 2x2 average pooling (H and W even).
-pub fn avg_pool2x2<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>> {
-    let [n, c, h, w] = x.shape();
-    if h % 2 != 0 || w % 2 != 0 {
-        return Err(NnError::shape("average pooling input", "even H and W", &x.shape()));
-    }
+/// The forward arithmetic of [`avg_pool2x2`] on `planes` planes of `h x w` (even).
+pub(crate) fn avg_pool2x2_planes(data: &[f32], planes: usize, h: usize, w: usize) -> Vec<f32> {
     let (oh, ow) = (h / 2, w / 2);
-    let (data, _, grad, tape) = x.into_parts();
-    let mut out = vec![0.0f32; n * c * oh * ow];
+    let mut out = vec![0.0f32; planes * oh * ow];
     if !out.is_empty() {
         out.par_chunks_mut(oh * ow).enumerate().for_each(|(p, o)| {
             let s = &data[p * h * w..][..h * w];
@@ -184,6 +186,18 @@ pub fn avg_pool2x2<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>>
             }
         });
     }
+    out
+}
+
+/// 2x2 average pooling (H and W even).
+pub fn avg_pool2x2<T: Tape<f32, Cpu>>(x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+    let [n, c, h, w] = x.shape();
+    if h % 2 != 0 || w % 2 != 0 {
+        return Err(NnError::shape("average pooling input", "even H and W", &x.shape()));
+    }
+    let (oh, ow) = (h / 2, w / 2);
+    let (data, _, grad, tape) = x.into_parts();
+    let out = avg_pool2x2_planes(&data, n * c, h, w);
     drop(data);
     let wants = grad.is_some();
     Ok(unary_op(grad, tape, out, [n, c, oh, ow], wants, move |dy, dx| {
@@ -221,6 +235,131 @@ fn neighbour(y: usize, x: usize, t: usize, size: usize, h: usize, w: usize) -> u
     let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
     let xx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
     yy * w + xx
+}
+
+/// One row `y` of `K ⊛ r` for one image: the row's softmax weights into `wrow` (`taps x w`,
+/// every value written) and its planar RGB result added into `row` (`3 x w`, zeroed by the
+/// caller). `head` holds at least the `size²` kernel-logit planes, `r` the 3 radiance planes,
+/// both `h x w`. Every loop runs along the row (contiguous, vectorised); per pixel the sums
+/// run over the taps in order, as in the backward. Out-of-image taps read the nearest edge
+/// pixel. Shared by the taped op and the tape-free inference ([`crate::inference`]), so both
+/// compute the same values bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn kernel_row(
+    head: &[f32],
+    r: &[f32],
+    y: usize,
+    h: usize,
+    w: usize,
+    size: usize,
+    wrow: &mut [f32],
+    row: &mut [f32],
+) {
+    kernel_row_with(head, r, y, h, w, size, wrow, row, f32::exp)
+}
+
+/// [`kernel_row`] with another exponential for the softmax (its argument is never
+/// positive): the bf16 inference path's vectorised one ([`crate::fast_math`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn kernel_row_with(
+    head: &[f32],
+    r: &[f32],
+    y: usize,
+    h: usize,
+    w: usize,
+    size: usize,
+    wrow: &mut [f32],
+    row: &mut [f32],
+    exp: impl Fn(f32) -> f32,
+) {
+    let taps = size * size;
+    let hw = h * w;
+    let rad = size / 2;
+    // pixels lo..hi of a row have every tap inside the row; the others clamp to its ends
+    let lo = rad.min(w);
+    let hi = w.saturating_sub(rad).max(lo);
+    let at = |t: usize| &head[t * hw + y * w..][..w];
+    let mut m = at(0).to_vec();
+    for t in 1..taps {
+        for (m, &v) in m.iter_mut().zip(at(t)) {
+            *m = m.max(v);
+        }
+    }
+    let mut z = vec![0.0f32; w];
+    for t in 0..taps {
+        let e = &mut wrow[t * w..][..w];
+        for ((e, &v), (z, &m)) in e.iter_mut().zip(at(t)).zip(z.iter_mut().zip(&m)) {
+            *e = exp(v - m);
+            *z += *e;
+        }
+    }
+    for v in z.iter_mut() {
+        *v = 1.0 / *v;
+    }
+    for t in 0..taps {
+        for (e, &inv) in wrow[t * w..][..w].iter_mut().zip(&z) {
+            *e *= inv;
+        }
+    }
+    for t in 0..taps {
+        let dy = (t / size) as isize - rad as isize;
+        let dx = (t % size) as isize - rad as isize;
+        let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+        let wt = &wrow[t * w..][..w];
+        for c in 0..3 {
+            let src = &r[c * hw + yy * w..][..w];
+            let acc = &mut row[c * w..][..w];
+            let clamped = |x: usize| (x as isize + dx).clamp(0, w as isize - 1) as usize;
+            for x in (0..lo).chain(hi..w) {
+                acc[x] += wt[x] * src[clamped(x)];
+            }
+            if hi == lo {
+                continue;
+            }
+            let shifted = &src[(lo as isize + dx) as usize..][..hi - lo];
+            for ((a, &wv), &v) in acc[lo..hi].iter_mut().zip(&wt[lo..hi]).zip(shifted) {
+                *a += wv * v;
+            }
+        }
+    }
+}
+
+/// The blend of one image's fine result with its coarser one (module docs):
+/// `out += σ(a) · (U(coarse) − U(D(fine)))`, with `out` holding `fine` on entry. `blend_logit`
+/// is the `h x w` plane of a, `fine` and `out` `3 x h x w`, `coarse` `3 x h/2 x w/2`.
+/// Returns σ(a) and the block differences `coarse − D(fine)` (what the backward needs).
+pub(crate) fn blend(
+    blend_logit: &[f32],
+    fine: &[f32],
+    coarse: &[f32],
+    h: usize,
+    w: usize,
+    out: &mut [f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let (hw, oh, ow) = (h * w, h / 2, w / 2);
+    let alpha: Vec<f32> = blend_logit.iter().map(|&a| sigmoid(a)).collect();
+    // diff_c(B) = coarse_c(B) − mean of fine_c over block B
+    let mut diff = vec![0.0f32; 3 * oh * ow];
+    for c in 0..3 {
+        let f = &fine[c * hw..][..hw];
+        for by in 0..oh {
+            for bx in 0..ow {
+                let i0 = 2 * by * w + 2 * bx;
+                let m = 0.25 * ((f[i0] + f[i0 + 1]) + (f[i0 + w] + f[i0 + w + 1]));
+                diff[c * oh * ow + by * ow + bx] = coarse[c * oh * ow + by * ow + bx] - m;
+            }
+        }
+    }
+    for c in 0..3 {
+        for y in 0..h {
+            for x in 0..w {
+                let p = y * w + x;
+                out[c * hw + p] += alpha[p] * diff[c * oh * ow + (y / 2) * ow + x / 2];
+            }
+        }
+    }
+    (alpha, diff)
 }
 
 /// One scale of the reconstruction: `o = K ⊛ r`, and with a coarser result
@@ -280,57 +419,13 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
             let head = &hd[i * hc * hw..][..hc * hw];
             let r = &rd[i * 3 * hw..][..3 * hw];
             // rows in parallel (a fixed partition): each row's softmax weights and its
-            // planar RGB result, then gathered. Every loop runs along the row (contiguous,
-            // vectorised); per pixel the sums run over the taps in order, as in the backward.
+            // planar RGB result, then gathered.
             let rows: Vec<(Vec<f32>, Vec<f32>)> = (0..h)
                 .into_par_iter()
                 .map(|y| {
                     let mut row = vec![0.0f32; 3 * w];
                     let mut wrow = vec![0.0f32; taps * w];
-                    let at = |t: usize| &head[t * hw + y * w..][..w];
-                    let mut m = at(0).to_vec();
-                    for t in 1..taps {
-                        for (m, &v) in m.iter_mut().zip(at(t)) {
-                            *m = m.max(v);
-                        }
-                    }
-                    let mut z = vec![0.0f32; w];
-                    for t in 0..taps {
-                        let e = &mut wrow[t * w..][..w];
-                        for ((e, &v), (z, &m)) in e.iter_mut().zip(at(t)).zip(z.iter_mut().zip(&m)) {
-                            *e = (v - m).exp();
-                            *z += *e;
-                        }
-                    }
-                    for v in z.iter_mut() {
-                        *v = 1.0 / *v;
-                    }
-                    for t in 0..taps {
-                        for (e, &inv) in wrow[t * w..][..w].iter_mut().zip(&z) {
-                            *e *= inv;
-                        }
-                    }
-                    for t in 0..taps {
-                        let dy = (t / size) as isize - rad as isize;
-                        let dx = (t % size) as isize - rad as isize;
-                        let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
-                        let wt = &wrow[t * w..][..w];
-                        for c in 0..3 {
-                            let src = &r[c * hw + yy * w..][..w];
-                            let acc = &mut row[c * w..][..w];
-                            let clamped = |x: usize| (x as isize + dx).clamp(0, w as isize - 1) as usize;
-                            for x in (0..lo).chain(hi..w) {
-                                acc[x] += wt[x] * src[clamped(x)];
-                            }
-                            if hi == lo {
-                                continue;
-                            }
-                            let shifted = &src[(lo as isize + dx) as usize..][..hi - lo];
-                            for ((a, &wv), &v) in acc[lo..hi].iter_mut().zip(&wt[lo..hi]).zip(shifted) {
-                                *a += wv * v;
-                            }
-                        }
-                    }
+                    kernel_row(head, r, y, h, w, size, &mut wrow, &mut row);
                     (row, wrow)
                 })
                 .collect();
@@ -344,27 +439,7 @@ pub fn reconstruct_scale<T: Tape<f32, Cpu>>(
             let (mut alpha, mut diff, mut out) = (Vec::new(), Vec::new(), fine.clone());
             if let Some(cd) = &cd {
                 let coarse = &cd[i * 3 * oh * ow..][..3 * oh * ow];
-                alpha = (0..hw).map(|p| sigmoid(head[taps * hw + p])).collect();
-                // diff_c(B) = coarse_c(B) − mean of fine_c over block B
-                diff = vec![0.0f32; 3 * oh * ow];
-                for c in 0..3 {
-                    let f = &fine[c * hw..][..hw];
-                    for by in 0..oh {
-                        for bx in 0..ow {
-                            let i0 = 2 * by * w + 2 * bx;
-                            let m = 0.25 * ((f[i0] + f[i0 + 1]) + (f[i0 + w] + f[i0 + w + 1]));
-                            diff[c * oh * ow + by * ow + bx] = coarse[c * oh * ow + by * ow + bx] - m;
-                        }
-                    }
-                }
-                for c in 0..3 {
-                    for y in 0..h {
-                        for x in 0..w {
-                            let p = y * w + x;
-                            out[c * hw + p] += alpha[p] * diff[c * oh * ow + (y / 2) * ow + x / 2];
-                        }
-                    }
-                }
+                (alpha, diff) = blend(&head[taps * hw..][..hw], &fine, coarse, h, w, &mut out);
             }
             Fwd { w: wt, alpha, diff, out }
         })
@@ -499,6 +574,24 @@ pub fn remodulate_log<T: Tape<f32, Cpu>>(x: FeatureMap<T>, factor: Arc<Vec<f32>>
     remodulate_log_with_emission(x, factor, None)
 }
 
+/// One value of [`remove_emission`]: `max(r − max(e, 0) / f, 0)`.
+#[inline]
+pub(crate) fn without_emission(r: f32, e: f32, f: f32) -> f32 {
+    (r - e.max(0.0) / f).max(0.0)
+}
+
+/// One linear value of [`remodulate_log`] before its log: `max(f · v, 0)`.
+#[inline]
+pub(crate) fn remodulated(v: f32, f: f32) -> f32 {
+    (v * f).max(0.0)
+}
+
+/// One linear value of [`remodulate_log_with_emission`] before its log: `max(f · v + max(e, 0), 0)`.
+#[inline]
+pub(crate) fn remodulated_with_emission(v: f32, f: f32, e: f32) -> f32 {
+    (v * f + e.max(0.0)).max(0.0)
+}
+
 /// Keeps emitted radiance out of the filtered signal: `max(r − E / factor, 0)` for the
 /// demodulated radiance `r = colour / factor` (`N x 3 x H x W`) and the emission `E` seen
 /// directly at each pixel's first hit (same shape, per-pixel means, no gradient). An
@@ -523,7 +616,7 @@ pub fn remove_emission<T: Tape<f32, Cpu>>(
     let out: Vec<f32> = data
         .par_iter()
         .zip(emission.par_iter().zip(factor.par_iter()))
-        .map(|(r, (e, f))| (r - e.max(0.0) / f).max(0.0))
+        .map(|(&r, (&e, &f))| without_emission(r, e, f))
         .collect();
     let kept: Vec<bool> = out.iter().map(|&v| v > 0.0).collect();
     let wants = grad.is_some();
@@ -562,9 +655,9 @@ pub fn remodulate_log_with_emission<T: Tape<f32, Cpu>>(
         Some(e) => data
             .par_iter()
             .zip(factor.par_iter().zip(e.par_iter()))
-            .map(|(v, (f, e))| (v * f + e.max(0.0)).max(0.0))
+            .map(|(&v, (&f, &e))| remodulated_with_emission(v, f, e))
             .collect(),
-        None => data.par_iter().zip(factor.par_iter()).map(|(v, f)| (v * f).max(0.0)).collect(),
+        None => data.par_iter().zip(factor.par_iter()).map(|(&v, &f)| remodulated(v, f)).collect(),
     };
     let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
     let wants = grad.is_some();

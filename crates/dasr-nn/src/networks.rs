@@ -5,12 +5,11 @@
 use std::sync::Arc;
 
 use dfdx::prelude::*;
-use rayon::prelude::*;
-
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::concat::concat_taped;
 use crate::error::{NnError, Result};
 use crate::feature_map::{FeatureMap, Tensor4};
+use crate::inference::{CompiledDenoiser, CompiledSamplingMap, Precision};
 use crate::kernel_prediction::{
     avg_pool2x2, channel_range, colour_channels, demodulate, leading_channels, reconstruct_scale,
     remodulate_log_with_emission, remove_emission, Pyramid,
@@ -18,7 +17,7 @@ use crate::kernel_prediction::{
 use crate::map_smoothing::gaussian_smooth;
 use crate::padding::{crop_to, pad_to};
 use crate::preprocess::{InputNormalisation, CHANNELS};
-use crate::sampling_map::{normalise_logits, SamplingMap, SamplingMapConfig};
+use crate::sampling_map::{SamplingMap, SamplingMapConfig};
 use crate::unet::{GradientFlow, UNet};
 
 fn check_io<A: Architecture>(out: usize) -> Result<()> {
@@ -98,18 +97,29 @@ impl<A: Architecture> SamplingMapNetwork<A> {
         grads: GradientFlow,
         sigma: f32,
     ) -> Result<Tensor4<T>> {
-        let u = gaussian_smooth(run(&self.unet, &self.normalisation, buffers, grads)?, sigma)?;
-        let shape = *u.shape();
-        let mean = u.with_empty_tape().mean::<(usize, usize), Axes2<2, 3>>().broadcast_like::<_, Axes2<2, 3>>(&shape);
-        Ok(((u - mean) * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
+        bounded_logits(run(&self.unet, &self.normalisation, buffers, grads)?, sigma)
     }
 
-    /// Inference: the integer map of additional samples (Eq. 1).
+    /// Inference: the integer map of additional samples (Eq. 1), by the compiled network
+    /// ([`SamplingMapNetwork::compile`] at f32: the same values as the taped forward).
     pub fn sampling_map(&self, buffers: &Tensor4, cfg: &SamplingMapConfig) -> Result<SamplingMap> {
-        let x = self.logits(buffers.clone(), GradientFlow::PARAMS)?;
-        let (n, _, h, w) = *x.shape();
-        normalise_logits(&x.as_vec(), [n, h, w], cfg)
+        let (n, c, h, w) = *buffers.shape();
+        self.compile(Precision::Fp32)?.sampling_map(&buffers.as_vec(), [n, c, h, w], cfg)
     }
+
+    /// The network compiled for tape-free inference ([`crate::inference`]).
+    pub fn compile(&self, precision: Precision) -> Result<CompiledSamplingMap> {
+        CompiledSamplingMap::new(self, precision)
+    }
+}
+
+/// The sampling network's output u made logits: blurred by `sigma` pixels, centred on its
+/// mean over each image and bounded ([`SamplingMapNetwork::logits`]).
+pub(crate) fn bounded_logits<T: Tape<f32, Cpu>>(u: Tensor4<T>, sigma: f32) -> Result<Tensor4<T>> {
+    let u = gaussian_smooth(u, sigma)?;
+    let shape = *u.shape();
+    let mean = u.with_empty_tape().mean::<(usize, usize), Axes2<2, 3>>().broadcast_like::<_, Axes2<2, 3>>(&shape);
+    Ok(((u - mean) * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
 }
 
 /// The denoiser of Sec. 3: averaged colour and auxiliary buffers in, RGB out.
@@ -206,14 +216,25 @@ impl<A: Architecture> Denoiser<A> {
     }
 
     /// [`Denoiser::denoise`] with the directly seen emission kept out of the filtered signal
-    /// ([`Denoiser::forward_log_with_emission`]).
+    /// ([`Denoiser::forward_log_with_emission`]). Runs the compiled network
+    /// ([`Denoiser::compile`] at f32: the same values as the taped forward).
     pub fn denoise_with_emission(&self, buffers: &Tensor4, emission: Option<&[f32]>) -> Result<Tensor4> {
+        let (n, c, h, w) = *buffers.shape();
+        let v = self.compile(Precision::Fp32)?.denoise(&buffers.as_vec(), [n, c, h, w], emission)?;
+        Ok(buffers.device().try_tensor_from_vec(v, (n, 3, h, w))?)
+    }
+
+    /// The network compiled for tape-free inference ([`crate::inference`]).
+    pub fn compile(&self, precision: Precision) -> Result<CompiledDenoiser> {
+        CompiledDenoiser::new(self, precision)
+    }
+
+    /// [`Denoiser::denoise_with_emission`] through the taped ops (what the compiled network
+    /// must equal).
+    #[cfg(test)]
+    pub(crate) fn denoise_taped(&self, buffers: &Tensor4, emission: Option<&[f32]>) -> Result<Tensor4> {
+        use rayon::prelude::*;
         let (n, _, h, w) = *buffers.shape();
-        if let Some(e) = emission {
-            if e.len() != n * 3 * h * w {
-                return Err(NnError::shape("emission", format!("{n} x 3 x {h} x {w}"), &[e.len()]));
-            }
-        }
         let y = self.forward_log_with_emission(
             buffers.clone(),
             GradientFlow::PARAMS,

@@ -76,17 +76,20 @@ pub fn exposure_scale(colour: &[f32], w: usize, h: usize) -> f32 {
     let (bw, bh) = (w.div_ceil(B), h.div_ceil(B));
     let mut sum = vec![0.0f64; bw * bh];
     let mut count = vec![0u32; bw * bh];
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            let l = 0.2126 * colour[i] as f64 + 0.7152 * colour[hw + i] as f64 + 0.0722 * colour[2 * hw + i] as f64;
-            let b = (y / B) * bw + x / B;
-            if l.is_finite() {
-                sum[b] += l.max(0.0);
+    // rows of blocks in parallel; within a block the sum runs row by row, as serially
+    sum.par_chunks_mut(bw).zip(count.par_chunks_mut(bw)).enumerate().for_each(|(by, (sum, count))| {
+        for y in by * B..h.min((by + 1) * B) {
+            for x in 0..w {
+                let i = y * w + x;
+                let l = 0.2126 * colour[i] as f64 + 0.7152 * colour[hw + i] as f64 + 0.0722 * colour[2 * hw + i] as f64;
+                let b = x / B;
+                if l.is_finite() {
+                    sum[b] += l.max(0.0);
+                }
+                count[b] += 1;
             }
-            count[b] += 1;
         }
-    }
+    });
     let logs: Vec<f64> =
         sum.iter().zip(&count).map(|(s, &c)| s / c.max(1) as f64).filter(|&l| l > 1e-8).map(f64::ln).collect();
     if logs.is_empty() {
@@ -121,12 +124,31 @@ impl Default for InputNormalisation {
 /// The median of the positive values of `depth` (1 when there are none): the scale
 /// [`DepthEncoding::RelativeLog1p`] divides by.
 pub fn median_positive_depth(depth: &[f32]) -> f32 {
-    let mut v: Vec<f32> = depth.iter().copied().filter(|d| *d > 0.0 && d.is_finite()).collect();
-    if v.is_empty() {
+    // The k-th smallest positive value, k = count / 2, by its bits (positive floats order as
+    // their bits): a histogram of the upper 16 bits finds the bucket that holds it, and a
+    // selection among that bucket's values finds it; exact, in two passes.
+    let positive = |d: &f32| *d > 0.0 && d.is_finite();
+    let mut hist = vec![0u32; 1 << 16];
+    let mut count = 0usize;
+    for d in depth.iter().filter(|d| positive(d)) {
+        hist[(d.to_bits() >> 16) as usize] += 1;
+        count += 1;
+    }
+    if count == 0 {
         return 1.0;
     }
-    let k = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    let k = count / 2;
+    let mut below = 0usize;
+    let mut bucket = 0usize;
+    for (b, &c) in hist.iter().enumerate() {
+        if below + c as usize > k {
+            bucket = b;
+            break;
+        }
+        below += c as usize;
+    }
+    let mut v: Vec<f32> = depth.iter().copied().filter(|d| positive(d) && (d.to_bits() >> 16) as usize == bucket).collect();
+    let (_, m, _) = v.select_nth_unstable_by(k - below, |a, b| a.total_cmp(b));
     *m
 }
 
@@ -194,30 +216,44 @@ impl InputNormalisation {
         STANDARDISED_CHANNELS.iter().position(|&s| s == c).map(|k| (self.mean[k], self.std[k]))
     }
 
-    /// Preprocesses raw (linear) network inputs, differentiably (colour gradients flow
-    /// back to the rendered image in training).
-    pub fn apply<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>) -> Result<FeatureMap<T>> {
-        let [n, c, h, w] = x.shape();
-        if c != CHANNELS {
-            return Err(NnError::shape("network input buffers", format!("N x {CHANNELS} x H x W"), &x.shape()));
-        }
+    /// The forward arithmetic of [`InputNormalisation::apply`] on `n` raw inputs
+    /// (`n x 11 x h x w`): the preprocessed values and, per plane, the scale each log
+    /// channel was divided by (1 for the others).
+    pub(crate) fn forward_planes(&self, data: &[f32], n: usize, h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
         let hw = h * w;
-        let (data, _, grad, tape) = x.into_parts();
+        let c = CHANNELS;
         let mut out = vec![0.0; data.len()];
         let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
         // Per plane, the scale a log channel is divided by before log(1 + x): 1, except
         // depth under the relative encoding (a constant of the image: no gradient through it).
         // Colour under the exposure encoding: log(1 + k c) = log(1 + c / (1 / k)).
-        let exposure: Vec<f32> = (0..n)
-            .map(|i| match self.colour {
-                ColourEncoding::Exposure if hw > 0 => 1.0 / exposure_scale(&data[i * CHANNELS * hw..][..3 * hw], w, h),
-                _ => 1.0,
-            })
-            .collect();
+        // the images' exposures and median depths, side by side
+        let (exposure, median): (Vec<f32>, Vec<f32>) = rayon::join(
+            || {
+                (0..n)
+                    .map(|i| match self.colour {
+                        ColourEncoding::Exposure if hw > 0 => {
+                            1.0 / exposure_scale(&data[i * CHANNELS * hw..][..3 * hw], w, h)
+                        }
+                        _ => 1.0,
+                    })
+                    .collect()
+            },
+            || {
+                (0..n)
+                    .map(|i| match self.depth {
+                        DepthEncoding::RelativeLog1p if hw > 0 => {
+                            median_positive_depth(&data[(i * CHANNELS + DEPTH_CHANNEL) * hw..][..hw])
+                        }
+                        _ => 1.0,
+                    })
+                    .collect()
+            },
+        );
         let scales: Vec<f32> = (0..n * c)
-            .map(|p| match (p % CHANNELS, self.depth) {
-                (DEPTH_CHANNEL, DepthEncoding::RelativeLog1p) if hw > 0 => median_positive_depth(&data[p * hw..][..hw]),
-                (0..=2, _) => exposure[p / CHANNELS],
+            .map(|p| match p % CHANNELS {
+                DEPTH_CHANNEL => median[p / CHANNELS],
+                0..=2 => exposure[p / CHANNELS],
                 _ => 1.0,
             })
             .collect();
@@ -233,6 +269,20 @@ impl InputNormalisation {
                 }
             });
         }
+        (out, scales)
+    }
+
+    /// Preprocesses raw (linear) network inputs, differentiably (colour gradients flow
+    /// back to the rendered image in training).
+    pub fn apply<T: Tape<f32, Cpu>>(&self, x: FeatureMap<T>) -> Result<FeatureMap<T>> {
+        let [n, c, h, w] = x.shape();
+        if c != CHANNELS {
+            return Err(NnError::shape("network input buffers", format!("N x {CHANNELS} x H x W"), &x.shape()));
+        }
+        let hw = h * w;
+        let (data, _, grad, tape) = x.into_parts();
+        let (out, scales) = self.forward_planes(&data, n, h, w);
+        let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
         let wants = grad.is_some();
         Ok(unary_op(grad, tape, out, [n, c, h, w], wants, move |dy, dx| {
             if let Some(dx) = dx {
@@ -261,7 +311,29 @@ impl InputNormalisation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::Just;
     use crate::feature_map::testing::*;
+
+    proptest::proptest! {
+        /// The two-pass median equals the plain selection on any plane, misses (0),
+        /// negatives and non-finite values included.
+        #[test]
+        fn median_by_buckets_equals_the_selection(v in proptest::collection::vec(
+            proptest::prop_oneof![
+                Just(0.0f32), Just(f32::NAN), Just(f32::INFINITY), -10.0f32..10.0, 0.0f32..1e6, 1.0f32..1.001
+            ],
+            0..400,
+        )) {
+            let mut p: Vec<f32> = v.iter().copied().filter(|d| *d > 0.0 && d.is_finite()).collect();
+            let want = if p.is_empty() {
+                1.0
+            } else {
+                let k = p.len() / 2;
+                *p.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1
+            };
+            proptest::prop_assert_eq!(median_positive_depth(&v).to_bits(), want.to_bits());
+        }
+    }
 
     #[test]
     fn statistics_standardise_the_training_set() {

@@ -168,6 +168,8 @@ impl Models {
             }
         }
         let inference = InferenceConfig::read(dir)?;
+        let sampling_map = sampling_map.with_precision(inference.precision);
+        let denoisers = denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         let models = Models {
             dir: dir.into(),
             sampling_map,
@@ -305,7 +307,7 @@ impl Models {
             }
         }
         let ensemble = format!(
-            "{}{}",
+            "{}{}{}",
             match self.inference.self_ensemble {
                 SelfEnsemble::None => "",
                 SelfEnsemble::Flips => "-flips",
@@ -314,6 +316,11 @@ impl Models {
             match self.inference.emission {
                 EmissionHandling::Filtered => "",
                 EmissionHandling::KeptOut => "-emission-kept-out",
+            },
+            // the precision this CPU runs (bf16 falls back to f32 without AVX-512 BF16)
+            match self.sampling_map.precision() {
+                dasr_nn::Precision::Fp32 => "",
+                dasr_nn::Precision::Bf16 => "-bf16",
             }
         );
         Ok(match self.one_denoiser {

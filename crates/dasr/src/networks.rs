@@ -1,14 +1,15 @@
 //! The architectures a models directory may hold, chosen at load time from each weight
 //! file's `architecture` metadata: [`AnyDenoiser`] and [`AnySamplingMap`] run whichever
-//! network a file holds, and give it the inputs it takes (the denoisers that read the
-//! per-pixel sample count get it as a 12th channel).
+//! network a file holds, compiled for tape-free inference at the precision the directory
+//! asks for, and give it the inputs it takes (the denoisers that read the per-pixel sample
+//! count get it as a 12th channel).
 
 use std::path::Path;
 
 use dasr_nn::{
-    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-    CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser, PaperSamplingMap, SamplingMapConfig, SamplingMapNetwork,
-    Tensor4,
+    Architecture, CompiledDenoiser, CompiledSamplingMap, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser,
+    CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser, PaperSamplingMap,
+    Precision, SamplingMapConfig, SamplingMapNetwork,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
@@ -17,74 +18,61 @@ use crate::error::{DasrError, Result};
 use crate::image::RgbImage;
 use crate::manifest::WeightsHeader;
 
-fn tensor_of(dev: &Cpu, input: &PlanarImage) -> Result<Tensor4> {
-    let (h, w) = (input.height as usize, input.width as usize);
-    if input.data.len() != dasr_simulator::CHANNELS * h * w {
-        return Err(DasrError::Shape(format!("{} values for an 11-channel {w}x{h} input", input.data.len())));
-    }
-    Ok(dev.tensor_from_vec(input.data.clone(), (1, dasr_simulator::CHANNELS, h, w)))
-}
-
 fn unknown(path: &Path, found: String, expected: &[&'static str]) -> DasrError {
     DasrError::UnknownArchitecture { path: path.into(), found, expected: expected.to_vec() }
 }
 
-/// A denoiser of either architecture.
+/// A denoiser of any architecture dasr ships or has shipped, compiled for inference
+/// (`dasr_nn::inference`) at the precision its directory asks for.
 #[derive(Clone, Debug)]
-pub enum AnyDenoiser {
-    /// The CPU-sized network (default profile).
-    Cpu(Denoiser<CpuDenoiser>),
-    /// The paper's widths.
-    Paper(Denoiser<PaperDenoiser>),
-    /// The kernel-predicting CPU-sized network (default profile).
-    CpuKernel(Denoiser<CpuKernelDenoiser>),
-    /// The kernel-predicting CPU-sized network with a filtered pyramid.
-    CpuCascadeKernel(Denoiser<CpuCascadeKernelDenoiser>),
-    /// The kernel-predicting CPU-sized network that takes the per-pixel sample count.
-    CpuKernelSpp(Denoiser<CpuKernelSppDenoiser>),
-    /// [`AnyDenoiser::CpuKernelSpp`] half as wide again.
-    CpuWideKernelSpp(Denoiser<CpuWideKernelSppDenoiser>),
+pub struct AnyDenoiser {
+    compiled: CompiledDenoiser,
+}
+
+/// The denoiser architectures a weight file may name.
+const DENOISERS: [&str; 6] = [
+    CpuDenoiser::NAME,
+    PaperDenoiser::NAME,
+    CpuKernelDenoiser::NAME,
+    CpuCascadeKernelDenoiser::NAME,
+    CpuKernelSppDenoiser::NAME,
+    CpuWideKernelSppDenoiser::NAME,
+];
+
+fn compile_denoiser<A: Architecture>(path: &Path, dev: &Cpu) -> Result<CompiledDenoiser> {
+    Ok(Denoiser::<A>::load(path, dev)?.0.compile(Precision::Fp32)?)
 }
 
 impl AnyDenoiser {
-    /// Loads a weight file, choosing the type from its `architecture` metadata.
+    /// Loads a weight file, choosing the type from its `architecture` metadata; it runs at
+    /// f32 until [`AnyDenoiser::with_precision`] says otherwise.
     pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
         let arch = WeightsHeader::read(path)?.architecture;
-        Ok(if arch == CpuDenoiser::NAME {
-            AnyDenoiser::Cpu(Denoiser::load(path, dev)?.0)
-        } else if arch == PaperDenoiser::NAME {
-            AnyDenoiser::Paper(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuKernelDenoiser::NAME {
-            AnyDenoiser::CpuKernel(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuCascadeKernelDenoiser::NAME {
-            AnyDenoiser::CpuCascadeKernel(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuKernelSppDenoiser::NAME {
-            AnyDenoiser::CpuKernelSpp(Denoiser::load(path, dev)?.0)
-        } else if arch == CpuWideKernelSppDenoiser::NAME {
-            AnyDenoiser::CpuWideKernelSpp(Denoiser::load(path, dev)?.0)
-        } else {
-            let known = [
-                CpuDenoiser::NAME,
-                PaperDenoiser::NAME,
-                CpuKernelDenoiser::NAME,
-                CpuCascadeKernelDenoiser::NAME,
-                CpuKernelSppDenoiser::NAME,
-                CpuWideKernelSppDenoiser::NAME,
-            ];
-            return Err(unknown(path, arch, &known));
-        })
+        let compiled = match arch.as_str() {
+            a if a == CpuDenoiser::NAME => compile_denoiser::<CpuDenoiser>(path, dev)?,
+            a if a == PaperDenoiser::NAME => compile_denoiser::<PaperDenoiser>(path, dev)?,
+            a if a == CpuKernelDenoiser::NAME => compile_denoiser::<CpuKernelDenoiser>(path, dev)?,
+            a if a == CpuCascadeKernelDenoiser::NAME => compile_denoiser::<CpuCascadeKernelDenoiser>(path, dev)?,
+            a if a == CpuKernelSppDenoiser::NAME => compile_denoiser::<CpuKernelSppDenoiser>(path, dev)?,
+            a if a == CpuWideKernelSppDenoiser::NAME => compile_denoiser::<CpuWideKernelSppDenoiser>(path, dev)?,
+            _ => return Err(unknown(path, arch, &DENOISERS)),
+        };
+        Ok(Self { compiled })
+    }
+
+    /// The same network run at `precision` (f32 where the CPU cannot run it).
+    pub fn with_precision(&self, precision: Precision) -> Self {
+        Self { compiled: self.compiled.with_precision(precision) }
+    }
+
+    /// The precision it runs at.
+    pub fn precision(&self) -> Precision {
+        self.compiled.precision()
     }
 
     /// The architecture's name.
     pub fn architecture(&self) -> &'static str {
-        match self {
-            AnyDenoiser::Cpu(_) => CpuDenoiser::NAME,
-            AnyDenoiser::Paper(_) => PaperDenoiser::NAME,
-            AnyDenoiser::CpuKernel(_) => CpuKernelDenoiser::NAME,
-            AnyDenoiser::CpuCascadeKernel(_) => CpuCascadeKernelDenoiser::NAME,
-            AnyDenoiser::CpuKernelSpp(_) => CpuKernelSppDenoiser::NAME,
-            AnyDenoiser::CpuWideKernelSpp(_) => CpuWideKernelSppDenoiser::NAME,
-        }
+        self.compiled.architecture()
     }
 
     /// Denoises one 11-channel input (averaged colour and auxiliary buffers) whose pixels
@@ -102,26 +90,22 @@ impl AnyDenoiser {
         spp: &[u32],
         emission: Option<&[f32]>,
     ) -> Result<RgbImage> {
-        let dev = Cpu::default();
         let (h, w) = (input.height as usize, input.width as usize);
         if spp.len() != h * w {
             return Err(DasrError::Shape(format!("{} sample counts for a {w}x{h} input", spp.len())));
         }
-        // the denoisers that also take the sample count, as a 12th channel
-        let with_spp = || -> Result<Tensor4> {
+        if input.data.len() != dasr_simulator::CHANNELS * h * w {
+            return Err(DasrError::Shape(format!("{} values for an 11-channel {w}x{h} input", input.data.len())));
+        }
+        let c = self.compiled.input_channels();
+        let y = if c == dasr_simulator::CHANNELS {
+            self.compiled.denoise(&input.data, [1, c, h, w], emission)?
+        } else {
+            // the denoisers that also take the sample count, as a 12th channel
             let data = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h, w, spp)?;
-            Ok(dev.tensor_from_vec(data, (1, dasr_simulator::CHANNELS + 1, h, w)))
+            self.compiled.denoise(&data, [1, c, h, w], emission)?
         };
-        let y = match self {
-            AnyDenoiser::CpuKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
-            AnyDenoiser::CpuWideKernelSpp(d) => d.denoise_with_emission(&with_spp()?, emission)?,
-            // the 11-channel tensor is made only for the networks that read it alone
-            AnyDenoiser::Cpu(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
-            AnyDenoiser::Paper(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
-            AnyDenoiser::CpuKernel(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
-            AnyDenoiser::CpuCascadeKernel(d) => d.denoise_with_emission(&tensor_of(&dev, input)?, emission)?,
-        };
-        let out = RgbImage::new(input.width, input.height, y.as_vec())?;
+        let out = RgbImage::new(input.width, input.height, y)?;
         out.check_finite("denoiser output")?;
         Ok(out)
     }
@@ -132,44 +116,49 @@ impl AnyDenoiser {
     }
 }
 
-/// A sampling-map network of either architecture.
+/// A sampling-map network of either architecture, compiled for inference.
 #[derive(Clone, Debug)]
-pub enum AnySamplingMap {
-    /// The CPU-sized network (default profile).
-    Cpu(SamplingMapNetwork<CpuSamplingMap>),
-    /// The paper's widths.
-    Paper(SamplingMapNetwork<PaperSamplingMap>),
+pub struct AnySamplingMap {
+    compiled: CompiledSamplingMap,
 }
 
 impl AnySamplingMap {
-    /// Loads a weight file, choosing the type from its `architecture` metadata.
+    /// Loads a weight file, choosing the type from its `architecture` metadata; it runs at
+    /// f32 until [`AnySamplingMap::with_precision`] says otherwise.
     pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
         let arch = WeightsHeader::read(path)?.architecture;
-        Ok(if arch == CpuSamplingMap::NAME {
-            AnySamplingMap::Cpu(SamplingMapNetwork::load(path, dev)?.0)
+        let compiled = if arch == CpuSamplingMap::NAME {
+            SamplingMapNetwork::<CpuSamplingMap>::load(path, dev)?.0.compile(Precision::Fp32)?
         } else if arch == PaperSamplingMap::NAME {
-            AnySamplingMap::Paper(SamplingMapNetwork::load(path, dev)?.0)
+            SamplingMapNetwork::<PaperSamplingMap>::load(path, dev)?.0.compile(Precision::Fp32)?
         } else {
             return Err(unknown(path, arch, &[CpuSamplingMap::NAME, PaperSamplingMap::NAME]));
-        })
+        };
+        Ok(Self { compiled })
+    }
+
+    /// The same network run at `precision` (f32 where the CPU cannot run it).
+    pub fn with_precision(&self, precision: Precision) -> Self {
+        Self { compiled: self.compiled.with_precision(precision) }
+    }
+
+    /// The precision it runs at.
+    pub fn precision(&self) -> Precision {
+        self.compiled.precision()
     }
 
     /// The architecture's name.
     pub fn architecture(&self) -> &'static str {
-        match self {
-            AnySamplingMap::Cpu(_) => CpuSamplingMap::NAME,
-            AnySamplingMap::Paper(_) => PaperSamplingMap::NAME,
-        }
+        self.compiled.architecture()
     }
 
     /// The map of additional samples (Eq. 1) for one 1-spp input, row-major.
     pub fn sampling_map(&self, input: &PlanarImage, cfg: &SamplingMapConfig) -> Result<Vec<u32>> {
-        let dev = Cpu::default();
-        let x = tensor_of(&dev, input)?;
-        let map = match self {
-            AnySamplingMap::Cpu(n) => n.sampling_map(&x, cfg)?,
-            AnySamplingMap::Paper(n) => n.sampling_map(&x, cfg)?,
-        };
+        let (h, w) = (input.height as usize, input.width as usize);
+        if input.data.len() != dasr_simulator::CHANNELS * h * w {
+            return Err(DasrError::Shape(format!("{} values for an 11-channel {w}x{h} input", input.data.len())));
+        }
+        let map = self.compiled.sampling_map(&input.data, [1, dasr_simulator::CHANNELS, h, w], cfg)?;
         Ok(map.additional)
     }
 }

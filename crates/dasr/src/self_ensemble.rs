@@ -67,6 +67,10 @@ pub struct InferenceConfig {
     /// What the kernels filter at directly seen emitters.
     #[serde(default)]
     pub emission: EmissionHandling,
+    /// The arithmetic of both networks' convolutions (`dasr_nn::Precision`): `fp32` (the
+    /// default) or `bf16`, which runs at f32 on a CPU without AVX-512 BF16.
+    #[serde(default)]
+    pub precision: dasr_nn::Precision,
 }
 
 impl InferenceConfig {
@@ -81,7 +85,7 @@ impl InferenceConfig {
             path,
             message: format!(
                 "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\" | \"flip-pair\", \
-                 \"emission\": \"filtered\" | \"kept-out\"}}): {e}"
+                 \"emission\": \"filtered\" | \"kept-out\", \"precision\": \"fp32\" | \"bf16\"}}): {e}"
             ),
         })
     }
