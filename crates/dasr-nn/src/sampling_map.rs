@@ -18,6 +18,7 @@
 //! dL/dx_j = B_U p_j (g_j - sum_U p_i g_i) on U.
 
 use dfdx::prelude::*;
+use rayon::prelude::*;
 
 use crate::error::{NnError, Result};
 use crate::feature_map::Tensor4;
@@ -93,11 +94,11 @@ fn real_map(x: &[f32], b: u64, cap: Option<u32>) -> RealMap {
     loop {
         // softmax over the uncapped pixels, maximum subtracted
         let mx = x.iter().zip(&capped).filter(|(_, &c)| !c).map(|(&v, _)| v as f64).fold(f64::NEG_INFINITY, f64::max);
-        let mut z = 0.0;
-        for i in 0..m {
-            p[i] = if capped[i] { 0.0 } else { (x[i] as f64 - mx).exp() };
-            z += p[i];
-        }
+        // each value on its own (in parallel), then summed in index order
+        p.par_iter_mut().zip(x.par_iter().zip(capped.par_iter())).for_each(|(p, (&x, &c))| {
+            *p = if c { 0.0 } else { (x as f64 - mx).exp() };
+        });
+        let z: f64 = p.iter().sum();
         if z > 0.0 {
             for v in &mut p {
                 *v /= z;
@@ -136,6 +137,33 @@ fn round_preserving_total(s: &[f64], b: u64, cap: Option<u32>) -> Vec<u32> {
     let capv = cap.map_or(u32::MAX as f64, |c| c as f64);
     let mut out: Vec<u32> = s.iter().map(|&v| v.clamp(0.0, capv).floor() as u32).collect();
     let sum: u64 = out.iter().map(|&v| v as u64).sum();
+    if sum < b {
+        // The usual case, in linear time: the `b - sum` pixels first in the order below
+        // (largest fractional part, ties to the lower index: a strict total order, so the
+        // set is unique) are selected without sorting; when none of them is at the cap,
+        // they are exactly the pixels the loop below would raise.
+        let frac: Vec<f64> = s.iter().map(|&v| v - v.floor()).collect();
+        let k = (b - sum) as usize;
+        if k <= s.len() {
+            let mut order: Vec<usize> = (0..s.len()).collect();
+            let before = |i: &usize, j: &usize| frac[*j].total_cmp(&frac[*i]).then(i.cmp(j));
+            if k < order.len() {
+                order.select_nth_unstable_by(k, before);
+            }
+            if order[..k].iter().all(|&i| cap.is_none_or(|c| out[i] < c)) {
+                for &i in &order[..k] {
+                    out[i] += 1;
+                }
+                return out;
+            }
+        }
+    }
+    round_preserving_total_by_sorting(s, b, cap, out, sum)
+}
+
+/// [`round_preserving_total`] by sorting every pixel (where the cap interferes, or the sum
+/// is over the budget).
+fn round_preserving_total_by_sorting(s: &[f64], b: u64, cap: Option<u32>, mut out: Vec<u32>, sum: u64) -> Vec<u32> {
     let mut order: Vec<usize> = (0..s.len()).collect();
     if sum < b {
         // largest fractional part first, ties to the lower index
@@ -272,6 +300,26 @@ mod tests {
             prop_assert!(map.additional.iter().all(|&v| v <= cap));
             let total: u64 = map.additional.iter().map(|&v| v as u64).sum();
             prop_assert_eq!(total, 3 * m as u64);
+        }
+    }
+
+    proptest! {
+        /// The linear-time selection raises exactly the pixels the full sort does.
+        #[test]
+        fn selection_equals_the_full_sort(
+            s in prop::collection::vec(prop_oneof![0.0f64..20.0, Just(1.5), Just(2.0), Just(0.25)], 1..300),
+            cap in prop_oneof![Just(None), (1u32..8).prop_map(Some)],
+            extra in 0u64..50,
+        ) {
+            let capv = cap.map_or(u32::MAX as f64, |c| c as f64);
+            let floors: Vec<u32> = s.iter().map(|&v| v.clamp(0.0, capv).floor() as u32).collect();
+            let sum: u64 = floors.iter().map(|&v| v as u64).sum();
+            let room: u64 = cap.map_or(u64::MAX, |c| c as u64 * s.len() as u64);
+            let b = (sum + extra).min(room);
+            prop_assert_eq!(
+                round_preserving_total(&s, b, cap),
+                round_preserving_total_by_sorting(&s, b, cap, floors, sum)
+            );
         }
     }
 

@@ -95,12 +95,17 @@ impl InferenceConfig {
 pub fn flip<T: Copy>(data: &[T], w: usize, h: usize, k: u8) -> Vec<T> {
     let m = w * h;
     let mut out = Vec::with_capacity(data.len());
+    if m == 0 {
+        return out;
+    }
     for plane in data.chunks(m) {
         for y in 0..h {
             let sy = if k & 2 != 0 { h - 1 - y } else { y };
-            for x in 0..w {
-                let sx = if k & 1 != 0 { w - 1 - x } else { x };
-                out.push(plane[sy * w + sx]);
+            let row = &plane[sy * w..][..w];
+            if k & 1 != 0 {
+                out.extend(row.iter().rev());
+            } else {
+                out.extend_from_slice(row);
             }
         }
     }
