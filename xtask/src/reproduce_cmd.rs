@@ -272,6 +272,10 @@ impl EvalContext {
             dasr_nn::Precision::Fp32 => "",
             dasr_nn::Precision::Bf16 => ", convolutions in bf16",
         };
+        let precision = match self.models.sampling_map.scale() {
+            1 => precision.to_string(),
+            s => format!("{precision}, the map network on {s}x{s} blocks"),
+        };
         format!(
             "{} ({}; {denoisers} {}{ensemble}{precision})",
             self.weights.display(),

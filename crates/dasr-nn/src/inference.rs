@@ -425,6 +425,8 @@ impl CompiledDenoiser {
 pub struct CompiledSamplingMap {
     unet: Arc<CompiledUNet>,
     normalisation: InputNormalisation,
+    /// The network runs on blocks of `scale x scale` pixels ([`crate::map_resolution`]).
+    scale: usize,
 }
 
 impl CompiledSamplingMap {
@@ -433,6 +435,7 @@ impl CompiledSamplingMap {
         Ok(Self {
             unet: Arc::new(CompiledUNet::new::<A>(&network.unet.params.as_vec(), precision)?),
             normalisation: network.normalisation.clone(),
+            scale: 1,
         })
     }
 
@@ -448,7 +451,22 @@ impl CompiledSamplingMap {
 
     /// The same network at another precision (as this CPU can run it).
     pub fn with_precision(&self, precision: Precision) -> Self {
-        Self { unet: Arc::new(self.unet.with_precision(precision)), normalisation: self.normalisation.clone() }
+        Self { unet: Arc::new(self.unet.with_precision(precision)), ..self.clone() }
+    }
+
+    /// The block side the network runs at (1: every pixel).
+    pub fn scale(&self) -> usize {
+        self.scale
+    }
+
+    /// The same network run on the buffers averaged over blocks of `scale x scale` pixels,
+    /// its output interpolated back to every pixel ([`crate::map_resolution`]); `scale`
+    /// from 1 to 8.
+    pub fn with_scale(&self, scale: usize) -> Result<Self> {
+        if !(1..=8).contains(&scale) {
+            return Err(NnError::invalid("sampling-map scale", format!("must be 1 to 8, got {scale}")));
+        }
+        Ok(Self { scale, ..self.clone() })
     }
 
     /// [`SamplingMapNetwork::logits`] of raw 1-spp buffers `n x 11 x h x w`: `n x h x w`.
@@ -456,10 +474,20 @@ impl CompiledSamplingMap {
         if c != CHANNELS || buffers.len() != n * c * h * w {
             return Err(NnError::shape("sampling-map input", format!("N x {CHANNELS} x H x W"), &[n, c, h, w, buffers.len()]));
         }
-        let (x, _) = self.normalisation.forward_planes(buffers, n, h, w);
-        let (ph, pw) = padded(h, w);
-        let u = self.unet.forward_padded(pad(x, n * c, h, w, ph, pw), n, ph, pw).pop().expect("one output");
-        let u = crop(u, n, ph, pw, h, w);
+        let s = self.scale;
+        let (hs, ws) = (h.div_ceil(s), w.div_ceil(s));
+        let coarse;
+        let input = if s == 1 {
+            buffers
+        } else {
+            coarse = crate::map_resolution::block_average(buffers, n * c, h, w, s);
+            &coarse[..]
+        };
+        let (x, _) = self.normalisation.forward_planes(input, n, hs, ws);
+        let (ph, pw) = padded(hs, ws);
+        let u = self.unet.forward_padded(pad(x, n * c, hs, ws, ph, pw), n, ph, pw).pop().expect("one output");
+        let u = crop(u, n, ph, pw, hs, ws);
+        let u = if s == 1 { u } else { crate::map_resolution::upsample_bilinear(&u, n, hs, ws, h, w, s) };
         let dev = Cpu::default();
         let u: Tensor<(usize, usize, usize, usize), f32, Cpu> = dev.try_tensor_from_vec(u, (n, 1, h, w))?;
         Ok(bounded_logits(u, LOGIT_SMOOTHING)?.as_vec())

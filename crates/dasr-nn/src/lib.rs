@@ -74,6 +74,7 @@ pub mod feature_map;
 pub mod inference;
 pub mod kernel_prediction;
 pub mod loss;
+pub mod map_resolution;
 pub mod map_smoothing;
 pub mod networks;
 pub mod padding;

@@ -168,7 +168,9 @@ impl Models {
             }
         }
         let inference = InferenceConfig::read(dir)?;
-        let sampling_map = sampling_map.with_precision(inference.precision);
+        let sampling_map = sampling_map.with_precision(inference.precision).with_scale(inference.map_scale).map_err(|e| {
+            DasrError::Format { path: dir.join(crate::self_ensemble::INFERENCE_FILE), message: e.to_string() }
+        })?;
         let denoisers = denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         let models = Models {
             dir: dir.into(),
@@ -307,7 +309,7 @@ impl Models {
             }
         }
         let ensemble = format!(
-            "{}{}{}",
+            "{}{}{}{}",
             match self.inference.self_ensemble {
                 SelfEnsemble::None => "",
                 SelfEnsemble::Flips => "-flips",
@@ -321,6 +323,10 @@ impl Models {
             match self.sampling_map.precision() {
                 dasr_nn::Precision::Fp32 => "",
                 dasr_nn::Precision::Bf16 => "-bf16",
+            },
+            match self.sampling_map.scale() {
+                1 => String::new(),
+                s => format!("-map-scale-{s}"),
             }
         );
         Ok(match self.one_denoiser {
@@ -426,6 +432,32 @@ mod tests {
         .unwrap();
         assert_eq!(ensembled, by_hand);
         assert_ne!(ensembled, out, "an untrained network is not flip-symmetric");
+        // bf16 convolutions and the map network on 2x2 blocks: the budget still exact, the
+        // image finite and close, the cache keys naming both (bf16 where the CPU has it)
+        std::fs::write(
+            dir.join(crate::self_ensemble::INFERENCE_FILE),
+            r#"{"precision": "bf16", "map_scale": 2}"#,
+        )
+        .unwrap();
+        let fast = Models::load(&dir).unwrap();
+        assert_eq!(fast.sampling_map.scale(), 2);
+        let bf16 = fast.sampling_map.precision() == dasr_nn::Precision::Bf16;
+        let tag = if bf16 { "-bf16-map-scale-2" } else { "-map-scale-2" };
+        assert_eq!(fast.fingerprint().unwrap(), format!("{f1}{tag}"));
+        let map = fast.sampling_map.sampling_map(&input, &SamplingMapConfig::default()).unwrap();
+        assert_eq!(map.iter().sum::<u32>(), 3 * 240);
+        let y = fast.denoiser(Method::Ours).denoise_uniform(&input, 4).unwrap();
+        let rms = |v: &mut dyn Iterator<Item = f32>| {
+            let (s, n) = v.fold((0.0f64, 0usize), |(s, n), x| (s + (x as f64).powi(2), n + 1));
+            (s / n as f64).sqrt()
+        };
+        let diff = rms(&mut y.data.iter().zip(&out.data).map(|(a, b)| a - b));
+        assert!(y.data.iter().all(|v| v.is_finite()) && diff <= 0.01 * rms(&mut out.data.iter().copied()), "{diff}");
+        for bad in [r#"{"map_scale": 0}"#, r#"{"map_scale": 9}"#, r#"{"precision": "fp16"}"#] {
+            std::fs::write(dir.join(crate::self_ensemble::INFERENCE_FILE), bad).unwrap();
+            let e = Models::load(&dir).unwrap_err().to_string();
+            assert!(e.contains(crate::self_ensemble::INFERENCE_FILE), "{bad}: {e}");
+        }
         std::fs::remove_file(dir.join(crate::self_ensemble::INFERENCE_FILE)).unwrap();
         Models::write_untrained(&dir, 6).unwrap();
         assert_ne!(Models::load(&dir).unwrap().fingerprint().unwrap(), f1);

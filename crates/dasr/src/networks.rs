@@ -147,6 +147,16 @@ impl AnySamplingMap {
         self.compiled.precision()
     }
 
+    /// The same network run on blocks of `scale x scale` pixels (1 to 8).
+    pub fn with_scale(&self, scale: usize) -> Result<Self> {
+        Ok(Self { compiled: self.compiled.with_scale(scale)? })
+    }
+
+    /// The block side the network runs at (1: every pixel).
+    pub fn scale(&self) -> usize {
+        self.compiled.scale()
+    }
+
     /// The architecture's name.
     pub fn architecture(&self) -> &'static str {
         self.compiled.architecture()

@@ -58,7 +58,7 @@ pub enum EmissionHandling {
 }
 
 /// `DIR/inference.json`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InferenceConfig {
     /// How each denoiser is evaluated.
@@ -71,6 +71,26 @@ pub struct InferenceConfig {
     /// default) or `bf16`, which runs at f32 on a CPU without AVX-512 BF16.
     #[serde(default)]
     pub precision: dasr_nn::Precision,
+    /// The sampling-map network runs on the 1-spp buffers averaged over blocks of
+    /// `map_scale x map_scale` pixels, its output interpolated back to every pixel
+    /// (`dasr_nn::map_resolution`): 1 (the default) to 8; 2 costs a quarter of the time.
+    #[serde(default = "one")]
+    pub map_scale: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Default for InferenceConfig {
+    fn default() -> Self {
+        InferenceConfig {
+            self_ensemble: SelfEnsemble::default(),
+            emission: EmissionHandling::default(),
+            precision: dasr_nn::Precision::default(),
+            map_scale: 1,
+        }
+    }
 }
 
 impl InferenceConfig {
@@ -85,7 +105,7 @@ impl InferenceConfig {
             path,
             message: format!(
                 "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\" | \"flip-pair\", \
-                 \"emission\": \"filtered\" | \"kept-out\", \"precision\": \"fp32\" | \"bf16\"}}): {e}"
+                 \"emission\": \"filtered\" | \"kept-out\", \"precision\": \"fp32\" | \"bf16\", \"map_scale\": 1..8}}): {e}"
             ),
         })
     }

@@ -1,0 +1,107 @@
+//! The sampling-map network at a coarser resolution than the film: its 1-spp buffers
+//! averaged over blocks of `scale x scale` pixels ([`block_average`]), its output brought
+//! back to every pixel by bilinear interpolation ([`upsample_bilinear`]) before the blur
+//! and Eq. 1. The map is smooth on the scale of that blur anyway (`LOGIT_SMOOTHING`), and
+//! the network then costs `1 / scale²` of its full-resolution time.
+//!
+//! Both are plain functions on planes, exact and deterministic (fixed order per value).
+
+use rayon::prelude::*;
+
+/// The mean of each `scale x scale` block of each of `planes` planes of `h x w` (blocks at
+/// the right and bottom edges average the pixels they hold): `planes x ceil(h / scale) x
+/// ceil(w / scale)`.
+pub fn block_average(x: &[f32], planes: usize, h: usize, w: usize, scale: usize) -> Vec<f32> {
+    assert!(scale >= 1);
+    assert_eq!(x.len(), planes * h * w);
+    let (hs, ws) = (h.div_ceil(scale), w.div_ceil(scale));
+    let mut out = vec![0.0f32; planes * hs * ws];
+    if out.is_empty() {
+        return out;
+    }
+    out.par_chunks_mut(hs * ws).enumerate().for_each(|(p, o)| {
+        let src = &x[p * h * w..][..h * w];
+        for by in 0..hs {
+            let (y0, y1) = (by * scale, ((by + 1) * scale).min(h));
+            for bx in 0..ws {
+                let (x0, x1) = (bx * scale, ((bx + 1) * scale).min(w));
+                let mut s = 0.0f64;
+                for y in y0..y1 {
+                    for v in &src[y * w + x0..y * w + x1] {
+                        s += *v as f64;
+                    }
+                }
+                o[by * ws + bx] = (s / ((y1 - y0) * (x1 - x0)) as f64) as f32;
+            }
+        }
+    });
+    out
+}
+
+/// Bilinear interpolation of `planes` planes of `hs x ws` (the block means of
+/// [`block_average`] with this `scale`) at the centres of the `h x w` pixels: a pixel's
+/// position in the coarse grid is `(x + 0.5) / scale - 0.5`, clamped to the grid.
+pub fn upsample_bilinear(x: &[f32], planes: usize, hs: usize, ws: usize, h: usize, w: usize, scale: usize) -> Vec<f32> {
+    assert_eq!(x.len(), planes * hs * ws);
+    let mut out = vec![0.0f32; planes * h * w];
+    if out.is_empty() {
+        return out;
+    }
+    // per output coordinate: the two coarse neighbours and the weight of the second
+    let taps = |n: usize, ns: usize| -> Vec<(usize, usize, f32)> {
+        (0..n)
+            .map(|i| {
+                let c = ((i as f64 + 0.5) / scale as f64 - 0.5).clamp(0.0, (ns - 1) as f64);
+                let i0 = c.floor() as usize;
+                let i1 = (i0 + 1).min(ns - 1);
+                (i0, i1, (c - i0 as f64) as f32)
+            })
+            .collect()
+    };
+    let (ty, tx) = (taps(h, hs), taps(w, ws));
+    out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
+        let (p, y) = (r / h, r % h);
+        let src = &x[p * hs * ws..][..hs * ws];
+        let (y0, y1, fy) = ty[y];
+        for (xx, o) in row.iter_mut().enumerate() {
+            let (x0, x1, fx) = tx[xx];
+            let top = src[y0 * ws + x0] * (1.0 - fx) + src[y0 * ws + x1] * fx;
+            let bottom = src[y1 * ws + x0] * (1.0 - fx) + src[y1 * ws + x1] * fx;
+            *o = top * (1.0 - fy) + bottom * fy;
+        }
+    });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_means_include_partial_edge_blocks() {
+        // 1 plane of 3 x 5, blocks of 2
+        let x: Vec<f32> = (0..15).map(|v| v as f32).collect();
+        let y = block_average(&x, 1, 3, 5, 2);
+        assert_eq!(y.len(), 2 * 3);
+        assert_eq!(y[0], (0.0 + 1.0 + 5.0 + 6.0) / 4.0);
+        assert_eq!(y[2], (4.0 + 9.0) / 2.0);
+        assert_eq!(y[3], (10.0 + 11.0) / 2.0);
+        assert_eq!(y[5], 14.0);
+        assert_eq!(block_average(&x, 1, 3, 5, 1), x);
+    }
+
+    #[test]
+    fn bilinear_reproduces_constants_and_ramps() {
+        let (hs, ws, scale) = (4, 5, 2);
+        let c = vec![2.5f32; hs * ws];
+        assert!(upsample_bilinear(&c, 1, hs, ws, 8, 10, scale).iter().all(|&v| (v - 2.5).abs() < 1e-6));
+        // a ramp in x of the block means comes back as the ramp at the pixel centres
+        // (inside the clamped border)
+        let ramp: Vec<f32> = (0..hs * ws).map(|i| (i % ws) as f32).collect();
+        let up = upsample_bilinear(&ramp, 1, hs, ws, 8, 10, scale);
+        for x in 1..9 {
+            let want = ((x as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, 4.0);
+            assert!((up[3 * 10 + x] - want).abs() < 1e-6, "{x}: {}", up[3 * 10 + x]);
+        }
+    }
+}
