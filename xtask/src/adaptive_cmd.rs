@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use dasr::{AdaptiveRender, AdaptiveRenderer, Budget, Method, Models};
+use dasr::{AdaptiveRender, AdaptiveRenderer, Budget, Method};
 use dasr_eval::figures::{colour_map, save_rgb8};
 use dasr_eval::method::{render_initial, run_method};
 use dasr_eval::MethodConfig;
@@ -30,8 +30,7 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     if total < 2 {
         bail!("--adaptive needs --spp of at least 2 (1 initial + adaptive samples on average)");
     }
-    let models =
-        Models::load(&args.weights).with_context(|| format!("loading the networks of {}", args.weights.display()))?;
+    let models = args.inference.load(&args.weights)?;
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
     let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
     let renderer = Renderer::new(&prepared, settings);

@@ -78,7 +78,14 @@ fn uniform_spp_for(curve: &[(f64, f64)], target: f64) -> Option<f64> {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.equal_time.equal_time {
         let weights = args.eval.weights.clone().unwrap_or_else(|| format!("models/{}", args.eval.profile).into());
-        return equal_time_cmd::run(&args.equal_time, &args.budgets, args.repeats, &weights, &args.eval.out);
+        return equal_time_cmd::run(
+            &args.equal_time,
+            &args.budgets,
+            args.repeats,
+            &weights,
+            &args.eval.inference,
+            &args.eval.out,
+        );
     }
     let ctx = EvalContext::load(&args.eval)?;
     let views = ctx.showcase_views();

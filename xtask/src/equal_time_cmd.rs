@@ -440,6 +440,8 @@ struct Ctx<'a> {
     budgets: Vec<u32>,
     repeats: u32,
     weights: PathBuf,
+    /// The `inference.json` overrides, passed on to the cold processes.
+    inference_args: Vec<String>,
     models: Models,
     oidn: Option<OidnWorker>,
     xtask: PathBuf,
@@ -523,7 +525,8 @@ fn measure(
             let mut ts = Vec::new();
             for _ in 0..ctx.args.cold_repeats.max(1) {
                 let mut c = ctx.cli(arg, (w, h), p.spp, &out);
-                ts.push(timed_process(c.arg("--adaptive").arg("--weights").arg(&ctx.weights))?);
+                c.arg("--adaptive").arg("--weights").arg(&ctx.weights).args(&ctx.inference_args);
+                ts.push(timed_process(&mut c)?);
             }
             let e = rmse(&rgb_of_exr(&out)?, &reference.image)?;
             if (e - p.rmse).abs() > 1e-3 * p.rmse.max(1e-12) {
@@ -712,7 +715,14 @@ fn fmt_fraction((w, n): (usize, usize)) -> String {
     }
 }
 
-pub fn run(args: &EqualTimeArgs, budgets: &[u32], repeats: u32, weights: &Path, out: &Path) -> anyhow::Result<()> {
+pub fn run(
+    args: &EqualTimeArgs,
+    budgets: &[u32],
+    repeats: u32,
+    weights: &Path,
+    inference: &crate::inference_args::InferenceArgs,
+    out: &Path,
+) -> anyhow::Result<()> {
     let mut args = args.clone();
     let mut budgets = budgets.to_vec();
     let mut repeats = repeats;
@@ -744,7 +754,7 @@ pub fn run(args: &EqualTimeArgs, budgets: &[u32], repeats: u32, weights: &Path, 
     for s in &scenes {
         scene_arg::load(s)?; // every scene resolves before anything is measured
     }
-    let models = Models::load(weights).with_context(|| format!("loading the networks of {}", weights.display()))?;
+    let models = inference.load(weights)?;
     let oidn = match OidnWorker::start(&args.python, &worker_script())? {
         OidnStart::Ready(w) => Some(w),
         OidnStart::Missing(msg) => {
@@ -764,6 +774,7 @@ pub fn run(args: &EqualTimeArgs, budgets: &[u32], repeats: u32, weights: &Path, 
         budgets: budgets.clone(),
         repeats,
         weights: weights.to_path_buf(),
+        inference_args: inference.to_args(),
         models,
         oidn,
         xtask,
@@ -847,6 +858,7 @@ pub fn run(args: &EqualTimeArgs, budgets: &[u32], repeats: u32, weights: &Path, 
 
     let md = report(&ReportInput {
         args: &args,
+        inference_args: &inference.to_args(),
         budgets: &budgets,
         repeats,
         weights,
@@ -891,6 +903,8 @@ fn default_scenes() -> anyhow::Result<Vec<String>> {
 
 struct ReportInput<'a> {
     args: &'a EqualTimeArgs,
+    /// The `inference.json` overrides, as arguments.
+    inference_args: &'a [String],
     budgets: &'a [u32],
     repeats: u32,
     weights: &'a Path,
@@ -911,11 +925,12 @@ fn report(r: &ReportInput) -> String {
     let sizes_arg: Vec<String> = r.sizes.iter().map(|s| format!("{}x{}", s.0, s.1)).collect();
     let mut md = String::from("# Equal wall time: dasr against uniform + OIDN\n\n");
     md.push_str(&format!(
-        "`cargo xtask bench --equal-time --weights {} --sizes {} --budgets {}{}{}`: {} scenes at {}; \
+        "`cargo xtask bench --equal-time --weights {}{} --sizes {} --budgets {}{}{}`: {} scenes at {}; \
          {} threads ({}), load average {} at the start and {} at the end (1-minute peak {:.2}). \
          OIDN {} (`pyoidn.denoise`, colour + albedo + normal, hdr, quality high) in `tools/oidn_worker.py`. \
          **All ratios are measured in one run, on this machine.**\n\n",
         r.weights.display(),
+        r.inference_args.iter().map(|a| format!(" {a}")).collect::<String>(),
         sizes_arg.join(","),
         r.budgets.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(","),
         if a.scenes.is_empty() { String::new() } else { format!(" --scenes {}", a.scenes.join(",")) },

@@ -10,6 +10,7 @@ mod dataset_cmd;
 mod equal_time_cmd;
 mod ground_truth_cmd;
 mod headroom_cmd;
+mod inference_args;
 mod oracle_cmd;
 mod render_cmd;
 mod reproduce_cmd;

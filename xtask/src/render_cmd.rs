@@ -59,6 +59,8 @@ pub struct RenderArgs {
     /// With --adaptive or --denoise: the trained networks' directory.
     #[arg(long, default_value = "models/default")]
     pub weights: PathBuf,
+    #[command(flatten)]
+    pub inference: crate::inference_args::InferenceArgs,
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
@@ -73,10 +75,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
     // the networks are loaded (and checked) before anything is rendered or written
     let models = if args.denoise {
-        Some(
-            dasr_eval::Models::load(&args.weights)
-                .with_context(|| format!("loading the networks of {}", args.weights.display()))?,
-        )
+        Some(args.inference.load(&args.weights)?)
     } else {
         None
     };

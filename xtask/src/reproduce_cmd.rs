@@ -61,6 +61,8 @@ pub struct EvalArgs {
     /// the references are refined (`docs/results/table1-store-references.md`).
     #[arg(long)]
     pub store_references: bool,
+    #[command(flatten)]
+    pub inference: crate::inference_args::InferenceArgs,
 }
 
 pub(crate) fn parse_method(s: &str) -> Result<Method, String> {
@@ -194,8 +196,7 @@ impl EvalContext {
         let profile = DatasetProfile::by_name(&args.profile)
             .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
         let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
-        let mut models =
-            Models::load(&weights).with_context(|| format!("loading the networks of {}", weights.display()))?;
+        let mut models = args.inference.load(&weights)?;
         if let Some(m) = args.one_denoiser {
             models = models.with_one_denoiser(m);
         }

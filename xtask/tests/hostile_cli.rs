@@ -61,6 +61,28 @@ fn finite_exr(path: &Path) {
     }
 }
 
+/// `inference.json` overrides the parser refuses: a usage error (exit 2) naming the value.
+#[test]
+fn bad_inference_overrides_are_usage_errors() {
+    let d = tmpdir("inference");
+    let o = d.join("x.exr").display().to_string();
+    for (extra, expect) in [
+        (["--map-scale", "0"], "from 1 to 8"),
+        (["--map-scale", "9"], "from 1 to 8"),
+        (["--precision", "fp16"], "fp16"),
+        (["--self-ensemble", "all"], "all"),
+        (["--emission", "kept"], "kept"),
+    ] {
+        let mut args = vec!["render", "showcase:cornell-box", "--adaptive", "--out", &o];
+        args.extend(extra);
+        let out = xtask(&args);
+        let t = text(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {t}");
+        assert!(t.contains(expect) && !t.contains("panicked"), "{args:?}: {t}");
+    }
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
+}
+
 #[test]
 fn the_broken_render_arguments_fail_cleanly_before_any_work() {
     let d = tmpdir("render");

@@ -168,10 +168,6 @@ impl Models {
             }
         }
         let inference = InferenceConfig::read(dir)?;
-        let sampling_map = sampling_map.with_precision(inference.precision).with_scale(inference.map_scale).map_err(|e| {
-            DasrError::Format { path: dir.join(crate::self_ensemble::INFERENCE_FILE), message: e.to_string() }
-        })?;
-        let denoisers = denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         let models = Models {
             dir: dir.into(),
             sampling_map,
@@ -182,7 +178,21 @@ impl Models {
             tiling: Tiling::default(),
         };
         models.check_trained_together()?;
-        Ok(models)
+        models.with_inference(inference).map_err(|e| DasrError::Format {
+            path: dir.join(crate::self_ensemble::INFERENCE_FILE),
+            message: e.to_string(),
+        })
+    }
+
+    /// The same networks run as `inference` says instead of the directory's
+    /// `inference.json` (the denoisers' ensemble and emission handling, both networks'
+    /// precision, the sampling-map network's block size).
+    pub fn with_inference(mut self, inference: InferenceConfig) -> Result<Models> {
+        self.sampling_map =
+            self.sampling_map.with_precision(inference.precision).with_scale(inference.map_scale)?;
+        self.denoisers = self.denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
+        self.inference = inference;
+        Ok(self)
     }
 
     /// Refuses networks that were not trained together, naming both files and what
