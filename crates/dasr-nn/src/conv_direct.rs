@@ -129,10 +129,10 @@ pub(crate) fn channel_row<'a>(
             }
             let (sh, sw) = (h / 2, w / 2);
             let src = &p.data[((img * p.channels + c) * sh + sy / 2) * sw..][..sw];
-            tmp.clear();
-            for &v in src {
-                tmp.push(v);
-                tmp.push(v);
+            tmp.resize(2 * sw, 0.0);
+            for (pair, &v) in tmp.chunks_exact_mut(2).zip(src) {
+                pair[0] = v;
+                pair[1] = v;
             }
             return &tmp[..w];
         }

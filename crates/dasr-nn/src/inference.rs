@@ -185,14 +185,17 @@ impl CompiledUNet {
         let trunk = 4 * LEVELS + 2;
         let mut heads = Vec::new();
         for j in (0..LEVELS).rev() {
-            let (skip, cs) = &skips[j];
+            // each skip is freed once its decoder unit has read it
+            let (skip, cs) = skips.pop().expect("one skip per level");
+            debug_assert_eq!(skips.len(), j);
             // the upsampled map and the skip, concatenated: read in place by the conv
             let parts = [
                 Part { data: &f, channels: c, upsampled: true },
-                Part { data: skip, channels: *cs, upsampled: false },
+                Part { data: &skip, channels: cs, upsampled: false },
             ];
             (h, w) = (2 * h, 2 * w);
             f = self.convs[li].run_parts(&parts, n, h, w, act);
+            drop(skip);
             f = self.convs[li + 1].run(&f, n, h, w, act);
             c = self.convs[li + 1].cout;
             li += 2;
@@ -356,7 +359,7 @@ impl CompiledDenoiser {
                 *r = without_emission(*r, e, f);
             });
         }
-        let (x, _) = self.normalisation.forward_planes(&demodulated, n, h, w);
+        let (x, _) = self.normalisation.forward_planes_with(&demodulated, n, h, w, self.unet.precision == Precision::Bf16);
         drop(demodulated);
         let x = if c == CHANNELS {
             x
@@ -412,7 +415,7 @@ impl CompiledDenoiser {
 
     /// A direct-prediction denoiser: the U-Net's log colour, back to linear.
     fn denoise_direct(&self, buffers: &[f32], [n, c, h, w]: [usize; 4]) -> Result<Vec<f32>> {
-        let (x, _) = self.normalisation.forward_planes(buffers, n, h, w);
+        let (x, _) = self.normalisation.forward_planes_with(buffers, n, h, w, self.unet.precision == Precision::Bf16);
         let (ph, pw) = padded(h, w);
         let y = self.unet.forward_padded(pad(x, n * c, h, w, ph, pw), n, ph, pw).pop().expect("one output");
         let y = crop(y, n * 3, ph, pw, h, w);
@@ -483,7 +486,7 @@ impl CompiledSamplingMap {
             coarse = crate::map_resolution::block_average(buffers, n * c, h, w, s);
             &coarse[..]
         };
-        let (x, _) = self.normalisation.forward_planes(input, n, hs, ws);
+        let (x, _) = self.normalisation.forward_planes_with(input, n, hs, ws, self.unet.precision == Precision::Bf16);
         let (ph, pw) = padded(hs, ws);
         let u = self.unet.forward_padded(pad(x, n * c, hs, ws, ph, pw), n, ph, pw).pop().expect("one output");
         let u = crop(u, n, ph, pw, hs, ws);

@@ -220,6 +220,19 @@ impl InputNormalisation {
     /// (`n x 11 x h x w`): the preprocessed values and, per plane, the scale each log
     /// channel was divided by (1 for the others).
     pub(crate) fn forward_planes(&self, data: &[f32], n: usize, h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
+        self.forward_planes_with(data, n, h, w, false)
+    }
+
+    /// [`InputNormalisation::forward_planes`]; with `fast`, the logs by the bf16 inference
+    /// path's vectorised `ln(1 + x)` ([`crate::fast_math`], relative error below 2e-7).
+    pub(crate) fn forward_planes_with(
+        &self,
+        data: &[f32],
+        n: usize,
+        h: usize,
+        w: usize,
+        fast: bool,
+    ) -> (Vec<f32>, Vec<f32>) {
         let hw = h * w;
         let c = CHANNELS;
         let mut out = vec![0.0; data.len()];
@@ -262,6 +275,7 @@ impl InputNormalisation {
                 let s = &data[p * hw..][..hw];
                 match stats[p % CHANNELS] {
                     Some((m, sd)) => o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v - m) / sd),
+                    None if fast => crate::fast_math::log1p_plane(o, s, scales[p]),
                     None => {
                         let k = scales[p];
                         o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v.max(0.0) / k).ln_1p())
