@@ -74,11 +74,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let spp = args.spp.unwrap_or(d.spp);
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
     // the networks are loaded (and checked) before anything is rendered or written
-    let models = if args.denoise {
-        Some(args.inference.load(&args.weights)?)
-    } else {
-        None
-    };
+    let models = if args.denoise { Some(args.inference.load(&args.weights)?) } else { None };
     let prepare_start = Instant::now();
     let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
     tracing::info!(

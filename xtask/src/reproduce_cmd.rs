@@ -868,6 +868,7 @@ mod tests {
             eq_max_spp: 64,
             one_denoiser: None,
             store_references: false,
+            inference: Default::default(),
         }
     }
 

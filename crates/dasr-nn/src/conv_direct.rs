@@ -576,7 +576,16 @@ pub(crate) fn weight_grad_with(isa: Isa, x: &[f32], dpre: &[f32], s: ConvShape, 
                 for item in range {
                     let (img, y0) = (item / bands, (item % bands) * ROWS_DW);
                     let rows = (h - y0).min(ROWS_DW);
-                    pad_rows(&[Part { data: x, channels: s.cin, upsampled: false }], img, s.cin, h, w, y0, rows, &mut buf);
+                    pad_rows(
+                        &[Part { data: x, channels: s.cin, upsampled: false }],
+                        img,
+                        s.cin,
+                        h,
+                        w,
+                        y0,
+                        rows,
+                        &mut buf,
+                    );
                     let plane = (rows + 2) * wp;
                     let g = &dpre[img * s.cout * h * w..(img + 1) * s.cout * h * w];
                     for (co, b) in pb.iter_mut().enumerate() {

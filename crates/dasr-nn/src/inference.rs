@@ -189,10 +189,8 @@ impl CompiledUNet {
             let (skip, cs) = skips.pop().expect("one skip per level");
             debug_assert_eq!(skips.len(), j);
             // the upsampled map and the skip, concatenated: read in place by the conv
-            let parts = [
-                Part { data: &f, channels: c, upsampled: true },
-                Part { data: &skip, channels: cs, upsampled: false },
-            ];
+            let parts =
+                [Part { data: &f, channels: c, upsampled: true }, Part { data: &skip, channels: cs, upsampled: false }];
             (h, w) = (2 * h, 2 * w);
             f = self.convs[li].run_parts(&parts, n, h, w, act);
             drop(skip);
@@ -274,10 +272,9 @@ fn reconstruct(
         let ri = &r[i * 3 * hw..][..3 * hw];
         // rows in parallel, each into its own [3][w] block
         let mut rows = vec![0.0f32; 3 * hw];
-        rows.par_chunks_mut(3 * w).enumerate().for_each_init(
-            || vec![0.0f32; taps * w],
-            |wrow, (y, row)| row_fn(head, ri, y, h, w, size, wrow, row),
-        );
+        rows.par_chunks_mut(3 * w)
+            .enumerate()
+            .for_each_init(|| vec![0.0f32; taps * w], |wrow, (y, row)| row_fn(head, ri, y, h, w, size, wrow, row));
         let o = &mut out[i * 3 * hw..][..3 * hw];
         for y in 0..h {
             for c in 0..3 {
@@ -359,7 +356,8 @@ impl CompiledDenoiser {
                 *r = without_emission(*r, e, f);
             });
         }
-        let (x, _) = self.normalisation.forward_planes_with(&demodulated, n, h, w, self.unet.precision == Precision::Bf16);
+        let (x, _) =
+            self.normalisation.forward_planes_with(&demodulated, n, h, w, self.unet.precision == Precision::Bf16);
         drop(demodulated);
         let x = if c == CHANNELS {
             x
@@ -475,7 +473,11 @@ impl CompiledSamplingMap {
     /// [`SamplingMapNetwork::logits`] of raw 1-spp buffers `n x 11 x h x w`: `n x h x w`.
     pub fn logits(&self, buffers: &[f32], [n, c, h, w]: [usize; 4]) -> Result<Vec<f32>> {
         if c != CHANNELS || buffers.len() != n * c * h * w {
-            return Err(NnError::shape("sampling-map input", format!("N x {CHANNELS} x H x W"), &[n, c, h, w, buffers.len()]));
+            return Err(NnError::shape(
+                "sampling-map input",
+                format!("N x {CHANNELS} x H x W"),
+                &[n, c, h, w, buffers.len()],
+            ));
         }
         let s = self.scale;
         let (hs, ws) = (h.div_ceil(s), w.div_ceil(s));
@@ -508,8 +510,8 @@ mod tests {
     use super::*;
     use crate::architecture::{CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelSppDenoiser, CpuSamplingMap};
     use crate::feature_map::testing::values;
-    use crate::preprocess::{ColourEncoding, DepthEncoding};
     use crate::feature_map::Tensor4;
+    use crate::preprocess::{ColourEncoding, DepthEncoding};
     use crate::unet::GradientFlow;
 
     /// Plausible raw buffers: positive colour and albedo, depth > 0, visibility in [0, 1].
@@ -544,7 +546,11 @@ mod tests {
         let (n, h, w) = (2, 37, 45);
         let x = buffers(n, A::IN, h, w, seed + 1);
         let e: Option<Vec<f32>> = emission.then(|| {
-            values(n * 3 * h * w, 7).iter().enumerate().map(|(i, v)| if i % 11 == 0 { v.abs() * 5.0 } else { 0.0 }).collect()
+            values(n * 3 * h * w, 7)
+                .iter()
+                .enumerate()
+                .map(|(i, v)| if i % 11 == 0 { v.abs() * 5.0 } else { 0.0 })
+                .collect()
         });
         let t: Tensor4 = dev.tensor_from_vec(x.clone(), (n, A::IN, h, w));
         let taped = d.denoise_taped(&t, e.as_deref()).unwrap().as_vec();
@@ -590,7 +596,8 @@ mod tests {
             return;
         }
         let mean = f32_out.iter().map(|v| *v as f64).sum::<f64>() / f32_out.len() as f64;
-        let rmse = (f32_out.iter().zip(&bf).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / bf.len() as f64).sqrt();
+        let rmse =
+            (f32_out.iter().zip(&bf).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / bf.len() as f64).sqrt();
         assert!(rmse < 5e-3 * mean, "bf16 rmse {rmse} against mean {mean}");
         assert!(bf.iter().all(|v| v.is_finite()));
     }

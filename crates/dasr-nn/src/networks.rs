@@ -4,7 +4,6 @@
 
 use std::sync::Arc;
 
-use dfdx::prelude::*;
 use crate::architecture::{Architecture, PaperDenoiser, PaperSamplingMap};
 use crate::concat::concat_taped;
 use crate::error::{NnError, Result};
@@ -19,6 +18,7 @@ use crate::padding::{crop_to, pad_to};
 use crate::preprocess::{InputNormalisation, CHANNELS};
 use crate::sampling_map::{SamplingMap, SamplingMapConfig};
 use crate::unet::{GradientFlow, UNet};
+use dfdx::prelude::*;
 
 fn check_io<A: Architecture>(out: usize) -> Result<()> {
     // the sample-count channel (`IN = CHANNELS + 1`) only for kernel-predicting denoisers

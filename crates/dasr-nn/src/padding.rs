@@ -10,7 +10,16 @@ use crate::feature_map::{unary_op, FeatureMap};
 /// Copies (or, with `add`, adds) the common top-left window of each of `planes` planes of
 /// `sh x sw` into planes of `dh x dw`.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn copy_window(src: &[f32], sh: usize, sw: usize, dst: &mut [f32], dh: usize, dw: usize, planes: usize, add: bool) {
+pub(crate) fn copy_window(
+    src: &[f32],
+    sh: usize,
+    sw: usize,
+    dst: &mut [f32],
+    dh: usize,
+    dw: usize,
+    planes: usize,
+    add: bool,
+) {
     // Copies the common top-left (min h) x (min w) window of each plane.
     let (h, w) = (sh.min(dh), sw.min(dw));
     if planes == 0 || dh * dw == 0 {

@@ -147,7 +147,8 @@ pub fn median_positive_depth(depth: &[f32]) -> f32 {
         }
         below += c as usize;
     }
-    let mut v: Vec<f32> = depth.iter().copied().filter(|d| positive(d) && (d.to_bits() >> 16) as usize == bucket).collect();
+    let mut v: Vec<f32> =
+        depth.iter().copied().filter(|d| positive(d) && (d.to_bits() >> 16) as usize == bucket).collect();
     let (_, m, _) = v.select_nth_unstable_by(k - below, |a, b| a.total_cmp(b));
     *m
 }
@@ -325,8 +326,8 @@ impl InputNormalisation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::Just;
     use crate::feature_map::testing::*;
+    use proptest::prelude::Just;
 
     proptest::proptest! {
         /// The two-pass median equals the plain selection on any plane, misses (0),

@@ -188,8 +188,7 @@ impl Models {
     /// `inference.json` (the denoisers' ensemble and emission handling, both networks'
     /// precision, the sampling-map network's block size).
     pub fn with_inference(mut self, inference: InferenceConfig) -> Result<Models> {
-        self.sampling_map =
-            self.sampling_map.with_precision(inference.precision).with_scale(inference.map_scale)?;
+        self.sampling_map = self.sampling_map.with_precision(inference.precision).with_scale(inference.map_scale)?;
         self.denoisers = self.denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         self.inference = inference;
         Ok(self)
@@ -444,11 +443,8 @@ mod tests {
         assert_ne!(ensembled, out, "an untrained network is not flip-symmetric");
         // bf16 convolutions and the map network on 2x2 blocks: the budget still exact, the
         // image finite and close, the cache keys naming both (bf16 where the CPU has it)
-        std::fs::write(
-            dir.join(crate::self_ensemble::INFERENCE_FILE),
-            r#"{"precision": "bf16", "map_scale": 2}"#,
-        )
-        .unwrap();
+        std::fs::write(dir.join(crate::self_ensemble::INFERENCE_FILE), r#"{"precision": "bf16", "map_scale": 2}"#)
+            .unwrap();
         let fast = Models::load(&dir).unwrap();
         assert_eq!(fast.sampling_map.scale(), 2);
         let bf16 = fast.sampling_map.precision() == dasr_nn::Precision::Bf16;
