@@ -8,7 +8,7 @@
 //! compiled network's output equals [`Denoiser::denoise`]'s and
 //! [`SamplingMapNetwork::sampling_map`]'s taped forward bit for bit (tested). At
 //! [`Precision::Bf16`] the 3x3 convolutions multiply in bfloat16 and add in f32
-//! ([`crate::conv_bf16`]), where the CPU has AVX-512 BF16; elsewhere, or with
+//! (`conv_bf16.rs`), where the CPU has AVX-512 BF16; elsewhere, or with
 //! `DASR_NO_BF16` set, it runs the f32 path and says so once in the log.
 //!
 //! **Does not know** how buffers were rendered, nor self-ensembles or tiling (the `dasr`
