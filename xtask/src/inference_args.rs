@@ -18,7 +18,8 @@ pub struct InferenceArgs {
     /// The networks' convolutions: `fp32` or `bf16` (AVX-512 BF16; f32 on CPUs without it).
     #[arg(long, value_parser = parse_kebab::<dasr_nn::Precision>)]
     pub precision: Option<dasr_nn::Precision>,
-    /// The sampling-map network on blocks of N x N pixels (1 to 8), its output interpolated back.
+    /// The sampling-map network on blocks of N x N pixels (1 to 8), its output interpolated
+    /// back (default: the scale it was trained at).
     #[arg(long, value_parser = parse_map_scale)]
     pub map_scale: Option<usize>,
     /// What the kernels filter at directly seen emitters: `filtered` or `kept-out`.
@@ -49,7 +50,7 @@ impl InferenceArgs {
             cfg.precision = v;
         }
         if let Some(v) = self.map_scale {
-            cfg.map_scale = v;
+            cfg.map_scale = Some(v);
         }
         if let Some(v) = self.emission {
             cfg.emission = v;

@@ -1,6 +1,7 @@
 //! Benchmarks of dasr-nn: GFLOP/s of the 3x3 conv, throughput of the other ops, ms per Adam
-//! training step of the paper's U-Net (batch 6, 64x64 and 128x128) and ms to infer one
-//! 256x256 image with both networks. Run with
+//! training step of the paper's U-Net (batch 6, 64x64 and 128x128), ms to infer one
+//! 256x256 image with both networks, and the shipped pair through the taped ops against the
+//! compiled networks at f32 and bf16 (`shipped_pair_256x256`). Run with
 //! `CARGO_TARGET_DIR=/work/target-nn cargo bench -p dasr-nn --bench nn`.
 //!
 //! PyTorch on the same 2-core machine (measured 2026-12-13, when these ops were written): conv 32->32 on 6x32x128x128 13-15 ms
@@ -153,6 +154,31 @@ fn inference(c: &mut Criterion) {
             (logits, sd.denoise(&dev.tensor_from_vec(x12, (1, 12, 256, 256))).unwrap())
         })
     });
+    g.finish();
+
+    // The same pair three ways, in one run: through the taped training ops (the baseline),
+    // compiled at f32 (the same values bit for bit) and compiled with bf16 convolutions
+    // (f32 on a CPU without AVX-512 BF16). The ratios are the speed-up of compiling and of bf16.
+    let mut g = c.benchmark_group("shipped_pair_256x256");
+    g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
+    let x12 = dasr_nn::sample_count::append_spp_channel(&x_host, 1, 256, 256, &counts).unwrap();
+    let t12: Tensor4 = dev.tensor_from_vec(x12.clone(), (1, 12, 256, 256));
+    g.bench_function("taped ops (baseline)", |b| {
+        b.iter(|| {
+            let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
+            (logits, sd.forward_log(t12.clone(), GradientFlow::PARAMS).unwrap())
+        })
+    });
+    for precision in [dasr_nn::Precision::Fp32, dasr_nn::Precision::Bf16] {
+        let (m, d) = (cs.compile(precision).unwrap(), sd.compile(precision).unwrap());
+        let label = format!("compiled, {:?} (runs {:?})", precision, d.precision());
+        g.bench_function(label, |b| {
+            b.iter(|| {
+                let logits = m.logits(&x_host, [1, 11, 256, 256]).unwrap();
+                (logits, d.denoise(&x12, [1, 12, 256, 256], None).unwrap())
+            })
+        });
+    }
     g.finish();
 }
 

@@ -580,6 +580,28 @@ mod tests {
         assert!(compiled.iter().zip(&taped).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
+    #[test]
+    fn compiled_sampling_map_on_blocks_equals_the_taped_forward_bit_for_bit() {
+        let dev = Cpu::default();
+        let net = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 19, norm()).unwrap();
+        let (n, h, w) = (1, 45, 70);
+        let x = buffers(n, CHANNELS, h, w, 20);
+        let t: Tensor4 = dev.tensor_from_vec(x.clone(), (n, CHANNELS, h, w));
+        for scale in [2, 3] {
+            let taped = net.logits_at_scale(t.clone(), GradientFlow::PARAMS, scale).unwrap().as_vec();
+            let compiled = net
+                .compile(Precision::Fp32)
+                .unwrap()
+                .with_scale(scale)
+                .unwrap()
+                .logits(&x, [n, CHANNELS, h, w])
+                .unwrap();
+            assert!(compiled.iter().zip(&taped).all(|(a, b)| a.to_bits() == b.to_bits()), "scale {scale}");
+        }
+        assert!(net.logits_at_scale(t.clone(), GradientFlow::ALL, 2).is_err());
+        assert!(net.logits_at_scale(t, GradientFlow::PARAMS, 9).is_err());
+    }
+
     /// bf16 products against f32: the denoised image of a random network moves by well under
     /// a percent of its mean (the measured shipped networks' error is in `docs/study.md`).
     #[test]

@@ -6,7 +6,11 @@
 //!
 //! Both are plain functions on planes, exact and deterministic (fixed order per value).
 
+use dfdx::prelude::*;
 use rayon::prelude::*;
+
+use crate::error::{NnError, Result};
+use crate::feature_map::Tensor4;
 
 /// The mean of each `scale x scale` block of each of `planes` planes of `h x w` (blocks at
 /// the right and bottom edges average the pixels they hold): `planes x ceil(h / scale) x
@@ -73,9 +77,116 @@ pub fn upsample_bilinear(x: &[f32], planes: usize, hs: usize, ws: usize, h: usiz
     out
 }
 
+/// The adjoint of [`upsample_bilinear`]: each fine value's gradient added to the coarse
+/// values it was interpolated from, with the same weights.
+pub fn upsample_bilinear_adjoint(
+    dy: &[f32],
+    planes: usize,
+    hs: usize,
+    ws: usize,
+    h: usize,
+    w: usize,
+    scale: usize,
+) -> Vec<f32> {
+    assert_eq!(dy.len(), planes * h * w);
+    let mut dx = vec![0.0f32; planes * hs * ws];
+    if dx.is_empty() {
+        return dx;
+    }
+    let taps = |n: usize, ns: usize| -> Vec<(usize, usize, f32)> {
+        (0..n)
+            .map(|i| {
+                let c = ((i as f64 + 0.5) / scale as f64 - 0.5).clamp(0.0, (ns - 1) as f64);
+                let i0 = c.floor() as usize;
+                (i0, (i0 + 1).min(ns - 1), (c - i0 as f64) as f32)
+            })
+            .collect()
+    };
+    let (ty, tx) = (taps(h, hs), taps(w, ws));
+    // planes in parallel; within a plane the sums run in row-major order of the fine pixels
+    dx.par_chunks_mut(hs * ws).enumerate().for_each(|(p, d)| {
+        let g = &dy[p * h * w..][..h * w];
+        for (y, &(y0, y1, fy)) in ty.iter().enumerate() {
+            for (x, &(x0, x1, fx)) in tx.iter().enumerate() {
+                let v = g[y * w + x];
+                d[y0 * ws + x0] += v * (1.0 - fx) * (1.0 - fy);
+                d[y0 * ws + x1] += v * fx * (1.0 - fy);
+                d[y1 * ws + x0] += v * (1.0 - fx) * fy;
+                d[y1 * ws + x1] += v * fx * fy;
+            }
+        }
+    });
+    dx
+}
+
+/// [`upsample_bilinear`] of a `N x C x hs x ws` tensor to `h x w`, differentiable.
+pub fn upsample_bilinear_tensor<T: Tape<f32, Cpu>>(
+    x: Tensor4<T>,
+    h: usize,
+    w: usize,
+    scale: usize,
+) -> Result<Tensor4<T>> {
+    let (n, c, hs, ws) = *x.shape();
+    if hs != h.div_ceil(scale) || ws != w.div_ceil(scale) || scale == 0 {
+        return Err(NnError::shape(
+            "bilinear upsampling input",
+            format!(
+                "N x C x {} x {} for {h} x {w} at scale {scale}",
+                h.div_ceil(scale.max(1)),
+                w.div_ceil(scale.max(1))
+            ),
+            &[n, c, hs, ws],
+        ));
+    }
+    let dev = x.device().clone();
+    let (x, mut tape) = x.split_tape();
+    let y: Tensor4 =
+        dev.try_tensor_from_vec(upsample_bilinear(&x.as_vec(), n * c, hs, ws, h, w, scale), (n, c, h, w))?;
+    if T::OWNS_TAPE {
+        let (xg, yg) = (x.ghost(), y.ghost());
+        tape.add_backward_op(move |grads| {
+            let g = grads.get_or_alloc_mut(&yg)?.to_vec();
+            let dx = grads.get_or_alloc_mut(&xg)?;
+            for (a, b) in dx.iter_mut().zip(upsample_bilinear_adjoint(&g, n * c, hs, ws, h, w, scale)) {
+                *a += b;
+            }
+            Ok(())
+        });
+    }
+    Ok(y.put_tape(tape))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// <A x, y> = <x, A^T y> on random values: the adjoint is the transpose.
+    #[test]
+    fn the_adjoint_is_the_transpose() {
+        let (planes, hs, ws, h, w, scale) = (2, 3, 4, 6, 7, 2);
+        let x: Vec<f32> = (0..planes * hs * ws).map(|i| ((i * 37) % 11) as f32 * 0.3 - 1.0).collect();
+        let y: Vec<f32> = (0..planes * h * w).map(|i| ((i * 53) % 13) as f32 * 0.2 - 1.2).collect();
+        let ax = upsample_bilinear(&x, planes, hs, ws, h, w, scale);
+        let aty = upsample_bilinear_adjoint(&y, planes, hs, ws, h, w, scale);
+        let l: f64 = ax.iter().zip(&y).map(|(a, b)| (a * b) as f64).sum();
+        let r: f64 = x.iter().zip(&aty).map(|(a, b)| (a * b) as f64).sum();
+        assert!((l - r).abs() < 1e-4 * l.abs().max(1.0), "{l} vs {r}");
+    }
+
+    #[test]
+    fn the_tensor_op_s_gradient_is_the_adjoint() {
+        let dev = Cpu::default();
+        let (hs, ws, h, w) = (3, 3, 5, 6);
+        let x: Tensor4 = dev.tensor_from_vec((0..hs * ws).map(|i| i as f32 * 0.1).collect(), (1, 1, hs, ws));
+        let weights: Tensor4 = dev.tensor_from_vec((0..h * w).map(|i| (i % 7) as f32 - 3.0).collect(), (1, 1, h, w));
+        let y = upsample_bilinear_tensor(x.leaky_trace(), h, w, 2).unwrap();
+        let g = (y * weights.clone()).sum().backward();
+        let want = upsample_bilinear_adjoint(&weights.as_vec(), 1, hs, ws, h, w, 2);
+        for (a, b) in g.get(&x).as_vec().iter().zip(&want) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        assert!(upsample_bilinear_tensor(dev.zeros_like(&(1, 1, 2, 2)), h, w, 2).is_err());
+    }
 
     #[test]
     fn block_means_include_partial_edge_blocks() {

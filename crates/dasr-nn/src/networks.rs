@@ -100,6 +100,35 @@ impl<A: Architecture> SamplingMapNetwork<A> {
         bounded_logits(run(&self.unet, &self.normalisation, buffers, grads)?, sigma)
     }
 
+    /// [`SamplingMapNetwork::logits`] of the network run on the buffers averaged over
+    /// blocks of `scale x scale` pixels, its output interpolated back to every pixel before
+    /// the blur ([`crate::map_resolution`]); differentiable in the parameters (the input is
+    /// data: a gradient to it is refused). `scale` 1 is [`SamplingMapNetwork::logits`].
+    pub fn logits_at_scale<T: Tape<f32, Cpu>>(
+        &self,
+        buffers: Tensor4<T>,
+        grads: GradientFlow,
+        scale: usize,
+    ) -> Result<Tensor4<T>> {
+        if scale == 1 {
+            return self.logits(buffers, grads);
+        }
+        if !(2..=8).contains(&scale) || grads.input {
+            return Err(NnError::invalid(
+                "sampling-map scale",
+                format!("must be 1 to 8, and the input takes no gradient at scales above 1 (got {scale})"),
+            ));
+        }
+        let (n, c, h, w) = *buffers.shape();
+        let dev = buffers.device().clone();
+        let (data, tape) = buffers.split_tape();
+        let coarse = crate::map_resolution::block_average(&data.as_vec(), n * c, h, w, scale);
+        let x: Tensor4 = dev.try_tensor_from_vec(coarse, (n, c, h.div_ceil(scale), w.div_ceil(scale)))?;
+        let u = run(&self.unet, &self.normalisation, x.put_tape(tape), grads)?;
+        let u = crate::map_resolution::upsample_bilinear_tensor(u, h, w, scale)?;
+        bounded_logits(u, LOGIT_SMOOTHING)
+    }
+
     /// Inference: the integer map of additional samples (Eq. 1), by the compiled network
     /// ([`SamplingMapNetwork::compile`] at f32: the same values as the taped forward).
     pub fn sampling_map(&self, buffers: &Tensor4, cfg: &SamplingMapConfig) -> Result<SamplingMap> {

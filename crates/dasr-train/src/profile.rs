@@ -235,6 +235,13 @@ pub struct TrainProfile {
     /// 4 spp against its start's 7.82e-3 while the random-map validation kept the start.
     #[serde(default)]
     pub stage1_validation_maps: Stage1ValidationMaps,
+    /// The sampling-map network runs on the 1-spp buffers averaged over blocks of
+    /// `map_scale x map_scale` pixels and its output is interpolated back to every pixel
+    /// (`dasr_nn::map_resolution`; a quarter of its time at 2), in training and at inference
+    /// (the exported weights record it and `dasr::Models` runs it so). Runs written before
+    /// the choice existed are 1.
+    #[serde(default = "defaults::map_scale")]
+    pub map_scale: u32,
 }
 
 /// The maps of stage 1's validation (`TrainProfile::stage1_validation_maps`).
@@ -288,6 +295,9 @@ pub enum SelectionMetric {
 
 /// Values of the fields added after the first runs, for reading their checkpoints.
 mod defaults {
+    pub fn map_scale() -> u32 {
+        1
+    }
     pub fn sampler_learning_rate() -> f64 {
         super::TrainProfile::default_profile().sampler_learning_rate
     }
@@ -386,6 +396,7 @@ impl TrainProfile {
             colour_permutation: false,
             extra_datasets: Vec::new(),
             stage1_validation_maps: Stage1ValidationMaps::RandomMaps,
+            map_scale: 1,
         }
     }
 
@@ -730,6 +741,9 @@ impl TrainProfile {
         let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
+        }
+        if !(1..=8).contains(&self.map_scale) {
+            return bad(format!("map_scale ({}) must be 1 to 8", self.map_scale));
         }
         if let Some((patch, batch)) = self.stage2_patch {
             if patch == 0 || batch == 0 {

@@ -858,7 +858,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     /// The sampling network's maps of a batch (no gradient), in the views' layout.
     fn network_maps(&self, s: &SamplingMapNetwork<SA>, batch: &Batch) -> Result<Vec<Vec<u32>>> {
         let x = self.tensor(batch.initial.clone(), batch.len(), CHANNELS, batch.height, batch.width)?;
-        let map = s.sampling_map(&x, &self.map_config())?;
+        let map = s.compile(dasr_nn::Precision::Fp32)?.with_scale(self.profile.map_scale as usize)?.sampling_map(
+            &x.as_vec(),
+            [batch.len(), CHANNELS, batch.height, batch.width],
+            &self.map_config(),
+        )?;
         Ok((0..batch.len()).map(|i| batch.network_map_to_view(i, map.image(i))).collect())
     }
 
@@ -923,7 +927,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let converged = self.tensor(batch.reference.clone(), n, 3, h, w)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let grads = s.unet.alloc_grads();
-        let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
+        let logits = s.logits_at_scale(x.traced(grads), GradientFlow::PARAMS, self.profile.map_scale as usize)?;
         let penalty = logits.with_empty_tape().square().mean() * self.profile.logit_penalty as f32;
         let (map, samples) = sampling_map(logits, &self.map_config())?;
         // a denoiser that takes the sample count sees the same samples tensor: the loss
@@ -994,7 +998,7 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let target = self.tensor(target, n, 1, h, w)?;
         let x = self.tensor(batch.initial.clone(), n, CHANNELS, h, w)?;
         let grads = s.unet.alloc_grads();
-        let logits = s.logits(x.traced(grads), GradientFlow::PARAMS)?;
+        let logits = s.logits_at_scale(x.traced(grads), GradientFlow::PARAMS, self.profile.map_scale as usize)?;
         let loss = (logits - target).square().mean();
         let value = loss.array() as f64;
         let g = loss.backward().get(&s.unet.params).as_vec();

@@ -604,3 +604,48 @@ fn stage1_s_validation_maps_reach_the_trainer() {
     assert!(rmse(&a).is_finite() && rmse(&b).is_finite());
     assert_ne!(rmse(&a), rmse(&b), "{a:?} {b:?}");
 }
+
+/// The sampling-map network trained on 2 x 2 blocks (`map_scale`) through every phase, both
+/// map objectives; the exported weights record the scale, and `dasr::Models` runs them at it.
+#[test]
+fn a_map_network_trained_on_blocks_trains_exports_and_runs_at_its_scale() {
+    use dasr_train::profile::ArchitectureChoice;
+    use dasr_train::MapObjective;
+    for (name, objective) in [
+        ("map-blocks-end-to-end", MapObjective::EndToEnd),
+        ("map-blocks-error", MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 }),
+    ] {
+        let p = TrainProfile {
+            architecture: ArchitectureChoice::CpuKernelSpp,
+            map_objective: objective,
+            map_scale: 2,
+            stage1_iterations: 2,
+            stage2_iterations: 3,
+            stage3_iterations: 2,
+            baseline_iterations: 1,
+            ..profile()
+        };
+        let run_dir = dir(name);
+        let RunOutcome::Finished(results) = run(&p, &data().train, &run_dir, None) else { panic!("not finished") };
+        for r in &results {
+            assert!(r.final_train_loss.is_finite() && r.final_validation_loss.is_finite(), "{name}: {r:?}");
+            assert_eq!(r.skipped_steps, 0, "{name}: {r:?}");
+        }
+        let models = dir(&format!("{name}-models"));
+        export_models(&run_dir, &models, None).unwrap();
+        let m = dasr::Models::load(&models).unwrap();
+        assert_eq!((m.sampling_map.trained_scale(), m.sampling_map.scale()), (2, 2), "{name}");
+        let mut input = dasr::PlanarImage::zeros(32, 32);
+        for (i, v) in input.data.iter_mut().enumerate() {
+            *v = (i % 5) as f32 * 0.2;
+        }
+        let map = m.sampling_map(&input, &dasr::Budget::default()).unwrap();
+        assert_eq!(map.iter().sum::<u32>(), 3 * 32 * 32, "{name}");
+        for d in [run_dir, models] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+    // a scale the networks cannot run is refused before training starts
+    let bad = TrainProfile { map_scale: 9, ..profile() };
+    assert!(bad.validate().unwrap_err().to_string().contains("map_scale"));
+}

@@ -188,7 +188,8 @@ impl Models {
     /// `inference.json` (the denoisers' ensemble and emission handling, both networks'
     /// precision, the sampling-map network's block size).
     pub fn with_inference(mut self, inference: InferenceConfig) -> Result<Models> {
-        self.sampling_map = self.sampling_map.with_precision(inference.precision).with_scale(inference.map_scale)?;
+        let scale = inference.map_scale.unwrap_or(self.sampling_map.trained_scale());
+        self.sampling_map = self.sampling_map.with_precision(inference.precision).with_scale(scale)?;
         self.denoisers = self.denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         self.inference = inference;
         Ok(self)

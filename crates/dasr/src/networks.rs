@@ -120,6 +120,9 @@ impl AnyDenoiser {
 #[derive(Clone, Debug)]
 pub struct AnySamplingMap {
     compiled: CompiledSamplingMap,
+    /// The block side it was trained at (its weight file's training profile; 1 for files
+    /// written before the choice existed).
+    trained_scale: usize,
 }
 
 impl AnySamplingMap {
@@ -127,19 +130,28 @@ impl AnySamplingMap {
     /// f32 until [`AnySamplingMap::with_precision`] says otherwise.
     pub fn load(path: &Path, dev: &Cpu) -> Result<Self> {
         let arch = WeightsHeader::read(path)?.architecture;
-        let compiled = if arch == CpuSamplingMap::NAME {
-            SamplingMapNetwork::<CpuSamplingMap>::load(path, dev)?.0.compile(Precision::Fp32)?
+        let (compiled, training) = if arch == CpuSamplingMap::NAME {
+            let (n, t) = SamplingMapNetwork::<CpuSamplingMap>::load(path, dev)?;
+            (n.compile(Precision::Fp32)?, t)
         } else if arch == PaperSamplingMap::NAME {
-            SamplingMapNetwork::<PaperSamplingMap>::load(path, dev)?.0.compile(Precision::Fp32)?
+            let (n, t) = SamplingMapNetwork::<PaperSamplingMap>::load(path, dev)?;
+            (n.compile(Precision::Fp32)?, t)
         } else {
             return Err(unknown(path, arch, &[CpuSamplingMap::NAME, PaperSamplingMap::NAME]));
         };
-        Ok(Self { compiled })
+        let trained_scale = training["profile"]["map_scale"].as_u64().unwrap_or(1) as usize;
+        let compiled = compiled.with_scale(trained_scale)?;
+        Ok(Self { compiled, trained_scale })
+    }
+
+    /// The block side the network was trained at, which it runs at unless told otherwise.
+    pub fn trained_scale(&self) -> usize {
+        self.trained_scale
     }
 
     /// The same network run at `precision` (f32 where the CPU cannot run it).
     pub fn with_precision(&self, precision: Precision) -> Self {
-        Self { compiled: self.compiled.with_precision(precision) }
+        Self { compiled: self.compiled.with_precision(precision), ..self.clone() }
     }
 
     /// The precision it runs at.
@@ -149,7 +161,7 @@ impl AnySamplingMap {
 
     /// The same network run on blocks of `scale x scale` pixels (1 to 8).
     pub fn with_scale(&self, scale: usize) -> Result<Self> {
-        Ok(Self { compiled: self.compiled.with_scale(scale)? })
+        Ok(Self { compiled: self.compiled.with_scale(scale)?, ..self.clone() })
     }
 
     /// The block side the network runs at (1: every pixel).

@@ -73,13 +73,10 @@ pub struct InferenceConfig {
     pub precision: dasr_nn::Precision,
     /// The sampling-map network runs on the 1-spp buffers averaged over blocks of
     /// `map_scale x map_scale` pixels, its output interpolated back to every pixel
-    /// (`dasr_nn::map_resolution`): 1 (the default) to 8; 2 costs a quarter of the time.
-    #[serde(default = "one")]
-    pub map_scale: usize,
-}
-
-fn one() -> usize {
-    1
+    /// (`dasr_nn::map_resolution`): 1 to 8 (2 costs a quarter of the time); unset, the
+    /// scale the network was trained at (its weight file's training profile).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_scale: Option<usize>,
 }
 
 impl Default for InferenceConfig {
@@ -88,7 +85,7 @@ impl Default for InferenceConfig {
             self_ensemble: SelfEnsemble::default(),
             emission: EmissionHandling::default(),
             precision: dasr_nn::Precision::default(),
-            map_scale: 1,
+            map_scale: None,
         }
     }
 }
