@@ -428,6 +428,8 @@ pub struct CompiledSamplingMap {
     normalisation: InputNormalisation,
     /// The network runs on blocks of `scale x scale` pixels ([`crate::map_resolution`]).
     scale: usize,
+    /// Images above `core x core` run in tiles with `overlap` pixels of context.
+    tiling: Option<(usize, usize)>,
 }
 
 impl CompiledSamplingMap {
@@ -437,6 +439,7 @@ impl CompiledSamplingMap {
             unet: Arc::new(CompiledUNet::new::<A>(&network.unet.params.as_vec(), precision)?),
             normalisation: network.normalisation.clone(),
             scale: 1,
+            tiling: None,
         })
     }
 
@@ -488,14 +491,62 @@ impl CompiledSamplingMap {
             coarse = crate::map_resolution::block_average(buffers, n * c, h, w, s);
             &coarse[..]
         };
+        // the per-image statistics (exposure, median depth) of the whole image, tiled or not
         let (x, _) = self.normalisation.forward_planes_with(input, n, hs, ws, self.unet.precision == Precision::Bf16);
-        let (ph, pw) = padded(hs, ws);
-        let u = self.unet.forward_padded(pad(x, n * c, hs, ws, ph, pw), n, ph, pw).pop().expect("one output");
-        let u = crop(u, n, ph, pw, hs, ws);
+        let u = match self.tiling {
+            Some((core, overlap)) if hs * ws > core.saturating_mul(core) => {
+                self.unet_tiled(&x, n, hs, ws, core, overlap)
+            }
+            _ => self.unet_whole(x, n, hs, ws),
+        };
         let u = if s == 1 { u } else { crate::map_resolution::upsample_bilinear(&u, n, hs, ws, h, w, s) };
         let dev = Cpu::default();
         let u: Tensor<(usize, usize, usize, usize), f32, Cpu> = dev.try_tensor_from_vec(u, (n, 1, h, w))?;
         Ok(bounded_logits(u, LOGIT_SMOOTHING)?.as_vec())
+    }
+
+    /// The U-Net's output (`n x h x w`) on a preprocessed input, whole.
+    fn unet_whole(&self, x: Vec<f32>, n: usize, h: usize, w: usize) -> Vec<f32> {
+        let (ph, pw) = padded(h, w);
+        let u = self.unet.forward_padded(pad(x, n * CHANNELS, h, w, ph, pw), n, ph, pw).pop().expect("one output");
+        crop(u, n, ph, pw, h, w)
+    }
+
+    /// [`CompiledSamplingMap::unet_whole`] core by core (`core x core` pixels, each run with
+    /// `overlap` pixels of its neighbours and only its core kept), one tile after another.
+    fn unet_tiled(&self, x: &[f32], n: usize, h: usize, w: usize, core: usize, overlap: usize) -> Vec<f32> {
+        let mut u = vec![0.0f32; n * h * w];
+        for i in 0..n {
+            let img = &x[i * CHANNELS * h * w..][..CHANNELS * h * w];
+            for y0 in (0..h).step_by(core) {
+                for x0 in (0..w).step_by(core) {
+                    let (x1, y1) = ((x0 + core).min(w), (y0 + core).min(h));
+                    let (ex0, ey0) = (x0.saturating_sub(overlap), y0.saturating_sub(overlap));
+                    let (ex1, ey1) = ((x1 + overlap).min(w), (y1 + overlap).min(h));
+                    let (ew, eh) = (ex1 - ex0, ey1 - ey0);
+                    let mut tile = Vec::with_capacity(CHANNELS * ew * eh);
+                    for plane in img.chunks(h * w) {
+                        for y in ey0..ey1 {
+                            tile.extend_from_slice(&plane[y * w + ex0..y * w + ex1]);
+                        }
+                    }
+                    let t = self.unet_whole(tile, 1, eh, ew);
+                    for y in y0..y1 {
+                        u[i * h * w + y * w + x0..][..x1 - x0]
+                            .copy_from_slice(&t[(y - ey0) * ew + (x0 - ex0)..][..x1 - x0]);
+                    }
+                }
+            }
+        }
+        u
+    }
+
+    /// The same network run in tiles on images larger than `core x core` pixels (at its
+    /// block scale): cores with `overlap` pixels of context, each run alone, so that memory
+    /// stays bounded; the blur, the centring and Eq. 1 still see the whole image. `None`
+    /// (the default) runs every image whole.
+    pub fn with_tiling(&self, tiling: Option<(usize, usize)>) -> Self {
+        Self { tiling: tiling.map(|(c, o)| (c.max(32), o)), ..self.clone() }
     }
 
     /// [`SamplingMapNetwork::sampling_map`]: the integer map of additional samples (Eq. 1).

@@ -189,7 +189,8 @@ impl Models {
     /// precision, the sampling-map network's block size).
     pub fn with_inference(mut self, inference: InferenceConfig) -> Result<Models> {
         let scale = inference.map_scale.unwrap_or(self.sampling_map.trained_scale());
-        self.sampling_map = self.sampling_map.with_precision(inference.precision).with_scale(scale)?;
+        self.sampling_map =
+            self.sampling_map.with_precision(inference.precision).with_scale(scale)?.with_tiling(self.tiling);
         self.denoisers = self.denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
         self.inference = inference;
         Ok(self)
@@ -299,6 +300,7 @@ impl Models {
     /// fastest, memory grows with the image).
     pub fn with_tiling(mut self, tiling: Tiling) -> Models {
         self.tiling = tiling;
+        self.sampling_map = self.sampling_map.with_tiling(tiling);
         self
     }
 

@@ -169,6 +169,13 @@ impl AnySamplingMap {
         self.compiled.scale()
     }
 
+    /// The same network run in tiles as `tiling` says (its core and overlap at the network's
+    /// block scale), so memory stays bounded at any size.
+    pub fn with_tiling(&self, tiling: crate::Tiling) -> Self {
+        let t = (tiling != crate::Tiling::NONE).then_some((tiling.core, tiling.overlap));
+        Self { compiled: self.compiled.with_tiling(t), ..self.clone() }
+    }
+
     /// The architecture's name.
     pub fn architecture(&self) -> &'static str {
         self.compiled.architecture()

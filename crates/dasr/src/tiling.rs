@@ -1,4 +1,5 @@
-//! Denoising in tiles, so memory stays bounded at any image size: the image is cut into
+//! Denoising in tiles, so memory stays bounded at any image size (the sampling-map network
+//! tiles the same way, inside `dasr_nn::CompiledSamplingMap`): the image is cut into
 //! cores of `core x core` pixels, each denoised with `overlap` pixels of its neighbours
 //! around it (clamped at the image's edges) and only its core kept. The kernels' footprint
 //! (23 pixels) lies inside the overlap, so every core pixel filters the same radiance as
@@ -136,6 +137,25 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_sampling_map_tiled_matches_it_whole_within_the_stated_tolerance() {
+        use dasr_render::{showcase, PreparedScene, RenderSettings, Renderer};
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
+        let models = crate::Models::load(&dir).unwrap();
+        let scene = PreparedScene::new(&showcase::cornell_box()).unwrap();
+        let b = Renderer::new(&scene, RenderSettings::new(320, 200).seed(9)).render_uniform(1).unwrap();
+        let input = crate::network_input(&b, "test render").unwrap();
+        let budget = crate::Budget::default();
+        let whole = models.clone().with_tiling(Tiling::NONE).sampling_map(&input, &budget).unwrap();
+        let tiled = models.with_tiling(Tiling { core: 128, overlap: 48 }).sampling_map(&input, &budget).unwrap();
+        let total: u32 = whole.iter().sum();
+        assert_eq!(tiled.iter().sum::<u32>(), total, "Eq. 1 holds the budget either way");
+        let moved: u32 = whole.iter().zip(&tiled).map(|(a, b)| a.abs_diff(*b)).sum::<u32>() / 2;
+        let share = moved as f64 / total as f64;
+        eprintln!("tiled against whole: {moved} of {total} additional samples placed elsewhere ({share:.4})");
+        assert!(share < MAP_TILED_MOVED_SAMPLES, "{share}");
+    }
+
+    #[test]
     fn the_shipped_denoiser_tiled_matches_it_whole_within_the_stated_tolerance() {
         use dasr_render::{showcase, PreparedScene, RenderSettings, Renderer};
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
@@ -160,6 +180,12 @@ mod tests {
         assert!(rmse < TILED_RELATIVE_MSE, "{rmse}");
     }
 }
+
+/// How many of the additional samples the shipped sampling map places differently when its
+/// network runs in tiles (48 pixels of context) than whole, as a share of the budget, which
+/// the tiling's test bounds: measured 1.3 % on the Cornell box at 320 x 200 with cores of 128
+/// (ten tiles; the default cores of 1536 tile only images above 1920 x 1080).
+pub const MAP_TILED_MOVED_SAMPLES: f64 = 0.02;
 
 /// The relative MSE between the shipped denoiser's output tiled (48 pixels of context) and
 /// whole, which the tiling's test bounds: measured 7.0e-5 on the Cornell box at 320 x 200,
