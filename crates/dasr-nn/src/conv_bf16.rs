@@ -180,24 +180,7 @@ mod kernel {
                 }
             }
         }
-        let zero = _mm512_setzero_ps();
-        for c in 0..valid {
-            let bv = _mm512_set1_ps(bias[c]);
-            for v in 0..NV {
-                let m: u16 = if v + 1 == NV { tail } else { 0xffff };
-                let p = out[c].add(16 * v);
-                let mut r = _mm512_add_ps(acc[c][v], bv);
-                r = match act {
-                    Nonlinearity::Identity => r,
-                    Nonlinearity::Relu => _mm512_max_ps(r, zero),
-                    Nonlinearity::LeakyRelu(sl) => {
-                        let neg = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(r, zero);
-                        _mm512_mask_blend_ps(neg, _mm512_mul_ps(r, _mm512_set1_ps(sl)), r)
-                    }
-                };
-                _mm512_mask_storeu_ps(p, m, r);
-            }
-        }
+        crate::conv_direct::kernel::store_tile(&acc, bias, out, valid, tail, act, false);
     }
 }
 

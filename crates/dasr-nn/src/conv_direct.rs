@@ -172,7 +172,7 @@ fn pad_rows(parts: &[Part], img: usize, cin: usize, h: usize, w: usize, y0: usiz
 }
 
 #[cfg(target_arch = "x86_64")]
-mod kernel {
+pub(crate) mod kernel {
     use super::COB;
     use crate::conv::Nonlinearity;
     use std::arch::x86_64::*;
@@ -220,6 +220,28 @@ mod kernel {
                 }
             }
         }
+        store_tile(&acc, bias, out, valid, tail, act, accumulate);
+    }
+
+    /// A tile's epilogue: `act(acc + bias)` (plus what `out` holds, with `accumulate`)
+    /// stored to the first `valid` channels, the last vector masked by `tail`. Shared by
+    /// the f32 and the bf16 (`conv_bf16`) kernels.
+    ///
+    /// # Safety
+    /// AVX-512F must be available; for each c < `valid`, `out[c]` must be readable (with
+    /// `accumulate`) and writable for the pixels selected by the masks.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    #[allow(clippy::needless_range_loop)]
+    pub(crate) unsafe fn store_tile<const NV: usize>(
+        acc: &[[__m512; NV]; COB],
+        bias: &[f32; COB],
+        out: &[*mut f32; COB],
+        valid: usize,
+        tail: u16,
+        act: Nonlinearity,
+        accumulate: bool,
+    ) {
         let zero = _mm512_setzero_ps();
         for c in 0..valid {
             let bv = _mm512_set1_ps(bias[c]);

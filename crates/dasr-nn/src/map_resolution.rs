@@ -42,6 +42,18 @@ pub fn block_average(x: &[f32], planes: usize, h: usize, w: usize, scale: usize)
     out
 }
 
+/// Per fine coordinate `0..n`: the two coarse neighbours (of `ns`) and the weight of the
+/// second, for the pixel centre `(i + 0.5) / scale - 0.5` clamped to the coarse grid.
+fn taps(n: usize, ns: usize, scale: usize) -> Vec<(usize, usize, f32)> {
+    (0..n)
+        .map(|i| {
+            let c = ((i as f64 + 0.5) / scale as f64 - 0.5).clamp(0.0, (ns - 1) as f64);
+            let i0 = c.floor() as usize;
+            (i0, (i0 + 1).min(ns - 1), (c - i0 as f64) as f32)
+        })
+        .collect()
+}
+
 /// Bilinear interpolation of `planes` planes of `hs x ws` (the block means of
 /// [`block_average`] with this `scale`) at the centres of the `h x w` pixels: a pixel's
 /// position in the coarse grid is `(x + 0.5) / scale - 0.5`, clamped to the grid.
@@ -51,18 +63,7 @@ pub fn upsample_bilinear(x: &[f32], planes: usize, hs: usize, ws: usize, h: usiz
     if out.is_empty() {
         return out;
     }
-    // per output coordinate: the two coarse neighbours and the weight of the second
-    let taps = |n: usize, ns: usize| -> Vec<(usize, usize, f32)> {
-        (0..n)
-            .map(|i| {
-                let c = ((i as f64 + 0.5) / scale as f64 - 0.5).clamp(0.0, (ns - 1) as f64);
-                let i0 = c.floor() as usize;
-                let i1 = (i0 + 1).min(ns - 1);
-                (i0, i1, (c - i0 as f64) as f32)
-            })
-            .collect()
-    };
-    let (ty, tx) = (taps(h, hs), taps(w, ws));
+    let (ty, tx) = (taps(h, hs, scale), taps(w, ws, scale));
     out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
         let (p, y) = (r / h, r % h);
         let src = &x[p * hs * ws..][..hs * ws];
@@ -93,16 +94,7 @@ pub fn upsample_bilinear_adjoint(
     if dx.is_empty() {
         return dx;
     }
-    let taps = |n: usize, ns: usize| -> Vec<(usize, usize, f32)> {
-        (0..n)
-            .map(|i| {
-                let c = ((i as f64 + 0.5) / scale as f64 - 0.5).clamp(0.0, (ns - 1) as f64);
-                let i0 = c.floor() as usize;
-                (i0, (i0 + 1).min(ns - 1), (c - i0 as f64) as f32)
-            })
-            .collect()
-    };
-    let (ty, tx) = (taps(h, hs), taps(w, ws));
+    let (ty, tx) = (taps(h, hs, scale), taps(w, ws, scale));
     // planes in parallel; within a plane the sums run in row-major order of the fine pixels
     dx.par_chunks_mut(hs * ws).enumerate().for_each(|(p, d)| {
         let g = &dy[p * h * w..][..h * w];
