@@ -73,11 +73,12 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     save_rgb8(&map_png, w, h, &rgb)?;
     let t = out.times;
     println!(
-        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}, {}'s map and denoiser; {} networks); render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
+        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}, {}'s map and denoiser; {} networks, {}); render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
         named.label,
         total - 1,
         args.sampler.name(),
         models.sampling_map.architecture(),
+        inference_label(&models),
         t.render_initial,
         t.render_adaptive,
         t.map,
@@ -87,4 +88,23 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         map_exr.display()
     );
     Ok(())
+}
+
+/// How the networks ran: the denoiser's ensemble, the precision the CPU ran, the map's blocks.
+fn inference_label(models: &dasr_eval::Models) -> String {
+    let i = models.inference();
+    let ensemble = match i.self_ensemble {
+        dasr::SelfEnsemble::None => "one pass",
+        dasr::SelfEnsemble::Flips => "the four flips' mean",
+        dasr::SelfEnsemble::FlipPair => "the flip pair's mean",
+    };
+    let precision = match models.sampling_map.precision() {
+        dasr_nn::Precision::Fp32 => "f32",
+        dasr_nn::Precision::Bf16 => "bf16",
+    };
+    let scale = match models.sampling_map.scale() {
+        1 => String::new(),
+        s => format!(", map on {s}x{s} blocks"),
+    };
+    format!("{ensemble}, {precision}{scale}")
 }
