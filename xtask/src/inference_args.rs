@@ -8,7 +8,8 @@ use anyhow::Context;
 use clap::Args;
 use dasr_eval::Models;
 
-/// Overrides of `DIR/inference.json`; each unset option keeps the file's value.
+/// Overrides of `DIR/inference.json` (and the tile size); each unset option keeps the
+/// file's value.
 #[derive(Args, Clone, Debug, Default)]
 pub struct InferenceArgs {
     /// How each denoiser is evaluated: `none` (one pass), `flips` (the mean of the four
@@ -22,6 +23,11 @@ pub struct InferenceArgs {
     /// back (default: the scale it was trained at).
     #[arg(long, value_parser = parse_map_scale)]
     pub map_scale: Option<usize>,
+    /// Both networks run in tiles of N x N pixels (with 48 pixels of context) on images larger
+    /// than that, so memory stays bounded: a smaller N needs less memory and more time
+    /// (default 1536: up to 1920 x 1080 whole).
+    #[arg(long, value_parser = parse_tile)]
+    pub tile: Option<usize>,
     /// What the kernels filter at directly seen emitters: `filtered` or `kept-out`.
     #[arg(long, value_parser = parse_kebab::<dasr::EmissionHandling>)]
     pub emission: Option<dasr::EmissionHandling>,
@@ -31,6 +37,13 @@ fn parse_map_scale(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(v) if (1..=8).contains(&v) => Ok(v),
         _ => Err(format!("'{s}': a block side from 1 to 8")),
+    }
+}
+
+fn parse_tile(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(v) if (64..=1 << 16).contains(&v) => Ok(v),
+        _ => Err(format!("'{s}': a tile side of at least 64 pixels")),
     }
 }
 
@@ -55,7 +68,11 @@ impl InferenceArgs {
         if let Some(v) = self.emission {
             cfg.emission = v;
         }
-        Ok(models.with_inference(cfg)?)
+        let models = models.with_inference(cfg)?;
+        Ok(match self.tile {
+            Some(core) => models.with_tiling(dasr::Tiling { core, ..dasr::Tiling::default() }),
+            None => models,
+        })
     }
 
     /// The same overrides as command-line arguments, for a child `xtask` process.
@@ -73,6 +90,9 @@ impl InferenceArgs {
         }
         if let Some(v) = self.emission {
             a.extend(["--emission".into(), kebab(serde_json::json!(v))]);
+        }
+        if let Some(v) = self.tile {
+            a.extend(["--tile".into(), v.to_string()]);
         }
         a
     }

@@ -72,6 +72,7 @@ fn bad_inference_overrides_are_usage_errors() {
         (["--precision", "fp16"], "fp16"),
         (["--self-ensemble", "all"], "all"),
         (["--emission", "kept"], "kept"),
+        (["--tile", "10"], "at least 64"),
     ] {
         let mut args = vec!["render", "showcase:cornell-box", "--adaptive", "--out", &o];
         args.extend(extra);
