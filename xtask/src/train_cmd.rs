@@ -42,6 +42,20 @@ pub struct TrainArgs {
     /// Iterations of each baseline denoiser's fine-tuning instead of the profile's.
     #[arg(long)]
     pub baseline_iterations: Option<u64>,
+    /// Send the run back to the start of these finished phases (repeatable) and of the phase
+    /// in progress, then train on: their networks, Adam state and loss records are dropped,
+    /// every other finished phase is kept (`stage1-denoiser`, `stage2-sampling-map`,
+    /// `stage3-joint`, `baseline-uniform`, ...). With no phase named, the phase in progress.
+    #[arg(long, num_args = 0.., value_name = "PHASE")]
+    pub restart: Option<Vec<String>>,
+    /// With --restart: keep the phase in progress (only the named finished phases restart).
+    #[arg(long, requires = "restart")]
+    pub keep_current: bool,
+    /// With --restart: the run takes --profile's current settings (for a setting of the
+    /// restarted phases that changed; the kept phases stay as they were trained), and
+    /// --seed's seed when given.
+    #[arg(long, requires = "restart")]
+    pub adopt_profile: bool,
 }
 
 fn git_commit() -> Option<String> {
@@ -76,6 +90,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
     // one writer per run directory, for the whole run
     let _lock = dasr_io::lock::StoreLock::acquire(&run_dir)?;
+    if let Some(phases) = &args.restart {
+        let path = run_dir.join(dasr_train::trainer::CHECKPOINT);
+        let adopt = args.adopt_profile.then(|| profile.clone());
+        let seed = if args.adopt_profile { None } else { args.seed };
+        let restarted = dasr_train::checkpoint::restart(&path, phases, args.keep_current, adopt, seed)
+            .with_context(|| format!("restarting phases of {}", run_dir.display()))?;
+        println!(
+            "{}: {} restart",
+            run_dir.display(),
+            if restarted.is_empty() { "no phase".into() } else { restarted.join(", ") }
+        );
+    }
     let models = args.models.unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
     // Before hours of training, not after: the target must take this profile's networks.
     check_export_target(&models, &profile.name)?;

@@ -296,3 +296,65 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
+
+/// Sends the run whose checkpoint is at `path` back to the start of the finished phases
+/// named in `phases` and, unless `keep_current`, of the phase in progress: their networks,
+/// Adam state and loss records are dropped; every other finished phase is kept (its weights
+/// stay in the run directory). With `adopt`, the run takes that profile (for a setting of the
+/// restarted phases that changed; the kept phases' results stay as they were trained), and
+/// with `seed` that seed (a repeat of the restarted phases from the same stage 1). Returns
+/// the phases restarted. For when a phase's set-up changed after it ran; the next
+/// `train` of the run continues from there.
+pub fn restart(
+    path: &Path,
+    phases: &[String],
+    keep_current: bool,
+    adopt: Option<TrainProfile>,
+    seed: Option<u64>,
+) -> Result<Vec<String>> {
+    let (mut state, nets) = load(path)?;
+    let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
+    let known: Vec<&str> = state.finished.iter().map(|r| r.phase.as_str()).chain(state.phase.as_deref()).collect();
+    if let Some(p) = phases.iter().find(|p| !known.contains(&p.as_str())) {
+        return Err(err(format!("the run has no phase `{p}` (finished or in progress: {})", known.join(", "))));
+    }
+    let mut drop: Vec<String> = phases.to_vec();
+    if let Some(p) = state.phase.clone() {
+        if !keep_current && !drop.contains(&p) {
+            drop.push(p);
+        }
+    }
+    if drop.is_empty() && adopt.is_none() && seed.is_none() {
+        return Err(err("no phase in progress and none named: nothing to restart".into()));
+    }
+    let current_kept = state.phase.as_ref().is_some_and(|p| !drop.contains(p));
+    for r in state.finished.iter().filter(|r| drop.contains(&r.phase)) {
+        state.elapsed_seconds -= r.wall_seconds;
+    }
+    state.finished.retain(|r| !drop.contains(&r.phase));
+    state.history.retain(|r| !drop.contains(&r.phase));
+    if !current_kept {
+        if state.phase.is_some() {
+            state.elapsed_seconds -= state.phase_seconds;
+        }
+        state.phase = None;
+        state.iteration = 0;
+        state.window = (0.0, 0);
+        state.skipped = 0;
+        state.consecutive_skips = 0;
+        state.phase_seconds = 0.0;
+        state.last_validation = None;
+        state.best = None;
+        state.start_views.clear();
+        state.adam_steps.clear();
+    }
+    if let Some(p) = adopt {
+        p.validate()?;
+        state.profile = p;
+    }
+    if let Some(s) = seed {
+        state.profile.seed = s;
+    }
+    save(path, &state, if current_kept { &nets } else { &[] })?;
+    Ok(drop)
+}

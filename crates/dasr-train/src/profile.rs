@@ -438,7 +438,7 @@ impl TrainProfile {
     /// The spp profile whose baseline fine-tunes give half their patches stage-1 random maps
     /// (`baseline_random_maps`): an experiment on the Uniform fine-tune's failures
     /// (`docs/study.md` §2). Run it in a copy of the spp run with the baselines
-    /// restarted (`examples/restart_phase.rs`).
+    /// restarted (`cargo xtask train --restart`).
     pub fn spp_mixed_maps() -> Self {
         TrainProfile { name: "spp-mixed-maps".into(), baseline_random_maps: 0.5, ..Self::spp() }
     }
@@ -486,8 +486,9 @@ impl TrainProfile {
     /// loss was still falling after 5 000 iterations at 3e-5 (0.376 at the start, 0.225 at
     /// 2 500, 0.205 at 5 000), so stage 2 runs 12 000 iterations at 3e-4 falling along a
     /// cosine to 1.5e-5. Stage 1 and the baselines are `spp-rmse-invariant`'s (they do not
-    /// see the map): copy that run, restart stages 2 and 3 with `ADOPT_PROFILE=spp-error-map`
-    /// (`examples/restart_phase.rs`). Runs in `runs/spp-error-map/`.
+    /// see the map): copy that run and restart stages 2 and 3 under this profile (`cargo
+    /// xtask train --profile spp-error-map --restart stage2-sampling-map stage3-joint
+    /// --adopt-profile`). Runs in `runs/spp-error-map/`.
     pub fn spp_error_map() -> Self {
         TrainProfile {
             name: "spp-error-map".into(),
@@ -502,7 +503,7 @@ impl TrainProfile {
     /// (`stage2_patch`: 1.3 times the pixels of six 64-pixel patches), so that the map's
     /// target is normalised over the view as Eq. 1 is at deployment. Stage 1 and the
     /// baselines are `spp-rmse-invariant`'s: copy that run and restart stages 2 and 3 with
-    /// `ADOPT_PROFILE=spp-error-map-views`. Runs in `runs/spp-error-map-views/`.
+    /// `--adopt-profile` (`cargo xtask train --restart`). Runs in `runs/spp-error-map-views/`.
     pub fn spp_error_map_views() -> Self {
         TrainProfile { name: "spp-error-map-views".into(), stage2_patch: Some((128, 2)), ..Self::spp_error_map() }
     }
@@ -512,7 +513,7 @@ impl TrainProfile {
     /// not stage 1's); stage 3 then fine-tunes stage 1's denoiser on the new map, the same
     /// number of updates as each baseline's. Stage 1 and the baselines are
     /// `spp-rmse-invariant`'s: copy `runs/spp-error-map-views` and restart stages 2 and 3
-    /// with `ADOPT_PROFILE=spp-error-map-refit`. Runs in `runs/spp-error-map-refit/`.
+    /// with `--adopt-profile` (`cargo xtask train --restart`). Runs in `runs/spp-error-map-refit/`.
     pub fn spp_error_map_refit() -> Self {
         TrainProfile {
             name: "spp-error-map-refit".into(),

@@ -649,3 +649,29 @@ fn a_map_network_trained_on_blocks_trains_exports_and_runs_at_its_scale() {
     let bad = TrainProfile { map_scale: 9, ..profile() };
     assert!(bad.validate().unwrap_err().to_string().contains("map_scale"));
 }
+
+/// A finished phase sent back to its start (`checkpoint::restart`, `cargo xtask train
+/// --restart`) trains again to the same networks bit for bit, the phases before it kept; a
+/// phase the run never had is refused, naming the ones it has.
+#[test]
+fn a_restarted_phase_trains_again_to_the_same_networks() {
+    let p = profile();
+    let run_dir = dir("restart");
+    let RunOutcome::Finished(first) = run(&p, &data().train, &run_dir, None) else { panic!("not finished") };
+    let before = weights(&run_dir);
+    let path = run_dir.join(dasr_train::trainer::CHECKPOINT);
+    let restarted = dasr_train::checkpoint::restart(&path, &["stage3-joint".into()], false, None, None).unwrap();
+    assert_eq!(restarted, vec!["stage3-joint".to_string()]);
+    let state = run_state(&run_dir).unwrap().expect("a checkpoint");
+    assert!(state.finished.iter().all(|r| r.phase != "stage3-joint"));
+    assert!(state.finished.iter().any(|r| r.phase == "stage1-denoiser"));
+    let RunOutcome::Finished(again) = run(&p, &data().train, &run_dir, None) else { panic!("not finished") };
+    let pick = |v: &[dasr_train::PhaseResult]| {
+        v.iter().find(|r| r.phase == "stage3-joint").map(|r| (r.final_train_loss, r.final_validation_loss))
+    };
+    assert_eq!(pick(&first), pick(&again));
+    assert_eq!(weights(&run_dir), before, "every weight file as the uninterrupted run wrote it");
+    let e = dasr_train::checkpoint::restart(&path, &["stage9".into()], false, None, None).unwrap_err().to_string();
+    assert!(e.contains("stage9") && e.contains("stage1-denoiser"), "{e}");
+    let _ = std::fs::remove_dir_all(run_dir);
+}
