@@ -56,6 +56,14 @@ pub struct TrainArgs {
     /// --seed's seed when given.
     #[arg(long, requires = "restart")]
     pub adopt_profile: bool,
+    /// Only write the best-validated denoiser of the run's phase in progress (its live one
+    /// with --snapshot-live) to this weight file, to score a long phase before it ends; the
+    /// run is not touched.
+    #[arg(long, value_name = "OUT.safetensors", conflicts_with_all = ["restart", "export_only"])]
+    pub snapshot: Option<PathBuf>,
+    /// With --snapshot: the live denoiser instead of the best-validated one.
+    #[arg(long, requires = "snapshot")]
+    pub snapshot_live: bool,
 }
 
 fn git_commit() -> Option<String> {
@@ -88,6 +96,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         );
     }
     let run_dir = args.run_dir.unwrap_or_else(|| PathBuf::from("runs").join(&profile.name));
+    if let Some(out) = &args.snapshot {
+        let path = run_dir.join(dasr_train::trainer::CHECKPOINT);
+        println!("{}", dasr_train::checkpoint::snapshot(&path, out, args.snapshot_live)?);
+        return Ok(());
+    }
     // one writer per run directory, for the whole run
     let _lock = dasr_io::lock::StoreLock::acquire(&run_dir)?;
     if let Some(phases) = &args.restart {

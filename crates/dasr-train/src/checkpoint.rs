@@ -358,3 +358,52 @@ pub fn restart(
     save(path, &state, if current_kept { &nets } else { &[] })?;
     Ok(drop)
 }
+
+/// Writes the best-validated denoiser of the phase in progress of the run whose checkpoint
+/// is at `path` (its `best-denoiser`, else the live one; with `live`, the live one) as a
+/// weight file at `out`, so that a long phase can be scored (`cargo xtask headroom
+/// --denoiser label=FILE`) before it ends; the run is not touched. The denoiser's
+/// architecture is the run's; every architecture of [`crate::ArchitectureChoice`] but the
+/// direct-prediction ones is supported. Returns a line saying what was written.
+pub fn snapshot(path: &Path, out: &Path, live: bool) -> Result<String> {
+    use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuWideKernelSppDenoiser};
+    use dasr_nn::{Denoiser, UNet};
+    let (state, nets) = load(path)?;
+    let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
+    let pick = |name: &str| nets.iter().find(|n| n.name == name);
+    let best = if live { None } else { pick("best-denoiser") };
+    let net = best.or_else(|| pick("denoiser")).ok_or_else(|| err("the checkpoint holds no denoiser".into()))?;
+    let dev = dfdx::prelude::Cpu::default();
+    let training = serde_json::json!({
+        "snapshot_of": path.display().to_string(),
+        "phase": state.phase,
+        "iteration": state.iteration,
+        "network": net.name,
+        "selected": state.best,
+    });
+    macro_rules! save {
+        ($arch:ty) => {
+            Denoiser::<$arch> {
+                unet: UNet::from_params(&dev, net.params.clone())?,
+                normalisation: state.normalisation.clone(),
+            }
+            .save(out, &training)?
+        };
+    }
+    use crate::profile::ArchitectureChoice as A;
+    match state.profile.architecture {
+        A::CpuKernel => save!(CpuKernelDenoiser),
+        A::CpuKernelCascade => save!(CpuCascadeKernelDenoiser),
+        A::CpuKernelSpp => save!(CpuKernelSppDenoiser),
+        A::CpuWideKernelSpp => save!(CpuWideKernelSppDenoiser),
+        other => return Err(err(format!("snapshots of {other:?} denoisers are not supported"))),
+    }
+    Ok(format!(
+        "{}: {} of {:?} at iteration {} (selection {:?})",
+        out.display(),
+        net.name,
+        state.phase,
+        state.iteration,
+        state.best
+    ))
+}

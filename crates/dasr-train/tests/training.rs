@@ -675,3 +675,24 @@ fn a_restarted_phase_trains_again_to_the_same_networks() {
     assert!(e.contains("stage9") && e.contains("stage1-denoiser"), "{e}");
     let _ = std::fs::remove_dir_all(run_dir);
 }
+
+/// A snapshot of a run's phase in progress (`checkpoint::snapshot`, `cargo xtask train
+/// --snapshot`) is a weight file of the run's architecture; the run is not touched.
+#[test]
+fn a_snapshot_of_a_phase_in_progress_loads_and_leaves_the_run_alone() {
+    use dasr_train::profile::ArchitectureChoice;
+    let p = TrainProfile { architecture: ArchitectureChoice::CpuKernelSpp, stage1_iterations: 4, ..profile() };
+    let run_dir = dir("snapshot");
+    run(&p, &data().train, &run_dir, Some(3));
+    let path = run_dir.join(dasr_train::trainer::CHECKPOINT);
+    let before = std::fs::read(&path).unwrap();
+    let out = run_dir.join("snap.safetensors");
+    for live in [false, true] {
+        let said = dasr_train::checkpoint::snapshot(&path, &out, live).unwrap();
+        assert!(said.contains("stage1-denoiser"), "{said}");
+        let dev = dfdx::prelude::Cpu::default();
+        Denoiser::<dasr_nn::CpuKernelSppDenoiser>::load(&out, &dev).unwrap();
+    }
+    assert_eq!(std::fs::read(&path).unwrap(), before, "the checkpoint is untouched");
+    let _ = std::fs::remove_dir_all(run_dir);
+}
