@@ -77,7 +77,7 @@ pub(crate) fn use_for(s: &crate::conv::ConvShape) -> bool {
 }
 
 /// Weights `[cout][cin][9]` repacked as `[cout / 6 blocks][cin][9][6]`, zero-filled.
-fn pack_weights(w: &[f32], cin: usize, cout: usize) -> Vec<f32> {
+pub(crate) fn pack_weights(w: &[f32], cin: usize, cout: usize) -> Vec<f32> {
     let blocks = cout.div_ceil(COB);
     let mut p = vec![0.0; blocks * cin * 9 * COB];
     for co in 0..cout {
@@ -469,28 +469,30 @@ pub(crate) fn forward_with(
     out: &mut [f32],
     accumulate: bool,
 ) {
-    forward_parts(isa, &[Part { data: x, channels: s.cin, upsampled: false }], s, weight, bias, act, out, accumulate)
+    let packed = pack_weights(weight, s.cin, s.cout);
+    forward_parts(isa, &[Part { data: x, channels: s.cin, upsampled: false }], s, &packed, bias, act, out, accumulate)
 }
 
-/// [`forward_with`] of the concatenated `parts` (their channels adding up to `s.cin`).
+/// [`forward_with`] of the concatenated `parts` (their channels adding up to `s.cin`), with
+/// the weights already packed by [`pack_weights`] (a compiled network packs them once).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn forward_parts(
     isa: Isa,
     parts: &[Part],
     s: ConvShape,
-    weight: &[f32],
+    wts: &[f32],
     bias: Option<&[f32]>,
     act: Nonlinearity,
     out: &mut [f32],
     accumulate: bool,
 ) {
     assert_eq!(parts.iter().map(|p| p.channels).sum::<usize>(), s.cin);
+    assert_eq!(wts.len(), s.cout.div_ceil(COB) * s.cin * 9 * COB);
     #[cfg(target_arch = "x86_64")]
     {
         assert!(supported().contains(&isa), "{isa:?} is not supported here");
         let (h, w) = (s.h, s.w);
         let wp = w + 2;
-        let wts = pack_weights(weight, s.cin, s.cout);
         let blocks = s.cout.div_ceil(COB);
         let bands = h.div_ceil(ROWS);
         let out_ptr = SharedMut(out.as_mut_ptr());
@@ -562,7 +564,7 @@ pub(crate) fn forward_parts(
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (isa, parts, s, weight, bias, act, out, accumulate);
+        let _ = (isa, parts, s, wts, bias, act, out, accumulate);
         unreachable!("direct kernel requested on a CPU without one");
     }
 }

@@ -67,6 +67,8 @@ struct Conv {
     cin: usize,
     cout: usize,
     weight: Vec<f32>,
+    /// `weight` packed for the f32 direct kernel, once.
+    packed: Vec<f32>,
     bias: Vec<f32>,
     /// Weights packed for the bf16 kernel (at [`Precision::Bf16`] only).
     bf16: Option<crate::conv_bf16::PackedWeights>,
@@ -86,7 +88,7 @@ impl Conv {
                 crate::conv_bf16::forward_parts(parts, s, p, &self.bias, act, &mut out)
             }
             (_, Some(isa)) if crate::conv_direct::use_for(&s) => {
-                crate::conv_direct::forward_parts(isa, parts, s, &self.weight, Some(&self.bias), act, &mut out, false)
+                crate::conv_direct::forward_parts(isa, parts, s, &self.packed, Some(&self.bias), act, &mut out, false)
             }
             _ => {
                 // the portable path takes one buffer: the parts concatenated
@@ -131,7 +133,8 @@ impl CompiledUNet {
             }
             let weight = params[wo..wo + l.weight_len()].to_vec();
             let bf16 = (precision == Precision::Bf16).then(|| crate::conv_bf16::pack(&weight, l.cin, l.cout));
-            convs.push(Conv { cin: l.cin, cout: l.cout, weight, bias: params[bo..bo + l.cout].to_vec(), bf16 });
+            let packed = crate::conv_direct::pack_weights(&weight, l.cin, l.cout);
+            convs.push(Conv { cin: l.cin, cout: l.cout, weight, packed, bias: params[bo..bo + l.cout].to_vec(), bf16 });
         }
         Ok(Self { name: A::NAME, convs, inp: A::IN, act: A::ACTIVATION, kernels: A::KERNELS, precision })
     }
