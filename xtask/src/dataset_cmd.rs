@@ -9,12 +9,14 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use dasr_simulator::dataset::{BuildEvent, BuildReport, Dataset, DatasetProfile, Shard, Split, ViewPlan};
+use dasr_simulator::dataset::{BuildEvent, BuildReport, Dataset, Shard, Split, ViewPlan};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Args)]
 pub struct DatasetArgs {
-    /// Profile: `default` (sized for a 2-core machine), `paper` (the paper's scale) or `tiny`.
+    /// Dataset profile: a name under `profiles/datasets/` (`default`, sized for a 2-core
+    /// machine; `paper`, the paper's scale; `lamp-lit`, ...), the built-in `tiny`, or the path
+    /// of a profile file (`profiles/README.md` documents every field).
     #[arg(long, default_value = "default")]
     pub profile: String,
     /// Root directory of datasets.
@@ -65,8 +67,7 @@ fn effect_mix(views: &[&ViewPlan]) -> anyhow::Result<String> {
 }
 
 pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
-    let profile = DatasetProfile::by_name(&args.profile)
-        .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
+    let profile = crate::profiles().dataset(&args.profile)?;
     let shard = Shard::parse(&args.shard).with_context(|| format!("--shard '{}' is not i/n with i < n", args.shard))?;
     let dataset = Dataset::new(&args.root, profile)?;
     let plan: Vec<ViewPlan> = dataset

@@ -68,8 +68,7 @@ pub fn test_split(
     data: &std::path::Path,
     limit: Option<usize>,
 ) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
-    let profile = DatasetProfile::by_name(name)
-        .with_context(|| format!("unknown profile '{name}' (known: default, paper, tiny)"))?;
+    let profile = crate::profiles().dataset(name)?;
     let dataset = Dataset::new(data, profile.clone())?;
     let mut views: Vec<ViewPlan> = profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
     if let Some(n) = limit {

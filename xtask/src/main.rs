@@ -67,6 +67,18 @@ enum Command {
     OracleMap(oracle_cmd::OracleArgs),
 }
 
+/// The profile files (`dasr_train::ProfileLibrary`): `profiles/` of the working directory when
+/// it has one (the checkout's root, where `cargo xtask` runs), else the checkout this tool
+/// was built from.
+pub fn profiles() -> dasr_train::ProfileLibrary {
+    let here = std::path::Path::new("profiles");
+    if here.is_dir() {
+        dasr_train::ProfileLibrary::new(here)
+    } else {
+        dasr_train::ProfileLibrary::new(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("profiles"))
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))

@@ -75,10 +75,15 @@ pub(crate) fn parse_method(s: &str) -> Result<Method, String> {
 pub struct Table1Args {
     #[command(flatten)]
     pub eval: EvalArgs,
-    /// Rebuild the dataset and retrain every network first (`cargo xtask dataset` and
-    /// `cargo xtask train` for the profile), for a reproduction from nothing.
+    /// Train the training profile `--profile` names from nothing first: build every dataset it
+    /// reads (`cargo xtask dataset`), train it in a fresh run directory (`cargo xtask train`,
+    /// resumable) and evaluate the networks it exports there, for a reproduction from nothing.
     #[arg(long)]
     pub retrain: bool,
+    /// With --retrain: the run directory to train in (a killed run resumes there); default
+    /// `runs/<profile>-retrain`, which git ignores.
+    #[arg(long, requires = "retrain")]
+    pub retrain_dir: Option<PathBuf>,
     /// Also write the Uniform method's exact 4-spp denoiser inputs of every test view (EXR,
     /// every buffer, with the reference) under this directory, for an outside denoiser:
     /// `python3 tools/score_oidn.py DIR --out <out>/table1-oidn.csv` scores OIDN on them.
@@ -193,8 +198,7 @@ pub struct EvalContext {
 
 impl EvalContext {
     pub fn load(args: &EvalArgs) -> anyhow::Result<EvalContext> {
-        let profile = DatasetProfile::by_name(&args.profile)
-            .with_context(|| format!("unknown profile '{}' (known: default, paper, tiny)", args.profile))?;
+        let profile = crate::profiles().dataset(&args.profile)?;
         let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
         let mut models = args.inference.load(&weights)?;
         if let Some(m) = args.one_denoiser {
@@ -516,101 +520,79 @@ fn machine_note() -> String {
     )
 }
 
-/// The `cargo xtask` steps that rebuild `weights` from nothing: the dataset, then the
-/// training profile its manifests name (the dataset profile's name if it has none), preceded
-/// by the runs it reads files of (its stage-1 warm start `runs/<base>/stage1-denoiser.safetensors`,
-/// its stage-2 denoiser `runs/<base>/stage3-denoiser.safetensors`, and what those read in turn;
-/// each run after its own prerequisites, each once), whose networks go to
-/// `models/<base>-warm-start` so that they never replace `weights`.
-fn retrain_steps(args: &EvalArgs, weights: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
+/// The `cargo xtask` steps that train the training profile `--profile` names from nothing:
+/// every dataset it reads (its own and its extra datasets, each once), then the training into
+/// `run_dir`, a directory no committed checkpoint is in (a killed `--retrain` resumes it), with
+/// the networks exported to `run_dir/models`, which the evaluation then reads.
+fn retrain_steps(args: &EvalArgs, run_dir: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
     let data = args.data.display().to_string();
-    let manifest = weights.join("sampling-map.manifest.json");
-    let trained = dasr_eval::ModelManifest::read_beside(&weights.join("sampling-map.safetensors"))?
-        .map(|m| m.profile)
-        .unwrap_or_else(|| args.profile.clone());
-    let known = |name: &str| {
-        dasr_train::TrainProfile::by_name(name).with_context(|| {
-            format!("--retrain: {} names training profile `{name}`, which this build does not know", manifest.display())
-        })
-    };
-    let profile = known(&trained)?;
-    let train = |p: &str, models: String| -> Vec<String> {
-        ["train", "--profile", p, "--data", &data, "--models", &models].iter().map(|s| s.to_string()).collect()
-    };
-    // the runs a profile reads files of: its stage-1 warm start's and its stage-2 denoiser's
-    let run_of = |f: &str, file: &str| -> Option<String> {
-        let b = f.strip_prefix("runs/")?.strip_suffix(file)?;
-        (!b.contains('/')).then(|| b.to_string())
-    };
-    let prerequisites = |p: &dasr_train::TrainProfile| -> Vec<String> {
-        let warm = p.warm_start.as_deref().and_then(|f| run_of(f, "/stage1-denoiser.safetensors"));
-        let stage2 = p.stage2_denoiser.as_deref().and_then(|f| run_of(f, "/stage3-denoiser.safetensors"));
-        warm.into_iter().chain(stage2).filter(|b| *b != p.name).collect()
-    };
-    // depth first, each run after the runs it reads, each once
-    fn visit(
-        name: &str,
-        path: &mut Vec<String>,
-        bases: &mut Vec<String>,
-        known: &dyn Fn(&str) -> anyhow::Result<dasr_train::TrainProfile>,
-        prerequisites: &dyn Fn(&dasr_train::TrainProfile) -> Vec<String>,
-    ) -> anyhow::Result<()> {
-        for b in prerequisites(&known(name)?) {
-            if path.contains(&b) || b == name {
-                bail!("--retrain: the warm starts of `{}` form a cycle through `{b}`", path[0]);
-            }
-            if bases.contains(&b) {
-                continue;
-            }
-            path.push(b.clone());
-            visit(&b, path, bases, known, prerequisites)?;
-            path.pop();
-            bases.push(b);
+    let library = crate::profiles();
+    let training = library.training(&args.profile).context("--retrain")?;
+    let dir = training.file.as_deref().and_then(std::path::Path::parent);
+    let p = &training.profile;
+    // a dataset named by a path is passed on resolved against the training profile's file
+    let spec = |name: &str| -> String {
+        let is_path = name.contains('/') || name.ends_with(".toml");
+        match dir {
+            Some(d) if is_path && std::path::Path::new(name).is_relative() => d.join(name).display().to_string(),
+            _ => name.to_string(),
         }
-        Ok(())
-    }
-    let mut bases: Vec<String> = Vec::new();
-    visit(&trained, &mut vec![trained.clone()], &mut bases, &known, &prerequisites)?;
-    // every dataset a run of the chain reads, the shipped profile's own first, each once
-    let mut datasets = vec![profile.dataset.clone()];
-    for p in std::iter::once(&trained).chain(&bases) {
-        let p = known(p)?;
-        for d in std::iter::once(&p.dataset).chain(&p.extra_datasets) {
-            if !datasets.contains(d) {
-                datasets.push(d.clone());
-            }
+    };
+    let mut datasets: Vec<String> = Vec::new();
+    for d in std::iter::once(&p.dataset).chain(&p.extra_datasets) {
+        if !datasets.contains(&spec(d)) {
+            datasets.push(spec(d));
         }
     }
+    let profile_spec = training.file.as_ref().map_or_else(|| p.name.clone(), |f| f.display().to_string());
     let mut steps: Vec<Vec<String>> = datasets
-        .iter()
-        .map(|d| vec!["dataset".into(), "--profile".into(), d.clone(), "--root".into(), data.clone()])
+        .into_iter()
+        .map(|d| vec!["dataset".into(), "--profile".into(), d, "--root".into(), data.clone()])
         .collect();
-    for base in &bases {
-        steps.push(train(base, format!("models/{base}-warm-start")));
-    }
-    steps.push(train(&trained, weights.display().to_string()));
+    let run = run_dir.display().to_string();
+    steps.push(
+        ["train", "--profile", &profile_spec, "--data", &data, "--run-dir", &run, "--models", &format!("{run}/models")]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+    );
     Ok(steps)
 }
 
-fn retrain(args: &EvalArgs) -> anyhow::Result<()> {
+/// The run directory of `--retrain`: `--retrain-dir`, or `runs/<profile>-retrain`.
+fn retrain_dir(args: &Table1Args) -> PathBuf {
+    args.retrain_dir.clone().unwrap_or_else(|| {
+        let stem = std::path::Path::new(&args.eval.profile)
+            .file_stem()
+            .map_or_else(|| args.eval.profile.clone(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from("runs").join(format!("{stem}-retrain"))
+    })
+}
+
+/// Trains `--profile` from nothing into its retrain directory; returns the models directory
+/// it exported.
+fn retrain(args: &Table1Args) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe()?;
-    let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&args.profile));
-    for step in retrain_steps(args, &weights)? {
+    let run_dir = retrain_dir(args);
+    for step in retrain_steps(&args.eval, &run_dir)? {
         println!("--retrain: cargo xtask {}", step.join(" "));
         let status = std::process::Command::new(&exe).args(&step).status()?;
         if !status.success() {
             bail!("--retrain: `cargo xtask {}` failed ({status})", step.join(" "));
         }
     }
-    Ok(())
+    Ok(run_dir.join("models"))
 }
 
 pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    let mut eval = args.eval.clone();
     if args.retrain {
-        retrain(&args.eval)?;
+        eval.weights = Some(retrain(&args)?);
+        // the evaluation's dataset is the one the training profile trains on
+        eval.profile = crate::profiles().training(&args.eval.profile)?.profile.dataset;
     }
-    let ctx = EvalContext::load(&args.eval)?;
+    let ctx = EvalContext::load(&eval)?;
     let views = ctx.test_views();
     println!("Table 1: {} test views of {} with {}", views.len(), ctx.dataset.dir().display(), ctx.models_label());
     let results = evaluate_views(&ctx, &views, args.export_inputs.as_deref())?;
@@ -873,68 +855,47 @@ mod tests {
     }
 
     #[test]
-    fn retrain_rebuilds_the_warm_start_run_first_and_never_over_the_weights() {
-        let dir = std::env::temp_dir().join(format!("dasr-retrain-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let w = dir.display().to_string();
-        let steps_for = |profile: Option<&str>| -> Vec<String> {
-            if let Some(p) = profile {
-                let m = dasr::ModelManifest {
-                    network: "sampling-map".into(),
-                    profile: p.into(),
-                    architecture: "cpu-sampling-map".into(),
-                    dataset_key: "k".into(),
-                    extra_dataset_keys: vec![],
-                    phases: vec![],
-                    iterations: 0,
-                    final_train_loss: 0.0,
-                    final_validation_loss: 0.0,
-                    selected: None,
-                    checksum: None,
-                    wall_seconds: 0.0,
-                    commit: None,
-                    training_profile: serde_json::json!({}),
-                };
-                m.write_beside(&dir.join("sampling-map.safetensors")).unwrap();
-            }
-            retrain_steps(&args(), &dir).unwrap().iter().map(|v| v.join(" ")).collect()
+    fn retrain_builds_every_dataset_then_trains_into_a_fresh_run_directory() {
+        let steps = |profile: &str| -> anyhow::Result<Vec<String>> {
+            let a = EvalArgs { profile: profile.into(), ..args() };
+            Ok(retrain_steps(&a, Path::new("runs/x-retrain"))?.iter().map(|v| v.join(" ")).collect())
         };
-        // the dataset, each base run exported aside (never over the weights), then the profile
-        let expected = |bases: &[&str], last: &str| -> Vec<String> {
-            std::iter::once("dataset --profile default --root data".to_string())
-                .chain(bases.iter().map(|b| format!("train --profile {b} --data data --models models/{b}-warm-start")))
-                .chain(std::iter::once(format!("train --profile {last} --data data --models {w}")))
-                .collect()
-        };
-        // no manifest: the dataset profile's own run
-        assert_eq!(steps_for(None), expected(&[], "default"));
-        // weights of the spp profile: the default run it warm-starts from
-        assert_eq!(steps_for(Some("spp")), expected(&["default"], "spp"));
-        // weights of the spp-rmse profile: the whole chain, spp-rmse <- spp <- default
-        assert_eq!(steps_for(Some("spp-rmse")), expected(&["default", "spp"], "spp-rmse"));
-        // the refit reads the stage-3 denoiser of spp-error-map-views, which warm-starts from
-        // spp-rmse as the refit itself does: each run once, after what it reads
-        assert_eq!(
-            steps_for(Some("spp-error-map-refit")),
-            expected(&["default", "spp", "spp-rmse", "spp-error-map-views"], "spp-error-map-refit")
-        );
-        // the shipped chain also reads the lamp-lit family's training and validation views and 32
-        // further rooms validation views: each dataset is built first, once
+        // the recipe reads the rooms, the lamp-lit family and the further rooms validation
+        // views: each dataset built first, once, then one run from nothing, never into runs/
+        // of a committed checkpoint and never over models/
+        let recipe = steps("default").unwrap();
         let datasets = ["default", "lamp-lit", "lamp-lit-validation", "rooms-validation"]
             .map(|d| format!("dataset --profile {d} --root data"));
-        let chain = ["default", "spp", "spp-rmse", "spp-error-map-views"]
-            .map(|b| format!("train --profile {b} --data data --models models/{b}-warm-start"));
-        let mut shipped: Vec<String> = datasets.into_iter().chain(chain).collect();
-        shipped.push(format!("train --profile spp-select --data data --models {w}"));
-        assert_eq!(steps_for(Some("spp-select")), shipped);
-        let e = format!("{:#}", {
-            steps_for(Some("default"));
-            let text = std::fs::read_to_string(dir.join("sampling-map.manifest.json")).unwrap();
-            std::fs::write(dir.join("sampling-map.manifest.json"), text.replace("\"default\"", "\"nope\"")).unwrap();
-            retrain_steps(&args(), &dir).unwrap_err()
-        });
-        assert!(e.contains("`nope`") && e.contains("sampling-map.manifest.json"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(recipe[..4], datasets);
+        let file = crate::profiles().root.join("training").join("default.toml");
+        assert_eq!(
+            recipe[4],
+            format!(
+                "train --profile {} --data data --run-dir runs/x-retrain --models runs/x-retrain/models",
+                file.display()
+            )
+        );
+        assert_eq!(recipe.len(), 5);
+        // a built-in profile, by name
+        assert_eq!(
+            steps("tiny").unwrap(),
+            [
+                "dataset --profile tiny --root data",
+                "train --profile tiny --data data --run-dir runs/x-retrain --models runs/x-retrain/models"
+            ]
+        );
+        let e = format!("{:#}", steps("nope").unwrap_err());
+        assert!(e.contains("`nope`") && e.contains("training/nope.toml"), "{e}");
+        let t = |retrain_dir: Option<&str>, profile: &str| Table1Args {
+            eval: EvalArgs { profile: profile.into(), ..args() },
+            retrain: true,
+            retrain_dir: retrain_dir.map(PathBuf::from),
+            export_inputs: None,
+            outside: None,
+        };
+        assert_eq!(retrain_dir(&t(None, "default")), Path::new("runs/default-retrain"));
+        assert_eq!(retrain_dir(&t(None, "profiles/training/smoke.toml")), Path::new("runs/smoke-retrain"));
+        assert_eq!(retrain_dir(&t(Some("/tmp/r"), "default")), Path::new("/tmp/r"));
     }
 
     #[test]

@@ -6,14 +6,15 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use dasr_simulator::dataset::{Dataset, DatasetProfile, Split};
-use dasr_train::{check_export_target, export_models, train, RunOutcome, TrainOptions, TrainProfile};
+use dasr_simulator::dataset::{Dataset, Split};
+use dasr_train::{check_export_target, export_models, train, RunOutcome, TrainOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// Profile: `default` (2-core machine, about an hour), `paper` (the paper's scale), `tiny`,
-    /// or one of the named experiments of `dasr_train::TrainProfile::by_name` (an unknown name lists them).
+    /// Training profile: a name under `profiles/training/` (`default`, the shipped recipe from
+    /// nothing; `paper`, the paper's scale), the built-in `tiny`, or the path of a profile file
+    /// (`profiles/README.md` documents every field; an unknown name lists the known ones).
     #[arg(long, default_value = "default")]
     pub profile: String,
     /// Root directory of datasets (build it first with `cargo xtask dataset`).
@@ -72,13 +73,10 @@ fn git_commit() -> Option<String> {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let mut profile = TrainProfile::by_name(&args.profile).with_context(|| {
-        format!(
-            "unknown training profile '{}' (known: {})",
-            args.profile,
-            TrainProfile::names().collect::<Vec<_>>().join(", ")
-        )
-    })?;
+    let library = crate::profiles();
+    let loaded = library.training(&args.profile)?;
+    let (main_dataset, extra_datasets) = library.datasets_of(&loaded)?;
+    let mut profile = loaded.profile;
     if let Some(seed) = args.seed {
         profile.seed = seed;
     }
@@ -119,9 +117,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // Before hours of training, not after: the target must take this profile's networks.
     check_export_target(&models, &profile.name)?;
     if !args.export_only {
-        let dp = DatasetProfile::by_name(&profile.dataset)
-            .with_context(|| format!("training profile names unknown dataset profile '{}'", profile.dataset))?;
-        let dataset = Dataset::new(&args.data, dp)?;
+        let dataset = Dataset::new(&args.data, main_dataset)?;
         let hint = || {
             format!(
                 "load the dataset {} (build it with `cargo xtask dataset --profile {}`)",
@@ -140,9 +136,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             run_dir.display()
         );
         let mut extra_dataset_keys = Vec::new();
-        for name in &profile.extra_datasets {
-            let dp = DatasetProfile::by_name(name)
-                .with_context(|| format!("training profile names unknown extra dataset profile '{name}'"))?;
+        for (name, dp) in profile.extra_datasets.iter().zip(extra_datasets) {
             let extra = Dataset::new(&args.data, dp)?;
             let hint = || {
                 format!(

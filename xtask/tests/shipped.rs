@@ -13,14 +13,18 @@ fn the_shipped_networks_dataset_keys_are_this_builds() {
     let manifest = dasr::ModelManifest::read_beside(&models.join("sampling-map.safetensors")).unwrap().unwrap();
     let profile = manifest.training_profile["dataset"].as_str().expect("the profile names its dataset").to_string();
     let root = std::env::temp_dir().join(format!("dasr-shipped-key-{}", std::process::id()));
-    let dataset = Dataset::new(&root, DatasetProfile::by_name(&profile).unwrap()).unwrap();
+    // the profile files the command line reads: the shipped networks' datasets are these
+    let file = |name: &str| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../profiles/datasets").join(format!("{name}.toml"));
+        DatasetProfile::from_toml_file(&path).unwrap()
+    };
+    let dataset = Dataset::new(&root, file(&profile)).unwrap();
     assert_eq!(loaded.dataset_key(), Some(dataset.key().as_str()), "dataset profile `{profile}`");
     let extra: Vec<String> = manifest.training_profile["extra_datasets"]
         .as_array()
         .map(|a| a.iter().map(|v| v.as_str().unwrap().to_string()).collect())
         .unwrap_or_default();
-    let keys: Vec<String> =
-        extra.iter().map(|name| Dataset::new(&root, DatasetProfile::by_name(name).unwrap()).unwrap().key()).collect();
+    let keys: Vec<String> = extra.iter().map(|name| Dataset::new(&root, file(name)).unwrap().key()).collect();
     assert_eq!(manifest.extra_dataset_keys, keys, "extra datasets {extra:?}");
     let _ = std::fs::remove_dir_all(&root);
 }

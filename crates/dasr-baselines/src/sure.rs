@@ -40,7 +40,7 @@ pub struct SureConfig {
 /// over 4 pixels. Chosen on the validation views from a grid of 27 settings (filter sets
 /// {0.5-2, 1-4, 1-8}, smoothing {1, 2, 4}, feature bandwidths x{0.5, 1, 2}) by the loss of
 /// the stage-1 denoiser, which was trained on random maps and so favours no strategy
-/// (`cargo run --release -p dasr-train --example baseline_tuning`): 0.0716 against 0.0810
+/// (the probe `crates/dasr-train/examples/baseline_tuning.rs`, at commit 5139f2d): 0.0716 against 0.0810
 /// for the first setting (smoothing 2, default features) and 0.0686 for uniform.
 impl Default for SureConfig {
     fn default() -> Self {

@@ -10,7 +10,7 @@
 //! Choice of density (documented, configurable, measured): by default the map
 //! is proportional to the *absolute* variance of *luminance*. On 24
 //! procedural test scenes at 128x128 (1 spp + 3 adaptive, no denoiser;
-//! `cargo run --release -p dasr-baselines --example compare_maps -- 24 128`)
+//! the probe `crates/dasr-baselines/examples/compare_maps.rs 24 128`, at commit 5139f2d)
 //! the geometric mean of per-scene rMSE relative to uniform was 0.564 for
 //! absolute luminance, 0.656 relative RGB, 0.659 absolute RGB and 0.673
 //! relative luminance, and absolute luminance also had the lowest mean rMSE
@@ -79,7 +79,7 @@ pub struct VarianceConfig {
 /// Relative, per-channel variance: on the validation views the stage-1 denoiser's loss
 /// was 0.0940 with it, 0.0941 relative luminance, 0.1012 absolute luminance (the first
 /// setting; its maps gave one pixel up to 201 additional samples against 73) and 0.0686
-/// with uniform (`cargo run --release -p dasr-train --example baseline_tuning`).
+/// with uniform (the probe `crates/dasr-train/examples/baseline_tuning.rs`, at commit 5139f2d).
 impl Default for VarianceConfig {
     fn default() -> Self {
         VarianceConfig { relative: true, per_channel: true }

@@ -208,7 +208,7 @@ pub const CPU_WIDTHS: [usize; LEVELS + 1] = [16, 24, 32, 48, 64, 64];
 
 /// Wider CPU widths, half as wide again at every level (about twice [`CPU_WIDTHS`]' FLOPs),
 /// to test whether capacity is what the CPU-width denoiser lacks: it scores its 128 training
-/// views no better than views it never saw (`dasr-eval/examples/generalisation_gap.rs`). The
+/// views no better than views it never saw (the probe `crates/dasr-eval/examples/generalisation_gap.rs`, at commit 5139f2d). The
 /// wide stage 1 (`runs/spp-wide`, 2026-12-20) gained 2-5 % on the test views and 1 % outside
 /// the generator.
 pub const WIDE_WIDTHS: [usize; LEVELS + 1] = [24, 32, 48, 64, 80, 80];

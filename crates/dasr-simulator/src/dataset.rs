@@ -27,10 +27,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SimulatorError};
 use crate::render_store::{render_view, ViewSpec};
+use crate::scene_views::{CameraJitter, SceneViews};
 use crate::store::{PowerOfTwoRenders, StoreLayout};
 
 /// Which part of the dataset a view belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Split {
     /// Training views.
     Train,
@@ -52,7 +54,7 @@ impl Split {
 }
 
 /// Where a view's scene comes from.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum ViewSource {
     /// `dasr_render::procedural::generate_scene(seed, default flags)`.
     Procedural {
@@ -72,6 +74,19 @@ pub enum ViewSource {
         /// Generator seed.
         seed: u64,
     },
+    /// View `view` of a scene file named by a dataset profile's `[[scenes]]`
+    /// (`crate::scene_views`): the file's scene, its camera jittered for views after the
+    /// first by the seed `crate::scene_views::view_seed(seed, view)`.
+    SceneFile {
+        /// The scene file, resolved against the profile's directory.
+        path: PathBuf,
+        /// The entry's seed.
+        seed: u64,
+        /// The view's index within the entry.
+        view: u32,
+        /// The entry's bounds on the camera's move.
+        jitter: CameraJitter,
+    },
 }
 
 impl ViewSource {
@@ -83,12 +98,16 @@ impl ViewSource {
             ViewSource::Generated { family, seed } => {
                 Ok(generate_family_scene(*family, *seed, &GeneratorFlags::default()).0)
             }
+            ViewSource::SceneFile { path, seed, view, jitter } => {
+                let scene = dasr_render::scene_file::load_scene_file(path)?;
+                Ok(crate::scene_views::jittered_scene(scene, *seed, *view, *jitter))
+            }
         }
     }
 }
 
 /// One view to render.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ViewPlan {
     /// The split.
     pub split: Split,
@@ -104,10 +123,13 @@ pub struct ViewPlan {
     pub seed: u64,
 }
 
-/// Size and contents of a dataset. (Its `Debug` form is hashed into the dataset key; a
-/// profile of the rooms family prints as it did before families existed, so that no dataset
-/// built then is rendered again.)
+/// Size and contents of a dataset: the schema of a dataset profile file
+/// (`profiles/datasets/*.toml`, [`DatasetProfile::from_toml_file`]; a field it does not know
+/// is an error). (Its `Debug` form is hashed into the dataset key; a profile of the rooms
+/// family prints as it did before families existed, and one without scene files as it did
+/// before they existed, so that no dataset built then is rendered again.)
 #[derive(Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DatasetProfile {
     /// Profile name (part of the directory name).
     pub name: String,
@@ -137,6 +159,14 @@ pub struct DatasetProfile {
     /// [`SceneFamily::Rooms`]).
     #[serde(default)]
     pub family: SceneFamily,
+    /// The user's own scene files and the views each gives (`[[scenes]]`,
+    /// [`crate::scene_views::SceneViews`]), after the procedural and showcase views.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenes: Vec<SceneViews>,
+    /// The directory relative scene files are read from: the profile file's (not part of the
+    /// key, nor of the file).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
 }
 
 impl std::fmt::Debug for DatasetProfile {
@@ -157,54 +187,16 @@ impl std::fmt::Debug for DatasetProfile {
         if self.family != SceneFamily::Rooms {
             d.field("family", &self.family);
         }
+        if !self.scenes.is_empty() {
+            d.field("scenes", &self.scenes);
+        }
         d.finish()
     }
 }
 
 impl DatasetProfile {
-    /// Sized for the 2-core machine: 128 training views at 128x128 (patches
-    /// are 64-128 px), 8 validation and 32 test views, the six showcase
-    /// scenes; levels 1..32 spp with 2 alternatives, 1024-spp references.
-    ///
-    /// The effect mix (`cargo xtask dataset --dry-run` counts it from the scenes): of the
-    /// 128 training views, 34 have motion blur, 35 depth of field, 68 textures, 74 glossy
-    /// and 42 glass materials, 62 an environment (sky through windows or open scenes) and
-    /// 66 are closed rooms lit only by their emitters; the 40 test views 16, 15, 21, 28,
-    /// 20, 15 and 25.
-    pub fn default_profile() -> Self {
-        DatasetProfile {
-            name: "default".into(),
-            width: 128,
-            height: 128,
-            max_depth: 5,
-            layout: StoreLayout::default(),
-            train_views: 128,
-            validation_views: 8,
-            validation_skip: 0,
-            test_views: 32,
-            showcase: true,
-            family: SceneFamily::Rooms,
-        }
-    }
-
-    /// The paper's scale: 700 training views, 60 test scenes, 512x512.
-    pub fn paper() -> Self {
-        DatasetProfile {
-            name: "paper".into(),
-            width: 512,
-            height: 512,
-            max_depth: 8,
-            layout: StoreLayout { levels: 7, alternatives: 3, reference_spp: 4096 },
-            train_views: 700,
-            validation_views: 20,
-            validation_skip: 0,
-            test_views: 60,
-            showcase: true,
-            family: SceneFamily::Rooms,
-        }
-    }
-
-    /// A few tiny views, for tests and smoke runs.
+    /// A few tiny views, for tests and smoke runs: the one profile built into the code
+    /// (every other is a file under `profiles/datasets/`).
     pub fn tiny() -> Self {
         DatasetProfile {
             name: "tiny".into(),
@@ -218,65 +210,81 @@ impl DatasetProfile {
             test_views: 2,
             showcase: false,
             family: SceneFamily::Rooms,
+            scenes: Vec::new(),
+            base_dir: PathBuf::new(),
         }
     }
 
-    /// Training views of the second generator family, [`SceneFamily::LampLit`] (furnished
-    /// interiors lit by bulbs, shaded lamps, cove lights, wall washers and light beyond
-    /// openings), at the default profile's size and layout: 96 views that a training profile
-    /// joins to the default dataset's own (`TrainProfile::extra_datasets`), so that its
-    /// denoiser sees more than one generator's scenes. No test views: the test of what these
-    /// views buy is the scenes outside every generator.
-    pub fn lamp_lit() -> Self {
-        DatasetProfile {
-            name: "lamp-lit".into(),
-            train_views: 96,
-            validation_views: 0,
-            test_views: 0,
-            showcase: false,
-            family: SceneFamily::LampLit,
-            ..Self::default_profile()
-        }
+    /// A profile built into the code by name: only `tiny`.
+    pub fn builtin(name: &str) -> Option<Self> {
+        (name == "tiny").then(Self::tiny)
     }
 
-    /// Eight validation views of the lamp-lit family (from the far end of the training seeds,
-    /// as every profile's), a dataset of their own so that `lamp-lit`'s training views keep
-    /// their key: a run that trains on both families selects on both (validating on the rooms
-    /// alone, a stage 1 trained on both never beat its start and exported it unchanged).
-    pub fn lamp_lit_validation() -> Self {
-        DatasetProfile { name: "lamp-lit-validation".into(), train_views: 0, validation_views: 8, ..Self::lamp_lit() }
+    /// Reads a dataset profile file (TOML, every field of [`DatasetProfile`]; scene files it
+    /// names are relative to its directory) and checks it ([`DatasetProfile::validate`]). An
+    /// unknown field, a missing one, a value out of range or a `name` other than the file's
+    /// stem is an error naming the file and the field.
+    pub fn from_toml_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimulatorError::io(path, e))?;
+        let bad = |message: String| SimulatorError::Profile { path: path.to_path_buf(), message };
+        let mut profile: DatasetProfile = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        profile.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if profile.name != stem {
+            return Err(bad(format!("name = \"{}\" must be the file's stem, \"{stem}\"", profile.name)));
+        }
+        profile.validate().map_err(bad)?;
+        Ok(profile)
     }
 
-    /// 32 further validation views of the rooms, after the default profile's 8 (disjoint from
-    /// them and from every training and test view), a dataset of their own so that the default
-    /// dataset keeps its key: joined to a training profile (`TrainProfile::extra_datasets`)
-    /// they make the selection's 8 rooms views 40. Every stage 1 since the first was selected
-    /// on the same 8, so a later run's start carries their selection's luck: a 10 000-iteration
-    /// stage 1 never beat its start on them while its last iterate was 3 % better on the 32
-    /// test views (`runs/spp-rooms-long`, 2026-12-23).
-    pub fn rooms_validation() -> Self {
-        DatasetProfile {
-            name: "rooms-validation".into(),
-            train_views: 0,
-            validation_views: 32,
-            validation_skip: 8,
-            test_views: 0,
-            showcase: false,
-            ..Self::default_profile()
+    /// What is out of range, naming the field and its allowed range.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(8..=8192).contains(&self.width) || !(8..=8192).contains(&self.height) {
+            return Err(format!("width = {}, height = {}: each must be 8 to 8192", self.width, self.height));
         }
-    }
-
-    /// A profile by name.
-    pub fn by_name(name: &str) -> Option<Self> {
-        match name {
-            "default" => Some(Self::default_profile()),
-            "paper" => Some(Self::paper()),
-            "tiny" => Some(Self::tiny()),
-            "lamp-lit" => Some(Self::lamp_lit()),
-            "lamp-lit-validation" => Some(Self::lamp_lit_validation()),
-            "rooms-validation" => Some(Self::rooms_validation()),
-            _ => None,
+        if !(1..=64).contains(&self.max_depth) {
+            return Err(format!("max_depth = {} must be 1 to 64", self.max_depth));
         }
+        let l = self.layout;
+        if !(1..=12).contains(&l.levels) || !(1..=8).contains(&l.alternatives) || l.reference_spp == 0 {
+            return Err(format!(
+                "layout: levels = {} must be 1 to 12, alternatives = {} 1 to 8, reference_spp = {} at least 1",
+                l.levels, l.alternatives, l.reference_spp
+            ));
+        }
+        let seeds = (TRAIN_SEEDS.end - TRAIN_SEEDS.start) as u64;
+        if self.train_views as u64 + self.validation_skip as u64 + self.validation_views as u64 > seeds {
+            return Err(format!(
+                "train_views + validation_skip + validation_views = {} must be at most the generator's {seeds} training seeds",
+                self.train_views as u64 + self.validation_skip as u64 + self.validation_views as u64
+            ));
+        }
+        if self.test_views as u64 > (TEST_SEEDS.end - TEST_SEEDS.start) as u64 {
+            return Err(format!(
+                "test_views = {} must be at most {}",
+                self.test_views,
+                TEST_SEEDS.end - TEST_SEEDS.start
+            ));
+        }
+        for entry in &self.scenes {
+            entry.check()?;
+        }
+        let plan = self.plan();
+        if plan.is_empty() {
+            return Err(
+                "the profile has no views (train_views, validation_views, test_views, showcase and scenes)".into()
+            );
+        }
+        for (i, v) in plan.iter().enumerate() {
+            if plan[..i].iter().any(|w| w.split == v.split && w.name == v.name) {
+                return Err(format!(
+                    "two views of split {} are named {} (two scene files of the same name)",
+                    v.split.name(),
+                    v.name
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The views of the profile, in build order. Training, validation and
@@ -314,6 +322,18 @@ impl DatasetProfile {
                     name: format!("showcase-{name}"),
                     source: ViewSource::Showcase { name: name.to_string() },
                     seed: 0x5C0_0000 + k as u64,
+                });
+            }
+        }
+        for entry in &self.scenes {
+            let path = crate::scene_views::resolve(entry, &self.base_dir);
+            let stem = entry.file.file_stem().map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+            for view in 0..entry.views {
+                views.push(ViewPlan {
+                    split: entry.split,
+                    name: format!("scene-{stem}-{view:03}"),
+                    source: ViewSource::SceneFile { path: path.clone(), seed: entry.seed, view, jitter: entry.jitter },
+                    seed: crate::scene_views::view_seed(entry.seed ^ 0x5CE_4E5F, view) ^ entry.split as u64,
                 });
             }
         }

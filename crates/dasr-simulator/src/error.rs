@@ -75,6 +75,14 @@ pub enum SimulatorError {
         /// The allowed fraction.
         max: f64,
     },
+    /// A dataset profile file that cannot be read as one, or whose values are out of range.
+    #[error("dataset profile {path}: {message}")]
+    Profile {
+        /// The file.
+        path: PathBuf,
+        /// The field and what is wrong with it.
+        message: String,
+    },
     /// The renderer failed.
     #[error(transparent)]
     Render(#[from] dasr_render::RenderError),

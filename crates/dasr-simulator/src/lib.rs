@@ -44,6 +44,7 @@ pub mod error;
 pub mod ground_truth;
 pub mod planar;
 pub mod render_store;
+pub mod scene_views;
 pub mod simulator;
 pub mod store;
 

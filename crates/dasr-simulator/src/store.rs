@@ -33,6 +33,7 @@ pub const FORMAT_VERSION: u32 = 1;
 
 /// How many levels and alternatives a store holds, and the reference's spp.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StoreLayout {
     /// Number of power-of-two levels (K + 1): level i has 2^i spp.
     pub levels: u32,

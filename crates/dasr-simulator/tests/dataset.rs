@@ -3,7 +3,21 @@
 
 use std::collections::HashSet;
 
+use std::path::{Path, PathBuf};
+
 use dasr_simulator::dataset::{Dataset, DatasetProfile, Shard, Split, ViewSource};
+
+/// The committed profile file `profiles/datasets/NAME.toml`.
+fn file_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../profiles/datasets").join(format!("{name}.toml"))
+}
+
+/// That profile, read as the command line reads it (its scene files' directory left out, so
+/// that it compares with a profile read back from JSON).
+fn file(name: &str) -> DatasetProfile {
+    let p = DatasetProfile::from_toml_file(&file_path(name)).unwrap();
+    DatasetProfile { base_dir: PathBuf::new(), ..p }
+}
 
 fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
     profile
@@ -12,7 +26,7 @@ fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
         .filter(|v| v.split == split)
         .filter_map(|v| match v.source {
             ViewSource::Procedural { seed } | ViewSource::Generated { seed, .. } => Some(seed),
-            ViewSource::Showcase { .. } => None,
+            ViewSource::Showcase { .. } | ViewSource::SceneFile { .. } => None,
         })
         .collect()
 }
@@ -20,12 +34,12 @@ fn seeds(profile: &DatasetProfile, split: Split) -> HashSet<u64> {
 #[test]
 fn training_validation_and_test_views_never_share_a_procedural_seed() {
     let profiles = [
-        DatasetProfile::default_profile(),
-        DatasetProfile::paper(),
+        file("default"),
+        file("paper"),
         DatasetProfile::tiny(),
-        DatasetProfile::lamp_lit(),
-        DatasetProfile::lamp_lit_validation(),
-        DatasetProfile::rooms_validation(),
+        file("lamp-lit"),
+        file("lamp-lit-validation"),
+        file("rooms-validation"),
     ];
     for profile in profiles {
         let (train, val, test) =
@@ -41,7 +55,7 @@ fn training_validation_and_test_views_never_share_a_procedural_seed() {
 
 #[test]
 fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alone() {
-    let lamp = DatasetProfile::lamp_lit();
+    let lamp = file("lamp-lit");
     let plan = lamp.plan();
     assert_eq!(plan.len(), 96);
     for v in &plan {
@@ -54,7 +68,7 @@ fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alon
     }
     // The key hashes the profile's Debug form: a rooms profile prints as before families
     // existed (every dataset built then keeps its key), another family names itself.
-    let text = format!("{:?}", DatasetProfile::default_profile());
+    let text = format!("{:?}", file("default"));
     assert_eq!(
         text,
         "DatasetProfile { name: \"default\", width: 128, height: 128, max_depth: 5, layout: StoreLayout { levels: 6, \
@@ -62,20 +76,20 @@ fn a_second_family_s_views_come_from_its_generator_and_leave_the_rooms_keys_alon
     );
     assert!(format!("{lamp:?}").ends_with("showcase: false, family: LampLit }"), "{lamp:?}");
     // Its validation views are a dataset of their own, on seeds its training views never use.
-    let val = DatasetProfile::lamp_lit_validation().plan();
+    let val = file("lamp-lit-validation").plan();
     assert_eq!(val.len(), 8);
     assert!(val.iter().all(|v| v.split == Split::Validation && v.name.starts_with("lamp-")));
     assert!(val.iter().all(|v| !plan.iter().any(|t| t.source == v.source)));
     // and profile files written before families existed read as the rooms
-    let mut v = serde_json::to_value(DatasetProfile::default_profile()).unwrap();
+    let mut v = serde_json::to_value(file("default")).unwrap();
     v.as_object_mut().unwrap().remove("family");
-    assert_eq!(serde_json::from_value::<DatasetProfile>(v).unwrap(), DatasetProfile::default_profile());
+    assert_eq!(serde_json::from_value::<DatasetProfile>(v).unwrap(), file("default"));
 }
 
 #[test]
 fn further_validation_views_follow_the_default_profile_s_and_repeat_none_of_its_views() {
-    let default = DatasetProfile::default_profile();
-    let more = DatasetProfile::rooms_validation();
+    let default = file("default");
+    let more = file("rooms-validation");
     let all: HashSet<u64> =
         [Split::Train, Split::Validation, Split::Test].iter().flat_map(|s| seeds(&default, *s)).collect();
     let extra = seeds(&more, Split::Validation);
@@ -231,4 +245,89 @@ fn a_view_with_too_many_invalid_samples_is_an_error_naming_the_view() {
     let prepared = PreparedScene::new(&lamp_scene(8.0)).unwrap();
     let renders = render_view(&prepared, settings, layout, &spec, &|_, _| {}).unwrap();
     assert_eq!(renders.manifest.invalid_samples, 0);
+}
+
+#[test]
+fn a_profile_over_scene_files_plans_their_views_with_jittered_cameras_and_recorded_seeds() {
+    let smoke = DatasetProfile::from_toml_file(&file_path("smoke")).unwrap();
+    let plan = smoke.plan();
+    let names: Vec<String> = plan.iter().map(|v| format!("{}/{}", v.split.name(), v.name)).collect();
+    assert_eq!(
+        names,
+        [
+            "train/scene-cornell_box-000",
+            "train/scene-cornell_box-001",
+            "train/scene-cornell_box-002",
+            "train/scene-textured_room-000",
+            "train/scene-textured_room-001",
+            "validation/scene-emitter_edge-000",
+            "test/scene-glass_table-000"
+        ]
+    );
+    let file_scene = dasr_render::scene_file::load_scene_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell_box.toml"),
+    )
+    .unwrap();
+    let cams: Vec<_> = plan[..3].iter().map(|v| v.source.scene().unwrap().camera).collect();
+    assert_eq!(format!("{:?}", cams[0]), format!("{:?}", file_scene.camera), "view 0 is the file's own camera");
+    assert_ne!(format!("{:?}", cams[1]), format!("{:?}", cams[0]));
+    assert_ne!(format!("{:?}", cams[1]), format!("{:?}", cams[2]));
+    for c in &cams[1..] {
+        let d = (file_scene.camera.target - file_scene.camera.position).length();
+        assert!((c.position - file_scene.camera.position).length() <= 0.05 * d + 1e-5);
+    }
+    // the seeds are in the plan, and the same file read twice plans the same views
+    let again = DatasetProfile::from_toml_file(&file_path("smoke")).unwrap().plan();
+    assert_eq!(again, plan);
+    let ViewSource::SceneFile { seed, view, jitter, .. } = &plan[1].source else { panic!("{:?}", plan[1]) };
+    assert_eq!((*seed, *view, jitter.position, jitter.angle_degrees), (1, 1, 0.05, 3.0));
+    assert!(plan.windows(2).all(|w| w[0].seed != w[1].seed));
+    // the key hashes the entries as written, not where the checkout is
+    let root = std::env::temp_dir().join(format!("dasr-scene-views-{}", std::process::id()));
+    let moved = DatasetProfile { base_dir: PathBuf::from("/elsewhere"), ..smoke.clone() };
+    let (a, b) = (Dataset::new(&root, smoke.clone()).unwrap(), Dataset::new(&root, moved).unwrap());
+    assert_eq!(a.key(), b.key());
+    let mut wider = smoke.clone();
+    wider.scenes[0].jitter.angle_degrees = 4.0;
+    assert_ne!(Dataset::new(&root, wider).unwrap().key(), a.key());
+}
+
+#[test]
+fn a_bad_dataset_profile_file_is_an_error_naming_the_file_and_the_field() {
+    let dir = std::env::temp_dir().join(format!("dasr-bad-dataset-profile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(file_path("smoke")).unwrap().replace(
+        "../../scenes/",
+        &format!("{}/", Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").display()),
+    );
+    let cases = [
+        (text.replace("width = 32", "widht = 32"), "unknown field `widht`"),
+        (text.replace("width = 32", "width = 4"), "width = 4, height = 32: each must be 8 to 8192"),
+        (text.replace("levels = 4", "levels = 40"), "levels = 40 must be 1 to 12"),
+        (text.replace("views = 3", "views = 0"), "views = 0 must be 1 to 4096"),
+        (
+            text.replace(
+                "position = 0.05, angle_degrees = 3.0 }\n\n[[scenes]]\nfile = \"",
+                "position = 0.9, angle_degrees = 3.0 }\n\n[[scenes]]\nfile = \"",
+            ),
+            "jitter.position = 0.9 must be in [0, 0.5]",
+        ),
+        (text.replace("split = \"test\"", "split = \"testing\""), "testing"),
+        (text.replace("reference_spp = 64\n", ""), "missing field `reference_spp`"),
+        (text.replace("name = \"smoke\"", "name = \"other\""), "must be the file's stem"),
+    ];
+    for (body, want) in cases {
+        let path = dir.join("smoke.toml");
+        std::fs::write(&path, body).unwrap();
+        let e = DatasetProfile::from_toml_file(&path).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains("smoke.toml"), "{want}: {e}");
+    }
+    // a scene file that is not there is named when the view's scene is built
+    let path = dir.join("smoke.toml");
+    std::fs::write(&path, text.replace("checks/emitter_edge.toml", "checks/absent.toml")).unwrap();
+    let p = DatasetProfile::from_toml_file(&path).unwrap();
+    let view = p.plan().into_iter().find(|v| v.split == Split::Validation).unwrap();
+    let e = view.source.scene().unwrap_err().to_string();
+    assert!(e.contains("absent.toml"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -56,6 +56,7 @@ pub mod error;
 pub mod error_target;
 pub mod export;
 pub mod profile;
+pub mod profiles;
 pub mod selection;
 pub mod trainer;
 
@@ -64,4 +65,5 @@ pub use checkpoint::{LossRecord, PhaseResult, RunState, Selection};
 pub use error::{Result, TrainError};
 pub use export::{check_export_target, export_models, ModelManifest, MODEL_FILES};
 pub use profile::{ArchitectureChoice, MapObjective, SelectionMetric, Stage1ValidationMaps, TrainProfile};
+pub use profiles::{LoadedTraining, ProfileLibrary};
 pub use trainer::{train, Progress, RunOutcome, TrainOptions, PHASES};

@@ -1,7 +1,9 @@
 //! `TrainProfile`: the size of a training run — architecture, patch size, iteration
-//! counts per stage, validation and checkpoint cadence. Named profiles: `default` (sized
-//! for the 2-core machine from measured step times), `paper` (the paper's scale) and
-//! `tiny` (seconds, for tests and smoke runs).
+//! counts per stage, validation and checkpoint cadence, and every setting of its losses and
+//! selection. The schema of a training profile file (`profiles/training/*.toml`,
+//! [`TrainProfile::from_toml_file`]; `crate::profiles` resolves names): every field is
+//! documented here and in `profiles/README.md`, and a field this build does not know is an
+//! error. The code holds one profile of its own, `tiny` (seconds, for tests and smoke runs).
 
 use serde::{Deserialize, Serialize};
 
@@ -70,18 +72,18 @@ pub struct TrainProfile {
     /// Adam learning rate of the sampling-map network (stages 2 and 3). Adam moves every
     /// weight by about this much per step whatever the gradient's size, and the network's
     /// logits respond strongly to its weights: at 1e-4 they reached the bound within 100
-    /// steps (`examples/sampler_probe.rs`).
+    /// steps (the probe `sampler_probe`, `docs/study.md` §3–4).
     #[serde(default = "defaults::sampler_learning_rate")]
     pub sampler_learning_rate: f64,
     /// Weight of the penalty `mean(x^2)` on the sampling network's centred logits, added
     /// to its loss. The renderer gradient overestimates what spreading the samples gains
-    /// (measured on the validation views with `examples/oracle_map.rs`: it predicts a
+    /// (measured on the validation views with the probe `oracle_map` (`docs/study.md` §3): it predicts a
     /// slope 9x too steep at the uniform map and stays negative where the true loss has
     /// turned up), so without a restoring force the map keeps spreading past the optimum.
     /// With [`TrainProfile::firefly_clip`] the estimate is about 3x smaller and corrects
     /// itself past the optimum, so the penalty is lighter: 0.01 held the logits' spread at
     /// 0.05 (a uniform map), 0.003 let it reach 0.2 without running away in 600 steps
-    /// (`examples/sampler_probe.rs`; without a penalty it ran away after 450).
+    /// (the probe `sampler_probe`; without a penalty it ran away after 450).
     #[serde(default = "defaults::logit_penalty")]
     pub logit_penalty: f64,
     /// Every phase after stage 1 (stages 2 and 3 and the baseline denoisers) validates
@@ -93,7 +95,7 @@ pub struct TrainProfile {
     /// times the converged one as converged (`dasr_nn::renderer_gradient_clipped`); `None`
     /// is the paper's gradient. Along a line of maps on the validation views, the paper's
     /// estimate of the loss's slope stayed negative where the true loss had turned up, and
-    /// with 2 it turned positive near the true minimum (`examples/oracle_map.rs`;
+    /// with 2 it turned positive near the true minimum (the probe `oracle_map`;
     /// `docs/study.md`).
     #[serde(default = "defaults::firefly_clip")]
     pub firefly_clip: Option<f32>,
@@ -298,14 +300,16 @@ mod defaults {
     pub fn map_scale() -> u32 {
         1
     }
+    /// The value of the profiles before the field existed.
     pub fn sampler_learning_rate() -> f64 {
-        super::TrainProfile::default_profile().sampler_learning_rate
+        3e-5
     }
     pub fn logit_penalty() -> f64 {
         0.01 // the first runs' value
     }
+    /// The value of the profiles before the field existed.
     pub fn selection_every() -> u64 {
-        super::TrainProfile::default_profile().selection_every
+        50
     }
     /// Runs recorded before the field existed fine-tuned at stage 1's rate.
     pub fn finetune_learning_rate() -> f64 {
@@ -318,63 +322,29 @@ mod defaults {
 }
 
 impl TrainProfile {
-    /// Sized for the 2-core machine: CPU widths with the kernel-predicting denoiser
-    /// (`ArchitectureChoice::CpuKernel`; its stage 1 on maps of 1–32 spp took 1 947 s beside
-    /// a ground-truth render, and at iteration 500 validated at 0.0779, where the direct
-    /// network of earlier runs needed all 10 000 for 0.0721), 64-pixel patches, batch 6.
-    ///
-    /// Stage 1 runs 40 000 iterations with a cosine learning rate (1e-3 down to 5e-5) and
-    /// gradients clipped at 4x their running norm. The previous kernel run (10 000 at a
-    /// constant 1e-3, no clipping) was still improving (validation 0.0597 at 5 000, 0.0576
-    /// at 9 000) when one step at 9 450 threw it to 0.248; it ended at 0.119 and the
-    /// selection kept iteration 9 000. About 2.5 hours of 2-core training: resumable
-    /// when killed, like every phase.
-    ///
-    /// The earlier direct-prediction default took about an hour in all when nothing else ran (measured in a fresh clone's `--retrain`: stage 1
-    /// 16 minutes, stage 2 11, stage 3 18, each baseline denoiser 5–6; about 95 minutes
-    /// beside other jobs). Stage 1 gets the most
-    /// iterations (the denoiser has the most to learn). Stage 2 runs the paper's 5 000.
-    /// Stage 3 alternates the two networks, so it runs twice the baselines' iterations:
-    /// every method's denoiser is fine-tuned from stage 1 with the same 5 000 updates
-    /// ([`TrainProfile::denoiser_updates`]), as in the paper's 40 000 / 20 000.
-    ///
-    /// With 5 000 stage-3 iterations (2 500 denoiser updates against the baselines' 5 000)
-    /// the stage-3 denoiser was the weaker one whatever map it was given: on the 40 test
-    /// views, with the uniform map, rMSE 14.23e-3 against the uniform denoiser's 13.59e-3,
-    /// and with the stage-3 map 14.36e-3 against 13.68e-3 (the networks swapped in
-    /// `models/`; `docs/study.md` §5).
-    ///
-    /// 5 000 rather than 1 000 iterations for stages 2 and 3 and the baseline denoisers
-    /// lowered every method's best validation loss: stage 3 0.06300 -> 0.06237, uniform
-    /// 0.06303 -> 0.06216, SURE 0.06431 -> 0.06353, variance 0.07000 -> 0.06873. Stage 2's
-    /// best is at iteration 2 300; after about 2 800 the map spreads and its loss rises, and
-    /// the selection keeps the earlier networks.
-    ///
-    /// Learning rate 1e-3, not the paper's 1e-4: the paper's rate suits its 512-pixel
-    /// patches and 70 000 iterations; with 64-pixel patches and 10 000 stage-1
-    /// iterations, measured on the validation views (`examples/lr_probe.rs`), stage 1
-    /// reached a loss of 0.159 after 500 iterations at 1e-3 and 0.321 at 1e-4 (noisy
-    /// input: 0.349, a 3x3 box blur: 0.152; `examples/loss_floor.rs`).
-    pub fn default_profile() -> Self {
+    /// Seconds on the `tiny` dataset, for tests and smoke runs: the one profile built into
+    /// the code (every other is a file under `profiles/training/`). CPU widths, the paper's
+    /// loss, end-to-end map training, every phase a few iterations.
+    pub fn tiny() -> Self {
         TrainProfile {
-            name: "default".into(),
-            dataset: "default".into(),
-            architecture: ArchitectureChoice::CpuKernel,
-            patch: 64,
-            batch: 6,
+            name: "tiny".into(),
+            dataset: "tiny".into(),
+            architecture: ArchitectureChoice::Cpu,
+            patch: 32,
+            batch: 2,
             learning_rate: 1e-3,
-            stage1_iterations: 40_000,
-            stage2_iterations: 5_000,
-            stage3_iterations: 10_000,
-            baseline_iterations: 5_000,
+            stage1_iterations: 6,
+            stage2_iterations: 4,
+            stage3_iterations: 6,
+            baseline_iterations: 3,
             average_additional: 3.0,
             random_map_downscale: 8,
-            validation_every: 500,
-            checkpoint_every: 250,
+            validation_every: 3,
+            checkpoint_every: 2,
             seed: 2018,
             sampler_learning_rate: 3e-5,
             logit_penalty: 0.003,
-            selection_every: 50,
+            selection_every: 2,
             firefly_clip: Some(2.0),
             finetune_learning_rate: 1e-4,
             stage1_spp: Some([1.0, 32.0]),
@@ -400,316 +370,33 @@ impl TrainProfile {
         }
     }
 
-    /// The paper's scale (Sec. 5): 512-pixel patches, 25 000 / 5 000 / 40 000 iterations,
-    /// the paper's widths. Needs the `paper` dataset and a large machine.
-    pub fn paper() -> Self {
-        TrainProfile {
-            name: "paper".into(),
-            dataset: "paper".into(),
-            architecture: ArchitectureChoice::Paper,
-            patch: 512,
-            learning_rate: 1e-4,
-            stage1_iterations: 25_000,
-            stage2_iterations: 5_000,
-            stage3_iterations: 40_000,
-            baseline_iterations: 20_000,
-            validation_every: 1000,
-            checkpoint_every: 500,
-            stage1_spp: None,
-            ..Self::default_profile()
+    /// A profile built into the code by name: only `tiny`.
+    pub fn builtin(name: &str) -> Option<Self> {
+        (name == "tiny").then(Self::tiny)
+    }
+
+    /// Reads a training profile file (TOML, the fields of [`TrainProfile`]) and checks it
+    /// ([`TrainProfile::validate`]). An unknown field, a missing one, a value out of range or
+    /// a `name` other than the file's stem is an error naming the file and the field.
+    pub fn from_toml_file(path: &std::path::Path) -> crate::Result<Self> {
+        let bad = |m: String| crate::TrainError::Config(format!("training profile {}: {m}", path.display()));
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        let profile: TrainProfile = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if profile.name != stem {
+            return Err(bad(format!("name = \"{}\" must be the file's stem, \"{stem}\"", profile.name)));
         }
+        profile.check().map_err(bad)?;
+        Ok(profile)
     }
 
-    /// The default profile's denoiser with the per-pixel sample count as an input
-    /// (`ArchitectureChoice::CpuKernelSpp`), warm-started from the default run's stage-1
-    /// denoiser (the new channel starts at zero weight, so it starts from that network's
-    /// quality) for 10 000 stage-1 iterations at 3e-4 falling to 1.5e-5; every phase
-    /// selects on the validation views' rMSE, and the baselines' fine-tunes draw their
-    /// inputs' alternatives per pixel. Runs in `runs/spp/`, exports to `models/spp/`
-    /// (`cargo xtask train --profile spp`; evaluate with `--weights models/spp`).
-    pub fn spp() -> Self {
-        TrainProfile {
-            learning_rate: 3e-4,
-            baseline_pixel_alternatives: true,
-            ..Self::from_default_stage1("spp", ArchitectureChoice::CpuKernelSpp)
-        }
-    }
-
-    /// The spp profile whose baseline fine-tunes give half their patches stage-1 random maps
-    /// (`baseline_random_maps`): an experiment on the Uniform fine-tune's failures
-    /// (`docs/study.md` §2). Run it in a copy of the spp run with the baselines
-    /// restarted (`cargo xtask train --restart`).
-    pub fn spp_mixed_maps() -> Self {
-        TrainProfile { name: "spp-mixed-maps".into(), baseline_random_maps: 0.5, ..Self::spp() }
-    }
-
-    /// The spp profile trained on the paper's loss plus 16 times the relative MSE of the
-    /// linear images (`relative_mse_weight`) in every phase: stage 1 fine-tunes the spp
-    /// run's stage-1 denoiser for 6 000 iterations at 1e-4 falling to 5e-6. Fine-tuned for
-    /// 3 000 iterations, the weights 1, 4 and 16 lowered the test views' headroom at 4 spp
-    /// from 8.36e-3 to 7.53e-3, 7.40e-3 and 7.34e-3 (OIDN 6.82e-3). Runs in
-    /// `runs/spp-rmse/`, exports to `models/spp-rmse/`.
-    pub fn spp_rmse() -> Self {
-        TrainProfile {
-            name: "spp-rmse".into(),
-            relative_mse_weight: 16.0,
-            stage1_iterations: 6_000,
-            learning_rate: 1e-4,
-            warm_start: Some("runs/spp/stage1-denoiser.safetensors".into()),
-            ..Self::spp()
-        }
-    }
-
-    /// `spp-rmse` made for scenes it has never seen: scale-invariant depth
-    /// (`DepthEncoding::RelativeLog1p`) and exposure-invariant colour
-    /// (`ColourEncoding::Exposure`) in every network, and the sampling map regressed onto the
-    /// denoiser's error (`MapObjective::DenoiserError`, power 1, a quarter uniform, blur 2:
-    /// the best oracle of `cargo xtask oracle-map`). Stage 1 fine-tunes the spp-rmse run's
-    /// stage-1 denoiser 4 000 iterations at 1e-4 (only the two encodings change), stage 2 as
-    /// spp-rmse, stage 3 fine-tunes Ours' denoiser 5 000 iterations on the fixed map
-    /// (`stage3_frozen_map`), the baselines as spp-rmse.
-    pub fn spp_rmse_invariant() -> Self {
-        TrainProfile {
-            name: "spp-rmse-invariant".into(),
-            depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
-            colour_encoding: dasr_nn::ColourEncoding::Exposure,
-            map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
-            stage3_frozen_map: true,
-            stage3_iterations: 5_000,
-            stage1_iterations: 4_000,
-            warm_start: Some("runs/spp-rmse/stage1-denoiser.safetensors".into()),
-            ..Self::spp_rmse()
-        }
-    }
-
-    /// `spp-rmse-invariant` with the sampling map's regression fitted further: its training
-    /// loss was still falling after 5 000 iterations at 3e-5 (0.376 at the start, 0.225 at
-    /// 2 500, 0.205 at 5 000), so stage 2 runs 12 000 iterations at 3e-4 falling along a
-    /// cosine to 1.5e-5. Stage 1 and the baselines are `spp-rmse-invariant`'s (they do not
-    /// see the map): copy that run and restart stages 2 and 3 under this profile (`cargo
-    /// xtask train --profile spp-error-map --restart stage2-sampling-map stage3-joint
-    /// --adopt-profile`). Runs in `runs/spp-error-map/`.
-    pub fn spp_error_map() -> Self {
-        TrainProfile {
-            name: "spp-error-map".into(),
-            sampler_learning_rate: 3e-4,
-            stage2_lr_floor: Some(0.05),
-            stage2_iterations: 12_000,
-            ..Self::spp_rmse_invariant()
-        }
-    }
-
-    /// `spp-error-map` with stage 2 on whole 128-pixel views, two per batch
-    /// (`stage2_patch`: 1.3 times the pixels of six 64-pixel patches), so that the map's
-    /// target is normalised over the view as Eq. 1 is at deployment. Stage 1 and the
-    /// baselines are `spp-rmse-invariant`'s: copy that run and restart stages 2 and 3 with
-    /// `--adopt-profile` (`cargo xtask train --restart`). Runs in `runs/spp-error-map-views/`.
-    pub fn spp_error_map_views() -> Self {
-        TrainProfile { name: "spp-error-map-views".into(), stage2_patch: Some((128, 2)), ..Self::spp_error_map() }
-    }
-
-    /// `spp-error-map-views` with stage 2's map regressed onto the error of that run's
-    /// fine-tuned Ours' denoiser (`stage2_denoiser`: the denoiser the map is deployed with,
-    /// not stage 1's); stage 3 then fine-tunes stage 1's denoiser on the new map, the same
-    /// number of updates as each baseline's. Stage 1 and the baselines are
-    /// `spp-rmse-invariant`'s: copy `runs/spp-error-map-views` and restart stages 2 and 3
-    /// with `--adopt-profile` (`cargo xtask train --restart`). Runs in `runs/spp-error-map-refit/`.
-    pub fn spp_error_map_refit() -> Self {
-        TrainProfile {
-            name: "spp-error-map-refit".into(),
-            stage2_denoiser: Some("runs/spp-error-map-views/stage3-denoiser.safetensors".into()),
-            ..Self::spp_error_map_views()
-        }
-    }
-
-    /// `spp-error-map-views` with every training patch in a random order of its colour
-    /// channels (`colour_permutation`), for scenes outside the generator: stage 1
-    /// fine-tunes that run's stage-1 denoiser another 4 000 iterations at 1e-4 (cosine to
-    /// 5e-6), then the baselines, stage 2 and stage 3 as that run. Runs in
-    /// `runs/spp-colour/`.
-    pub fn spp_colour() -> Self {
-        TrainProfile {
-            name: "spp-colour".into(),
-            colour_permutation: true,
-            warm_start: Some("runs/spp-error-map-views/stage1-denoiser.safetensors".into()),
-            ..Self::spp_error_map_views()
-        }
-    }
-
-    /// `spp-colour` without the permutation: the control of its stage 1 (the same 4 000
-    /// further iterations on the stored colours), so that what the permutation changes is
-    /// told apart from what more training changes. Runs in `runs/spp-colour-control/`.
-    pub fn spp_colour_control() -> Self {
-        TrainProfile { name: "spp-colour-control".into(), colour_permutation: false, ..Self::spp_colour() }
-    }
-
-    /// `spp-colour-control` (4 000 further stage-1 iterations from `spp-error-map-views`'
-    /// stage-1 denoiser at 1e-4, then that run's later phases) with the 96 training views of
-    /// the second generator family (`extra_datasets = ["lamp-lit"]`) joined to the 128 of the
-    /// rooms: whether a denoiser that sees two generators' scenes does better on scenes
-    /// outside both. Validation: 8 views of each family. Runs in `runs/spp-lamp-lit/`.
-    pub fn spp_lamp_lit() -> Self {
-        TrainProfile {
-            name: "spp-lamp-lit".into(),
-            extra_datasets: vec!["lamp-lit".into(), "lamp-lit-validation".into()],
-            ..Self::spp_colour_control()
-        }
-    }
-
-    /// `spp-lamp-lit` with a longer, faster stage 1, as `spp-wide` needed to leave its start:
-    /// 10 000 iterations at 3e-4 along a cosine to 1.5e-5 from the same stage-1 denoiser, on
-    /// both families (4 000 at 1e-4 may be too short for a network to learn a second
-    /// family's scenes). Runs in `runs/spp-lamp-lit-long/`.
-    pub fn spp_lamp_lit_long() -> Self {
-        TrainProfile {
-            name: "spp-lamp-lit-long".into(),
-            stage1_iterations: 10_000,
-            learning_rate: 3e-4,
-            ..Self::spp_lamp_lit()
-        }
-    }
-
-    /// The control of `spp-lamp-lit-long`: the same 10 000 stage-1 iterations at 3e-4 from the
-    /// same start on the rooms alone (selected on their 8 validation views), so that what the
-    /// second family changes is told apart from what the longer, faster schedule does. Runs in
-    /// `runs/spp-rooms-long/`.
-    pub fn spp_rooms_long() -> Self {
-        TrainProfile { name: "spp-rooms-long".into(), extra_datasets: Vec::new(), ..Self::spp_lamp_lit_long() }
-    }
-
-    /// `spp-lamp-lit-long` selected as it is deployed: stage 1 validated at uniform 4 spp
-    /// (`Stage1ValidationMaps::Uniform`) on 48 views, the 8 rooms views every earlier run
-    /// selected on, 32 further rooms views (`rooms-validation`) and the 8 lamp-lit views;
-    /// later phases select on the same 48. Same start, schedule and training views. Runs in
-    /// `runs/spp-select/` (2026-12-23, 89 minutes with the CPU shared): on the test views
-    /// against the stores' references Ours / Uniform 0.844, 40 of 40; outside Ours 6.23
-    /// (5.87 with the flips' mean, `dasr_eval::SelfEnsemble::Flips`; OIDN 6.06). Shipped since
-    /// 2026-12-24 (commit 47032c2) with the flips' mean: Table 1 Ours / Uniform 0.832, Ours 6.13e-3 (OIDN 6.55).
-    pub fn spp_select() -> Self {
-        let mut p = Self::spp_lamp_lit_long();
-        p.name = "spp-select".into();
-        p.extra_datasets.push("rooms-validation".into());
-        p.stage1_validation_maps = Stage1ValidationMaps::Uniform;
-        p
-    }
-
-    /// `spp-select` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`, twice the
-    /// FLOPs): stage 1 widens the shipped run's stage-1 denoiser (`dasr_nn::warm_start_weights`)
-    /// and trains it 20 000 iterations at 3e-4 along a cosine to 1.5e-5 on both families, as
-    /// `spp-wide` did on the rooms alone; selection and later phases as `spp-select`. Whether
-    /// the shipped denoiser, no better in one pass than spp-error-map-views' on the test views after
-    /// 10 000 further iterations on more scenes, is limited by its capacity. Runs in
-    /// `runs/spp-select-wide/` (2026-12-24: stage 1 only, about 2 000 s, selected at 16 500,
-    /// validation rMSE 8.99e-3 → 8.76e-3; stage 2 was stopped at its start and resumes). As the
-    /// Uniform denoiser, one pass, against the narrow stage 1 it widens: test views 7.33e-3
-    /// against 7.44 at 4 spp (OIDN 6.82), outside 8.05 against 8.20 (OIDN 6.06) — 1.6–1.8 %
-    /// for twice the FLOPs, as `spp-wide` found on the rooms alone.
-    pub fn spp_select_wide() -> Self {
-        TrainProfile {
-            name: "spp-select-wide".into(),
-            architecture: ArchitectureChoice::CpuWideKernelSpp,
-            stage1_iterations: 20_000,
-            warm_start: Some("runs/spp-select/stage1-denoiser.safetensors".into()),
-            ..Self::spp_select()
-        }
-    }
-
-    /// `spp-error-map-views` with the wider denoiser (`ArchitectureChoice::CpuWideKernelSpp`):
-    /// stage 1 widens that run's stage-1 denoiser (`dasr_nn::warm_start_weights`: it starts
-    /// computing what that network did) and trains it 20 000 iterations at 3e-4 falling along
-    /// a cosine to 1.5e-5 (the new channels start from nothing: with 4 000, its validation
-    /// never beat the start and its training loss was 0.6 % below the narrow control's over
-    /// the last 500); the baselines, stage 2 and stage 3 as that run. Runs in `runs/spp-wide/`.
-    /// Stage 1 (2 017 s, selected at 20 000) as the Uniform denoiser: 7.39e-3 on the test views
-    /// at 4 spp against 7.54e-3 for the narrow control's 4 000 further iterations, 8.40e-3 on
-    /// the outside scenes against 8.50e-3 (OIDN 6.06e-3); its later phases were not run.
-    pub fn spp_wide() -> Self {
-        TrainProfile {
-            name: "spp-wide".into(),
-            architecture: ArchitectureChoice::CpuWideKernelSpp,
-            stage1_iterations: 20_000,
-            learning_rate: 3e-4,
-            warm_start: Some("runs/spp-error-map-views/stage1-denoiser.safetensors".into()),
-            ..Self::spp_error_map_views()
-        }
-    }
-
-    /// The default profile's denoiser with the filtered pyramid (`ArchitectureChoice::
-    /// CpuKernelCascade`: each coarser scale filters the finer scale's filtered result, so a
-    /// firefly the finest kernels leave out reaches no coarser scale). Its parameters have
-    /// the default denoiser's layout, so stage 1 starts from the default run's stage-1
-    /// weights, but they do not transfer (6-7x its error at the start): 10 000 stage-1
-    /// iterations at the default 1e-3 falling to 5e-5, every phase selecting on the
-    /// validation views' rMSE. Runs in `runs/cascade/`, exports to `models/cascade/`.
-    pub fn cascade() -> Self {
-        Self::from_default_stage1("cascade", ArchitectureChoice::CpuKernelCascade)
-    }
-
-    /// A denoiser experiment on the default profile: `architecture`, warm-started from the
-    /// default run's stage-1 denoiser, 10 000 stage-1 iterations, every phase selecting on
-    /// the validation views' rMSE.
-    fn from_default_stage1(name: &str, architecture: ArchitectureChoice) -> Self {
-        TrainProfile {
-            name: name.into(),
-            architecture,
-            stage1_iterations: 10_000,
-            warm_start: Some("runs/default/stage1-denoiser.safetensors".into()),
-            selection_metric: SelectionMetric::ValidationRmse,
-            ..Self::default_profile()
-        }
-    }
-
-    /// Seconds on the `tiny` dataset: for tests and smoke runs.
-    pub fn tiny() -> Self {
-        TrainProfile {
-            name: "tiny".into(),
-            dataset: "tiny".into(),
-            architecture: ArchitectureChoice::Cpu,
-            patch: 32,
-            batch: 2,
-            stage1_iterations: 6,
-            stage2_iterations: 4,
-            stage3_iterations: 6,
-            baseline_iterations: 3,
-            validation_every: 3,
-            checkpoint_every: 2,
-            selection_every: 2,
-            ..Self::default_profile()
-        }
-    }
-
-    /// Every named profile and its constructor: [`TrainProfile::by_name`] and
-    /// [`TrainProfile::names`] both read this one table.
-    const NAMED: &'static [(&'static str, fn() -> TrainProfile)] = &[
-        ("default", Self::default_profile),
-        ("paper", Self::paper),
-        ("tiny", Self::tiny),
-        ("spp", Self::spp),
-        ("cascade", Self::cascade),
-        ("spp-mixed-maps", Self::spp_mixed_maps),
-        ("spp-rmse", Self::spp_rmse),
-        ("spp-rmse-invariant", Self::spp_rmse_invariant),
-        ("spp-error-map", Self::spp_error_map),
-        ("spp-error-map-views", Self::spp_error_map_views),
-        ("spp-error-map-refit", Self::spp_error_map_refit),
-        ("spp-colour", Self::spp_colour),
-        ("spp-colour-control", Self::spp_colour_control),
-        ("spp-wide", Self::spp_wide),
-        ("spp-lamp-lit", Self::spp_lamp_lit),
-        ("spp-lamp-lit-long", Self::spp_lamp_lit_long),
-        ("spp-rooms-long", Self::spp_rooms_long),
-        ("spp-select", Self::spp_select),
-        ("spp-select-wide", Self::spp_select_wide),
-    ];
-
-    /// Every name [`TrainProfile::by_name`] knows.
-    pub fn names() -> impl Iterator<Item = &'static str> {
-        Self::NAMED.iter().map(|(name, _)| *name)
-    }
-
-    /// A profile by name.
-    pub fn by_name(name: &str) -> Option<Self> {
-        Self::NAMED.iter().find(|(n, _)| *n == name).map(|(_, make)| make())
+    /// The fields whose values differ between two profiles, by name (for messages).
+    pub fn differing_fields(&self, other: &TrainProfile) -> Vec<String> {
+        let (a, b) = (serde_json::to_value(self), serde_json::to_value(other));
+        let (Ok(serde_json::Value::Object(a)), Ok(serde_json::Value::Object(b))) = (a, b) else {
+            return Vec::new();
+        };
+        a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))).filter(|k| a.get(*k) != b.get(*k)).cloned().collect()
     }
 
     /// True when a run started under `self` may continue under `other`: everything
@@ -739,7 +426,15 @@ impl TrainProfile {
 
     /// Checks the numbers make a run.
     pub fn validate(&self) -> crate::Result<()> {
-        let bad = |m: String| Err(crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)));
+        self.check().map_err(|m| crate::TrainError::Config(format!("training profile `{}`: {m}", self.name)))
+    }
+
+    /// What is out of range, naming the field and its allowed range.
+    fn check(&self) -> Result<(), String> {
+        let bad = |m: String| Err(m);
+        if self.name.is_empty() || self.dataset.is_empty() {
+            return bad("name and dataset must not be empty".into());
+        }
         if self.patch == 0 || self.batch == 0 {
             return bad(format!("patch ({}) and batch ({}) must be positive", self.patch, self.batch));
         }
@@ -827,9 +522,28 @@ impl TrainProfile {
 mod tests {
     use super::*;
 
+    /// A profile with every optional setting of the shipped recipe on.
+    fn recipe_like() -> TrainProfile {
+        TrainProfile {
+            name: "recipe-like".into(),
+            architecture: ArchitectureChoice::CpuKernelSpp,
+            relative_mse_weight: 16.0,
+            depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p,
+            colour_encoding: dasr_nn::ColourEncoding::Exposure,
+            map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
+            stage3_frozen_map: true,
+            stage2_patch: Some((128, 2)),
+            stage2_lr_floor: Some(0.05),
+            stage1_validation_maps: Stage1ValidationMaps::Uniform,
+            extra_datasets: vec!["lamp-lit".into()],
+            map_scale: 2,
+            ..TrainProfile::tiny()
+        }
+    }
+
     #[test]
     fn a_run_continues_only_under_the_same_computation() {
-        let p = TrainProfile::default_profile();
+        let p = recipe_like();
         let longer = TrainProfile { stage3_iterations: 40_000, checkpoint_every: 10, selection_every: 7, ..p.clone() };
         assert!(p.same_run(&longer), "more iterations or another cadence continue the run");
         for other in [
@@ -838,36 +552,36 @@ mod tests {
             TrainProfile { finetune_learning_rate: 1e-3, ..p.clone() },
             TrainProfile { logit_penalty: 0.0, ..p.clone() },
             TrainProfile { firefly_clip: None, ..p.clone() },
-            TrainProfile { patch: 32, ..p.clone() },
+            TrainProfile { patch: 16, ..p.clone() },
             TrainProfile { stage1_spp: None, ..p.clone() },
             TrainProfile { stage1_lr_floor: Some(0.1), ..p.clone() },
             TrainProfile { stage2_lr_floor: Some(0.1), ..p.clone() },
-            TrainProfile { stage2_patch: Some((128, 2)), ..p.clone() },
+            TrainProfile { stage2_patch: Some((64, 2)), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
-            TrainProfile { depth_encoding: dasr_nn::DepthEncoding::RelativeLog1p, ..p.clone() },
-            TrainProfile { colour_encoding: dasr_nn::ColourEncoding::Exposure, ..p.clone() },
-            TrainProfile { stage3_frozen_map: true, ..p.clone() },
-            TrainProfile {
-                map_objective: MapObjective::DenoiserError { power: 1.0, uniform: 0.25, blur: 2 },
-                ..p.clone()
-            },
+            TrainProfile { depth_encoding: dasr_nn::DepthEncoding::Log1p, ..p.clone() },
+            TrainProfile { colour_encoding: dasr_nn::ColourEncoding::Log1p, ..p.clone() },
+            TrainProfile { stage3_frozen_map: false, ..p.clone() },
+            TrainProfile { map_objective: MapObjective::EndToEnd, ..p.clone() },
             TrainProfile { architecture: ArchitectureChoice::Cpu, ..p.clone() },
+            TrainProfile { map_scale: 1, ..p.clone() },
             TrainProfile { seed: 1, ..p.clone() },
-            TrainProfile::paper(),
         ] {
             assert!(!p.same_run(&other), "{other:?}");
+            assert!(!p.differing_fields(&other).is_empty());
         }
-        for q in [TrainProfile::default_profile(), TrainProfile::paper(), TrainProfile::tiny()] {
+        assert_eq!(p.differing_fields(&TrainProfile { seed: 1, ..p.clone() }), ["seed"]);
+        for q in [TrainProfile::tiny(), recipe_like()] {
             q.validate().unwrap();
-            assert_eq!(TrainProfile::by_name(&q.name), Some(q));
         }
+        assert_eq!(TrainProfile::builtin("tiny"), Some(TrainProfile::tiny()));
+        assert_eq!(TrainProfile::builtin("default"), None, "every other profile is a file");
         for (power, uniform) in [(0.0, 0.25), (f64::NAN, 0.25), (1.0, 1.0), (1.0, -0.1)] {
             let bad =
                 TrainProfile { map_objective: MapObjective::DenoiserError { power, uniform, blur: 2 }, ..p.clone() };
             assert!(bad.validate().unwrap_err().to_string().contains("denoiser-error"), "{power} {uniform}");
         }
-        let half = TrainProfile { average_additional: 2.5, ..TrainProfile::spp_rmse_invariant() };
+        let half = TrainProfile { average_additional: 2.5, ..p.clone() };
         assert!(half.validate().unwrap_err().to_string().contains("whole number"));
         for w in [-0.5, f64::NAN, f64::INFINITY] {
             let bad = TrainProfile { relative_mse_weight: w, ..p.clone() };
@@ -877,7 +591,7 @@ mod tests {
 
     #[test]
     fn a_field_this_build_does_not_know_is_an_error_and_a_missing_one_its_default() {
-        let p = TrainProfile::spp_rmse();
+        let p = recipe_like();
         let mut v = serde_json::to_value(&p).unwrap();
         let back: TrainProfile = serde_json::from_value(v.clone()).unwrap();
         assert_eq!(back, p);
@@ -885,48 +599,53 @@ mod tests {
         let e = serde_json::from_value::<TrainProfile>(v.clone()).unwrap_err().to_string();
         assert!(e.contains("a_future_field"), "{e}");
         // a checkpoint written before a field existed reads it as its default
-        let mut old = serde_json::to_value(TrainProfile::default_profile()).unwrap();
-        old.as_object_mut().unwrap().remove("relative_mse_weight");
-        assert_eq!(serde_json::from_value::<TrainProfile>(old.clone()).unwrap().relative_mse_weight, 0.0);
-        old.as_object_mut().unwrap().remove("depth_encoding");
-        old.as_object_mut().unwrap().remove("map_objective");
-        old.as_object_mut().unwrap().remove("colour_encoding");
-        let v = serde_json::to_value(TrainProfile::spp_rmse_invariant()).unwrap();
+        let mut old = serde_json::to_value(TrainProfile::tiny()).unwrap();
+        for field in ["relative_mse_weight", "depth_encoding", "map_objective", "colour_encoding", "map_scale"] {
+            old.as_object_mut().unwrap().remove(field);
+        }
+        let v = serde_json::to_value(&p).unwrap();
         assert_eq!(v["map_objective"]["type"], "denoiser-error", "{v}");
-        assert_eq!(serde_json::from_value::<TrainProfile>(v).unwrap(), TrainProfile::spp_rmse_invariant());
         let back = serde_json::from_value::<TrainProfile>(old).unwrap();
         assert_eq!((back.depth_encoding, back.map_objective), (dasr_nn::DepthEncoding::Log1p, MapObjective::EndToEnd));
-        assert_eq!(back.colour_encoding, dasr_nn::ColourEncoding::Log1p);
+        assert_eq!(
+            (back.colour_encoding, back.relative_mse_weight, back.map_scale),
+            (dasr_nn::ColourEncoding::Log1p, 0.0, 1)
+        );
     }
 
     #[test]
-    fn every_named_profile_trains_each_method_s_denoiser_equally() {
-        let names: Vec<&str> = TrainProfile::names().collect();
-        assert!(names.iter().enumerate().all(|(i, n)| !names[..i].contains(n)), "a name twice: {names:?}");
-        assert_eq!(TrainProfile::by_name("no-such-profile"), None);
-        for name in TrainProfile::names() {
-            let p = TrainProfile::by_name(name).expect("a named profile");
-            assert_eq!(p.name, name);
-            p.validate().expect("a named profile is valid");
-            let (ours, baseline) = p.denoiser_updates();
-            assert_eq!(
-                ours, baseline,
-                "profile {}: stage 3 gives its denoiser {ours} updates, each baseline {baseline}",
-                p.name
-            );
+    fn a_profile_file_is_read_whole_and_refused_naming_the_file_and_the_field() {
+        let dir = std::env::temp_dir().join(format!("dasr-profile-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = toml::to_string(&recipe_like()).unwrap();
+        let path = dir.join("recipe-like.toml");
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(TrainProfile::from_toml_file(&path).unwrap(), recipe_like());
+        let cases = [
+            (format!("{text}\nlearning_rat = 1e-3\n"), "unknown field `learning_rat`"),
+            (text.replace("map_scale = 2", "map_scale = 9"), "map_scale (9) must be 1 to 8"),
+            (text.replace("patch = 32\n", ""), "missing field `patch`"),
+            (text.replace("batch = 2", "batch = -2"), "batch"),
+        ];
+        for (body, want) in cases {
+            std::fs::write(&path, body).unwrap();
+            let e = TrainProfile::from_toml_file(&path).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("recipe-like.toml"), "{want}: {e}");
         }
-        let unequal = TrainProfile { stage3_iterations: 5_000, ..TrainProfile::default_profile() };
-        // Every dataset a named profile trains on exists, and an extra one's views are the
-        // size of the main dataset's (patches of both are drawn alike).
-        for p in TrainProfile::names().map(|n| TrainProfile::by_name(n).unwrap()) {
-            let main = dasr_simulator::dataset::DatasetProfile::by_name(&p.dataset).expect("the profile's dataset");
-            for extra in &p.extra_datasets {
-                let e = dasr_simulator::dataset::DatasetProfile::by_name(extra).expect("an extra dataset");
-                assert!(e.train_views + e.validation_views > 0, "{}: {extra} has no views", p.name);
-                assert_eq!((e.width, e.height, &e.layout), (main.width, main.height, &main.layout), "{}", p.name);
-            }
-        }
-        assert_eq!(TrainProfile::spp_lamp_lit().extra_datasets, ["lamp-lit", "lamp-lit-validation"]);
+        let renamed = dir.join("other-name.toml");
+        std::fs::write(&renamed, &text).unwrap();
+        let e = TrainProfile::from_toml_file(&renamed).unwrap_err().to_string();
+        assert!(e.contains("must be the file's stem, \"other-name\""), "{e}");
+        let e = TrainProfile::from_toml_file(&dir.join("absent.toml")).unwrap_err().to_string();
+        assert!(e.contains("absent.toml"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_tiny_profile_trains_each_method_s_denoiser_equally() {
+        let (ours, baseline) = TrainProfile::tiny().denoiser_updates();
+        assert_eq!(ours, baseline, "tiny: stage 3 updates its denoiser {ours} times");
+        let unequal = TrainProfile { stage3_iterations: 5_000, baseline_iterations: 5_000, ..TrainProfile::tiny() };
         assert_eq!(unequal.denoiser_updates(), (2_500, 5_000));
         let frozen = TrainProfile { stage3_frozen_map: true, ..unequal };
         assert_eq!(frozen.denoiser_updates(), (5_000, 5_000));

@@ -311,8 +311,19 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 return Err(TrainError::Checkpoint {
                     path,
                     message: format!(
-                        "this run was started with another profile (`{}`); use another run directory or delete it",
-                        state.profile.name
+                        "this run was started with {}, which computes another run than {} (they differ in {}); use \
+                         another run directory or delete it",
+                        if state.profile.name == profile.name {
+                            format!("other settings of the training profile `{}`", profile.name)
+                        } else {
+                            format!("the training profile `{}`", state.profile.name)
+                        },
+                        if state.profile.name == profile.name {
+                            "these".to_string()
+                        } else {
+                            format!("`{}`", profile.name)
+                        },
+                        state.profile.differing_fields(profile).join(", ")
                     ),
                 });
             }
@@ -1039,7 +1050,12 @@ mod tests {
 
     #[test]
     fn each_stage_follows_its_own_learning_rate_schedule() {
-        let p = TrainProfile::spp_error_map();
+        let p = TrainProfile {
+            stage1_iterations: 10_000,
+            stage2_iterations: 12_000,
+            stage2_lr_floor: Some(0.05),
+            ..TrainProfile::tiny()
+        };
         let (s1, s2) = (p.stage1_iterations, p.stage2_iterations);
         assert!(s1 != s2, "the test needs phases of different lengths");
         for (phase, n, floor) in [("stage1-denoiser", s1, 0.05), ("stage2-sampling-map", s2, 0.05)] {
@@ -1052,13 +1068,13 @@ mod tests {
         for phase in [Some("stage3-joint"), Some("baseline-uniform"), None] {
             assert_eq!(phase_lr_scale(&p, phase, 100), 1.0);
         }
-        let flat = TrainProfile::spp_rmse_invariant();
+        let flat = TrainProfile { stage2_lr_floor: None, ..p.clone() };
         assert_eq!(phase_lr_scale(&flat, Some("stage2-sampling-map"), 2_500), 1.0);
     }
 
     #[test]
     fn stage1_validates_on_random_maps_or_on_the_uniform_budget_as_the_profile_says() {
-        let p = TrainProfile::spp_lamp_lit_long();
+        let p = TrainProfile::tiny();
         let random = stage1_validation_maps(&p, 3, 24, 16, 15).unwrap();
         // the runs before the choice: the seed's random maps, each view its own
         let mut rng = step_rng(p.seed, 1000, 0);
@@ -1066,12 +1082,13 @@ mod tests {
             assert_eq!(m, &random_map(&mut rng, 24, 16, p.random_map_downscale, 3.0, 15).unwrap());
         }
         assert!(random.iter().any(|m| m.iter().any(|&a| a != 3)) && random[0] != random[1]);
-        let uniform = stage1_validation_maps(&TrainProfile::spp_select(), 3, 24, 16, 15).unwrap();
+        let select = TrainProfile { stage1_validation_maps: Stage1ValidationMaps::Uniform, ..TrainProfile::tiny() };
+        let uniform = stage1_validation_maps(&select, 3, 24, 16, 15).unwrap();
         assert_eq!(uniform, vec![vec![3u32; 24 * 16]; 3]);
         // the same budget in total
         let total = |v: &[Vec<u32>]| v.iter().flatten().map(|&a| a as u64).sum::<u64>();
         assert_eq!(total(&uniform), total(&random));
-        let half = TrainProfile { average_additional: 2.5, ..TrainProfile::spp_select() };
+        let half = TrainProfile { average_additional: 2.5, ..select };
         assert!(half.validate().unwrap_err().to_string().contains("whole number"));
     }
 

@@ -146,7 +146,7 @@ fn a_killed_run_resumes_bit_identically() {
     let other = TrainProfile { seed: 1, ..p.clone() };
     let opts = TrainOptions { run_dir: a.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let e = train(&other, &d.train, &d.val, &d.key, &opts).unwrap_err().to_string();
-    assert!(e.contains("checkpoint.safetensors") && e.contains("another profile"), "{e}");
+    assert!(e.contains("checkpoint.safetensors") && e.contains("another run") && e.contains("in seed"), "{e}");
 
     // The export: five networks that load, each with a manifest.
     let models = dir("models");
