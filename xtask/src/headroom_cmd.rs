@@ -129,13 +129,14 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         // run as the weight file's directory says (its `inference.json`), as every command
         // that loads a models directory does; the label says so
         let dir = Path::new(path).parent().unwrap_or(Path::new("."));
-        let mode = InferenceConfig::read(dir)?.self_ensemble;
+        let config = InferenceConfig::read(dir)?;
+        let (mode, emission) = (config.self_ensemble, config.emission);
         let label = match mode {
             SelfEnsemble::None => label.to_string(),
             SelfEnsemble::Flips => format!("{label} + flips' mean"),
             SelfEnsemble::FlipPair => format!("{label} + flip pair's mean"),
         };
-        denoisers.push((label, net, mode));
+        denoisers.push((label, net, mode, emission));
     }
     // rmse[denoiser label][view] = (per spp, per spp the tiles' mean errors)
     let mut scores: Scores = BTreeMap::new();
@@ -169,21 +170,23 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
             });
             write_text(&vd.join("view.json"), &serde_json::to_string_pretty(&meta)?)?;
         }
-        for (label, network, mode) in &denoisers {
-            // store inputs have no emission buffer: the whole colour is filtered
-            let net = MethodDenoiser {
-                network,
-                self_ensemble: *mode,
-                emission: dasr::EmissionHandling::Filtered,
-                tiling: dasr::Tiling::default(),
+        for (label, network, mode, emission) in &denoisers {
+            // the store's emission, when it holds it, as the directory says; a view stored
+            // before it was filters the whole colour
+            let emission = if store.emission.is_some() { *emission } else { dasr::EmissionHandling::Filtered };
+            let net = MethodDenoiser { network, self_ensemble: *mode, emission, tiling: dasr::Tiling::default() };
+            let uniform = |s: u32, alternative: usize| -> anyhow::Result<RgbImage> {
+                let input = uniform_input_alternative(&store, s, alternative)?;
+                let e = store.uniform_emission(s, alternative).map(|e| e.data.as_slice());
+                Ok(net.denoise_with_emission(input, &vec![s; input.pixels()], e)?)
             };
             let mut row = [f64::NAN; 6];
             let mut tiles = vec![Vec::new(); 6];
             let mut split = [(f64::NAN, f64::NAN); 6];
             // counts above the store's largest level stay NaN (shown as –)
             for (k, s) in SPPS.iter().enumerate() {
-                if let Ok(input) = uniform_input(&store, *s) {
-                    let denoised = net.denoise_uniform(input, *s)?;
+                if uniform_input(&store, *s).is_ok() {
+                    let denoised = uniform(*s, 0)?;
                     if let Some(root) = &args.export {
                         let path = root.join(&view.name).join(format!("denoised-{}-spp{s:02}.exr", file_label(label)));
                         let (w, h) = (reference.width, reference.height);
@@ -192,7 +195,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
                     row[k] = rmse(&denoised, &rgb_ref)?;
                     tiles[k] = tile_means(&rmse_map(&denoised, &rgb_ref)?, reference.width, reference.height);
                     if args.bias_variance {
-                        let second = net.denoise_uniform(uniform_input_alternative(&store, *s, 1)?, *s)?;
+                        let second = uniform(*s, 1)?;
                         split[k] = rmse_bias_variance(&denoised, &second, &rgb_ref)?;
                     }
                 }

@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Result, SimulatorError};
-use crate::planar::{PlanarImage, Region, CHANNELS};
+use crate::planar::{PlanarImage, Region};
 
 /// Bit `level` of `s` (the paper's g(s, 2^level)): 1 when the
 /// 2^level-sample render takes part in composing `s` samples.
@@ -37,13 +37,15 @@ pub fn capacity(levels: u32) -> u32 {
 /// `na` samples per pixel) and `b` (with `nb`). Zero where both counts are 0.
 pub fn combine_two(a: &PlanarImage, na: &[u32], b: &PlanarImage, nb: &[u32]) -> Result<PlanarImage> {
     let m = a.pixels();
-    if (a.width, a.height) != (b.width, b.height) || na.len() != m || nb.len() != m {
+    if (a.width, a.height, a.channels()) != (b.width, b.height, b.channels()) || na.len() != m || nb.len() != m {
         return Err(SimulatorError::Shape(format!(
-            "combine_two: images {}x{} and {}x{}, counts {} and {}",
+            "combine_two: images {}x{}x{} and {}x{}x{}, counts {} and {}",
             a.width,
             a.height,
+            a.channels(),
             b.width,
             b.height,
+            b.channels(),
             na.len(),
             nb.len()
         )));
@@ -61,7 +63,7 @@ pub fn combine_two(a: &PlanarImage, na: &[u32], b: &PlanarImage, nb: &[u32]) -> 
             }
         })
         .unzip();
-    let mut out = PlanarImage::zeros(a.width, a.height);
+    let mut out = PlanarImage::zeros_with(a.width, a.height, a.channels());
     out.data.par_chunks_mut(m.max(1)).enumerate().for_each(|(c, dst)| {
         let (pa, pb) = (a.plane(c), b.plane(c));
         for i in 0..dst.len() {
@@ -87,7 +89,8 @@ pub fn compose_binary(level_images: &[&PlanarImage], region: Region, counts: &[u
     let (w, h) = (first.width, first.height);
     region.check_inside(w, h)?;
     let m = region.len();
-    if counts.len() != m || level_images.iter().any(|l| (l.width, l.height) != (w, h)) {
+    let channels = first.channels();
+    if counts.len() != m || level_images.iter().any(|l| (l.width, l.height, l.channels()) != (w, h, channels)) {
         return Err(SimulatorError::Shape(format!(
             "compose_binary: {} counts for a {}x{} region of {w}x{h} levels",
             counts.len(),
@@ -104,7 +107,7 @@ pub fn compose_binary(level_images: &[&PlanarImage], region: Region, counts: &[u
             capacity: capacity(levels),
         });
     }
-    let mut out = PlanarImage::zeros(region.width, region.height);
+    let mut out = PlanarImage::zeros_with(region.width, region.height, channels);
     if m == 0 {
         return Ok(out);
     }
@@ -119,7 +122,6 @@ pub fn compose_binary(level_images: &[&PlanarImage], region: Region, counts: &[u
     let rw = region.width as usize;
     let rows_per_band = (4096 / rw).max(1);
     out.data.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
-        debug_assert!(c < CHANNELS);
         plane.par_chunks_mut(rows_per_band * rw).enumerate().for_each(|(band, dst)| {
             for (k, drow) in dst.chunks_mut(rw).enumerate() {
                 let row = band * rows_per_band + k;

@@ -50,7 +50,7 @@ pub mod store;
 
 pub use combine::{bit, capacity, combine_two, compose_binary, levels_of};
 pub use error::{Result, SimulatorError};
-pub use planar::{PlanarImage, Region, CHANNELS, CHANNEL_NAMES};
+pub use planar::{PlanarImage, Region, CHANNELS, CHANNEL_NAMES, EMISSION_CHANNELS};
 pub use render_store::{check_invalid_samples, image_seed, render_view, ViewSpec, MAX_INVALID_SAMPLE_FRACTION};
 pub use simulator::{Overflow, RenderSimulator, SimulatedRender};
-pub use store::{PowerOfTwoRenders, StoreLayout, ViewManifest};
+pub use store::{PowerOfTwoRenders, StoreLayout, StoredEmission, ViewManifest};

@@ -29,6 +29,13 @@ pub const CHANNEL_NAMES: [&str; CHANNELS] = [
 /// The colour channels (0..3); the rest are auxiliary buffers.
 pub const COLOR: std::ops::Range<usize> = 0..3;
 
+/// Channels of an emission image ([`PlanarImage::emission_from_buffers`]): the radiance an
+/// emitter at the first hit sends towards the camera, RGB, 0 elsewhere.
+pub const EMISSION_CHANNELS: usize = 3;
+
+/// Names of an emission image's channels.
+pub const EMISSION_NAMES: [&str; EMISSION_CHANNELS] = ["emission.R", "emission.G", "emission.B"];
+
 /// A rectangle of pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Region {
@@ -68,14 +75,16 @@ impl Region {
 }
 
 /// Per-pixel means of a render, channel-major: channel `c` of pixel `i` is
-/// `data[c * width * height + i]`.
+/// `data[c * width * height + i]`. A render's buffers have [`CHANNELS`] channels; its
+/// emission, stored beside them, [`EMISSION_CHANNELS`] (the count is `data.len()` over the
+/// pixels, and every composition keeps it).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanarImage {
     /// Width in pixels.
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// `CHANNELS * width * height` values.
+    /// `channels * width * height` values.
     pub data: Vec<f32>,
 }
 
@@ -85,9 +94,33 @@ impl PlanarImage {
         PlanarImage { width, height, data: vec![0.0; CHANNELS * width as usize * height as usize] }
     }
 
+    /// An all-zero image of `channels` channels.
+    pub fn zeros_with(width: u32, height: u32, channels: usize) -> Self {
+        PlanarImage { width, height, data: vec![0.0; channels * width as usize * height as usize] }
+    }
+
     /// Number of pixels.
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
+    }
+
+    /// Number of channels: [`CHANNELS`] for a render's buffers, [`EMISSION_CHANNELS`] for its
+    /// emission.
+    pub fn channels(&self) -> usize {
+        self.data.len() / self.pixels().max(1)
+    }
+
+    /// The per-pixel means of a render's directly seen emission ([`EMISSION_CHANNELS`]
+    /// planes; pixels without samples are zero).
+    pub fn emission_from_buffers(buffers: &RenderBuffers) -> Self {
+        let mut img = PlanarImage::zeros_with(buffers.width, buffers.height, EMISSION_CHANNELS);
+        let m = img.pixels();
+        for (i, e) in buffers.mean_emission().iter().enumerate() {
+            for k in 0..3 {
+                img.data[k * m + i] = e[k];
+            }
+        }
+        img
     }
 
     /// One channel's plane.
@@ -126,9 +159,9 @@ impl PlanarImage {
     /// Copies a region out into a new image.
     pub fn crop(&self, region: Region) -> Result<PlanarImage> {
         region.check_inside(self.width, self.height)?;
-        let mut out = PlanarImage::zeros(region.width, region.height);
+        let mut out = PlanarImage::zeros_with(region.width, region.height, self.channels());
         let (w, rw) = (self.width as usize, region.width as usize);
-        for c in 0..CHANNELS {
+        for c in 0..self.channels() {
             let src = self.plane(c);
             let dst = out.plane_mut(c);
             for row in 0..region.height as usize {
@@ -147,7 +180,7 @@ impl PlanarImage {
             return Err(SimulatorError::NonFinite {
                 view: view.to_string(),
                 image: image.to_string(),
-                channel: CHANNEL_NAMES[c],
+                channel: if self.channels() == EMISSION_CHANNELS { EMISSION_NAMES[c] } else { CHANNEL_NAMES[c] },
                 value: self.data[i],
                 x: (p % self.width.max(1) as usize) as u32,
                 y: (p / self.width.max(1) as usize) as u32,

@@ -10,7 +10,7 @@ use dasr_render::render::{PreparedScene, RenderSettings, Renderer};
 
 use crate::error::{Result, SimulatorError};
 use crate::planar::PlanarImage;
-use crate::store::{FileEntry, PowerOfTwoRenders, StoreLayout, ViewManifest, FORMAT_VERSION};
+use crate::store::{FileEntry, PowerOfTwoRenders, StoreLayout, StoredEmission, ViewManifest, FORMAT_VERSION};
 
 /// The seed of level `level`, alternative `alternative` (`None`: the
 /// reference) of a view whose base seed is `base`: a SplitMix64 mix, so seeds
@@ -78,6 +78,7 @@ pub fn render_view(
     let mut done = 0u64;
     let mut invalid = 0u64;
     let mut files = Vec::new();
+    let mut emission = Vec::new();
     let mut render = |level: Option<u32>, alternative: u32, spp: u32| -> Result<PlanarImage> {
         let seed = image_seed(spec.seed, level, alternative);
         let buffers = Renderer::new(scene, settings.seed(seed)).render_uniform(spp)?;
@@ -85,6 +86,7 @@ pub fn render_view(
         done += spp as u64;
         progress(done, total);
         files.push(FileEntry { name: String::new(), level, alternative, spp, seed, bytes: 0, crc32: 0 });
+        emission.push(PlanarImage::emission_from_buffers(&buffers));
         Ok(PlanarImage::from_buffers(&buffers))
     };
     let mut levels = Vec::with_capacity(layout.levels as usize);
@@ -108,8 +110,15 @@ pub fn render_view(
         files,
         render_seconds: start.elapsed().as_secs_f64(),
         invalid_samples: invalid,
+        emission: true,
     };
-    let renders = PowerOfTwoRenders { manifest, levels, reference };
+    // the emission of each render, in the order rendered: levels (alternatives within), reference
+    let mut emission = emission.into_iter();
+    let emission_levels =
+        levels.iter().map(|l| l.iter().map(|_| emission.next().expect("one per render")).collect()).collect();
+    let emission =
+        Some(StoredEmission { levels: emission_levels, reference: emission.next().expect("the reference's") });
+    let renders = PowerOfTwoRenders { manifest, levels, reference, emission };
     renders.validate()?;
     Ok(renders)
 }

@@ -38,6 +38,9 @@ pub struct SimulatedRender {
     pub image: PlanarImage,
     /// Samples per pixel the image stands for (after any clamping).
     pub counts: Vec<u32>,
+    /// The directly seen emission of the same samples ([`crate::planar::EMISSION_CHANNELS`]
+    /// planes, composed with the same weights), when the view stores emission.
+    pub emission: Option<PlanarImage>,
 }
 
 /// Composes images of any per-pixel sample count from one stored view.
@@ -73,19 +76,24 @@ impl<'a> RenderSimulator<'a> {
         (0..self.renders.levels.len()).map(|_| rng.gen_range(0..a)).collect()
     }
 
-    fn level_images(&self, alternatives: &[u32]) -> Result<Vec<&'a PlanarImage>> {
-        if alternatives.len() != self.renders.levels.len() {
+    /// Whether the view stores each render's emission (every composition then carries it).
+    pub fn has_emission(&self) -> bool {
+        self.renders.emission.is_some()
+    }
+
+    fn pick(levels: &'a [Vec<PlanarImage>], alternatives: &[u32]) -> Result<Vec<&'a PlanarImage>> {
+        if alternatives.len() != levels.len() {
             return Err(SimulatorError::Shape(format!(
                 "{} alternatives given for {} levels",
                 alternatives.len(),
-                self.renders.levels.len()
+                levels.len()
             )));
         }
         alternatives
             .iter()
             .enumerate()
             .map(|(i, &a)| {
-                self.renders.levels[i]
+                levels[i]
                     .get(a as usize)
                     .ok_or_else(|| SimulatorError::Shape(format!("level {i} has no alternative {a}")))
             })
@@ -101,23 +109,52 @@ impl<'a> RenderSimulator<'a> {
         alternatives: &[u32],
         overflow: Overflow,
     ) -> Result<SimulatedRender> {
-        let levels = self.level_images(alternatives)?;
+        let image =
+            self.compose_one(&self.renders.levels, &self.renders.reference, counts, region, alternatives, overflow)?;
+        let emission = match &self.renders.emission {
+            Some(e) => Some(self.compose_one(&e.levels, &e.reference, counts, region, alternatives, overflow)?.image),
+            None => None,
+        };
+        Ok(SimulatedRender { emission, ..image })
+    }
+
+    /// [`RenderSimulator::compose`] of one kind of image: the renders' buffers or their emission.
+    fn compose_one(
+        &self,
+        levels: &'a [Vec<PlanarImage>],
+        reference: &PlanarImage,
+        counts: &[u32],
+        region: Region,
+        alternatives: &[u32],
+        overflow: Overflow,
+    ) -> Result<SimulatedRender> {
+        let levels = Self::pick(levels, alternatives)?;
         let cap = self.capacity();
         if overflow == Overflow::Error || counts.iter().all(|&s| s <= cap) {
             let image = compose_binary(&levels, region, counts)?;
-            return Ok(SimulatedRender { image, counts: counts.to_vec() });
+            return Ok(SimulatedRender { image, counts: counts.to_vec(), emission: None });
         }
         let clamped: Vec<u32> = counts.iter().map(|&s| s.min(cap)).collect();
         let image = compose_binary(&levels, region, &clamped)?;
         match overflow {
-            Overflow::Clamp => Ok(SimulatedRender { image, counts: clamped }),
+            Overflow::Clamp => Ok(SimulatedRender { image, counts: clamped, emission: None }),
             _ => {
                 let excess: Vec<u32> = counts.iter().map(|&s| s.saturating_sub(cap)).collect();
-                let reference = self.renders.reference.crop(region)?;
+                let reference = reference.crop(region)?;
                 let image = combine_two(&image, &clamped, &reference, &excess)?;
-                Ok(SimulatedRender { image, counts: counts.to_vec() })
+                Ok(SimulatedRender { image, counts: counts.to_vec(), emission: None })
             }
         }
+    }
+
+    /// The emission of the initial 1-spp render over `region`, when the view stores emission.
+    pub fn initial_emission(&self, region: Region, alternative: u32) -> Result<Option<PlanarImage>> {
+        let Some(e) = &self.renders.emission else { return Ok(None) };
+        let level0 = e.levels.first().ok_or_else(|| SimulatorError::Shape("store has no levels".into()))?;
+        let img = level0
+            .get(alternative as usize)
+            .ok_or_else(|| SimulatorError::Shape(format!("level 0 has no alternative {alternative}")))?;
+        Ok(Some(img.crop(region)?))
     }
 
     /// The initial 1-spp render over `region`: level 0 of `alternative`.
@@ -159,8 +196,12 @@ impl<'a> RenderSimulator<'a> {
         let extra_render = self.compose(extra, region, alternatives, overflow)?;
         let ones = vec![1u32; region.len()];
         let image = combine_two(&initial, &ones, &extra_render.image, &extra_render.counts)?;
+        let emission = match (self.initial_emission(region, initial_alternative)?, &extra_render.emission) {
+            (Some(a), Some(b)) => Some(combine_two(&a, &ones, b, &extra_render.counts)?),
+            _ => None,
+        };
         let counts = extra_render.counts.iter().map(|&s| s + 1).collect();
-        Ok(SimulatedRender { image, counts })
+        Ok(SimulatedRender { image, counts, emission })
     }
 
     /// [`RenderSimulator::compose_adaptive`], with the alternative of the additional samples'
@@ -195,12 +236,18 @@ impl<'a> RenderSimulator<'a> {
         let (mut mixed, other) = (compose(&first)?, compose(&second)?);
         let m = region.len();
         let coins: Vec<bool> = (0..m).map(|_| rng.gen()).collect();
-        for (plane, plane_other) in mixed.image.data.chunks_mut(m).zip(other.image.data.chunks(m)) {
-            for ((v, &o), &c) in plane.iter_mut().zip(plane_other).zip(&coins) {
-                if c {
-                    *v = o;
+        let pick = |mine: &mut PlanarImage, theirs: &PlanarImage| {
+            for (plane, plane_other) in mine.data.chunks_mut(m).zip(theirs.data.chunks(m)) {
+                for ((v, &o), &c) in plane.iter_mut().zip(plane_other).zip(&coins) {
+                    if c {
+                        *v = o;
+                    }
                 }
             }
+        };
+        pick(&mut mixed.image, &other.image);
+        if let (Some(e), Some(o)) = (mixed.emission.as_mut(), other.emission.as_ref()) {
+            pick(e, o);
         }
         Ok(mixed)
     }

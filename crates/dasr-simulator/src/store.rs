@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SimulatorError};
-use crate::planar::{PlanarImage, CHANNELS};
+use crate::planar::{PlanarImage, CHANNELS, EMISSION_CHANNELS};
 
 const MAGIC: &[u8; 8] = b"DASRPLN1";
 const HEADER: usize = 8 + 16;
@@ -106,6 +106,21 @@ pub struct ViewManifest {
     pub render_seconds: f64,
     /// Samples that came out NaN/Inf and were dropped by the renderer.
     pub invalid_samples: u64,
+    /// Whether every render's directly seen emission is stored too (`*.emission`, listed after
+    /// the reference in the same order). Views written before it was stored have none, and
+    /// are complete without it.
+    #[serde(default)]
+    pub emission: bool,
+}
+
+/// Each render's directly seen emission ([`EMISSION_CHANNELS`] planes), in the layout of the
+/// renders themselves, for a denoiser that keeps the emission out of what it filters.
+#[derive(Clone, Debug)]
+pub struct StoredEmission {
+    /// `levels[i][a]`: the emission of the 2^i-spp render of alternative a.
+    pub levels: Vec<Vec<PlanarImage>>,
+    /// The reference's.
+    pub reference: PlanarImage,
 }
 
 /// A view's power-of-two renders and reference, in memory.
@@ -117,6 +132,8 @@ pub struct PowerOfTwoRenders {
     pub levels: Vec<Vec<PlanarImage>>,
     /// The ground truth.
     pub reference: PlanarImage,
+    /// Every render's directly seen emission, when the view stores it.
+    pub emission: Option<StoredEmission>,
 }
 
 fn plane_name(level: Option<u32>, alternative: u32) -> String {
@@ -126,11 +143,15 @@ fn plane_name(level: Option<u32>, alternative: u32) -> String {
     }
 }
 
+fn emission_name(level: Option<u32>, alternative: u32) -> String {
+    plane_name(level, alternative).replace(".plane", ".emission")
+}
+
 /// A `.plane` file's bytes: header, the image's values, CRC-32 of everything before it.
 pub(crate) fn encode_plane(img: &PlanarImage, spp: u32) -> Vec<u8> {
     let mut bytes = Vec::with_capacity(HEADER + img.data.len() * 4 + 4);
     bytes.extend_from_slice(MAGIC);
-    for v in [img.width, img.height, CHANNELS as u32, spp] {
+    for v in [img.width, img.height, img.channels() as u32, spp] {
         bytes.extend_from_slice(&v.to_le_bytes());
     }
     for v in &img.data {
@@ -153,6 +174,18 @@ pub(crate) fn decode_plane(
     width: u32,
     height: u32,
 ) -> Result<PlanarImage> {
+    decode_planes(path, bytes, entry, width, height, CHANNELS)
+}
+
+/// Decodes and verifies a file of `channels` planes (a `.plane` or a `.emission`).
+fn decode_planes(
+    path: &Path,
+    bytes: &[u8],
+    entry: &FileEntry,
+    width: u32,
+    height: u32,
+    channels: usize,
+) -> Result<PlanarImage> {
     if bytes.len() as u64 != entry.bytes {
         return Err(corrupt(path, format!("{} bytes, the manifest says {}", bytes.len(), entry.bytes)));
     }
@@ -167,13 +200,13 @@ pub(crate) fn decode_plane(
     }
     let u = |i: usize| u32::from_le_bytes(body[8 + 4 * i..12 + 4 * i].try_into().expect("4 bytes"));
     let (w, h, c, spp) = (u(0), u(1), u(2), u(3));
-    if (w, h, c as usize, spp) != (width, height, CHANNELS, entry.spp) {
+    if (w, h, c as usize, spp) != (width, height, channels, entry.spp) {
         return Err(corrupt(
             path,
-            format!("header says {w}x{h}x{c} at {spp} spp, expected {width}x{height}x{CHANNELS} at {}", entry.spp),
+            format!("header says {w}x{h}x{c} at {spp} spp, expected {width}x{height}x{channels} at {}", entry.spp),
         ));
     }
-    let n = CHANNELS * w as usize * h as usize;
+    let n = channels * w as usize * h as usize;
     if body.len() != HEADER + 4 * n {
         return Err(corrupt(path, format!("{} data bytes for {n} values", body.len() - HEADER)));
     }
@@ -227,7 +260,44 @@ impl PowerOfTwoRenders {
         if (self.reference.width, self.reference.height) != (m.width, m.height) {
             return Err(SimulatorError::Shape(format!("view '{}': reference has the wrong size", m.view)));
         }
-        self.reference.check_finite(&m.view, "reference")
+        self.reference.check_finite(&m.view, "reference")?;
+        if m.emission != self.emission.is_some() {
+            return Err(SimulatorError::Shape(format!(
+                "view '{}': the manifest says emission {}, the store {} it",
+                m.view,
+                m.emission,
+                if self.emission.is_some() { "holds" } else { "lacks" }
+            )));
+        }
+        if let Some(e) = &self.emission {
+            let shapes_fit = e.levels.len() == self.levels.len()
+                && e.levels.iter().zip(&self.levels).all(|(el, l)| el.len() == l.len())
+                && e.levels.iter().flatten().chain([&e.reference]).all(|img| {
+                    (img.width, img.height, img.data.len()) == (m.width, m.height, EMISSION_CHANNELS * img.pixels())
+                });
+            if !shapes_fit {
+                return Err(SimulatorError::Shape(format!(
+                    "view '{}': the emission images do not fit the renders",
+                    m.view
+                )));
+            }
+            for (i, level) in e.levels.iter().enumerate() {
+                for (a, img) in level.iter().enumerate() {
+                    img.check_finite(&m.view, &format!("emission of level {i} alternative {a}"))?;
+                }
+            }
+            e.reference.check_finite(&m.view, "emission of the reference")?;
+        }
+        Ok(())
+    }
+
+    /// The emission of the stored `spp`-sample render of alternative `alternative`, when
+    /// the view stores emission.
+    pub fn uniform_emission(&self, spp: u32, alternative: usize) -> Option<&PlanarImage> {
+        if !spp.is_power_of_two() {
+            return None;
+        }
+        self.emission.as_ref()?.levels.get(spp.trailing_zeros() as usize)?.get(alternative)
     }
 
     /// Writes the view into `dir` (created if needed): images first, the
@@ -235,14 +305,17 @@ impl PowerOfTwoRenders {
     pub fn save(&mut self, dir: &Path) -> Result<()> {
         self.validate()?;
         fs::create_dir_all(dir).map_err(|e| SimulatorError::io(dir, e))?;
+        let renders = self.levels.iter().map(Vec::len).sum::<usize>() + 1;
         let seeds: Vec<u64> = self.manifest.files.iter().map(|f| f.seed).collect();
         let mut files = Vec::new();
         let mut put = |img: &PlanarImage, level: Option<u32>, alternative: u32, spp: u32| -> Result<()> {
-            let name = plane_name(level, alternative);
+            let name =
+                if files.len() < renders { plane_name(level, alternative) } else { emission_name(level, alternative) };
             let bytes = encode_plane(img, spp);
             write_atomically(&dir.join(&name), &bytes)?;
             let crc32 = u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().expect("4 bytes"));
-            let seed = seeds.get(files.len()).copied().unwrap_or(0);
+            // an emission file records its render's seed
+            let seed = seeds.get(files.len() % renders).copied().unwrap_or(0);
             files.push(FileEntry { name, level, alternative, spp, seed, bytes: bytes.len() as u64, crc32 });
             Ok(())
         };
@@ -252,6 +325,15 @@ impl PowerOfTwoRenders {
             }
         }
         put(&self.reference, None, 0, self.manifest.layout.reference_spp)?;
+        if let Some(e) = &self.emission {
+            for (i, level) in e.levels.iter().enumerate() {
+                for (a, img) in level.iter().enumerate() {
+                    put(img, Some(i as u32), a as u32, Self::level_spp(i as u32))?;
+                }
+            }
+            put(&e.reference, None, 0, self.manifest.layout.reference_spp)?;
+        }
+        self.manifest.emission = self.emission.is_some();
         self.manifest.files = files;
         self.manifest.format_version = FORMAT_VERSION;
         let json = serde_json::to_vec_pretty(&self.manifest).expect("manifest serialises");
@@ -277,29 +359,41 @@ impl PowerOfTwoRenders {
     pub fn load(dir: &Path) -> Result<Self> {
         let manifest = Self::read_manifest(dir)?;
         let layout = manifest.layout;
-        let expected = layout.levels as usize * layout.alternatives as usize + 1;
+        let renders = layout.levels as usize * layout.alternatives as usize + 1;
+        let expected = if manifest.emission { 2 * renders } else { renders };
         if manifest.files.len() != expected {
             return Err(corrupt(
                 &manifest_path(dir),
                 format!("{} files listed, expected {expected}", manifest.files.len()),
             ));
         }
-        let mut levels: Vec<Vec<PlanarImage>> = (0..layout.levels).map(|_| Vec::new()).collect();
-        let mut reference = None;
-        for entry in &manifest.files {
-            let path = dir.join(&entry.name);
-            let bytes = fs::read(&path).map_err(|e| SimulatorError::io(&path, e))?;
-            let img = decode_plane(&path, &bytes, entry, manifest.width, manifest.height)?;
-            match entry.level {
-                Some(l) if (l as usize) < levels.len() && entry.spp == Self::level_spp(l) => {
-                    levels[l as usize].push(img)
+        // the renders, then (when stored) their emission, in the same order
+        let read = |entries: &[FileEntry], channels: usize| -> Result<(Vec<Vec<PlanarImage>>, PlanarImage)> {
+            let mut levels: Vec<Vec<PlanarImage>> = (0..layout.levels).map(|_| Vec::new()).collect();
+            let mut reference = None;
+            for entry in entries {
+                let path = dir.join(&entry.name);
+                let bytes = fs::read(&path).map_err(|e| SimulatorError::io(&path, e))?;
+                let img = decode_planes(&path, &bytes, entry, manifest.width, manifest.height, channels)?;
+                match entry.level {
+                    Some(l) if (l as usize) < levels.len() && entry.spp == Self::level_spp(l) => {
+                        levels[l as usize].push(img)
+                    }
+                    None if entry.spp == layout.reference_spp => reference = Some(img),
+                    _ => return Err(corrupt(&path, format!("entry {entry:?} does not fit the layout {layout:?}"))),
                 }
-                None if entry.spp == layout.reference_spp => reference = Some(img),
-                _ => return Err(corrupt(&path, format!("entry {entry:?} does not fit the layout {layout:?}"))),
             }
-        }
-        let reference = reference.ok_or_else(|| corrupt(&manifest_path(dir), "no reference image listed"))?;
-        let renders = PowerOfTwoRenders { manifest, levels, reference };
+            let reference = reference.ok_or_else(|| corrupt(&manifest_path(dir), "no reference image listed"))?;
+            Ok((levels, reference))
+        };
+        let (levels, reference) = read(&manifest.files[..renders], CHANNELS)?;
+        let emission = if manifest.emission {
+            let (levels, reference) = read(&manifest.files[renders..], EMISSION_CHANNELS)?;
+            Some(StoredEmission { levels, reference })
+        } else {
+            None
+        };
+        let renders = PowerOfTwoRenders { manifest, levels, reference, emission };
         renders.validate()?;
         Ok(renders)
     }

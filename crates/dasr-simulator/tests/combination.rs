@@ -1,6 +1,6 @@
 //! Property tests of the sample-combination math (proptest) and its edge cases.
 
-use dasr_simulator::store::{FileEntry, FORMAT_VERSION};
+use dasr_simulator::store::{FileEntry, StoredEmission, FORMAT_VERSION};
 use dasr_simulator::{
     bit, capacity, combine_two, compose_binary, levels_of, Overflow, PlanarImage, PowerOfTwoRenders, Region,
     RenderSimulator, SimulatorError, StoreLayout, ViewManifest, CHANNELS,
@@ -71,12 +71,110 @@ fn tagged_store(w: u32, h: u32, levels: u32, alternatives: u32) -> PowerOfTwoRen
             files: Vec::<FileEntry>::new(),
             render_seconds: 0.0,
             invalid_samples: 0,
+            emission: false,
         },
         levels: (0..levels)
             .map(|i| (0..alternatives).map(|a| constant(w, h, (100 * i + a + 1) as f32)).collect())
             .collect(),
         reference: constant(w, h, -1.0),
+        emission: None,
     }
+}
+
+/// [`tagged_store`] whose emission images carry the same tags (each render's emission is its
+/// colour's tag in every channel).
+fn tagged_store_with_emission(w: u32, h: u32, levels: u32, alternatives: u32) -> PowerOfTwoRenders {
+    let mut store = tagged_store(w, h, levels, alternatives);
+    let tag = |v: f32| PlanarImage { width: w, height: h, data: vec![v; 3 * (w * h) as usize] };
+    store.emission = Some(StoredEmission {
+        levels: (0..levels).map(|i| (0..alternatives).map(|a| tag((100 * i + a + 1) as f32)).collect()).collect(),
+        reference: tag(-1.0),
+    });
+    store.manifest.emission = true;
+    store
+}
+
+#[test]
+fn the_emission_is_composed_from_the_same_samples_as_the_colour() {
+    let (w, h) = (9, 7);
+    let store = tagged_store_with_emission(w, h, 5, 3);
+    let sim = RenderSimulator::new(&store);
+    assert!(sim.has_emission() && !RenderSimulator::new(&tagged_store(w, h, 5, 3)).has_emission());
+    let m = (w * h) as usize;
+    let extra: Vec<u32> = (0..m as u32).map(|p| (p * 7) % 40).collect();
+    let region = Region::full(w, h);
+    let mut rng = Pcg64::seed_from_u64(3);
+    for overflow in [Overflow::Error, Overflow::Clamp, Overflow::BlendToReference] {
+        let extra: Vec<u32> =
+            if overflow == Overflow::Error { extra.iter().map(|&s| s.min(30)).collect() } else { extra.clone() };
+        for mixed in [false, true] {
+            let r = if mixed {
+                sim.compose_adaptive_mixed(1, &extra, region, &mut rng, overflow).unwrap()
+            } else {
+                sim.compose_adaptive(1, &extra, region, &mut rng, overflow).unwrap()
+            };
+            let e = r.emission.expect("a store with emission composes it");
+            assert_eq!(e.channels(), 3);
+            for k in 0..3 {
+                assert_eq!(e.plane(k), r.image.plane(0), "{overflow:?} mixed {mixed}: channel {k}");
+            }
+        }
+    }
+    let composed = sim.compose(&vec![5; m], region, &[0, 1, 2, 0, 0], Overflow::Error).unwrap();
+    assert_eq!(composed.emission.unwrap().plane(2), composed.image.plane(0));
+    assert_eq!(sim.initial_emission(region, 2).unwrap().unwrap().plane(1), sim.initial(region, 2).unwrap().plane(0));
+    // a store without emission composes none
+    let plain = tagged_store(w, h, 5, 3);
+    let r = RenderSimulator::new(&plain).compose_adaptive(0, &extra, region, &mut rng, Overflow::Clamp).unwrap();
+    assert!(r.emission.is_none());
+}
+
+#[test]
+fn a_store_keeps_its_emission_and_one_written_before_it_loads_without() {
+    let dir = std::env::temp_dir().join(format!("dasr-emission-store-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut store = tagged_store_with_emission(6, 5, 3, 2);
+    store.manifest.files = (0..7)
+        .map(|i| FileEntry {
+            name: String::new(),
+            level: None,
+            alternative: 0,
+            spp: 0,
+            seed: 40 + i,
+            bytes: 0,
+            crc32: 0,
+        })
+        .collect();
+    store.save(&dir).unwrap();
+    let back = PowerOfTwoRenders::load(&dir).unwrap();
+    let e = back.emission.as_ref().unwrap();
+    assert_eq!(e.levels[2][1].data, store.emission.as_ref().unwrap().levels[2][1].data);
+    assert_eq!(back.uniform_emission(4, 1).unwrap().data[0], 202.0);
+    assert_eq!(back.manifest.files.len(), 14);
+    assert!(back.manifest.files[7..].iter().all(|f| f.name.ends_with(".emission")));
+    // each emission file records its render's seed
+    let seeds: Vec<u64> = back.manifest.files.iter().map(|f| f.seed).collect();
+    assert_eq!(seeds[..7], seeds[7..]);
+    // a damaged emission file is found, as any
+    let f = dir.join("level01-alt0.emission");
+    let mut bytes = std::fs::read(&f).unwrap();
+    bytes[40] ^= 1;
+    std::fs::write(&f, &bytes).unwrap();
+    assert!(!PowerOfTwoRenders::is_complete(&dir, "key"));
+    let err = PowerOfTwoRenders::load(&dir).unwrap_err().to_string();
+    assert!(err.contains("level01-alt0.emission"), "{err}");
+    // a view stored before emission was (no `emission` in its manifest) loads without it
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut old = tagged_store(6, 5, 3, 2);
+    old.save(&dir).unwrap();
+    let path = dir.join("manifest.json");
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("emission");
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    let back = PowerOfTwoRenders::load(&dir).unwrap();
+    assert!(back.emission.is_none() && !back.manifest.emission);
+    assert!(PowerOfTwoRenders::is_complete(&dir, "key"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -194,13 +194,24 @@ impl Batch {
     }
 }
 
+/// A denoiser's inputs for a batch: the composed buffers and, when every view of the batch
+/// stores it, the directly seen emission of the same samples (`n x 3 x h x w`, transformed
+/// alike; `dasr_nn::Denoiser::forward_log_with_emission`).
+#[derive(Clone, Debug)]
+pub struct DenoiserInput {
+    /// `n x c x h x w`: the 11 buffers, and the sample count when asked for.
+    pub buffers: Vec<f32>,
+    /// `n x 3 x h x w`, or `None` when a view of the batch stores no emission.
+    pub emission: Option<Vec<f32>>,
+}
+
 /// Composes, for every patch, the initial render plus `additional[i]` samples (in the
 /// view's layout, one slice per patch), transformed: the denoiser's inputs,
 /// `n x 11 x h x w`. Counts above the store's capacity take the excess samples as
 /// converged (`Overflow::BlendToReference`, as the authors' code does); below it the
 /// composition is exact.
 pub fn compose_batch(views: &[PowerOfTwoRenders], batch: &Batch, additional: &[Vec<u32>]) -> Result<Vec<f32>> {
-    compose_denoiser_input(views, batch, additional, false, Alternatives::PerLevel)
+    Ok(compose_denoiser_input(views, batch, additional, false, Alternatives::PerLevel)?.buffers)
 }
 
 /// How a composition draws the stored alternatives of its additional samples.
@@ -224,8 +235,8 @@ pub fn compose_denoiser_input(
     additional: &[Vec<u32>],
     spp_channel: bool,
     alternatives: Alternatives,
-) -> Result<Vec<f32>> {
-    let parts: Vec<Result<Vec<f32>>> = batch
+) -> Result<DenoiserInput> {
+    let parts: Vec<Result<(Vec<f32>, Option<Vec<f32>>)>> = batch
         .draws
         .par_iter()
         .zip(additional.par_iter())
@@ -241,6 +252,7 @@ pub fn compose_denoiser_input(
                 }
             };
             let mut out = transform(d, &r.image);
+            let emission = r.emission.as_ref().map(|e| transform(d, e));
             if spp_channel {
                 let plane: Vec<f32> = r.counts.iter().map(|&s| dasr_nn::sample_count::spp_feature(s as f32)).collect();
                 if d.transform == Dihedral::IDENTITY {
@@ -249,15 +261,22 @@ pub fn compose_denoiser_input(
                     out.extend(d.transform.apply_planes(&plane, r.image.width as usize));
                 }
             }
-            Ok(out)
+            Ok((out, emission))
         })
         .collect();
     let c = CHANNELS + usize::from(spp_channel);
-    let mut out = Vec::with_capacity(batch.len() * c * batch.width * batch.height);
+    let m = batch.width * batch.height;
+    let mut buffers = Vec::with_capacity(batch.len() * c * m);
+    let mut emission = Some(Vec::with_capacity(batch.len() * 3 * m));
     for p in parts {
-        out.extend(p?);
+        let (b, e) = p?;
+        buffers.extend(b);
+        match (emission.as_mut(), e) {
+            (Some(all), Some(e)) => all.extend(e),
+            _ => emission = None,
+        }
     }
-    Ok(out)
+    Ok(DenoiserInput { buffers, emission })
 }
 
 /// Stage 1's random sampling map for a patch: log-normal weights (spread drawn per map,

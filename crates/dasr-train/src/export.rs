@@ -62,8 +62,9 @@ pub fn check_export_target(models_dir: &Path, profile: &str) -> Result<()> {
     Ok(())
 }
 
-/// Copies a finished run's networks to `models_dir` with their manifests, and the run's
-/// loss curves (`losses.csv`, `losses.png`, from its checkpoint's history) beside them. A `models_dir` holding another
+/// Copies a finished run's networks to `models_dir` with their manifests, the run's
+/// loss curves (`losses.csv`, `losses.png`, from its checkpoint's history) beside them, and
+/// `inference.json`, how they run (the profile's `inference`). A `models_dir` holding another
 /// profile's networks is refused ([`check_export_target`]).
 pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) -> Result<Vec<ModelManifest>> {
     let state = run_state(run_dir)?
@@ -119,5 +120,8 @@ pub fn export_models(run_dir: &Path, models_dir: &Path, commit: Option<String>) 
     // The curves of the run that made these networks go with them, drawn again from the
     // checkpoint's history (the record losses.csv is written from) by this build's plotter.
     crate::curves::write(models_dir, &state.history)?;
+    let inference = models_dir.join(dasr::INFERENCE_FILE);
+    let json = serde_json::to_vec_pretty(&state.profile.inference).expect("an inference config serialises");
+    write_atomically(&inference, &json)?;
     Ok(out)
 }

@@ -244,6 +244,15 @@ pub struct TrainProfile {
     /// the choice existed are 1.
     #[serde(default = "defaults::map_scale")]
     pub map_scale: u32,
+    /// How the exported networks run (`[inference]`: `self_ensemble`, `emission`,
+    /// `precision`, `map_scale`), written by the export as the models directory's
+    /// `inference.json`. Its `emission` is also what every phase's denoiser filters:
+    /// `kept-out` trains with each render's directly seen emission kept out of the filtered
+    /// signal and added back (the views must store their emission: built since it was
+    /// stored), as it then runs; `filtered` (the default, the runs before the field
+    /// existed) filters the whole colour.
+    #[serde(default)]
+    pub inference: dasr::InferenceConfig,
 }
 
 /// The maps of stage 1's validation (`TrainProfile::stage1_validation_maps`).
@@ -367,7 +376,14 @@ impl TrainProfile {
             extra_datasets: Vec::new(),
             stage1_validation_maps: Stage1ValidationMaps::RandomMaps,
             map_scale: 1,
+            inference: dasr::InferenceConfig::default(),
         }
+    }
+
+    /// Whether every phase's denoiser keeps the directly seen emission out of what it filters
+    /// (`inference.emission`).
+    pub fn emission_kept_out(&self) -> bool {
+        self.inference.emission == dasr::EmissionHandling::KeptOut
     }
 
     /// A profile built into the code by name: only `tiny`.
@@ -403,7 +419,9 @@ impl TrainProfile {
     /// but the iteration counts and the validation and checkpoint cadence is equal, so
     /// a run can be extended (or cut short) without changing what it computes.
     pub fn same_run(&self, other: &TrainProfile) -> bool {
+        // of the inference settings only the emission changes what training computes
         let strip = |p: &TrainProfile| TrainProfile {
+            inference: dasr::InferenceConfig { emission: p.inference.emission, ..Default::default() },
             stage1_iterations: 0,
             stage2_iterations: 0,
             stage3_iterations: 0,

@@ -41,7 +41,7 @@ use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, S
 use crate::curves;
 use crate::data::{
     compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views,
-    with_colour_permutations, with_validation_colours, Alternatives, Batch, StrategyMaps, TrainRng,
+    with_colour_permutations, with_validation_colours, Alternatives, Batch, DenoiserInput, StrategyMaps, TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, Stage1ValidationMaps, TrainProfile};
@@ -295,6 +295,16 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 train.len(),
                 val.len()
             )));
+        }
+        if profile.emission_kept_out() {
+            if let Some(v) = train.iter().chain(val).find(|v| v.emission.is_none()) {
+                return Err(TrainError::Config(format!(
+                    "training profile `{}` keeps the emission out of what its denoisers filter, but view {} stores \
+                     no emission (rendered before stores held it): delete its dataset's directory and build it again \
+                     with `cargo xtask dataset`",
+                    profile.name, v.manifest.view
+                )));
+            }
         }
         let cap = train.iter().chain(val).map(|v| v.manifest.layout.capacity()).min().unwrap_or(0);
         if (cap as f64) < profile.average_additional {
@@ -853,6 +863,18 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Batch::new(self.train, draws)
     }
 
+    /// The emission a denoiser keeps out of what it filters: the input's, when the profile
+    /// keeps it out (every view then stores it: checked when the run starts), else none.
+    fn emission_of(&self, input: &DenoiserInput) -> Result<Option<std::sync::Arc<Vec<f32>>>> {
+        if !self.profile.emission_kept_out() {
+            return Ok(None);
+        }
+        match &input.emission {
+            Some(e) => Ok(Some(std::sync::Arc::new(e.clone()))),
+            None => Err(TrainError::Config("a batch's views store no emission".into())),
+        }
+    }
+
     fn tensor(&self, data: Vec<f32>, n: usize, c: usize, h: usize, w: usize) -> Result<Tensor4> {
         Ok(self.dev.try_tensor_from_vec(data, (n, c, h, w)).map_err(dasr_nn::NnError::from)?)
     }
@@ -888,10 +910,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let k = self.net("denoiser");
         let d = self.denoiser_from(self.nets[k].params.clone())?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
-        let x = self.tensor(input, n, DA::IN, h, w)?;
+        let emission = self.emission_of(&input)?;
+        let x = self.tensor(input.buffers, n, DA::IN, h, w)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let grads = d.unet.alloc_grads();
-        let y = d.forward_log(x.traced(grads), GradientFlow::PARAMS)?;
+        let y = d.forward_log_with_emission(x.traced(grads), GradientFlow::PARAMS, emission)?;
         let loss = weighted_denoising_loss(y, &target, self.profile.relative_mse_weight as f32)?;
         let value = loss.array() as f64;
         let g = loss.backward().get(&d.unet.params).as_vec();
@@ -951,6 +974,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             (samples, None)
         };
         let mut failure = None;
+        // the emission of the samples rendered, kept out of the filtered signal as a constant
+        // (Eq. 8's gradient is the colour's)
+        let mut emission = None;
+        let kept_out = self.profile.emission_kept_out();
         let mut renderer = |total: &[u32]| -> Vec<f32> {
             let m = h * w;
             let add: Vec<Vec<u32>> = (0..n)
@@ -958,7 +985,15 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                     batch.network_map_to_view(i, &total[i * m..(i + 1) * m].iter().map(|&t| t - 1).collect::<Vec<_>>())
                 })
                 .collect();
-            match compose_batch(self.train, &batch, &add) {
+            let composed = if kept_out {
+                compose_denoiser_input(self.train, &batch, &add, false, Alternatives::PerLevel).map(|input| {
+                    emission = input.emission;
+                    input.buffers
+                })
+            } else {
+                compose_batch(self.train, &batch, &add)
+            };
+            match composed {
                 Ok(v) => v,
                 Err(e) => {
                     failure = Some(e);
@@ -975,7 +1010,8 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
             Some(c) => with_spp_channel(image, c)?,
             None => image,
         };
-        let y = d.forward_log(image, GradientFlow::INPUT)?;
+        let emission = self.emission_of(&DenoiserInput { buffers: Vec::new(), emission })?;
+        let y = d.forward_log_with_emission(image, GradientFlow::INPUT, emission)?;
         let loss = weighted_denoising_loss(y, &target, self.profile.relative_mse_weight as f32)?;
         // the recorded loss is the denoiser's; the penalty only shapes the update
         let value = loss.array() as f64;
@@ -998,7 +1034,10 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let extra = self.profile.average_additional.round() as u32;
         let add: Vec<Vec<u32>> = (0..n).map(|_| vec![extra; h * w]).collect();
         let input = compose_denoiser_input(self.train, &batch, &add, Self::SPP, Alternatives::PerLevel)?;
-        let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?.as_vec();
+        let emission = self.emission_of(&input)?;
+        let y = d
+            .forward_log_with_emission(self.tensor(input.buffers, n, DA::IN, h, w)?, GradientFlow::PARAMS, emission)?
+            .as_vec();
         let (m, hw) = (3 * h * w, h * w);
         let mut target = Vec::with_capacity(n * hw);
         for i in 0..n {
@@ -1032,7 +1071,9 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         };
         let input = compose_denoiser_input(self.val, &batch, &add, Self::SPP, Alternatives::PerLevel)?;
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
-        let y = d.forward_log(self.tensor(input, n, DA::IN, h, w)?, GradientFlow::PARAMS)?;
+        let emission = self.emission_of(&input)?;
+        let y =
+            d.forward_log_with_emission(self.tensor(input.buffers, n, DA::IN, h, w)?, GradientFlow::PARAMS, emission)?;
         let target = self.tensor(batch.target_log(), n, 3, h, w)?;
         let (prediction, m) = (y.as_vec(), 3 * h * w);
         let per_view_rmse: Vec<f64> =

@@ -554,9 +554,13 @@ fn colour_permutation_permutes_the_composed_input_and_its_ground_truth_alike_and
         let draws: Vec<_> = plain.iter().map(|x| dasr_train::data::PatchDraw { colour: p, ..*x }).collect();
         let batch = Batch::new(&d.train, draws).unwrap();
         let input = compose_denoiser_input(&d.train, &batch, &maps, true, Alternatives::PerLevel).unwrap();
-        for (planes, got, want) in
-            [(11, &batch.initial, &base.initial), (3, &batch.reference, &base.reference), (12, &input, &base_input)]
-        {
+        let (e, base_e) = (input.emission.as_ref().unwrap(), base_input.emission.as_ref().unwrap());
+        for (planes, got, want) in [
+            (11, &batch.initial, &base.initial),
+            (3, &batch.reference, &base.reference),
+            (12, &input.buffers, &base_input.buffers),
+            (3, e, base_e),
+        ] {
             for (g, w) in got.chunks(planes * m).zip(want.chunks(planes * m)) {
                 let mut expected = w.to_vec();
                 p.apply_planes(&mut expected, m);
@@ -695,4 +699,99 @@ fn a_snapshot_of_a_phase_in_progress_loads_and_leaves_the_run_alone() {
     }
     assert_eq!(std::fs::read(&path).unwrap(), before, "the checkpoint is untouched");
     let _ = std::fs::remove_dir_all(run_dir);
+}
+
+#[test]
+fn a_run_that_keeps_the_emission_out_trains_every_phase_on_it_and_exports_how_it_runs() {
+    // views of the Cornell box, whose ceiling light every view sees
+    use dasr_simulator::scene_views::{CameraJitter, SceneViews};
+    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell_box.toml");
+    let entry = |split, views, seed| SceneViews {
+        file: cornell.clone(),
+        split,
+        views,
+        jitter: CameraJitter { position: 0.05, angle_degrees: 3.0 },
+        seed,
+    };
+    let profile_ = DatasetProfile {
+        name: "emitters".into(),
+        train_views: 0,
+        validation_views: 0,
+        test_views: 0,
+        scenes: vec![entry(Split::Train, 3, 1), entry(Split::Validation, 1, 2)],
+        ..DatasetProfile::tiny()
+    };
+    let root = dir("emitters-data");
+    let dataset = Dataset::new(&root, profile_).unwrap();
+    dataset.build(dasr_simulator::dataset::Shard::ALL, &|_| {}).unwrap();
+    let d = Data {
+        train: dataset.load_split(Split::Train).unwrap(),
+        val: dataset.load_split(Split::Validation).unwrap(),
+        key: dataset.key(),
+    };
+    let _ = std::fs::remove_dir_all(&root);
+    let d = &d;
+    // the views store their emission, and they see the emitter
+    assert!(d.train.iter().chain(&d.val).all(|v| v.emission.is_some() && v.manifest.emission));
+    let lit: f32 = d.train.iter().map(|v| v.emission.as_ref().unwrap().levels[0][0].data.iter().sum::<f32>()).sum();
+    assert!(lit > 0.0, "no training view sees an emitter directly");
+    let kept = TrainProfile {
+        architecture: dasr_train::ArchitectureChoice::CpuKernelSpp,
+        inference: dasr::InferenceConfig {
+            emission: dasr::EmissionHandling::KeptOut,
+            self_ensemble: dasr::SelfEnsemble::FlipPair,
+            ..Default::default()
+        },
+        ..profile()
+    };
+    let filtered = TrainProfile { inference: dasr::InferenceConfig::default(), ..kept.clone() };
+    assert!(!kept.same_run(&filtered), "the emission handling changes what training computes");
+    let ensemble_only = TrainProfile {
+        inference: dasr::InferenceConfig { self_ensemble: dasr::SelfEnsemble::Flips, ..kept.inference },
+        ..kept.clone()
+    };
+    assert!(kept.same_run(&ensemble_only), "how the exports run does not");
+    let (a, b) = (dir("kept-out"), dir("filtered"));
+    let finished = |o: RunOutcome| match o {
+        RunOutcome::Finished(r) => r,
+        other => panic!("{other:?}"),
+    };
+    let run = |p: &TrainProfile, run_dir: &Path| {
+        let opts =
+            TrainOptions { run_dir: run_dir.into(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
+        train(p, &d.train, &d.val, &d.key, &opts).unwrap()
+    };
+    let ra = finished(run(&kept, &a));
+    let rb = finished(run(&filtered, &b));
+    assert_eq!(ra.len(), PHASES.len());
+    // the emission entered the filtered signal: the denoisers' validation differs
+    assert_ne!(ra[0].final_validation_loss, rb[0].final_validation_loss, "stage 1 never saw the emission");
+    let models = dir("kept-out-models");
+    export_models(&a, &models, None).unwrap();
+    let written: dasr::InferenceConfig =
+        serde_json::from_slice(&std::fs::read(models.join("inference.json")).unwrap()).unwrap();
+    assert_eq!(written, kept.inference);
+    let loaded = dasr::Models::load(&models).unwrap();
+    assert_eq!(
+        (loaded.inference().emission, loaded.inference().self_ensemble),
+        (dasr::EmissionHandling::KeptOut, dasr::SelfEnsemble::FlipPair)
+    );
+    // views without their emission (stored before it was) are refused, naming one
+    let old: Vec<PowerOfTwoRenders> = d
+        .train
+        .iter()
+        .cloned()
+        .map(|mut v| {
+            v.emission = None;
+            v.manifest.emission = false;
+            v
+        })
+        .collect();
+    let opts =
+        TrainOptions { run_dir: dir("no-emission"), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
+    let e = train(&kept, &old, &d.val, &d.key, &opts).unwrap_err().to_string();
+    assert!(e.contains("stores no emission") && e.contains("train/"), "{e}");
+    for p in [a, b, models] {
+        let _ = std::fs::remove_dir_all(p);
+    }
 }

@@ -80,5 +80,5 @@ pub use image::RgbImage;
 pub use manifest::{ModelManifest, PhaseResult, Selection};
 pub use models::{denoiser_file, Method, MethodDenoiser, Models, SAMPLING_MAP_FILE};
 pub use networks::{AnyDenoiser, AnySamplingMap};
-pub use self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};
+pub use self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble, INFERENCE_FILE};
 pub use tiling::Tiling;
