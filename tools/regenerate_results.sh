@@ -8,9 +8,10 @@
 #     sh tools/regenerate_results.sh            # everything (not yet timed end to end)
 #     sh tools/regenerate_results.sh table1     # only the steps named
 #
-# The headroom and bias-variance tables carry a row for the previously shipped Ours' denoiser
-# (`runs/spp-error-map-views`, one pass) beside the shipped two; HEADROOM_PREVIOUS="label=weights"
-# names another one instead, and HEADROOM_PREVIOUS= (empty) leaves the row out.
+# The headroom and bias-variance tables carry the shipped Ours' and uniform denoisers;
+# HEADROOM_PREVIOUS="label=weights" adds a row for another (a previously shipped one, say).
+# (Until 2026-12-24 the row of `runs/spp-error-map-views`' Ours' denoiser was there by default;
+# that run is at commit 016f58c.)
 #
 # docs/results holds exactly the files the steps below write, each listed on its step's
 # `# writes:` line (xtask/tests/tidy_tree.rs checks the directory against those lines).
@@ -68,7 +69,7 @@ for step in $steps; do
         # writes: headroom.md headroom.csv headroom.png headroom-oidn.csv
         # writes: bias-variance.md bias-variance.csv bias-variance-oidn.csv
         set -- --denoiser "dasr Ours' (shipped)=models/default/denoiser-ours.safetensors"
-        previous=${HEADROOM_PREVIOUS-"dasr Ours' (spp-error-map-views)=runs/spp-error-map-views/stage3-denoiser.safetensors"}
+        previous=${HEADROOM_PREVIOUS-}
         if [ -n "$previous" ]; then set -- "$@" --denoiser "$previous"; fi
         set -- "$@" --denoiser "dasr uniform (shipped)=models/default/denoiser-uniform.safetensors"
         tmp=$(mktemp -d)
