@@ -17,19 +17,23 @@ struct Data {
     key: String,
 }
 
+/// Builds `profile`'s views in a temporary root and loads its training and validation views.
+fn build(profile: DatasetProfile, root: &Path) -> Data {
+    let dataset = Dataset::new(root, profile).unwrap();
+    dataset.build(dasr_simulator::dataset::Shard::ALL, &|_| {}).unwrap();
+    let d = Data {
+        train: dataset.load_split(Split::Train).unwrap(),
+        val: dataset.load_split(Split::Validation).unwrap(),
+        key: dataset.key(),
+    };
+    let _ = std::fs::remove_dir_all(root);
+    d
+}
+
 fn data() -> &'static Data {
     static DATA: OnceLock<Data> = OnceLock::new();
     DATA.get_or_init(|| {
-        let root = std::env::temp_dir().join(format!("dasr-train-data-{}", std::process::id()));
-        let dataset = Dataset::new(&root, DatasetProfile::tiny()).unwrap();
-        dataset.build(dasr_simulator::dataset::Shard::ALL, &|_| {}).unwrap();
-        let d = Data {
-            train: dataset.load_split(Split::Train).unwrap(),
-            val: dataset.load_split(Split::Validation).unwrap(),
-            key: dataset.key(),
-        };
-        let _ = std::fs::remove_dir_all(&root);
-        d
+        build(DatasetProfile::tiny(), &std::env::temp_dir().join(format!("dasr-train-data-{}", std::process::id())))
     })
 }
 
@@ -721,16 +725,7 @@ fn a_run_that_keeps_the_emission_out_trains_every_phase_on_it_and_exports_how_it
         scenes: vec![entry(Split::Train, 3, 1), entry(Split::Validation, 1, 2)],
         ..DatasetProfile::tiny()
     };
-    let root = dir("emitters-data");
-    let dataset = Dataset::new(&root, profile_).unwrap();
-    dataset.build(dasr_simulator::dataset::Shard::ALL, &|_| {}).unwrap();
-    let d = Data {
-        train: dataset.load_split(Split::Train).unwrap(),
-        val: dataset.load_split(Split::Validation).unwrap(),
-        key: dataset.key(),
-    };
-    let _ = std::fs::remove_dir_all(&root);
-    let d = &d;
+    let d = &build(profile_, &dir("emitters-data"));
     // the views store their emission, and they see the emitter
     assert!(d.train.iter().chain(&d.val).all(|v| v.emission.is_some() && v.manifest.emission));
     let lit: f32 = d.train.iter().map(|v| v.emission.as_ref().unwrap().levels[0][0].data.iter().sum::<f32>()).sum();
