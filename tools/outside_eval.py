@@ -37,7 +37,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from score_scene import load, rmse  # noqa: E402
+from score_scene import ENERGY_FACTOR, FOOTPRINT_RADIUS, footprint_excess, load, rmse  # noqa: E402
 
 
 def render(xtask, scene, out, spp, a, seed, *extra):
@@ -97,6 +97,7 @@ def main():
         ref = 0.5 * (ra + rb)
         ref_error = rmse(ra, rb) / 4
         scores = {"Uniform": [], "Variance": [], "SURE": [], "Ours": [], "OIDN": [], "OursDenUniform": []}
+        excess = {k: 0 for k in scores}  # pixels above the footprint bound, over the draws
         wd = os.path.join(d, tag)  # what depends on the networks
         os.makedirs(wd, exist_ok=True)
         for s in range(a.seeds):
@@ -108,23 +109,30 @@ def main():
             for method, sampler in (("Variance", "variance"), ("SURE", "sure")):
                 path = os.path.join(wd, f"{sampler}{a.spp}-seed{seed}.exr")
                 render(a.xtask, scene, path, a.spp, a, seed, "--adaptive", "--sampler", sampler)
-                scores[method].append(rmse(load(path), ref))
+                out = load(path)
+                scores[method].append(rmse(out, ref))
+                excess[method] += footprint_excess(out, load(path.replace(".exr", ".noisy.exr")))
             # The same uniform render (same seed) denoised by Ours' denoiser: the map's own effect.
             uni_od = os.path.join(wd, f"uniform{a.spp}-oursdenoiser-seed{seed}.exr")
             render(a.xtask, scene, uni_od, a.spp, a, seed, "--denoise", "--denoiser", "ours")
             c = load(uni)
             alb = load(uni, ("albedo.R", "albedo.G", "albedo.B"))
             nrm = load(uni, ("normal.X", "normal.Y", "normal.Z"))
-            scores["OIDN"].append(rmse(pyoidn.denoise(c, albedo=alb, normal=nrm, hdr=True, quality=a.quality), ref))
-            scores["Uniform"].append(rmse(load(uni.replace(".exr", ".denoised.exr")), ref))
-            scores["Ours"].append(rmse(load(ours), ref))
-            scores["OursDenUniform"].append(rmse(load(uni_od.replace(".exr", ".denoised.exr")), ref))
+            outs = {
+                "OIDN": (pyoidn.denoise(c, albedo=alb, normal=nrm, hdr=True, quality=a.quality), c),
+                "Uniform": (load(uni.replace(".exr", ".denoised.exr")), c),
+                "Ours": (load(ours), load(ours.replace(".exr", ".noisy.exr"))),
+                "OursDenUniform": (load(uni_od.replace(".exr", ".denoised.exr")), load(uni_od)),
+            }
+            for method, (out, noisy) in outs.items():
+                scores[method].append(rmse(out, ref))
+                excess[method] += footprint_excess(out, noisy)
         smallest = min(min(v) for v in scores.values())
         if ref_error > 0.1 * smallest:
             sys.exit(f"{ra_path}, {rb_path}: reference error {ref_error:.3e} is above a tenth of {smallest:.3e}; "
                      "raise --ref-spp (delete the two files first)")
         m = {k: float(np.mean(v)) for k, v in scores.items()}
-        rows.append({"scene": name, "ref_error": ref_error, **m, "per_draw": scores})
+        rows.append({"scene": name, "ref_error": ref_error, **m, "per_draw": scores, "excess": excess, "pixels": c.shape[0] * c.shape[1]})
         print(f"{name}: Uniform {m['Uniform'] * 1e3:.2f}  Ours {m['Ours'] * 1e3:.2f}  OIDN {m['OIDN'] * 1e3:.2f}  "
               f"Ours/Uniform {m['Ours'] / m['Uniform']:.3f}", flush=True)
 
@@ -161,6 +169,16 @@ def main():
     lines.append(f"\nGeometric mean of the per-scene Ours / Uniform: {geo:.3f}; Ours better on {wins} of {len(rows)} scenes. "
                  "\"Map alone\" is Ours against the same uniform renders denoised by Ours' denoiser: what the sampling map "
                  "gains with the denoiser held fixed.")
+    lines += [
+        f"\nEnergy: pixels whose denoised value exceeds {ENERGY_FACTOR:g}x the brightest input of its channel within "
+        f"{FOOTPRINT_RADIUS} px (the kernel denoisers' footprint), summed over the {a.seeds} draws "
+        "(dasr's kernel denoisers clamp to this bound; OIDN is counted on the same rule).\n",
+        "| scene | pixels per draw | Variance | SURE | Uniform | Ours | OIDN (uniform) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        e = r["excess"]
+        lines.append(f"| {r['scene']} | {r['pixels']} | {e['Variance']} | {e['SURE']} | {e['Uniform']} | {e['Ours']} | {e['OIDN']} |")
     against = [f"{b} {mean['Ours'] / mean[b]:.3f} in the mean, better on {sum(r['Ours'] < r[b] for r in rows)} of {len(rows)}"
                for b in ("Variance", "SURE")]
     lines.append(f"\nOurs against the baselines (each its own map from the same 1 spp and its own method's denoiser): "

@@ -51,6 +51,29 @@ def rmse(x, y):
     return float(((x - y) ** 2 / (y * y + 0.01)).mean())
 
 
+# The footprint of dasr's kernel denoisers (`KernelOutput::footprint_radius`: 4 scales of 5x5
+# kernels) and the most a denoised value may exceed the brightest input within it
+# (`dasr_nn::kernel_prediction::FOOTPRINT_ENERGY_FACTOR`).
+FOOTPRINT_RADIUS = 23
+ENERGY_FACTOR = 2.0
+
+
+def footprint_excess(out, noisy, radius=FOOTPRINT_RADIUS, factor=ENERGY_FACTOR):
+    """Pixels of a denoised image `out` (H x W x 3) with a channel above `factor` times the
+    largest value of that channel of the noisy input within the (2 radius + 1)^2 window
+    around it: light the denoiser created rather than spread (counted for any method, OIDN
+    included; dasr's kernel denoisers clamp to this bound, so theirs is 0 by construction)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    if out.shape != noisy.shape:
+        sys.exit(f"footprint check: output {out.shape} and input {noisy.shape} differ")
+    k = 2 * radius + 1
+    x = np.pad(np.maximum(noisy.astype(np.float32), 0.0), ((radius, radius), (radius, radius), (0, 0)))
+    m = sliding_window_view(x, k, axis=0).max(axis=-1)
+    m = sliding_window_view(m, k, axis=1).max(axis=-1)
+    return int((out > np.float32(factor) * m).any(axis=-1).sum())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dir")

@@ -186,16 +186,17 @@ impl RenderBuffers {
     /// Unbiased per-pixel sample variance of colour, per channel (zero where
     /// fewer than two samples were taken).
     pub fn color_variance(&self) -> Vec<Vec3> {
-        (0..self.len())
-            .map(|i| {
-                let n = self.spp[i] as f32;
-                if self.spp[i] < 2 {
-                    return Vec3::ZERO;
-                }
-                let mean = self.color_sum[i] / n;
-                ((self.color_sq_sum[i] - mean * self.color_sum[i]) / (n - 1.0)).max(Vec3::ZERO)
-            })
-            .collect()
+        (0..self.len()).map(|i| self.color_variance_at(i)).collect()
+    }
+
+    /// [`RenderBuffers::color_variance`] of pixel `i` (row-major).
+    pub fn color_variance_at(&self, i: usize) -> Vec3 {
+        let n = self.spp[i] as f32;
+        if self.spp[i] < 2 {
+            return Vec3::ZERO;
+        }
+        let mean = self.color_sum[i] / n;
+        ((self.color_sq_sum[i] - mean * self.color_sum[i]) / (n - 1.0)).max(Vec3::ZERO)
     }
 
     /// Mean of all pixels' mean colour (a convenience for tests and reports).

@@ -86,61 +86,140 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) ->
 
 /// Writes named f32 channels of a `width` x `height` image as one-part EXR.
 pub fn write_exr_channels(path: &Path, width: u32, height: u32, channels: Vec<(String, Vec<f32>)>) -> Result<()> {
-    if width == 0 || height == 0 {
-        return Err(RenderError::Image {
-            path: path.to_path_buf(),
-            message: format!("a {width}x{height} image has no pixels; width and height must be at least 1"),
-        });
-    }
     let n = width as usize * height as usize;
     for (name, data) in &channels {
-        if data.len() != n {
+        if data.len() != n && n > 0 {
             return Err(RenderError::Image {
                 path: path.to_path_buf(),
                 message: format!("channel '{name}' has {} samples, expected {n}", data.len()),
             });
         }
     }
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
-        channels.into_iter().map(|(name, data)| AnyChannel::new(name.as_str(), FlatSamples::F32(data))).collect();
-    let layer = Layer::new(
-        (width as usize, height as usize),
-        LayerAttributes::named("dasr"),
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(list),
+    let names: Vec<&str> = channels.iter().map(|(name, _)| name.as_str()).collect();
+    write_exr_with(path, width, height, &names, |c, i| channels[c].1[i])
+}
+
+/// Writes a one-part EXR of f32 channels `names` whose sample of channel `c` (an index
+/// into `names`) at row-major pixel `i` is `sample(c, i)`, computed as its block of
+/// scan lines is compressed: nothing of the image is held in memory but the blocks in
+/// flight (a 4K render's 18 channels would be 600 MB as owned planes). The file equals
+/// one written from owned planes of the same values.
+pub fn write_exr_with(
+    path: &Path,
+    width: u32,
+    height: u32,
+    names: &[&str],
+    sample: impl Fn(usize, usize) -> f32,
+) -> Result<()> {
+    use exr::block::writer::ChunksWriter;
+    use exr::block::UncompressedBlock;
+    use exr::meta::attribute::ChannelDescription;
+    use exr::meta::BlockDescription;
+    use exr::meta::header::Header;
+
+    let bad = |message: String| RenderError::Image { path: path.to_path_buf(), message };
+    if width == 0 || height == 0 {
+        return Err(bad(format!("a {width}x{height} image has no pixels; width and height must be at least 1")));
+    }
+    // an EXR lists its channels sorted by name; `order[k]` is the caller's index of the k-th
+    let mut order: Vec<usize> = (0..names.len()).collect();
+    order.sort_by(|&a, &b| names[a].cmp(names[b]));
+    if let Some(w) = order.windows(2).find(|w| names[w[0]] == names[w[1]]) {
+        return Err(bad(format!("channel '{}' is given twice", names[w[0]])));
+    }
+    let mut list = SmallVec::<[ChannelDescription; 5]>::new();
+    for &k in &order {
+        let name = Text::new_or_none(names[k]).ok_or_else(|| bad(format!("'{}' is not a valid channel name", names[k])))?;
+        list.push(ChannelDescription::named(name, SampleType::F32));
+    }
+    // Encoding::SMALL_LOSSLESS, as the image-level writer writes it
+    let encoding = Encoding::SMALL_LOSSLESS;
+    let header = Header::new(Text::from("dasr"), (width as usize, height as usize), list).with_encoding(
+        encoding.compression,
+        BlockDescription::ScanLines,
+        encoding.line_order,
     );
-    let image = Image::from_layer(layer);
+    let w = width as usize;
     write_atomically(path, |tmp| {
         let file = File::create(tmp).map_err(|e| RenderError::io(path, e))?;
-        image
-            .write()
-            .to_buffered(BufWriter::new(file))
-            .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("could not write EXR: {e}") })
+        exr::block::write(BufWriter::new(file), SmallVec::from_vec(vec![header]), true, |meta, chunks| {
+            let blocks = meta.collect_ordered_blocks(|index| {
+                UncompressedBlock::from_lines(&meta.headers[index.layer].channels, index, |line| {
+                    let c = order[line.location.channel];
+                    // the line's position is in the image, not in the block
+                    let start = line.location.position.y() * w + line.location.position.x();
+                    line.write_samples(|x| sample(c, start + x)).expect("a line of f32 samples");
+                })
+            });
+            chunks.on_progress(|_| ()).compress_all_blocks_parallel(&meta, blocks)
+        })
+        .map_err(|e| bad(format!("could not write EXR: {e}")))
     })
 }
 
-fn split3(v: &[Vec3]) -> [Vec<f32>; 3] {
-    [v.iter().map(|c| c.x).collect(), v.iter().map(|c| c.y).collect(), v.iter().map(|c| c.z).collect()]
+fn mean_at(sum: f32, n: u32) -> f32 {
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f32
+    }
 }
 
 /// Writes a render's per-pixel means, variance and sample counts (see the
-/// module docs for the channels).
+/// module docs for the channels), computed from its sums as the file is written.
 pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
-    let mut channels = Vec::with_capacity(EXR_CHANNELS.len());
-    let mut push3 = |names: [&str; 3], v: Vec<Vec3>| {
-        for (name, data) in names.into_iter().zip(split3(&v)) {
-            channels.push((name.to_string(), data));
+    const NAMES: [&str; 18] = [
+        "R",
+        "G",
+        "B",
+        "albedo.R",
+        "albedo.G",
+        "albedo.B",
+        "normal.X",
+        "normal.Y",
+        "normal.Z",
+        "variance.R",
+        "variance.G",
+        "variance.B",
+        "emission.R",
+        "emission.G",
+        "emission.B",
+        "depth.Z",
+        "visibility.Y",
+        "spp",
+    ];
+    let b = buffers;
+    let expected = b.len();
+    for (what, len) in [
+        ("color_sum", b.color_sum.len()),
+        ("color_sq_sum", b.color_sq_sum.len()),
+        ("albedo_sum", b.albedo_sum.len()),
+        ("normal_sum", b.normal_sum.len()),
+        ("emission_sum", b.emission_sum.len()),
+        ("depth_sum", b.depth_sum.len()),
+        ("visibility_sum", b.visibility_sum.len()),
+        ("spp", b.spp.len()),
+    ] {
+        if len != expected {
+            return Err(RenderError::Image {
+                path: path.to_path_buf(),
+                message: format!("buffer '{what}' has {len} pixels, expected {expected}"),
+            });
         }
-    };
-    push3(["R", "G", "B"], buffers.mean_color());
-    push3(["albedo.R", "albedo.G", "albedo.B"], buffers.mean_albedo());
-    push3(["normal.X", "normal.Y", "normal.Z"], buffers.mean_normal());
-    push3(["variance.R", "variance.G", "variance.B"], buffers.color_variance());
-    push3(["emission.R", "emission.G", "emission.B"], buffers.mean_emission());
-    channels.push(("depth.Z".into(), buffers.mean_depth()));
-    channels.push(("visibility.Y".into(), buffers.mean_visibility()));
-    channels.push(("spp".into(), buffers.spp.iter().map(|&n| n as f32).collect()));
-    write_exr_channels(path, buffers.width, buffers.height, channels)
+    }
+    write_exr_with(path, b.width, b.height, &NAMES, |c, i| {
+        let n = b.spp[i];
+        match c {
+            0..=2 => mean_at(b.color_sum[i][c], n),
+            3..=5 => mean_at(b.albedo_sum[i][c - 3], n),
+            6..=8 => mean_at(b.normal_sum[i][c - 6], n),
+            9..=11 => b.color_variance_at(i)[c - 9],
+            12..=14 => mean_at(b.emission_sum[i][c - 12], n),
+            15 => mean_at(b.depth_sum[i], n),
+            16 => mean_at(b.visibility_sum[i], n),
+            _ => n as f32,
+        }
+    })
 }
 
 /// Reads every channel of the first part of an EXR file as f32. Non-finite

@@ -146,3 +146,70 @@ fn reference_openexr_reads_our_files() {
     let got: f64 = r[1].parse().unwrap();
     assert!((got - mean_r).abs() / mean_r < 1e-6, "{got} vs {mean_r}");
 }
+
+/// The streamed writer (every sample computed as its block is compressed) writes the bytes
+/// exr's image-level writer writes from owned planes: the same header, blocks and order,
+/// over several blocks of scan lines and a partial last one.
+#[test]
+fn a_streamed_exr_equals_one_written_from_owned_planes() {
+    use exr::prelude::*;
+    let dir = temp_dir("streamed");
+    let (w, h) = (13u32, 37u32);
+    let mut b = RenderBuffers::new(w, h);
+    for i in 0..b.len() {
+        let n = (i % 5) as u32;
+        let c = Vec3::new(i as f32 * 0.37, (i as f32).sin().abs() * 40.0, 0.5);
+        b.spp[i] = n;
+        b.color_sum[i] = c * n as f32;
+        b.color_sq_sum[i] = (c * c + Vec3::splat(0.3)) * n as f32;
+        b.albedo_sum[i] = Vec3::new(0.1, 0.2, (i % 7) as f32 * 0.1) * n as f32;
+        b.normal_sum[i] = Vec3::new(0.0, 1.0, (i % 3) as f32 - 1.0) * n as f32;
+        b.emission_sum[i] = Vec3::splat((i % 11) as f32) * n as f32;
+        b.depth_sum[i] = (1.0 + i as f32 * 0.01) * n as f32;
+        b.visibility_sum[i] = 0.5 * n as f32;
+    }
+    let streamed = dir.join("streamed.exr");
+    write_exr(&streamed, &b).unwrap();
+
+    let split = |v: Vec<Vec3>| [0, 1, 2].map(|c| v.iter().map(|p| p[c]).collect::<Vec<f32>>());
+    let mut planes: Vec<(&str, Vec<f32>)> = Vec::new();
+    for (names, v) in [
+        (["R", "G", "B"], b.mean_color()),
+        (["albedo.R", "albedo.G", "albedo.B"], b.mean_albedo()),
+        (["normal.X", "normal.Y", "normal.Z"], b.mean_normal()),
+        (["variance.R", "variance.G", "variance.B"], b.color_variance()),
+        (["emission.R", "emission.G", "emission.B"], b.mean_emission()),
+    ] {
+        planes.extend(names.into_iter().zip(split(v)));
+    }
+    planes.push(("depth.Z", b.mean_depth()));
+    planes.push(("visibility.Y", b.mean_visibility()));
+    planes.push(("spp", b.spp.iter().map(|&n| n as f32).collect()));
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
+        planes.into_iter().map(|(name, data)| AnyChannel::new(name, FlatSamples::F32(data))).collect();
+    let layer = Layer::new(
+        (w as usize, h as usize),
+        LayerAttributes::named("dasr"),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let owned = dir.join("owned.exr");
+    Image::from_layer(layer).write().to_file(&owned).unwrap();
+    assert_eq!(std::fs::read(&streamed).unwrap(), std::fs::read(&owned).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_channel_named_twice_or_a_short_channel_is_an_error_naming_the_file() {
+    use dasr_render::output::write_exr_channels;
+    let dir = temp_dir("badchannels");
+    let path = dir.join("bad.exr");
+    let e = write_exr_channels(&path, 2, 2, vec![("R".into(), vec![0.0; 4]), ("R".into(), vec![1.0; 4])])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.exr") && e.contains("'R' is given twice"), "{e}");
+    let e = write_exr_channels(&path, 2, 2, vec![("G".into(), vec![0.0; 3])]).unwrap_err().to_string();
+    assert!(e.contains("bad.exr") && e.contains("'G' has 3 samples, expected 4"), "{e}");
+    assert!(!path.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
