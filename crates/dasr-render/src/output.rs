@@ -114,8 +114,8 @@ pub fn write_exr_with(
     use exr::block::writer::ChunksWriter;
     use exr::block::UncompressedBlock;
     use exr::meta::attribute::ChannelDescription;
-    use exr::meta::BlockDescription;
     use exr::meta::header::Header;
+    use exr::meta::BlockDescription;
 
     let bad = |message: String| RenderError::Image { path: path.to_path_buf(), message };
     if width == 0 || height == 0 {
@@ -129,7 +129,8 @@ pub fn write_exr_with(
     }
     let mut list = SmallVec::<[ChannelDescription; 5]>::new();
     for &k in &order {
-        let name = Text::new_or_none(names[k]).ok_or_else(|| bad(format!("'{}' is not a valid channel name", names[k])))?;
+        let name =
+            Text::new_or_none(names[k]).ok_or_else(|| bad(format!("'{}' is not a valid channel name", names[k])))?;
         list.push(ChannelDescription::named(name, SampleType::F32));
     }
     // Encoding::SMALL_LOSSLESS, as the image-level writer writes it

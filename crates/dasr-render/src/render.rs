@@ -341,6 +341,16 @@ impl<'a> Renderer<'a> {
 
     /// [`Renderer::render_more`], also reporting the work done.
     pub fn render_more_with_stats(&self, buffers: &mut RenderBuffers, counts: &[u32]) -> Result<RenderStats> {
+        self.render_more_in_waves(buffers, counts, WAVE_PIXELS)
+    }
+
+    /// [`Renderer::render_more_with_stats`] in waves of at most `wave_pixels` pixels' sums.
+    fn render_more_in_waves(
+        &self,
+        buffers: &mut RenderBuffers,
+        counts: &[u32],
+        wave_pixels: usize,
+    ) -> Result<RenderStats> {
         let s = &self.settings;
         let (w, h) = (s.width, s.height);
         let n = w as usize * h as usize;
@@ -384,79 +394,96 @@ impl<'a> Renderer<'a> {
         let (tx, ty) = (w.div_ceil(tile), h.div_ceil(tile));
         let total: u64 = counts.iter().map(|&c| c as u64).sum();
         let done = AtomicU64::new(0);
-        let existing: &RenderBuffers = buffers;
-        let tiles: Vec<Option<TileSums>> = (0..tx * ty)
-            .into_par_iter()
-            .map(|t| {
-                let (x0, y0) = ((t % tx) * tile, (t / tx) * tile);
-                let (x1, y1) = ((x0 + tile).min(w), (y0 + tile).min(h));
-                let r = match (f.motion, f.depth_of_field, f.textures) {
-                    (false, false, false) => {
-                        render_tile::<false, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
-                    }
-                    (false, false, true) => {
-                        render_tile::<false, false, true>(&tracer, existing, counts, x0, y0, x1, y1)
-                    }
-                    (false, true, false) => {
-                        render_tile::<false, true, false>(&tracer, existing, counts, x0, y0, x1, y1)
-                    }
-                    (false, true, true) => render_tile::<false, true, true>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (true, false, false) => {
-                        render_tile::<true, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
-                    }
-                    (true, false, true) => render_tile::<true, false, true>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (true, true, false) => render_tile::<true, true, false>(&tracer, existing, counts, x0, y0, x1, y1),
-                    (true, true, true) => render_tile::<true, true, true>(&tracer, existing, counts, x0, y0, x1, y1),
-                }?;
-                if let Some(p) = &self.progress {
-                    let d = done.fetch_add(r.samples, Ordering::Relaxed) + r.samples;
-                    p(d, total);
-                }
-                Some(r)
-            })
-            .collect();
         let mut stats = RenderStats::default();
-        for t in tiles.iter().flatten() {
-            stats.rays += t.rays;
-            stats.samples += t.samples;
-            stats.invalid_samples += t.invalid;
-        }
-        // The sums go back into the buffers in parallel too, one band of
-        // tile rows per task (a serial copy, and the page faults of fresh
-        // buffers, left one thread idle).
-        let band = tile as usize * w as usize;
-        let b = &mut *buffers;
-        (
-            b.color_sum.par_chunks_mut(band),
-            b.color_sq_sum.par_chunks_mut(band),
-            b.albedo_sum.par_chunks_mut(band),
-            b.normal_sum.par_chunks_mut(band),
-            b.depth_sum.par_chunks_mut(band),
-            b.visibility_sum.par_chunks_mut(band),
-            b.emission_sum.par_chunks_mut(band),
-            b.spp.par_chunks_mut(band),
-        )
-            .into_par_iter()
-            .zip(tiles.par_chunks(tx as usize))
-            .enumerate()
-            .for_each(
-                |(row, ((color, color_sq, albedo, normal, depth, visibility, emission, spp), band_tiles))| {
-                    let base = row * band;
-                    for t in band_tiles.iter().flatten() {
-                        for &(p, ref s) in &t.pixels {
-                            let q = p - base;
-                            color[q] = s.color;
-                            color_sq[q] = s.color_sq;
-                            albedo[q] = s.albedo;
-                            normal[q] = s.normal;
-                            depth[q] = s.depth;
-                            visibility[q] = s.visibility;
-                            emission[q] = s.emission;
-                            spp[q] = s.spp;
+        // The image is rendered in waves of whole tile rows, each wave's sums written back
+        // before the next starts, so the tiles' sums in flight stay bounded (at most
+        // WAVE_PIXELS pixels: 80 MB) whatever the image size; every pixel's samples are
+        // the same whichever wave renders them.
+        let rows_per_wave = (wave_pixels / (tile as usize * w as usize).max(1)).max(1) as u32;
+        for wave in (0..ty).step_by(rows_per_wave as usize) {
+            let rows = wave..(wave + rows_per_wave).min(ty);
+            let existing: &RenderBuffers = buffers;
+            let tiles: Vec<Option<TileSums>> = (rows.start * tx..rows.end * tx)
+                .into_par_iter()
+                .map(|t| {
+                    let (x0, y0) = ((t % tx) * tile, (t / tx) * tile);
+                    let (x1, y1) = ((x0 + tile).min(w), (y0 + tile).min(h));
+                    let r = match (f.motion, f.depth_of_field, f.textures) {
+                        (false, false, false) => {
+                            render_tile::<false, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
                         }
+                        (false, false, true) => {
+                            render_tile::<false, false, true>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (false, true, false) => {
+                            render_tile::<false, true, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (false, true, true) => {
+                            render_tile::<false, true, true>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (true, false, false) => {
+                            render_tile::<true, false, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (true, false, true) => {
+                            render_tile::<true, false, true>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (true, true, false) => {
+                            render_tile::<true, true, false>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                        (true, true, true) => {
+                            render_tile::<true, true, true>(&tracer, existing, counts, x0, y0, x1, y1)
+                        }
+                    }?;
+                    if let Some(p) = &self.progress {
+                        let d = done.fetch_add(r.samples, Ordering::Relaxed) + r.samples;
+                        p(d, total);
                     }
-                },
-            );
+                    Some(r)
+                })
+                .collect();
+            for t in tiles.iter().flatten() {
+                stats.rays += t.rays;
+                stats.samples += t.samples;
+                stats.invalid_samples += t.invalid;
+            }
+            // The sums go back into the buffers in parallel too, one band of tile rows
+            // per task (a serial copy, and the page faults of fresh buffers, left one
+            // thread idle).
+            let band = tile as usize * w as usize;
+            let span = rows.start as usize * band..(rows.end as usize * band).min(n);
+            let b = &mut *buffers;
+            (
+                b.color_sum[span.clone()].par_chunks_mut(band),
+                b.color_sq_sum[span.clone()].par_chunks_mut(band),
+                b.albedo_sum[span.clone()].par_chunks_mut(band),
+                b.normal_sum[span.clone()].par_chunks_mut(band),
+                b.depth_sum[span.clone()].par_chunks_mut(band),
+                b.visibility_sum[span.clone()].par_chunks_mut(band),
+                b.emission_sum[span.clone()].par_chunks_mut(band),
+                b.spp[span.clone()].par_chunks_mut(band),
+            )
+                .into_par_iter()
+                .zip(tiles.par_chunks(tx as usize))
+                .enumerate()
+                .for_each(
+                    |(row, ((color, color_sq, albedo, normal, depth, visibility, emission, spp), band_tiles))| {
+                        let base = span.start + row * band;
+                        for t in band_tiles.iter().flatten() {
+                            for &(p, ref s) in &t.pixels {
+                                let q = p - base;
+                                color[q] = s.color;
+                                color_sq[q] = s.color_sq;
+                                albedo[q] = s.albedo;
+                                normal[q] = s.normal;
+                                depth[q] = s.depth;
+                                visibility[q] = s.visibility;
+                                emission[q] = s.emission;
+                                spp[q] = s.spp;
+                            }
+                        }
+                    },
+                );
+        }
         buffers.invalid_samples += stats.invalid_samples;
         if stats.invalid_samples > 0 {
             tracing::warn!(
@@ -468,6 +495,9 @@ impl<'a> Renderer<'a> {
         Ok(stats)
     }
 }
+
+/// Most pixels whose sums one wave of tiles holds before writing them back.
+const WAVE_PIXELS: usize = 1 << 20;
 
 /// Renders the pixels of one tile with samples to take; `None` if it has none.
 #[allow(clippy::too_many_arguments)]
@@ -539,5 +569,30 @@ fn sanitize(a: AuxSample) -> AuxSample {
         depth: v1(a.depth),
         visibility: v1(a.visibility),
         emission: v3(a.emission),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Waves of one tile row each, of several rows, and one wave for the whole image give
+    /// the same buffers and the same work counts.
+    #[test]
+    fn any_wave_size_renders_the_same_image() {
+        let scene = PreparedScene::new(&crate::showcase::cornell_box()).unwrap();
+        let (w, h) = (40u32, 37u32);
+        let r = Renderer::new(&scene, RenderSettings::new(w, h).seed(3));
+        let counts: Vec<u32> = (0..(w * h) as usize).map(|p| (p * 7919 % 4) as u32).collect();
+        let run = |wave: usize| {
+            let mut b = r.render_uniform(1).unwrap();
+            let stats = r.render_more_in_waves(&mut b, &counts, wave).unwrap();
+            (b, stats.samples, stats.rays)
+        };
+        let whole = run(usize::MAX);
+        assert_eq!(whole.1, counts.iter().map(|&c| c as u64).sum::<u64>());
+        for wave in [1, 16 * 40, 3 * 16 * 40] {
+            assert_eq!(run(wave), whole, "waves of {wave} pixels");
+        }
     }
 }
