@@ -57,6 +57,14 @@ impl<T: Tape<f32, Cpu>> FeatureMap<T> {
         Ok(Self { data: Arc::new(data), shape, grad, tape })
     }
 
+    /// Builds a feature map of constants: no gradient is computed for it.
+    pub fn constant(data: Vec<f32>, shape: [usize; 4]) -> Result<Self> {
+        if data.len() != shape.iter().product::<usize>() {
+            return Err(NnError::shape("feature map data", format!("{shape:?}"), &[data.len()]));
+        }
+        Ok(Self { data: Arc::new(data), shape, grad: None, tape: T::default() })
+    }
+
     /// Wraps a dfdx tensor (one copy). When the tape is owned and `need_grad` is set, the
     /// gradient that reaches this feature map is added to the tensor's gradient; without
     /// `need_grad` no op computes a gradient for it (saves the first layer's input gradient).

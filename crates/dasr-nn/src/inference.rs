@@ -25,7 +25,7 @@ use crate::conv_direct::Part;
 use crate::error::{NnError, Result};
 use crate::kernel_prediction::{
     avg_pool2x2_planes, blend, bound_by_footprint, demodulate_planes, kernel_row, remodulated,
-    remodulated_with_emission, without_emission, KernelOutput, Pyramid,
+    remodulated_with_emission, seen_emission, without_emission, KernelOutput, Pyramid,
 };
 use crate::networks::{bounded_logits, Denoiser, SamplingMapNetwork, LOGIT_SMOOTHING};
 use crate::padding::copy_window;
@@ -298,6 +298,7 @@ fn reconstruct(
 pub struct CompiledDenoiser {
     unet: Arc<CompiledUNet>,
     normalisation: InputNormalisation,
+    emission_apart: bool,
 }
 
 impl CompiledDenoiser {
@@ -306,7 +307,15 @@ impl CompiledDenoiser {
         Ok(Self {
             unet: Arc::new(CompiledUNet::new::<A>(&denoiser.unet.params.as_vec(), precision)?),
             normalisation: denoiser.normalisation.clone(),
+            emission_apart: denoiser.emission_apart,
         })
+    }
+
+    /// The same network, filtering a given emission apart or adding it back unfiltered
+    /// ([`Denoiser::emission_apart`]).
+    pub fn with_emission_apart(mut self, apart: bool) -> Self {
+        self.emission_apart = apart;
+        self
     }
 
     /// The architecture's name.
@@ -321,7 +330,11 @@ impl CompiledDenoiser {
 
     /// The same network at another precision (as this CPU can run it).
     pub fn with_precision(&self, precision: Precision) -> Self {
-        Self { unet: Arc::new(self.unet.with_precision(precision)), normalisation: self.normalisation.clone() }
+        Self {
+            unet: Arc::new(self.unet.with_precision(precision)),
+            normalisation: self.normalisation.clone(),
+            emission_apart: self.emission_apart,
+        }
     }
 
     /// Input channels: 11, or 12 with the sample count.
@@ -376,26 +389,43 @@ impl CompiledDenoiser {
         let x = pad(x, n * c, h, w, ph, pw);
         let heads = self.unet.forward_padded(x, n, ph, pw);
         let prec = self.unet.precision;
-        // the radiance pyramid r_0 .. r_{S-1}, on the padded image
-        let mut pyramid = vec![pad(radiance, n * 3, h, w, ph, pw)];
-        for j in 1..k.scales {
-            let (fh, fw) = (ph >> (j - 1), pw >> (j - 1));
-            let finer = pyramid.last().expect("non-empty");
-            let pooled = match k.pyramid {
-                Pyramid::Noisy => avg_pool2x2_planes(finer, n * 3, fh, fw),
-                Pyramid::Filtered => {
-                    let f = reconstruct(&heads[j - 1], k.head_channels(j - 1), finer, None, n, fh, fw, k.size, prec);
-                    avg_pool2x2_planes(&f, n * 3, fh, fw)
-                }
-            };
-            pyramid.push(pooled);
-        }
-        let mut out: Option<Vec<f32>> = None;
-        for (j, (head, r)) in heads.iter().zip(&pyramid).enumerate().rev() {
-            let (sh, sw) = (ph >> j, pw >> j);
-            out = Some(reconstruct(head, k.head_channels(j), r, out.as_deref(), n, sh, sw, k.size, prec));
-        }
-        let out = crop(out.expect("at least one scale"), n * 3, ph, pw, h, w);
+        // a signal's pyramid s_0 .. s_{S-1} on the padded image, each scale filtered by its
+        // kernels and blended with the coarser result: the radiance, and with the emission
+        // filtered apart the emission too (the same kernels, nothing divided by the albedo)
+        let filter = |signal: Vec<f32>| -> Vec<f32> {
+            let mut pyramid = vec![pad(signal, n * 3, h, w, ph, pw)];
+            for j in 1..k.scales {
+                let (fh, fw) = (ph >> (j - 1), pw >> (j - 1));
+                let finer = pyramid.last().expect("non-empty");
+                let pooled = match k.pyramid {
+                    Pyramid::Noisy => avg_pool2x2_planes(finer, n * 3, fh, fw),
+                    Pyramid::Filtered => {
+                        let f =
+                            reconstruct(&heads[j - 1], k.head_channels(j - 1), finer, None, n, fh, fw, k.size, prec);
+                        avg_pool2x2_planes(&f, n * 3, fh, fw)
+                    }
+                };
+                pyramid.push(pooled);
+            }
+            let mut out: Option<Vec<f32>> = None;
+            for (j, (head, r)) in heads.iter().zip(&pyramid).enumerate().rev() {
+                let (sh, sw) = (ph >> j, pw >> j);
+                out = Some(reconstruct(head, k.head_channels(j), r, out.as_deref(), n, sh, sw, k.size, prec));
+            }
+            crop(out.expect("at least one scale"), n * 3, ph, pw, h, w)
+        };
+        let out = filter(radiance);
+        // with the emission filtered apart, a pixel that sees an emitter gets the filtered
+        // emission, the others none (kernel_prediction::remodulate_log_with_filtered_emission)
+        let filtered_emission = match emission {
+            Some(e) if self.emission_apart => {
+                let mut f = filter(e.to_vec());
+                f.par_iter_mut().zip(e.par_iter()).for_each(|(f, &e)| *f = seen_emission(*f, e));
+                Some(f)
+            }
+            _ => None,
+        };
+        let emission = filtered_emission.as_deref().or(emission);
         // At f32, log(1 + remodulated) and back to linear, as the taped path (whose output
         // is the loss's log space) computes it, so the values equal its bit for bit; at
         // bf16 the round trip, which changes a value by an ulp at most, is left out.
@@ -595,8 +625,12 @@ mod tests {
     }
 
     fn same_as_taped<A: Architecture>(seed: u64, emission: bool) {
+        same_as_taped_with::<A>(seed, emission, false)
+    }
+
+    fn same_as_taped_with<A: Architecture>(seed: u64, emission: bool, apart: bool) {
         let dev = Cpu::default();
-        let d = Denoiser::<A>::new(&dev, seed, norm()).unwrap();
+        let d = Denoiser::<A>::new(&dev, seed, norm()).unwrap().with_emission_apart(apart);
         let (n, h, w) = (2, 37, 45);
         let x = buffers(n, A::IN, h, w, seed + 1);
         let e: Option<Vec<f32>> = emission.then(|| {
@@ -618,6 +652,8 @@ mod tests {
     fn compiled_denoisers_equal_the_taped_forward_bit_for_bit() {
         same_as_taped::<CpuKernelSppDenoiser>(3, false);
         same_as_taped::<CpuKernelSppDenoiser>(4, true);
+        same_as_taped_with::<CpuKernelSppDenoiser>(4, true, true);
+        same_as_taped_with::<CpuCascadeKernelDenoiser>(8, true, true);
         same_as_taped::<CpuCascadeKernelDenoiser>(5, false);
         same_as_taped::<CpuDenoiser>(6, false);
     }

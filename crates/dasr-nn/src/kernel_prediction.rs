@@ -588,6 +588,16 @@ pub(crate) fn remodulated(v: f32, f: f32) -> f32 {
 
 /// One linear value of [`remodulate_log_with_emission`] before its log: `max(f · v + max(e, 0), 0)`.
 #[inline]
+/// The filtered emission `Ê` a pixel whose own emission is `E` receives: `Ê` where it sees
+/// an emitter, nothing elsewhere.
+pub(crate) fn seen_emission(filtered: f32, own: f32) -> f32 {
+    if own > 0.0 {
+        filtered
+    } else {
+        0.0
+    }
+}
+
 pub(crate) fn remodulated_with_emission(v: f32, f: f32, e: f32) -> f32 {
     (v * f + e.max(0.0)).max(0.0)
 }
@@ -668,6 +678,59 @@ pub fn remodulate_log_with_emission<T: Tape<f32, Cpu>>(
                 for k in 0..len {
                     if lin[k] > 0.0 {
                         d[k] += dy[k] * factor[k] / (1.0 + lin[k]);
+                    }
+                }
+            })
+        }
+    }))
+}
+
+/// [`remodulate_log`] with the emission filtered apart added where the pixel sees an
+/// emitter: `log(1 + max(factor · x + [E > 0] · max(Ê, 0), 0))` for the filtered demodulated
+/// radiance `x`, the filtered emission `Ê` (the same kernels applied to the emission, never
+/// divided by the albedo) and the pixel's own emission `E`, gradients to `x` and `Ê`. A pixel
+/// that sees no emitter receives none of a neighbour's emission (no halo); one that does has
+/// the noise of its few samples' coverage of the emitter filtered with its neighbours'.
+pub fn remodulate_log_with_filtered_emission<T: Tape<f32, Cpu>>(
+    x: FeatureMap<T>,
+    factor: Arc<Vec<f32>>,
+    emission: FeatureMap<T>,
+    own: Arc<Vec<f32>>,
+) -> Result<FeatureMap<T>> {
+    let n = x.len();
+    if factor.len() != n || emission.shape() != x.shape() || own.len() != n {
+        return Err(NnError::shape(
+            "remodulation factor and filtered emission",
+            format!("{:?} each", x.shape()),
+            &[factor.len(), emission.len()],
+        ));
+    }
+    let shape = x.shape();
+    let (data, _, grad, xtape) = x.into_parts();
+    let (ed, _, eg, etape) = emission.into_parts();
+    let lin: Vec<f32> = data
+        .par_iter()
+        .zip(factor.par_iter().zip(ed.par_iter().zip(own.par_iter())))
+        .map(|(&v, (&f, (&e, &o)))| remodulated_with_emission(v, f, seen_emission(e, o)))
+        .collect();
+    let out: Vec<f32> = lin.par_iter().map(|v| v.ln_1p()).collect();
+    let wants = merged_cells(&[&grad, &eg]);
+    let len = lin.len();
+    Ok(unary_op(grad, xtape.merge(etape), out, shape, wants, move |dy, dx| {
+        if let Some(dx) = dx {
+            dx.accumulate(len, |d| {
+                for k in 0..len {
+                    if lin[k] > 0.0 {
+                        d[k] += dy[k] * factor[k] / (1.0 + lin[k]);
+                    }
+                }
+            })
+        }
+        if let Some(de) = &eg {
+            de.accumulate(len, |d| {
+                for k in 0..len {
+                    if lin[k] > 0.0 && ed[k] > 0.0 && own[k] > 0.0 {
+                        d[k] += dy[k] / (1.0 + lin[k]);
                     }
                 }
             })

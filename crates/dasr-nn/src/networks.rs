@@ -11,7 +11,7 @@ use crate::feature_map::{FeatureMap, Tensor4};
 use crate::inference::{CompiledDenoiser, CompiledSamplingMap, Precision};
 use crate::kernel_prediction::{
     avg_pool2x2, channel_range, colour_channels, demodulate, leading_channels, reconstruct_scale,
-    remodulate_log_with_emission, remove_emission, Pyramid,
+    remodulate_log_with_emission, remodulate_log_with_filtered_emission, remove_emission, Pyramid,
 };
 use crate::map_smoothing::gaussian_smooth;
 use crate::padding::{crop_to, pad_to};
@@ -159,6 +159,10 @@ pub struct Denoiser<A: Architecture = PaperDenoiser> {
     pub unet: UNet<A>,
     /// Statistics for the standardised input channels.
     pub normalisation: InputNormalisation,
+    /// With the emission given ([`Denoiser::forward_log_with_emission`]): whether the
+    /// kernels also filter it, apart from the demodulated radiance (never divided by the
+    /// albedo), or each pixel's own emission is added back unfiltered.
+    pub emission_apart: bool,
 }
 
 impl<A: Architecture> Denoiser<A> {
@@ -166,7 +170,14 @@ impl<A: Architecture> Denoiser<A> {
     pub fn new(dev: &Cpu, seed: u64, normalisation: InputNormalisation) -> Result<Self> {
         check_io::<A>(3)?;
         normalisation.validate()?;
-        Ok(Self { unet: UNet::new(dev, seed)?, normalisation })
+        Ok(Self { unet: UNet::new(dev, seed)?, normalisation, emission_apart: false })
+    }
+
+    /// The same network, filtering a given emission apart (`true`) or adding it back
+    /// unfiltered (`false`, the default): [`Denoiser::emission_apart`].
+    pub fn with_emission_apart(mut self, apart: bool) -> Self {
+        self.emission_apart = apart;
+        self
     }
 
     /// Training forward: raw buffers `N x 11 x H x W` -> log(1 + RGB) `N x 3 x H x W`
@@ -215,26 +226,39 @@ impl<A: Architecture> Denoiser<A> {
             None => x,
         };
         let heads = self.unet.forward_heads(x, grads)?;
-        let [_, _, ph, pw] = heads[0].shape();
-        // the radiance pyramid r_0 .. r_{S-1}, on the padded image
-        let mut pyramid = vec![pad_to(radiance, ph, pw)?];
-        for j in 1..k.scales {
-            let finer = pyramid.last().expect("non-empty").fork();
-            let source = match k.pyramid {
-                Pyramid::Noisy => finer,
-                // f_{j-1} alone; the blend below filters it again, beside its coarse result
-                Pyramid::Filtered => {
-                    reconstruct_scale(leading_channels(heads[j - 1].fork(), k.taps())?, finer, None, k.size)?
-                }
-            };
-            pyramid.push(avg_pool2x2(source)?);
+        let [n, _, ph, pw] = heads[0].shape();
+        // a signal's pyramid s_0 .. s_{S-1} on the padded image, each scale filtered by its
+        // kernels and blended with the coarser result
+        let filter = |signal: FeatureMap<T>, heads: Vec<FeatureMap<T>>| -> Result<FeatureMap<T>> {
+            let mut pyramid = vec![pad_to(signal, ph, pw)?];
+            for j in 1..k.scales {
+                let finer = pyramid.last().expect("non-empty").fork();
+                let source = match k.pyramid {
+                    Pyramid::Noisy => finer,
+                    // f_{j-1} alone; the blend below filters it again, beside its coarse result
+                    Pyramid::Filtered => {
+                        reconstruct_scale(leading_channels(heads[j - 1].fork(), k.taps())?, finer, None, k.size)?
+                    }
+                };
+                pyramid.push(avg_pool2x2(source)?);
+            }
+            let mut out: Option<FeatureMap<T>> = None;
+            for (head, r) in heads.into_iter().zip(pyramid).rev() {
+                out = Some(reconstruct_scale(head, r, out, k.size)?);
+            }
+            crop_to(out.expect("at least one scale"), h, w)
+        };
+        // the emission filtered apart reads the same kernels: forks of the heads
+        let emission_heads: Option<Vec<FeatureMap<T>>> =
+            (self.emission_apart && emission.is_some()).then(|| heads.iter().map(FeatureMap::fork).collect());
+        let out = filter(radiance, heads)?;
+        match (emission, emission_heads) {
+            (Some(e), Some(eh)) => {
+                let filtered = filter(FeatureMap::constant(e.to_vec(), [n, 3, h, w])?, eh)?;
+                remodulate_log_with_filtered_emission(out, factor, filtered, e)?.into_tensor(&dev)
+            }
+            (emission, _) => remodulate_log_with_emission(out, factor, emission)?.into_tensor(&dev),
         }
-        let mut out: Option<FeatureMap<T>> = None;
-        for (head, r) in heads.into_iter().zip(pyramid).rev() {
-            out = Some(reconstruct_scale(head, r, out, k.size)?);
-        }
-        let out = crop_to(out.expect("at least one scale"), h, w)?;
-        remodulate_log_with_emission(out, factor, emission)?.into_tensor(&dev)
     }
 
     /// Inference: the denoised linear radiance, `max(exp(y) - 1, 0)`, each value at most

@@ -579,7 +579,7 @@ impl<A: Architecture> Denoiser<A> {
     /// Loads a network saved with [`Denoiser::save`].
     pub fn load(path: &Path, dev: &Cpu) -> Result<(Self, serde_json::Value)> {
         let (unet, m) = load_weights::<A>(path, dev)?;
-        Ok((Self { unet, normalisation: m.normalisation }, m.training))
+        Ok((Self { unet, normalisation: m.normalisation, emission_apart: false }, m.training))
     }
 }
 
@@ -606,7 +606,7 @@ mod tests {
         src.save(&f, &serde_json::json!({})).unwrap();
         let (unet, meta) = warm_start_weights::<CpuKernelSppDenoiser>(&f, &dev).unwrap();
         assert_eq!(meta.architecture, "cpu-kernel-denoiser");
-        let spp = Denoiser::<CpuKernelSppDenoiser> { unet, normalisation: meta.normalisation };
+        let spp = Denoiser::<CpuKernelSppDenoiser> { unet, normalisation: meta.normalisation, emission_apart: false };
         let (h, w) = (16, 16);
         let x: Vec<f32> = (0..11 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
         let a = src.forward_log(dev.tensor_from_vec(x.clone(), (1, 11, h, w)), GradientFlow::PARAMS).unwrap().as_vec();
@@ -643,13 +643,20 @@ mod tests {
             .collect();
         assert_eq!(values.len(), n);
         let norm = InputNormalisation { mean: [0.1; 7], std: [0.9; 7], ..Default::default() };
-        let src =
-            Denoiser::<CpuKernelSppDenoiser> { unet: UNet::from_params(&dev, values).unwrap(), normalisation: norm };
+        let src = Denoiser::<CpuKernelSppDenoiser> {
+            unet: UNet::from_params(&dev, values).unwrap(),
+            normalisation: norm,
+            emission_apart: false,
+        };
         let f = d.join("narrow.safetensors");
         src.save(&f, &serde_json::json!({})).unwrap();
         let (unet, meta) = warm_start_weights::<CpuWideKernelSppDenoiser>(&f, &dev).unwrap();
         assert_eq!(meta.architecture, "cpu-kernel-denoiser-spp");
-        let wide = Denoiser::<CpuWideKernelSppDenoiser> { unet, normalisation: meta.normalisation.clone() };
+        let wide = Denoiser::<CpuWideKernelSppDenoiser> {
+            unet,
+            normalisation: meta.normalisation.clone(),
+            emission_apart: false,
+        };
         assert_eq!(meta.normalisation, src.normalisation);
         let (h, w) = (32, 32);
         let x: Vec<f32> = (0..12 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();

@@ -104,3 +104,34 @@ fn with_the_emission_kept_out_a_dim_pixel_beside_an_emitter_stays_dim() {
         }
     }
 }
+
+#[test]
+fn with_the_emission_filtered_apart_a_dim_pixel_beside_an_emitter_stays_dim() {
+    let dev = Cpu::default();
+    let (h, w) = (32usize, 32usize);
+    let (dim, radiance) = (0.01f32, 12.0f32);
+    let (x, emission) = scene(h, w, dim, radiance, |xx, y| (10..22).contains(&xx) && (12..16).contains(&y));
+    let t: Tensor4 = dev.tensor_from_vec(x.clone(), (1, C, h, w));
+    let hw = h * w;
+    for seed in 0..4 {
+        let den = Denoiser::<CpuKernelSppDenoiser>::new(&dev, seed, InputNormalisation::default())
+            .unwrap()
+            .with_emission_apart(true);
+        let out = den.denoise_with_emission(&t, Some(&emission)).unwrap().as_vec();
+        for p in 0..hw {
+            let lamp = emission[p] > 0.0;
+            for c in 0..3 {
+                let v = out[c * hw + p];
+                if lamp {
+                    // the emitter's filtered emission: a convex combination of its
+                    // neighbourhood's emission, so between 0 and its radiance (twice, with
+                    // the blend of scales)
+                    assert!((0.0..=2.0 * radiance + 1e-3).contains(&v), "seed {seed}, lamp pixel {p}: {v}");
+                } else {
+                    // no emission reaches a pixel that sees no emitter
+                    assert!(v <= 2.0 * dim + 1e-6, "seed {seed}, pixel {p} channel {c}: {v} from a {dim} input");
+                }
+            }
+        }
+    }
+}

@@ -136,6 +136,45 @@ fn parameter_and_input_gradients_match_finite_differences<A>() {
     }
 }
 
+fn with_the_emission_filtered_apart_parameter_gradients_match_finite_differences<A>() {
+    let dev = Cpu::default();
+    let d = Denoiser::<A>::new(&dev, 7, InputNormalisation::default()).unwrap().with_emission_apart(true);
+    let (h, w) = (16, 16);
+    let hw = h * w;
+    let xv = buffers_of(1, A::IN, h, w, 8);
+    // every 7th pixel sees an emitter: half of its colour is emission
+    let e: Vec<f32> = (0..3 * hw).map(|i| if (i % hw) % 7 == 0 { 0.5 * xv[i] } else { 0.0 }).collect();
+    let e = std::sync::Arc::new(e);
+    let x: Tensor4 = dev.tensor_from_vec(xv.clone(), (1, A::IN, h, w));
+    let r: Tensor4 = dev.tensor_from_vec(values(3 * hw, 9), (1, 3, h, w));
+    let loss_of = |d: &Denoiser<A>| -> f64 {
+        let y = d.forward_log_with_emission(x.clone(), GradientFlow::PARAMS, Some(e.clone())).unwrap();
+        y.as_vec().iter().zip(r.as_vec()).map(|(a, b)| *a as f64 * b as f64).sum()
+    };
+    let y = d.forward_log_with_emission(x.clone().leaky_trace(), GradientFlow::PARAMS, Some(e.clone())).unwrap();
+    let g = (y * r.clone()).sum().backward();
+    let gp = g.get(&d.unet.params).as_vec();
+    // the emission reaches the output through the kernels too: its filtered value differs
+    // from the one added back unfiltered
+    let back = d.clone().with_emission_apart(false);
+    assert!(loss_of(&back) != loss_of(&d));
+    let ls = UNet::<A>::layers();
+    let p0 = d.unet.params.as_vec();
+    for &i in &[ls[22].bias_offset + 3, ls[22].bias_offset + 25, ls[23].bias_offset + 7, ls[24].weight_offset + 11] {
+        let hstep = 1e-3f32;
+        let mut p = p0.clone();
+        p[i] += hstep;
+        let mut dp = d.clone();
+        dp.unet = UNet::from_params(&dev, p.clone()).unwrap();
+        let lp = loss_of(&dp);
+        p[i] -= 2.0 * hstep;
+        dp.unet = UNet::from_params(&dev, p).unwrap();
+        let lm = loss_of(&dp);
+        let fd = (lp - lm) / (2.0 * hstep as f64);
+        assert!((gp[i] as f64 - fd).abs() < 2e-2 * (1.0 + fd.abs()), "param {i}: {} vs {fd}", gp[i]);
+    }
+}
+
 fn a_training_step_is_bit_identical_on_one_and_two_threads<A>() {
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {

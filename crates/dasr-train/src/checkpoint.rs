@@ -386,6 +386,7 @@ pub fn snapshot(path: &Path, out: &Path, live: bool) -> Result<String> {
             Denoiser::<$arch> {
                 unet: UNet::from_params(&dev, net.params.clone())?,
                 normalisation: state.normalisation.clone(),
+                emission_apart: false,
             }
             .save(out, &training)?
         };

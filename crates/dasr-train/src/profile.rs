@@ -381,9 +381,9 @@ impl TrainProfile {
     }
 
     /// Whether every phase's denoiser keeps the directly seen emission out of what it filters
-    /// (`inference.emission`).
+    /// (`inference.emission` `kept-out`, or `filtered-apart`: the kernels filter it apart).
     pub fn emission_kept_out(&self) -> bool {
-        self.inference.emission == dasr::EmissionHandling::KeptOut
+        self.inference.emission != dasr::EmissionHandling::Filtered
     }
 
     /// A profile built into the code by name: only `tiny`.

@@ -494,7 +494,11 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     }
 
     fn denoiser_from(&self, values: Vec<f32>) -> Result<Denoiser<DA>> {
-        Ok(Denoiser { unet: UNet::from_params(&self.dev, values)?, normalisation: self.state.normalisation.clone() })
+        Ok(Denoiser {
+            unet: UNet::from_params(&self.dev, values)?,
+            normalisation: self.state.normalisation.clone(),
+            emission_apart: self.profile.inference.emission == dasr::EmissionHandling::FilteredApart,
+        })
     }
 
     fn sampler_from(&self, values: Vec<f32>) -> Result<SamplingMapNetwork<SA>> {

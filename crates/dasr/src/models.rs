@@ -121,7 +121,7 @@ impl MethodDenoiser<'_> {
         emission: Option<&[f32]>,
     ) -> Result<RgbImage> {
         let emission = match self.emission {
-            EmissionHandling::KeptOut => emission,
+            EmissionHandling::KeptOut | EmissionHandling::FilteredApart => emission,
             EmissionHandling::Filtered => None,
         };
         crate::self_ensemble::run_with_emission(self.self_ensemble, input, spp, emission, |x, s, e| {
@@ -191,7 +191,9 @@ impl Models {
         let scale = inference.map_scale.unwrap_or(self.sampling_map.trained_scale());
         self.sampling_map =
             self.sampling_map.with_precision(inference.precision).with_scale(scale)?.with_tiling(self.tiling);
-        self.denoisers = self.denoisers.iter().map(|d| d.with_precision(inference.precision)).collect();
+        let apart = inference.emission == EmissionHandling::FilteredApart;
+        self.denoisers =
+            self.denoisers.iter().map(|d| d.with_precision(inference.precision).with_emission_apart(apart)).collect();
         self.inference = inference;
         Ok(self)
     }
@@ -330,6 +332,7 @@ impl Models {
             match self.inference.emission {
                 EmissionHandling::Filtered => "",
                 EmissionHandling::KeptOut => "-emission-kept-out",
+                EmissionHandling::FilteredApart => "-emission-apart",
             },
             // the precision this CPU runs (bf16 falls back to f32 without AVX-512 BF16)
             match self.sampling_map.precision() {

@@ -65,6 +65,12 @@ impl AnyDenoiser {
         Self { compiled: self.compiled.with_precision(precision) }
     }
 
+    /// The same network filtering a given emission apart from the demodulated radiance
+    /// (`true`) or adding it back unfiltered ([`dasr_nn::Denoiser::emission_apart`]).
+    pub fn with_emission_apart(&self, apart: bool) -> Self {
+        Self { compiled: self.compiled.clone().with_emission_apart(apart) }
+    }
+
     /// The precision it runs at.
     pub fn precision(&self) -> Precision {
         self.compiled.precision()

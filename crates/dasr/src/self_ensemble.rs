@@ -53,8 +53,14 @@ pub enum EmissionHandling {
     #[default]
     Filtered,
     /// The emission kept out of the filtered signal and added back to each pixel after
-    /// (the render's `emission` buffer): no light is created at an emitter's edge.
+    /// (the render's `emission` buffer): no light is created at an emitter's edge, but an
+    /// edge pixel keeps the noise of its few samples' coverage of the emitter.
     KeptOut,
+    /// The emission kept out of the demodulated signal and filtered apart by the same
+    /// kernels, never divided by the albedo: an emitter's edge is smoothed like any other
+    /// edge, and a neighbour receives at most its kernels' weight of the emitter's own
+    /// radiance (not a hundred times it).
+    FilteredApart,
 }
 
 /// `DIR/inference.json`.
