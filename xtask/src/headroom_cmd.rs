@@ -131,6 +131,7 @@ pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
         let dir = Path::new(path).parent().unwrap_or(Path::new("."));
         let config = InferenceConfig::read(dir)?;
         let (mode, emission) = (config.self_ensemble, config.emission);
+        let net = net.with_emission_apart(emission == dasr::EmissionHandling::FilteredApart);
         let label = match mode {
             SelfEnsemble::None => label.to_string(),
             SelfEnsemble::Flips => format!("{label} + flips' mean"),

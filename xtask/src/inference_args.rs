@@ -28,7 +28,8 @@ pub struct InferenceArgs {
     /// (default 1536: up to 1920 x 1080 whole).
     #[arg(long, value_parser = parse_tile)]
     pub tile: Option<usize>,
-    /// What the kernels filter at directly seen emitters: `filtered` or `kept-out`.
+    /// What the kernels filter at directly seen emitters: `filtered`, `kept-out` or
+    /// `filtered-apart`.
     #[arg(long, value_parser = parse_kebab::<dasr::EmissionHandling>)]
     pub emission: Option<dasr::EmissionHandling>,
 }

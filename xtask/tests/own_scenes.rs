@@ -46,9 +46,9 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
     assert!(stdout.contains("| Ours | 4.00 |"), "{stdout}");
     let manifest = std::fs::read_to_string(run.join("models/sampling-map.manifest.json")).unwrap();
     assert!(manifest.contains("\"profile\": \"smoke\"") && manifest.contains("\"map_scale\": 2"), "{manifest}");
-    // the export says how they run: the emission kept out, as they were trained
+    // the export says how they run: the emission filtered apart, as they were trained
     let inference = std::fs::read_to_string(run.join("models/inference.json")).unwrap();
-    assert!(inference.contains("\"emission\": \"kept-out\"") && inference.contains("flip-pair"), "{inference}");
+    assert!(inference.contains("\"emission\": \"filtered-apart\"") && inference.contains("flip-pair"), "{inference}");
     let table = std::fs::read_to_string(out.join("table1.csv")).unwrap();
 
     // Run again: the views are on disk, the run is finished, the table is the same.

@@ -761,6 +761,18 @@ fn a_run_that_keeps_the_emission_out_trains_every_phase_on_it_and_exports_how_it
     assert_eq!(ra.len(), PHASES.len());
     // the emission entered the filtered signal: the denoisers' validation differs
     assert_ne!(ra[0].final_validation_loss, rb[0].final_validation_loss, "stage 1 never saw the emission");
+    // filtered apart by the kernels: another run, whose export runs so
+    let apart = TrainProfile {
+        inference: dasr::InferenceConfig { emission: dasr::EmissionHandling::FilteredApart, ..kept.inference },
+        ..kept.clone()
+    };
+    assert!(!kept.same_run(&apart) && apart.emission_kept_out());
+    let c = dir("filtered-apart");
+    let rc = finished(run(&apart, &c));
+    assert_ne!(ra[0].final_validation_loss, rc[0].final_validation_loss, "the kernels never filtered the emission");
+    let apart_models = dir("filtered-apart-models");
+    export_models(&c, &apart_models, None).unwrap();
+    assert_eq!(dasr::Models::load(&apart_models).unwrap().inference().emission, dasr::EmissionHandling::FilteredApart);
     let models = dir("kept-out-models");
     export_models(&a, &models, None).unwrap();
     let written: dasr::InferenceConfig =
@@ -786,7 +798,7 @@ fn a_run_that_keeps_the_emission_out_trains_every_phase_on_it_and_exports_how_it
         TrainOptions { run_dir: dir("no-emission"), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
     let e = train(&kept, &old, &d.val, &d.key, &opts).unwrap_err().to_string();
     assert!(e.contains("stores no emission") && e.contains("train/"), "{e}");
-    for p in [a, b, models] {
+    for p in [a, b, c, models, apart_models] {
         let _ = std::fs::remove_dir_all(p);
     }
 }

@@ -108,7 +108,7 @@ impl InferenceConfig {
             path,
             message: format!(
                 "not an inference configuration ({{\"self_ensemble\": \"none\" | \"flips\" | \"flip-pair\", \
-                 \"emission\": \"filtered\" | \"kept-out\", \"precision\": \"fp32\" | \"bf16\", \"map_scale\": 1..8}}): {e}"
+                 \"emission\": \"filtered\" | \"kept-out\" | \"filtered-apart\", \"precision\": \"fp32\" | \"bf16\", \"map_scale\": 1..8}}): {e}"
             ),
         })
     }
