@@ -16,7 +16,6 @@
 
 use std::sync::Arc;
 
-use dfdx::prelude::*;
 use rayon::prelude::*;
 
 use crate::architecture::{layers_of, Architecture, LEVELS, SIZE_MULTIPLE};
@@ -27,7 +26,7 @@ use crate::kernel_prediction::{
     avg_pool2x2_planes, blend, bound_by_footprint, demodulate_planes, kernel_row, remodulated,
     remodulated_with_emission, seen_emission, without_emission, KernelOutput, Pyramid,
 };
-use crate::networks::{bounded_logits, Denoiser, SamplingMapNetwork, LOGIT_SMOOTHING};
+use crate::networks::{Denoiser, SamplingMapNetwork, LOGIT_SMOOTHING};
 use crate::padding::copy_window;
 use crate::pool::max_pool2x2_forward;
 use crate::preprocess::{InputNormalisation, CHANNELS};
@@ -533,9 +532,7 @@ impl CompiledSamplingMap {
             _ => self.unet_whole(x, n, hs, ws),
         };
         let u = if s == 1 { u } else { crate::map_resolution::upsample_bilinear(&u, n, hs, ws, h, w, s) };
-        let dev = Cpu::default();
-        let u: Tensor<(usize, usize, usize, usize), f32, Cpu> = dev.try_tensor_from_vec(u, (n, 1, h, w))?;
-        Ok(bounded_logits(u, LOGIT_SMOOTHING)?.as_vec())
+        crate::networks::bounded_logits_planes(u, n, h, w, LOGIT_SMOOTHING)
     }
 
     /// The U-Net's output (`n x h x w`) on a preprocessed input, whole.
@@ -597,6 +594,7 @@ mod tests {
     use crate::feature_map::Tensor4;
     use crate::preprocess::{ColourEncoding, DepthEncoding};
     use crate::unet::GradientFlow;
+    use dfdx::prelude::*;
 
     /// Plausible raw buffers: positive colour and albedo, depth > 0, visibility in [0, 1].
     fn buffers(n: usize, c: usize, h: usize, w: usize, seed: u64) -> Vec<f32> {

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use crate::error::{NnError, Result};
 use crate::feature_map::Tensor4;
 
-fn kernel(sigma: f32) -> Vec<f32> {
+pub(crate) fn kernel(sigma: f32) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as usize;
     (0..=2 * r).map(|i| (-((i as f32 - r as f32).powi(2)) / (2.0 * sigma * sigma)).exp()).collect()
 }
@@ -70,7 +70,7 @@ fn blur_pass(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], horizontal
     out
 }
 
-fn blur(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], adjoint: bool) -> Vec<f32> {
+pub(crate) fn blur(x: &[f32], planes: usize, h: usize, w: usize, k: &[f32], adjoint: bool) -> Vec<f32> {
     if adjoint {
         // (V H)^T = H^T V^T
         let t = blur_pass(x, planes, h, w, k, false, true);

@@ -151,6 +151,38 @@ pub(crate) fn bounded_logits<T: Tape<f32, Cpu>>(u: Tensor4<T>, sigma: f32) -> Re
     Ok(((u - mean) * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND)
 }
 
+/// [`bounded_logits`] on plain planes (`n x h x w`), for inference: the same values bit for
+/// bit, with one image-sized buffer beside the input instead of one per tensor op (at
+/// 3840 x 2160 those were a quarter of a gigabyte).
+pub(crate) fn bounded_logits_planes(u: Vec<f32>, n: usize, h: usize, w: usize, sigma: f32) -> Result<Vec<f32>> {
+    use rayon::prelude::*;
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(NnError::invalid("smoothing sigma", format!("must be finite and >= 0, got {sigma}")));
+    }
+    if u.len() != n * h * w {
+        return Err(NnError::shape("sampling-map output", format!("{n} x 1 x {h} x {w}"), &[u.len()]));
+    }
+    let mut y = if sigma == 0.0 {
+        u
+    } else {
+        crate::map_smoothing::blur(&u, n, h, w, &crate::map_smoothing::kernel(sigma), false)
+    };
+    // each image's mean as the tensor op computes it (its summation order)
+    let dev = Cpu::default();
+    let t: Tensor<(usize, usize, usize, usize), f32, Cpu> = dev.try_tensor_from_vec(y, (n, 1, h, w))?;
+    let means = t.clone().mean::<(usize, usize), Axes2<2, 3>>().as_vec();
+    y = t.as_vec();
+    let hw = h * w;
+    if hw > 0 {
+        y.par_chunks_mut(hw).zip(means.par_iter()).for_each(|(img, &m)| {
+            for v in img.iter_mut() {
+                *v = ((*v - m) * (1.0 / LOGIT_BOUND)).tanh() * LOGIT_BOUND;
+            }
+        });
+    }
+    Ok(y)
+}
+
 /// The denoiser of Sec. 3: averaged colour and auxiliary buffers in, RGB out.
 /// It works in log(1 + radiance) space; [`Denoiser::denoise`] returns linear radiance.
 #[derive(Clone, Debug)]

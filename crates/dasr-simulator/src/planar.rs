@@ -137,22 +137,28 @@ impl PlanarImage {
 
     /// The per-pixel means of a render (pixels without samples are zero).
     pub fn from_buffers(buffers: &RenderBuffers) -> Self {
+        use rayon::prelude::*;
         let mut img = PlanarImage::zeros(buffers.width, buffers.height);
         let m = img.pixels();
-        let color = buffers.mean_color();
-        let albedo = buffers.mean_albedo();
-        let normal = buffers.mean_normal();
-        let depth = buffers.mean_depth();
-        let vis = buffers.mean_visibility();
-        for i in 0..m {
-            for k in 0..3 {
-                img.data[k * m + i] = color[i][k];
-                img.data[(3 + k) * m + i] = albedo[i][k];
-                img.data[(6 + k) * m + i] = normal[i][k];
-            }
-            img.data[9 * m + i] = depth[i];
-            img.data[10 * m + i] = vis[i];
+        if m == 0 {
+            return img;
         }
+        let b = buffers;
+        // each plane's means straight from the sums (no per-buffer copy of the means: at
+        // 3840 x 2160 those are 366 MB beside the image's own 365)
+        let mean = |sum: f32, n: u32| if n == 0 { 0.0 } else { sum / n as f32 };
+        img.data.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
+            for (i, v) in plane.iter_mut().enumerate() {
+                let n = b.spp[i];
+                *v = match c {
+                    0..=2 => mean(b.color_sum[i][c], n),
+                    3..=5 => mean(b.albedo_sum[i][c - 3], n),
+                    6..=8 => mean(b.normal_sum[i][c - 6], n),
+                    9 => mean(b.depth_sum[i], n),
+                    _ => mean(b.visibility_sum[i], n),
+                };
+            }
+        });
         img
     }
 
@@ -187,5 +193,41 @@ impl PlanarImage {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    /// The planes are the buffers' means (`RenderBuffers::mean_*`) bit for bit, a pixel
+    /// without samples 0.
+    #[test]
+    fn the_planes_are_the_buffers_means_bit_for_bit() {
+        let (w, h) = (9u32, 7u32);
+        let mut b = RenderBuffers::new(w, h);
+        for i in 0..b.len() {
+            let n = (i % 4) as u32;
+            let f = i as f32 * 0.37 + 0.1;
+            b.spp[i] = n;
+            b.color_sum[i] = Vec3::new(f, f * 3.3, 1.0 / f) * n as f32;
+            b.albedo_sum[i] = Vec3::new(0.3, f.sin().abs(), 0.7) * n as f32;
+            b.normal_sum[i] = Vec3::new(f.cos(), 0.5, -0.2) * n as f32;
+            b.depth_sum[i] = (2.0 + f) * n as f32;
+            b.visibility_sum[i] = 0.25 * n as f32;
+        }
+        let img = PlanarImage::from_buffers(&b);
+        let m = b.len();
+        let (c, a, nn, d, v) = (b.mean_color(), b.mean_albedo(), b.mean_normal(), b.mean_depth(), b.mean_visibility());
+        for i in 0..m {
+            for k in 0..3 {
+                assert_eq!(img.data[k * m + i].to_bits(), c[i][k].to_bits());
+                assert_eq!(img.data[(3 + k) * m + i].to_bits(), a[i][k].to_bits());
+                assert_eq!(img.data[(6 + k) * m + i].to_bits(), nn[i][k].to_bits());
+            }
+            assert_eq!(img.data[9 * m + i].to_bits(), d[i].to_bits());
+            assert_eq!(img.data[10 * m + i].to_bits(), v[i].to_bits());
+        }
     }
 }

@@ -101,13 +101,18 @@ impl AdaptiveRender {
 /// The directly seen emission of a render (`3 x H x W` planes of per-pixel means), the
 /// denoiser's `emission` argument.
 pub fn emission_planes(buffers: &RenderBuffers) -> Vec<f32> {
+    use rayon::prelude::*;
     let m = buffers.len();
     let mut planes = vec![0.0f32; 3 * m];
-    for (i, e) in buffers.mean_emission().iter().enumerate() {
-        for c in 0..3 {
-            planes[c * m + i] = e[c];
-        }
+    if m == 0 {
+        return planes;
     }
+    planes.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
+        for (i, v) in plane.iter_mut().enumerate() {
+            let n = buffers.spp[i];
+            *v = if n == 0 { 0.0 } else { buffers.emission_sum[i][c] / n as f32 };
+        }
+    });
     planes
 }
 
