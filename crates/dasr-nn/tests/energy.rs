@@ -78,35 +78,10 @@ proptest! {
     }
 }
 
-#[test]
-fn with_the_emission_kept_out_a_dim_pixel_beside_an_emitter_stays_dim() {
-    let dev = Cpu::default();
-    let (h, w) = (32usize, 32usize);
-    let (dim, radiance) = (0.01f32, 12.0f32);
-    let (x, emission) = scene(h, w, dim, radiance, |xx, y| (10..22).contains(&xx) && (12..16).contains(&y));
-    let t: Tensor4 = dev.tensor_from_vec(x.clone(), (1, C, h, w));
-    let hw = h * w;
-    for seed in 0..4 {
-        let den = Denoiser::<CpuKernelSppDenoiser>::new(&dev, seed, InputNormalisation::default()).unwrap();
-        let out = den.denoise_with_emission(&t, Some(&emission)).unwrap().as_vec();
-        for p in 0..hw {
-            let lamp = emission[p] > 0.0;
-            for c in 0..3 {
-                let v = out[c * hw + p];
-                if lamp {
-                    // the emitter keeps its own radiance (its reflected part is black)
-                    assert!((v - radiance).abs() < 1e-3 * radiance, "seed {seed}, lamp pixel {p}: {v}");
-                } else {
-                    // convex kernels and one blend of dim values: at most twice the dim input
-                    assert!(v <= 2.0 * dim + 1e-6, "seed {seed}, pixel {p} channel {c}: {v} from a {dim} input");
-                }
-            }
-        }
-    }
-}
-
-#[test]
-fn with_the_emission_filtered_apart_a_dim_pixel_beside_an_emitter_stays_dim() {
+/// A radiance-12 lamp (black albedo) beside a dim pale wall, denoised by untrained networks
+/// with the emission kept out (`apart = false`) or filtered apart: `check(lamp, value)` on
+/// every output value.
+fn beside_a_lamp(apart: bool, check: impl Fn(bool, f32, &str)) {
     let dev = Cpu::default();
     let (h, w) = (32usize, 32usize);
     let (dim, radiance) = (0.01f32, 12.0f32);
@@ -116,22 +91,39 @@ fn with_the_emission_filtered_apart_a_dim_pixel_beside_an_emitter_stays_dim() {
     for seed in 0..4 {
         let den = Denoiser::<CpuKernelSppDenoiser>::new(&dev, seed, InputNormalisation::default())
             .unwrap()
-            .with_emission_apart(true);
+            .with_emission_apart(apart);
         let out = den.denoise_with_emission(&t, Some(&emission)).unwrap().as_vec();
         for p in 0..hw {
-            let lamp = emission[p] > 0.0;
             for c in 0..3 {
-                let v = out[c * hw + p];
-                if lamp {
-                    // the emitter's filtered emission: a convex combination of its
-                    // neighbourhood's emission, so between 0 and its radiance (twice, with
-                    // the blend of scales)
-                    assert!((0.0..=2.0 * radiance + 1e-3).contains(&v), "seed {seed}, lamp pixel {p}: {v}");
-                } else {
-                    // no emission reaches a pixel that sees no emitter
-                    assert!(v <= 2.0 * dim + 1e-6, "seed {seed}, pixel {p} channel {c}: {v} from a {dim} input");
-                }
+                check(emission[p] > 0.0, out[c * hw + p], &format!("seed {seed}, pixel {p} channel {c}"));
             }
         }
     }
+}
+
+#[test]
+fn with_the_emission_kept_out_a_dim_pixel_beside_an_emitter_stays_dim() {
+    beside_a_lamp(false, |lamp, v, at| {
+        if lamp {
+            // the emitter keeps its own radiance (its reflected part is black)
+            assert!((v - 12.0).abs() < 1e-3 * 12.0, "{at}: lamp pixel {v}");
+        } else {
+            // convex kernels and one blend of dim values: at most twice the dim input
+            assert!(v <= 2.0 * 0.01 + 1e-6, "{at}: {v} from a 0.01 input");
+        }
+    });
+}
+
+#[test]
+fn with_the_emission_filtered_apart_a_dim_pixel_beside_an_emitter_stays_dim() {
+    beside_a_lamp(true, |lamp, v, at| {
+        if lamp {
+            // the emitter's filtered emission: a convex combination of its neighbourhood's
+            // emission (twice it at most, with the blend of scales)
+            assert!((0.0..=2.0 * 12.0 + 1e-3).contains(&v), "{at}: lamp pixel {v}");
+        } else {
+            // no emission reaches a pixel that sees no emitter
+            assert!(v <= 2.0 * 0.01 + 1e-6, "{at}: {v} from a 0.01 input");
+        }
+    });
 }
