@@ -144,12 +144,22 @@ impl RenderBuffers {
         Ok(())
     }
 
+    /// The mean of a pixel's `n` samples whose sum is `sum` (one channel): 0 without samples.
+    /// Every per-pixel mean of the buffers is this.
+    pub fn mean_of(sum: f32, n: u32) -> f32 {
+        if n == 0 {
+            0.0
+        } else {
+            sum / n as f32
+        }
+    }
+
     fn mean3(sum: &[Vec3], spp: &[u32]) -> Vec<Vec3> {
         sum.iter().zip(spp).map(|(s, &n)| if n == 0 { Vec3::ZERO } else { *s / n as f32 }).collect()
     }
 
     fn mean1(sum: &[f32], spp: &[u32]) -> Vec<f32> {
-        sum.iter().zip(spp).map(|(s, &n)| if n == 0 { 0.0 } else { *s / n as f32 }).collect()
+        sum.iter().zip(spp).map(|(s, &n)| Self::mean_of(*s, n)).collect()
     }
 
     /// Mean colour per pixel (black where no sample was taken).

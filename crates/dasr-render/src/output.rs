@@ -158,14 +158,6 @@ pub fn write_exr_with(
     })
 }
 
-fn mean_at(sum: f32, n: u32) -> f32 {
-    if n == 0 {
-        0.0
-    } else {
-        sum / n as f32
-    }
-}
-
 /// Writes a render's per-pixel means, variance and sample counts (see the
 /// module docs for the channels), computed from its sums as the file is written.
 pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
@@ -211,13 +203,13 @@ pub fn write_exr(path: &Path, buffers: &RenderBuffers) -> Result<()> {
     write_exr_with(path, b.width, b.height, &NAMES, |c, i| {
         let n = b.spp[i];
         match c {
-            0..=2 => mean_at(b.color_sum[i][c], n),
-            3..=5 => mean_at(b.albedo_sum[i][c - 3], n),
-            6..=8 => mean_at(b.normal_sum[i][c - 6], n),
+            0..=2 => RenderBuffers::mean_of(b.color_sum[i][c], n),
+            3..=5 => RenderBuffers::mean_of(b.albedo_sum[i][c - 3], n),
+            6..=8 => RenderBuffers::mean_of(b.normal_sum[i][c - 6], n),
             9..=11 => b.color_variance_at(i)[c - 9],
-            12..=14 => mean_at(b.emission_sum[i][c - 12], n),
-            15 => mean_at(b.depth_sum[i], n),
-            16 => mean_at(b.visibility_sum[i], n),
+            12..=14 => RenderBuffers::mean_of(b.emission_sum[i][c - 12], n),
+            15 => RenderBuffers::mean_of(b.depth_sum[i], n),
+            16 => RenderBuffers::mean_of(b.visibility_sum[i], n),
             _ => n as f32,
         }
     })

@@ -146,7 +146,7 @@ impl PlanarImage {
         let b = buffers;
         // each plane's means straight from the sums (no per-buffer copy of the means: at
         // 3840 x 2160 those are 366 MB beside the image's own 365)
-        let mean = |sum: f32, n: u32| if n == 0 { 0.0 } else { sum / n as f32 };
+        let mean = RenderBuffers::mean_of;
         img.data.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
             for (i, v) in plane.iter_mut().enumerate() {
                 let n = b.spp[i];

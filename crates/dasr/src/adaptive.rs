@@ -110,7 +110,7 @@ pub fn emission_planes(buffers: &RenderBuffers) -> Vec<f32> {
     planes.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
         for (i, v) in plane.iter_mut().enumerate() {
             let n = buffers.spp[i];
-            *v = if n == 0 { 0.0 } else { buffers.emission_sum[i][c] / n as f32 };
+            *v = RenderBuffers::mean_of(buffers.emission_sum[i][c], n);
         }
     });
     planes
