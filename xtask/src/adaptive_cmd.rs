@@ -45,7 +45,6 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         let o = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
         AdaptiveRender {
             additional: o.additional,
-            input: o.input,
             buffers: o.buffers,
             denoised: o.denoised,
             times: o.times,

@@ -23,9 +23,9 @@ pub struct InferenceArgs {
     /// back (default: the scale it was trained at).
     #[arg(long, value_parser = parse_map_scale)]
     pub map_scale: Option<usize>,
-    /// Both networks run in tiles of N x N pixels (with 48 pixels of context) on images larger
-    /// than that, so memory stays bounded: a smaller N needs less memory and more time
-    /// (default 1536: up to 1920 x 1080 whole).
+    /// Both networks run in tiles of at most (N + 96)² pixels (cores with 48 pixels of
+    /// context, near-equal) on images larger than N², so memory stays bounded: a smaller N
+    /// needs less memory and more time (default 768: 1920 x 1080 in four tiles).
     #[arg(long, value_parser = parse_tile)]
     pub tile: Option<usize>,
     /// What the kernels filter at directly seen emitters: `filtered`, `kept-out` or

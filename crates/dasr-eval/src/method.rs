@@ -96,7 +96,7 @@ pub fn sampling_map(models: &Models, method: Method, initial: &RenderBuffers, cf
         Method::Ours => {
             let budget =
                 dasr::Budget { initial_spp: cfg.initial_spp, additional_spp: cfg.additional_spp, cap: cfg.cap };
-            models.sampling_map(&dasr::network_input(initial, "initial render")?, &budget)?
+            models.sampling_map_of(initial, &budget)?
         }
         Method::Uniform => {
             SamplingStrategy::Uniform.map(&InitialRender::from_buffers(initial)?, cfg.additional_spp, cfg.cap)?
@@ -134,11 +134,12 @@ pub fn run_method(
     let map = t.elapsed().as_secs_f64();
     let out = dasr::complete(renderer, models, method, initial.buffers.clone(), additional)?;
     let times = PhaseTimes { render_initial: initial.seconds, map, ..out.times };
+    let (noisy, input) = (out.noisy(), out.input());
     Ok(MethodOutput {
         method,
         additional: out.additional,
-        noisy: RgbImage::from_planar(&out.input),
-        input: out.input,
+        noisy,
+        input,
         buffers: out.buffers,
         denoised: out.denoised,
         times,

@@ -514,15 +514,32 @@ impl CompiledSamplingMap {
                 &[n, c, h, w, buffers.len()],
             ));
         }
+        if self.scale == 1 {
+            return self.logits_of_blocks(buffers, n, h, w);
+        }
+        let coarse = crate::map_resolution::block_average(buffers, n * c, h, w, self.scale);
+        self.logits_of_blocks(&coarse, n, h, w)
+    }
+
+    /// [`CompiledSamplingMap::logits`] of an input whose plane `p` (of `n x 11`) holds
+    /// `value(p, i)` at pixel `i` (row-major, `h x w`), read block by block as the network's
+    /// scale needs and never held at full resolution: a renderer's sums go straight to the
+    /// network's coarse input. Bit for bit [`CompiledSamplingMap::logits`] of the planes
+    /// written out.
+    pub fn logits_with(
+        &self,
+        [n, h, w]: [usize; 3],
+        value: impl Fn(usize, usize) -> f32 + Sync,
+    ) -> Result<Vec<f32>> {
+        let coarse = crate::map_resolution::block_average_with(n * CHANNELS, h, w, self.scale, value);
+        self.logits_of_blocks(&coarse, n, h, w)
+    }
+
+    /// The logits (`n x h x w`) of the block means `input` (`n x 11 x ceil(h / scale) x
+    /// ceil(w / scale)`) of an `h x w` film's buffers.
+    fn logits_of_blocks(&self, input: &[f32], n: usize, h: usize, w: usize) -> Result<Vec<f32>> {
         let s = self.scale;
         let (hs, ws) = (h.div_ceil(s), w.div_ceil(s));
-        let coarse;
-        let input = if s == 1 {
-            buffers
-        } else {
-            coarse = crate::map_resolution::block_average(buffers, n * c, h, w, s);
-            &coarse[..]
-        };
         // the per-image statistics (exposure, median depth) of the whole image, tiled or not
         let (x, _) = self.normalisation.forward_planes_with(input, n, hs, ws, self.unet.precision == Precision::Bf16);
         let u = match self.tiling {

@@ -16,23 +16,36 @@ use crate::feature_map::Tensor4;
 /// the right and bottom edges average the pixels they hold): `planes x ceil(h / scale) x
 /// ceil(w / scale)`.
 pub fn block_average(x: &[f32], planes: usize, h: usize, w: usize, scale: usize) -> Vec<f32> {
-    assert!(scale >= 1);
     assert_eq!(x.len(), planes * h * w);
+    block_average_with(planes, h, w, scale, |p, i| x[p * h * w + i])
+}
+
+/// [`block_average`] of planes whose value at plane `p`, pixel `i` (row-major) is
+/// `value(p, i)`, never held whole: the map's coarse input read straight from a render's
+/// sums without the full-resolution input beside them (at 3840 x 2160, 365 MB). The same
+/// sums in the same order, so bit for bit [`block_average`] of the planes written out.
+pub fn block_average_with(
+    planes: usize,
+    h: usize,
+    w: usize,
+    scale: usize,
+    value: impl Fn(usize, usize) -> f32 + Sync,
+) -> Vec<f32> {
+    assert!(scale >= 1);
     let (hs, ws) = (h.div_ceil(scale), w.div_ceil(scale));
     let mut out = vec![0.0f32; planes * hs * ws];
     if out.is_empty() {
         return out;
     }
     out.par_chunks_mut(hs * ws).enumerate().for_each(|(p, o)| {
-        let src = &x[p * h * w..][..h * w];
         for by in 0..hs {
             let (y0, y1) = (by * scale, ((by + 1) * scale).min(h));
             for bx in 0..ws {
                 let (x0, x1) = (bx * scale, ((bx + 1) * scale).min(w));
                 let mut s = 0.0f64;
                 for y in y0..y1 {
-                    for v in &src[y * w + x0..y * w + x1] {
-                        s += *v as f64;
+                    for x in x0..x1 {
+                        s += value(p, y * w + x) as f64;
                     }
                 }
                 o[by * ws + bx] = (s / ((y1 - y0) * (x1 - x0)) as f64) as f32;

@@ -143,23 +143,29 @@ impl PlanarImage {
         if m == 0 {
             return img;
         }
-        let b = buffers;
         // each plane's means straight from the sums (no per-buffer copy of the means: at
         // 3840 x 2160 those are 366 MB beside the image's own 365)
-        let mean = RenderBuffers::mean_of;
         img.data.par_chunks_mut(m).enumerate().for_each(|(c, plane)| {
             for (i, v) in plane.iter_mut().enumerate() {
-                let n = b.spp[i];
-                *v = match c {
-                    0..=2 => mean(b.color_sum[i][c], n),
-                    3..=5 => mean(b.albedo_sum[i][c - 3], n),
-                    6..=8 => mean(b.normal_sum[i][c - 6], n),
-                    9 => mean(b.depth_sum[i], n),
-                    _ => mean(b.visibility_sum[i], n),
-                };
+                *v = Self::buffer_mean(buffers, c, i);
             }
         });
         img
+    }
+
+    /// Channel `channel` (of [`CHANNELS`], in [`CHANNEL_NAMES`]' order) of pixel `i`'s
+    /// per-pixel mean, read straight from a render's sums: what
+    /// [`PlanarImage::from_buffers`] stores there, for inputs built without the whole image
+    /// (a block average, a tile).
+    pub fn buffer_mean(b: &RenderBuffers, channel: usize, i: usize) -> f32 {
+        let (mean, n) = (RenderBuffers::mean_of, b.spp[i]);
+        match channel {
+            0..=2 => mean(b.color_sum[i][channel], n),
+            3..=5 => mean(b.albedo_sum[i][channel - 3], n),
+            6..=8 => mean(b.normal_sum[i][channel - 6], n),
+            9 => mean(b.depth_sum[i], n),
+            _ => mean(b.visibility_sum[i], n),
+        }
     }
 
     /// Copies a region out into a new image.

@@ -274,6 +274,14 @@ fn relative_mse(log_prediction: &[f32], reference: &[f32]) -> f64 {
     sum / log_prediction.len().max(1) as f64
 }
 
+/// The validation view with the largest rMSE and its share of the per-view sum (a
+/// validation spike made by one view reads as a share near 100 %).
+fn worst_view(per_view: &[f64]) -> (usize, f64) {
+    let sum: f64 = per_view.iter().sum();
+    let (i, w) = per_view.iter().enumerate().fold((0, 0.0), |b, (i, &r)| if r > b.1 { (i, r) } else { b });
+    (i, if sum > 0.0 { w / sum } else { 0.0 })
+}
+
 fn finite(v: &[f32]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
@@ -725,7 +733,14 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
                 let t1 = Instant::now();
                 let v = self.validate(phase, val_maps.as_ref())?;
                 self.account(t1.elapsed().as_secs_f64());
-                tracing::info!("{phase} iteration {done}: validation loss {:.5}, rMSE {:.5}", v.loss, v.rmse);
+                let (worst, share) = worst_view(&v.per_view_rmse);
+                tracing::info!(
+                    "{phase} iteration {done}: validation loss {:.5}, rMSE {:.5}; worst view {} ({:.0} % of the sum)",
+                    v.loss,
+                    v.rmse,
+                    self.val.get(worst).map_or("-", |w| w.manifest.view.as_str()),
+                    100.0 * share
+                );
                 let better = self.state.best.is_none_or(|b| self.score(&v) < self.selection_score(&b));
                 // (a phase begun before the start's per-view scores were recorded compares means)
                 let resolvable = !self.profile.selection_resolvable
@@ -1135,6 +1150,13 @@ mod tests {
         assert_eq!(total(&uniform), total(&random));
         let half = TrainProfile { average_additional: 2.5, ..select };
         assert!(half.validate().unwrap_err().to_string().contains("whole number"));
+    }
+
+    #[test]
+    fn the_worst_validation_view_and_its_share_of_the_sum() {
+        assert_eq!(worst_view(&[1.0, 6.0, 3.0]), (1, 0.6));
+        assert_eq!(worst_view(&[0.0, 0.0]), (0, 0.0));
+        assert_eq!(worst_view(&[]), (0, 0.0));
     }
 
     #[test]

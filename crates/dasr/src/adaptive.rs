@@ -2,7 +2,8 @@
 //! their auxiliary buffers, make the sampling map, render the additional samples where it
 //! says (each pixel's sample sequence continued), and denoise the result with the denoiser
 //! trained for that map. [`AdaptiveRenderer`] runs it on a `dasr_render` scene; a renderer
-//! of your own calls [`Models::sampling_map`] and [`Models::denoise`] between its passes.
+//! of your own calls [`Models::sampling_map`] (or [`Models::sampling_map_of`] on
+//! `dasr_render` buffers) and [`Models::denoise`] between its passes.
 
 use std::time::Instant;
 
@@ -12,7 +13,7 @@ use dasr_simulator::PlanarImage;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DasrError, Result};
-use crate::frame::check_input;
+use crate::frame::{check_buffers, check_input};
 use crate::image::RgbImage;
 use crate::models::{Method, Models};
 
@@ -76,8 +77,6 @@ impl PhaseTimes {
 pub struct AdaptiveRender {
     /// Additional samples per pixel (row-major); the initial ones are not counted.
     pub additional: Vec<u32>,
-    /// The denoiser's input: the combined buffers' means.
-    pub input: PlanarImage,
     /// The combined render (initial + additional samples), every buffer.
     pub buffers: RenderBuffers,
     /// The denoised image.
@@ -89,7 +88,16 @@ pub struct AdaptiveRender {
 impl AdaptiveRender {
     /// The combined render before denoising (mean colour over initial + additional samples).
     pub fn noisy(&self) -> RgbImage {
-        RgbImage::from_planar(&self.input)
+        let b = &self.buffers;
+        let m = b.spp.len();
+        let data = (0..3 * m).map(|j| PlanarImage::buffer_mean(b, j / m, j % m)).collect();
+        RgbImage::new(b.width, b.height, data).expect("3 planes of the buffers' size")
+    }
+
+    /// The denoiser's input: the combined buffers' means (made on each call from the
+    /// buffers, which are what the render keeps).
+    pub fn input(&self) -> PlanarImage {
+        PlanarImage::from_buffers(&self.buffers)
     }
 
     /// Average samples per pixel in all (initial + additional).
@@ -132,11 +140,42 @@ impl Models {
         self.sampling_map.sampling_map(initial, &budget.map_config())
     }
 
+    /// [`Models::sampling_map`] of a render's buffers, bit for bit that of
+    /// `PlanarImage::from_buffers(initial)`, without that image: the network's block means
+    /// come straight from the sums (at 3840 x 2160 the full input is 365 MB).
+    pub fn sampling_map_of(&self, initial: &RenderBuffers, budget: &Budget) -> Result<Vec<u32>> {
+        check_buffers(initial, "initial render")?;
+        self.sampling_map.sampling_map_of_buffers(initial, &budget.map_config())
+    }
+
     /// Ours' denoiser on an adaptive render's network input whose pixel `p` holds `spp[p]`
     /// samples in all, given the render's directly seen emission if the renderer keeps it
     /// (`3 x H x W` planes), run as the directory's `inference.json` says.
     pub fn denoise(&self, input: &PlanarImage, spp: &[u32], emission: Option<&[f32]>) -> Result<RgbImage> {
         self.denoise_as(Method::Ours, input, spp, emission)
+    }
+
+    /// [`Models::denoise_as`] of a render's buffers (their network input and directly seen
+    /// emission), bit for bit, with the same checks; a tiled image's input is read tile by
+    /// tile from the sums and never held whole ([`MethodDenoiser::denoise_buffers`]).
+    ///
+    /// [`MethodDenoiser::denoise_buffers`]: crate::MethodDenoiser::denoise_buffers
+    pub fn denoise_buffers(&self, method: Method, buffers: &RenderBuffers) -> Result<RgbImage> {
+        let what = format!("{} render", method.name());
+        check_buffers(buffers, &what)?;
+        let w = buffers.width as usize;
+        if let Some(p) = buffers.spp.iter().position(|&s| s == 0) {
+            return Err(DasrError::Shape(format!("pixel ({}, {}) has no samples", p % w, p / w)));
+        }
+        let m = buffers.spp.len();
+        let bad = (0..3).find_map(|c| {
+            (0..m).map(|i| (c, i, RenderBuffers::mean_of(buffers.emission_sum[i][c], buffers.spp[i]))).find(|t| !t.2.is_finite())
+        });
+        if let Some((channel, i, value)) = bad {
+            let (x, y) = ((i % w) as u32, (i / w) as u32);
+            return Err(DasrError::NonFinite { buffer: "emission".into(), channel, x, y, value });
+        }
+        self.denoiser(method).denoise_buffers(buffers)
     }
 
     /// The denoiser trained for `method`'s sampling on its input.
@@ -203,8 +242,8 @@ impl<'m> AdaptiveRenderer<'m> {
         let initial = renderer.render_uniform(self.budget.initial_spp)?;
         let render_initial = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        // Models::sampling_map checks the input (size, NaN/Inf) itself
-        let additional = self.models.sampling_map(&PlanarImage::from_buffers(&initial), &self.budget)?;
+        // Models::sampling_map_of checks the buffers (size, NaN/Inf) itself
+        let additional = self.models.sampling_map_of(&initial, &self.budget)?;
         let map = t.elapsed().as_secs_f64();
         let mut out = complete(renderer, self.models, Method::Ours, initial, additional)?;
         out.times.render_initial = render_initial;
@@ -228,12 +267,12 @@ pub fn complete(
     let mut buffers = initial;
     renderer.render_more(&mut buffers, &additional)?;
     times.render_adaptive = t.elapsed().as_secs_f64();
-    // Models::denoise_as checks the input (size, NaN/Inf) itself
-    let input = PlanarImage::from_buffers(&buffers);
+    // Models::denoise_buffers checks the buffers (NaN/Inf, pixels without samples) itself;
+    // the denoiser's time includes making its input from the sums
     let t = Instant::now();
-    let denoised = models.denoise_as(method, &input, &buffers.spp, Some(&emission_planes(&buffers)))?;
+    let denoised = models.denoise_buffers(method, &buffers)?;
     times.denoise = t.elapsed().as_secs_f64();
-    Ok(AdaptiveRender { additional, input, buffers, denoised, times })
+    Ok(AdaptiveRender { additional, buffers, denoised, times })
 }
 
 #[cfg(test)]
@@ -282,5 +321,54 @@ mod tests {
         assert!(e.contains("emission"), "{e}");
         // a budget below 2 spp
         assert!(Budget::total(1).unwrap_err().to_string().contains("at least 2"));
+    }
+
+    #[test]
+    fn the_map_of_a_renders_sums_is_the_map_of_its_input_image_bit_for_bit() {
+        use dasr_render::{showcase, PreparedScene, RenderSettings};
+        let scene = PreparedScene::new(&showcase::cornell_box()).unwrap();
+        // odd sizes: partial blocks at the right and bottom edges
+        let mut b = Renderer::new(&scene, RenderSettings::new(37, 23).seed(5)).render_uniform(1).unwrap();
+        let budget = Budget::default();
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
+        let base = Models::load(&dir).unwrap();
+        for (scale, tiling) in [(1, crate::Tiling::NONE), (2, crate::Tiling::NONE), (3, crate::Tiling { core: 8, overlap: 4 })] {
+            let mut m = base.clone().with_tiling(tiling);
+            m.sampling_map = m.sampling_map.with_scale(scale).unwrap();
+            let want = m.sampling_map(&PlanarImage::from_buffers(&b), &budget).unwrap();
+            assert_eq!(m.sampling_map_of(&b, &budget).unwrap(), want, "scale {scale}");
+            assert!(want.iter().any(|&a| a != 3), "a map that varies");
+        }
+        // a non-finite sum: the error the image's check gives, naming the buffer and pixel
+        b.normal_sum[2 * 37 + 4][1] = f32::INFINITY;
+        let want = base.sampling_map(&PlanarImage::from_buffers(&b), &budget).unwrap_err();
+        let got = base.sampling_map_of(&b, &budget).unwrap_err();
+        assert!(matches!(got, DasrError::NonFinite { channel: 7, x: 4, y: 2, .. }), "{got}");
+        assert_eq!(got.to_string(), want.to_string());
+    }
+
+    #[test]
+    fn a_renders_tiles_read_from_its_sums_denoise_bit_for_bit_as_its_input_image() {
+        use crate::self_ensemble::{EmissionHandling, InferenceConfig, SelfEnsemble};
+        use dasr_render::{showcase, PreparedScene, RenderSettings};
+        let scene = PreparedScene::new(&showcase::cornell_box()).unwrap();
+        let mut b = Renderer::new(&scene, RenderSettings::new(41, 30).seed(3)).render_uniform(2).unwrap();
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
+        for emission in [EmissionHandling::FilteredApart, EmissionHandling::Filtered] {
+            let inference = InferenceConfig { self_ensemble: SelfEnsemble::None, emission, ..InferenceConfig::default() };
+            let m = Models::load(&dir).unwrap().with_tiling(crate::Tiling { core: 16, overlap: 6 });
+            let m = m.with_inference(inference).unwrap();
+            let want =
+                m.denoise_as(Method::Ours, &PlanarImage::from_buffers(&b), &b.spp, Some(&emission_planes(&b))).unwrap();
+            assert_eq!(m.denoise_buffers(Method::Ours, &b).unwrap(), want, "{emission:?}");
+        }
+        // the same checks as the image's
+        let m = Models::load(&dir).unwrap();
+        b.spp[5] = 0;
+        assert!(m.denoise_buffers(Method::Ours, &b).unwrap_err().to_string().contains("pixel (5, 0) has no samples"));
+        b.spp[5] = 2;
+        b.emission_sum[41 + 2][2] = f32::NAN;
+        let e = m.denoise_buffers(Method::Ours, &b).unwrap_err();
+        assert!(matches!(e, DasrError::NonFinite { channel: 2, x: 2, y: 1, .. }), "{e}");
     }
 }

@@ -122,6 +122,30 @@ pub fn check_input(input: &PlanarImage, what: &str) -> Result<()> {
     })
 }
 
+/// [`check_input`] of `PlanarImage::from_buffers(buffers)` without building it: the same
+/// error for the same first non-finite mean (channel by channel, pixel by pixel).
+pub fn check_buffers(buffers: &dasr_render::RenderBuffers, what: &str) -> Result<()> {
+    use rayon::prelude::*;
+    let (w, h) = (buffers.width, buffers.height);
+    let m = w as usize * h as usize;
+    if m == 0 || buffers.spp.len() != m {
+        return Err(DasrError::Shape(format!("{what}: {} sample counts for a {w}x{h} render", buffers.spp.len())));
+    }
+    let first = (0..dasr_simulator::CHANNELS).into_par_iter().find_map_first(|c| {
+        (0..m).map(|i| (c, i, PlanarImage::buffer_mean(buffers, c, i))).find(|(_, _, v)| !v.is_finite())
+    });
+    match first {
+        None => Ok(()),
+        Some((channel, i, value)) => Err(DasrError::NonFinite {
+            buffer: format!("{what} ({})", dasr_simulator::CHANNEL_NAMES[channel]),
+            channel,
+            x: (i % w as usize) as u32,
+            y: (i / w as usize) as u32,
+            value,
+        }),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -129,6 +129,41 @@ impl MethodDenoiser<'_> {
         })
     }
 
+    /// [`MethodDenoiser::denoise_with_emission`] of a render's buffers (their network input
+    /// and emission planes), bit for bit. When the image is tiled and run in one pass, each
+    /// tile's input is read straight from the sums, so the whole input is never held (at
+    /// 3840 x 2160 it is 365 MB and its emission 100 MB). The caller has checked the buffers
+    /// ([`Models::denoise_buffers`] does).
+    pub fn denoise_buffers(&self, buffers: &dasr_render::RenderBuffers) -> Result<RgbImage> {
+        let (w, h) = (buffers.width as usize, buffers.height as usize);
+        if self.self_ensemble != SelfEnsemble::None || !self.tiling.tiles_image(w, h) {
+            let input = PlanarImage::from_buffers(buffers);
+            return self.denoise_with_emission(&input, &buffers.spp, Some(&crate::emission_planes(buffers)));
+        }
+        let with_emission = self.emission != EmissionHandling::Filtered;
+        let crop = |[x0, y0, x1, y1]: [usize; 4]| {
+            let (tw, th) = (x1 - x0, y1 - y0);
+            let pixel = |k: usize| (y0 + k / tw) * w + x0 + k % tw;
+            let mut tile = PlanarImage::zeros(tw as u32, th as u32);
+            for (c, plane) in tile.data.chunks_mut(tw * th).enumerate() {
+                plane.iter_mut().enumerate().for_each(|(k, v)| *v = PlanarImage::buffer_mean(buffers, c, pixel(k)));
+            }
+            let spp: Vec<u32> = (0..tw * th).map(|k| buffers.spp[pixel(k)]).collect();
+            let emission = with_emission.then(|| {
+                (0..3 * tw * th)
+                    .map(|j| {
+                        let i = pixel(j % (tw * th));
+                        dasr_render::RenderBuffers::mean_of(buffers.emission_sum[i][j / (tw * th)], buffers.spp[i])
+                    })
+                    .collect()
+            });
+            (tile, spp, emission)
+        };
+        crate::tiling::denoise_tiles_with(self.tiling, w, h, crop, |x, s, e| {
+            self.network.denoise_with_emission(x, s, e)
+        })
+    }
+
     /// [`MethodDenoiser::denoise`] of an input with `spp` samples in every pixel.
     pub fn denoise_uniform(&self, input: &PlanarImage, spp: u32) -> Result<RgbImage> {
         self.denoise(input, &vec![spp; input.width as usize * input.height as usize])

@@ -196,4 +196,17 @@ impl AnySamplingMap {
         let map = self.compiled.sampling_map(&input.data, [1, dasr_simulator::CHANNELS, h, w], cfg)?;
         Ok(map.additional)
     }
+
+    /// [`AnySamplingMap::sampling_map`] of a render's buffers, bit for bit that of
+    /// `PlanarImage::from_buffers(buffers)` without building it: the network's block means
+    /// are read straight from the sums. The caller has checked the buffers are finite.
+    pub fn sampling_map_of_buffers(
+        &self,
+        buffers: &dasr_render::RenderBuffers,
+        cfg: &SamplingMapConfig,
+    ) -> Result<Vec<u32>> {
+        let (h, w) = (buffers.height as usize, buffers.width as usize);
+        let logits = self.compiled.logits_with([1, h, w], |p, i| PlanarImage::buffer_mean(buffers, p, i))?;
+        Ok(dasr_nn::normalise_logits(&logits, [1, h, w], cfg)?.additional)
+    }
 }

@@ -1,6 +1,7 @@
 //! Denoising in tiles, so memory stays bounded at any image size (the sampling-map network
-//! tiles the same way, inside `dasr_nn::CompiledSamplingMap`): the image is cut into
-//! cores of `core x core` pixels, each denoised with `overlap` pixels of its neighbours
+//! tiles with square cores inside `dasr_nn::CompiledSamplingMap`): the image is cut into a
+//! grid of near-equal cores, the grid of least work whose tiles are no larger than a
+//! `core x core` core with its context, each denoised with `overlap` pixels of its neighbours
 //! around it (clamped at the image's edges) and only its core kept. The kernels' footprint
 //! (23 pixels) lies inside the overlap, so every core pixel filters the same radiance as
 //! untiled; the U-Net's own receptive field is larger, so its kernels may differ slightly
@@ -23,11 +24,12 @@ pub struct Tiling {
 }
 
 impl Default for Tiling {
-    /// Cores of 1536 x 1536 with 48 pixels of context: up to 1920 x 1080 an image is
-    /// denoised whole (tiling there costs a fifth more time for a fifth less memory,
-    /// measured), a 3840 x 2160 one in six tiles.
+    /// Cores of at most 768 x 768 pixels' memory with 48 pixels of context: an image up to
+    /// 768² pixels (512², 1024 x 576) is denoised whole, 1920 x 1080 in four tiles of
+    /// 960 x 540 (1.14x the pixels of one pass, peak memory 567 MB against 1.14 GB whole for
+    /// `render --adaptive`, measured), 3840 x 2160 in fifteen of 768 x 720.
     fn default() -> Self {
-        Tiling { core: 1536, overlap: 48 }
+        Tiling { core: 768, overlap: 48 }
     }
 }
 
@@ -35,15 +37,38 @@ impl Tiling {
     /// Never tiles.
     pub const NONE: Tiling = Tiling { core: usize::MAX, overlap: 0 };
 
+    /// Whether a `w x h` image is denoised in tiles (its area above `core²`).
+    pub fn tiles_image(&self, w: usize, h: usize) -> bool {
+        w.saturating_mul(h) > self.core.saturating_mul(self.core)
+    }
+
+    /// The cores of a tiled `w x h` image: an `nx x ny` grid of near-equal cores, the grid
+    /// of least extended area (cores and their context, the work a tiled pass does) whose
+    /// largest extended tile is at most `(core + 2 overlap)²` pixels, the memory of a square
+    /// core's; on equal work, the fewer tiles.
     fn tiles(&self, w: usize, h: usize) -> Vec<[usize; 4]> {
         let core = self.core.max(1);
-        let mut out = Vec::new();
-        for y0 in (0..h).step_by(core) {
-            for x0 in (0..w).step_by(core) {
-                out.push([x0, y0, (x0 + core).min(w), (y0 + core).min(h)]);
+        let (mx, my) = (w.div_ceil(core).max(1), h.div_ceil(core).max(1));
+        let limit = (core + 2 * self.overlap).saturating_mul(core + 2 * self.overlap);
+        let bounds = |n: usize, len: usize| -> Vec<(usize, usize)> { (0..n).map(|k| (k * len / n, (k + 1) * len / n)).collect() };
+        let extended = |b: &[(usize, usize)], len: usize| -> Vec<usize> {
+            b.iter().map(|&(a, z)| (z + self.overlap).min(len) - a.saturating_sub(self.overlap)).collect()
+        };
+        // the square grid (mx x my) always fits, so the search has an answer
+        let mut best = (usize::MAX, usize::MAX, mx, my);
+        for nx in 1..=mx {
+            let ex = extended(&bounds(nx, w), w);
+            for ny in 1..=my {
+                let ey = extended(&bounds(ny, h), h);
+                let largest = ex.iter().max().unwrap_or(&0) * ey.iter().max().unwrap_or(&0);
+                let work = ex.iter().sum::<usize>() * ey.iter().sum::<usize>();
+                if largest <= limit && (work, nx * ny) < (best.0, best.1) {
+                    best = (work, nx * ny, nx, ny);
+                }
             }
         }
-        out
+        let (xs, ys) = (bounds(best.2, w), bounds(best.3, h));
+        ys.iter().flat_map(|&(y0, y1)| xs.iter().map(move |&(x0, x1)| [x0, y0, x1, y1])).collect()
     }
 }
 
@@ -68,18 +93,42 @@ pub fn denoise_tiled(
     denoise: impl Fn(&PlanarImage, &[u32], Option<&[f32]>) -> Result<RgbImage>,
 ) -> Result<RgbImage> {
     let (w, h) = (input.width as usize, input.height as usize);
-    if w.saturating_mul(h) <= tiling.core.saturating_mul(tiling.core) {
+    if !tiling.tiles_image(w, h) {
         return denoise(input, spp, emission);
     }
+    let crop = |ext: [usize; 4]| {
+        let tile = PlanarImage {
+            width: (ext[2] - ext[0]) as u32,
+            height: (ext[3] - ext[1]) as u32,
+            data: crop_planes(&input.data, w, h, ext),
+        };
+        (tile, crop_planes(spp, w, h, ext), emission.map(|e| crop_planes(e, w, h, ext)))
+    };
+    denoise_tiles_with(tiling, w, h, crop, denoise)
+}
+
+/// A tile's denoiser input: its 11 planes, sample counts and optional emission planes.
+pub(crate) type TileInput = (PlanarImage, Vec<u32>, Option<Vec<f32>>);
+
+/// `denoise` of a `w x h` image core by core, each core's input with its context (the
+/// pixels `[x0, y0, x1, y1)`) made by `crop`: the whole image's input is never held when
+/// `crop` reads it from a renderer's sums.
+pub(crate) fn denoise_tiles_with(
+    tiling: Tiling,
+    w: usize,
+    h: usize,
+    crop: impl Fn([usize; 4]) -> TileInput,
+    denoise: impl Fn(&PlanarImage, &[u32], Option<&[f32]>) -> Result<RgbImage>,
+) -> Result<RgbImage> {
     let mut out = vec![0.0f32; 3 * w * h];
     for core in tiling.tiles(w, h) {
         let [x0, y0, x1, y1] = core;
         let o = tiling.overlap;
         let ext = [x0.saturating_sub(o), y0.saturating_sub(o), (x1 + o).min(w), (y1 + o).min(h)];
         let (ew, eh) = (ext[2] - ext[0], ext[3] - ext[1]);
-        let tile = PlanarImage { width: ew as u32, height: eh as u32, data: crop_planes(&input.data, w, h, ext) };
-        let e = emission.map(|e| crop_planes(e, w, h, ext));
-        let y = denoise(&tile, &crop_planes(spp, w, h, ext), e.as_deref())?;
+        let (tile, spp, e) = crop(ext);
+        let y = denoise(&tile, &spp, e.as_deref())?;
+        drop((tile, spp, e));
         for c in 0..3 {
             for yy in y0..y1 {
                 let src = &y.data[c * ew * eh + (yy - ext[1]) * ew + (x0 - ext[0])..][..x1 - x0];
@@ -87,7 +136,7 @@ pub fn denoise_tiled(
             }
         }
     }
-    RgbImage::new(input.width, input.height, out)
+    RgbImage::new(w as u32, h as u32, out)
 }
 
 #[cfg(test)]
@@ -134,6 +183,36 @@ mod tests {
         let whole = boxf(&input, &spp, None).unwrap();
         assert_eq!(denoise_tiled(t, &input, &spp, None, boxf).unwrap(), whole);
         assert_eq!(denoise_tiled(Tiling::NONE, &input, &spp, None, boxf).unwrap(), whole);
+    }
+
+    #[test]
+    fn the_grid_is_the_least_work_within_a_square_tiles_memory() {
+        let t = Tiling { core: 768, overlap: 48 };
+        let limit = (768 + 96) * (768 + 96);
+        for (w, h) in [(1920, 1080), (3840, 2160), (1000, 300), (769, 769), (2000, 50)] {
+            let tiles = t.tiles(w, h);
+            let mut area = 0;
+            let mut work = 0;
+            for &[x0, y0, x1, y1] in &tiles {
+                area += (x1 - x0) * (y1 - y0);
+                let (ew, eh) = ((x1 + 48).min(w) - x0.saturating_sub(48), (y1 + 48).min(h) - y0.saturating_sub(48));
+                assert!(ew * eh <= limit, "{w}x{h}: a tile of {ew}x{eh}");
+                work += ew * eh;
+            }
+            assert_eq!(area, w * h, "{w}x{h}: the cores cover the image");
+            // never more work than the square cores of the same side
+            let (mx, my) = (w.div_ceil(768), h.div_ceil(768));
+            let square: usize = (0..mx * my)
+                .map(|k| {
+                    let (x0, y0) = ((k % mx) * 768, (k / mx) * 768);
+                    let (x1, y1) = ((x0 + 768).min(w), (y0 + 768).min(h));
+                    ((x1 + 48).min(w) - x0.saturating_sub(48)) * ((y1 + 48).min(h) - y0.saturating_sub(48))
+                })
+                .sum();
+            assert!(work <= square, "{w}x{h}: {work} > {square}");
+        }
+        // 1080p: four near-equal cores of 960 x 540, not six of at most 768 x 768
+        assert_eq!(t.tiles(1920, 1080), vec![[0, 0, 960, 540], [960, 0, 1920, 540], [0, 540, 960, 1080], [960, 540, 1920, 1080]]);
     }
 
     #[test]
@@ -184,7 +263,7 @@ mod tests {
 /// How many of the additional samples the shipped sampling map places differently when its
 /// network runs in tiles (48 pixels of context) than whole, as a share of the budget, which
 /// the tiling's test bounds: measured 1.3 % on the Cornell box at 320 x 200 with cores of 128
-/// (ten tiles; the default cores of 1536 tile only images above 1920 x 1080).
+/// (ten tiles; the default cores of 768 tile images above 768² pixels).
 pub const MAP_TILED_MOVED_SAMPLES: f64 = 0.02;
 
 /// The relative MSE between the shipped denoiser's output tiled (48 pixels of context) and
