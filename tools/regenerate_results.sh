@@ -30,7 +30,7 @@ for step in $steps; do
         $X reproduce-table1 --out $OUT --export-inputs "$tmp/inputs"
         python3 tools/score_oidn.py "$tmp/inputs" --out "$tmp/oidn.csv"
         # keep the scores against the stores' references (store-table1's)
-        { cat "$tmp/oidn.csv"; grep ',store$' $OUT/table1-oidn.csv || true; } > "$tmp/all.csv"
+        { cat "$tmp/oidn.csv"; awk -F, 'NR > 1 && $5 == "store"' $OUT/table1-oidn.csv || true; } > "$tmp/all.csv"
         mv "$tmp/all.csv" $OUT/table1-oidn.csv
         rm -r "$tmp"
         $X reproduce-table1 --out $OUT ;;
@@ -42,7 +42,7 @@ for step in $steps; do
         tmp=$(mktemp -d)
         $X reproduce-table1 --store-references --out "$tmp" --export-inputs "$tmp/inputs"
         python3 tools/score_oidn.py "$tmp/inputs" --out "$tmp/oidn.csv"
-        { grep -v ',store$' $OUT/table1-oidn.csv; tail -n +2 "$tmp/oidn.csv"; } > "$tmp/all.csv"
+        { awk -F, 'NR == 1 || $5 != "store"' $OUT/table1-oidn.csv; tail -n +2 "$tmp/oidn.csv"; } > "$tmp/all.csv"
         mv "$tmp/all.csv" $OUT/table1-oidn.csv
         $X reproduce-table1 --store-references --out "$tmp" --outside $OUT/table1-oidn.csv
         cp "$tmp/table1.md" $OUT/table1-store-references.md

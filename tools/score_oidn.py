@@ -10,7 +10,8 @@ DIR holds one folder per test view: spp01.exr ... spp32.exr, those present (colo
 `normal.*` and the other buffers, per-pixel means), reference.exr and view.json. OIDN gets
 colour, albedo and normal with hdr=True, as its documentation asks for path-traced HDR
 images. rMSE is dasr's (crates/dasr-eval/src/metrics.rs): the mean over pixels and channels
-of (x - y)^2 / (y^2 + 0.01), in float64. The output CSV (`view,denoiser,spp,rmse,reference`) is what
+of (x - y)^2 / (y^2 + 0.01), in float64. The output CSV (`view,denoiser,spp,rmse,reference,footprint_above`,
+the last the output's pixels above twice the brightest input within 23 px, `score_scene.footprint_excess`) is what
 `cargo xtask headroom` and `reproduce-table1` read back (a score is used only while the view's
 reference is still the one named, the `reference` of view.json); a view whose reference is missing is an error naming it.
 
@@ -27,6 +28,9 @@ import sys
 import tempfile
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from score_scene import ENERGY_FACTOR, FOOTPRINT_RADIUS, footprint_excess  # noqa: E402
 
 RMSE_EPSILON = 0.01
 
@@ -120,7 +124,7 @@ def main():
             colour, albedo, normal = load_input(p)
             out = pyoidn.denoise(colour, albedo=albedo, normal=normal, hdr=True, quality=args.quality)
             e = rmse(out, ref)
-            rows.append((v, "OIDN", spp, e, meta.get("reference", "")))
+            rows.append((v, "OIDN", spp, e, meta.get("reference", ""), footprint_excess(out, colour)))
             line.append(f"{e:.5f}")
             if args.bias_variance:
                 p1 = os.path.join(vd, f"spp{spp:02d}-alt1.exr")
@@ -131,7 +135,11 @@ def main():
                 b, var = bias_variance(out, out1, ref)
                 bv_rows.append((v, "OIDN", spp, b, var, meta.get("reference", "")))
         print(f"{v} OIDN: {' / '.join(line)} (reference error {meta.get('reference_error')})")
-    write_csv(args.out, "view,denoiser,spp,rmse,reference", rows)
+    write_csv(args.out, "view,denoiser,spp,rmse,reference,footprint_above", rows)
+    for spp in sorted({r[2] for r in rows}):
+        above = [r[5] for r in rows if r[2] == spp]
+        print(f"OIDN at {spp} spp: {sum(above)} pixels above {ENERGY_FACTOR:g}x the brightest input within "
+              f"{FOOTPRINT_RADIUS} px, on {sum(1 for n in above if n)} of {len(above)} views")
     print(f"wrote {args.out} ({len(rows)} scores)")
     if args.bias_variance:
         write_csv(args.bias_variance, "view,denoiser,spp,bias,variance,reference", bv_rows)

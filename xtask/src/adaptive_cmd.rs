@@ -43,12 +43,7 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         let cfg = MethodConfig { initial_spp: 1, additional_spp: total - 1, ..MethodConfig::default() };
         let initial = render_initial(&renderer, 1)?;
         let o = run_method(&renderer, &models, args.sampler, &initial, &cfg)?;
-        AdaptiveRender {
-            additional: o.additional,
-            buffers: o.buffers,
-            denoised: o.denoised,
-            times: o.times,
-        }
+        AdaptiveRender { additional: o.additional, buffers: o.buffers, denoised: o.denoised, times: o.times }
     };
     let buffers = &out.buffers;
 

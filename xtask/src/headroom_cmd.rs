@@ -344,22 +344,36 @@ pub(crate) struct OutsideScore {
     /// The reference it was scored against (`reproduce_cmd::reference_tag`); `None` in
     /// files written before the column existed.
     pub reference: Option<String>,
+    /// Pixels of the output above the footprint bound (`tools/score_scene.py`'s
+    /// `footprint_excess`); `None` in files written before the column existed.
+    pub footprint_above: Option<u64>,
 }
 
-/// Reads `view,denoiser,spp,rmse[,reference]` lines; a malformed line or a non-finite or negative
-/// rMSE is an error naming the file and line.
+/// Reads `view,denoiser,spp,rmse[,reference[,footprint_above]]` lines; a malformed line or a
+/// non-finite or negative rMSE is an error naming the file and line.
 pub(crate) fn read_outside_scores(path: &Path) -> anyhow::Result<Vec<OutsideScore>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         let bad = || format!("{}:{}: expected view,denoiser,spp,rmse, got '{line}'", path.display(), i + 1);
-        anyhow::ensure!(f.len() == 4 || f.len() == 5, bad());
+        anyhow::ensure!((4..=6).contains(&f.len()), bad());
         let spp: u32 = f[2].parse().with_context(bad)?;
         let rmse: f64 = f[3].parse().with_context(bad)?;
         anyhow::ensure!(rmse.is_finite() && rmse >= 0.0, "{}: rMSE must be finite and non-negative", bad());
         let reference = f.get(4).filter(|t| !t.is_empty()).map(|t| t.to_string());
-        out.push(OutsideScore { view: f[0].to_string(), denoiser: f[1].to_string(), spp, rmse, reference });
+        let footprint_above = match f.get(5).filter(|t| !t.is_empty()) {
+            Some(t) => Some(t.parse::<u64>().with_context(bad)?),
+            None => None,
+        };
+        out.push(OutsideScore {
+            view: f[0].to_string(),
+            denoiser: f[1].to_string(),
+            spp,
+            rmse,
+            reference,
+            footprint_above,
+        });
     }
     Ok(out)
 }

@@ -33,10 +33,12 @@ pub const TABLE3_SCENES: [&str; 6] = ["library", "dining", "stairway", "spaceshi
 
 #[derive(Args, Clone)]
 pub struct EvalArgs {
-    /// Dataset and training profile: `default` (the 2-core machine), `paper` or `tiny`.
+    /// Dataset profile of the test views: `default` (the 2-core machine), `paper`, `tiny`, a test
+    /// set at a larger film (`test-256`, `test-512`) or a profile file.
     #[arg(long, default_value = "default")]
     pub profile: String,
-    /// Directory of the trained networks; default `models/<profile>`.
+    /// Directory of the trained networks; default `models/<profile>`, or `models/default` for a
+    /// test set (a profile of test views alone, such as `test-256`).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Root directory of datasets (as for `cargo xtask dataset --root`).
@@ -149,17 +151,26 @@ fn default_outside(out: &Path) -> PathBuf {
 /// Outside scores at 4 spp by denoiser label, then view: only those made against the
 /// reference each view has now (`reference_tag`); a score without a tag or with another
 /// one is left out, so its view is reported missing.
-fn read_outside(ctx: &EvalContext, path: &Path) -> anyhow::Result<BTreeMap<String, BTreeMap<String, f64>>> {
+/// Beside each view's rMSE, its output's pixels above the footprint bound where the file
+/// counted them.
+fn read_outside(ctx: &EvalContext, path: &Path) -> anyhow::Result<BTreeMap<String, OutsideViews>> {
     let tags: BTreeMap<String, String> =
         ctx.test_views().iter().map(|v| (v.name.clone(), ctx.reference_tag(v))).collect();
-    let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    let mut out: BTreeMap<String, OutsideViews> = BTreeMap::new();
     for s in crate::headroom_cmd::read_outside_scores(path)?.into_iter().filter(|s| s.spp == 4) {
         if s.reference.is_some() && s.reference.as_ref() == tags.get(&s.view) {
-            out.entry(s.denoiser).or_default().insert(s.view, s.rmse);
+            let (rmse, above) = out.entry(s.denoiser).or_default();
+            if let Some(n) = s.footprint_above {
+                above.insert(s.view.clone(), n);
+            }
+            rmse.insert(s.view, s.rmse);
         }
     }
     Ok(out)
 }
+
+/// An outside denoiser's rMSE per view and its pixels above the footprint bound per view.
+type OutsideViews = (BTreeMap<String, f64>, BTreeMap<String, u64>);
 
 #[derive(Args)]
 pub struct ConvergenceArgs {
@@ -199,13 +210,24 @@ pub struct EvalContext {
 impl EvalContext {
     pub fn load(args: &EvalArgs) -> anyhow::Result<EvalContext> {
         let profile = crate::profiles().dataset(&args.profile)?;
-        let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(&profile.name));
+        // a test set (every view a test view) is evaluated with the shipped networks by default
+        let default_models = if profile.is_test_set() { "default" } else { profile.name.as_str() };
+        let weights = args.weights.clone().unwrap_or_else(|| PathBuf::from("models").join(default_models));
         let mut models = args.inference.load(&weights)?;
         if let Some(m) = args.one_denoiser {
             models = models.with_one_denoiser(m);
         }
         let dataset = Dataset::new(&args.data, profile.clone())?;
-        check_dataset_key(&weights, models.dataset_key(), &dataset.key())?;
+        if profile.is_test_set() {
+            tracing::info!(
+                "{} is a test set: evaluating {} (trained on dataset key {})",
+                profile.name,
+                weights.display(),
+                models.dataset_key().unwrap_or("unrecorded")
+            );
+        } else {
+            check_dataset_key(&weights, models.dataset_key(), &dataset.key())?;
+        }
         let ctx = EvalContext { args: args.clone(), profile, dataset, models, weights, cfg: MethodConfig::default() };
         ctx.render_missing_views()?;
         Ok(ctx)
@@ -602,8 +624,8 @@ pub fn table1(args: Table1Args) -> anyhow::Result<()> {
     // the run's own scores, else the committed ones (used only where the references match)
     let outside = args.outside.clone().unwrap_or_else(|| default_outside(out));
     if outside.exists() {
-        for (label, scores) in read_outside(&ctx, &outside)? {
-            if let Err(missing) = table.add_outside(&label, &results, &scores) {
+        for (label, (scores, above)) in read_outside(&ctx, &outside)? {
+            if let Err(missing) = table.add_outside(&label, &results, &scores, &above) {
                 println!(
                     "warning: {}: no {label} score against the current reference for {} of the {} views ({}); its row is left out. Rescore with \
                      `cargo xtask reproduce-table1 --export-inputs DIR` and `python3 tools/score_oidn.py DIR --out {}`",
@@ -684,7 +706,7 @@ pub fn table3(args: EvalArgs) -> anyhow::Result<()> {
         let e = |m: Method| r.method(m).map_or(String::new(), |x| format!("{:.2}", x.metrics.rmse * 1e3));
         let o: String = outside
             .values()
-            .map(|per_view| per_view.get(&r.view).map_or(" – |".to_string(), |v| format!(" {:.2} |", v * 1e3)))
+            .map(|(per_view, _)| per_view.get(&r.view).map_or(" – |".to_string(), |v| format!(" {:.2} |", v * 1e3)))
             .collect();
         s.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} |{o}\n",

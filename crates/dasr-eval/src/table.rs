@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::method::Method;
 use crate::metrics::Metrics;
 use crate::paired::PairedComparison;
-use crate::view::ViewResult;
+use crate::view::{FootprintCount, ViewResult};
 
 /// The paper's Table 1 (rMSE × 1e-3, mean of 60 test scenes), in [`Method::ALL`] order.
 pub const PAPER_TABLE1: [(Method, f64); 4] =
@@ -46,6 +46,22 @@ pub struct OutsideRow {
     pub rmse: f64,
     /// Ours' rMSE against this row's, paired over the views.
     pub ours_relative: Option<PairedComparison>,
+    /// Pixels of its outputs above the footprint bound, summed over the views, when every
+    /// view's score counted them.
+    #[serde(default)]
+    pub footprint_above: Option<u64>,
+}
+
+/// One method's pixels against the footprint bound, summed over the views that counted them
+/// ([`crate::view::FootprintCount`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FootprintRow {
+    /// The method.
+    pub method: Method,
+    /// The counts summed.
+    pub count: FootprintCount,
+    /// The views that counted them (results cached before the count existed do not).
+    pub views: usize,
 }
 
 /// Table 1 over a set of views.
@@ -76,6 +92,12 @@ pub struct Table1 {
     /// if one did; stated under the title.
     #[serde(default)]
     pub one_denoiser: Option<Method>,
+    /// The views' film size, when they share one.
+    #[serde(default)]
+    pub size: Option<(u32, u32)>,
+    /// Each method's pixels against the footprint bound, in [`Method::ALL`] order.
+    #[serde(default)]
+    pub footprint: Vec<FootprintRow>,
 }
 
 impl Table1 {
@@ -134,7 +156,26 @@ impl Table1 {
                 Some((m, PairedComparison::new(&ours, &base)?))
             })
             .collect();
+        let footprint = Method::ALL
+            .iter()
+            .map(|&m| {
+                let counted: Vec<FootprintCount> =
+                    results.iter().filter_map(|r| r.method(m).and_then(|r| r.footprint)).collect();
+                FootprintRow {
+                    method: m,
+                    count: FootprintCount {
+                        above: counted.iter().map(|c| c.above).sum(),
+                        at_bound: counted.iter().map(|c| c.at_bound).sum(),
+                    },
+                    views: counted.len(),
+                }
+            })
+            .collect();
+        let size = results.first().map(|r| (r.width, r.height));
+        let size = size.filter(|&(w, h)| results.iter().all(|r| (r.width, r.height) == (w, h)));
         Table1 {
+            size,
+            footprint,
             views: results.len(),
             rows,
             eq_capped: results.iter().filter(|r| r.eq.spp.is_none()).count(),
@@ -149,11 +190,14 @@ impl Table1 {
 
     /// Adds an outside denoiser's row from its rMSE per view (`scores`, by view name), which
     /// must cover every view of `results`; otherwise the views missing are the error.
+    /// `footprint_above` is its outputs' pixels above the footprint bound per view, where its
+    /// scores counted them (the row reports their sum when every view has one).
     pub fn add_outside(
         &mut self,
         label: &str,
         results: &[ViewResult],
         scores: &std::collections::BTreeMap<String, f64>,
+        footprint_above: &std::collections::BTreeMap<String, u64>,
     ) -> std::result::Result<(), Vec<String>> {
         let missing: Vec<String> =
             results.iter().filter(|r| !scores.contains_key(&r.view)).map(|r| r.view.clone()).collect();
@@ -166,6 +210,7 @@ impl Table1 {
             label: label.to_string(),
             rmse: theirs.iter().sum::<f64>() / theirs.len() as f64,
             ours_relative: PairedComparison::new(&ours, &theirs),
+            footprint_above: results.iter().map(|r| footprint_above.get(&r.view).copied()).sum::<Option<u64>>(),
         });
         Ok(())
     }
@@ -173,7 +218,8 @@ impl Table1 {
     /// The table as Markdown, with a note on which rMSE it shows.
     pub fn to_markdown(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "Table 1 on {} test views (mean per view; rMSE × 1e-3).", self.views);
+        let size = self.size.map(|(w, h)| format!(" at {w}x{h}")).unwrap_or_default();
+        let _ = writeln!(s, "Table 1 on {} test views{size} (mean per view; rMSE × 1e-3).", self.views);
         if let Some(m) = self.one_denoiser {
             let _ = writeln!(s, "{}", one_denoiser_note(m));
         }
@@ -252,6 +298,28 @@ impl Table1 {
                     );
                 }
                 let _ = writeln!(s);
+            }
+            if self.footprint.iter().any(|f| f.views > 0) {
+                let mut counts: Vec<String> = self
+                    .footprint
+                    .iter()
+                    .map(|f| {
+                        let partial =
+                            if f.views < self.views { format!(" ({} views)", f.views) } else { String::new() };
+                        format!("{} {} ({} at it){partial}", f.method.label(), f.count.above, f.count.at_bound)
+                    })
+                    .collect();
+                counts
+                    .extend(self.outside.iter().filter_map(|o| o.footprint_above.map(|n| format!("{} {n}", o.label))));
+                let _ = writeln!(
+                    s,
+                    "Light created: pixels with a channel above {} times the brightest noisy input of that channel \
+                     within {} pixels, summed over the views (in brackets, pixels at that bound, where the kernel \
+                     denoisers' clamp acted): {}.\n",
+                    dasr_nn::kernel_prediction::FOOTPRINT_ENERGY_FACTOR,
+                    crate::view::FOOTPRINT_RADIUS,
+                    counts.join("; ")
+                );
             }
             let _ = writeln!(
                 s,
@@ -367,6 +435,7 @@ mod tests {
                 noisy_metrics: metrics(10.0 * r),
                 mean_spp: 4.0,
                 times: PhaseTimes { render_initial: 1.0, map: 0.5, render_adaptive: 2.0, denoise: 0.5 },
+                footprint: Some(FootprintCount { above: 0, at_bound: 2 }),
             })
             .collect();
         ViewResult {
@@ -413,6 +482,14 @@ mod tests {
         assert!(md.contains("| Ours | 4.00 | 8.00 | 6.26 |"), "{md}");
         assert!(md.contains("5.92 at 6.12 spp"));
         assert!(md.contains("| Uniform | 1.000 |"), "{md}");
+        // the views' size and the footprint counts, summed over the views
+        assert_eq!(t.size, Some((8, 8)));
+        assert!(md.contains("Table 1 on 2 test views at 8x8"), "{md}");
+        assert_eq!(
+            t.footprint[3],
+            FootprintRow { method: Method::Ours, count: FootprintCount { above: 0, at_bound: 4 }, views: 2 }
+        );
+        assert!(md.contains("Ours 0 (4 at it)"), "{md}");
         let csv = t.to_csv();
         assert_eq!(csv.lines().count(), 6);
         assert!(csv.lines().nth(4).unwrap().starts_with("Ours,4,0.008,0.004,"));
@@ -437,11 +514,20 @@ mod tests {
         let results = vec![view("a", [4.0, 3.0, 2.0, 1.0], Some(6)), view("b", [4.0, 3.0, 2.0, 3.0], Some(6))];
         let mut t = Table1::from_results(&results, 64);
         let partial: std::collections::BTreeMap<String, f64> = [("a".to_string(), 2.0)].into();
-        assert_eq!(t.add_outside("OIDN", &results, &partial), Err(vec!["b".to_string()]));
+        let none = std::collections::BTreeMap::new();
+        assert_eq!(t.add_outside("OIDN", &results, &partial, &none), Err(vec!["b".to_string()]));
         assert!(t.outside.is_empty());
         let all: std::collections::BTreeMap<String, f64> = [("a".to_string(), 2.0), ("b".to_string(), 2.0)].into();
-        t.add_outside("OIDN", &results, &all).unwrap();
+        // a footprint count on one view only is no count for the row
+        let one: std::collections::BTreeMap<String, u64> = [("a".to_string(), 5)].into();
+        t.add_outside("OIDN", &results, &all, &one).unwrap();
+        assert_eq!(t.outside[0].footprint_above, None);
+        let both: std::collections::BTreeMap<String, u64> = [("a".to_string(), 5), ("b".to_string(), 1)].into();
+        t.outside.clear();
+        t.add_outside("OIDN", &results, &all, &both).unwrap();
         let o = &t.outside[0];
+        assert_eq!(o.footprint_above, Some(6));
+        assert!(t.to_markdown().contains("; OIDN 6."), "{}", t.to_markdown());
         assert_eq!(o.rmse, 2.0);
         assert_eq!(o.ours_relative.unwrap().ratio_of_means, 1.0); // ours: mean of 1 and 3
         let md = t.to_markdown();

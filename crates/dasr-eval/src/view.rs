@@ -29,6 +29,36 @@ pub struct MethodResult {
     pub mean_spp: f64,
     /// Wall time per phase.
     pub times: PhaseTimes,
+    /// The denoised image's pixels against the footprint bound on its noisy input (absent in
+    /// results cached before it was counted).
+    #[serde(default)]
+    pub footprint: Option<FootprintCount>,
+}
+
+/// Pixels of a denoised image against its noisy input's footprint bound: those with a channel
+/// above [`dasr_nn::kernel_prediction::FOOTPRINT_ENERGY_FACTOR`] times the brightest input of
+/// that channel within [`FOOTPRINT_RADIUS`] pixels (light created), and those at the bound
+/// (where the kernel denoisers' clamp acted).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FootprintCount {
+    /// Pixels above the bound.
+    pub above: u64,
+    /// Pixels at the bound.
+    pub at_bound: u64,
+}
+
+/// The footprint the energy check reads: the default kernels' (four scales of 5 x 5, 23
+/// pixels either side), the shipped denoisers' and `tools/score_scene.py`'s.
+pub const FOOTPRINT_RADIUS: usize = dasr_nn::architecture::DEFAULT_KERNELS.footprint_radius();
+
+impl FootprintCount {
+    /// Counts `denoised` against `noisy` (the same size).
+    pub fn of(denoised: &RgbImage, noisy: &RgbImage) -> Result<FootprintCount> {
+        let dims = [1, 3, denoised.height as usize, denoised.width as usize];
+        let e = dasr_nn::kernel_prediction::footprint_excess(&denoised.data, &noisy.data, dims, FOOTPRINT_RADIUS)
+            .map_err(|e| EvalError::Shape(format!("footprint count: {e}")))?;
+        Ok(FootprintCount { above: e.above as u64, at_bound: e.at_bound as u64 })
+    }
 }
 
 /// Everything measured on one view.
@@ -125,6 +155,7 @@ pub fn evaluate_view(
             noisy_metrics: Metrics::compute(&out.noisy, reference)?,
             mean_spp: out.mean_spp(cfg.initial_spp),
             times: out.times,
+            footprint: Some(FootprintCount::of(&out.denoised, &out.noisy)?),
         });
         images.push((m, out.additional, out.noisy, out.denoised));
         inputs.push((m, out.input));

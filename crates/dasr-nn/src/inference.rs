@@ -526,11 +526,7 @@ impl CompiledSamplingMap {
     /// scale needs and never held at full resolution: a renderer's sums go straight to the
     /// network's coarse input. Bit for bit [`CompiledSamplingMap::logits`] of the planes
     /// written out.
-    pub fn logits_with(
-        &self,
-        [n, h, w]: [usize; 3],
-        value: impl Fn(usize, usize) -> f32 + Sync,
-    ) -> Result<Vec<f32>> {
+    pub fn logits_with(&self, [n, h, w]: [usize; 3], value: impl Fn(usize, usize) -> f32 + Sync) -> Result<Vec<f32>> {
         let coarse = crate::map_resolution::block_average_with(n * CHANNELS, h, w, self.scale, value);
         self.logits_of_blocks(&coarse, n, h, w)
     }

@@ -786,6 +786,72 @@ pub fn bound_by_footprint(out: &mut [f32], colour: &[f32], [n, c, h, w]: [usize;
     Ok(clamped)
 }
 
+/// How a denoised image (`N x C x H x W`, linear) stands against [`bound_by_footprint`]'s
+/// bound on its input, in pixels: those with a channel above [`FOOTPRINT_ENERGY_FACTOR`]
+/// times the largest input radiance of that channel within `radius` pixels (light created;
+/// none in a kernel denoiser's output, which the bound clamps), and those with none above
+/// but a positive channel at the bound itself, within a relative 1e-6 (where the clamp
+/// acted, or a value that happens to sit there).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FootprintExcess {
+    /// Pixels above the bound.
+    pub above: usize,
+    /// Pixels at the bound.
+    pub at_bound: usize,
+}
+
+/// Counts [`FootprintExcess`] of `out` against its input `colour` (both `N x C x H x W`).
+pub fn footprint_excess(
+    out: &[f32],
+    colour: &[f32],
+    [n, c, h, w]: [usize; 4],
+    radius: usize,
+) -> Result<FootprintExcess> {
+    if out.len() != n * c * h * w || colour.len() != out.len() {
+        return Err(NnError::shape(
+            "footprint excess",
+            format!("{n} x {c} x {h} x {w} twice"),
+            &[out.len(), colour.len()],
+        ));
+    }
+    let hw = h * w;
+    if hw == 0 {
+        return Ok(FootprintExcess::default());
+    }
+    // per plane, each value's state: 0 within, 1 at the bound, 2 above
+    let states: Vec<Vec<u8>> = out
+        .par_chunks(hw)
+        .zip(colour.par_chunks(hw))
+        .map(|(o, x)| {
+            let m = window_max(x, h, w, radius);
+            o.iter()
+                .zip(&m)
+                .map(|(&v, &m)| {
+                    let cap = FOOTPRINT_ENERGY_FACTOR * m.max(0.0);
+                    if v > cap * (1.0 + 1e-6) {
+                        2
+                    } else if v > 0.0 && v >= cap * (1.0 - 1e-6) {
+                        1
+                    } else {
+                        0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut excess = FootprintExcess::default();
+    for image in states.chunks(c) {
+        for i in 0..hw {
+            match image.iter().map(|p| p[i]).max().unwrap_or(0) {
+                2 => excess.above += 1,
+                1 => excess.at_bound += 1,
+                _ => {}
+            }
+        }
+    }
+    Ok(excess)
+}
+
 /// The maximum over the `(2 radius + 1)²` window around each pixel of a plane (windows
 /// clamped to the image), separably: rows, then columns, each by van Herk / Gil-Werman on
 /// the line padded with `radius` values of -inf either side, so every window is exactly one
@@ -1085,6 +1151,28 @@ mod tests {
         let y = remodulate_log_with_emission(kept, Arc::new(factor.to_vec()), Some(Arc::new(e.to_vec()))).unwrap();
         let lin: Vec<f32> = y.data().iter().map(|v| v.exp_m1()).collect();
         assert!((lin[0] - 12.0).abs() < 1e-4 && (lin[1] - 0.405).abs() < 1e-5, "{lin:?}");
+    }
+
+    #[test]
+    fn the_footprint_excess_counts_what_the_bound_clamps_and_what_lies_above_it() {
+        // one channel-triple image 1 x 3 x 4 x 9: input 1 everywhere but a bright pixel
+        let (h, w) = (4, 9);
+        let mut colour = vec![1.0f32; 3 * h * w];
+        colour[2 * w + 1] = 5.0; // channel 0, row 2, column 1
+        let mut out = vec![0.5f32; 3 * h * w];
+        out[2 * w + 3] = 10.0; // within radius 2 of the bright pixel: its bound is 10, at it
+        out[2 * w + 8] = 2.5; // beyond radius 2: its bound is 2, above it
+        out[h * w + 5] = 2.0; // channel 1, bound 2: at it
+        let excess = footprint_excess(&out, &colour, [1, 3, h, w], 2).unwrap();
+        assert_eq!(excess, FootprintExcess { above: 1, at_bound: 2 });
+        // after the bound, nothing lies above it and what it clamped sits at it
+        let clamped = bound_by_footprint(&mut out, &colour, [1, 3, h, w], 2).unwrap();
+        assert_eq!(clamped, 1);
+        assert_eq!(
+            footprint_excess(&out, &colour, [1, 3, h, w], 2).unwrap(),
+            FootprintExcess { above: 0, at_bound: 3 }
+        );
+        assert!(footprint_excess(&out[1..], &colour, [1, 3, h, w], 2).is_err());
     }
 
     #[test]

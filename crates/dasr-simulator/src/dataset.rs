@@ -287,6 +287,13 @@ impl DatasetProfile {
         Ok(())
     }
 
+    /// Whether every view of the profile is a test view: a test set, on which networks trained
+    /// on any dataset may be evaluated (the default profile's test views at another film size,
+    /// say: the same scenes and cameras, only the film differs).
+    pub fn is_test_set(&self) -> bool {
+        self.plan().iter().all(|v| v.split == Split::Test)
+    }
+
     /// The views of the profile, in build order. Training, validation and
     /// test views come from disjoint seed ranges of the generator:
     /// training from the start of `TRAIN_SEEDS`, validation from its end

@@ -169,7 +169,9 @@ impl Models {
         }
         let m = buffers.spp.len();
         let bad = (0..3).find_map(|c| {
-            (0..m).map(|i| (c, i, RenderBuffers::mean_of(buffers.emission_sum[i][c], buffers.spp[i]))).find(|t| !t.2.is_finite())
+            (0..m)
+                .map(|i| (c, i, RenderBuffers::mean_of(buffers.emission_sum[i][c], buffers.spp[i])))
+                .find(|t| !t.2.is_finite())
         });
         if let Some((channel, i, value)) = bad {
             let (x, y) = ((i % w) as u32, (i / w) as u32);
@@ -332,7 +334,9 @@ mod tests {
         let budget = Budget::default();
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
         let base = Models::load(&dir).unwrap();
-        for (scale, tiling) in [(1, crate::Tiling::NONE), (2, crate::Tiling::NONE), (3, crate::Tiling { core: 8, overlap: 4 })] {
+        for (scale, tiling) in
+            [(1, crate::Tiling::NONE), (2, crate::Tiling::NONE), (3, crate::Tiling { core: 8, overlap: 4 })]
+        {
             let mut m = base.clone().with_tiling(tiling);
             m.sampling_map = m.sampling_map.with_scale(scale).unwrap();
             let want = m.sampling_map(&PlanarImage::from_buffers(&b), &budget).unwrap();
@@ -355,7 +359,8 @@ mod tests {
         let mut b = Renderer::new(&scene, RenderSettings::new(41, 30).seed(3)).render_uniform(2).unwrap();
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/default");
         for emission in [EmissionHandling::FilteredApart, EmissionHandling::Filtered] {
-            let inference = InferenceConfig { self_ensemble: SelfEnsemble::None, emission, ..InferenceConfig::default() };
+            let inference =
+                InferenceConfig { self_ensemble: SelfEnsemble::None, emission, ..InferenceConfig::default() };
             let m = Models::load(&dir).unwrap().with_tiling(crate::Tiling { core: 16, overlap: 6 });
             let m = m.with_inference(inference).unwrap();
             let want =

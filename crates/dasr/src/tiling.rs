@@ -50,7 +50,9 @@ impl Tiling {
         let core = self.core.max(1);
         let (mx, my) = (w.div_ceil(core).max(1), h.div_ceil(core).max(1));
         let limit = (core + 2 * self.overlap).saturating_mul(core + 2 * self.overlap);
-        let bounds = |n: usize, len: usize| -> Vec<(usize, usize)> { (0..n).map(|k| (k * len / n, (k + 1) * len / n)).collect() };
+        let bounds = |n: usize, len: usize| -> Vec<(usize, usize)> {
+            (0..n).map(|k| (k * len / n, (k + 1) * len / n)).collect()
+        };
         let extended = |b: &[(usize, usize)], len: usize| -> Vec<usize> {
             b.iter().map(|&(a, z)| (z + self.overlap).min(len) - a.saturating_sub(self.overlap)).collect()
         };
@@ -212,7 +214,10 @@ mod tests {
             assert!(work <= square, "{w}x{h}: {work} > {square}");
         }
         // 1080p: four near-equal cores of 960 x 540, not six of at most 768 x 768
-        assert_eq!(t.tiles(1920, 1080), vec![[0, 0, 960, 540], [960, 0, 1920, 540], [0, 540, 960, 1080], [960, 540, 1920, 1080]]);
+        assert_eq!(
+            t.tiles(1920, 1080),
+            vec![[0, 0, 960, 540], [960, 0, 1920, 540], [0, 540, 960, 1080], [960, 540, 1920, 1080]]
+        );
     }
 
     #[test]
