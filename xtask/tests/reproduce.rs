@@ -91,7 +91,7 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     // a score made against another reference does not count)
     let scores = |second: &str| {
         format!(
-            "view,denoiser,spp,rmse,reference\n{},OIDN,4,0.001,store\n{},OIDN,4,0.003,{second}\n{},OIDN,8,9,store\n",
+            "view,denoiser,spp,rmse,reference,footprint_above\n{},OIDN,4,0.001,store,2\n{},OIDN,4,0.003,{second},1\n{},OIDN,8,9,store,0\n",
             names[0], names[1], names[1]
         )
     };
@@ -107,6 +107,8 @@ fn reproduce_table1_runs_on_a_tiny_dataset_and_resumes_from_its_cache() {
     assert!(full.status.success(), "{}", text(&full));
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     assert!(md.contains("| OIDN on Uniform's 4-spp inputs | 4.00 | 2.00 |"), "{md}");
+    // the pixels above the footprint bound: none for dasr's kernel denoisers, OIDN's summed
+    assert!(md.contains("Light created") && md.contains("Ours 0 (") && md.contains("; OIDN 3."), "{md}");
 
     // The other tables and plots run on the same data (tiny has no showcase scenes: they use
     // its first test views).
