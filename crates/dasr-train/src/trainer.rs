@@ -41,7 +41,8 @@ use crate::checkpoint::{self, LossRecord, NetworkState, PhaseResult, RunState, S
 use crate::curves;
 use crate::data::{
     compose_batch, compose_denoiser_input, draw_patches, random_map, stage1_average, step_rng, whole_views,
-    with_colour_permutations, with_validation_colours, Alternatives, Batch, DenoiserInput, StrategyMaps, TrainRng,
+    with_colour_permutations, with_validation_colours, Alternatives, Batch, DenoiserInput, PatchDraw, StrategyMaps,
+    TrainRng,
 };
 use crate::error::{Result, TrainError};
 use crate::profile::{ArchitectureChoice, MapObjective, SelectionMetric, Stage1ValidationMaps, TrainProfile};
@@ -1074,10 +1075,44 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         Ok(self.apply(ks, value, &g))
     }
 
-    /// Validation loss and rMSE of the phase's pipeline on the whole validation views.
+    /// Validation loss and rMSE of the phase's pipeline on the whole validation views: one
+    /// batch per film size (views of one size, the usual case, are one batch), the loss and
+    /// rMSE the means over every value of every view.
     fn validate(&self, phase: &str, maps: Option<&StrategyMaps>) -> Result<Validation> {
         let draws = whole_views(self.val, self.profile.seed ^ 0x7A11);
         let draws = if self.profile.colour_permutation { with_validation_colours(draws) } else { draws };
+        let mut sizes: Vec<(u32, u32)> = Vec::new();
+        for d in &draws {
+            if !sizes.contains(&(d.region.width, d.region.height)) {
+                sizes.push((d.region.width, d.region.height));
+            }
+        }
+        if sizes.len() == 1 {
+            return self.validate_batch(phase, maps, draws);
+        }
+        let mut per_view_rmse = vec![0.0; draws.len()];
+        let (mut loss, mut rmse, mut values) = (0.0, 0.0, 0.0);
+        for size in sizes {
+            let (index, group): (Vec<usize>, Vec<PatchDraw>) = draws
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| (d.region.width, d.region.height) == size)
+                .map(|(i, d)| (i, d.clone()))
+                .unzip();
+            let m = (group.len() * size.0 as usize * size.1 as usize) as f64;
+            let v = self.validate_batch(phase, maps, group)?;
+            for (&i, r) in index.iter().zip(v.per_view_rmse) {
+                per_view_rmse[i] = r;
+            }
+            loss += v.loss * m;
+            rmse += v.rmse * m;
+            values += m;
+        }
+        Ok(Validation { loss: loss / values, rmse: rmse / values, per_view_rmse })
+    }
+
+    /// [`Self::validate`] on one batch of whole views of one size.
+    fn validate_batch(&self, phase: &str, maps: Option<&StrategyMaps>, draws: Vec<PatchDraw>) -> Result<Validation> {
         let batch = Batch::new(self.val, draws)?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let add: Vec<Vec<u32>> = match (phase, maps) {

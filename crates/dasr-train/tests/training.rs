@@ -802,3 +802,46 @@ fn a_run_that_keeps_the_emission_out_trains_every_phase_on_it_and_exports_how_it
         let _ = std::fs::remove_dir_all(p);
     }
 }
+
+/// Validation views of two film sizes are validated one batch per size, and the loss and
+/// rMSE recorded are the means over every value: the first stage-1 validation of a run on
+/// both equals the value-weighted mean of runs on each (their networks are the same there).
+#[test]
+fn validation_views_of_two_sizes_score_as_the_mean_over_their_values() {
+    let d = data();
+    let larger = build(
+        DatasetProfile {
+            name: "tiny-48".into(),
+            width: 48,
+            height: 48,
+            train_views: 0,
+            test_views: 0,
+            ..DatasetProfile::tiny()
+        },
+        &std::env::temp_dir().join(format!("dasr-train-data-48-{}", std::process::id())),
+    );
+    let p = TrainProfile { stage1_iterations: 3, stage2_iterations: 2, stage3_iterations: 2, ..profile() };
+    let first_validation = |val: &[PowerOfTwoRenders], name: &str| -> (f64, f64) {
+        let run_dir = dir(name);
+        let opts =
+            TrainOptions { run_dir: run_dir.clone(), stop_after: None, progress: None, extra_dataset_keys: Vec::new() };
+        train(&p, &d.train, val, &d.key, &opts).unwrap();
+        let text = std::fs::read_to_string(run_dir.join("losses.csv")).unwrap();
+        let line = text
+            .lines()
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .find(|f| f[0] == "stage1-denoiser" && !f[5].is_empty())
+            .expect("a stage-1 validation");
+        let _ = std::fs::remove_dir_all(&run_dir);
+        (line[4].parse().unwrap(), line[5].parse().unwrap())
+    };
+    let small = first_validation(&d.val, "val-32");
+    let large = first_validation(&larger.val, "val-48");
+    let both: Vec<PowerOfTwoRenders> = d.val.iter().chain(&larger.val).cloned().collect();
+    let mixed = first_validation(&both, "val-32-48");
+    let (ms, ml) = ((d.val.len() * 32 * 32) as f64, (larger.val.len() * 48 * 48) as f64);
+    for (m, s, l, what) in [(mixed.0, small.0, large.0, "loss"), (mixed.1, small.1, large.1, "rMSE")] {
+        let expected = (s * ms + l * ml) / (ms + ml);
+        assert!((m - expected).abs() <= 1e-6 * expected.abs(), "{what}: {m} against {expected} ({s}, {l})");
+    }
+}
