@@ -20,7 +20,8 @@ refused, naming the files.
     cargo build --release -p xtask
     python3 tools/outside_eval.py scenes/outside/*.toml scenes/textured_room.toml --out results/outside
 
-Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`; per scene: means over the draws,
+Writes `DIR/outside-<weights>.md` (`<weights>` = the last component of `--weights`, with `-WxH` after
+it at a `--size` other than 128; per scene: means over the draws,
 Ours / Uniform, Ours / OIDN; then the mean over scenes, the geometric mean of the per-scene ratios and Ours against
 the baselines) and `DIR/outside-<weights>.csv`;
 the renders that depend on the networks are kept in `DIR/<scene>/weights-<hash>/`, the hash of
@@ -43,7 +44,7 @@ from score_scene import ENERGY_FACTOR, FOOTPRINT_RADIUS, footprint_excess, load,
 def render(xtask, scene, out, spp, a, seed, *extra):
     if os.path.isfile(out):
         return
-    cmd = [xtask, "render", scene, "--spp", str(spp), "--width", str(a.size), "--height", str(a.size),
+    cmd = [xtask, "render", scene, "--spp", str(spp), "--width", str(a.width), "--height", str(a.height),
            "--seed", str(seed), "--weights", a.weights, "--out", out, *extra]
     if a.max_depth:
         cmd += ["--max-depth", str(a.max_depth)]
@@ -58,16 +59,23 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--xtask", default="target/release/xtask")
     ap.add_argument("--weights", default="models/default")
-    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--size", default="128", help="N (square) or WxH: the film; each size keeps its own renders")
     ap.add_argument("--max-depth", type=int, default=0, help="0: each scene file's own")
     ap.add_argument("--ref-spp", type=int, default=8192)
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--spp", type=int, default=4)
     ap.add_argument("--quality", default="high")
     a = ap.parse_args()
+    try:
+        a.width, a.height = (int(v) for v in (a.size.split("x") if "x" in a.size else (a.size, a.size)))
+        assert a.width >= 8 and a.height >= 8
+    except (ValueError, AssertionError):
+        sys.exit(f"--size {a.size}: expected N or WxH, each at least 8")
     import pyoidn
 
     label = os.path.basename(os.path.normpath(a.weights))
+    if (a.width, a.height) != (128, 128):
+        label += f"-{a.width}x{a.height}"
     # renders that depend on the networks are cached under a hash of the weight files' bytes,
     # so a directory whose networks changed never reuses another's renders
     import hashlib
@@ -88,9 +96,13 @@ def main():
     rows = []
     for scene in a.scenes:
         name = os.path.splitext(os.path.basename(scene))[0]
-        d = os.path.join(a.out, name)
+        # every size has its renders apart (the 128x128 ones where they always were), and the
+        # references are named by their spp, so no render of another film or count is reused
+        size = "" if (a.width, a.height) == (128, 128) else f"{a.width}x{a.height}"
+        d = os.path.join(a.out, name, size)
         os.makedirs(d, exist_ok=True)
-        ra_path, rb_path = os.path.join(d, "ref-a.exr"), os.path.join(d, "ref-b.exr")
+        refs = ("ref-a", "ref-b") if a.ref_spp == 8192 else (f"ref-a-{a.ref_spp}", f"ref-b-{a.ref_spp}")
+        ra_path, rb_path = (os.path.join(d, f"{r}.exr") for r in refs)
         render(a.xtask, scene, ra_path, a.ref_spp, a, 1001)
         render(a.xtask, scene, rb_path, a.ref_spp, a, 1002)
         ra, rb = load(ra_path), load(rb_path)
@@ -148,7 +160,7 @@ def main():
                             p["Variance"][i], p["SURE"][i]])
     os.replace(tmp, os.path.join(a.out, f"outside-{label}.csv"))
     lines = [
-        f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.size}x{a.size}, mean of {a.seeds} noise draws, against two "
+        f"Outside scenes: rMSE x 1e-3 at {a.spp} spp, {a.width}x{a.height}, mean of {a.seeds} noise draws, against two "
         f"independent {a.ref_spp}-spp references (`python3 tools/outside_eval.py`, weights `{a.weights}`, {tag}).\n",
         "| scene | Variance | SURE | Uniform | Ours | OIDN (uniform) | uniform, Ours' denoiser | Ours / Uniform | map alone | "
         "Ours / OIDN | reference error |",
