@@ -756,13 +756,7 @@ pub const FOOTPRINT_ENERGY_FACTOR: f32 = 2.0;
 /// clamped at the image's edges): a denoiser may move light around its footprint, never
 /// create it. Returns how many values were clamped. Exact (a max filter), so deterministic.
 pub fn bound_by_footprint(out: &mut [f32], colour: &[f32], [n, c, h, w]: [usize; 4], radius: usize) -> Result<usize> {
-    if out.len() != n * c * h * w || colour.len() != out.len() {
-        return Err(NnError::shape(
-            "footprint bound",
-            format!("{n} x {c} x {h} x {w} twice"),
-            &[out.len(), colour.len()],
-        ));
-    }
+    check_footprint_pair("footprint bound", out, colour, [n, c, h, w])?;
     let hw = h * w;
     if hw == 0 {
         return Ok(0);
@@ -807,13 +801,7 @@ pub fn footprint_excess(
     [n, c, h, w]: [usize; 4],
     radius: usize,
 ) -> Result<FootprintExcess> {
-    if out.len() != n * c * h * w || colour.len() != out.len() {
-        return Err(NnError::shape(
-            "footprint excess",
-            format!("{n} x {c} x {h} x {w} twice"),
-            &[out.len(), colour.len()],
-        ));
-    }
+    check_footprint_pair("footprint excess", out, colour, [n, c, h, w])?;
     let hw = h * w;
     if hw == 0 {
         return Ok(FootprintExcess::default());
@@ -850,6 +838,14 @@ pub fn footprint_excess(
         }
     }
     Ok(excess)
+}
+
+/// Both images `N x C x H x W`, or a shape error naming `what`.
+fn check_footprint_pair(what: &str, out: &[f32], colour: &[f32], [n, c, h, w]: [usize; 4]) -> Result<()> {
+    if out.len() != n * c * h * w || colour.len() != out.len() {
+        return Err(NnError::shape(what, format!("{n} x {c} x {h} x {w} twice"), &[out.len(), colour.len()]));
+    }
+    Ok(())
 }
 
 /// The maximum over the `(2 radius + 1)²` window around each pixel of a plane (windows
