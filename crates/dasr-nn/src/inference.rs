@@ -417,6 +417,9 @@ impl CompiledDenoiser {
         // with the emission filtered apart, a pixel that sees an emitter gets the filtered
         // emission, the others none (kernel_prediction::remodulate_log_with_filtered_emission)
         let filtered_emission = match emission {
+            // nothing sees an emitter (a tile or an image without one): every pixel gets
+            // none, so the filtering is skipped, the result the same
+            Some(e) if self.emission_apart && !e.par_iter().any(|&v| v > 0.0) => Some(vec![0.0; e.len()]),
             Some(e) if self.emission_apart => {
                 let mut f = filter(e.to_vec());
                 f.par_iter_mut().zip(e.par_iter()).for_each(|(f, &e)| *f = seen_emission(*f, e));
@@ -640,6 +643,11 @@ mod tests {
     }
 
     fn same_as_taped_with<A: Architecture>(seed: u64, emission: bool, apart: bool) {
+        same_as_taped_lit::<A>(seed, emission, apart, 5.0)
+    }
+
+    /// `lit` scales the emission of every eleventh value (0: planes of emission, none seen).
+    fn same_as_taped_lit<A: Architecture>(seed: u64, emission: bool, apart: bool, lit: f32) {
         let dev = Cpu::default();
         let d = Denoiser::<A>::new(&dev, seed, norm()).unwrap().with_emission_apart(apart);
         let (n, h, w) = (2, 37, 45);
@@ -648,7 +656,7 @@ mod tests {
             values(n * 3 * h * w, 7)
                 .iter()
                 .enumerate()
-                .map(|(i, v)| if i % 11 == 0 { v.abs() * 5.0 } else { 0.0 })
+                .map(|(i, v)| if i % 11 == 0 { v.abs() * lit } else { 0.0 })
                 .collect()
         });
         let t: Tensor4 = dev.tensor_from_vec(x.clone(), (n, A::IN, h, w));
@@ -665,6 +673,8 @@ mod tests {
         same_as_taped::<CpuKernelSppDenoiser>(4, true);
         same_as_taped_with::<CpuKernelSppDenoiser>(4, true, true);
         same_as_taped_with::<CpuCascadeKernelDenoiser>(8, true, true);
+        // an image whose emission planes see no emitter: the filtering apart is skipped
+        same_as_taped_lit::<CpuKernelSppDenoiser>(10, true, true, 0.0);
         same_as_taped::<CpuCascadeKernelDenoiser>(5, false);
         same_as_taped::<CpuDenoiser>(6, false);
     }
