@@ -167,16 +167,10 @@ impl Models {
         if let Some(p) = buffers.spp.iter().position(|&s| s == 0) {
             return Err(DasrError::Shape(format!("pixel ({}, {}) has no samples", p % w, p / w)));
         }
-        let m = buffers.spp.len();
-        let bad = (0..3).find_map(|c| {
-            (0..m)
-                .map(|i| (c, i, RenderBuffers::mean_of(buffers.emission_sum[i][c], buffers.spp[i])))
-                .find(|t| !t.2.is_finite())
-        });
-        if let Some((channel, i, value)) = bad {
-            let (x, y) = ((i % w) as u32, (i / w) as u32);
-            return Err(DasrError::NonFinite { buffer: "emission".into(), channel, x, y, value });
-        }
+        // the emission planes' check (Models::denoise_as), on their values read from the sums
+        DasrError::first_non_finite_with("emission", 3 * buffers.spp.len(), buffers.width, buffers.height, |c, i| {
+            RenderBuffers::mean_of(buffers.emission_sum[i][c], buffers.spp[i])
+        })?;
         self.denoiser(method).denoise_buffers(buffers)
     }
 

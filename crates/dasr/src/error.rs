@@ -82,7 +82,21 @@ impl DasrError {
     /// The first non-finite value of `data` (planes of `width x height`), if any.
     pub fn first_non_finite(buffer: &str, data: &[f32], width: u32, height: u32) -> Result<()> {
         let m = (width as usize * height as usize).max(1);
-        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        Self::first_non_finite_with(buffer, data.len(), width, height, |c, p| data[c * m + p])
+    }
+
+    /// [`DasrError::first_non_finite`] of `len` planar values that are never held: value `j`
+    /// is `value(channel, pixel)` with `channel = j / (width · height)`, `pixel` the rest
+    /// (a render's means read straight from its sums, say).
+    pub fn first_non_finite_with(
+        buffer: &str,
+        len: usize,
+        width: u32,
+        height: u32,
+        value: impl Fn(usize, usize) -> f32,
+    ) -> Result<()> {
+        let m = (width as usize * height as usize).max(1);
+        if let Some((i, v)) = (0..len).map(|i| (i, value(i / m, i % m))).find(|(_, v)| !v.is_finite()) {
             let p = i % m;
             let w = width.max(1) as usize;
             return Err(DasrError::NonFinite {
@@ -90,7 +104,7 @@ impl DasrError {
                 channel: i / m,
                 x: (p % w) as u32,
                 y: (p / w) as u32,
-                value: data[i],
+                value: v,
             });
         }
         Ok(())
