@@ -116,7 +116,9 @@ impl ProfileLibrary {
     }
 
     /// The main and the extra dataset profiles a training profile names; an extra dataset
-    /// whose views are not the main one's size or layout is refused.
+    /// whose layout (levels, alternatives, reference spp) is not the main one's is refused.
+    /// Film sizes may differ: patches are drawn from each view at its own size, and views
+    /// of several sizes validate one batch per size.
     pub fn datasets_of(&self, training: &LoadedTraining) -> Result<(DatasetProfile, Vec<DatasetProfile>)> {
         let dir = training.file.as_deref().and_then(Path::parent);
         let p = &training.profile;
@@ -124,11 +126,18 @@ impl ProfileLibrary {
         let mut extra = Vec::new();
         for name in &p.extra_datasets {
             let e = self.dataset_from(name, dir)?;
-            if (e.width, e.height, e.layout) != (main.width, main.height, main.layout) {
+            if e.layout != main.layout {
                 return Err(TrainError::Config(format!(
-                    "training profile `{}`: extra dataset `{name}` has {}x{} views in layout {:?}, the dataset `{}` \
-                     {}x{} in {:?}; patches of both are drawn alike, so they must agree",
-                    p.name, e.width, e.height, e.layout, main.name, main.width, main.height, main.layout
+                    "training profile `{}`: extra dataset `{name}` has the layout {:?}, the dataset `{}` {:?}; \
+                     a random map composes the same levels in every view, so they must agree",
+                    p.name, e.layout, main.name, main.layout
+                )));
+            }
+            let side = p.patch.max(p.stage2_patch.map_or(0, |(s, _)| s));
+            if e.width.min(e.height) < side {
+                return Err(TrainError::Config(format!(
+                    "training profile `{}`: extra dataset `{name}` has {}x{} views, smaller than its {side}-pixel patches",
+                    p.name, e.width, e.height
                 )));
             }
             extra.push(e);

@@ -79,3 +79,29 @@ fn the_profiles_readme_documents_every_field_of_both_schemas() {
     }
     let _ = DatasetProfile::tiny();
 }
+
+#[test]
+fn extra_datasets_may_have_another_film_size_but_not_another_layout_or_views_smaller_than_the_patches() {
+    let lib = library();
+    let with = |extra: &str, patch: u32| dasr_train::LoadedTraining {
+        profile: TrainProfile {
+            dataset: "default".into(),
+            extra_datasets: vec![extra.into()],
+            patch,
+            stage2_patch: Some((128, 2)),
+            ..TrainProfile::tiny()
+        },
+        file: None,
+    };
+    // 256x256 views of the same layout beside the 128x128 ones
+    let (main, extra) = lib.datasets_of(&with("rooms-256", 64)).unwrap();
+    assert_eq!((main.width, extra[0].width), (128, 256));
+    // another layout: the levels a random map composes differ
+    let e = lib.datasets_of(&with("paper", 64)).unwrap_err().to_string();
+    assert!(e.contains("`paper`") && e.contains("layout"), "{e}");
+    // an extra dataset whose views are smaller than the stage-2 patches
+    let mut small = with("rooms-256", 64);
+    small.profile.stage2_patch = Some((512, 2));
+    let e = lib.datasets_of(&small).unwrap_err().to_string();
+    assert!(e.contains("`rooms-256`") && e.contains("256x256") && e.contains("512-pixel"), "{e}");
+}
