@@ -199,6 +199,13 @@ pub const DEFAULT_KERNELS: KernelOutput = KernelOutput { scales: 4, size: 5, pyr
 /// ([`Pyramid::Filtered`]): the same heads, so the same parameters.
 pub const CASCADE_KERNELS: KernelOutput = KernelOutput { pyramid: Pyramid::Filtered, ..DEFAULT_KERNELS };
 
+/// [`DEFAULT_KERNELS`] with a fifth scale (1/16 resolution, decoder level 4), so the widest
+/// kernel reaches 80 pixels and the footprint's radius is 47 rather than 23: for noise
+/// whose correlation length (a dim indirectly lit wall at 4 spp) or whose features (the
+/// same scene on a larger film) span more than the four scales reach. One more head, at
+/// 1/16 of the pixels: the U-Net's cost is unchanged.
+pub const FIVE_SCALE_KERNELS: KernelOutput = KernelOutput { scales: 5, ..DEFAULT_KERNELS };
+
 /// Widths of the paper's source network (Chaitanya et al. 2017; the public copy of this
 /// paper's code): 32, 43, 57, 76, 101, bottleneck 101.
 pub const PAPER_WIDTHS: [usize; LEVELS + 1] = [32, 43, 57, 76, 101, 101];
@@ -274,6 +281,13 @@ kernel_architecture!(
     /// twice the FLOPs; warm-started from a CPU-width file by widening
     /// ([`crate::warm_start_weights`]), so it starts computing exactly what that file did.
     CpuWideKernelSppDenoiser, "cpu-wide-kernel-denoiser-spp", 12 inputs, DEFAULT_KERNELS, WIDE_WIDTHS
+);
+kernel_architecture!(
+    /// [`CpuKernelSppDenoiser`] with [`FIVE_SCALE_KERNELS`]: the same trunk, one more kernel
+    /// scale; warm-started from a four-scale file by growing ([`crate::warm_start_weights`]:
+    /// the new head and the new blend logit start near zero weight, so it starts computing
+    /// what that file did, within the blend's `σ` of its initial logit).
+    CpuKernelSpp5Denoiser, "cpu-kernel-denoiser-spp-5-scales", 12 inputs, FIVE_SCALE_KERNELS
 );
 
 #[cfg(test)]

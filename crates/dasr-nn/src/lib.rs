@@ -90,8 +90,8 @@ pub mod upsample;
 pub mod weights;
 
 pub use architecture::{
-    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuSamplingMap,
-    CpuWideKernelSppDenoiser, PaperDenoiser, PaperSamplingMap,
+    Architecture, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser, CpuKernelSpp5Denoiser,
+    CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, PaperDenoiser, PaperSamplingMap,
 };
 pub use conv::{ConvShape, Nonlinearity};
 pub use error::{NnError, Result};

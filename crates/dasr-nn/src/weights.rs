@@ -10,8 +10,9 @@ use std::path::Path;
 
 use dfdx::prelude::*;
 
-use crate::architecture::{input_parts, layers_with_widths, Architecture, LEVELS};
+use crate::architecture::{input_parts, kernel_layers, layers_with_widths, Architecture, LEVELS};
 use crate::error::{NnError, Result};
+use crate::kernel_prediction::KernelOutput;
 use crate::networks::{Denoiser, SamplingMapNetwork};
 use crate::preprocess::InputNormalisation;
 use crate::unet::UNet;
@@ -400,6 +401,10 @@ fn normalisation_and_training(
 /// Seed of the fresh channels a widening warm start adds.
 const WIDENING_SEED: u64 = 0x0057_1DE5;
 
+/// The initial blend logit of the scale a growing warm start adds below the file's coarsest
+/// (`σ(−4)` = 0.018): near the file's output, yet open enough for the gradient to reach it.
+pub const GROWN_BLEND_LOGIT: f32 = -4.0;
+
 /// Starts architecture `A` from another architecture's weight file (a warm start): the
 /// file's checksum is verified and every layer of `A` is read by name. A tensor of the same
 /// shape is copied; a weight with more input channels in `A` than in the file (a new input
@@ -415,8 +420,15 @@ const WIDENING_SEED: u64 = 0x0057_1DE5;
 /// compute, and `A` starts computing exactly what the file's network did, while the gradient
 /// reaches every new weight from the first step. Any other difference (a missing layer,
 /// other kernels or outputs, fewer inputs or narrower widths in `A`) is an error naming the
-/// file and the tensor. Returns the network and the file's metadata (its normalisation
-/// included).
+/// file and the tensor.
+///
+/// A kernel-predicting file with fewer kernel scales than `A` (its heads `head0..head{n-1}`,
+/// the same kernel size) is *grown*: the trunk and every head the file has are copied; the
+/// head of the file's coarsest scale gains its blend logit, with zero weights and the bias
+/// [`GROWN_BLEND_LOGIT`], and the new scales' heads keep a fresh initialisation. The grown
+/// network starts as the file's plus `σ(GROWN_BLEND_LOGIT)` (1.8 %) of the step to the new
+/// coarser scale, and learns how far to open it. Returns the network and the file's
+/// metadata (its normalisation included).
 pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UNet<A>, WeightsMetadata)> {
     let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.into(), source: e })?;
     let (st, meta) = open_checked(path, &bytes)?;
@@ -438,12 +450,24 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
         )));
     }
     let widened = old_widths != A::WIDTHS;
-    let old_layers = layers_with_widths::<A>(old_widths);
+    // a kernel-predicting file with fewer scales than A: its heads are the first ones
+    let file_kernels = A::KERNELS.map(|k| {
+        let scales = (0..k.scales).take_while(|j| st.tensor(&format!("head{j}.weight")).is_ok()).count();
+        KernelOutput { scales: scales.max(1), ..k }
+    });
+    let grown = file_kernels != A::KERNELS;
+    let old_layers = match file_kernels {
+        Some(k) if grown => kernel_layers(A::IN, old_widths, k),
+        _ => layers_with_widths::<A>(old_widths),
+    };
     let (old_parts, new_parts) = (input_parts::<A>(old_widths), input_parts::<A>(A::WIDTHS));
     let mut values =
-        if widened { crate::unet::he_init::<A>(WIDENING_SEED) } else { vec![0.0f32; UNet::<A>::num_params()] };
+        if widened || grown { crate::unet::he_init::<A>(WIDENING_SEED) } else { vec![0.0f32; UNet::<A>::num_params()] };
     for (k, l) in UNet::<A>::layers().into_iter().enumerate() {
-        let old = &old_layers[k];
+        let Some(old) = old_layers.get(k) else {
+            // a head of a scale the file does not have: its fresh initialisation
+            continue;
+        };
         let read = |name: &str| -> Result<(Vec<usize>, Vec<f32>)> {
             let t = st.tensor(name).map_err(|_| {
                 mismatch(format!("tensor `{name}` of `{}` is missing (the file is `{architecture}`)", A::NAME))
@@ -495,6 +519,11 @@ pub fn warm_start_weights<A: Architecture>(path: &Path, dev: &Cpu) -> Result<(UN
             return Err(mismatch(format!("tensor `{bname}` has shape {bs:?}, expected [{}]", old.cout)));
         }
         values[l.bias_offset..l.bias_offset + old.cout].copy_from_slice(&b);
+        // the file's coarsest head gains the blend logit towards the new scale
+        for o in if grown && l.name.starts_with("head") { old.cout..l.cout } else { 0..0 } {
+            values[l.weight_offset + o * l.cin * 9..][..l.cin * 9].fill(0.0);
+            values[l.bias_offset + o] = GROWN_BLEND_LOGIT;
+        }
     }
     let unet = UNet::from_params(dev, values)?;
     Ok((unet, WeightsMetadata { architecture, normalisation, training }))
@@ -678,6 +707,45 @@ mod tests {
         wide.save(&g, &serde_json::json!({})).unwrap();
         let e = warm_start_weights::<CpuKernelSppDenoiser>(&g, &dev).unwrap_err().to_string();
         assert!(e.contains("wide.safetensors") && e.contains("[24, 32, 48, 64, 80, 80]"), "{e}");
+        let _ = std::fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn a_growing_warm_start_adds_a_scale_near_what_the_file_computed() {
+        use crate::architecture::{CpuKernelSpp5Denoiser, CpuKernelSppDenoiser};
+        use crate::networks::Denoiser;
+        use crate::unet::GradientFlow;
+        let dev = Cpu::default();
+        let d = tmpdir("grow");
+        let norm = InputNormalisation { mean: [0.1; 7], std: [0.9; 7], ..Default::default() };
+        let src = Denoiser::<CpuKernelSppDenoiser>::new(&dev, 5, norm).unwrap();
+        let f = d.join("four.safetensors");
+        src.save(&f, &serde_json::json!({})).unwrap();
+        let (unet, meta) = warm_start_weights::<CpuKernelSpp5Denoiser>(&f, &dev).unwrap();
+        assert_eq!(meta.architecture, "cpu-kernel-denoiser-spp");
+        let five = Denoiser::<CpuKernelSpp5Denoiser> { unet, normalisation: meta.normalisation, emission_apart: false };
+        // the trunk and the four heads are the file's; head3 gains its blend logit
+        let (old, new) = (UNet::<CpuKernelSppDenoiser>::layers(), UNet::<CpuKernelSpp5Denoiser>::layers());
+        assert_eq!(new.len(), old.len() + 1);
+        let (p, q) = (src.unet.params.as_vec(), five.unet.params.as_vec());
+        for (a, b) in old.iter().zip(&new) {
+            let wa = &p[a.weight_offset..][..a.cout * a.cin * 9];
+            assert_eq!(wa, &q[b.weight_offset..][..a.cout * a.cin * 9], "{}", a.name);
+            assert_eq!(&p[a.bias_offset..][..a.cout], &q[b.bias_offset..][..a.cout], "{}", a.name);
+        }
+        let h3 = &new[old.len() - 1];
+        assert_eq!((h3.name.as_str(), h3.cout), ("head3", 26));
+        assert!(q[h3.weight_offset + 25 * h3.cin * 9..][..h3.cin * 9].iter().all(|&w| w == 0.0));
+        assert_eq!(q[h3.bias_offset + 25], GROWN_BLEND_LOGIT);
+        // its output: within the blend's 1.8 % of the step to the new scale of the file's
+        let (h, w) = (64, 64);
+        let x: Vec<f32> = (0..12 * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
+        let input = || dev.tensor_from_vec(x.clone(), (1, 12, h, w));
+        let a = src.forward_log(input(), GradientFlow::PARAMS).unwrap().as_vec();
+        let b = five.forward_log(input(), GradientFlow::PARAMS).unwrap().as_vec();
+        let (diff, size) =
+            a.iter().zip(&b).fold((0.0f64, 0.0f64), |(d, s), (p, q)| (d + (p - q).abs() as f64, s + p.abs() as f64));
+        assert!(diff > 0.0 && diff < 0.02 * size, "grown network differs by {} of {}", diff, size);
         let _ = std::fs::remove_dir_all(d);
     }
 

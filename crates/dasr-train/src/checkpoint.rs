@@ -366,7 +366,10 @@ pub fn restart(
 /// architecture is the run's; every architecture of [`crate::ArchitectureChoice`] but the
 /// direct-prediction ones is supported. Returns a line saying what was written.
 pub fn snapshot(path: &Path, out: &Path, live: bool) -> Result<String> {
-    use dasr_nn::{CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSppDenoiser, CpuWideKernelSppDenoiser};
+    use dasr_nn::{
+        CpuCascadeKernelDenoiser, CpuKernelDenoiser, CpuKernelSpp5Denoiser, CpuKernelSppDenoiser,
+        CpuWideKernelSppDenoiser,
+    };
     use dasr_nn::{Denoiser, UNet};
     let (state, nets) = load(path)?;
     let err = |m: String| TrainError::Checkpoint { path: path.into(), message: m };
@@ -397,6 +400,7 @@ pub fn snapshot(path: &Path, out: &Path, live: bool) -> Result<String> {
         A::CpuKernelCascade => save!(CpuCascadeKernelDenoiser),
         A::CpuKernelSpp => save!(CpuKernelSppDenoiser),
         A::CpuWideKernelSpp => save!(CpuWideKernelSppDenoiser),
+        A::CpuKernelSpp5 => save!(CpuKernelSpp5Denoiser),
         other => return Err(err(format!("snapshots of {other:?} denoisers are not supported"))),
     }
     Ok(format!(

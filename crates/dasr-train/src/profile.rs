@@ -28,6 +28,10 @@ pub enum ArchitectureChoice {
     /// `CpuKernelSpp` with the denoiser half as wide again (`dasr_nn::CpuWideKernelSppDenoiser`,
     /// about twice the FLOPs); the sampling map keeps the CPU widths.
     CpuWideKernelSpp,
+    /// `CpuKernelSpp` with a fifth kernel scale (`dasr_nn::CpuKernelSpp5Denoiser`): a
+    /// footprint of radius 47 rather than 23 at the same U-Net cost.
+    #[serde(rename = "cpu-kernel-spp-5-scales")]
+    CpuKernelSpp5,
 }
 
 /// Everything that sizes a training run. Part of every checkpoint: a run only resumes

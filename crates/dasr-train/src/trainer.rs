@@ -30,8 +30,8 @@ use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
 use dasr_nn::CpuKernelDenoiser;
 use dasr_nn::{
-    warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSppDenoiser, CpuWideKernelSppDenoiser,
-    NormalisationStatistics,
+    warm_start_weights, CpuCascadeKernelDenoiser, CpuKernelSpp5Denoiser, CpuKernelSppDenoiser,
+    CpuWideKernelSppDenoiser, NormalisationStatistics,
 };
 use dasr_simulator::{PowerOfTwoRenders, Region, RenderSimulator, CHANNELS};
 use dfdx::prelude::*;
@@ -179,6 +179,7 @@ pub fn train(
         ArchitectureChoice::CpuKernelCascade => run!(CpuSamplingMap, CpuCascadeKernelDenoiser),
         ArchitectureChoice::CpuKernelSpp => run!(CpuSamplingMap, CpuKernelSppDenoiser),
         ArchitectureChoice::CpuWideKernelSpp => run!(CpuSamplingMap, CpuWideKernelSppDenoiser),
+        ArchitectureChoice::CpuKernelSpp5 => run!(CpuSamplingMap, CpuKernelSpp5Denoiser),
         ArchitectureChoice::Paper => run!(PaperSamplingMap, PaperDenoiser),
     }
 }

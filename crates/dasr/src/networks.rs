@@ -8,8 +8,8 @@ use std::path::Path;
 
 use dasr_nn::{
     Architecture, CompiledDenoiser, CompiledSamplingMap, CpuCascadeKernelDenoiser, CpuDenoiser, CpuKernelDenoiser,
-    CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser, PaperSamplingMap,
-    Precision, SamplingMapConfig, SamplingMapNetwork,
+    CpuKernelSpp5Denoiser, CpuKernelSppDenoiser, CpuSamplingMap, CpuWideKernelSppDenoiser, Denoiser, PaperDenoiser,
+    PaperSamplingMap, Precision, SamplingMapConfig, SamplingMapNetwork,
 };
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::*;
@@ -30,13 +30,14 @@ pub struct AnyDenoiser {
 }
 
 /// The denoiser architectures a weight file may name.
-const DENOISERS: [&str; 6] = [
+const DENOISERS: [&str; 7] = [
     CpuDenoiser::NAME,
     PaperDenoiser::NAME,
     CpuKernelDenoiser::NAME,
     CpuCascadeKernelDenoiser::NAME,
     CpuKernelSppDenoiser::NAME,
     CpuWideKernelSppDenoiser::NAME,
+    CpuKernelSpp5Denoiser::NAME,
 ];
 
 fn compile_denoiser<A: Architecture>(path: &Path, dev: &Cpu) -> Result<CompiledDenoiser> {
@@ -55,6 +56,7 @@ impl AnyDenoiser {
             a if a == CpuCascadeKernelDenoiser::NAME => compile_denoiser::<CpuCascadeKernelDenoiser>(path, dev)?,
             a if a == CpuKernelSppDenoiser::NAME => compile_denoiser::<CpuKernelSppDenoiser>(path, dev)?,
             a if a == CpuWideKernelSppDenoiser::NAME => compile_denoiser::<CpuWideKernelSppDenoiser>(path, dev)?,
+            a if a == CpuKernelSpp5Denoiser::NAME => compile_denoiser::<CpuKernelSpp5Denoiser>(path, dev)?,
             _ => return Err(unknown(path, arch, &DENOISERS)),
         };
         Ok(Self { compiled })
