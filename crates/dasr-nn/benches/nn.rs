@@ -180,6 +180,32 @@ fn inference(c: &mut Criterion) {
         });
     }
     g.finish();
+
+    // What filtering the emission apart costs, on a 960 x 540 tile (a quarter of 1920 x
+    // 1080) with the compiled bf16 denoiser, four and five kernel scales: no pixel sees an
+    // emitter (the filtering skipped), a ceiling lamp's 24 rows see one, every row does.
+    // Measured 2026-12-24 (two runs, the other jobs paused): 141-149 / 148-151 / 153-172 ms
+    // with four scales, 136-142 / 153-161 / 154-157 ms with five: the emission's filtering
+    // is 5-15 % of a tile, and filtering only the rows that need it (tried) saved nothing
+    // measurable; the fifth scale costs nothing measurable.
+    let (w, h) = (960, 540);
+    let mut g = c.benchmark_group("emission_filtered_apart_960x540");
+    g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(8));
+    let sd5 = Denoiser::<CpuKernelSpp5Denoiser>::new(&dev, 8, InputNormalisation::default()).unwrap();
+    let x12: Vec<f32> = data(12 * w * h, 9).iter().map(|v| v + 0.5).collect();
+    let compiled = [
+        ("four scales", sd.clone().with_emission_apart(true).compile(dasr_nn::Precision::Bf16).unwrap()),
+        ("five scales", sd5.with_emission_apart(true).compile(dasr_nn::Precision::Bf16).unwrap()),
+    ];
+    for (name, d) in compiled {
+        for (label, rows) in [("none seen", 0..0), ("24 rows seen", 40..64), ("every row seen", 0..h)] {
+            let e: Vec<f32> = (0..3 * w * h).map(|i| if rows.contains(&((i / w) % h)) { 4.0 } else { 0.0 }).collect();
+            g.bench_function(format!("{name}, {label}"), |b| {
+                b.iter(|| d.denoise(&x12, [1, 12, h, w], Some(&e)).unwrap())
+            });
+        }
+    }
+    g.finish();
 }
 
 fn setup() -> Criterion {

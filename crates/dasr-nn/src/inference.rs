@@ -250,9 +250,7 @@ fn crop(x: Vec<f32>, planes: usize, sh: usize, sw: usize, h: usize, w: usize) ->
 /// One scale of the kernel reconstruction for `n` images: `K ⊛ r`, blended with the coarser
 /// result when there is one (`crate::kernel_prediction::reconstruct_scale`'s forward, with
 /// the same `kernel_row` and `blend`). `head` is `n x hc x h x w`, `r` `n x 3 x h x w`,
-/// `coarse` `n x 3 x h/2 x w/2`. With `rows` (`n x h` flags), only the flagged rows are
-/// filtered (each exactly as without them); the others are zero before the blend, for a
-/// signal only some rows need (the emission, [`rows_needed`]).
+/// `coarse` `n x 3 x h/2 x w/2`.
 #[allow(clippy::too_many_arguments)]
 fn reconstruct(
     head: &[f32],
@@ -264,7 +262,6 @@ fn reconstruct(
     w: usize,
     size: usize,
     precision: Precision,
-    rows: Option<&[bool]>,
 ) -> Vec<f32> {
     let row_fn = match precision {
         Precision::Fp32 => kernel_row,
@@ -276,20 +273,14 @@ fn reconstruct(
         let head = &head[i * hc * hw..][..hc * hw];
         let ri = &r[i * 3 * hw..][..3 * hw];
         // rows in parallel, each into its own [3][w] block
-        let mut rows_out = vec![0.0f32; 3 * hw];
-        let needed = |y: usize| rows.is_none_or(|r| r[i * h + y]);
-        rows_out.par_chunks_mut(3 * w).enumerate().for_each_init(
-            || vec![0.0f32; taps * w],
-            |wrow, (y, row)| {
-                if needed(y) {
-                    row_fn(head, ri, y, h, w, size, wrow, row)
-                }
-            },
-        );
+        let mut rows = vec![0.0f32; 3 * hw];
+        rows.par_chunks_mut(3 * w)
+            .enumerate()
+            .for_each_init(|| vec![0.0f32; taps * w], |wrow, (y, row)| row_fn(head, ri, y, h, w, size, wrow, row));
         let o = &mut out[i * 3 * hw..][..3 * hw];
         for y in 0..h {
             for c in 0..3 {
-                o[c * hw + y * w..][..w].copy_from_slice(&rows_out[(y * 3 + c) * w..][..w]);
+                o[c * hw + y * w..][..w].copy_from_slice(&rows[(y * 3 + c) * w..][..w]);
             }
         }
         if let Some(cd) = coarse {
@@ -299,32 +290,6 @@ fn reconstruct(
         }
     }
     out
-}
-
-/// The rows of each scale `0..scales` the pixels flagged at scale 0 (`n x h` flags) need
-/// filtered: a flagged row and its 2x2 block's other row (the blend reads the block's
-/// mean), and at the next scale the rows of those blocks. Each scale's flags are `n x
-/// (h >> j)`.
-fn rows_needed(flagged: Vec<bool>, n: usize, h: usize, scales: usize) -> Vec<Vec<bool>> {
-    let mut levels = vec![flagged];
-    for j in 0..scales {
-        let sh = h >> j;
-        let cur = levels.last_mut().expect("non-empty");
-        for i in 0..n {
-            for y in (0..sh).step_by(2) {
-                let pair = cur[i * sh + y] || (y + 1 < sh && cur[i * sh + y + 1]);
-                cur[i * sh + y] = pair;
-                if y + 1 < sh {
-                    cur[i * sh + y + 1] = pair;
-                }
-            }
-        }
-        if j + 1 < scales {
-            let (ch, cur) = (sh / 2, cur.clone());
-            levels.push((0..n * ch).map(|k| cur[(k / ch) * sh + 2 * (k % ch)]).collect());
-        }
-    }
-    levels
 }
 
 /// A denoiser compiled for inference ([`Denoiser::compile`]).
@@ -426,7 +391,7 @@ impl CompiledDenoiser {
         // a signal's pyramid s_0 .. s_{S-1} on the padded image, each scale filtered by its
         // kernels and blended with the coarser result: the radiance, and with the emission
         // filtered apart the emission too (the same kernels, nothing divided by the albedo)
-        let filter = |signal: Vec<f32>, rows: Option<Vec<Vec<bool>>>| -> Vec<f32> {
+        let filter = |signal: Vec<f32>| -> Vec<f32> {
             let mut pyramid = vec![pad(signal, n * 3, h, w, ph, pw)];
             for j in 1..k.scales {
                 let (fh, fw) = (ph >> (j - 1), pw >> (j - 1));
@@ -434,18 +399,8 @@ impl CompiledDenoiser {
                 let pooled = match k.pyramid {
                     Pyramid::Noisy => avg_pool2x2_planes(finer, n * 3, fh, fw),
                     Pyramid::Filtered => {
-                        let f = reconstruct(
-                            &heads[j - 1],
-                            k.head_channels(j - 1),
-                            finer,
-                            None,
-                            n,
-                            fh,
-                            fw,
-                            k.size,
-                            prec,
-                            None,
-                        );
+                        let f =
+                            reconstruct(&heads[j - 1], k.head_channels(j - 1), finer, None, n, fh, fw, k.size, prec);
                         avg_pool2x2_planes(&f, n * 3, fh, fw)
                     }
                 };
@@ -454,12 +409,11 @@ impl CompiledDenoiser {
             let mut out: Option<Vec<f32>> = None;
             for (j, (head, r)) in heads.iter().zip(&pyramid).enumerate().rev() {
                 let (sh, sw) = (ph >> j, pw >> j);
-                let rows = rows.as_ref().map(|r| r[j].as_slice());
-                out = Some(reconstruct(head, k.head_channels(j), r, out.as_deref(), n, sh, sw, k.size, prec, rows));
+                out = Some(reconstruct(head, k.head_channels(j), r, out.as_deref(), n, sh, sw, k.size, prec));
             }
             crop(out.expect("at least one scale"), n * 3, ph, pw, h, w)
         };
-        let out = filter(radiance, None);
+        let out = filter(radiance);
         // with the emission filtered apart, a pixel that sees an emitter gets the filtered
         // emission, the others none (kernel_prediction::remodulate_log_with_filtered_emission)
         let filtered_emission = match emission {
@@ -467,19 +421,7 @@ impl CompiledDenoiser {
             // none, so the filtering is skipped, the result the same
             Some(e) if self.emission_apart && !e.par_iter().any(|&v| v > 0.0) => Some(vec![0.0; e.len()]),
             Some(e) if self.emission_apart => {
-                // only the rows holding a pixel that sees an emitter (and the rows their
-                // coarser scales read) are filtered: the others get none either way. With
-                // a noisy pyramid each scale's rows are independent of the others' filtering.
-                let rows = (k.pyramid == Pyramid::Noisy).then(|| {
-                    let flagged = (0..n * ph)
-                        .map(|row| {
-                            let (i, y) = (row / ph, row % ph);
-                            y < h && (0..3).any(|c| e[(i * 3 + c) * hw + y * w..][..w].iter().any(|&v| v > 0.0))
-                        })
-                        .collect();
-                    rows_needed(flagged, n, ph, k.scales)
-                });
-                let mut f = filter(e.to_vec(), rows);
+                let mut f = filter(e.to_vec());
                 f.par_iter_mut().zip(e.par_iter()).for_each(|(f, &e)| *f = seen_emission(*f, e));
                 Some(f)
             }
@@ -746,8 +688,7 @@ mod tests {
         same_as_taped_with::<CpuCascadeKernelDenoiser>(8, true, true);
         // an image whose emission planes see no emitter: the filtering apart is skipped
         same_as_taped_lit::<CpuKernelSppDenoiser>(10, true, true, 0.0);
-        // emitters in a few rows: only those rows (and what their coarser scales read) are
-        // filtered apart, every value the same; the fifth scale's rows as well
+        // emitters in a few rows, with four and five scales and either pyramid
         same_as_taped_in_rows::<CpuKernelSppDenoiser>(11, true, true, 5.0, 9..12);
         same_as_taped_in_rows::<CpuKernelSpp5Denoiser>(12, true, true, 5.0, 30..31);
         same_as_taped_in_rows::<CpuCascadeKernelDenoiser>(13, true, true, 5.0, 0..2);
