@@ -882,22 +882,22 @@ mod tests {
             let a = EvalArgs { profile: profile.into(), ..args() };
             Ok(retrain_steps(&a, Path::new("runs/x-retrain"))?.iter().map(|v| v.join(" ")).collect())
         };
-        // the recipe reads the rooms, the lamp-lit family and the further rooms validation
-        // views: each dataset built first, once, then one run from nothing, never into runs/
-        // of a committed checkpoint and never over models/
+        // the recipe reads the rooms, the lamp-lit family, the further rooms validation views
+        // and the rooms at 256x256: each dataset built first, once, then one run from
+        // nothing, never into runs/ of a committed checkpoint and never over models/
         let recipe = steps("default").unwrap();
-        let datasets = ["default", "lamp-lit", "lamp-lit-validation", "rooms-validation"]
+        let datasets = ["default", "lamp-lit", "lamp-lit-validation", "rooms-validation", "rooms-256"]
             .map(|d| format!("dataset --profile {d} --root data"));
-        assert_eq!(recipe[..4], datasets);
+        assert_eq!(recipe[..5], datasets);
         let file = crate::profiles().root.join("training").join("default.toml");
         assert_eq!(
-            recipe[4],
+            recipe[5],
             format!(
                 "train --profile {} --data data --run-dir runs/x-retrain --models runs/x-retrain/models",
                 file.display()
             )
         );
-        assert_eq!(recipe.len(), 5);
+        assert_eq!(recipe.len(), 6);
         // a built-in profile, by name
         assert_eq!(
             steps("tiny").unwrap(),
