@@ -3,15 +3,23 @@
 //! grid of near-equal cores, the grid of least work whose tiles are no larger than a
 //! `core x core` core with its context, each denoised with `overlap` pixels of its neighbours
 //! around it (clamped at the image's edges) and only its core kept. The kernels' footprint
-//! (23 pixels) lies inside the overlap, so every core pixel filters the same radiance as
-//! untiled; the U-Net's own receptive field is larger, so its kernels may differ slightly
-//! near a seam (measured and bounded by a test). Tiles run one after another, each on every
-//! core; the result is the same on any thread count.
+//! (23 pixels, 47 with five scales) lies inside the overlap, so every core pixel filters the
+//! same radiance as untiled. Each tile's context starts on a multiple of 32 pixels (the
+//! U-Net's five poolings), so its pooling windows and the kernels' coarser scales cover the
+//! same pixels as the whole image's; the U-Net's own receptive field is larger than the
+//! overlap, so its kernels may differ slightly near a seam (measured and bounded by a test).
+//! Tiles run one after another, each on every core; the result is the same on any thread
+//! count.
 
 use dasr_simulator::PlanarImage;
 
 use crate::error::Result;
 use crate::image::RgbImage;
+
+/// A tile's context starts on a multiple of this many pixels: the U-Net's input multiple
+/// (`dasr_nn::architecture::SIZE_MULTIPLE`), so a tile's poolings and kernel scales see the
+/// blocks the whole image's do.
+pub const TILE_ALIGNMENT: usize = dasr_nn::architecture::SIZE_MULTIPLE;
 
 /// How large an image is denoised in one piece, and the tiles beyond that.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,8 +34,8 @@ pub struct Tiling {
 impl Default for Tiling {
     /// Cores of at most 768 x 768 pixels' memory with 48 pixels of context: an image up to
     /// 768² pixels (512², 1024 x 576) is denoised whole, 1920 x 1080 in four tiles of
-    /// 960 x 540 (1.14x the pixels of one pass, peak memory 567 MB against 1.14 GB whole for
-    /// `render --adaptive`, measured), 3840 x 2160 in fifteen of 768 x 720.
+    /// 960 x 540 (with their aligned contexts 1.16x the pixels of one pass), 3840 x 2160 in
+    /// fifteen of 768 x 720 (1.22x).
     fn default() -> Self {
         Tiling { core: 768, overlap: 48 }
     }
@@ -37,6 +45,14 @@ impl Tiling {
     /// Never tiles.
     pub const NONE: Tiling = Tiling { core: usize::MAX, overlap: 0 };
 
+    /// The pixels `[x0, y0, x1, y1)` a core is denoised with: `overlap` pixels around it,
+    /// clamped at the image's edges, the start rounded down to a multiple of
+    /// [`TILE_ALIGNMENT`].
+    fn extent(&self, [x0, y0, x1, y1]: [usize; 4], w: usize, h: usize) -> [usize; 4] {
+        let start = |a: usize| a.saturating_sub(self.overlap) / TILE_ALIGNMENT * TILE_ALIGNMENT;
+        [start(x0), start(y0), (x1 + self.overlap).min(w), (y1 + self.overlap).min(h)]
+    }
+
     /// Whether a `w x h` image is denoised in tiles (its area above `core²`).
     pub fn tiles_image(&self, w: usize, h: usize) -> bool {
         w.saturating_mul(h) > self.core.saturating_mul(self.core)
@@ -44,17 +60,22 @@ impl Tiling {
 
     /// The cores of a tiled `w x h` image: an `nx x ny` grid of near-equal cores, the grid
     /// of least extended area (cores and their context, the work a tiled pass does) whose
-    /// largest extended tile is at most `(core + 2 overlap)²` pixels, the memory of a square
-    /// core's; on equal work, the fewer tiles.
+    /// largest extended tile is at most `(core + 2 overlap + 31)²` pixels, the memory of a
+    /// square core's with its aligned context; on equal work, the fewer tiles.
     fn tiles(&self, w: usize, h: usize) -> Vec<[usize; 4]> {
         let core = self.core.max(1);
         let (mx, my) = (w.div_ceil(core).max(1), h.div_ceil(core).max(1));
-        let limit = (core + 2 * self.overlap).saturating_mul(core + 2 * self.overlap);
+        let side = core + 2 * self.overlap + TILE_ALIGNMENT - 1;
+        let limit = side.saturating_mul(side);
         let bounds = |n: usize, len: usize| -> Vec<(usize, usize)> {
             (0..n).map(|k| (k * len / n, (k + 1) * len / n)).collect()
         };
         let extended = |b: &[(usize, usize)], len: usize| -> Vec<usize> {
-            b.iter().map(|&(a, z)| (z + self.overlap).min(len) - a.saturating_sub(self.overlap)).collect()
+            b.iter()
+                .map(|&(a, z)| {
+                    (z + self.overlap).min(len) - a.saturating_sub(self.overlap) / TILE_ALIGNMENT * TILE_ALIGNMENT
+                })
+                .collect()
         };
         // the square grid (mx x my) always fits, so the search has an answer
         let mut best = (usize::MAX, usize::MAX, mx, my);
@@ -125,8 +146,7 @@ pub(crate) fn denoise_tiles_with(
     let mut out = vec![0.0f32; 3 * w * h];
     for core in tiling.tiles(w, h) {
         let [x0, y0, x1, y1] = core;
-        let o = tiling.overlap;
-        let ext = [x0.saturating_sub(o), y0.saturating_sub(o), (x1 + o).min(w), (y1 + o).min(h)];
+        let ext = tiling.extent(core, w, h);
         let (ew, eh) = (ext[2] - ext[0], ext[3] - ext[1]);
         let (tile, spp, e) = crop(ext);
         let y = denoise(&tile, &spp, e.as_deref())?;
@@ -190,14 +210,19 @@ mod tests {
     #[test]
     fn the_grid_is_the_least_work_within_a_square_tiles_memory() {
         let t = Tiling { core: 768, overlap: 48 };
-        let limit = (768 + 96) * (768 + 96);
+        let limit = (768 + 96 + 31) * (768 + 96 + 31);
         for (w, h) in [(1920, 1080), (3840, 2160), (1000, 300), (769, 769), (2000, 50)] {
             let tiles = t.tiles(w, h);
             let mut area = 0;
             let mut work = 0;
-            for &[x0, y0, x1, y1] in &tiles {
+            for &core in &tiles {
+                let [x0, y0, x1, y1] = core;
                 area += (x1 - x0) * (y1 - y0);
-                let (ew, eh) = ((x1 + 48).min(w) - x0.saturating_sub(48), (y1 + 48).min(h) - y0.saturating_sub(48));
+                let [ex0, ey0, ex1, ey1] = t.extent(core, w, h);
+                // the context: at least the overlap, starting on the alignment
+                assert!(ex0 % TILE_ALIGNMENT == 0 && ey0 % TILE_ALIGNMENT == 0, "{w}x{h}: {core:?}");
+                assert!(x0 - ex0 >= 48.min(x0) && y0 - ey0 >= 48.min(y0) && ex1 == (x1 + 48).min(w));
+                let (ew, eh) = (ex1 - ex0, ey1 - ey0);
                 assert!(ew * eh <= limit, "{w}x{h}: a tile of {ew}x{eh}");
                 work += ew * eh;
             }
@@ -207,8 +232,8 @@ mod tests {
             let square: usize = (0..mx * my)
                 .map(|k| {
                     let (x0, y0) = ((k % mx) * 768, (k / mx) * 768);
-                    let (x1, y1) = ((x0 + 768).min(w), (y0 + 768).min(h));
-                    ((x1 + 48).min(w) - x0.saturating_sub(48)) * ((y1 + 48).min(h) - y0.saturating_sub(48))
+                    let [ex0, ey0, ex1, ey1] = t.extent([x0, y0, (x0 + 768).min(w), (y0 + 768).min(h)], w, h);
+                    (ex1 - ex0) * (ey1 - ey0)
                 })
                 .sum();
             assert!(work <= square, "{w}x{h}: {work} > {square}");
@@ -249,10 +274,9 @@ mod tests {
         let input = crate::network_input(&b, "test render").unwrap();
         let den = models.denoiser(crate::Method::Uniform).network;
         let whole = den.denoise(&input, &b.spp).unwrap();
-        let tiled = denoise_tiled(Tiling { core: 128, overlap: 48 }, &input, &b.spp, None, |x, s, e| {
-            den.denoise_with_emission(x, s, e)
-        })
-        .unwrap();
+        let tiling = Tiling { core: 96, overlap: 48 };
+        assert!(tiling.tiles(320, 200).len() > 1, "the image is denoised in tiles");
+        let tiled = denoise_tiled(tiling, &input, &b.spp, None, |x, s, e| den.denoise_with_emission(x, s, e)).unwrap();
         let (mut se, mut worst) = (0.0f64, 0.0f32);
         for (a, b) in tiled.data.iter().zip(&whole.data) {
             let d = (a - b) / (b.abs() + 0.01);
@@ -271,8 +295,9 @@ mod tests {
 /// (ten tiles; the default cores of 768 tile images above 768² pixels).
 pub const MAP_TILED_MOVED_SAMPLES: f64 = 0.02;
 
-/// The relative MSE between the shipped denoiser's output tiled (48 pixels of context) and
-/// whole, which the tiling's test bounds: measured 7.0e-5 on the Cornell box at 320 x 200,
-/// 4 spp, with cores of 128 (largest relative difference of one value 0.26, at a seam), about
-/// a hundredth of the denoiser's own error on the test views.
-pub const TILED_RELATIVE_MSE: f64 = 1e-4;
+/// The relative MSE between the shipped denoiser's output tiled (48 pixels of context, its
+/// start aligned to [`TILE_ALIGNMENT`]) and whole, which the tiling's test bounds: measured
+/// 1.4e-5 on the Cornell box at 320 x 200, 4 spp, with cores of 96 (two tiles; largest
+/// relative difference of one value 0.10, at a seam), against 5.5e-5 (0.22) with the context
+/// not aligned; about a five-hundredth of the denoiser's own error on the test views.
+pub const TILED_RELATIVE_MSE: f64 = 3e-5;
