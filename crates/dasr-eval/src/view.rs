@@ -48,7 +48,9 @@ pub struct FootprintCount {
 }
 
 /// The footprint the energy check reads: the default kernels' (four scales of 5 x 5, 23
-/// pixels either side), the shipped denoisers' and `tools/score_scene.py`'s.
+/// pixels either side), the shipped denoisers' and `tools/score_scene.py`'s. A five-scale
+/// denoiser bounds its output within 47 pixels, so for it this count is the stricter test,
+/// the same for every method and outside denoiser.
 pub const FOOTPRINT_RADIUS: usize = dasr_nn::architecture::DEFAULT_KERNELS.footprint_radius();
 
 impl FootprintCount {

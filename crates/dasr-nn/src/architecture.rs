@@ -192,7 +192,7 @@ macro_rules! architecture {
 }
 
 /// The default denoiser's output: 5x5 kernels at four scales (full, 1/2, 1/4 and 1/8
-/// resolution), so the widest kernel reaches 40 pixels.
+/// resolution), so the widest kernel spans 40 pixels (a footprint of radius 23).
 pub const DEFAULT_KERNELS: KernelOutput = KernelOutput { scales: 4, size: 5, pyramid: Pyramid::Noisy };
 
 /// [`DEFAULT_KERNELS`] with coarser scales that filter the finer scale's result
