@@ -440,6 +440,31 @@ mod tests {
     }
 
     #[test]
+    fn a_five_scale_denoiser_loads_by_its_name_and_runs_as_the_network_it_was() {
+        use dasr_nn::CpuKernelSpp5Denoiser;
+        let dir = tmpdir("five");
+        let dev = Cpu::default();
+        let f = dir.join("five.safetensors");
+        let net = Denoiser::<CpuKernelSpp5Denoiser>::new(&dev, 4, dasr_nn::InputNormalisation::default()).unwrap();
+        net.save(&f, &serde_json::json!({})).unwrap();
+        let d = AnyDenoiser::load(&f, &dev).unwrap();
+        assert_eq!(d.architecture(), CpuKernelSpp5Denoiser::NAME);
+        // an odd size, padded to the U-Net's multiple inside
+        let (w, h) = (37u32, 21u32);
+        let mut input = PlanarImage::zeros(w, h);
+        for (i, v) in input.data.iter_mut().enumerate() {
+            *v = ((i * 13) % 7) as f32 / 7.0;
+        }
+        let spp = vec![4u32; (w * h) as usize];
+        let ours = d.denoise(&input, &spp).unwrap();
+        let planes = dasr_nn::sample_count::append_spp_channel(&input.data, 1, h as usize, w as usize, &spp).unwrap();
+        let compiled = net.compile(dasr_nn::Precision::Fp32).unwrap();
+        let want = compiled.denoise(&planes, [1, 12, h as usize, w as usize], None).unwrap();
+        assert_eq!(ours.data, want);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn loads_untrained_cpu_networks_and_detects_their_architecture() {
         let dir = tmpdir("load");
         Models::write_untrained(&dir, 5).unwrap();
