@@ -12,7 +12,7 @@
 //! is run as its directory's `inference.json` says (`dasr::self_ensemble`; the row's
 //! label then ends in "+ flips' mean").
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -79,6 +79,11 @@ pub struct HeadroomArgs {
     /// read with `--bias-variance` when the file exists.
     #[arg(long, default_value = "docs/results/bias-variance-oidn.csv")]
     pub outside_bias_variance: PathBuf,
+    /// Score views that have no ground truth against their store's reference (whose own
+    /// error is not estimated) instead of leaving them out: for comparing denoisers with
+    /// each other on the same references before the ground truth is refined.
+    #[arg(long)]
+    pub store_references: bool,
 }
 
 pub(crate) fn planar_channels(img: &PlanarImage, names: &[&str]) -> Vec<(String, Vec<f32>)> {
@@ -440,7 +445,11 @@ fn report(args: &HeadroomArgs, refs: &[ViewReference], scores: &Scores) -> anyho
     let mut excluded_notes = Vec::new();
     // A view is scored only where its reference is good enough for every denoiser's 4-spp
     // error, so that every row is a mean over the same views.
-    let good_for = |r: &ViewReference, row: &[f64; 6]| matches!(r.error, Some(e) if e <= REFERENCE_FRACTION * row[2]);
+    // With --store-references a view without a ground truth counts as its store's reference.
+    let good_for = |r: &ViewReference, row: &[f64; 6]| match r.error {
+        Some(e) => e <= REFERENCE_FRACTION * row[2],
+        None => args.store_references,
+    };
     let common: Vec<bool> = refs
         .iter()
         .map(|r| scores.values().all(|per_view| per_view.get(&r.name).is_some_and(|(row, _)| good_for(r, row))))
@@ -527,6 +536,21 @@ fn report(args: &HeadroomArgs, refs: &[ViewReference], scores: &Scores) -> anyho
         refs.iter().filter(|r| r.error.is_some()).count(),
         refs.len()
     )?;
+    if args.store_references {
+        writeln!(
+            md,
+            "The others are scored against their store's reference ({} spp), whose own error is not \
+             estimated (`--store-references`): a comparison of denoisers on the same references, not \
+             their error.",
+            refs.iter()
+                .filter(|r| r.error.is_none())
+                .map(|r| r.spp.to_string())
+                .collect::<BTreeSet<_>>()
+                .into_iter()
+                .collect::<Vec<_>>()
+                .join(", ")
+        )?;
+    }
     write_text(&args.out.join("headroom.md"), &md)?;
     write_text(&args.out.join("headroom.csv"), &csv)?;
     line_plot(

@@ -299,6 +299,13 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     assert!(o.status.success(), "{}", text(&o));
     let md = std::fs::read_to_string(out.join("headroom.md")).unwrap();
     assert!(md.contains("no ground truth") && md.contains("| untrained |"), "{md}");
+    // ... and with --store-references scored against the stores' references, saying so
+    let o = headroom(&["--store-references"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("headroom.md")).unwrap();
+    let row = md.lines().find(|l| l.starts_with("| untrained |")).unwrap_or_else(|| panic!("{md}"));
+    assert!(row.ends_with("| 2 |") && !md.contains("no ground truth"), "{md}");
+    assert!(md.contains("`--store-references`"), "{md}");
 
     let gt = ["ground-truth", "--profile", "tiny", "--data", s(&data), "--half-spp", "16", "--max-half-spp", "32"];
     let mut a = gt.to_vec();
