@@ -548,24 +548,9 @@ fn machine_note() -> String {
 /// the networks exported to `run_dir/models`, which the evaluation then reads.
 fn retrain_steps(args: &EvalArgs, run_dir: &std::path::Path) -> anyhow::Result<Vec<Vec<String>>> {
     let data = args.data.display().to_string();
-    let library = crate::profiles();
-    let training = library.training(&args.profile).context("--retrain")?;
-    let dir = training.file.as_deref().and_then(std::path::Path::parent);
+    let training = crate::profiles().training(&args.profile).context("--retrain")?;
     let p = &training.profile;
-    // a dataset named by a path is passed on resolved against the training profile's file
-    let spec = |name: &str| -> String {
-        let is_path = name.contains('/') || name.ends_with(".toml");
-        match dir {
-            Some(d) if is_path && std::path::Path::new(name).is_relative() => d.join(name).display().to_string(),
-            _ => name.to_string(),
-        }
-    };
-    let mut datasets: Vec<String> = Vec::new();
-    for d in std::iter::once(&p.dataset).chain(&p.extra_datasets) {
-        if !datasets.contains(&spec(d)) {
-            datasets.push(spec(d));
-        }
-    }
+    let datasets = crate::train_cmd::dataset_specs(&training);
     let profile_spec = training.file.as_ref().map_or_else(|| p.name.clone(), |f| f.display().to_string());
     let mut steps: Vec<Vec<String>> = datasets
         .into_iter()

@@ -2,12 +2,12 @@
 //! same command after a kill), with a progress bar and ETA, loss curves in the run
 //! directory, and the final networks exported to `models/<profile>/` with manifests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
 use dasr_simulator::dataset::{Dataset, Split};
-use dasr_train::{check_export_target, export_models, train, RunOutcome, TrainOptions};
+use dasr_train::{check_export_target, export_models, train, LoadedTraining, RunOutcome, TrainOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Args)]
@@ -65,6 +65,52 @@ pub struct TrainArgs {
     /// With --snapshot: the live denoiser instead of the best-validated one.
     #[arg(long, requires = "snapshot")]
     pub snapshot_live: bool,
+    /// First build every dataset the profile reads (`cargo xtask dataset --profile NAME` for
+    /// its dataset and each extra one, resumable: views already on disk are kept), then train:
+    /// one command from a fresh clone, or on a fresh machine to resume a committed run.
+    #[arg(long, conflicts_with_all = ["snapshot", "export_only"])]
+    pub build_datasets: bool,
+}
+
+/// The dataset profiles `training` reads, its own first and then its extra datasets, each
+/// once, as `cargo xtask dataset --profile` takes them: a dataset named by a relative path is
+/// resolved against the training profile's file.
+pub fn dataset_specs(training: &LoadedTraining) -> Vec<String> {
+    let dir = training.file.as_deref().and_then(Path::parent);
+    let p = &training.profile;
+    let spec = |name: &str| -> String {
+        let is_path = name.contains('/') || name.ends_with(".toml");
+        match dir {
+            Some(d) if is_path && Path::new(name).is_relative() => d.join(name).display().to_string(),
+            _ => name.to_string(),
+        }
+    };
+    let mut datasets: Vec<String> = Vec::new();
+    for d in std::iter::once(&p.dataset).chain(&p.extra_datasets) {
+        if !datasets.contains(&spec(d)) {
+            datasets.push(spec(d));
+        }
+    }
+    datasets
+}
+
+/// Builds every dataset `training` reads under `root`, one after another, each holding the
+/// data root's lock while it renders.
+fn build_datasets(training: &LoadedTraining, root: &Path) -> anyhow::Result<()> {
+    for spec in dataset_specs(training) {
+        println!("--build-datasets: cargo xtask dataset --profile {spec} --root {}", root.display());
+        let args = crate::dataset_cmd::DatasetArgs {
+            profile: spec.clone(),
+            root: root.to_path_buf(),
+            shard: "0/1".into(),
+            split: None,
+            dry_run: false,
+        };
+        args.validate()?;
+        let _lock = dasr_io::lock::StoreLock::acquire(root)?;
+        crate::dataset_cmd::run(args).with_context(|| format!("--build-datasets: the dataset {spec}"))?;
+    }
+    Ok(())
 }
 
 fn git_commit() -> Option<String> {
@@ -75,6 +121,9 @@ fn git_commit() -> Option<String> {
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let library = crate::profiles();
     let loaded = library.training(&args.profile)?;
+    if args.build_datasets {
+        build_datasets(&loaded, &args.data)?;
+    }
     let (main_dataset, extra_datasets) = library.datasets_of(&loaded)?;
     let mut profile = loaded.profile;
     if let Some(seed) = args.seed {
@@ -120,7 +169,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         let dataset = Dataset::new(&args.data, main_dataset)?;
         let hint = || {
             format!(
-                "load the dataset {} (build it with `cargo xtask dataset --profile {}`)",
+                "load the dataset {} (build it with `cargo xtask dataset --profile {}`, or every dataset the \
+                 profile reads with `train --build-datasets`)",
                 dataset.dir().display(),
                 profile.dataset
             )
@@ -140,7 +190,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let extra = Dataset::new(&args.data, dp)?;
             let hint = || {
                 format!(
-                    "load the extra dataset {} (build it with `cargo xtask dataset --profile {name}`)",
+                    "load the extra dataset {} (build it with `cargo xtask dataset --profile {name}`, or every \
+                     dataset the profile reads with `train --build-datasets`)",
                     extra.dir().display()
                 )
             };

@@ -2,7 +2,8 @@
 //! over the scene files under `scenes/`, and `profiles/training/smoke.toml`, the recipe's
 //! settings for a few iterations) build their views, train every phase from nothing in a
 //! fresh run directory and evaluate, all by `cargo xtask reproduce-table1 --retrain`; a rerun
-//! resumes and changes nothing.
+//! resumes and changes nothing, and so does `cargo xtask train --build-datasets` on the same
+//! run.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -60,6 +61,29 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
         csv.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 7).map(|(_, c)| c).collect()).collect()
     };
     assert_eq!(untimed(&std::fs::read_to_string(out.join("table1.csv")).unwrap()), untimed(&table));
+
+    // `train --build-datasets`, as on a fresh machine resuming a committed run: every dataset
+    // the profile reads is checked (here all on disk), then the finished run re-exports.
+    let models = root.join("resumed-models");
+    let resumed = xtask(&[
+        "train",
+        "--build-datasets",
+        "--profile",
+        profile.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--run-dir",
+        run.to_str().unwrap(),
+        "--models",
+        models.to_str().unwrap(),
+    ]);
+    assert!(resumed.status.success(), "{}", text(&resumed));
+    let said = String::from_utf8_lossy(&resumed.stdout);
+    assert!(said.contains("--build-datasets: cargo xtask dataset --profile") && said.contains("skipped 7"), "{said}");
+    assert_eq!(
+        std::fs::read(models.join("denoiser-ours.safetensors")).unwrap(),
+        std::fs::read(run.join("models/denoiser-ours.safetensors")).unwrap()
+    );
 
     // Training another profile into this run directory is refused, naming both and what differs.
     let dir = root.join("mine");
