@@ -145,13 +145,41 @@ fn reference_openexr_reads_our_files() {
     let mean_r: f64 = b.mean_color().iter().map(|c| c.x as f64).sum::<f64>() / b.len() as f64;
     let got: f64 = r[1].parse().unwrap();
     assert!((got - mean_r).abs() / mean_r < 1e-6, "{got} vs {mean_r}");
+
+    // several blocks of a smooth channel and a noisy one, the last block partial
+    let (w, h) = (96u32, 70u32);
+    let smooth: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 * 0.1).sin() + (i / w) as f32 * 0.25).collect();
+    let noise: Vec<f32> =
+        (0..w * h).map(|i| ((i as u64 * 0x9e37_79b9) % 10_007) as f32 * 1.0e-3 + 0.123_456_7).collect();
+    let path = dir.join("blocks.exr");
+    dasr_render::output::write_exr_channels(
+        &path,
+        w,
+        h,
+        vec![("R".into(), noise.clone()), ("Y".into(), smooth.clone())],
+    )
+    .unwrap();
+    let out = Command::new("python3").arg(script).arg(&path).output().unwrap();
+    let out = String::from_utf8(out.stdout).unwrap();
+    for (name, v) in [("R", &noise), ("Y", &smooth)] {
+        let line: Vec<&str> =
+            out.lines().find(|l| l.starts_with(&format!("{name} "))).expect(&out).split(' ').collect();
+        let (min, max) = v.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert_eq!(line[2].parse::<f32>().unwrap(), min, "min of {name} as read by OpenEXR: {out}");
+        assert_eq!(line[3].parse::<f32>().unwrap(), max, "max of {name} as read by OpenEXR: {out}");
+        let mean = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+        let got: f64 = line[1].parse().unwrap();
+        assert!((got - mean).abs() <= 1e-7 * mean.abs(), "mean of {name}: {got} vs {mean}");
+        assert_eq!(line[4], "96x70");
+    }
 }
 
-/// The streamed writer (every sample computed as its block is compressed) writes the bytes
-/// exr's image-level writer writes from owned planes: the same header, blocks and order,
-/// over several blocks of scan lines and a partial last one.
+/// The streamed writer (every sample computed as its block is compressed, dasr's own ZIP
+/// blocks) decodes, by exr's reader, to exactly the samples of a file exr's image-level
+/// writer writes from owned planes, with the same header: over several blocks of scan lines
+/// and a partial last one. Its bytes are the same on one thread and on several.
 #[test]
-fn a_streamed_exr_equals_one_written_from_owned_planes() {
+fn a_streamed_exr_decodes_as_one_written_from_owned_planes_on_any_thread_count() {
     use exr::prelude::*;
     let dir = temp_dir("streamed");
     let (w, h) = (13u32, 37u32);
@@ -195,7 +223,66 @@ fn a_streamed_exr_equals_one_written_from_owned_planes() {
     );
     let owned = dir.join("owned.exr");
     Image::from_layer(layer).write().to_file(&owned).unwrap();
-    assert_eq!(std::fs::read(&streamed).unwrap(), std::fs::read(&owned).unwrap());
+    let (ours, theirs) = (read_exr(&streamed).unwrap(), read_exr(&owned).unwrap());
+    assert_eq!((ours.width, ours.height), (theirs.width, theirs.height));
+    let mut names: Vec<String> = theirs.channels.keys().cloned().collect();
+    names.sort();
+    assert_eq!(names, EXR_CHANNELS);
+    for name in &names {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+        assert_eq!(bits(&ours.channels[name]), bits(&theirs.channels[name]), "channel {name}");
+    }
+    // the header: ZIP in blocks of 16 scan lines, as exr's writer says it
+    let meta = |p: &std::path::Path| exr::meta::MetaData::read_from_file(p, true).unwrap();
+    let (m_ours, m_theirs) = (meta(&streamed), meta(&owned));
+    assert_eq!(m_ours.headers[0].compression, Compression::ZIP16);
+    assert_eq!(m_ours.headers[0].channels, m_theirs.headers[0].channels);
+    assert_eq!(m_ours.headers[0].layer_size, m_theirs.headers[0].layer_size);
+    // the same bytes on one thread as on four
+    let on = |threads: usize, name: &str| {
+        let p = dir.join(name);
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| write_exr(&p, &b)).unwrap();
+        std::fs::read(p).unwrap()
+    };
+    assert_eq!(on(1, "one.exr"), on(4, "four.exr"));
+    assert_eq!(on(1, "one.exr"), std::fs::read(&streamed).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A block that deflate cannot shrink (random bits) is stored as it is, as OpenEXR stores
+/// it, and reads back; a compressible one shrinks. Both decode by exr's reader.
+#[test]
+fn an_incompressible_block_is_stored_raw_and_reads_back() {
+    use dasr_render::output::{write_exr_channels, zip_block};
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let raw: Vec<u8> = (0..4096).map(|_| next() as u8).collect();
+    assert_eq!(zip_block(raw.clone()).unwrap(), raw, "random bytes are stored as they are");
+    assert!(zip_block(vec![7u8; 4096]).unwrap().len() < 100, "a constant block shrinks");
+    let dir = temp_dir("incompressible");
+    let (w, h) = (64u32, 40u32);
+    // random finite floats: random mantissa and sign, exponents of moderate values
+    let noise: Vec<f32> = (0..w * h)
+        .map(|_| {
+            let r = next();
+            f32::from_bits(((r as u32) & 0x807f_ffff) | (((r >> 40) as u32 % 60 + 100) << 23))
+        })
+        .collect();
+    let smooth: Vec<f32> = (0..w * h).map(|i| (i / w) as f32 * 0.25).collect();
+    let path = dir.join("mixed.exr");
+    write_exr_channels(&path, w, h, vec![("R".into(), noise.clone()), ("Y".into(), smooth.clone())]).unwrap();
+    let back = read_exr(&path).unwrap();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    assert_eq!(bits(&back.channels["R"]), bits(&noise));
+    assert_eq!(bits(&back.channels["Y"]), bits(&smooth));
+    let path = dir.join("noise.exr");
+    write_exr_channels(&path, w, h, vec![("R".into(), noise.clone())]).unwrap();
+    assert_eq!(bits(&read_exr(&path).unwrap().channels["R"]), bits(&noise));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
