@@ -25,9 +25,10 @@ pub struct DatasetArgs {
     /// Render only every n-th view starting at i (`i/n`), to split a dataset over jobs.
     #[arg(long, default_value = "0/1")]
     pub shard: String,
-    /// Only this split: `train`, `validation` or `test` (the evaluation needs only `test`).
+    /// Only this split: `train`, `validation` or `test` (the evaluation needs only `test`);
+    /// repeat it for several (`--split train --split validation`: what training reads).
     #[arg(long, value_parser = parse_split)]
-    pub split: Option<Split>,
+    pub split: Vec<Split>,
     /// Print the plan (views, samples, directory) and exit.
     #[arg(long)]
     pub dry_run: bool,
@@ -75,7 +76,9 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
         .plan()
         .into_iter()
         .enumerate()
-        .filter(|(i, v)| *i as u32 % shard.count == shard.index && args.split.is_none_or(|s| v.split == s))
+        .filter(|(i, v)| {
+            *i as u32 % shard.count == shard.index && (args.split.is_empty() || args.split.contains(&v.split))
+        })
         .map(|(_, v)| v)
         .collect();
     let per_view = dataset.profile.layout.samples_per_view() * (dataset.profile.width * dataset.profile.height) as u64;
@@ -87,7 +90,11 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
         plan.len(),
         shard.index,
         shard.count,
-        args.split.map(|s| format!(", split {}", s.name())).unwrap_or_default(),
+        if args.split.is_empty() {
+            String::new()
+        } else {
+            format!(", split {}", args.split.iter().map(|s| s.name()).collect::<Vec<_>>().join(" + "))
+        },
         per_view as f64 / 1e9,
         dataset.profile.total_samples() as f64 / 1e9
     );

@@ -65,9 +65,11 @@ pub struct TrainArgs {
     /// With --snapshot: the live denoiser instead of the best-validated one.
     #[arg(long, requires = "snapshot")]
     pub snapshot_live: bool,
-    /// First build every dataset the profile reads (`cargo xtask dataset --profile NAME` for
-    /// its dataset and each extra one, resumable: views already on disk are kept), then train:
-    /// one command from a fresh clone, or on a fresh machine to resume a committed run.
+    /// First build the training and validation views of every dataset the profile reads
+    /// (`cargo xtask dataset --profile NAME --split train --split validation` for its dataset
+    /// and each extra one, resumable: views already on disk are kept), then train: one command
+    /// from a fresh clone, or on a fresh machine to resume a committed run. The test views are
+    /// left to the evaluation, which builds them when it needs them.
     #[arg(long, conflicts_with_all = ["snapshot", "export_only"])]
     pub build_datasets: bool,
 }
@@ -94,16 +96,19 @@ pub fn dataset_specs(training: &LoadedTraining) -> Vec<String> {
     datasets
 }
 
-/// Builds every dataset `training` reads under `root`, one after another, each holding the
-/// data root's lock while it renders.
+/// Builds the training and validation views of every dataset `training` reads under `root`,
+/// one after another, each holding the data root's lock while it renders.
 fn build_datasets(training: &LoadedTraining, root: &Path) -> anyhow::Result<()> {
     for spec in dataset_specs(training) {
-        println!("--build-datasets: cargo xtask dataset --profile {spec} --root {}", root.display());
+        println!(
+            "--build-datasets: cargo xtask dataset --profile {spec} --root {} --split train --split validation",
+            root.display()
+        );
         let args = crate::dataset_cmd::DatasetArgs {
             profile: spec.clone(),
             root: root.to_path_buf(),
             shard: "0/1".into(),
-            split: None,
+            split: vec![Split::Train, Split::Validation],
             dry_run: false,
         };
         args.validate()?;

@@ -62,8 +62,9 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
     };
     assert_eq!(untimed(&std::fs::read_to_string(out.join("table1.csv")).unwrap()), untimed(&table));
 
-    // `train --build-datasets`, as on a fresh machine resuming a committed run: every dataset
-    // the profile reads is checked (here all on disk), then the finished run re-exports.
+    // `train --build-datasets`, as on a fresh machine resuming a committed run: the training
+    // and validation views of every dataset the profile reads are checked (here all on disk;
+    // 5 + 1 of the 7, the test view left to the evaluation), then the finished run re-exports.
     let models = root.join("resumed-models");
     let resumed = xtask(&[
         "train",
@@ -79,7 +80,12 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
     ]);
     assert!(resumed.status.success(), "{}", text(&resumed));
     let said = String::from_utf8_lossy(&resumed.stdout);
-    assert!(said.contains("--build-datasets: cargo xtask dataset --profile") && said.contains("skipped 7"), "{said}");
+    assert!(
+        said.contains("--build-datasets: cargo xtask dataset --profile")
+            && said.contains("rendered 0 views, skipped 6"),
+        "{said}"
+    );
+    assert!(said.contains("(6 in shard 0/1, split train + validation)"), "{said}");
     assert_eq!(
         std::fs::read(models.join("denoiser-ours.safetensors")).unwrap(),
         std::fs::read(run.join("models/denoiser-ours.safetensors")).unwrap()
