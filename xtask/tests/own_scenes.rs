@@ -65,6 +65,13 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
     // `train --build-datasets`, as on a fresh machine resuming a committed run: the training
     // and validation views of every dataset the profile reads are checked (here all on disk;
     // 5 + 1 of the 7, the test view left to the evaluation), then the finished run re-exports.
+    // the test views removed, as the evaluation's: they are not built again, not needed
+    let store = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.file_name().unwrap().to_string_lossy().starts_with("smoke-"))
+        .expect("the smoke dataset's store");
+    std::fs::remove_dir_all(store.join("test")).unwrap();
     let models = root.join("resumed-models");
     let resumed = xtask(&[
         "train",
@@ -86,6 +93,7 @@ fn a_profile_over_scene_files_builds_trains_from_nothing_and_evaluates() {
         "{said}"
     );
     assert!(said.contains("(6 in shard 0/1, split train + validation)"), "{said}");
+    assert!(!store.join("test").exists(), "the test views were built again");
     assert_eq!(
         std::fs::read(models.join("denoiser-ours.safetensors")).unwrap(),
         std::fs::read(run.join("models/denoiser-ours.safetensors")).unwrap()
