@@ -82,6 +82,7 @@ fn bad_inference_overrides_are_usage_errors() {
         assert!(t.contains(expect) && !t.contains("panicked"), "{args:?}: {t}");
     }
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
+    std::fs::remove_dir(&d).unwrap();
 }
 
 #[test]

@@ -10,9 +10,9 @@ use dfdx::prelude::Cpu;
 
 #[test]
 fn reference_safetensors_reads_our_weights() {
-    let dir = std::env::temp_dir().join(format!("dasr-nn-py-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("denoiser.safetensors");
+    // removed when the test ends, however it ends
+    let dir = tempfile::Builder::new().prefix("dasr-nn-py-").tempdir().unwrap();
+    let path = dir.path().join("denoiser.safetensors");
     let dev = Cpu::default();
     let net = Denoiser::<PaperDenoiser>::new(
         &dev,

@@ -1,17 +1,15 @@
 //! EXR and PNG output: round trips, channel names, atomicity, bad files, and
 //! readability by the reference OpenEXR library.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use dasr_render::output::{read_exr, read_exr_buffers, write_exr, write_png, ToneMap, EXR_CHANNELS};
 use dasr_render::RenderBuffers;
 use glam::Vec3;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dasr-output-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A scratch directory of the test, removed when it goes out of scope (a failing test too).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(&format!("dasr-output-{name}-")).tempdir().unwrap()
 }
 
 /// A small render with distinct values in every buffer, including a firefly
@@ -38,7 +36,7 @@ fn sample_buffers() -> RenderBuffers {
 #[test]
 fn exr_round_trip_keeps_every_buffer_and_full_range() {
     let dir = temp_dir("roundtrip");
-    let path = dir.join("render.exr");
+    let path = dir.path().join("render.exr");
     let b = sample_buffers();
     write_exr(&path, &b).unwrap();
     let img = read_exr(&path).unwrap();
@@ -59,7 +57,7 @@ fn exr_round_trip_keeps_every_buffer_and_full_range() {
         }
     }
     // No temporary file is left behind.
-    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
         .filter_map(|e| e.ok())
         .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
@@ -70,24 +68,24 @@ fn exr_round_trip_keeps_every_buffer_and_full_range() {
 #[test]
 fn truncated_and_garbage_exr_files_are_errors_naming_the_file() {
     let dir = temp_dir("bad");
-    let path = dir.join("render.exr");
+    let path = dir.path().join("render.exr");
     write_exr(&path, &sample_buffers()).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    let cut = dir.join("cut.exr");
+    let cut = dir.path().join("cut.exr");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let err = read_exr(&cut).unwrap_err().to_string();
     assert!(err.contains("cut.exr"), "{err}");
-    let junk = dir.join("junk.exr");
+    let junk = dir.path().join("junk.exr");
     std::fs::write(&junk, b"not an exr at all").unwrap();
     assert!(read_exr(&junk).unwrap_err().to_string().contains("junk.exr"));
-    let missing = dir.join("missing.exr");
+    let missing = dir.path().join("missing.exr");
     assert!(read_exr(&missing).unwrap_err().to_string().contains("missing.exr"));
 }
 
 #[test]
 fn non_finite_values_in_an_exr_are_rejected_with_channel_and_pixel() {
     let dir = temp_dir("nan");
-    let path = dir.join("nan.exr");
+    let path = dir.path().join("nan.exr");
     let mut data = vec![0.5f32; 6];
     data[4] = f32::NAN;
     dasr_render::output::write_exr_channels(&path, 3, 2, vec![("R".into(), data)]).unwrap();
@@ -98,7 +96,7 @@ fn non_finite_values_in_an_exr_are_rejected_with_channel_and_pixel() {
 #[test]
 fn png_preview_is_written_and_tone_map_is_monotone_and_bounded() {
     let dir = temp_dir("png");
-    let path = dir.join("preview.png");
+    let path = dir.path().join("preview.png");
     let px: Vec<Vec3> = (0..12).map(|i| Vec3::splat(i as f32 * 0.3)).collect();
     write_png(&path, 4, 3, &px, ToneMap::default()).unwrap();
     let img = image::open(&path).unwrap().to_rgb8();
@@ -122,7 +120,7 @@ fn png_preview_is_written_and_tone_map_is_monotone_and_bounded() {
 #[test]
 fn reference_openexr_reads_our_files() {
     let dir = temp_dir("openexr");
-    let path = dir.join("render.exr");
+    let path = dir.path().join("render.exr");
     let b = sample_buffers();
     write_exr(&path, &b).unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tools/check_exr.py");
@@ -151,7 +149,7 @@ fn reference_openexr_reads_our_files() {
     let smooth: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 * 0.1).sin() + (i / w) as f32 * 0.25).collect();
     let noise: Vec<f32> =
         (0..w * h).map(|i| ((i as u64 * 0x9e37_79b9) % 10_007) as f32 * 1.0e-3 + 0.123_456_7).collect();
-    let path = dir.join("blocks.exr");
+    let path = dir.path().join("blocks.exr");
     dasr_render::output::write_exr_channels(
         &path,
         w,
@@ -196,7 +194,7 @@ fn a_streamed_exr_decodes_as_one_written_from_owned_planes_on_any_thread_count()
         b.depth_sum[i] = (1.0 + i as f32 * 0.01) * n as f32;
         b.visibility_sum[i] = 0.5 * n as f32;
     }
-    let streamed = dir.join("streamed.exr");
+    let streamed = dir.path().join("streamed.exr");
     write_exr(&streamed, &b).unwrap();
 
     let split = |v: Vec<Vec3>| [0, 1, 2].map(|c| v.iter().map(|p| p[c]).collect::<Vec<f32>>());
@@ -221,7 +219,7 @@ fn a_streamed_exr_decodes_as_one_written_from_owned_planes_on_any_thread_count()
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(list),
     );
-    let owned = dir.join("owned.exr");
+    let owned = dir.path().join("owned.exr");
     Image::from_layer(layer).write().to_file(&owned).unwrap();
     let (ours, theirs) = (read_exr(&streamed).unwrap(), read_exr(&owned).unwrap());
     assert_eq!((ours.width, ours.height), (theirs.width, theirs.height));
@@ -240,13 +238,12 @@ fn a_streamed_exr_decodes_as_one_written_from_owned_planes_on_any_thread_count()
     assert_eq!(m_ours.headers[0].layer_size, m_theirs.headers[0].layer_size);
     // the same bytes on one thread as on four
     let on = |threads: usize, name: &str| {
-        let p = dir.join(name);
+        let p = dir.path().join(name);
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| write_exr(&p, &b)).unwrap();
         std::fs::read(p).unwrap()
     };
     assert_eq!(on(1, "one.exr"), on(4, "four.exr"));
     assert_eq!(on(1, "one.exr"), std::fs::read(&streamed).unwrap());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// A block that deflate cannot shrink (random bits) is stored as it is, as OpenEXR stores
@@ -274,23 +271,22 @@ fn an_incompressible_block_is_stored_raw_and_reads_back() {
         })
         .collect();
     let smooth: Vec<f32> = (0..w * h).map(|i| (i / w) as f32 * 0.25).collect();
-    let path = dir.join("mixed.exr");
+    let path = dir.path().join("mixed.exr");
     write_exr_channels(&path, w, h, vec![("R".into(), noise.clone()), ("Y".into(), smooth.clone())]).unwrap();
     let back = read_exr(&path).unwrap();
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
     assert_eq!(bits(&back.channels["R"]), bits(&noise));
     assert_eq!(bits(&back.channels["Y"]), bits(&smooth));
-    let path = dir.join("noise.exr");
+    let path = dir.path().join("noise.exr");
     write_exr_channels(&path, w, h, vec![("R".into(), noise.clone())]).unwrap();
     assert_eq!(bits(&read_exr(&path).unwrap().channels["R"]), bits(&noise));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn a_channel_named_twice_or_a_short_channel_is_an_error_naming_the_file() {
     use dasr_render::output::write_exr_channels;
     let dir = temp_dir("badchannels");
-    let path = dir.join("bad.exr");
+    let path = dir.path().join("bad.exr");
     let e = write_exr_channels(&path, 2, 2, vec![("R".into(), vec![0.0; 4]), ("R".into(), vec![1.0; 4])])
         .unwrap_err()
         .to_string();
@@ -298,5 +294,4 @@ fn a_channel_named_twice_or_a_short_channel_is_an_error_naming_the_file() {
     let e = write_exr_channels(&path, 2, 2, vec![("G".into(), vec![0.0; 3])]).unwrap_err().to_string();
     assert!(e.contains("bad.exr") && e.contains("'G' has 3 samples, expected 4"), "{e}");
     assert!(!path.exists());
-    std::fs::remove_dir_all(&dir).unwrap();
 }

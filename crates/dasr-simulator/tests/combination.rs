@@ -431,6 +431,7 @@ fn store_round_trips_and_detects_damage() {
     std::fs::remove_file(dir.join("manifest.json")).unwrap();
     assert!(!PowerOfTwoRenders::is_complete(&dir, "key"));
     assert!(PowerOfTwoRenders::load(&dir).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
