@@ -34,7 +34,7 @@ pub struct DatasetArgs {
     pub dry_run: bool,
 }
 
-fn parse_split(s: &str) -> Result<Split, String> {
+pub(crate) fn parse_split(s: &str) -> Result<Split, String> {
     [Split::Train, Split::Validation, Split::Test]
         .into_iter()
         .find(|x| x.name() == s)

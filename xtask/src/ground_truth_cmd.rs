@@ -68,9 +68,20 @@ pub fn test_split(
     data: &std::path::Path,
     limit: Option<usize>,
 ) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
+    views_of_split(name, data, Split::Test, limit)
+}
+
+/// [`test_split`] for any split: the dataset of profile `name` under `data` and the views of
+/// `split` (the first `limit`), rendered first where they are missing.
+pub fn views_of_split(
+    name: &str,
+    data: &std::path::Path,
+    split: Split,
+    limit: Option<usize>,
+) -> anyhow::Result<(DatasetProfile, Dataset, Vec<ViewPlan>)> {
     let profile = crate::profiles().dataset(name)?;
     let dataset = Dataset::new(data, profile.clone())?;
-    let mut views: Vec<ViewPlan> = profile.plan().into_iter().filter(|v| v.split == Split::Test).collect();
+    let mut views: Vec<ViewPlan> = profile.plan().into_iter().filter(|v| v.split == split).collect();
     if let Some(n) = limit {
         views.truncate(n);
     }

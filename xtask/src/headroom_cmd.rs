@@ -25,12 +25,13 @@ use dasr_eval::paired::PairedComparison;
 use dasr_eval::report::write_text;
 use dasr_eval::{InferenceConfig, MethodDenoiser, RgbImage, SelfEnsemble};
 use dasr_render::output::write_exr_channels;
+use dasr_simulator::dataset::Split;
 use dasr_simulator::ground_truth::GroundTruth;
 use dasr_simulator::PlanarImage;
 use dfdx::prelude::Cpu;
 use plotters::style::RGBColor;
 
-use crate::ground_truth_cmd::{test_split, uniform_input, uniform_input_alternative};
+use crate::ground_truth_cmd::{uniform_input, uniform_input_alternative, views_of_split};
 
 /// The sample counts of the report.
 pub const SPPS: [u32; 6] = [1, 2, 4, 8, 16, 32];
@@ -69,6 +70,11 @@ pub struct HeadroomArgs {
     /// Only the first N test views.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// The views scored: the dataset's `test` split, or its `validation` (or `train`) views,
+    /// to compare denoisers on what a training run selects on (their references are the
+    /// stores', so with `--store-references`).
+    #[arg(long, value_parser = crate::dataset_cmd::parse_split, default_value = "test")]
+    pub split: Split,
     /// Also split each denoiser's error into bias and variance from its outputs on the
     /// store's two independent renders at each count (`bias-variance.md` and `.csv`; with
     /// `--export`, the second renders are exported too, as `sppNN-alt1.exr`).
@@ -125,7 +131,7 @@ struct ViewReference {
 }
 
 pub fn run(args: HeadroomArgs) -> anyhow::Result<()> {
-    let (_, dataset, views) = test_split(&args.profile, &args.data, args.limit)?;
+    let (_, dataset, views) = views_of_split(&args.profile, &args.data, args.split, args.limit)?;
     let dev = Cpu::default();
     let mut denoisers = Vec::new();
     for d in &args.denoisers {
@@ -300,13 +306,14 @@ fn report_bias_variance(args: &HeadroomArgs, refs: &[ViewReference], splits: &Sp
     let floor = views.iter().filter_map(|r| r.error).sum::<f64>() / views.len().max(1) as f64;
     writeln!(
         md,
-        "`cargo xtask headroom --bias-variance` on {} test views: each denoiser denoises the store's two \
+        "`cargo xtask headroom --bias-variance` on {} {} views: each denoiser denoises the store's two \
          independent uniform renders at each count; the variance part of its rMSE is half the relative \
          squared difference of the two outputs, the bias part the rest (`dasr_eval::metrics::rmse_bias_variance`; \
          bias + variance is the mean rMSE of the two). Means over the views, × 1e-3. Error that is bias \
          (over-smoothing, lost detail) does not fall with samples; variance does. The references' own \
          noise adds about {:.2} (the views' mean reference error estimate, × 1e-3) to every bias part.\n",
         views.len(),
+        args.split.name(),
         1e3 * floor
     )?;
     let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp bias / var")).collect();
@@ -426,13 +433,14 @@ fn report(args: &HeadroomArgs, refs: &[ViewReference], scores: &Scores) -> anyho
     writeln!(md, "# Headroom: denoised rMSE against uniform spp\n")?;
     writeln!(
         md,
-        "`cargo xtask headroom` on {} test views; inputs are the stores' uniform renders (alternative 0), \
+        "`cargo xtask headroom` on {} {} views; inputs are the stores' uniform renders (alternative 0), \
          the reference each view's ground truth. Every row is a mean rMSE over the same views: those whose \
          reference error is at most {REFERENCE_FRACTION} of every denoiser's 4-spp error (the count is in \
          the last column). A doubling counts as raising a view's error when the rise is beyond the 95 % \
          interval of a paired bootstrap over the view's 16x16-pixel tiles (for outside denoisers, scored \
          without images, every measured rise counts).\n",
-        refs.len()
+        refs.len(),
+        args.split.name()
     )?;
     let head: Vec<String> = SPPS.iter().map(|s| format!("{s} spp")).collect();
     writeln!(
@@ -555,7 +563,7 @@ fn report(args: &HeadroomArgs, refs: &[ViewReference], scores: &Scores) -> anyho
     write_text(&args.out.join("headroom.csv"), &csv)?;
     line_plot(
         &args.out.join("headroom.png"),
-        "Denoised rMSE against uniform spp (test views)",
+        &format!("Denoised rMSE against uniform spp ({} views)", args.split.name()),
         "samples per pixel",
         "mean rMSE",
         &series,

@@ -306,6 +306,15 @@ fn ground_truth_refines_and_headroom_scores_and_exports_on_a_tiny_dataset() {
     let row = md.lines().find(|l| l.starts_with("| untrained |")).unwrap_or_else(|| panic!("{md}"));
     assert!(row.ends_with("| 2 |") && !md.contains("no ground truth"), "{md}");
     assert!(md.contains("`--store-references`"), "{md}");
+    // --split validation scores the validation views instead (tiny has one), naming them so
+    let o = headroom(&["--store-references", "--split", "validation"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("headroom.md")).unwrap();
+    let row = md.lines().find(|l| l.starts_with("| untrained |")).unwrap_or_else(|| panic!("{md}"));
+    assert!(row.ends_with("| 1 |") && md.contains("on 1 validation views"), "{md}");
+    let o = headroom(&["--split", "validate"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("unknown split 'validate'"), "{}", text(&o));
 
     let gt = ["ground-truth", "--profile", "tiny", "--data", s(&data), "--half-spp", "16", "--max-half-spp", "32"];
     let mut a = gt.to_vec();
