@@ -29,9 +29,12 @@ pub struct ModelManifest {
     pub phases: Vec<PhaseResult>,
     /// Sum of the phases' iterations.
     pub iterations: u64,
-    /// Training loss over the last window of its last phase.
+    /// Training loss over the last window of its last phase (NaN, written `null`, if that
+    /// phase ran no iteration).
+    #[serde(with = "loss_or_null")]
     pub final_train_loss: f64,
-    /// Validation loss at the end of its last phase.
+    /// Validation loss at the end of its last phase (NaN, written `null`, if none was measured).
+    #[serde(with = "loss_or_null")]
     pub final_validation_loss: f64,
     /// The validation its last phase selected these weights by.
     #[serde(default)]
@@ -47,6 +50,24 @@ pub struct ModelManifest {
     pub training_profile: serde_json::Value,
 }
 
+/// A loss that may not exist (a phase that ran no iteration has no training loss): JSON has
+/// no NaN, so it is written `null` and read back as NaN, never refused as a damaged record.
+mod loss_or_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if x.is_finite() {
+            s.serialize_f64(*x)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// What a finished training phase left behind.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PhaseResult {
@@ -54,9 +75,12 @@ pub struct PhaseResult {
     pub phase: String,
     /// Iterations run.
     pub iterations: u64,
-    /// Mean training loss over the last window.
+    /// Mean training loss over the last window (NaN, written `null`, for a phase of no
+    /// iteration: `--stage2-iterations 0` and the like).
+    #[serde(with = "loss_or_null")]
     pub final_train_loss: f64,
-    /// Validation loss at the end.
+    /// Validation loss at the end (NaN, written `null`, if none was measured).
+    #[serde(with = "loss_or_null")]
     pub final_validation_loss: f64,
     /// Wall-clock seconds the phase took.
     pub wall_seconds: f64,
@@ -194,5 +218,27 @@ mod tests {
             }
         }
         assert!(n >= 5, "{n} weight files");
+    }
+
+    /// A phase that ran no iteration has no training loss: its record is written (`null`) and
+    /// read back (NaN), and a measured loss survives exactly.
+    #[test]
+    fn a_phase_without_a_loss_round_trips() {
+        let phase = PhaseResult {
+            phase: "stage2-sampling-map".into(),
+            iterations: 0,
+            final_train_loss: f64::NAN,
+            final_validation_loss: 0.049_166_5,
+            wall_seconds: 0.97,
+            skipped_steps: 0,
+            files: vec![],
+            selected: None,
+        };
+        let json = serde_json::to_string(&phase).unwrap();
+        assert!(json.contains("\"final_train_loss\":null"), "{json}");
+        let back: PhaseResult = serde_json::from_str(&json).unwrap();
+        assert!(back.final_train_loss.is_nan());
+        assert_eq!(back.final_validation_loss, 0.049_166_5);
+        assert_eq!((back.iterations, back.files.len()), (0, 0));
     }
 }
