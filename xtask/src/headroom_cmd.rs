@@ -67,7 +67,7 @@ pub struct HeadroomArgs {
     /// Where the table, CSV and plot go.
     #[arg(long, default_value = "docs/results")]
     pub out: PathBuf,
-    /// Only the first N test views.
+    /// Only the first N views (of `--split`).
     #[arg(long)]
     pub limit: Option<usize>,
     /// The views scored: the dataset's `test` split, or its `validation` (or `train`) views,
