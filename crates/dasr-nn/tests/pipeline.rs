@@ -2,6 +2,7 @@
 //! parameters through the denoiser, the renderer gradient and Eq. 1 (stage 3 of training).
 
 use dasr_nn::prelude::*;
+use dasr_nn::CpuKernelSpp5Denoiser;
 use dfdx::prelude::*;
 
 #[test]
@@ -61,4 +62,39 @@ fn logits_ignore_a_constant_shift_of_the_network_output() {
     let g = (s.logits(buffers.traced(grads), GradientFlow::PARAMS).unwrap() * r).sum().backward();
     let gb = g.get(&s.unet.params).as_vec()[out.bias_offset];
     assert!(gb.abs() < 1e-4, "output bias gradient {gb}");
+}
+
+/// The trainer computes a batch's loss and gradient as the mean of its patches', one pass
+/// per patch side by side: that is exact only if nothing in the denoiser couples the
+/// images of a batch (statistics taken over the batch, say). Batch of two against the
+/// mean of the two single-image passes, with a sample-count channel, the emission filtered
+/// apart and the relative MSE in the loss.
+#[test]
+fn a_batch_gradient_is_the_mean_of_its_images_gradients() {
+    let dev = Cpu::default();
+    let (n, h, w) = (2, 32, 32);
+    let c = CpuKernelSpp5Denoiser::IN;
+    let mut d = Denoiser::<CpuKernelSpp5Denoiser>::new(&dev, 7, InputNormalisation::default()).unwrap();
+    d.emission_apart = true;
+    let x: Vec<f32> = (0..n * c * h * w).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
+    let t: Vec<f32> = (0..n * 3 * h * w).map(|i| ((i * 13) % 29) as f32 / 20.0).collect();
+    let e: Vec<f32> = (0..n * 3 * h * w).map(|i| if i % 97 == 0 { 0.5 } else { 0.0 }).collect();
+    let pass = |k: usize, from: usize| -> (f32, Vec<f32>) {
+        let (mi, mo) = (c * h * w, 3 * h * w);
+        let xi: Tensor4 = dev.tensor_from_vec(x[from * mi..(from + k) * mi].to_vec(), (k, c, h, w));
+        let ti: Tensor4 = dev.tensor_from_vec(t[from * mo..(from + k) * mo].to_vec(), (k, 3, h, w));
+        let ei = std::sync::Arc::new(e[from * mo..(from + k) * mo].to_vec());
+        let grads = d.unet.alloc_grads();
+        let y = d.forward_log_with_emission(xi.traced(grads), GradientFlow::PARAMS, Some(ei)).unwrap();
+        let loss = weighted_denoising_loss(y, &ti, 16.0).unwrap();
+        let v = loss.array();
+        (v, loss.backward().get(&d.unet.params).as_vec())
+    };
+    let (whole, g) = pass(2, 0);
+    let ((a, ga), (b, gb)) = (pass(1, 0), pass(1, 1));
+    assert!(((a + b) / 2.0 - whole).abs() <= 1e-5 * whole.abs(), "{a} {b} {whole}");
+    let scale = g.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    let worst = g.iter().zip(ga.iter().zip(&gb)).map(|(g, (a, b))| (g - (a + b) / 2.0).abs()).fold(0.0f32, f32::max);
+    assert!(worst <= 1e-4 * scale, "largest difference {worst} of {scale}");
 }

@@ -189,6 +189,12 @@ pub struct TrainProfile {
     /// Validation still reports the paper's loss, so runs compare.
     #[serde(default)]
     pub relative_mse_weight: f64,
+    /// Stage 1 adds the relative MSE (`relative_mse_weight`) to its loss only from this
+    /// iteration on, training with the paper's loss alone before (0: from the start). The
+    /// shipped chain's stage 1 trained 50 000 iterations on the paper's loss before the
+    /// relative MSE joined; the later phases always use `relative_mse_weight`.
+    #[serde(default)]
+    pub stage1_relative_mse_from: u64,
     /// How every network encodes the depth buffer (`dasr_nn::DepthEncoding`): the paper's
     /// `log(1 + d)` depends on the scene's units (the outside scene `big_hall`, modelled in
     /// centimetres, scored 6.25e-3 with Uniform against 3.86e-3 for the same hall in metres,
@@ -372,6 +378,7 @@ impl TrainProfile {
             selection_resolvable: false,
             baseline_random_maps: 0.0,
             relative_mse_weight: 0.0,
+            stage1_relative_mse_from: 0,
             depth_encoding: dasr_nn::DepthEncoding::Log1p,
             colour_encoding: dasr_nn::ColourEncoding::Log1p,
             stage3_frozen_map: false,
@@ -504,6 +511,12 @@ impl TrainProfile {
         if !(self.relative_mse_weight.is_finite() && self.relative_mse_weight >= 0.0) {
             return bad(format!("relative_mse_weight ({}) must be finite and >= 0", self.relative_mse_weight));
         }
+        if self.stage1_relative_mse_from > self.stage1_iterations {
+            return bad(format!(
+                "stage1_relative_mse_from ({}) must be at most stage1_iterations ({})",
+                self.stage1_relative_mse_from, self.stage1_iterations
+            ));
+        }
         if self.firefly_clip.is_some_and(|k| !(k.is_finite() && k >= 1.0)) {
             return bad(format!("firefly clip {:?} must be finite and >= 1", self.firefly_clip));
         }
@@ -581,6 +594,7 @@ mod tests {
             TrainProfile { stage2_patch: Some((64, 2)), ..p.clone() },
             TrainProfile { gradient_clip: None, ..p.clone() },
             TrainProfile { relative_mse_weight: 1.0, ..p.clone() },
+            TrainProfile { stage1_relative_mse_from: 1, ..p.clone() },
             TrainProfile { depth_encoding: dasr_nn::DepthEncoding::Log1p, ..p.clone() },
             TrainProfile { colour_encoding: dasr_nn::ColourEncoding::Log1p, ..p.clone() },
             TrainProfile { stage3_frozen_map: false, ..p.clone() },
@@ -609,6 +623,9 @@ mod tests {
             let bad = TrainProfile { relative_mse_weight: w, ..p.clone() };
             assert!(bad.validate().unwrap_err().to_string().contains("relative_mse_weight"), "{w}");
         }
+        let late = TrainProfile { stage1_relative_mse_from: p.stage1_iterations + 1, ..p.clone() };
+        assert!(late.validate().unwrap_err().to_string().contains("stage1_relative_mse_from"));
+        TrainProfile { stage1_relative_mse_from: p.stage1_iterations, ..p.clone() }.validate().unwrap();
     }
 
     #[test]
@@ -622,7 +639,14 @@ mod tests {
         assert!(e.contains("a_future_field"), "{e}");
         // a checkpoint written before a field existed reads it as its default
         let mut old = serde_json::to_value(TrainProfile::tiny()).unwrap();
-        for field in ["relative_mse_weight", "depth_encoding", "map_objective", "colour_encoding", "map_scale"] {
+        for field in [
+            "relative_mse_weight",
+            "stage1_relative_mse_from",
+            "depth_encoding",
+            "map_objective",
+            "colour_encoding",
+            "map_scale",
+        ] {
             old.as_object_mut().unwrap().remove(field);
         }
         let v = serde_json::to_value(&p).unwrap();

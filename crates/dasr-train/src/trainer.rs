@@ -25,6 +25,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use dasr_baselines::{SamplingStrategy, SureConfig, VarianceConfig};
 use dasr_nn::prelude::*;
 use dasr_nn::sample_count::with_spp_channel;
@@ -130,6 +132,45 @@ pub fn phase_lr_scale(profile: &TrainProfile, phase: Option<&str>, iteration: u6
         _ => None,
     };
     phase.zip(floor).map_or(1.0, |(p, f)| crate::adam::cosine_factor(iteration, phase_iterations(profile, p), f))
+}
+
+/// The weight of the relative MSE in a denoiser update at `iteration` of `phase`:
+/// [`TrainProfile::relative_mse_weight`], but 0 in stage 1 before
+/// [`TrainProfile::stage1_relative_mse_from`].
+pub fn relative_mse_weight_at(profile: &TrainProfile, phase: Option<&str>, iteration: u64) -> f64 {
+    if phase == Some("stage1-denoiser") && iteration < profile.stage1_relative_mse_from {
+        0.0
+    } else {
+        profile.relative_mse_weight
+    }
+}
+
+/// The loss and gradient of a batch of `n` patches as the mean of each patch's own
+/// (`patch(i)`: one forward and backward pass), the patches side by side on the thread
+/// pool. Exact when the loss is a mean over equally many elements per patch and nothing in
+/// the networks couples a batch's images; summed in the patches' order, so the same on any
+/// thread count.
+fn mean_over_patches(
+    n: usize,
+    params: usize,
+    patch: impl Fn(usize) -> Result<(f64, Vec<f32>)> + Sync + Send,
+) -> Result<(f64, Vec<f32>)> {
+    let per_patch: Vec<Result<(f64, Vec<f32>)>> = (0..n).into_par_iter().map(patch).collect();
+    let (mut value, mut g) = (0.0, vec![0.0f32; params]);
+    for r in per_patch {
+        let (v, gi) = r?;
+        if gi.len() != params {
+            return Err(TrainError::Config(format!(
+                "a patch's gradient has {} values, the network {params}",
+                gi.len()
+            )));
+        }
+        value += v;
+        g.iter_mut().zip(&gi).for_each(|(a, b)| *a += b);
+    }
+    let scale = 1.0 / n.max(1) as f32;
+    g.iter_mut().for_each(|a| *a *= scale);
+    Ok((value / n.max(1) as f64, g))
 }
 
 /// The baseline strategy of a `baseline-*` phase.
@@ -929,16 +970,23 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
     ) -> Result<Option<f64>> {
         let input = compose_denoiser_input(self.train, batch, additional, Self::SPP, alternatives)?;
         let k = self.net("denoiser");
-        let d = self.denoiser_from(self.nets[k].params.clone())?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let emission = self.emission_of(&input)?;
-        let x = self.tensor(input.buffers, n, DA::IN, h, w)?;
-        let target = self.tensor(batch.target_log(), n, 3, h, w)?;
-        let grads = d.unet.alloc_grads();
-        let y = d.forward_log_with_emission(x.traced(grads), GradientFlow::PARAMS, emission)?;
-        let loss = weighted_denoising_loss(y, &target, self.profile.relative_mse_weight as f32)?;
-        let value = loss.array() as f64;
-        let g = loss.backward().get(&d.unet.params).as_vec();
+        let target = batch.target_log();
+        let weight = relative_mse_weight_at(&self.profile, self.state.phase.as_deref(), self.state.iteration) as f32;
+        let (m_in, m_out) = (DA::IN * h * w, 3 * h * w);
+        let params = &self.nets[k].params;
+        let (value, g) = mean_over_patches(n, params.len(), |i| {
+            let d = self.denoiser_from(params.clone())?;
+            let x = self.tensor(input.buffers[i * m_in..(i + 1) * m_in].to_vec(), 1, DA::IN, h, w)?;
+            let t = self.tensor(target[i * m_out..(i + 1) * m_out].to_vec(), 1, 3, h, w)?;
+            let e = emission.as_ref().map(|e| std::sync::Arc::new(e[i * m_out..(i + 1) * m_out].to_vec()));
+            let grads = d.unet.alloc_grads();
+            let y = d.forward_log_with_emission(x.traced(grads), GradientFlow::PARAMS, e)?;
+            let loss = weighted_denoising_loss(y, &t, weight)?;
+            let value = loss.array() as f64;
+            Ok((value, loss.backward().get(&d.unet.params).as_vec()))
+        })?;
         Ok(self.apply(k, value, &g))
     }
 
@@ -1049,30 +1097,31 @@ impl<'a, SA: Architecture, DA: Architecture> Run<'a, SA, DA> {
         let batch = self.draw(rng)?;
         let (n, h, w) = (batch.len(), batch.height, batch.width);
         let ks = self.net("sampling-map");
-        let s = self.sampler_from(self.nets[ks].params.clone())?;
+        let params = &self.nets[ks].params;
         let d = self.denoiser_from(self.nets[self.net("denoiser")].params.clone())?;
         // a constant map is the same in the view's layout and the patch's
         let extra = self.profile.average_additional.round() as u32;
         let add: Vec<Vec<u32>> = (0..n).map(|_| vec![extra; h * w]).collect();
         let input = compose_denoiser_input(self.train, &batch, &add, Self::SPP, Alternatives::PerLevel)?;
         let emission = self.emission_of(&input)?;
-        let y = d
-            .forward_log_with_emission(self.tensor(input.buffers, n, DA::IN, h, w)?, GradientFlow::PARAMS, emission)?
-            .as_vec();
-        let (m, hw) = (3 * h * w, h * w);
-        let mut target = Vec::with_capacity(n * hw);
-        for i in 0..n {
-            let linear: Vec<f32> = y[i * m..(i + 1) * m].iter().map(|v| v.exp_m1()).collect();
-            let e = crate::error_target::per_pixel_error(&linear, &batch.reference[i * m..(i + 1) * m], hw);
-            target.extend(crate::error_target::target_logits(&e, w, h, power, uniform, blur));
-        }
-        let target = self.tensor(target, n, 1, h, w)?;
-        let x = self.tensor(batch.initial.clone(), n, CHANNELS, h, w)?;
-        let grads = s.unet.alloc_grads();
-        let logits = s.logits_at_scale(x.traced(grads), GradientFlow::PARAMS, self.profile.map_scale as usize)?;
-        let loss = (logits - target).square().mean();
-        let value = loss.array() as f64;
-        let g = loss.backward().get(&s.unet.params).as_vec();
+        let (m_in, m, hw) = (DA::IN * h * w, 3 * h * w, h * w);
+        let (value, g) = mean_over_patches(n, params.len(), |i| {
+            let x = self.tensor(input.buffers[i * m_in..(i + 1) * m_in].to_vec(), 1, DA::IN, h, w)?;
+            let e = emission.as_ref().map(|e| std::sync::Arc::new(e[i * m..(i + 1) * m].to_vec()));
+            let y = d.forward_log_with_emission(x, GradientFlow::PARAMS, e)?.as_vec();
+            let linear: Vec<f32> = y.iter().map(|v| v.exp_m1()).collect();
+            let err = crate::error_target::per_pixel_error(&linear, &batch.reference[i * m..(i + 1) * m], hw);
+            let target =
+                self.tensor(crate::error_target::target_logits(&err, w, h, power, uniform, blur), 1, 1, h, w)?;
+            let s = self.sampler_from(params.clone())?;
+            let x =
+                self.tensor(batch.initial[i * CHANNELS * hw..(i + 1) * CHANNELS * hw].to_vec(), 1, CHANNELS, h, w)?;
+            let grads = s.unet.alloc_grads();
+            let logits = s.logits_at_scale(x.traced(grads), GradientFlow::PARAMS, self.profile.map_scale as usize)?;
+            let loss = (logits - target).square().mean();
+            let value = loss.array() as f64;
+            Ok((value, loss.backward().get(&s.unet.params).as_vec()))
+        })?;
         Ok(self.apply(ks, value, &g))
     }
 
@@ -1166,6 +1215,26 @@ mod tests {
         }
         let flat = TrainProfile { stage2_lr_floor: None, ..p.clone() };
         assert_eq!(phase_lr_scale(&flat, Some("stage2-sampling-map"), 2_500), 1.0);
+    }
+
+    #[test]
+    fn stage1_adds_the_relative_mse_from_its_iteration_and_every_later_phase_throughout() {
+        let p = TrainProfile {
+            stage1_iterations: 1_000,
+            relative_mse_weight: 16.0,
+            stage1_relative_mse_from: 400,
+            ..TrainProfile::tiny()
+        };
+        let stage1 = Some("stage1-denoiser");
+        assert_eq!(relative_mse_weight_at(&p, stage1, 0), 0.0);
+        assert_eq!(relative_mse_weight_at(&p, stage1, 399), 0.0);
+        assert_eq!(relative_mse_weight_at(&p, stage1, 400), 16.0);
+        assert_eq!(relative_mse_weight_at(&p, stage1, 999), 16.0);
+        for phase in [Some("stage2-sampling-map"), Some("stage3-joint"), Some("baseline-uniform"), None] {
+            assert_eq!(relative_mse_weight_at(&p, phase, 0), 16.0, "{phase:?}");
+        }
+        let throughout = TrainProfile { stage1_relative_mse_from: 0, ..p.clone() };
+        assert_eq!(relative_mse_weight_at(&throughout, stage1, 0), 16.0);
     }
 
     #[test]

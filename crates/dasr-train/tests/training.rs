@@ -845,3 +845,23 @@ fn validation_views_of_two_sizes_score_as_the_mean_over_their_values() {
         assert!((m - expected).abs() <= 1e-6 * expected.abs(), "{what}: {m} against {expected} ({s}, {l})");
     }
 }
+
+/// A batch's patches are passed side by side on the thread pool: one thread and three give
+/// the same networks and losses bit for bit.
+#[test]
+fn a_run_is_the_same_on_any_thread_count() {
+    let p = profile();
+    assert!(p.batch >= 2, "the test needs patches to pass side by side");
+    let d = data();
+    let on = |threads: usize, name: &str| {
+        let run_dir = dir(name);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| run(&p, &d.train, &run_dir, None));
+        let out = (weights(&run_dir), losses(&run_dir));
+        let _ = std::fs::remove_dir_all(&run_dir);
+        out
+    };
+    let (one, three) = (on(1, "one-thread"), on(3, "three-threads"));
+    assert_eq!(one.1, three.1, "losses differ between one thread and three");
+    assert!(one.0 == three.0, "weights differ between one thread and three");
+}
