@@ -6,6 +6,7 @@
 //! every buffer) and `.png`, `FILE.map.exr` (channel `Y`: additional samples) and `.png`.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{bail, Context};
 use dasr::{AdaptiveRender, AdaptiveRenderer, Budget, Method};
@@ -14,6 +15,7 @@ use dasr_eval::method::{render_initial, run_method};
 use dasr_eval::MethodConfig;
 use dasr_render::output::{write_exr, write_exr_channels, write_png, ToneMap};
 use dasr_render::{PreparedScene, RenderSettings, Renderer};
+use rayon::prelude::*;
 
 use crate::render_cmd::RenderArgs;
 use crate::scene_arg::NamedScene;
@@ -30,7 +32,9 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
     if total < 2 {
         bail!("--adaptive needs --spp of at least 2 (1 initial + adaptive samples on average)");
     }
+    let load_start = Instant::now();
     let models = args.inference.load(&args.weights)?;
+    let load = load_start.elapsed().as_secs_f64();
     let settings = RenderSettings::new(w, h).max_depth(args.max_depth.unwrap_or(d.max_depth)).seed(args.seed);
     let prepared = PreparedScene::new(&named.scene).with_context(|| format!("preparing '{}'", named.label))?;
     let renderer = Renderer::new(&prepared, settings);
@@ -51,23 +55,44 @@ pub fn run(args: &RenderArgs, named: NamedScene) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let tone = ToneMap::Filmic { exposure: args.exposure };
-    write_exr_channels(&args.out, w, h, out.denoised.exr_channels())?;
+    let write_start = Instant::now();
     let png = args.out.with_extension("png");
-    write_png(&png, w, h, &out.denoised.to_pixels(), tone)?;
     let noisy = beside(&args.out, ".noisy", "exr");
-    write_exr(&noisy, buffers)?;
     let noisy_png = beside(&args.out, ".noisy", "png");
-    write_png(&noisy_png, w, h, &buffers.mean_color(), tone)?;
     let map: Vec<f32> = out.additional.iter().map(|&s| s as f32).collect();
     let map_exr = beside(&args.out, ".map", "exr");
-    write_exr_channels(&map_exr, w, h, vec![("Y".into(), map.clone())])?;
-    let max = map.iter().fold(0.0f32, |a, &b| a.max(b));
-    let rgb: Vec<u8> = colour_map(&map, max).into_iter().flatten().collect();
     let map_png = beside(&args.out, ".map", "png");
-    save_rgb8(&map_png, w, h, &rgb)?;
+    let max = map.iter().fold(0.0f32, |a, &b| a.max(b));
+    // the six files side by side: each is written whole or not at all (atomic writes), and
+    // the PNG encoders, serial each, overlap the EXR blocks' compression
+    let writes: [&(dyn Fn() -> anyhow::Result<()> + Sync); 6] = [
+        &|| Ok(write_exr_channels(&args.out, w, h, out.denoised.exr_channels())?),
+        &|| Ok(write_png(&png, w, h, &out.denoised.to_pixels(), tone)?),
+        &|| Ok(write_exr(&noisy, buffers)?),
+        &|| Ok(write_png(&noisy_png, w, h, &buffers.mean_color(), tone)?),
+        &|| Ok(write_exr_channels(&map_exr, w, h, vec![("Y".into(), map.clone())])?),
+        &|| {
+            let rgb: Vec<u8> = colour_map(&map, max).into_iter().flatten().collect();
+            Ok(save_rgb8(&map_png, w, h, &rgb)?)
+        },
+    ];
+    let results: Vec<anyhow::Result<()>> = writes
+        .par_iter()
+        .enumerate()
+        .map(|(i, write)| {
+            let t = Instant::now();
+            let r = write();
+            tracing::debug!("output file {i} written in {:.3}s", t.elapsed().as_secs_f64());
+            r
+        })
+        .collect();
+    for r in results {
+        r?;
+    }
+    let write = write_start.elapsed().as_secs_f64();
     let t = out.times;
     println!(
-        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}, {}'s map and denoiser; {} networks, {}); render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s\n  {}\n  {}\n  {}",
+        "{}: {w}x{h}, 1 + {} spp on average (map 0..{max:.0}, {}'s map and denoiser; {} networks, {}); render {:.2}s + {:.2}s, map {:.2}s, denoise {:.2}s (networks loaded in {load:.2}s, six files written in {write:.2}s)\n  {}\n  {}\n  {}",
         named.label,
         total - 1,
         args.sampler.name(),

@@ -12,7 +12,7 @@
 use std::path::Path;
 use std::sync::Once;
 
-use dasr_render::output::{linear_to_srgb, write_atomically, ToneMap};
+use dasr_render::output::{linear_to_srgb, ToneMap};
 use plotters::prelude::*;
 
 use crate::error::{EvalError, Result};
@@ -40,13 +40,7 @@ pub fn save_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()>
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
     }
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(tmp, rgb, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
-            .map_err(|e| dasr_render::RenderError::Image {
-                path: path.into(),
-                message: format!("could not write PNG: {e}"),
-            })
-    })?;
+    dasr_render::output::write_png_rgb8(path, width, height, rgb)?;
     Ok(())
 }
 

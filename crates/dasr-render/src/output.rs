@@ -25,6 +25,7 @@ use std::path::Path;
 
 use exr::prelude::*;
 use glam::Vec3;
+use rayon::prelude::*;
 
 use crate::buffers::RenderBuffers;
 use crate::error::{RenderError, Result};
@@ -415,10 +416,42 @@ pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[Vec3], tone: To
             message: format!("{} pixels for a {width}x{height} image", pixels.len()),
         });
     }
-    let bytes: Vec<u8> =
-        pixels.iter().flat_map(|c| c.to_array()).map(|v| (linear_to_srgb(tone.apply(v)) * 255.0 + 0.5) as u8).collect();
+    // tone mapping is per pixel: in parallel, the same bytes on any thread count
+    let bytes: Vec<u8> = pixels
+        .par_iter()
+        .flat_map_iter(|c| c.to_array().map(|v| (linear_to_srgb(tone.apply(v)) * 255.0 + 0.5) as u8))
+        .collect();
+    write_png_rgb8(path, width, height, &bytes)
+}
+
+/// Writes 8-bit RGB bytes (`width * height * 3`, rows top down) as a PNG, atomically, with
+/// the fast deflate: a preview, where encoding time matters more than a few per cent of
+/// file size (at 1920x1080 the default compression cost more than the tone mapping).
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    use image::ImageEncoder;
+    if rgb.len() != width as usize * height as usize * 3 {
+        return Err(RenderError::Image {
+            path: path.to_path_buf(),
+            message: format!(
+                "{} bytes for a {width}x{height} RGB image ({} expected)",
+                rgb.len(),
+                width as usize * height as usize * 3
+            ),
+        });
+    }
+    let failed = |e: image::ImageError| RenderError::Image {
+        path: path.to_path_buf(),
+        message: format!("could not write PNG: {e}"),
+    };
     write_atomically(path, |tmp| {
-        image::save_buffer_with_format(tmp, &bytes, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
-            .map_err(|e| RenderError::Image { path: path.to_path_buf(), message: format!("could not write PNG: {e}") })
+        let mut file = BufWriter::new(File::create(tmp).map_err(|e| RenderError::io(tmp, e))?);
+        image::codecs::png::PngEncoder::new_with_quality(
+            &mut file,
+            image::codecs::png::CompressionType::Fast,
+            image::codecs::png::FilterType::Adaptive,
+        )
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(failed)?;
+        std::io::Write::flush(&mut file).map_err(|e| RenderError::io(tmp, e))
     })
 }

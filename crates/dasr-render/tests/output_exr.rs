@@ -101,6 +101,13 @@ fn png_preview_is_written_and_tone_map_is_monotone_and_bounded() {
     write_png(&path, 4, 3, &px, ToneMap::default()).unwrap();
     let img = image::open(&path).unwrap().to_rgb8();
     assert_eq!(img.dimensions(), (4, 3));
+    // every pixel in place, each the tone-mapped sRGB byte of its input
+    let byte = |v: f32| (dasr_render::output::linear_to_srgb(ToneMap::default().apply(v)) * 255.0 + 0.5) as u8;
+    for (i, p) in px.iter().enumerate() {
+        assert_eq!(img.get_pixel(i as u32 % 4, i as u32 / 4).0, [byte(p.x); 3], "pixel {i}");
+    }
+    let short = dasr_render::output::write_png_rgb8(&path, 4, 3, &[0u8; 35]).unwrap_err().to_string();
+    assert!(short.contains("preview.png") && short.contains("35 bytes"), "{short}");
     for tone in [ToneMap::Filmic { exposure: 0.0 }, ToneMap::Clamp { exposure: 1.0 }] {
         let mut prev = -1.0;
         for x in [0.0, 1e-4, 0.01, 0.5, 1.0, 10.0, 1e6, f32::INFINITY, f32::NAN] {
