@@ -426,7 +426,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[Vec3], tone: To
 
 /// Writes 8-bit RGB bytes (`width * height * 3`, rows top down) as a PNG, atomically, with
 /// the fast deflate: a preview, where encoding time matters more than a few per cent of
-/// file size (at 1920x1080 the default compression cost more than the tone mapping).
+/// file size.
 pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     use image::ImageEncoder;
     if rgb.len() != width as usize * height as usize * 3 {
