@@ -684,6 +684,50 @@ fn a_restarted_phase_trains_again_to_the_same_networks() {
     let _ = std::fs::remove_dir_all(run_dir);
 }
 
+/// The map phases sent back to their start under another `map_scale` (`cargo xtask train
+/// --restart stage2-sampling-map stage3-joint --adopt-profile`) train the very networks a run
+/// of that scale from nothing trains: stage 1 and the baseline denoisers never read the map's
+/// scale, so the phases kept are the ones such a run would have trained.
+#[test]
+fn map_phases_restarted_at_another_map_scale_equal_a_run_from_nothing_at_it() {
+    let at_one = profile();
+    assert_eq!(at_one.map_scale, 1);
+    let fresh = dir("map-scale-fresh");
+    let RunOutcome::Finished(_) = run(&at_one, &data().train, &fresh, None) else { panic!("not finished") };
+    let restarted = dir("map-scale-restarted");
+    let at_two = TrainProfile { map_scale: 2, ..profile() };
+    let RunOutcome::Finished(_) = run(&at_two, &data().train, &restarted, None) else { panic!("not finished") };
+    assert_ne!(weights(&restarted), weights(&fresh), "the scale changes the map phases");
+    let path = restarted.join(dasr_train::trainer::CHECKPOINT);
+    let phases = ["stage2-sampling-map".to_string(), "stage3-joint".to_string()];
+    dasr_train::checkpoint::restart(&path, &phases, false, Some(at_one.clone()), None).unwrap();
+    let RunOutcome::Finished(_) = run(&at_one, &data().train, &restarted, None) else { panic!("not finished") };
+    // every network bit for bit; the phases kept record the profile they trained under, which
+    // differs from the run from nothing's in the map's scale alone
+    let (a, b) = (weights(&restarted), weights(&fresh));
+    assert_eq!(a.iter().map(|w| &w.0).collect::<Vec<_>>(), b.iter().map(|w| &w.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x.0 == y.0, "{name}: its tensors differ from the run from nothing's");
+        for (k, v) in &x.1 {
+            let w = &y.1[k];
+            match k.as_str() {
+                "checksum" => {}
+                "training" => {
+                    let mut t: serde_json::Value = serde_json::from_str(v).unwrap();
+                    let kept = ["stage1-", "baseline-"].iter().any(|p| name.starts_with(p));
+                    assert_eq!(t["profile"]["map_scale"], if kept { 2 } else { 1 }, "{name}");
+                    t["profile"]["map_scale"] = 1.into();
+                    assert_eq!(t, serde_json::from_str::<serde_json::Value>(w).unwrap(), "{name}: its record");
+                }
+                _ => assert_eq!(v, w, "{name}: metadata {k}"),
+            }
+        }
+    }
+    for d in [fresh, restarted] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
 /// A snapshot of a run's phase in progress (`checkpoint::snapshot`, `cargo xtask train
 /// --snapshot`) is a weight file of the run's architecture; the run is not touched.
 #[test]
