@@ -518,10 +518,10 @@ impl CompiledSamplingMap {
             ));
         }
         if self.scale == 1 {
-            return self.logits_of_blocks(buffers, n, h, w);
+            return self.logits_of_blocks(buffers.to_vec(), n, h, w);
         }
         let coarse = crate::map_resolution::block_average(buffers, n * c, h, w, self.scale);
-        self.logits_of_blocks(&coarse, n, h, w)
+        self.logits_of_blocks(coarse, n, h, w)
     }
 
     /// [`CompiledSamplingMap::logits`] of an input whose plane `p` (of `n x 11`) holds
@@ -531,16 +531,17 @@ impl CompiledSamplingMap {
     /// written out.
     pub fn logits_with(&self, [n, h, w]: [usize; 3], value: impl Fn(usize, usize) -> f32 + Sync) -> Result<Vec<f32>> {
         let coarse = crate::map_resolution::block_average_with(n * CHANNELS, h, w, self.scale, value);
-        self.logits_of_blocks(&coarse, n, h, w)
+        self.logits_of_blocks(coarse, n, h, w)
     }
 
     /// The logits (`n x h x w`) of the block means `input` (`n x 11 x ceil(h / scale) x
-    /// ceil(w / scale)`) of an `h x w` film's buffers.
-    fn logits_of_blocks(&self, input: &[f32], n: usize, h: usize, w: usize) -> Result<Vec<f32>> {
+    /// ceil(w / scale)`) of an `h x w` film's buffers, preprocessed in place (one copy of the
+    /// input at a time, whatever the film's size).
+    fn logits_of_blocks(&self, mut x: Vec<f32>, n: usize, h: usize, w: usize) -> Result<Vec<f32>> {
         let s = self.scale;
         let (hs, ws) = (h.div_ceil(s), w.div_ceil(s));
         // the per-image statistics (exposure, median depth) of the whole image, tiled or not
-        let (x, _) = self.normalisation.forward_planes_with(input, n, hs, ws, self.unet.precision == Precision::Bf16);
+        self.normalisation.forward_planes_in_place(&mut x, n, hs, ws, self.unet.precision == Precision::Bf16);
         let u = match self.tiling {
             Some((core, overlap)) if hs * ws > core.saturating_mul(core) => {
                 self.unet_tiled(&x, n, hs, ws, core, overlap)

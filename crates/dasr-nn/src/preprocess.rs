@@ -234,10 +234,39 @@ impl InputNormalisation {
         w: usize,
         fast: bool,
     ) -> (Vec<f32>, Vec<f32>) {
+        let mut out = vec![0.0; data.len()];
+        let scales = self.plane_scales(data, n, h, w);
+        self.write_planes(&mut out, data, &scales, h * w, fast);
+        (out, scales)
+    }
+
+    /// [`InputNormalisation::forward_planes_with`] in place: `data` becomes the preprocessed
+    /// values (bit for bit the same), so an input needs no second copy of its size. Returns the
+    /// per-plane scales.
+    pub(crate) fn forward_planes_in_place(
+        &self,
+        data: &mut [f32],
+        n: usize,
+        h: usize,
+        w: usize,
+        fast: bool,
+    ) -> Vec<f32> {
+        let hw = h * w;
+        let scales = self.plane_scales(data, n, h, w);
+        if hw > 0 {
+            // one plane's raw values at a time beside it
+            data.par_chunks_mut(hw).enumerate().for_each(|(p, plane)| {
+                let raw = plane.to_vec();
+                self.write_plane(p, plane, &raw, &scales, fast);
+            });
+        }
+        scales
+    }
+
+    /// Per plane of `n x 11 x h x w` raw inputs, the scale a log channel is divided by.
+    fn plane_scales(&self, data: &[f32], n: usize, h: usize, w: usize) -> Vec<f32> {
         let hw = h * w;
         let c = CHANNELS;
-        let mut out = vec![0.0; data.len()];
-        let stats: Vec<Option<(f32, f32)>> = (0..CHANNELS).map(|c| self.channel(c)).collect();
         // Per plane, the scale a log channel is divided by before log(1 + x): 1, except
         // depth under the relative encoding (a constant of the image: no gradient through it).
         // Colour under the exposure encoding: log(1 + k c) = log(1 + c / (1 / k)).
@@ -264,27 +293,34 @@ impl InputNormalisation {
                     .collect()
             },
         );
-        let scales: Vec<f32> = (0..n * c)
+        (0..n * c)
             .map(|p| match p % CHANNELS {
                 DEPTH_CHANNEL => median[p / CHANNELS],
                 0..=2 => exposure[p / CHANNELS],
                 _ => 1.0,
             })
-            .collect();
+            .collect()
+    }
+
+    /// Every plane of `out` preprocessed from the same plane of `data`.
+    fn write_planes(&self, out: &mut [f32], data: &[f32], scales: &[f32], hw: usize, fast: bool) {
         if hw > 0 {
-            out.par_chunks_mut(hw).enumerate().for_each(|(p, o)| {
-                let s = &data[p * hw..][..hw];
-                match stats[p % CHANNELS] {
-                    Some((m, sd)) => o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v - m) / sd),
-                    None if fast => crate::fast_math::log1p_plane(o, s, scales[p]),
-                    None => {
-                        let k = scales[p];
-                        o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v.max(0.0) / k).ln_1p())
-                    }
-                }
-            });
+            out.par_chunks_mut(hw)
+                .enumerate()
+                .for_each(|(p, o)| self.write_plane(p, o, &data[p * hw..][..hw], scales, fast));
         }
-        (out, scales)
+    }
+
+    /// Plane `p` (of `n x 11`) preprocessed from its raw values `s` into `o`.
+    fn write_plane(&self, p: usize, o: &mut [f32], s: &[f32], scales: &[f32], fast: bool) {
+        match self.channel(p % CHANNELS) {
+            Some((m, sd)) => o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v - m) / sd),
+            None if fast => crate::fast_math::log1p_plane(o, s, scales[p]),
+            None => {
+                let k = scales[p];
+                o.iter_mut().zip(s).for_each(|(o, &v)| *o = (v.max(0.0) / k).ln_1p())
+            }
+        }
     }
 
     /// Preprocesses raw (linear) network inputs, differentiably (colour gradients flow
@@ -347,6 +383,27 @@ mod tests {
                 *p.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1
             };
             proptest::prop_assert_eq!(median_positive_depth(&v).to_bits(), want.to_bits());
+        }
+    }
+
+    /// The in-place preprocessing writes exactly the values (and scales) of the one that
+    /// allocates, for every encoding, both log paths and a batch of two.
+    #[test]
+    fn preprocessing_in_place_equals_the_allocating_one_bit_for_bit() {
+        let (n, h, w) = (2, 5, 7);
+        let x: Vec<f32> = values(n * CHANNELS * h * w, 11).iter().map(|v| v * 3.0 + 0.2).collect();
+        for depth in [DepthEncoding::Log1p, DepthEncoding::RelativeLog1p] {
+            for colour in [ColourEncoding::Log1p, ColourEncoding::Exposure] {
+                let norm = InputNormalisation { depth, colour, ..InputNormalisation::default() };
+                for fast in [false, true] {
+                    let (want, want_scales) = norm.forward_planes_with(&x, n, h, w, fast);
+                    let mut got = x.clone();
+                    let scales = norm.forward_planes_in_place(&mut got, n, h, w, fast);
+                    let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got), bits(&want), "{depth:?} {colour:?} fast {fast}");
+                    assert_eq!(bits(&scales), bits(&want_scales));
+                }
+            }
         }
     }
 
