@@ -9,7 +9,10 @@
 //! inference of one 256x256 image 123 ms.
 //!
 //! The shipped pair (`inference_256x256/shipped pair`; the target is 120 ms on 2 threads):
-//! since 2026-12-17 (`runs/spp`, commit 6befbda) the sample-count kernel denoiser (12 inputs,
+//! since 2026-12-25 the sample-count kernel denoiser with five scales, 42.1 ms through the taped
+//! ops, 36.6 ms compiled at f32 and 22.2 ms at bf16 (`shipped_pair_256x256`, criterion means,
+//! one run on an idle AVX-512 BF16 machine; the four-scale `spp pair` 42.1 ms taped in the same
+//! run). From 2026-12-17 (`runs/spp`, commit 6befbda) the sample-count kernel denoiser (12 inputs,
 //! the count channel's assembly timed too), 104-107 ms in two runs with the other jobs stopped
 //! (124 ms in a third, where the pair shipped before it, `v2 pair`, also read 124 ms against
 //! 96 ms in another). The v2 pair (`runs/default`, shipped 2026-12-17 in commit 1d05e90) on the
@@ -131,7 +134,9 @@ fn inference(c: &mut Criterion) {
     let cs = SamplingMapNetwork::<CpuSamplingMap>::new(&dev, 3, norm.clone()).unwrap();
     let cd = Denoiser::<CpuDenoiser>::new(&dev, 4, norm.clone()).unwrap();
     let kd = Denoiser::<CpuKernelDenoiser>::new(&dev, 5, norm.clone()).unwrap();
-    let sd = Denoiser::<CpuKernelSppDenoiser>::new(&dev, 6, norm).unwrap();
+    let sd = Denoiser::<CpuKernelSppDenoiser>::new(&dev, 6, norm.clone()).unwrap();
+    // the shipped denoiser's architecture: the sample-count kernel denoiser with five scales
+    let shipped = Denoiser::<CpuKernelSpp5Denoiser>::new(&dev, 7, norm).unwrap();
     let (x_host, counts) = (x.as_vec(), vec![4u32; 256 * 256]);
     g.bench_function("paper sampling-map network", |b| b.iter(|| ps.logits(x.clone(), GradientFlow::PARAMS).unwrap()));
     g.bench_function("paper denoiser", |b| b.iter(|| pd.denoise(&x).unwrap()));
@@ -147,11 +152,18 @@ fn inference(c: &mut Criterion) {
     });
     // the shipped pair (the target: at most 120 ms on 2 threads), the sample-count
     // channel's assembly included
-    g.bench_function("shipped pair: cpu sampling map + sample-count kernel denoiser", |b| {
+    g.bench_function("spp pair: cpu sampling map + sample-count kernel denoiser", |b| {
         b.iter(|| {
             let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
             let x12 = dasr_nn::sample_count::append_spp_channel(&x_host, 1, 256, 256, &counts).unwrap();
             (logits, sd.denoise(&dev.tensor_from_vec(x12, (1, 12, 256, 256))).unwrap())
+        })
+    });
+    g.bench_function("shipped pair: cpu sampling map + five-scale sample-count kernel denoiser", |b| {
+        b.iter(|| {
+            let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
+            let x12 = dasr_nn::sample_count::append_spp_channel(&x_host, 1, 256, 256, &counts).unwrap();
+            (logits, shipped.denoise(&dev.tensor_from_vec(x12, (1, 12, 256, 256))).unwrap())
         })
     });
     g.finish();
@@ -166,11 +178,11 @@ fn inference(c: &mut Criterion) {
     g.bench_function("taped ops (baseline)", |b| {
         b.iter(|| {
             let logits = cs.logits(x.clone(), GradientFlow::PARAMS).unwrap();
-            (logits, sd.forward_log(t12.clone(), GradientFlow::PARAMS).unwrap())
+            (logits, shipped.forward_log(t12.clone(), GradientFlow::PARAMS).unwrap())
         })
     });
     for precision in [dasr_nn::Precision::Fp32, dasr_nn::Precision::Bf16] {
-        let (m, d) = (cs.compile(precision).unwrap(), sd.compile(precision).unwrap());
+        let (m, d) = (cs.compile(precision).unwrap(), shipped.compile(precision).unwrap());
         let label = format!("compiled, {:?} (runs {:?})", precision, d.precision());
         g.bench_function(label, |b| {
             b.iter(|| {
