@@ -254,10 +254,16 @@ impl InputNormalisation {
         let hw = h * w;
         let scales = self.plane_scales(data, n, h, w);
         if hw > 0 {
-            // one plane's raw values at a time beside it
+            // every value depends on its own raw value alone: a block of them at a time is
+            // copied aside (on the stack) and written back preprocessed
+            const BLOCK: usize = 4096;
             data.par_chunks_mut(hw).enumerate().for_each(|(p, plane)| {
-                let raw = plane.to_vec();
-                self.write_plane(p, plane, &raw, &scales, fast);
+                let mut raw = [0.0f32; BLOCK];
+                for block in plane.chunks_mut(BLOCK) {
+                    let raw = &mut raw[..block.len()];
+                    raw.copy_from_slice(block);
+                    self.write_plane(p, block, raw, &scales, fast);
+                }
             });
         }
         scales
@@ -387,10 +393,11 @@ mod tests {
     }
 
     /// The in-place preprocessing writes exactly the values (and scales) of the one that
-    /// allocates, for every encoding, both log paths and a batch of two.
+    /// allocates, for every encoding, both log paths and a batch of two, on planes larger than
+    /// the block it works in.
     #[test]
     fn preprocessing_in_place_equals_the_allocating_one_bit_for_bit() {
-        let (n, h, w) = (2, 5, 7);
+        let (n, h, w) = (2, 67, 71);
         let x: Vec<f32> = values(n * CHANNELS * h * w, 11).iter().map(|v| v * 3.0 + 0.2).collect();
         for depth in [DepthEncoding::Log1p, DepthEncoding::RelativeLog1p] {
             for colour in [ColourEncoding::Log1p, ColourEncoding::Exposure] {
